@@ -1,0 +1,15 @@
+//! Core types of lidarcal: the Lie groups SO(3) and SE(3), time-stamped trajectories,
+//! motion pairs and the calibration result schema shared by every command.
+//!
+//! Everything else in the workspace depends on this crate; it depends on nothing of ours.
+//! See [`lie`] for the one tangent convention used everywhere.
+
+pub mod lie;
+pub mod motion;
+pub mod result;
+pub mod trajectory;
+
+pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
+pub use motion::{MotionPair, MotionPairs};
+pub use result::CalibrationResult;
+pub use trajectory::{StampedPose, Trajectory};

@@ -1,0 +1,34 @@
+//! Motion pairs: the relative motions of two rigidly joined sensors over the same interval.
+//!
+//! For one interval, `a_motion = a0_from_a1` is how sensor `a` moved and `b_motion = b0_from_b1`
+//! how `b` moved. With the extrinsic `X = a_from_b`, `a0_from_b1 = A X = X B`, so
+//! `A_i X = X B_i`: the hand-eye equation.
+
+use crate::{Mat6, Pose};
+
+/// One interval seen by both sensors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionPair {
+    /// Start of the interval on sensor a's clock [s].
+    pub t0_s: f64,
+    /// End of the interval on sensor a's clock [s].
+    pub t1_s: f64,
+    /// `a0_from_a1`.
+    pub a_motion: Pose,
+    /// `b0_from_b1`.
+    pub b_motion: Pose,
+    /// Covariance of a right perturbation of `a_motion` (order x y z rx ry rz), if known.
+    pub a_covariance: Option<Mat6>,
+    /// Covariance of a right perturbation of `b_motion`, if known.
+    pub b_covariance: Option<Mat6>,
+}
+
+/// A sequence of consecutive motion pairs.
+pub type MotionPairs = Vec<MotionPair>;
+
+impl MotionPair {
+    /// Rotation angles of the two motions [rad].
+    pub fn rotation_angles_rad(&self) -> (f64, f64) {
+        (self.a_motion.rotation.angle(), self.b_motion.rotation.angle())
+    }
+}

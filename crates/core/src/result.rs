@@ -1,0 +1,167 @@
+//! The calibration result schema (`result.json`), shared by every command.
+//!
+//! `translation_m` and `rotation_xyzw` are the child's pose in the parent's frame
+//! (`p_parent = R p_child + t`): what a ROS `static_transform_publisher` with that parent and
+//! child takes. The covariance is of a right perturbation, order x y z rx ry rz.
+
+use crate::{Mat6, Pose};
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+/// A direction of the extrinsic that the data do not determine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct UnobservableDirection {
+    /// Unit 6-vector in the covariance's coordinates (x y z rx ry rz, right perturbation).
+    pub direction: [f64; 6],
+    /// Human-readable name, e.g. "translation along z".
+    pub label: String,
+    /// Why the data cannot determine it.
+    pub reason: String,
+}
+
+/// Which parts of the extrinsic the motion determines.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Observability {
+    /// True when at least one direction is unobservable.
+    pub degenerate: bool,
+    /// The directions kept at the initial guess or the prior.
+    pub unobservable: Vec<UnobservableDirection>,
+    /// Eigenvalues of the information matrix, ascending (units 1/m^2 and 1/rad^2 mixed).
+    pub information_eigenvalues: [f64; 6],
+}
+
+/// How the motion pairs were used.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PairCounts {
+    /// Pairs that entered the final estimate.
+    pub used: usize,
+    /// Pairs whose motion covariance exceeded the threshold (the seed's r_i test).
+    pub rejected_by_covariance: usize,
+    /// Pairs rejected by sample consensus or the robust re-weighting.
+    pub rejected_as_outliers: usize,
+    /// Pairs with too little rotation to inform the estimate.
+    pub uninformative: usize,
+}
+
+/// Root-mean-square of the loop residual `B_i X A_i^-1` against X.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoopStats {
+    /// Unweighted RMSE of the rotation residual [rad].
+    pub rmse_rot_rad: f64,
+    /// Unweighted RMSE of the translation residual [m].
+    pub rmse_trans_m: f64,
+    /// RMSE with each pair weighted by its inverse variance [rad].
+    pub weighted_rmse_rot: f64,
+    /// RMSE with each pair weighted by its inverse variance [m].
+    pub weighted_rmse_trans: f64,
+}
+
+/// The seed's evaluation table: final numbers at the top level, initial and final below.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoopConsistency {
+    /// Final unweighted rotation RMSE [rad].
+    pub rmse_rot_rad: f64,
+    /// Final unweighted translation RMSE [m].
+    pub rmse_trans_m: f64,
+    /// Final weighted rotation RMSE [rad].
+    pub weighted_rmse_rot: f64,
+    /// Final weighted translation RMSE [m].
+    pub weighted_rmse_trans: f64,
+    /// At the initial guess.
+    pub initial: LoopStats,
+    /// At the final estimate.
+    pub r#final: LoopStats,
+}
+
+/// `result.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationResult {
+    /// Parent frame name, e.g. "lidar_a".
+    pub parent_frame: String,
+    /// Child frame name, e.g. "lidar_b".
+    pub child_frame: String,
+    /// Child origin in the parent frame [m].
+    pub translation_m: [f64; 3],
+    /// Child orientation in the parent frame, quaternion x y z w.
+    pub rotation_xyzw: [f64; 4],
+    /// The same rotation as roll, pitch, yaw [deg] (R = Rz(yaw) Ry(pitch) Rx(roll)).
+    pub rotation_rpy_deg: [f64; 3],
+    /// d such that a stamp t on the child's clock is time t - d on the parent's clock [s].
+    pub time_offset_s: f64,
+    /// 6x6 covariance, order x y z rx ry rz, right perturbation.
+    pub covariance: [[f64; 6]; 6],
+    /// What the data determine.
+    pub observability: Observability,
+    /// The solver used.
+    pub method: String,
+    /// Pair bookkeeping.
+    pub pairs: PairCounts,
+    /// Loop consistency, initial and final.
+    pub loop_consistency: LoopConsistency,
+}
+
+impl CalibrationResult {
+    /// A result for `parent_from_child` with empty diagnostics.
+    pub fn new(parent: &str, child: &str, parent_from_child: &Pose, method: &str) -> Self {
+        let q = parent_from_child.rotation;
+        let (roll, pitch, yaw) = q.euler_angles();
+        let t = parent_from_child.translation.vector;
+        Self {
+            parent_frame: parent.to_string(),
+            child_frame: child.to_string(),
+            translation_m: [t.x, t.y, t.z],
+            rotation_xyzw: [q.i, q.j, q.k, q.w],
+            rotation_rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
+            time_offset_s: 0.0,
+            covariance: [[0.0; 6]; 6],
+            observability: Observability::default(),
+            method: method.to_string(),
+            pairs: PairCounts::default(),
+            loop_consistency: LoopConsistency::default(),
+        }
+    }
+
+    /// `parent_from_child` as a pose; `None` when the quaternion is not finite or is zero.
+    pub fn parent_from_child(&self) -> Option<Pose> {
+        let [x, y, z, w] = self.rotation_xyzw;
+        let q = Quaternion::new(w, x, y, z);
+        let n = q.norm();
+        if !n.is_finite() || n < 1e-6 || self.translation_m.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let [tx, ty, tz] = self.translation_m;
+        Some(Pose::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_quaternion(q)))
+    }
+
+    /// The covariance as a matrix.
+    pub fn covariance_matrix(&self) -> Mat6 {
+        Mat6::from_fn(|r, c| self.covariance[r][c])
+    }
+
+    /// Set the covariance from a matrix.
+    pub fn set_covariance(&mut self, cov: &Mat6) {
+        for r in 0..6 {
+            for c in 0..6 {
+                self.covariance[r][c] = cov[(r, c)];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{se3, Vec6};
+
+    #[test]
+    fn serde_round_trip_uses_final_key() {
+        let pose = se3::exp(&Vec6::new(0.1, 0.2, 0.3, 0.01, 0.02, 0.03));
+        let res = CalibrationResult::new("lidar_a", "lidar_b", &pose, "mle");
+        let text = serde_json::to_string(&res).unwrap();
+        assert!(text.contains("\"final\""));
+        let back: CalibrationResult = serde_json::from_str(&text).unwrap();
+        let p = back.parent_from_child().unwrap();
+        assert!((p.translation.vector - pose.translation.vector).norm() < 1e-15);
+        assert!(p.rotation.angle_to(&pose.rotation) < 1e-12);
+    }
+}
