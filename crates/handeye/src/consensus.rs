@@ -1,0 +1,126 @@
+//! Sample consensus over motion pairs (in the spirit of ethz-asl/hand_eye_calibration's
+//! RANSAC with a screw-congruence test).
+//!
+//! Screw congruence (Chen 1991): A and B are conjugate, so their rotation angles and their
+//! translations along the screw axis agree, `theta_A = theta_B`, `t_A . k_A = t_B . k_B`,
+//! whatever X is. Pairs failing it cannot be inliers and are never sampled. A hypothesis is
+//! made from two congruent pairs with non-parallel axes (Procrustes rotation, least-squares
+//! translation), scored by the least median of squared residuals over a fixed subset of pairs
+//! (no noise level needed), and the best one is refitted on the better half of the pairs.
+
+use crate::closed_form::{park::kabsch, pose_from, translation::solve_translation};
+use crate::residual::{log_mat, residual, PairData, XData};
+use lidarcal_core::{Pose, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Parameters of [`consensus`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConsensusParams {
+    /// Hypotheses drawn.
+    pub hypotheses: usize,
+    /// Pairs the score is computed on (a fixed, evenly spaced subset).
+    pub score_subset: usize,
+    /// The two sampled rotation axes must differ by at least this [deg].
+    pub min_axis_separation_deg: f64,
+    /// Screw congruence: largest rotation-angle difference [deg].
+    pub screw_angle_tol_deg: f64,
+    /// Screw congruence: largest difference of translation along the axis [m].
+    pub screw_pitch_tol_m: f64,
+    /// Scale that makes rotation and translation residuals comparable in the score [m/rad].
+    pub score_length_m: f64,
+    /// Random seed (the result is deterministic for a given seed).
+    pub seed: u64,
+    /// Ridge of the translation solve, damping directions the motion does not determine
+    /// towards zero (relative to the largest eigenvalue).
+    pub translation_ridge: f64,
+}
+
+impl Default for ConsensusParams {
+    fn default() -> Self {
+        Self {
+            hypotheses: 96,
+            score_subset: 400,
+            min_axis_separation_deg: 5.0,
+            screw_angle_tol_deg: 2.0,
+            screw_pitch_tol_m: 0.1,
+            score_length_m: 1.0,
+            seed: 7,
+            translation_ridge: 1e-3,
+        }
+    }
+}
+
+/// Whether a pair passes the screw-congruence test.
+pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {
+    let (ka, kb) = (log_mat(&p.ra), log_mat(&p.rb));
+    let angle_ok = (ka.norm() - kb.norm()).abs() <= params.screw_angle_tol_deg.to_radians();
+    let axis = |k: &Vec3| if k.norm() > 1e-12 { k.normalize() } else { Vec3::zeros() };
+    let pitch_ok = (p.ta.dot(&axis(&ka)) - p.tb.dot(&axis(&kb))).abs() <= params.screw_pitch_tol_m;
+    angle_ok && pitch_ok
+}
+
+fn hypothesis(pairs: &[&PairData], ridge: f64) -> Option<Pose> {
+    let mut h = lidarcal_core::Mat3::zeros();
+    for p in pairs {
+        h += log_mat(&p.ra) * log_mat(&p.rb).transpose();
+    }
+    let r = kabsch(&h)?;
+    let t = solve_translation(pairs, &r, ridge)?;
+    Some(pose_from(&r, &t))
+}
+
+fn scores(all: &[PairData], subset: &[usize], x: &Pose, length: f64) -> Vec<f64> {
+    let xd = XData::new(x);
+    subset
+        .iter()
+        .map(|&i| {
+            let r = residual(&all[i], &xd);
+            r.fixed_rows::<3>(0).norm_squared() + length * length * r.fixed_rows::<3>(3).norm_squared()
+        })
+        .collect()
+}
+
+fn median_of(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The consensus estimate of `a_from_b` from the informative pairs `candidates` (indices into
+/// `all`), scored on all pairs in `scored`. `None` when no two congruent pairs have
+/// separated axes.
+pub fn consensus(all: &[PairData], candidates: &[usize], scored: &[usize], params: &ConsensusParams) -> Option<Pose> {
+    let congruent: Vec<usize> = candidates.iter().copied().filter(|&i| screw_congruent(&all[i], params)).collect();
+    let pool = if congruent.len() >= 2 { congruent } else { candidates.to_vec() };
+    let step = (scored.len() as f64 / params.score_subset as f64).max(1.0);
+    let subset: Vec<usize> = (0..scored.len().min(params.score_subset)).map(|k| scored[(k as f64 * step) as usize]).collect();
+    let axes: Vec<Vec3> = pool.iter().map(|&i| log_mat(&all[i].ra).normalize()).collect();
+    let min_sep = params.min_axis_separation_deg.to_radians().sin();
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let mut best: Option<(f64, Pose)> = None;
+    let mut tries = 0;
+    let mut made = 0;
+    while made < params.hypotheses && tries < params.hypotheses * 20 && pool.len() >= 2 {
+        tries += 1;
+        let (i, j) = (rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()));
+        if i == j || axes[i].cross(&axes[j]).norm() < min_sep {
+            continue;
+        }
+        made += 1;
+        let Some(x) = hypothesis(&[&all[pool[i]], &all[pool[j]]], params.translation_ridge) else { continue };
+        let score = median_of(scores(all, &subset, &x, params.score_length_m));
+        if best.as_ref().is_none_or(|(s, _)| score < *s) {
+            best = Some((score, x));
+        }
+    }
+    let (_, x) = best?;
+    refit_on_better_half(all, candidates, &x, params)
+}
+
+/// Refit the closed form on the candidates whose residual is at most the median.
+fn refit_on_better_half(all: &[PairData], candidates: &[usize], x: &Pose, params: &ConsensusParams) -> Option<Pose> {
+    let s = scores(all, candidates, x, params.score_length_m);
+    let med = median_of(s.clone());
+    let good: Vec<&PairData> = candidates.iter().zip(&s).filter(|(_, v)| **v <= med).map(|(&i, _)| &all[i]).collect();
+    hypothesis(&good, params.translation_ridge).or(Some(*x))
+}

@@ -1,0 +1,28 @@
+//! Hand-eye calibration of two rigidly joined sensors, `A_i X = X B_i`, with
+//! `X = lidar_a_from_lidar_b`, `A_i = a0_from_a1` and `B_i = b0_from_b1` consecutive motions.
+//!
+//! * [`closed_form`]: Tsai-Lenz, Park-Martin, Horaud-Dornaika, Shiu-Ahmad, Daniilidis.
+//! * [`consensus`]: screw-congruence pre-test and least-median sample consensus.
+//! * [`mle`]: Levenberg-Marquardt on SE(3) weighted by each pair's propagated covariance.
+//! * [`observability`]: which directions the motion determines, and why not.
+//! * [`bound`]: the Cramer-Rao lower bound of the consecutive-pair model.
+//! * [`calibrate`]: all of it in order, returning a [`HandEyeSolution`].
+//!
+//! No I/O, no printing: degenerate input comes back as a value or a [`HandEyeError`].
+
+pub mod bound;
+pub mod closed_form;
+pub mod consensus;
+pub mod error;
+pub mod loop_consistency;
+pub mod mle;
+pub mod noise;
+pub mod observability;
+pub mod params;
+pub mod residual;
+pub mod select;
+pub mod solve;
+
+pub use error::HandEyeError;
+pub use params::{HandEyeParams, Kernel, Method};
+pub use solve::{calibrate, HandEyeSolution, Prior, UNOBSERVABLE_VARIANCE};

@@ -1,0 +1,158 @@
+//! Weighted maximum likelihood on SE(3) by Levenberg-Marquardt.
+//!
+//! Minimises `sum_i rho(r_i(X)^T W_i r_i(X))` over `X = a_from_b`, with `r_i` the pair
+//! residual of [`crate::residual`], `W_i` the inverse of its propagated covariance
+//! (`J_a S_a J_a^T + J_b S_b J_b^T`, the seed's weighted estimate) and `rho` a robust kernel.
+//! Updates are right perturbations `X <- X Exp(P y)`: `P` spans the directions being
+//! estimated (all six, or only the observable ones, see [`crate::observability`]), so that the
+//! others stay where they started.
+
+use crate::params::Kernel;
+use crate::residual::{residual, residual_and_jacobian, PairData, XData};
+use lidarcal_core::{se3, Mat6, Pose, Vec6};
+use nalgebra::{DMatrix, DVector};
+
+/// Parameters of [`refine`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct LmParams {
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Stop when the step norm falls below this.
+    pub step_tolerance: f64,
+    /// Initial damping, relative to the diagonal of the normal matrix.
+    pub initial_lambda: f64,
+}
+
+impl Default for LmParams {
+    fn default() -> Self {
+        Self { max_iterations: 60, step_tolerance: 1e-11, initial_lambda: 1e-6 }
+    }
+}
+
+/// What [`refine`] found.
+#[derive(Clone, Debug)]
+pub struct LmOutcome {
+    /// The estimate.
+    pub a_from_b: Pose,
+    /// `sum_i w_i J_i^T W_i J_i` at the estimate, all six directions (kernel weights included).
+    pub information: Mat6,
+    /// Final cost.
+    pub cost: f64,
+    /// Iterations run.
+    pub iterations: usize,
+    /// True when the step tolerance was reached.
+    pub converged: bool,
+}
+
+fn kernel_weight(kernel: Kernel, s: f64) -> f64 {
+    match kernel {
+        Kernel::None => 1.0,
+        Kernel::Huber(k) => {
+            if s <= k * k {
+                1.0
+            } else {
+                k / s.sqrt()
+            }
+        }
+    }
+}
+
+fn kernel_cost(kernel: Kernel, s: f64) -> f64 {
+    match kernel {
+        Kernel::None => s,
+        Kernel::Huber(k) => {
+            if s <= k * k {
+                s
+            } else {
+                2.0 * k * s.sqrt() - k * k
+            }
+        }
+    }
+}
+
+/// Total robust cost at `x`.
+pub fn cost(pairs: &[PairData], weights: &[Mat6], x: &Pose, kernel: Kernel) -> f64 {
+    let xd = XData::new(x);
+    pairs.iter().zip(weights).map(|(p, w)| kernel_cost(kernel, mahalanobis_sq(&residual(p, &xd), w))).sum()
+}
+
+/// `r^T W r`.
+pub fn mahalanobis_sq(r: &Vec6, w: &Mat6) -> f64 {
+    (w * r).dot(r)
+}
+
+/// Gauss-Newton normal equations at `x`: `(H, g)` with `H = sum w J^T W J`, `g = sum w J^T W r`.
+pub fn normal_equations(pairs: &[PairData], weights: &[Mat6], x: &Pose, kernel: Kernel) -> (Mat6, Vec6) {
+    let xd = XData::new(x);
+    let mut h = Mat6::zeros();
+    let mut g = Vec6::zeros();
+    for (p, w) in pairs.iter().zip(weights) {
+        let (r, j) = residual_and_jacobian(p, &xd);
+        let wr = w * r;
+        let k = kernel_weight(kernel, wr.dot(&r));
+        let jtw = j.transpose() * w;
+        h += jtw * j * k;
+        g += jtw * r * k;
+    }
+    (h, g)
+}
+
+/// Levenberg-Marquardt from `start`, updating only along the columns of `basis` (6 x k).
+pub fn refine(
+    pairs: &[PairData],
+    weights: &[Mat6],
+    start: &Pose,
+    basis: &DMatrix<f64>,
+    kernel: Kernel,
+    params: &LmParams,
+) -> LmOutcome {
+    let mut x = *start;
+    let mut current = cost(pairs, weights, &x, kernel);
+    let mut lambda = params.initial_lambda;
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < params.max_iterations {
+        iterations += 1;
+        let (h, g) = normal_equations(pairs, weights, &x, kernel);
+        let hy = basis.transpose() * DMatrix::from_column_slice(6, 6, h.as_slice()) * basis;
+        let gy = basis.transpose() * DVector::from_column_slice(g.as_slice());
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut damped = hy.clone();
+            for d in 0..damped.nrows() {
+                damped[(d, d)] += lambda * hy[(d, d)].max(1e-12);
+            }
+            let Some(step) = damped.cholesky().map(|c| c.solve(&(-&gy))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = Vec6::from_column_slice((basis * &step).as_slice());
+            let candidate = x * se3::exp(&delta);
+            let c = cost(pairs, weights, &candidate, kernel);
+            if c <= current {
+                x = candidate;
+                let decrease = current - c;
+                current = c;
+                lambda = (lambda * 0.1).max(1e-12);
+                improved = true;
+                if delta.norm() < params.step_tolerance || decrease <= 1e-15 * current.max(1e-300) {
+                    converged = true;
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved || converged {
+            // No decrease possible from here: at a minimum to numerical precision.
+            converged = true;
+            break;
+        }
+    }
+    let (information, _) = normal_equations(pairs, weights, &x, kernel);
+    LmOutcome { a_from_b: x, information, cost: current, iterations, converged }
+}
+
+/// The full 6-dimensional basis.
+pub fn full_basis() -> DMatrix<f64> {
+    DMatrix::identity(6, 6)
+}
