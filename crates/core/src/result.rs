@@ -73,6 +73,15 @@ pub struct LoopConsistency {
     pub r#final: LoopStats,
 }
 
+/// A pose in the result schema's units.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PoseJson {
+    /// Child origin in the parent frame [m].
+    pub translation_m: [f64; 3],
+    /// Child orientation in the parent frame, quaternion x y z w.
+    pub rotation_xyzw: [f64; 4],
+}
+
 /// `result.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
@@ -98,6 +107,9 @@ pub struct CalibrationResult {
     pub pairs: PairCounts,
     /// Loop consistency, initial and final.
     pub loop_consistency: LoopConsistency,
+    /// The initial guess (where unobservable directions are held when no prior is given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_guess: Option<PoseJson>,
 }
 
 impl CalibrationResult {
@@ -118,6 +130,7 @@ impl CalibrationResult {
             method: method.to_string(),
             pairs: PairCounts::default(),
             loop_consistency: LoopConsistency::default(),
+            initial_guess: None,
         }
     }
 

@@ -4,15 +4,25 @@
 //! Screw congruence (Chen 1991): A and B are conjugate, so their rotation angles and their
 //! translations along the screw axis agree, `theta_A = theta_B`, `t_A . k_A = t_B . k_B`,
 //! whatever X is. Pairs failing it cannot be inliers and are never sampled. A hypothesis is
-//! made from two congruent pairs with non-parallel axes (Procrustes rotation, least-squares
-//! translation), scored by the least median of squared residuals over a fixed subset of pairs
-//! (no noise level needed), and the best one is refitted on the better half of the pairs.
+//! made from three congruent pairs (Procrustes rotation and least-squares translation, then a
+//! few unweighted Gauss-Newton steps on those three pairs, which also fixes the rotation about
+//! a common axis when the axes are parallel, as in planar motion), scored by the least median
+//! of squared residuals over a fixed subset of pairs (no noise level needed), and the best one
+//! is refined on the better half of the pairs.
 
 use crate::closed_form::{park::kabsch, pose_from, translation::solve_translation};
 use crate::residual::{log_mat, residual, PairData, XData};
-use lidarcal_core::{Pose, Vec3};
+use crate::mle::{full_basis, refine, LmParams};
+use crate::params::Kernel;
+use lidarcal_core::{Mat6, Pose, Vec3, Vec6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Directions with less than this fraction of the largest information are not moved by the
+/// consensus refinement: they keep the regularised closed-form value (towards zero
+/// translation), so that a direction the motion barely sees gets a defined initial guess
+/// rather than noise.
+const CONSENSUS_TRUNCATION: f64 = 1e-4;
 
 /// Parameters of [`consensus`].
 #[derive(Clone, Debug, PartialEq)]
@@ -21,8 +31,6 @@ pub struct ConsensusParams {
     pub hypotheses: usize,
     /// Pairs the score is computed on (a fixed, evenly spaced subset).
     pub score_subset: usize,
-    /// The two sampled rotation axes must differ by at least this [deg].
-    pub min_axis_separation_deg: f64,
     /// Screw congruence: largest rotation-angle difference [deg].
     pub screw_angle_tol_deg: f64,
     /// Screw congruence: largest difference of translation along the axis [m].
@@ -41,7 +49,6 @@ impl Default for ConsensusParams {
         Self {
             hypotheses: 96,
             score_subset: 400,
-            min_axis_separation_deg: 5.0,
             screw_angle_tol_deg: 2.0,
             screw_pitch_tol_m: 0.1,
             score_length_m: 1.0,
@@ -60,14 +67,21 @@ pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {
     angle_ok && pitch_ok
 }
 
-fn hypothesis(pairs: &[&PairData], ridge: f64) -> Option<Pose> {
+fn hypothesis(pairs: &[&PairData], params: &ConsensusParams) -> Option<Pose> {
     let mut h = lidarcal_core::Mat3::zeros();
     for p in pairs {
         h += log_mat(&p.ra) * log_mat(&p.rb).transpose();
     }
     let r = kabsch(&h)?;
-    let t = solve_translation(pairs, &r, ridge)?;
-    Some(pose_from(&r, &t))
+    let t = solve_translation(pairs, &r, params.translation_ridge)?;
+    let start = pose_from(&r, &t);
+    let owned: Vec<PairData> = pairs.iter().map(|p| (*p).clone()).collect();
+    // Unweighted: rotation residuals scaled to metres by score_length_m.
+    let l2 = params.score_length_m * params.score_length_m;
+    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
+    let lm = LmParams { max_iterations: 15, truncation: CONSENSUS_TRUNCATION, ..Default::default() };
+    let out = refine(&owned, &w, &start, &full_basis(), Kernel::None, &lm);
+    Some(out.a_from_b)
 }
 
 fn scores(all: &[PairData], subset: &[usize], x: &Pose, length: f64) -> Vec<f64> {
@@ -91,23 +105,21 @@ fn median_of(mut v: Vec<f64>) -> f64 {
 /// separated axes.
 pub fn consensus(all: &[PairData], candidates: &[usize], scored: &[usize], params: &ConsensusParams) -> Option<Pose> {
     let congruent: Vec<usize> = candidates.iter().copied().filter(|&i| screw_congruent(&all[i], params)).collect();
-    let pool = if congruent.len() >= 2 { congruent } else { candidates.to_vec() };
+    let pool = if congruent.len() >= 3 { congruent } else { candidates.to_vec() };
     let step = (scored.len() as f64 / params.score_subset as f64).max(1.0);
     let subset: Vec<usize> = (0..scored.len().min(params.score_subset)).map(|k| scored[(k as f64 * step) as usize]).collect();
-    let axes: Vec<Vec3> = pool.iter().map(|&i| log_mat(&all[i].ra).normalize()).collect();
-    let min_sep = params.min_axis_separation_deg.to_radians().sin();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut best: Option<(f64, Pose)> = None;
     let mut tries = 0;
     let mut made = 0;
-    while made < params.hypotheses && tries < params.hypotheses * 20 && pool.len() >= 2 {
+    while made < params.hypotheses && tries < params.hypotheses * 20 && pool.len() >= 3 {
         tries += 1;
-        let (i, j) = (rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()));
-        if i == j || axes[i].cross(&axes[j]).norm() < min_sep {
+        let (i, j, k) = (rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()));
+        if i == j || j == k || i == k {
             continue;
         }
         made += 1;
-        let Some(x) = hypothesis(&[&all[pool[i]], &all[pool[j]]], params.translation_ridge) else { continue };
+        let Some(x) = hypothesis(&[&all[pool[i]], &all[pool[j]], &all[pool[k]]], params) else { continue };
         let score = median_of(scores(all, &subset, &x, params.score_length_m));
         if best.as_ref().is_none_or(|(s, _)| score < *s) {
             best = Some((score, x));
@@ -122,5 +134,9 @@ fn refit_on_better_half(all: &[PairData], candidates: &[usize], x: &Pose, params
     let s = scores(all, candidates, x, params.score_length_m);
     let med = median_of(s.clone());
     let good: Vec<&PairData> = candidates.iter().zip(&s).filter(|(_, v)| **v <= med).map(|(&i, _)| &all[i]).collect();
-    hypothesis(&good, params.translation_ridge).or(Some(*x))
+    let owned: Vec<PairData> = good.iter().map(|p| (*p).clone()).collect();
+    let l2 = params.score_length_m * params.score_length_m;
+    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
+    let lm = LmParams { truncation: CONSENSUS_TRUNCATION, ..Default::default() };
+    Some(refine(&owned, &w, x, &full_basis(), Kernel::None, &lm).a_from_b)
 }

@@ -21,11 +21,14 @@ pub struct LmParams {
     pub step_tolerance: f64,
     /// Initial damping, relative to the diagonal of the normal matrix.
     pub initial_lambda: f64,
+    /// Eigen-directions of the normal matrix below this fraction of the largest eigenvalue
+    /// are not updated (a truncated pseudo-inverse), so that undetermined directions stay put.
+    pub truncation: f64,
 }
 
 impl Default for LmParams {
     fn default() -> Self {
-        Self { max_iterations: 60, step_tolerance: 1e-11, initial_lambda: 1e-6 }
+        Self { max_iterations: 60, step_tolerance: 1e-11, initial_lambda: 1e-6, truncation: 1e-12 }
     }
 }
 
@@ -120,12 +123,9 @@ pub fn refine(
         for _ in 0..12 {
             let mut damped = hy.clone();
             for d in 0..damped.nrows() {
-                damped[(d, d)] += lambda * hy[(d, d)].max(1e-12);
+                damped[(d, d)] += lambda * hy[(d, d)];
             }
-            let Some(step) = damped.cholesky().map(|c| c.solve(&(-&gy))) else {
-                lambda *= 10.0;
-                continue;
-            };
+            let step = truncated_solve(&damped, &(-&gy), params.truncation);
             let delta = Vec6::from_column_slice((basis * &step).as_slice());
             let candidate = x * se3::exp(&delta);
             let c = cost(pairs, weights, &candidate, kernel);
@@ -150,6 +150,21 @@ pub fn refine(
     }
     let (information, _) = normal_equations(pairs, weights, &x, kernel);
     LmOutcome { a_from_b: x, information, cost: current, iterations, converged }
+}
+
+/// `A^+ b` for symmetric `A`, ignoring eigen-directions below `rel` of the largest eigenvalue.
+fn truncated_solve(a: &DMatrix<f64>, b: &DVector<f64>, rel: f64) -> DVector<f64> {
+    let eig = a.clone().symmetric_eigen();
+    let max = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(*v));
+    let mut x = DVector::zeros(b.len());
+    for k in 0..eig.eigenvalues.len() {
+        let l = eig.eigenvalues[k];
+        if l > rel * max && l > 0.0 {
+            let v = eig.eigenvectors.column(k);
+            x += v * (v.dot(b) / l);
+        }
+    }
+    x
 }
 
 /// The full 6-dimensional basis.

@@ -97,18 +97,36 @@ pub fn analyse(information: &Mat6, pairs: &[&PairData], a_from_b: &Pose, params:
     let lmax = eig.eigenvalues.max().max(1e-300);
     let axis = common_axis(pairs);
     let mut unobservable = Vec::new();
-    let mut observable: Vec<Vec6> = Vec::new();
+    let mut unobservable_dirs: Vec<Vec6> = Vec::new();
     for k in 0..6 {
         let lambda = eig.eigenvalues[k];
         let std = if lambda > 0.0 { 1.0 / lambda.sqrt() } else { f64::INFINITY };
-        let dir: Vec6 = (d * eig.eigenvectors.column(k)).normalize();
         if std > params.max_std || lambda < params.relative_floor * lmax {
-            unobservable.push(describe(&dir, std, axis, a_from_b, params));
-        } else {
-            observable.push(dir);
+            let dir = snap(&(d * eig.eigenvectors.column(k)).normalize(), axis, a_from_b, params);
+            let desc = describe(&dir, std, axis, a_from_b, params);
+            unobservable_dirs.push(desc.direction);
+            unobservable.push(desc);
         }
     }
-    let basis = orthonormal(&observable);
+    // The observable basis is the orthogonal complement of the (snapped) unobservable set.
+    let mut spanning = orthonormal(&unobservable_dirs);
+    let mut observable: Vec<Vec6> = Vec::new();
+    for k in 0..6 {
+        let mut e = Vec6::zeros();
+        e[k] = 1.0;
+        for c in 0..spanning.ncols() {
+            let u: Vec6 = Vec6::from_iterator(spanning.column(c).iter().copied());
+            e -= u * u.dot(&e);
+        }
+        for o in &observable {
+            e -= o * o.dot(&e);
+        }
+        if e.norm() > 1e-6 {
+            observable.push(e.normalize());
+        }
+    }
+    spanning = orthonormal(&observable);
+    let basis = spanning;
     let mut ev: Vec<f64> = information.symmetric_eigen().eigenvalues.iter().copied().collect();
     ev.sort_by(f64::total_cmp);
     ObservabilityReport {
@@ -130,6 +148,29 @@ fn orthonormal(vectors: &[Vec6]) -> DMatrix<f64> {
         }
     }
     DMatrix::from_fn(6, cols.len(), |r, c| cols[c][r])
+}
+
+/// Clean an eigen-direction: when it is almost pure translation (or pure rotation), drop the
+/// other block; when it is translation and the rotation axes are parallel, use the common axis
+/// itself (the exact unobservable direction of planar motion), mapped into frame b.
+fn snap(dir: &Vec6, axis: Option<(Vec3, f64)>, a_from_b: &Pose, params: &ObservabilityParams) -> Vec6 {
+    let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
+    const DOMINANT: f64 = 0.98;
+    if t.norm() >= DOMINANT {
+        let mut v = t.normalize();
+        if let Some((k, spread)) = axis {
+            let k_b = a_from_b.rotation.inverse() * k;
+            if spread < params.parallel_axes_deg.to_radians() && k_b.dot(&v).abs() > DOMINANT {
+                v = k_b * k_b.dot(&v).signum();
+            }
+        }
+        return Vec6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0);
+    }
+    if r.norm() >= DOMINANT {
+        let v = r.normalize();
+        return Vec6::new(0.0, 0.0, 0.0, v.x, v.y, v.z);
+    }
+    *dir
 }
 
 fn describe(dir: &Vec6, std: f64, axis: Option<(Vec3, f64)>, a_from_b: &Pose, params: &ObservabilityParams) -> Direction {

@@ -15,7 +15,7 @@ use nalgebra::DMatrix;
 
 /// Variance given to a direction the data do not determine (and no prior covers) [m^2 or
 /// rad^2]: a marker of "unknown", not an estimate.
-pub const UNOBSERVABLE_VARIANCE: f64 = 1e6;
+pub const UNOBSERVABLE_VARIANCE: f64 = 1e2;
 
 /// A prior on the extrinsic: where unobservable directions are held.
 #[derive(Clone, Debug, PartialEq)]
@@ -33,8 +33,11 @@ pub struct HandEyeSolution {
     pub a_from_b: Pose,
     /// The initial guess (consensus or closed form).
     pub initial_a_from_b: Pose,
-    /// Covariance of a right perturbation of the estimate (x y z rx ry rz).
+    /// Covariance of a right perturbation of the estimate (x y z rx ry rz), with the prior's
+    /// covariance or [`UNOBSERVABLE_VARIANCE`] along unobservable directions.
     pub covariance: Mat6,
+    /// The part of `covariance` the data determine (zero along unobservable directions).
+    pub observable_covariance: Mat6,
     /// Observability verdict.
     pub observability: ObservabilityReport,
     /// Pair bookkeeping.
@@ -71,16 +74,18 @@ pub fn calibrate(pairs: &[MotionPair], prior: Option<&Prior>, params: &HandEyePa
         return Err(HandEyeError::NothingObservable(why));
     }
     // Hold unobservable directions at the prior or the initial guess; re-solve the rest.
+    let mut initial = initial;
     let (a_from_b, converged) = if report.unobservable.is_empty() || params.method != Method::Mle {
         (refined.a_from_b, refined.converged)
     } else {
-        let start = prior.map_or(initial, |p| p.a_from_b);
+        let start = prior.map_or_else(|| zero_unobservable_translation(&initial, &report), |p| p.a_from_b);
+        initial = start;
         let inlier_data: Vec<PairData> = used.iter().map(|p| (*p).clone()).collect();
         let w = weights(&inlier_data, &XData::new(&start), &refined.model);
         let out = refine(&inlier_data, &w, &start, &report.observable_basis, params.kernel, &params.lm);
         (out.a_from_b, out.converged)
     };
-    let covariance = covariance_of(&refined.information, &report, prior, &refined.model);
+    let (covariance, observable_covariance) = covariance_of(&refined.information, &report, prior, &refined.model);
     let counts = PairCounts {
         used: refined.inliers.len(),
         rejected_by_covariance: sel.rejected_by_covariance,
@@ -91,6 +96,7 @@ pub fn calibrate(pairs: &[MotionPair], prior: Option<&Prior>, params: &HandEyePa
         a_from_b,
         initial_a_from_b: initial,
         covariance,
+        observable_covariance,
         loop_initial: loop_stats(&used, &initial, &refined.model),
         loop_final: loop_stats(&used, &a_from_b, &refined.model),
         observability: report,
@@ -215,7 +221,7 @@ fn robust_refine(data: &[PairData], usable: &[usize], initial: &Pose, given: boo
 /// Covariance: the inverse information on the observable subspace; the prior's covariance
 /// (or [`UNOBSERVABLE_VARIANCE`]) on the unobservable directions. Given covariances are
 /// never made more optimistic by the variance factor.
-fn covariance_of(information: &Mat6, report: &ObservabilityReport, prior: Option<&Prior>, model: &NoiseModel) -> Mat6 {
+fn covariance_of(information: &Mat6, report: &ObservabilityReport, prior: Option<&Prior>, model: &NoiseModel) -> (Mat6, Mat6) {
     let p = &report.observable_basis;
     let info = DMatrix::from_column_slice(6, 6, information.as_slice());
     let reduced = p.transpose() * &info * p;
@@ -227,10 +233,26 @@ fn covariance_of(information: &Mat6, report: &ObservabilityReport, prior: Option
             cov /= *variance_factor;
         }
     }
+    let observable = cov;
     for d in &report.unobservable {
         let u = d.direction;
         let var = prior.and_then(|p| p.covariance).map_or(UNOBSERVABLE_VARIANCE, |c| (c * u).dot(&u));
         cov += u * u.transpose() * var;
     }
-    cov
+    (cov, observable)
+}
+
+/// Without a prior, an unobservable translation is held at zero: the initial guess has its
+/// component along each unobservable translation direction (in frame a) removed, so that the
+/// held value is a stated default rather than noise.
+fn zero_unobservable_translation(initial: &Pose, report: &ObservabilityReport) -> Pose {
+    let mut t = initial.translation.vector;
+    for d in &report.unobservable {
+        let u: lidarcal_core::Vec3 = d.direction.fixed_rows::<3>(0).into();
+        if u.norm() > 0.5 {
+            let n_a = (initial.rotation * u).normalize();
+            t -= n_a * n_a.dot(&t);
+        }
+    }
+    Pose::from_parts(nalgebra::Translation3::from(t), initial.rotation)
 }

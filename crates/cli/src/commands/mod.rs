@@ -1,0 +1,4 @@
+//! One module per subcommand: parse arguments, call the pipeline, print.
+
+pub mod demo;
+pub mod handeye;

@@ -1,0 +1,5 @@
+//! The pipeline: the only place that knows every stage. Each function reads files, runs the
+//! stages in order (io -> sync -> handeye) and returns plain results; commands print them.
+
+pub mod handeye;
+pub mod result;

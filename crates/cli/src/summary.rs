@@ -1,0 +1,65 @@
+//! The short human summary printed after a calibration.
+
+use lidarcal_core::{CalibrationResult, Mat3, Vec3};
+use lidarcal_handeye::noise::NoiseModel;
+use lidarcal_handeye::HandEyeSolution;
+use std::path::Path;
+
+fn std_text(var: f64, unit_scale: f64, unit: &str, decimals: usize, undetermined: bool) -> String {
+    if undetermined {
+        "NOT DETERMINED".to_string()
+    } else {
+        format!("± {:.*} {unit}", decimals, var.max(0.0).sqrt() * unit_scale)
+    }
+}
+
+/// Which parent-frame translation axes and child-frame rotation axes an unobservable
+/// direction mostly points along.
+fn undetermined_axes(sol: &HandEyeSolution) -> ([bool; 3], [bool; 3]) {
+    let (mut t, mut r) = ([false; 3], [false; 3]);
+    for d in &sol.observability.unobservable {
+        let ut: Vec3 = d.direction.fixed_rows::<3>(0).into();
+        let ur: Vec3 = d.direction.fixed_rows::<3>(3).into();
+        let in_a = sol.a_from_b.rotation * ut;
+        for i in 0..3 {
+            t[i] |= in_a[i].abs() > 0.5;
+            r[i] |= ur[i].abs() > 0.5;
+        }
+    }
+    (t, r)
+}
+
+/// Print the summary to stdout.
+pub fn print_summary(res: &CalibrationResult, sol: &HandEyeSolution, pairs: usize, out: Option<&Path>) {
+    let p = &res.pairs;
+    println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
+    let cov = sol.observable_covariance;
+    let (ut, ur) = undetermined_axes(sol);
+    // Translation covariance in the parent frame: R C_tt R^T (the perturbation is in the child frame).
+    let r: Mat3 = sol.a_from_b.rotation.to_rotation_matrix().into_inner();
+    let ct = r * cov.fixed_view::<3, 3>(0, 0) * r.transpose();
+    let t = res.translation_m;
+    println!("  translation [m]   x {:>9.4} {:<16} y {:>9.4} {:<16} z {:>9.4} {}", t[0], std_text(ct[(0, 0)], 1.0, "m", 4, ut[0]), t[1], std_text(ct[(1, 1)], 1.0, "m", 4, ut[1]), t[2], std_text(ct[(2, 2)], 1.0, "m", 4, ut[2]));
+    let e = res.rotation_rpy_deg;
+    let deg = 180.0 / std::f64::consts::PI;
+    println!("  rotation [deg]    roll {:>8.3} {:<14} pitch {:>8.3} {:<14} yaw {:>8.3} {}", e[0], std_text(cov[(3, 3)], deg, "deg", 3, ur[0]), e[1], std_text(cov[(4, 4)], deg, "deg", 3, ur[1]), e[2], std_text(cov[(5, 5)], deg, "deg", 3, ur[2]));
+    let q = res.rotation_xyzw;
+    println!("  quaternion xyzw   [{:.6}, {:.6}, {:.6}, {:.6}]", q[0], q[1], q[2], q[3]);
+    match sol.noise {
+        NoiseModel::Given { variance_factor } => println!("  noise             given covariances, variance factor {variance_factor:.2} (1 = consistent with the residuals)"),
+        NoiseModel::Isotropic { rot_std_rad, trans_std_m } => println!("  noise             estimated per motion: {:.3} deg, {:.1} mm (no covariances given)", rot_std_rad.to_degrees(), trans_std_m * 1e3),
+    }
+    let (i, f) = (&res.loop_consistency.initial, &res.loop_consistency.r#final);
+    println!("  loop consistency  rmse {:.3} deg / {:.1} mm initial -> {:.3} deg / {:.1} mm final (weighted {:.3} deg / {:.1} mm)", i.rmse_rot_rad.to_degrees(), i.rmse_trans_m * 1e3, f.rmse_rot_rad.to_degrees(), f.rmse_trans_m * 1e3, f.weighted_rmse_rot.to_degrees(), f.weighted_rmse_trans * 1e3);
+    if res.observability.unobservable.is_empty() {
+        println!("  observability     all 6 directions determined by the motion");
+    } else {
+        println!("  observability     WARNING: {} direction(s) NOT determined by the motion; held at the {}:", res.observability.unobservable.len(), if res.method == "mle" { "prior or initial guess" } else { "closed form's value (not meaningful)" });
+        for d in &res.observability.unobservable {
+            println!("    - {}: {}", d.label, d.reason);
+        }
+    }
+    if let Some(path) = out {
+        println!("  written           {}", path.display());
+    }
+}

@@ -1,0 +1,117 @@
+//! Nearest-stamp or interpolated association of two trajectories.
+
+use lidarcal_core::{se3, Pose, Trajectory};
+
+/// Parameters of [`associate`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct AssociationParams {
+    /// Nearest-stamp tolerance [s].
+    pub max_dt_s: f64,
+    /// Largest gap between the two b poses an interpolation may bridge [s].
+    pub max_gap_s: f64,
+    /// Clock offset of b: a stamp t on b's clock is t - d on a's clock [s].
+    pub time_offset_s: f64,
+}
+
+impl Default for AssociationParams {
+    fn default() -> Self {
+        Self { max_dt_s: 1e-3, max_gap_s: 0.25, time_offset_s: 0.0 }
+    }
+}
+
+/// One instant seen by both sensors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Matched {
+    /// Time on a's clock [s].
+    pub t_s: f64,
+    /// Index of the pose of a.
+    pub a_index: usize,
+    /// `world_a_from_a` at `t_s`.
+    pub world_from_a: Pose,
+    /// `world_b_from_b` at `t_s` (nearest or interpolated).
+    pub world_from_b: Pose,
+    /// The b pose was interpolated.
+    pub interpolated: bool,
+    /// Time on b's clock [s].
+    pub t_b_s: f64,
+}
+
+/// The matched instants and what could not be matched.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Association {
+    /// Matched instants in time order.
+    pub matched: Vec<Matched>,
+    /// Poses of a with no b pose near enough (outside b's span or in a gap).
+    pub unmatched: usize,
+    /// How many b poses were interpolated.
+    pub interpolated: usize,
+}
+
+/// Why two trajectories cannot be associated.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SyncError {
+    /// The two trajectories do not overlap in time (after the clock offset).
+    #[error("no time overlap: a spans [{a0:.3}, {a1:.3}] s, b spans [{b0:.3}, {b1:.3}] s on a's clock; check that both files are from the same recording, or give the clock offset")]
+    NoOverlap {
+        /// a's first stamp.
+        a0: f64,
+        /// a's last stamp.
+        a1: f64,
+        /// b's first stamp on a's clock.
+        b0: f64,
+        /// b's last stamp on a's clock.
+        b1: f64,
+    },
+    /// A trajectory has no poses.
+    #[error("trajectory {0} is empty")]
+    Empty(&'static str),
+    /// The overlap holds fewer than two matched poses.
+    #[error("only {matched} poses could be matched in time (tolerance {max_dt_s} s, interpolation gap {max_gap_s} s); the stamps may be on different clocks or the rates too different")]
+    TooFewMatches {
+        /// Matched count.
+        matched: usize,
+        /// Tolerance used.
+        max_dt_s: f64,
+        /// Gap used.
+        max_gap_s: f64,
+    },
+}
+
+/// Associate `a` and `b` in time (both sorted, as the readers return them).
+pub fn associate(a: &Trajectory, b: &Trajectory, params: &AssociationParams) -> Result<Association, SyncError> {
+    let (a0, a1) = a.span_s().ok_or(SyncError::Empty("a"))?;
+    let (b0, b1) = b.span_s().ok_or(SyncError::Empty("b"))?;
+    let d = params.time_offset_s;
+    if a1 < b0 - d || b1 - d < a0 {
+        return Err(SyncError::NoOverlap { a0, a1, b0: b0 - d, b1: b1 - d });
+    }
+    let bt: Vec<f64> = b.poses.iter().map(|p| p.t_s - d).collect();
+    let mut out = Association::default();
+    for (i, pa) in a.poses.iter().enumerate() {
+        let t = pa.t_s;
+        let k = bt.partition_point(|&x| x < t); // first b at or after t
+        let nearest = [k.checked_sub(1), (k < bt.len()).then_some(k)]
+            .into_iter()
+            .flatten()
+            .min_by(|&x, &y| (bt[x] - t).abs().total_cmp(&(bt[y] - t).abs()));
+        let matched = match nearest {
+            Some(j) if (bt[j] - t).abs() <= params.max_dt_s => Some((b.poses[j].world_from_sensor, false)),
+            _ if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s => {
+                let s = (t - bt[k - 1]) / (bt[k] - bt[k - 1]);
+                Some((se3::interpolate(&b.poses[k - 1].world_from_sensor, &b.poses[k].world_from_sensor, s), true))
+            }
+            _ => None,
+        };
+        match matched {
+            Some((world_from_b, interpolated)) => {
+                out.interpolated += usize::from(interpolated);
+                out.matched.push(Matched { t_s: t, a_index: i, world_from_a: pa.world_from_sensor, world_from_b, interpolated, t_b_s: t + d });
+            }
+            None => out.unmatched += 1,
+        }
+    }
+    if out.matched.len() < 2 {
+        return Err(SyncError::TooFewMatches { matched: out.matched.len(), max_dt_s: params.max_dt_s, max_gap_s: params.max_gap_s });
+    }
+    Ok(out)
+}
