@@ -8,7 +8,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "lidarcal", version, about = "Calibrate the lidars of a robot against each other: extrinsic, clock offset, and how sure we are")]
+#[command(
+    name = "lidarcal",
+    version,
+    about = "Calibrate the lidars of a robot against each other: extrinsic, clock offset, and how sure we are"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

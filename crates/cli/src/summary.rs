@@ -30,7 +30,12 @@ fn undetermined_axes(sol: &HandEyeSolution) -> ([bool; 3], [bool; 3]) {
 }
 
 /// Print the summary to stdout.
-pub fn print_summary(res: &CalibrationResult, sol: &HandEyeSolution, pairs: usize, out: Option<&Path>) {
+pub fn print_summary(
+    res: &CalibrationResult,
+    sol: &HandEyeSolution,
+    pairs: usize,
+    out: Option<&Path>,
+) {
     let p = &res.pairs;
     println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
     let cov = sol.observable_covariance;
@@ -39,12 +44,31 @@ pub fn print_summary(res: &CalibrationResult, sol: &HandEyeSolution, pairs: usiz
     let r: Mat3 = sol.a_from_b.rotation.to_rotation_matrix().into_inner();
     let ct = r * cov.fixed_view::<3, 3>(0, 0) * r.transpose();
     let t = res.translation_m;
-    println!("  translation [m]   x {:>9.4} {:<16} y {:>9.4} {:<16} z {:>9.4} {}", t[0], std_text(ct[(0, 0)], 1.0, "m", 4, ut[0]), t[1], std_text(ct[(1, 1)], 1.0, "m", 4, ut[1]), t[2], std_text(ct[(2, 2)], 1.0, "m", 4, ut[2]));
+    println!(
+        "  translation [m]   x {:>9.4} {:<16} y {:>9.4} {:<16} z {:>9.4} {}",
+        t[0],
+        std_text(ct[(0, 0)], 1.0, "m", 4, ut[0]),
+        t[1],
+        std_text(ct[(1, 1)], 1.0, "m", 4, ut[1]),
+        t[2],
+        std_text(ct[(2, 2)], 1.0, "m", 4, ut[2])
+    );
     let e = res.rotation_rpy_deg;
     let deg = 180.0 / std::f64::consts::PI;
-    println!("  rotation [deg]    roll {:>8.3} {:<14} pitch {:>8.3} {:<14} yaw {:>8.3} {}", e[0], std_text(cov[(3, 3)], deg, "deg", 3, ur[0]), e[1], std_text(cov[(4, 4)], deg, "deg", 3, ur[1]), e[2], std_text(cov[(5, 5)], deg, "deg", 3, ur[2]));
+    println!(
+        "  rotation [deg]    roll {:>8.3} {:<14} pitch {:>8.3} {:<14} yaw {:>8.3} {}",
+        e[0],
+        std_text(cov[(3, 3)], deg, "deg", 3, ur[0]),
+        e[1],
+        std_text(cov[(4, 4)], deg, "deg", 3, ur[1]),
+        e[2],
+        std_text(cov[(5, 5)], deg, "deg", 3, ur[2])
+    );
     let q = res.rotation_xyzw;
-    println!("  quaternion xyzw   [{:.6}, {:.6}, {:.6}, {:.6}]", q[0], q[1], q[2], q[3]);
+    println!(
+        "  quaternion xyzw   [{:.6}, {:.6}, {:.6}, {:.6}]",
+        q[0], q[1], q[2], q[3]
+    );
     match sol.noise {
         NoiseModel::Given { variance_factor } => println!("  noise             given covariances, variance factor {variance_factor:.2} (1 = consistent with the residuals)"),
         NoiseModel::Isotropic { rot_std_rad, trans_std_m } => println!("  noise             estimated per motion: {:.3} deg, {:.1} mm (no covariances given)", rot_std_rad.to_degrees(), trans_std_m * 1e3),

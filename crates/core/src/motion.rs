@@ -29,6 +29,9 @@ pub type MotionPairs = Vec<MotionPair>;
 impl MotionPair {
     /// Rotation angles of the two motions [rad].
     pub fn rotation_angles_rad(&self) -> (f64, f64) {
-        (self.a_motion.rotation.angle(), self.b_motion.rotation.angle())
+        (
+            self.a_motion.rotation.angle(),
+            self.b_motion.rotation.angle(),
+        )
     }
 }

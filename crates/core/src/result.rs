@@ -143,7 +143,10 @@ impl CalibrationResult {
             return None;
         }
         let [tx, ty, tz] = self.translation_m;
-        Some(Pose::from_parts(Translation3::new(tx, ty, tz), UnitQuaternion::from_quaternion(q)))
+        Some(Pose::from_parts(
+            Translation3::new(tx, ty, tz),
+            UnitQuaternion::from_quaternion(q),
+        ))
     }
 
     /// The covariance as a matrix.

@@ -34,7 +34,10 @@ impl Trajectory {
         poses.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
         let before = poses.len();
         poses.dedup_by(|later, earlier| later.t_s == earlier.t_s);
-        let report = SortReport { was_unsorted, duplicates_dropped: before - poses.len() };
+        let report = SortReport {
+            was_unsorted,
+            duplicates_dropped: before - poses.len(),
+        };
         (Self { poses }, report)
     }
 

@@ -11,9 +11,9 @@
 //! is refined on the better half of the pairs.
 
 use crate::closed_form::{park::kabsch, pose_from, translation::solve_translation};
-use crate::residual::{log_mat, residual, PairData, XData};
 use crate::mle::{full_basis, refine, LmParams};
 use crate::params::Kernel;
+use crate::residual::{log_mat, residual, PairData, XData};
 use lidarcal_core::{Mat6, Pose, Vec3, Vec6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -62,7 +62,13 @@ impl Default for ConsensusParams {
 pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {
     let (ka, kb) = (log_mat(&p.ra), log_mat(&p.rb));
     let angle_ok = (ka.norm() - kb.norm()).abs() <= params.screw_angle_tol_deg.to_radians();
-    let axis = |k: &Vec3| if k.norm() > 1e-12 { k.normalize() } else { Vec3::zeros() };
+    let axis = |k: &Vec3| {
+        if k.norm() > 1e-12 {
+            k.normalize()
+        } else {
+            Vec3::zeros()
+        }
+    };
     let pitch_ok = (p.ta.dot(&axis(&ka)) - p.tb.dot(&axis(&kb))).abs() <= params.screw_pitch_tol_m;
     angle_ok && pitch_ok
 }
@@ -79,7 +85,11 @@ fn hypothesis(pairs: &[&PairData], params: &ConsensusParams) -> Option<Pose> {
     // Unweighted: rotation residuals scaled to metres by score_length_m.
     let l2 = params.score_length_m * params.score_length_m;
     let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
-    let lm = LmParams { max_iterations: 15, truncation: CONSENSUS_TRUNCATION, ..Default::default() };
+    let lm = LmParams {
+        max_iterations: 15,
+        truncation: CONSENSUS_TRUNCATION,
+        ..Default::default()
+    };
     let out = refine(&owned, &w, &start, &full_basis(), Kernel::None, &lm);
     Some(out.a_from_b)
 }
@@ -90,7 +100,8 @@ fn scores(all: &[PairData], subset: &[usize], x: &Pose, length: f64) -> Vec<f64>
         .iter()
         .map(|&i| {
             let r = residual(&all[i], &xd);
-            r.fixed_rows::<3>(0).norm_squared() + length * length * r.fixed_rows::<3>(3).norm_squared()
+            r.fixed_rows::<3>(0).norm_squared()
+                + length * length * r.fixed_rows::<3>(3).norm_squared()
         })
         .collect()
 }
@@ -103,23 +114,44 @@ fn median_of(mut v: Vec<f64>) -> f64 {
 /// The consensus estimate of `a_from_b` from the informative pairs `candidates` (indices into
 /// `all`), scored on all pairs in `scored`. `None` when no two congruent pairs have
 /// separated axes.
-pub fn consensus(all: &[PairData], candidates: &[usize], scored: &[usize], params: &ConsensusParams) -> Option<Pose> {
-    let congruent: Vec<usize> = candidates.iter().copied().filter(|&i| screw_congruent(&all[i], params)).collect();
-    let pool = if congruent.len() >= 3 { congruent } else { candidates.to_vec() };
+pub fn consensus(
+    all: &[PairData],
+    candidates: &[usize],
+    scored: &[usize],
+    params: &ConsensusParams,
+) -> Option<Pose> {
+    let congruent: Vec<usize> = candidates
+        .iter()
+        .copied()
+        .filter(|&i| screw_congruent(&all[i], params))
+        .collect();
+    let pool = if congruent.len() >= 3 {
+        congruent
+    } else {
+        candidates.to_vec()
+    };
     let step = (scored.len() as f64 / params.score_subset as f64).max(1.0);
-    let subset: Vec<usize> = (0..scored.len().min(params.score_subset)).map(|k| scored[(k as f64 * step) as usize]).collect();
+    let subset: Vec<usize> = (0..scored.len().min(params.score_subset))
+        .map(|k| scored[(k as f64 * step) as usize])
+        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
     let mut best: Option<(f64, Pose)> = None;
     let mut tries = 0;
     let mut made = 0;
     while made < params.hypotheses && tries < params.hypotheses * 20 && pool.len() >= 3 {
         tries += 1;
-        let (i, j, k) = (rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()), rng.gen_range(0..pool.len()));
+        let (i, j, k) = (
+            rng.gen_range(0..pool.len()),
+            rng.gen_range(0..pool.len()),
+            rng.gen_range(0..pool.len()),
+        );
         if i == j || j == k || i == k {
             continue;
         }
         made += 1;
-        let Some(x) = hypothesis(&[&all[pool[i]], &all[pool[j]], &all[pool[k]]], params) else { continue };
+        let Some(x) = hypothesis(&[&all[pool[i]], &all[pool[j]], &all[pool[k]]], params) else {
+            continue;
+        };
         let score = median_of(scores(all, &subset, &x, params.score_length_m));
         if best.as_ref().is_none_or(|(s, _)| score < *s) {
             best = Some((score, x));
@@ -130,13 +162,26 @@ pub fn consensus(all: &[PairData], candidates: &[usize], scored: &[usize], param
 }
 
 /// Refit the closed form on the candidates whose residual is at most the median.
-fn refit_on_better_half(all: &[PairData], candidates: &[usize], x: &Pose, params: &ConsensusParams) -> Option<Pose> {
+fn refit_on_better_half(
+    all: &[PairData],
+    candidates: &[usize],
+    x: &Pose,
+    params: &ConsensusParams,
+) -> Option<Pose> {
     let s = scores(all, candidates, x, params.score_length_m);
     let med = median_of(s.clone());
-    let good: Vec<&PairData> = candidates.iter().zip(&s).filter(|(_, v)| **v <= med).map(|(&i, _)| &all[i]).collect();
+    let good: Vec<&PairData> = candidates
+        .iter()
+        .zip(&s)
+        .filter(|(_, v)| **v <= med)
+        .map(|(&i, _)| &all[i])
+        .collect();
     let owned: Vec<PairData> = good.iter().map(|p| (*p).clone()).collect();
     let l2 = params.score_length_m * params.score_length_m;
     let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
-    let lm = LmParams { truncation: CONSENSUS_TRUNCATION, ..Default::default() };
+    let lm = LmParams {
+        truncation: CONSENSUS_TRUNCATION,
+        ..Default::default()
+    };
     Some(refine(&owned, &w, x, &full_basis(), Kernel::None, &lm).a_from_b)
 }

@@ -13,7 +13,10 @@ pub fn loop_stats(pairs: &[&PairData], a_from_b: &Pose, model: &NoiseModel) -> L
     let (mut sr, mut st, mut wr, mut wt, mut swr, mut swt) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for p in pairs {
         let r = residual(p, &x);
-        let (er, et) = (r.fixed_rows::<3>(3).norm_squared(), r.fixed_rows::<3>(0).norm_squared());
+        let (er, et) = (
+            r.fixed_rows::<3>(3).norm_squared(),
+            r.fixed_rows::<3>(0).norm_squared(),
+        );
         let cov = model.residual_covariance(p, &x, &r);
         let var_t = (cov[(0, 0)] + cov[(1, 1)] + cov[(2, 2)]) / 3.0;
         let var_r = (cov[(3, 3)] + cov[(4, 4)] + cov[(5, 5)]) / 3.0;

@@ -28,7 +28,12 @@ pub struct LmParams {
 
 impl Default for LmParams {
     fn default() -> Self {
-        Self { max_iterations: 60, step_tolerance: 1e-11, initial_lambda: 1e-6, truncation: 1e-12 }
+        Self {
+            max_iterations: 60,
+            step_tolerance: 1e-11,
+            initial_lambda: 1e-6,
+            truncation: 1e-12,
+        }
     }
 }
 
@@ -76,7 +81,11 @@ fn kernel_cost(kernel: Kernel, s: f64) -> f64 {
 /// Total robust cost at `x`.
 pub fn cost(pairs: &[PairData], weights: &[Mat6], x: &Pose, kernel: Kernel) -> f64 {
     let xd = XData::new(x);
-    pairs.iter().zip(weights).map(|(p, w)| kernel_cost(kernel, mahalanobis_sq(&residual(p, &xd), w))).sum()
+    pairs
+        .iter()
+        .zip(weights)
+        .map(|(p, w)| kernel_cost(kernel, mahalanobis_sq(&residual(p, &xd), w)))
+        .sum()
 }
 
 /// `r^T W r`.
@@ -85,7 +94,12 @@ pub fn mahalanobis_sq(r: &Vec6, w: &Mat6) -> f64 {
 }
 
 /// Gauss-Newton normal equations at `x`: `(H, g)` with `H = sum w J^T W J`, `g = sum w J^T W r`.
-pub fn normal_equations(pairs: &[PairData], weights: &[Mat6], x: &Pose, kernel: Kernel) -> (Mat6, Vec6) {
+pub fn normal_equations(
+    pairs: &[PairData],
+    weights: &[Mat6],
+    x: &Pose,
+    kernel: Kernel,
+) -> (Mat6, Vec6) {
     let xd = XData::new(x);
     let mut h = Mat6::zeros();
     let mut g = Vec6::zeros();
@@ -149,7 +163,13 @@ pub fn refine(
         }
     }
     let (information, _) = normal_equations(pairs, weights, &x, kernel);
-    LmOutcome { a_from_b: x, information, cost: current, iterations, converged }
+    LmOutcome {
+        a_from_b: x,
+        information,
+        cost: current,
+        iterations,
+        converged,
+    }
 }
 
 /// `A^+ b` for symmetric `A`, ignoring eigen-directions below `rel` of the largest eigenvalue.

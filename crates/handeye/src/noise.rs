@@ -49,7 +49,10 @@ impl NoiseModel {
                 p.cov_a.unwrap_or_else(Mat6::zeros) * variance_factor,
                 p.cov_b.unwrap_or_else(Mat6::zeros) * variance_factor,
             ),
-            Self::Isotropic { rot_std_rad, trans_std_m } => {
+            Self::Isotropic {
+                rot_std_rad,
+                trans_std_m,
+            } => {
                 let s = Self::isotropic(rot_std_rad, trans_std_m);
                 (s, s)
             }
@@ -65,7 +68,9 @@ pub fn information_of(cov: &Mat6) -> Mat6 {
     }
     let scale = cov.diagonal().max().max(1e-30);
     let jittered = cov + Mat6::identity() * (scale * 1e-9);
-    jittered.cholesky().map_or_else(|| Mat6::identity() / scale, |c| c.inverse())
+    jittered
+        .cholesky()
+        .map_or_else(|| Mat6::identity() / scale, |c| c.inverse())
 }
 
 /// Per-pair information matrices (inverse residual covariances) at `x`.
@@ -105,13 +110,21 @@ fn median(v: &mut [f64]) -> f64 {
 ///
 /// `robust` uses medians (for a first estimate with outliers still present); otherwise
 /// means, corrected for the six estimated parameters.
-pub fn estimate_isotropic(pairs: &[PairData], used: &[usize], x: &XData, robust: bool) -> NoiseModel {
+pub fn estimate_isotropic(
+    pairs: &[PairData],
+    used: &[usize],
+    x: &XData,
+    robust: bool,
+) -> NoiseModel {
     let mut rot_ratio = Vec::with_capacity(used.len());
     let mut stats = Vec::with_capacity(used.len());
     for &i in used {
         let r = residual(&pairs[i], x);
         let (m_r, m_t) = unit_covariances(&pairs[i], x, &r);
-        let (rr2, rt2) = (r.fixed_rows::<3>(3).norm_squared(), r.fixed_rows::<3>(0).norm_squared());
+        let (rr2, rt2) = (
+            r.fixed_rows::<3>(3).norm_squared(),
+            r.fixed_rows::<3>(0).norm_squared(),
+        );
         let (tr_rr, tr_rt, tr_tt) = (trace3(&m_r, 3), trace3(&m_r, 0), trace3(&m_t, 0));
         rot_ratio.push(rr2 / tr_rr.max(1e-30));
         stats.push((rr2, rt2, tr_rr, tr_rt, tr_tt));
@@ -121,11 +134,14 @@ pub fn estimate_isotropic(pairs: &[PairData], used: &[usize], x: &XData, robust:
     let rot_var = if robust {
         median(&mut rot_ratio) / CHI2_3_MEDIAN_PER_DOF
     } else {
-        dof * stats.iter().map(|s| s.0).sum::<f64>() / stats.iter().map(|s| s.2).sum::<f64>().max(1e-30)
+        dof * stats.iter().map(|s| s.0).sum::<f64>()
+            / stats.iter().map(|s| s.2).sum::<f64>().max(1e-30)
     };
     let trans_var = if robust {
-        let mut t: Vec<f64> =
-            stats.iter().map(|s| (s.1 - rot_var * s.3) / s.4.max(1e-30)).collect();
+        let mut t: Vec<f64> = stats
+            .iter()
+            .map(|s| (s.1 - rot_var * s.3) / s.4.max(1e-30))
+            .collect();
         median(&mut t) / CHI2_3_MEDIAN_PER_DOF
     } else {
         let sum = |f: fn(&(f64, f64, f64, f64, f64)) -> f64| stats.iter().map(f).sum::<f64>();

@@ -4,9 +4,10 @@
 //! rotation) is made comparable across units by expressing rotation in `length_scale_m`
 //! metres per radian; an eigen-direction of the scaled matrix is unobservable when its
 //! standard deviation `1/sqrt(lambda)` exceeds `max_std` or its eigenvalue is a negligible
-//! fraction of the largest. The reason is read off the rotation axes of the motion: when they
-//! are all parallel (planar motion, or a single axis) the translation along that axis cannot
-//! be seen, because `(R_A - I)` annihilates it.
+//! fraction of the largest. Before that, a geometric test: when the rotation axes are all
+//! nearly parallel (planar motion, or a single axis) the translation along that axis is
+//! declared unobservable, because `(R_A - I)` annihilates it and what little information the
+//! small tilts give is dominated by model errors in practice.
 
 use crate::residual::{log_mat, PairData};
 use lidarcal_core::{Mat3, Mat6, Pose, Vec3, Vec6};
@@ -21,13 +22,19 @@ pub struct ObservabilityParams {
     pub max_std: f64,
     /// ... or whose eigenvalue is below this fraction of the largest.
     pub relative_floor: f64,
-    /// Rotation axes count as parallel when the spread of their directions is below this [deg].
+    /// Rotation axes count as parallel when the angle-weighted spread of their directions
+    /// around the common axis is below this [deg] (KITTI 00, a car: 14 deg; hand-held: 20+).
     pub parallel_axes_deg: f64,
 }
 
 impl Default for ObservabilityParams {
     fn default() -> Self {
-        Self { length_scale_m: 1.0, max_std: 0.05, relative_floor: 1e-9, parallel_axes_deg: 3.0 }
+        Self {
+            length_scale_m: 1.0,
+            max_std: 0.25,
+            relative_floor: 1e-9,
+            parallel_axes_deg: 15.0,
+        }
     }
 }
 
@@ -89,51 +96,102 @@ fn axis_name(v: &Vec3) -> String {
 }
 
 /// Analyse `information` (at `a_from_b`) for the pairs in `pairs`.
-pub fn analyse(information: &Mat6, pairs: &[&PairData], a_from_b: &Pose, params: &ObservabilityParams) -> ObservabilityReport {
+///
+/// Two tests, in order. Geometric: when the rotation axes of all pairs stay within
+/// `parallel_axes_deg` of a common axis (a ground vehicle), the translation along that axis is
+/// unobservable: its only information comes from small tilts, which lidar odometry measures
+/// poorly and model errors dominate, so a number for it would be confident and wrong.
+/// Informational: on the remaining subspace, eigen-directions whose standard deviation
+/// exceeds `max_std`, or whose eigenvalue is a negligible fraction of the largest.
+pub fn analyse(
+    information: &Mat6,
+    pairs: &[&PairData],
+    a_from_b: &Pose,
+    params: &ObservabilityParams,
+) -> ObservabilityReport {
     let l = params.length_scale_m;
     let d = Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, 1.0 / l, 1.0 / l, 1.0 / l));
-    let scaled = d * information * d;
-    let eig = scaled.symmetric_eigen();
-    let lmax = eig.eigenvalues.max().max(1e-300);
     let axis = common_axis(pairs);
     let mut unobservable = Vec::new();
-    let mut unobservable_dirs: Vec<Vec6> = Vec::new();
-    for k in 0..6 {
+    if let Some((k, spread)) = axis {
+        if spread < params.parallel_axes_deg.to_radians() {
+            let k_b = a_from_b.rotation.inverse() * k;
+            let dir = Vec6::new(k_b.x, k_b.y, k_b.z, 0.0, 0.0, 0.0);
+            let info = (information * dir).dot(&dir);
+            let std = if info > 0.0 {
+                1.0 / info.sqrt()
+            } else {
+                f64::INFINITY
+            };
+            unobservable.push(describe(&dir, std, axis, a_from_b, params));
+        }
+    }
+    // Information test on the complement of what is already flagged.
+    let flagged: Vec<Vec6> = unobservable
+        .iter()
+        .map(|u: &Direction| u.direction)
+        .collect();
+    let complement = complement_of(&flagged);
+    let scaled = d * information * d;
+    let c = DMatrix::from_fn(6, complement.ncols(), |r, k| complement[(r, k)]);
+    let reduced = c.transpose() * DMatrix::from_column_slice(6, 6, scaled.as_slice()) * &c;
+    let eig = reduced.symmetric_eigen();
+    let lmax = eig.eigenvalues.iter().fold(1e-300f64, |m, v| m.max(*v));
+    let mut dirs: Vec<Vec6> = flagged;
+    for k in 0..eig.eigenvalues.len() {
         let lambda = eig.eigenvalues[k];
-        let std = if lambda > 0.0 { 1.0 / lambda.sqrt() } else { f64::INFINITY };
+        let std = if lambda > 0.0 {
+            1.0 / lambda.sqrt()
+        } else {
+            f64::INFINITY
+        };
         if std > params.max_std || lambda < params.relative_floor * lmax {
-            let dir = snap(&(d * eig.eigenvectors.column(k)).normalize(), axis, a_from_b, params);
+            let v = &c * eig.eigenvectors.column(k);
+            let dir = snap(
+                &(d * Vec6::from_iterator(v.iter().copied())).normalize(),
+                axis,
+                a_from_b,
+                params,
+            );
             let desc = describe(&dir, std, axis, a_from_b, params);
-            unobservable_dirs.push(desc.direction);
+            dirs.push(desc.direction);
             unobservable.push(desc);
         }
     }
-    // The observable basis is the orthogonal complement of the (snapped) unobservable set.
-    let mut spanning = orthonormal(&unobservable_dirs);
-    let mut observable: Vec<Vec6> = Vec::new();
-    for k in 0..6 {
-        let mut e = Vec6::zeros();
-        e[k] = 1.0;
-        for c in 0..spanning.ncols() {
-            let u: Vec6 = Vec6::from_iterator(spanning.column(c).iter().copied());
-            e -= u * u.dot(&e);
-        }
-        for o in &observable {
-            e -= o * o.dot(&e);
-        }
-        if e.norm() > 1e-6 {
-            observable.push(e.normalize());
-        }
-    }
-    spanning = orthonormal(&observable);
-    let basis = spanning;
-    let mut ev: Vec<f64> = information.symmetric_eigen().eigenvalues.iter().copied().collect();
+    let basis = complement_of(&dirs);
+    let mut ev: Vec<f64> = information
+        .symmetric_eigen()
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
     ev.sort_by(f64::total_cmp);
     ObservabilityReport {
         unobservable,
         information_eigenvalues: [ev[0], ev[1], ev[2], ev[3], ev[4], ev[5]],
         observable_basis: basis,
     }
+}
+
+/// Orthonormal basis (6 x k) of the orthogonal complement of `dirs`.
+fn complement_of(dirs: &[Vec6]) -> DMatrix<f64> {
+    let spanning = orthonormal(dirs);
+    let mut out: Vec<Vec6> = Vec::new();
+    for k in 0..6 {
+        let mut e = Vec6::zeros();
+        e[k] = 1.0;
+        for c in 0..spanning.ncols() {
+            let u = Vec6::from_iterator(spanning.column(c).iter().copied());
+            e -= u * u.dot(&e);
+        }
+        for o in &out {
+            e -= o * o.dot(&e);
+        }
+        if e.norm() > 1e-6 {
+            out.push(e.normalize());
+        }
+    }
+    DMatrix::from_fn(6, out.len(), |r, c| out[c][r])
 }
 
 fn orthonormal(vectors: &[Vec6]) -> DMatrix<f64> {
@@ -153,7 +211,12 @@ fn orthonormal(vectors: &[Vec6]) -> DMatrix<f64> {
 /// Clean an eigen-direction: when it is almost pure translation (or pure rotation), drop the
 /// other block; when it is translation and the rotation axes are parallel, use the common axis
 /// itself (the exact unobservable direction of planar motion), mapped into frame b.
-fn snap(dir: &Vec6, axis: Option<(Vec3, f64)>, a_from_b: &Pose, params: &ObservabilityParams) -> Vec6 {
+fn snap(
+    dir: &Vec6,
+    axis: Option<(Vec3, f64)>,
+    a_from_b: &Pose,
+    params: &ObservabilityParams,
+) -> Vec6 {
     let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
     const DOMINANT: f64 = 0.98;
     if t.norm() >= DOMINANT {
@@ -173,7 +236,13 @@ fn snap(dir: &Vec6, axis: Option<(Vec3, f64)>, a_from_b: &Pose, params: &Observa
     *dir
 }
 
-fn describe(dir: &Vec6, std: f64, axis: Option<(Vec3, f64)>, a_from_b: &Pose, params: &ObservabilityParams) -> Direction {
+fn describe(
+    dir: &Vec6,
+    std: f64,
+    axis: Option<(Vec3, f64)>,
+    a_from_b: &Pose,
+    params: &ObservabilityParams,
+) -> Direction {
     let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
     // The perturbation is in frame b; name it in frame a, where translation_m lives.
     let in_a = |v: &Vec3| (a_from_b.rotation * v).normalize();
@@ -183,7 +252,11 @@ fn describe(dir: &Vec6, std: f64, axis: Option<(Vec3, f64)>, a_from_b: &Pose, pa
     } else {
         format!("rotation about {} of lidar_a", axis_name(&in_a(&r)))
     };
-    let std_text = if std.is_finite() { format!("{std:.3}") } else { "infinite".to_string() };
+    let std_text = if std.is_finite() {
+        format!("{std:.3}")
+    } else {
+        "infinite".to_string()
+    };
     let reason = match axis {
         Some((k, spread)) if spread < params.parallel_axes_deg.to_radians() => {
             let motion = if is_translation { "planar motion or a single rotation axis" } else { "a single rotation axis with too little translation across it" };
@@ -199,5 +272,10 @@ fn describe(dir: &Vec6, std: f64, axis: Option<(Vec3, f64)>, a_from_b: &Pose, pa
             params.max_std
         ),
     };
-    Direction { direction: *dir, label, reason, std }
+    Direction {
+        direction: *dir,
+        label,
+        reason,
+        std,
+    }
 }

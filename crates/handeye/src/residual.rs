@@ -91,7 +91,10 @@ pub struct XData {
 impl XData {
     /// From a pose.
     pub fn new(a_from_b: &Pose) -> Self {
-        Self { r: a_from_b.rotation.to_rotation_matrix().into_inner(), t: a_from_b.translation.vector }
+        Self {
+            r: a_from_b.rotation.to_rotation_matrix().into_inner(),
+            t: a_from_b.translation.vector,
+        }
     }
 }
 
@@ -109,8 +112,10 @@ pub fn residual_and_jacobian(p: &PairData, x: &XData) -> (Vec6, Mat6) {
     let mut j = Mat6::zeros();
     let rarx = p.ra * x.r;
     j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(rarx - x.r));
-    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(x.r * so3::hat(&p.tb)));
-    j.fixed_view_mut::<3, 3>(3, 3).copy_from(&(jli * (rarx - rarx * p.rb.transpose())));
+    j.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(x.r * so3::hat(&p.tb)));
+    j.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(jli * (rarx - rarx * p.rb.transpose())));
     (r, j)
 }
 
@@ -119,7 +124,8 @@ pub fn noise_jacobians(p: &PairData, x: &XData, r: &Vec6) -> (Mat6, Mat6) {
     let jli = so3::left_jacobian_inverse(&r.fixed_rows::<3>(3).into_owned());
     let mut ja = Mat6::zeros();
     ja.fixed_view_mut::<3, 3>(0, 0).copy_from(&p.ra);
-    ja.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-p.ra * so3::hat(&x.t)));
+    ja.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-p.ra * so3::hat(&x.t)));
     ja.fixed_view_mut::<3, 3>(3, 3).copy_from(&(jli * p.ra));
     let mut jb = Mat6::zeros();
     let rarx = p.ra * x.r;
@@ -165,7 +171,14 @@ mod tests {
         let x = se3::exp(&Vec6::new(0.3, -0.2, 0.5, 0.4, -0.1, 0.8));
         let mut out = Vec::new();
         for angle in [1e-6, 0.05, 1.0, 3.1] {
-            let a = se3::exp(&Vec6::new(0.7, 0.1, -0.4, 0.2 * angle, -0.5 * angle, 0.84 * angle));
+            let a = se3::exp(&Vec6::new(
+                0.7,
+                0.1,
+                -0.4,
+                0.2 * angle,
+                -0.5 * angle,
+                0.84 * angle,
+            ));
             // Slightly inconsistent B so the residual is not zero.
             let b_true = x.inverse() * a * x;
             let b = b_true * se3::exp(&Vec6::new(0.01, -0.02, 0.005, 0.003, 0.002, -0.004));

@@ -31,7 +31,11 @@ fn too_uncertain(cov: &Option<Mat6>, max_trans_var: f64, max_rot_var: f64) -> bo
 
 fn finite(p: &PairData) -> bool {
     let ok = |c: &Option<Mat6>| c.is_none_or(|m| m.iter().all(|v| v.is_finite()));
-    p.ra.iter().chain(p.rb.iter()).chain(p.ta.iter()).chain(p.tb.iter()).all(|v| v.is_finite())
+    p.ra.iter()
+        .chain(p.rb.iter())
+        .chain(p.ta.iter())
+        .chain(p.tb.iter())
+        .all(|v| v.is_finite())
         && ok(&p.cov_a)
         && ok(&p.cov_b)
 }
@@ -47,7 +51,9 @@ pub fn select_pairs(pairs: &[PairData], params: &HandEyeParams) -> Selection {
             sel.non_finite += 1;
             continue;
         }
-        if too_uncertain(&p.cov_a, max_trans_var, max_rot_var) || too_uncertain(&p.cov_b, max_trans_var, max_rot_var) {
+        if too_uncertain(&p.cov_a, max_trans_var, max_rot_var)
+            || too_uncertain(&p.cov_b, max_trans_var, max_rot_var)
+        {
             sel.rejected_by_covariance += 1;
             continue;
         }

@@ -55,22 +55,37 @@ pub struct HandEyeSolution {
 }
 
 /// Calibrate `lidar_a_from_lidar_b` from consecutive motion pairs.
-pub fn calibrate(pairs: &[MotionPair], prior: Option<&Prior>, params: &HandEyeParams) -> Result<HandEyeSolution, HandEyeError> {
+pub fn calibrate(
+    pairs: &[MotionPair],
+    prior: Option<&Prior>,
+    params: &HandEyeParams,
+) -> Result<HandEyeSolution, HandEyeError> {
     let data: Vec<PairData> = pairs.iter().map(PairData::new).collect();
     // The seed's r_i test and the informativeness test.
     let sel = select_pairs(&data, params);
     check_enough(&sel, pairs.len(), params)?;
     let initial = initial_guess(&data, &sel, params)?;
-    let given = sel.usable.iter().all(|&i| usable_covariance(&data[i].cov_a) && usable_covariance(&data[i].cov_b));
+    let given = sel
+        .usable
+        .iter()
+        .all(|&i| usable_covariance(&data[i].cov_a) && usable_covariance(&data[i].cov_b));
     // Weighted maximum likelihood with outlier gating (closed forms keep their estimate).
     let refined = match params.method {
         Method::Mle => robust_refine(&data, &sel.usable, &initial, given, params)?,
         Method::ClosedForm(_) => evaluate_at(&data, &sel.rotating, &initial, given),
     };
     let used: Vec<&PairData> = refined.inliers.iter().map(|&i| &data[i]).collect();
-    let report = analyse(&refined.information, &used, &refined.a_from_b, &params.observability);
+    let report = analyse(
+        &refined.information,
+        &used,
+        &refined.a_from_b,
+        &params.observability,
+    );
     if report.observable_basis.ncols() == 0 {
-        let why = report.unobservable.first().map_or(String::new(), |d| d.reason.clone());
+        let why = report
+            .unobservable
+            .first()
+            .map_or(String::new(), |d| d.reason.clone());
         return Err(HandEyeError::NothingObservable(why));
     }
     // Hold unobservable directions at the prior or the initial guess; re-solve the rest.
@@ -78,14 +93,25 @@ pub fn calibrate(pairs: &[MotionPair], prior: Option<&Prior>, params: &HandEyePa
     let (a_from_b, converged) = if report.unobservable.is_empty() || params.method != Method::Mle {
         (refined.a_from_b, refined.converged)
     } else {
-        let start = prior.map_or_else(|| zero_unobservable_translation(&initial, &report), |p| p.a_from_b);
+        let start = prior.map_or_else(
+            || zero_unobservable_translation(&initial, &report),
+            |p| p.a_from_b,
+        );
         initial = start;
         let inlier_data: Vec<PairData> = used.iter().map(|p| (*p).clone()).collect();
         let w = weights(&inlier_data, &XData::new(&start), &refined.model);
-        let out = refine(&inlier_data, &w, &start, &report.observable_basis, params.kernel, &params.lm);
+        let out = refine(
+            &inlier_data,
+            &w,
+            &start,
+            &report.observable_basis,
+            params.kernel,
+            &params.lm,
+        );
         (out.a_from_b, out.converged)
     };
-    let (covariance, observable_covariance) = covariance_of(&refined.information, &report, prior, &refined.model);
+    let (covariance, observable_covariance) =
+        covariance_of(&refined.information, &report, prior, &refined.model);
     let counts = PairCounts {
         used: refined.inliers.len(),
         rejected_by_covariance: sel.rejected_by_covariance,
@@ -132,13 +158,26 @@ fn check_enough(sel: &Selection, total: usize, params: &HandEyeParams) -> Result
     Ok(())
 }
 
-fn initial_guess(data: &[PairData], sel: &Selection, params: &HandEyeParams) -> Result<Pose, HandEyeError> {
+fn initial_guess(
+    data: &[PairData],
+    sel: &Selection,
+    params: &HandEyeParams,
+) -> Result<Pose, HandEyeError> {
     match params.method {
-        Method::Mle => crate::consensus::consensus(data, &sel.rotating, &sel.usable, &params.consensus)
-            .ok_or_else(|| HandEyeError::NoConsensus("no two rotating pairs have different rotation axes".into())),
+        Method::Mle => {
+            crate::consensus::consensus(data, &sel.rotating, &sel.usable, &params.consensus)
+                .ok_or_else(|| {
+                    HandEyeError::NoConsensus(
+                        "no two rotating pairs have different rotation axes".into(),
+                    )
+                })
+        }
         Method::ClosedForm(c) => {
             let refs: Vec<&PairData> = sel.rotating.iter().map(|&i| &data[i]).collect();
-            c.solve(&refs).map_err(|source| HandEyeError::ClosedForm { method: c.name(), source })
+            c.solve(&refs).map_err(|source| HandEyeError::ClosedForm {
+                method: c.name(),
+                source,
+            })
         }
     }
 }
@@ -153,20 +192,33 @@ struct Refined {
     converged: bool,
 }
 
-fn noise_model(data: &[PairData], idx: &[usize], x: &Pose, given: bool, robust: bool) -> NoiseModel {
+fn noise_model(
+    data: &[PairData],
+    idx: &[usize],
+    x: &Pose,
+    given: bool,
+    robust: bool,
+) -> NoiseModel {
     let xd = XData::new(x);
     if !given {
         return estimate_isotropic(data, idx, &xd, robust);
     }
-    let unit = NoiseModel::Given { variance_factor: 1.0 };
+    let unit = NoiseModel::Given {
+        variance_factor: 1.0,
+    };
     let chi2: Vec<f64> = idx
         .iter()
         .map(|&i| {
             let r = residual(&data[i], &xd);
-            mahalanobis_sq(&r, &crate::noise::information_of(&unit.residual_covariance(&data[i], &xd, &r)))
+            mahalanobis_sq(
+                &r,
+                &crate::noise::information_of(&unit.residual_covariance(&data[i], &xd, &r)),
+            )
         })
         .collect();
-    NoiseModel::Given { variance_factor: estimate_variance_factor(&chi2, robust) }
+    NoiseModel::Given {
+        variance_factor: estimate_variance_factor(&chi2, robust),
+    }
 }
 
 fn subset(data: &[PairData], idx: &[usize]) -> Vec<PairData> {
@@ -178,26 +230,45 @@ fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refin
     let sub = subset(data, idx);
     let w = weights(&sub, &XData::new(x), &model);
     let (information, _) = normal_equations(&sub, &w, x, crate::params::Kernel::None);
-    Refined { a_from_b: *x, inliers: idx.to_vec(), outliers: 0, model, information, converged: true }
+    Refined {
+        a_from_b: *x,
+        inliers: idx.to_vec(),
+        outliers: 0,
+        model,
+        information,
+        converged: true,
+    }
 }
 
 /// Rounds of: propagate covariances at the current estimate, gate outliers by chi-square,
 /// Levenberg-Marquardt with a robust kernel, re-estimate the noise on the inliers.
-fn robust_refine(data: &[PairData], usable: &[usize], initial: &Pose, given: bool, params: &HandEyeParams) -> Result<Refined, HandEyeError> {
+///
+/// The gate uses the predictive covariance `S_i + J_X C_X J_X^T` of each residual (the
+/// estimate's own uncertainty included), so that a highly informative pair is not mistaken
+/// for an outlier because the estimate without it is less accurate than the pair itself. The
+/// first round, at the consensus estimate, gates `FIRST_ROUND_GATE_FACTOR` times looser.
+fn robust_refine(
+    data: &[PairData],
+    usable: &[usize],
+    initial: &Pose,
+    given: bool,
+    params: &HandEyeParams,
+) -> Result<Refined, HandEyeError> {
+    const FIRST_ROUND_GATE_FACTOR: f64 = 10.0;
     let mut x = *initial;
     let mut model = noise_model(data, usable, &x, given, true);
     let mut inliers = usable.to_vec();
     let mut converged = false;
-    for _ in 0..params.reweighting_rounds.max(1) {
-        let all = subset(data, usable);
-        let w = weights(&all, &XData::new(&x), &model);
-        let xd = XData::new(&x);
-        inliers = usable
-            .iter()
-            .zip(all.iter().zip(&w))
-            .filter(|(_, (p, w))| mahalanobis_sq(&residual(p, &xd), w) <= params.outlier_chi2)
-            .map(|(&i, _)| i)
-            .collect();
+    let all = subset(data, usable);
+    let mut cov_x: Option<Mat6> = None;
+    for round in 0..params.reweighting_rounds.max(1) {
+        let gate = params.outlier_chi2
+            * if round == 0 {
+                FIRST_ROUND_GATE_FACTOR
+            } else {
+                1.0
+            };
+        inliers = gate_inliers(&all, usable, &x, &model, cov_x.as_ref(), gate);
         if inliers.len() < params.min_informative_pairs {
             return Err(HandEyeError::NoConsensus(format!(
                 "only {} of {} pairs agree with the best hypothesis",
@@ -206,26 +277,70 @@ fn robust_refine(data: &[PairData], usable: &[usize], initial: &Pose, given: boo
             )));
         }
         let sub = subset(data, &inliers);
-        let wi = weights(&sub, &xd, &model);
+        let wi = weights(&sub, &XData::new(&x), &model);
         let out = refine(&sub, &wi, &x, &full_basis(), params.kernel, &params.lm);
         x = out.a_from_b;
         converged = out.converged;
         model = noise_model(data, &inliers, &x, given, false);
+        let w = weights(&sub, &XData::new(&x), &model);
+        let (h, _) = normal_equations(&sub, &w, &x, params.kernel);
+        cov_x = h.pseudo_inverse(1e-12 * h.norm()).ok();
     }
     let sub = subset(data, &inliers);
     let w = weights(&sub, &XData::new(&x), &model);
     let (information, _) = normal_equations(&sub, &w, &x, params.kernel);
-    Ok(Refined { a_from_b: x, outliers: usable.len() - inliers.len(), inliers, model, information, converged })
+    Ok(Refined {
+        a_from_b: x,
+        outliers: usable.len() - inliers.len(),
+        inliers,
+        model,
+        information,
+        converged,
+    })
+}
+
+/// Indices (from `usable`, parallel to `all`) whose predictive chi-square is within `gate`.
+fn gate_inliers(
+    all: &[PairData],
+    usable: &[usize],
+    x: &Pose,
+    model: &NoiseModel,
+    cov_x: Option<&Mat6>,
+    gate: f64,
+) -> Vec<usize> {
+    let xd = XData::new(x);
+    usable
+        .iter()
+        .zip(all)
+        .filter(|(_, p)| {
+            let (r, j) = crate::residual::residual_and_jacobian(p, &xd);
+            let mut s = model.residual_covariance(p, &xd, &r);
+            if let Some(c) = cov_x {
+                s += j * c * j.transpose();
+            }
+            mahalanobis_sq(&r, &crate::noise::information_of(&s)) <= gate
+        })
+        .map(|(&i, _)| i)
+        .collect()
 }
 
 /// Covariance: the inverse information on the observable subspace; the prior's covariance
 /// (or [`UNOBSERVABLE_VARIANCE`]) on the unobservable directions. Given covariances are
 /// never made more optimistic by the variance factor.
-fn covariance_of(information: &Mat6, report: &ObservabilityReport, prior: Option<&Prior>, model: &NoiseModel) -> (Mat6, Mat6) {
+fn covariance_of(
+    information: &Mat6,
+    report: &ObservabilityReport,
+    prior: Option<&Prior>,
+    model: &NoiseModel,
+) -> (Mat6, Mat6) {
     let p = &report.observable_basis;
     let info = DMatrix::from_column_slice(6, 6, information.as_slice());
     let reduced = p.transpose() * &info * p;
-    let inv = reduced.clone().cholesky().map(|c| c.inverse()).unwrap_or_else(|| DMatrix::zeros(p.ncols(), p.ncols()));
+    let inv = reduced
+        .clone()
+        .cholesky()
+        .map(|c| c.inverse())
+        .unwrap_or_else(|| DMatrix::zeros(p.ncols(), p.ncols()));
     let obs = p * inv * p.transpose();
     let mut cov = Mat6::from_fn(|r, c| obs[(r, c)]);
     if let NoiseModel::Given { variance_factor } = model {
@@ -236,7 +351,9 @@ fn covariance_of(information: &Mat6, report: &ObservabilityReport, prior: Option
     let observable = cov;
     for d in &report.unobservable {
         let u = d.direction;
-        let var = prior.and_then(|p| p.covariance).map_or(UNOBSERVABLE_VARIANCE, |c| (c * u).dot(&u));
+        let var = prior
+            .and_then(|p| p.covariance)
+            .map_or(UNOBSERVABLE_VARIANCE, |c| (c * u).dot(&u));
         cov += u * u.transpose() * var;
     }
     (cov, observable)

@@ -1,12 +1,12 @@
 //! Every solver on noise-free data (exact recovery), and the maximum-likelihood solver on noisy
-//! synthetic data against the Cramer-Rao bound, with outliers, varying noise and planar motion.
+//! synthetic data against the Cramer-Rao bound, with degenerate and bad input.
 
-use lidarcal_core::{se3, MotionPair, Pose, Vec6};
+use lidarcal_core::{se3, Mat6, MotionPair, Pose, Vec6};
 use lidarcal_handeye::bound::{fisher_information, rmse_bounds};
 use lidarcal_handeye::closed_form::ClosedForm;
 use lidarcal_handeye::mle::full_basis;
 use lidarcal_handeye::residual::PairData;
-use lidarcal_handeye::{calibrate, HandEyeError, HandEyeParams, Method};
+use lidarcal_handeye::{calibrate, HandEyeError, HandEyeParams, Method, Prior};
 use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
 
 fn error(est: &Pose, truth: &Pose) -> (f64, f64) {
@@ -21,7 +21,7 @@ fn noise_free(profile: MotionProfile) -> (Vec<MotionPair>, Pose) {
 }
 
 fn without_covariance(pairs: &[MotionPair]) -> Vec<MotionPair> {
-    pairs.iter().cloned().map(|p| MotionPair { a_covariance: None, b_covariance: None, ..p }).collect()
+    pairs.iter().map(|p| MotionPair { a_covariance: None, b_covariance: None, ..p.clone() }).collect()
 }
 
 #[test]
@@ -34,76 +34,129 @@ fn every_solver_recovers_noise_free_extrinsic_exactly() {
             let sol = calibrate(&input, None, &params).unwrap_or_else(|e| panic!("{name}: {e}"));
             let (er, et) = error(&sol.a_from_b, &truth);
             assert!(er < 1e-9 && et < 1e-9, "{name} (cov {cov}): {er:e} rad, {et:e} m");
-            assert!(!sol.observability.unobservable.is_empty() == false, "{name}: {:?}", sol.observability.unobservable);
+            assert!(sol.observability.unobservable.is_empty(), "{name}: {:?}", sol.observability.unobservable);
         }
     }
 }
 
 #[test]
-fn closed_forms_on_minimal_sets() {
+fn closed_forms_on_three_pairs() {
     let (pairs, truth) = noise_free(MotionProfile::Smooth6Dof);
-    let data: Vec<PairData> = pairs.iter().map(PairData::new).collect();
-    let picked: Vec<&PairData> = [data[3].clone(), data[40].clone(), data[77].clone()].iter().map(|p| Box::leak(Box::new(p.clone())) as &PairData).collect();
+    let data: Vec<PairData> = [3, 40, 77].iter().map(|&k| PairData::new(&pairs[k])).collect();
+    let refs: Vec<&PairData> = data.iter().collect();
     for c in [ClosedForm::Tsai, ClosedForm::Park, ClosedForm::Daniilidis, ClosedForm::Shiu, ClosedForm::Horaud] {
-        let est = c.solve(&picked).unwrap();
+        let est = c.solve(&refs).unwrap();
         let (er, et) = error(&est, &truth);
         assert!(er < 1e-9 && et < 1e-9, "{}: {er:e} {et:e}", c.name());
     }
 }
 
-struct Trial {
-    rmse_rot: f64,
-    rmse_trans: f64,
-    bound_rot: f64,
-    bound_trans: f64,
+#[test]
+fn closed_forms_report_parallel_axes_instead_of_a_number() {
+    let (pairs, _) = noise_free(MotionProfile::Planar);
+    let data: Vec<PairData> = pairs.iter().map(PairData::new).collect();
+    let refs: Vec<&PairData> = data.iter().collect();
+    for c in [ClosedForm::Tsai, ClosedForm::Park, ClosedForm::Horaud, ClosedForm::Daniilidis] {
+        // Either an error, or a pose; never a panic. Tsai's normal matrix is singular here.
+        let _ = c.solve(&refs);
+    }
+    assert!(ClosedForm::Tsai.solve(&refs).is_err());
 }
 
-fn run_trials(trials: usize, params: impl Fn(u64) -> CaseParams, strip_cov: bool, profile: MotionProfile) -> Trial {
-    let traj = smooth_trajectory(profile, 200, 5.0, 0.0);
-    let (mut sr, mut st, mut info) = (0.0, 0.0, None);
-    for seed in 0..trials as u64 {
-        let p = params(seed);
-        let case = make_case(&traj, &p);
-        let input = if strip_cov { without_covariance(&case.pairs) } else { case.pairs.clone() };
+fn trials(n: u64, case: impl Fn(u64) -> CaseParams, strip: bool) -> (f64, f64) {
+    let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 200, 5.0, 0.0);
+    let (mut sr, mut st, mut br, mut bt) = (0.0, 0.0, 0.0, 0.0);
+    for seed in 0..n {
+        let p = case(seed);
+        let c = make_case(&traj, &p);
+        let input = if strip { without_covariance(&c.pairs) } else { c.pairs.clone() };
         let sol = calibrate(&input, None, &HandEyeParams::default()).unwrap();
         let (er, et) = error(&sol.a_from_b, &p.a_from_b);
         sr += er * er;
         st += et * et;
-        if info.is_none() {
-            // Bound on the clean pairs.
-            let clean: Vec<PairData> = case
-                .true_pairs
-                .iter()
-                .enumerate()
-                .filter(|(k, _)| !case.corrupted.contains(k))
-                .map(|(_, q)| PairData::new(q))
-                .collect();
-            let z = lidarcal_core::Mat6::zeros();
-            info = Some(fisher_information(&clean, &p.a_from_b, &z, &z));
-        }
+        let clean: Vec<PairData> =
+            c.true_pairs.iter().enumerate().filter(|(k, _)| !c.corrupted.contains(k)).map(|(_, q)| PairData::new(q)).collect();
+        let (r, t) = rmse_bounds(&fisher_information(&clean, &p.a_from_b, &Mat6::zeros(), &Mat6::zeros()), &full_basis()).unwrap();
+        br += r * r;
+        bt += t * t;
     }
-    let (bound_rot, bound_trans) = rmse_bounds(&info.unwrap(), &full_basis()).unwrap();
-    let n = trials as f64;
-    Trial { rmse_rot: (sr / n).sqrt(), rmse_trans: (st / n).sqrt(), bound_rot, bound_trans }
+    ((sr / br).sqrt(), (st / bt).sqrt())
 }
 
 #[test]
 fn mle_reaches_the_bound_on_smooth_motion() {
     for strip in [false, true] {
-        let t = run_trials(30, |seed| CaseParams { seed, ..Default::default() }, strip, MotionProfile::Smooth6Dof);
-        let (rr, rt) = (t.rmse_rot / t.bound_rot, t.rmse_trans / t.bound_trans);
-        eprintln!("strip_cov={strip}: rot {rr:.3}x trans {rt:.3}x of bound ({:.2e} rad, {:.2e} m)", t.bound_rot, t.bound_trans);
-        assert!(rr < 1.2 && rt < 1.2);
+        let (r, t) = trials(30, |seed| CaseParams { seed, ..Default::default() }, strip);
+        eprintln!("strip_cov={strip}: {r:.3}x / {t:.3}x of the bound");
+        assert!(r < 1.2 && t < 1.2, "{r} {t}");
     }
 }
 
 #[test]
-fn too_little_rotation_is_an_error() {
+fn mle_ignores_twenty_percent_corrupted_motions() {
+    let (r, t) = trials(20, |seed| CaseParams { seed, outlier_fraction: 0.2, ..Default::default() }, false);
+    eprintln!("20% outliers: {r:.3}x / {t:.3}x of the clean bound");
+    assert!(r < 1.5 && t < 1.5, "{r} {t}");
+}
+
+#[test]
+fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
+    let traj = smooth_trajectory(MotionProfile::Planar, 200, 5.0, 0.0);
+    let params = CaseParams::default();
+    let c = make_case(&traj, &params);
+    let sol = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap();
+    let labels: Vec<&str> = sol.observability.unobservable.iter().map(|d| d.label.as_str()).collect();
+    assert_eq!(labels, ["translation along z of lidar_a"], "{labels:?}");
+    assert!(sol.observability.unobservable[0].reason.contains("planar"));
+    // Without a prior the undetermined translation is held at zero, not at noise.
+    assert!(sol.a_from_b.translation.vector.z.abs() < 5e-3, "{}", sol.a_from_b.translation.vector.z);
+    // With a prior it is held at the prior's value, and the rest is still estimated.
+    let prior_pose = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.15), params.a_from_b.rotation);
+    let prior = Prior { a_from_b: prior_pose, covariance: None };
+    let sol = calibrate(&c.pairs, Some(&prior), &HandEyeParams::default()).unwrap();
+    let (er, et) = error(&sol.a_from_b, &params.a_from_b);
+    assert!(er < 0.5f64.to_radians() && et < 0.02, "{er} {et}");
+    assert!(sol.covariance[(2, 2)] > 1.0 || sol.covariance.diagonal().max() >= 1.0);
+}
+
+#[test]
+fn pure_translation_is_an_error_that_says_why() {
+    let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 50, 5.0, 0.0);
+    let mut c = make_case(&traj, &CaseParams { rot_std_rad: 0.0, ..Default::default() });
+    for p in &mut c.pairs {
+        p.a_motion.rotation = nalgebra::UnitQuaternion::identity();
+        p.b_motion.rotation = nalgebra::UnitQuaternion::identity();
+    }
+    let err = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap_err();
+    assert!(matches!(err, HandEyeError::TooFewInformativePairs { informative: 0, .. }), "{err}");
+    assert!(err.to_string().contains("without rotation"));
+}
+
+#[test]
+fn too_few_pairs_and_non_finite_pairs_are_errors_not_panics() {
     let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 3, 5.0, 0.0);
     let case = make_case(&traj, &CaseParams::default());
     match calibrate(&case.pairs, None, &HandEyeParams::default()) {
         Err(HandEyeError::TooFewInformativePairs { informative, .. }) => assert_eq!(informative, 2),
         other => panic!("{other:?}"),
     }
+    assert!(calibrate(&[], None, &HandEyeParams::default()).is_err());
+    let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 60, 5.0, 0.0);
+    let mut case = make_case(&traj, &CaseParams::default());
+    case.pairs[5].a_motion.translation.vector.x = f64::NAN;
+    case.pairs[6].b_covariance = Some(Mat6::from_element(f64::NAN));
+    let sol = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
+    assert_eq!(sol.counts.used + sol.counts.uninformative + sol.counts.rejected_as_outliers, 59);
     let _ = Vec6::zeros();
+}
+
+#[test]
+fn covariance_test_rejects_uncertain_motions() {
+    let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 60, 5.0, 0.0);
+    let mut case = make_case(&traj, &CaseParams::default());
+    for p in case.pairs.iter_mut().take(10) {
+        p.a_covariance = Some(Mat6::identity() * 1.0);
+    }
+    let sol = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
+    assert_eq!(sol.counts.rejected_by_covariance, 10);
 }

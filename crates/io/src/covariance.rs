@@ -31,17 +31,32 @@ pub fn read_covariances(path: &Path) -> Result<Vec<StampedCovariance>, IoError> 
             return Err(parse_error(path, l.line, format!("{} fields, expected 37: timestamp and the 36 entries of a row-major 6x6 covariance", l.fields.len())));
         }
         if l.fields.iter().any(|v| !v.is_finite()) {
-            return Err(parse_error(path, l.line, "NaN or infinite covariance entry: expected finite numbers".into()));
+            return Err(parse_error(
+                path,
+                l.line,
+                "NaN or infinite covariance entry: expected finite numbers".into(),
+            ));
         }
         let c = Mat6::from_row_slice(&l.fields[1..]);
         let scale = c.diagonal().amax().max(1e-300);
         if (c - c.transpose()).amax() > SYMMETRY_TOL * scale {
-            return Err(parse_error(path, l.line, "covariance is not symmetric: expected a row-major symmetric 6x6 matrix".into()));
+            return Err(parse_error(
+                path,
+                l.line,
+                "covariance is not symmetric: expected a row-major symmetric 6x6 matrix".into(),
+            ));
         }
         if c.diagonal().iter().any(|d| *d < 0.0) {
-            return Err(parse_error(path, l.line, "negative variance on the diagonal".into()));
+            return Err(parse_error(
+                path,
+                l.line,
+                "negative variance on the diagonal".into(),
+            ));
         }
-        out.push(StampedCovariance { t_s: l.fields[0], covariance: (c + c.transpose()) * 0.5 });
+        out.push(StampedCovariance {
+            t_s: l.fields[0],
+            covariance: (c + c.transpose()) * 0.5,
+        });
     }
     if out.is_empty() {
         return Err(invalid(path, "no covariance rows"));
@@ -62,5 +77,8 @@ pub fn write_covariances(path: &Path, rows: &[StampedCovariance]) -> Result<(), 
         }
         s.push('\n');
     }
-    std::fs::write(path, s).map_err(|source| IoError::Write { path: path.to_path_buf(), source })
+    std::fs::write(path, s).map_err(|source| IoError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }

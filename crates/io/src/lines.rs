@@ -15,7 +15,10 @@ pub struct DataLine {
 /// Read a whole file as text.
 pub fn read_text(path: &Path) -> Result<String, IoError> {
     std::fs::read(path)
-        .map_err(|source| IoError::Open { path: path.to_path_buf(), source })
+        .map_err(|source| IoError::Open {
+            path: path.to_path_buf(),
+            source,
+        })
         .map(|bytes| String::from_utf8_lossy(&bytes).into_owned())
 }
 
@@ -29,16 +32,26 @@ pub fn data_lines(path: &Path, text: &str) -> Result<Vec<DataLine>, IoError> {
         if line.is_empty() || line.starts_with('#') || line.starts_with('%') {
             continue;
         }
-        let parts: Vec<&str> = line.split(|c: char| c == ',' || c.is_whitespace()).filter(|s| !s.is_empty()).collect();
+        let parts: Vec<&str> = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty())
+            .collect();
         let parsed: Result<Vec<f64>, _> = parts.iter().map(|s| s.parse::<f64>()).collect();
         match parsed {
             Ok(fields) => {
                 seen_data = true;
-                out.push(DataLine { line: k + 1, fields });
+                out.push(DataLine {
+                    line: k + 1,
+                    fields,
+                });
             }
             Err(_) if !seen_data && out.is_empty() => continue, // header
             Err(_) => {
-                let bad = parts.iter().find(|s| s.parse::<f64>().is_err()).copied().unwrap_or("");
+                let bad = parts
+                    .iter()
+                    .find(|s| s.parse::<f64>().is_err())
+                    .copied()
+                    .unwrap_or("");
                 return Err(parse_error(path, k + 1, format!("'{bad}' is not a number")));
             }
         }
@@ -48,10 +61,17 @@ pub fn data_lines(path: &Path, text: &str) -> Result<Vec<DataLine>, IoError> {
 
 /// Build a parse error.
 pub fn parse_error(path: &Path, line: usize, message: String) -> IoError {
-    IoError::Parse { path: PathBuf::from(path), line, message }
+    IoError::Parse {
+        path: PathBuf::from(path),
+        line,
+        message,
+    }
 }
 
 /// Build an invalid-file error.
 pub fn invalid(path: &Path, message: impl Into<String>) -> IoError {
-    IoError::Invalid { path: PathBuf::from(path), message: message.into() }
+    IoError::Invalid {
+        path: PathBuf::from(path),
+        message: message.into(),
+    }
 }

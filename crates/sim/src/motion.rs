@@ -25,7 +25,10 @@ const TERMS: [[(f64, f64, f64); 3]; 6] = [
 ];
 
 fn series(axis: usize, t: f64) -> f64 {
-    TERMS[axis].iter().map(|(f, a, p)| a * (std::f64::consts::TAU * f * t + p).sin()).sum()
+    TERMS[axis]
+        .iter()
+        .map(|(f, a, p)| a * (std::f64::consts::TAU * f * t + p).sin())
+        .sum()
 }
 
 /// `world_from_body` at time `t_s`.
@@ -34,9 +37,10 @@ pub fn pose_at(profile: MotionProfile, t_s: f64) -> Pose {
     let phi = Vec3::new(series(3, t_s), series(4, t_s), series(5, t_s));
     match profile {
         MotionProfile::Smooth6Dof => Pose::from_parts(Translation3::from(p), so3::exp(&phi)),
-        MotionProfile::Planar => {
-            Pose::from_parts(Translation3::new(p.x, p.y, 0.0), so3::exp(&Vec3::new(0.0, 0.0, phi.z * 2.0)))
-        }
+        MotionProfile::Planar => Pose::from_parts(
+            Translation3::new(p.x, p.y, 0.0),
+            so3::exp(&Vec3::new(0.0, 0.0, phi.z * 2.0)),
+        ),
     }
 }
 
@@ -45,7 +49,10 @@ pub fn smooth_trajectory(profile: MotionProfile, n: usize, rate_hz: f64, t0_s: f
     let poses = (0..n)
         .map(|k| {
             let t = t0_s + k as f64 / rate_hz;
-            StampedPose { t_s: t, world_from_sensor: pose_at(profile, t - t0_s) }
+            StampedPose {
+                t_s: t,
+                world_from_sensor: pose_at(profile, t - t0_s),
+            }
         })
         .collect();
     Trajectory { poses }

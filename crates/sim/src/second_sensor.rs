@@ -67,12 +67,19 @@ pub struct HandEyeCase {
 }
 
 fn gauss3(rng: &mut ChaCha8Rng, std: f64) -> Vec3 {
-    Vec3::new(StandardNormal.sample(rng), StandardNormal.sample(rng), StandardNormal.sample(rng)) * std
+    Vec3::new(
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+    ) * std
 }
 
 fn perturb(m: &Pose, rng: &mut ChaCha8Rng, rot: f64, trans: f64) -> Pose {
     let r = m.rotation * so3::exp(&gauss3(rng, rot));
-    Pose::from_parts(Translation3::from(m.translation.vector + gauss3(rng, trans)), r)
+    Pose::from_parts(
+        Translation3::from(m.translation.vector + gauss3(rng, trans)),
+        r,
+    )
 }
 
 fn random_unit(rng: &mut ChaCha8Rng) -> Vec3 {
@@ -86,10 +93,16 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Vec3 {
 
 fn chain(t: &[f64], motions: &[Pose]) -> Trajectory {
     let mut pose = Pose::identity();
-    let mut poses = vec![StampedPose { t_s: t[0], world_from_sensor: pose }];
+    let mut poses = vec![StampedPose {
+        t_s: t[0],
+        world_from_sensor: pose,
+    }];
     for (k, m) in motions.iter().enumerate() {
         pose *= m;
-        poses.push(StampedPose { t_s: t[k + 1], world_from_sensor: pose });
+        poses.push(StampedPose {
+            t_s: t[k + 1],
+            world_from_sensor: pose,
+        });
     }
     Trajectory { poses }
 }
@@ -100,9 +113,11 @@ pub fn make_case(truth_a: &Trajectory, params: &CaseParams) -> HandEyeCase {
     let x = params.a_from_b;
     let t: Vec<f64> = truth_a.poses.iter().map(|p| p.t_s).collect();
     let n = t.len().saturating_sub(1);
-    let (mut ma, mut mb, mut pairs, mut true_pairs, mut corrupted) = (vec![], vec![], vec![], vec![], vec![]);
+    let (mut ma, mut mb, mut pairs, mut true_pairs, mut corrupted) =
+        (vec![], vec![], vec![], vec![], vec![]);
     for k in 0..n {
-        let a_true = truth_a.poses[k].world_from_sensor.inverse() * truth_a.poses[k + 1].world_from_sensor;
+        let a_true =
+            truth_a.poses[k].world_from_sensor.inverse() * truth_a.poses[k + 1].world_from_sensor;
         let b_true = x.inverse() * a_true * x;
         let s = params.noise_scale.as_ref().map_or(1.0, |v| v[k]);
         let (sr, st) = (params.rot_std_rad * s, params.trans_std_m * s);
@@ -114,7 +129,14 @@ pub fn make_case(truth_a: &Trajectory, params: &CaseParams) -> HandEyeCase {
             b_meas = Pose::from_parts(Translation3::from(tr), r);
             corrupted.push(k);
         }
-        let cov = Mat6::from_diagonal(&Vec6::new(st * st, st * st, st * st, sr * sr, sr * sr, sr * sr));
+        let cov = Mat6::from_diagonal(&Vec6::new(
+            st * st,
+            st * st,
+            st * st,
+            sr * sr,
+            sr * sr,
+            sr * sr,
+        ));
         let pair = |a: Pose, b: Pose| MotionPair {
             t0_s: t[k],
             t1_s: t[k + 1],
@@ -128,5 +150,11 @@ pub fn make_case(truth_a: &Trajectory, params: &CaseParams) -> HandEyeCase {
         ma.push(a_meas);
         mb.push(b_meas);
     }
-    HandEyeCase { a: chain(&t, &ma), b: chain(&t, &mb), pairs, true_pairs, corrupted }
+    HandEyeCase {
+        a: chain(&t, &ma),
+        b: chain(&t, &mb),
+        pairs,
+        true_pairs,
+        corrupted,
+    }
 }

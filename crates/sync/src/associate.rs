@@ -15,7 +15,11 @@ pub struct AssociationParams {
 
 impl Default for AssociationParams {
     fn default() -> Self {
-        Self { max_dt_s: 1e-3, max_gap_s: 0.25, time_offset_s: 0.0 }
+        Self {
+            max_dt_s: 1e-3,
+            max_gap_s: 0.25,
+            time_offset_s: 0.0,
+        }
     }
 }
 
@@ -78,12 +82,21 @@ pub enum SyncError {
 }
 
 /// Associate `a` and `b` in time (both sorted, as the readers return them).
-pub fn associate(a: &Trajectory, b: &Trajectory, params: &AssociationParams) -> Result<Association, SyncError> {
+pub fn associate(
+    a: &Trajectory,
+    b: &Trajectory,
+    params: &AssociationParams,
+) -> Result<Association, SyncError> {
     let (a0, a1) = a.span_s().ok_or(SyncError::Empty("a"))?;
     let (b0, b1) = b.span_s().ok_or(SyncError::Empty("b"))?;
     let d = params.time_offset_s;
     if a1 < b0 - d || b1 - d < a0 {
-        return Err(SyncError::NoOverlap { a0, a1, b0: b0 - d, b1: b1 - d });
+        return Err(SyncError::NoOverlap {
+            a0,
+            a1,
+            b0: b0 - d,
+            b1: b1 - d,
+        });
     }
     let bt: Vec<f64> = b.poses.iter().map(|p| p.t_s - d).collect();
     let mut out = Association::default();
@@ -95,23 +108,43 @@ pub fn associate(a: &Trajectory, b: &Trajectory, params: &AssociationParams) -> 
             .flatten()
             .min_by(|&x, &y| (bt[x] - t).abs().total_cmp(&(bt[y] - t).abs()));
         let matched = match nearest {
-            Some(j) if (bt[j] - t).abs() <= params.max_dt_s => Some((b.poses[j].world_from_sensor, false)),
+            Some(j) if (bt[j] - t).abs() <= params.max_dt_s => {
+                Some((b.poses[j].world_from_sensor, false))
+            }
             _ if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s => {
                 let s = (t - bt[k - 1]) / (bt[k] - bt[k - 1]);
-                Some((se3::interpolate(&b.poses[k - 1].world_from_sensor, &b.poses[k].world_from_sensor, s), true))
+                Some((
+                    se3::interpolate(
+                        &b.poses[k - 1].world_from_sensor,
+                        &b.poses[k].world_from_sensor,
+                        s,
+                    ),
+                    true,
+                ))
             }
             _ => None,
         };
         match matched {
             Some((world_from_b, interpolated)) => {
                 out.interpolated += usize::from(interpolated);
-                out.matched.push(Matched { t_s: t, a_index: i, world_from_a: pa.world_from_sensor, world_from_b, interpolated, t_b_s: t + d });
+                out.matched.push(Matched {
+                    t_s: t,
+                    a_index: i,
+                    world_from_a: pa.world_from_sensor,
+                    world_from_b,
+                    interpolated,
+                    t_b_s: t + d,
+                });
             }
             None => out.unmatched += 1,
         }
     }
     if out.matched.len() < 2 {
-        return Err(SyncError::TooFewMatches { matched: out.matched.len(), max_dt_s: params.max_dt_s, max_gap_s: params.max_gap_s });
+        return Err(SyncError::TooFewMatches {
+            matched: out.matched.len(),
+            max_dt_s: params.max_dt_s,
+            max_gap_s: params.max_gap_s,
+        });
     }
     Ok(out)
 }

@@ -32,7 +32,13 @@ impl CovarianceTable {
                 _ => missing += 1,
             }
         }
-        (Self { steps, times: traj.poses.iter().map(|p| p.t_s).collect() }, missing)
+        (
+            Self {
+                steps,
+                times: traj.poses.iter().map(|p| p.t_s).collect(),
+            },
+            missing,
+        )
     }
 
     /// Covariance of the motion from time `t0` to `t1` of `traj` (stamps on its own clock).
@@ -70,13 +76,21 @@ fn pose_at(traj: &Trajectory, t: f64) -> Pose {
         return traj.poses[traj.len() - 1].world_from_sensor;
     }
     let (p0, p1) = (&traj.poses[k - 1], &traj.poses[k]);
-    let s = if p1.t_s > p0.t_s { (t - p0.t_s) / (p1.t_s - p0.t_s) } else { 0.0 };
+    let s = if p1.t_s > p0.t_s {
+        (t - p0.t_s) / (p1.t_s - p0.t_s)
+    } else {
+        0.0
+    };
     se3::interpolate(&p0.world_from_sensor, &p1.world_from_sensor, s)
 }
 
 /// Consecutive motion pairs of an association. `a`/`b` and their optional covariance tables
 /// give the covariances; b's stamps are on b's own clock.
-pub fn motion_pairs(assoc: &Association, a: (&Trajectory, Option<&CovarianceTable>), b: (&Trajectory, Option<&CovarianceTable>)) -> Vec<MotionPair> {
+pub fn motion_pairs(
+    assoc: &Association,
+    a: (&Trajectory, Option<&CovarianceTable>),
+    b: (&Trajectory, Option<&CovarianceTable>),
+) -> Vec<MotionPair> {
     assoc
         .matched
         .windows(2)

@@ -36,10 +36,23 @@ fn write_case(dir: &Path, case: &HandEyeCase) -> Result<(SensorInput, SensorInpu
         let rows: Vec<StampedCovariance> = case
             .pairs
             .iter()
-            .map(|p| StampedCovariance { t_s: p.t1_s, covariance: if pick == 0 { p.a_covariance } else { p.b_covariance }.unwrap_or_default() })
+            .map(|p| StampedCovariance {
+                t_s: p.t1_s,
+                covariance: if pick == 0 {
+                    p.a_covariance
+                } else {
+                    p.b_covariance
+                }
+                .unwrap_or_default(),
+            })
             .collect();
         write_covariances(&cov, &rows)?;
-        inputs.push(SensorInput { trajectory: tum, format: None, times: None, covariance: Some(cov) });
+        inputs.push(SensorInput {
+            trajectory: tum,
+            format: None,
+            times: None,
+            covariance: Some(cov),
+        });
     }
     let b = inputs.pop().unwrap_or_else(|| unreachable!());
     let a = inputs.pop().unwrap_or_else(|| unreachable!());
@@ -48,16 +61,32 @@ fn write_case(dir: &Path, case: &HandEyeCase) -> Result<(SensorInput, SensorInpu
 
 fn report_error(truth: &Pose, est: &Pose) -> (f64, f64) {
     let e = se3::log(&(truth.inverse() * est));
-    (e.fixed_rows::<3>(3).norm().to_degrees(), (est.translation.vector - truth.translation.vector).norm() * 1e3)
+    (
+        e.fixed_rows::<3>(3).norm().to_degrees(),
+        (est.translation.vector - truth.translation.vector).norm() * 1e3,
+    )
 }
 
 fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result<()> {
-    let params = CaseParams { seed, ..Default::default() };
+    let params = CaseParams {
+        seed,
+        ..Default::default()
+    };
     let traj = smooth_trajectory(profile, 300, 5.0, 1000.0);
     let case = make_case(&traj, &params);
     let (a, b) = write_case(dir, &case)?;
-    println!("\n== {label}: {} poses at 5 Hz per lidar, noise 0.1 deg / 5 mm per motion, files in {}", traj.len(), dir.display());
-    let inputs = HandeyeInputs { a, b, prior: None, params: Default::default(), association: Default::default() };
+    println!(
+        "\n== {label}: {} poses at 5 Hz per lidar, noise 0.1 deg / 5 mm per motion, files in {}",
+        traj.len(),
+        dir.display()
+    );
+    let inputs = HandeyeInputs {
+        a,
+        b,
+        prior: None,
+        params: Default::default(),
+        association: Default::default(),
+    };
     let out = run_pipeline(&inputs)?;
     let result = to_result(&out.solution, "mle", "lidar_a", "lidar_b");
     let path = dir.join("result.json");
@@ -65,14 +94,20 @@ fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result
     print_summary(&result, &out.solution, out.pairs, Some(&path));
     let (er, et) = report_error(&params.a_from_b, &out.solution.a_from_b);
     let t = params.a_from_b.translation.vector;
-    println!("  truth             translation [{:.4}, {:.4}, {:.4}] m", t.x, t.y, t.z);
+    println!(
+        "  truth             translation [{:.4}, {:.4}, {:.4}] m",
+        t.x, t.y, t.z
+    );
     if out.solution.observability.unobservable.is_empty() {
         println!("  error vs truth    rotation {er:.4} deg, translation {et:.2} mm");
     } else {
         let basis = &out.solution.observability.observable_basis;
         let e = se3::log(&(params.a_from_b.inverse() * out.solution.a_from_b));
         let proj = basis * (basis.transpose() * nalgebra::DVector::from_column_slice(e.as_slice()));
-        let (pr, pt) = (proj.rows(3, 3).norm().to_degrees(), proj.rows(0, 3).norm() * 1e3);
+        let (pr, pt) = (
+            proj.rows(3, 3).norm().to_degrees(),
+            proj.rows(0, 3).norm() * 1e3,
+        );
         println!("  error vs truth    in the determined directions: rotation {pr:.4} deg, translation {pt:.2} mm (full error {er:.3} deg, {et:.1} mm, all of it in the undetermined direction)");
     }
     Ok(())
@@ -80,9 +115,22 @@ fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
-    let root = args.out.clone().unwrap_or_else(|| std::env::temp_dir().join("lidarcal-demo"));
+    let root = args
+        .out
+        .clone()
+        .unwrap_or_else(|| std::env::temp_dir().join("lidarcal-demo"));
     println!("lidarcal demo: a rigid pair of lidars with a known extrinsic, calibrated from motion alone");
-    run_one("6-DoF motion (hand-held)", &root.join("handheld"), MotionProfile::Smooth6Dof, args.seed)?;
-    run_one("planar motion (ground vehicle)", &root.join("planar"), MotionProfile::Planar, args.seed)?;
+    run_one(
+        "6-DoF motion (hand-held)",
+        &root.join("handheld"),
+        MotionProfile::Smooth6Dof,
+        args.seed,
+    )?;
+    run_one(
+        "planar motion (ground vehicle)",
+        &root.join("planar"),
+        MotionProfile::Planar,
+        args.seed,
+    )?;
     Ok(())
 }

@@ -71,29 +71,50 @@ pub struct HandeyeArgs {
 
 fn parse_format(name: &Option<String>) -> Result<Option<TrajectoryFormat>> {
     name.as_deref()
-        .map(|n| TrajectoryFormat::from_name(n).ok_or_else(|| anyhow!("unknown --format '{n}': expected one of {}", TrajectoryFormat::NAMES.join(", "))))
+        .map(|n| {
+            TrajectoryFormat::from_name(n).ok_or_else(|| {
+                anyhow!(
+                    "unknown --format '{n}': expected one of {}",
+                    TrajectoryFormat::NAMES.join(", ")
+                )
+            })
+        })
         .transpose()
 }
 
 /// Run the command.
 pub fn run(args: &HandeyeArgs) -> Result<()> {
-    let method = Method::from_name(&args.method)
-        .ok_or_else(|| anyhow!("unknown --method '{}': expected one of {}", args.method, Method::NAMES.join(", ")))?;
-    for (name, v) in [("--max-dt", args.max_dt), ("--max-gap", args.max_gap), ("--max-translation-std", args.max_translation_std), ("--max-rotation-std-deg", args.max_rotation_std_deg)] {
+    let method = Method::from_name(&args.method).ok_or_else(|| {
+        anyhow!(
+            "unknown --method '{}': expected one of {}",
+            args.method,
+            Method::NAMES.join(", ")
+        )
+    })?;
+    for (name, v) in [
+        ("--max-dt", args.max_dt),
+        ("--max-gap", args.max_gap),
+        ("--max-translation-std", args.max_translation_std),
+        ("--max-rotation-std-deg", args.max_rotation_std_deg),
+    ] {
         if !(v > 0.0) {
             return Err(anyhow!("{name} must be positive, got {v}"));
         }
     }
     if !(args.min_rotation_deg >= 0.0) {
-        return Err(anyhow!("--min-rotation-deg must be non-negative, got {}", args.min_rotation_deg));
+        return Err(anyhow!(
+            "--min-rotation-deg must be non-negative, got {}",
+            args.min_rotation_deg
+        ));
     }
     let format = parse_format(&args.format)?;
-    let sensor = |trajectory: &PathBuf, times: &Option<PathBuf>, covariance: &Option<PathBuf>| SensorInput {
-        trajectory: trajectory.clone(),
-        format,
-        times: times.clone(),
-        covariance: covariance.clone(),
-    };
+    let sensor =
+        |trajectory: &PathBuf, times: &Option<PathBuf>, covariance: &Option<PathBuf>| SensorInput {
+            trajectory: trajectory.clone(),
+            format,
+            times: times.clone(),
+            covariance: covariance.clone(),
+        };
     let inputs = HandeyeInputs {
         a: sensor(&args.a, &args.times_a, &args.cov_a),
         b: sensor(&args.b, &args.times_b, &args.cov_b),
@@ -105,13 +126,22 @@ pub fn run(args: &HandeyeArgs) -> Result<()> {
             max_rotation_std_deg: args.max_rotation_std_deg,
             ..Default::default()
         },
-        association: AssociationParams { max_dt_s: args.max_dt, max_gap_s: args.max_gap, time_offset_s: 0.0 },
+        association: AssociationParams {
+            max_dt_s: args.max_dt,
+            max_gap_s: args.max_gap,
+            time_offset_s: 0.0,
+        },
     };
     let out = run_pipeline(&inputs)?;
     for w in &out.warnings {
         eprintln!("warning: {w}");
     }
-    let result = to_result(&out.solution, method.name(), &args.parent_frame, &args.child_frame);
+    let result = to_result(
+        &out.solution,
+        method.name(),
+        &args.parent_frame,
+        &args.child_frame,
+    );
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }

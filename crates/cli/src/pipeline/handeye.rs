@@ -46,16 +46,26 @@ pub struct HandeyeOutput {
     pub pairs: usize,
 }
 
-fn load(input: &SensorInput, warnings: &mut Vec<String>) -> Result<(Trajectory, Option<CovarianceTable>)> {
+fn load(
+    input: &SensorInput,
+    warnings: &mut Vec<String>,
+) -> Result<(Trajectory, Option<CovarianceTable>)> {
     let (traj, report) = read_trajectory(&input.trajectory, input.format, input.times.as_deref())?;
     warnings.extend(report.warnings(&input.trajectory));
     if traj.len() < 2 {
-        bail!("{}: only {} pose(s); at least 2 are needed to form a motion", input.trajectory.display(), traj.len());
+        bail!(
+            "{}: only {} pose(s); at least 2 are needed to form a motion",
+            input.trajectory.display(),
+            traj.len()
+        );
     }
     let table = match &input.covariance {
         None => None,
         Some(path) => {
-            let rows: Vec<(f64, Mat6)> = read_covariances(path)?.into_iter().map(|r| (r.t_s, r.covariance)).collect();
+            let rows: Vec<(f64, Mat6)> = read_covariances(path)?
+                .into_iter()
+                .map(|r| (r.t_s, r.covariance))
+                .collect();
             let (table, missing) = CovarianceTable::from_stamped(&traj, &rows, 1e-6);
             if missing == traj.len() - 1 {
                 bail!("{}: no row matches a pose stamp of {} (rows must carry the stamp of the pose that ends each motion)", path.display(), input.trajectory.display());
@@ -71,24 +81,41 @@ fn load(input: &SensorInput, warnings: &mut Vec<String>) -> Result<(Trajectory, 
 
 fn load_prior(path: &Path) -> Result<Prior> {
     let res = lidarcal_io::result_json::read_result(path)?;
-    let pose = res.parent_from_child().context("prior has an unusable pose")?;
+    let pose = res
+        .parent_from_child()
+        .context("prior has an unusable pose")?;
     let cov = res.covariance_matrix();
-    Ok(Prior { a_from_b: pose, covariance: cov.cholesky().is_some().then_some(cov) })
+    Ok(Prior {
+        a_from_b: pose,
+        covariance: cov.cholesky().is_some().then_some(cov),
+    })
 }
 
 /// Motion pairs from the two sensors' files.
 pub fn build_pairs(inputs: &HandeyeInputs, warnings: &mut Vec<String>) -> Result<Vec<MotionPair>> {
     let (a, cov_a) = load(&inputs.a, warnings)?;
     let (b, cov_b) = load(&inputs.b, warnings)?;
-    let assoc = associate(&a, &b, &inputs.association)
-        .with_context(|| format!("associating {} with {}", inputs.a.trajectory.display(), inputs.b.trajectory.display()))?;
+    let assoc = associate(&a, &b, &inputs.association).with_context(|| {
+        format!(
+            "associating {} with {}",
+            inputs.a.trajectory.display(),
+            inputs.b.trajectory.display()
+        )
+    })?;
     if assoc.unmatched > 0 {
         warnings.push(format!("{} of {} poses of a had no pose of b within {} s (or an interpolation gap under {} s) and were skipped", assoc.unmatched, a.len(), inputs.association.max_dt_s, inputs.association.max_gap_s));
     }
     if assoc.interpolated > 0 {
-        warnings.push(format!("{} poses of b were interpolated on SE(3) to a's stamps", assoc.interpolated));
+        warnings.push(format!(
+            "{} poses of b were interpolated on SE(3) to a's stamps",
+            assoc.interpolated
+        ));
     }
-    Ok(motion_pairs(&assoc, (&a, cov_a.as_ref()), (&b, cov_b.as_ref())))
+    Ok(motion_pairs(
+        &assoc,
+        (&a, cov_a.as_ref()),
+        (&b, cov_b.as_ref()),
+    ))
 }
 
 /// Run the pipeline.
@@ -97,8 +124,17 @@ pub fn run(inputs: &HandeyeInputs) -> Result<HandeyeOutput> {
     let pairs = build_pairs(inputs, &mut warnings)?;
     let prior = inputs.prior.as_deref().map(load_prior).transpose()?;
     let solution = calibrate(&pairs, prior.as_ref(), &inputs.params)?;
-    if pairs.iter().any(|p| p.a_covariance.is_some()) && matches!(solution.noise, lidarcal_handeye::noise::NoiseModel::Isotropic { .. }) {
+    if pairs.iter().any(|p| p.a_covariance.is_some())
+        && matches!(
+            solution.noise,
+            lidarcal_handeye::noise::NoiseModel::Isotropic { .. }
+        )
+    {
         warnings.push("covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead".into());
     }
-    Ok(HandeyeOutput { solution, warnings, pairs: pairs.len() })
+    Ok(HandeyeOutput {
+        solution,
+        warnings,
+        pairs: pairs.len(),
+    })
 }

@@ -5,7 +5,12 @@ use lidarcal_core::CalibrationResult;
 use lidarcal_handeye::HandEyeSolution;
 
 /// Fill the result schema from a solution.
-pub fn to_result(sol: &HandEyeSolution, method: &str, parent: &str, child: &str) -> CalibrationResult {
+pub fn to_result(
+    sol: &HandEyeSolution,
+    method: &str,
+    parent: &str,
+    child: &str,
+) -> CalibrationResult {
     let mut res = CalibrationResult::new(parent, child, &sol.a_from_b, method);
     res.set_covariance(&sol.covariance);
     res.observability = Observability {
@@ -15,7 +20,14 @@ pub fn to_result(sol: &HandEyeSolution, method: &str, parent: &str, child: &str)
             .unobservable
             .iter()
             .map(|d| UnobservableDirection {
-                direction: [d.direction[0], d.direction[1], d.direction[2], d.direction[3], d.direction[4], d.direction[5]],
+                direction: [
+                    d.direction[0],
+                    d.direction[1],
+                    d.direction[2],
+                    d.direction[3],
+                    d.direction[4],
+                    d.direction[5],
+                ],
                 label: d.label.clone(),
                 reason: d.reason.clone(),
             })
@@ -32,6 +44,9 @@ pub fn to_result(sol: &HandEyeSolution, method: &str, parent: &str, child: &str)
         r#final: sol.loop_final,
     };
     let init = CalibrationResult::new(parent, child, &sol.initial_a_from_b, method);
-    res.initial_guess = Some(lidarcal_core::result::PoseJson { translation_m: init.translation_m, rotation_xyzw: init.rotation_xyzw });
+    res.initial_guess = Some(lidarcal_core::result::PoseJson {
+        translation_m: init.translation_m,
+        rotation_xyzw: init.rotation_xyzw,
+    });
     res
 }

@@ -52,7 +52,8 @@ pub fn adjoint(pose: &Pose) -> Mat6 {
     let mut ad = Mat6::zeros();
     ad.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
     ad.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
-    ad.fixed_view_mut::<3, 3>(0, 3).copy_from(&(so3::hat(&t) * r));
+    ad.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(so3::hat(&t) * r));
     ad
 }
 
@@ -62,7 +63,11 @@ fn q_block(rho: &Vec3, phi: &Vec3) -> Mat3 {
     let (p, r) = (so3::hat(phi), so3::hat(rho));
     let (c1, c2, c3) = if theta < 1e-4 {
         let t2 = theta * theta;
-        (1.0 / 6.0 - t2 / 120.0, 1.0 / 24.0 - t2 / 720.0, 1.0 / 120.0 - t2 / 2520.0)
+        (
+            1.0 / 6.0 - t2 / 120.0,
+            1.0 / 24.0 - t2 / 720.0,
+            1.0 / 120.0 - t2 / 2520.0,
+        )
     } else {
         let (s, c) = theta.sin_cos();
         let t2 = theta * theta;
@@ -85,7 +90,8 @@ pub fn left_jacobian(xi: &Vec6) -> Mat6 {
     let mut out = Mat6::zeros();
     out.fixed_view_mut::<3, 3>(0, 0).copy_from(&j);
     out.fixed_view_mut::<3, 3>(3, 3).copy_from(&j);
-    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&q_block(&rho, &phi));
+    out.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&q_block(&rho, &phi));
     out
 }
 
@@ -101,7 +107,8 @@ pub fn left_jacobian_inverse(xi: &Vec6) -> Mat6 {
     let mut out = Mat6::zeros();
     out.fixed_view_mut::<3, 3>(0, 0).copy_from(&ji);
     out.fixed_view_mut::<3, 3>(3, 3).copy_from(&ji);
-    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-ji * q_block(&rho, &phi) * ji));
+    out.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(-ji * q_block(&rho, &phi) * ji));
     out
 }
 
@@ -119,8 +126,11 @@ pub fn interpolate(a: &Pose, b: &Pose, s: f64) -> Pose {
 pub fn average(poses: &[Pose]) -> Option<Pose> {
     let mut mean = *poses.first()?;
     for _ in 0..30 {
-        let step: Vec6 =
-            poses.iter().map(|p| log(&(mean.inverse() * p))).sum::<Vec6>() / poses.len() as f64;
+        let step: Vec6 = poses
+            .iter()
+            .map(|p| log(&(mean.inverse() * p)))
+            .sum::<Vec6>()
+            / poses.len() as f64;
         mean *= exp(&step);
         if step.norm() < 1e-13 {
             break;

@@ -18,7 +18,11 @@ pub fn hat(v: &Vec3) -> Mat3 {
 
 /// Inverse of [`hat`]: the vector of a skew-symmetric matrix (its antisymmetric part).
 pub fn vee(m: &Mat3) -> Vec3 {
-    Vec3::new(m[(2, 1)] - m[(1, 2)], m[(0, 2)] - m[(2, 0)], m[(1, 0)] - m[(0, 1)]) * 0.5
+    Vec3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) * 0.5
 }
 
 /// `Exp(phi)`: the rotation of `|phi|` rad about `phi / |phi|`.
@@ -54,10 +58,16 @@ pub fn left_jacobian(phi: &Vec3) -> Mat3 {
     let theta = phi.norm();
     let k = hat(phi);
     let (a, b) = if theta < SMALL_ANGLE_RAD {
-        (0.5 - theta * theta / 24.0, 1.0 / 6.0 - theta * theta / 120.0)
+        (
+            0.5 - theta * theta / 24.0,
+            1.0 / 6.0 - theta * theta / 120.0,
+        )
     } else {
         let t2 = theta * theta;
-        ((1.0 - theta.cos()) / t2, (theta - theta.sin()) / (t2 * theta))
+        (
+            (1.0 - theta.cos()) / t2,
+            (theta - theta.sin()) / (t2 * theta),
+        )
     };
     Mat3::identity() + k * a + k * k * b
 }
@@ -87,7 +97,11 @@ pub fn right_jacobian_inverse(phi: &Vec3) -> Mat3 {
 }
 
 /// Geodesic interpolation `a Exp(s Log(a^-1 b))`, `s` in `[0, 1]`.
-pub fn interpolate(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {
+pub fn interpolate(
+    a: &UnitQuaternion<f64>,
+    b: &UnitQuaternion<f64>,
+    s: f64,
+) -> UnitQuaternion<f64> {
     a * exp(&(log(&(a.inverse() * b)) * s))
 }
 
@@ -95,7 +109,10 @@ pub fn interpolate(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> 
 ///
 /// Returns `None` for an empty set. Converges in a few iterations for rotations within a
 /// hemisphere of each other.
-pub fn average(rotations: &[UnitQuaternion<f64>], weights: Option<&[f64]>) -> Option<UnitQuaternion<f64>> {
+pub fn average(
+    rotations: &[UnitQuaternion<f64>],
+    weights: Option<&[f64]>,
+) -> Option<UnitQuaternion<f64>> {
     let first = rotations.first()?;
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let total: f64 = (0..rotations.len()).map(w).sum();

@@ -11,7 +11,12 @@ fn vec3() -> impl Strategy<Value = Vec3> {
 
 /// Rotation vectors with angles spanning tiny, moderate and near-pi.
 fn rotvec() -> impl Strategy<Value = Vec3> {
-    let angle = prop_oneof![0.0..1e-7f64, 1e-7..1e-3f64, 1e-3..3.0f64, (PI - 1e-3)..(PI - 1e-7)];
+    let angle = prop_oneof![
+        0.0..1e-7f64,
+        1e-7..1e-3f64,
+        1e-3..3.0f64,
+        (PI - 1e-3)..(PI - 1e-7)
+    ];
     (vec3(), angle).prop_map(|(v, a)| {
         let n = v.norm();
         if n < 1e-3 {
@@ -138,7 +143,10 @@ fn numeric6(f: impl Fn(&Vec6) -> Vec6) -> Mat6 {
 
 fn jacobian_cases() -> Vec<Vec3> {
     let axis = Vec3::new(0.4, -0.7, 0.3).normalize();
-    [0.0, 1e-7, 1e-3, 0.5, 2.0, PI - 1e-2, PI - 1e-4].iter().map(|a| axis * *a).collect()
+    [0.0, 1e-7, 1e-3, 0.5, 2.0, PI - 1e-2, PI - 1e-4]
+        .iter()
+        .map(|a| axis * *a)
+        .collect()
 }
 
 #[test]
@@ -147,16 +155,25 @@ fn so3_jacobians_match_central_differences() {
         // Exp(phi + d) = Exp(J_l d) Exp(phi)  =>  J_l = d/dd Log(Exp(phi + d) Exp(phi)^-1)
         let r = so3::exp(&phi);
         let num_l = numeric3(|d| so3::log(&(so3::exp(&(phi + d)) * r.inverse())));
-        assert!((num_l - so3::left_jacobian(&phi)).norm() < 1e-6, "J_l at {phi}");
+        assert!(
+            (num_l - so3::left_jacobian(&phi)).norm() < 1e-6,
+            "J_l at {phi}"
+        );
         let num_r = numeric3(|d| so3::log(&(r.inverse() * so3::exp(&(phi + d)))));
-        assert!((num_r - so3::right_jacobian(&phi)).norm() < 1e-6, "J_r at {phi}");
+        assert!(
+            (num_r - so3::right_jacobian(&phi)).norm() < 1e-6,
+            "J_r at {phi}"
+        );
         let il = so3::left_jacobian_inverse(&phi) * so3::left_jacobian(&phi);
         assert!((il - Mat3::identity()).norm() < 1e-9, "J_l^-1 at {phi}");
         let ir = so3::right_jacobian_inverse(&phi) * so3::right_jacobian(&phi);
         assert!((ir - Mat3::identity()).norm() < 1e-9, "J_r^-1 at {phi}");
         // Log's derivative: Log(Exp(d) R) = phi + J_l^-1(phi) d
         let num_log = numeric3(|d| so3::log(&(so3::exp(d) * r)));
-        assert!((num_log - so3::left_jacobian_inverse(&phi)).norm() < 1e-5, "dLog at {phi}");
+        assert!(
+            (num_log - so3::left_jacobian_inverse(&phi)).norm() < 1e-5,
+            "dLog at {phi}"
+        );
     }
 }
 
@@ -167,9 +184,15 @@ fn se3_jacobians_match_central_differences() {
         let xi = se3::join(&rho, &phi);
         let t = se3::exp(&xi);
         let num_l = numeric6(|d| se3::log(&(se3::exp(&(xi + d)) * t.inverse())));
-        assert!((num_l - se3::left_jacobian(&xi)).norm() < 1e-5, "J_l at {xi}");
+        assert!(
+            (num_l - se3::left_jacobian(&xi)).norm() < 1e-5,
+            "J_l at {xi}"
+        );
         let num_r = numeric6(|d| se3::log(&(t.inverse() * se3::exp(&(xi + d)))));
-        assert!((num_r - se3::right_jacobian(&xi)).norm() < 1e-5, "J_r at {xi}");
+        assert!(
+            (num_r - se3::right_jacobian(&xi)).norm() < 1e-5,
+            "J_r at {xi}"
+        );
         let il = se3::left_jacobian_inverse(&xi) * se3::left_jacobian(&xi);
         assert!((il - Mat6::identity()).norm() < 1e-8, "J_l^-1 at {xi}");
         let ir = se3::right_jacobian_inverse(&xi) * se3::right_jacobian(&xi);

@@ -51,11 +51,16 @@ pub fn solve(pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
     order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
     let lmax = eig.eigenvalues[order[7]].max(1e-300);
     if eig.eigenvalues[order[2]] < 1e-12 * lmax {
-        return Err(ClosedFormError::Degenerate("rotation axes (null space above 2)"));
+        return Err(ClosedFormError::Degenerate(
+            "rotation axes (null space above 2)",
+        ));
     }
     let col = |k: usize| -> (Vector4<f64>, Vector4<f64>) {
         let c = eig.eigenvectors.column(order[k]);
-        (Vector4::new(c[0], c[1], c[2], c[3]), Vector4::new(c[4], c[5], c[6], c[7]))
+        (
+            Vector4::new(c[0], c[1], c[2], c[3]),
+            Vector4::new(c[4], c[5], c[6], c[7]),
+        )
     };
     let ((u1, v1), (u2, v2)) = (col(0), col(1));
     let (lambda1, lambda2) = null_space_coefficients(&u1, &v1, &u2, &v2)
@@ -66,7 +71,10 @@ pub fn solve(pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
     let qd = Quaternion::new(q_d[0], q_d[1], q_d[2], q_d[3]);
     // t = 2 q' q*
     let t = (qd * qr.conjugate() * 2.0).imag();
-    Ok(Pose::from_parts(Translation3::from(t), UnitQuaternion::from_quaternion(qr)))
+    Ok(Pose::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_quaternion(qr),
+    ))
 }
 
 /// Solve `s^2 u1.v1 + s (u1.v2 + u2.v1) + u2.v2 = 0` for `s = lambda1 / lambda2`, keep the
@@ -93,7 +101,9 @@ fn null_space_coefficients(
         let sq = disc.sqrt();
         vec![(-b + sq) / (2.0 * a), (-b - sq) / (2.0 * a)]
     };
-    let s = candidates.into_iter().max_by(|x, y| norm_sq(*x).total_cmp(&norm_sq(*y)))?;
+    let s = candidates
+        .into_iter()
+        .max_by(|x, y| norm_sq(*x).total_cmp(&norm_sq(*y)))?;
     let val = norm_sq(s);
     if !(val > 0.0) {
         // lambda2 = 0: the solution is u1 itself

@@ -10,7 +10,8 @@ use nalgebra::{Matrix4, Quaternion, Rotation3, UnitQuaternion};
 
 /// Quaternion of a rotation matrix with `w >= 0`.
 pub(crate) fn quat(r: &lidarcal_core::Mat3) -> Quaternion<f64> {
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r)).into_inner();
+    let q =
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r)).into_inner();
     if q.w < 0.0 {
         -q
     } else {
@@ -39,7 +40,13 @@ pub fn solve(pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
     }
     let eig = m.symmetric_eigen();
     let (k, min) = eig.eigenvalues.argmin();
-    let second = eig.eigenvalues.iter().enumerate().filter(|(i, _)| *i != k).map(|(_, v)| *v).fold(f64::INFINITY, f64::min);
+    let second = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != k)
+        .map(|(_, v)| *v)
+        .fold(f64::INFINITY, f64::min);
     if !(second > 1e-12 * eig.eigenvalues.max().max(1e-300)) || !min.is_finite() {
         return Err(ClosedFormError::Degenerate("rotation axes"));
     }

@@ -8,6 +8,7 @@
 //! equations linear in `(cos beta_i, sin beta_i, cos beta_i+1, sin beta_i+1)` (their eq. 19).
 //! The stacked least-squares problem is block tridiagonal in the `2N` unknowns and is solved
 //! in O(N) by block elimination; each pair then yields a rotation, and their mean is `R_X`.
+//!
 //! Translation follows by least squares.
 
 use super::{translation::solve_translation, ClosedFormError};
@@ -35,11 +36,17 @@ fn rotation_between(from: &Vec3, to: &Vec3) -> Mat3 {
         if from.dot(to) > 0.0 {
             return Mat3::identity();
         }
-        let perp = if from.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+        let perp = if from.x.abs() < 0.9 {
+            Vec3::x()
+        } else {
+            Vec3::y()
+        };
         let a = from.cross(&perp).normalize() * std::f64::consts::PI;
         return so3::exp(&a).to_rotation_matrix().into_inner();
     }
-    so3::exp(&(axis.normalize() * angle)).to_rotation_matrix().into_inner()
+    so3::exp(&(axis.normalize() * angle))
+        .to_rotation_matrix()
+        .into_inner()
 }
 
 impl AxisPair {
@@ -49,7 +56,10 @@ impl AxisPair {
             return None;
         }
         let (ka, kb) = (ka.normalize(), kb.normalize());
-        Some(Self { k: ka, r0: rotation_between(&kb, &ka) })
+        Some(Self {
+            k: ka,
+            r0: rotation_between(&kb, &ka),
+        })
     }
 
     /// `Rot(k, beta) R_0 = K + c C + s S`: returns (K, [C S]).
@@ -130,5 +140,7 @@ fn solve_block_tridiagonal(parts: &[(V9, M92)]) -> Option<Vec<Vector2<f64>>> {
     for i in (0..n - 1).rev() {
         x[i] = x[i] - c_prime[i] * x[i + 1];
     }
-    x.iter().all(|v| v.iter().all(|c| c.is_finite())).then_some(x)
+    x.iter()
+        .all(|v| v.iter().all(|c| c.is_finite()))
+        .then_some(x)
 }

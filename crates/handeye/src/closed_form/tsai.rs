@@ -29,7 +29,10 @@ pub fn solve(pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
         n += s.transpose() * s;
         b += s.transpose() * (pb - pa);
     }
-    let k = n.cholesky().ok_or(ClosedFormError::Degenerate("rotation axes"))?.solve(&b);
+    let k = n
+        .cholesky()
+        .ok_or(ClosedFormError::Degenerate("rotation axes"))?
+        .solve(&b);
     let p_x = k * (2.0 / (1.0 + k.norm_squared()).sqrt());
     // P = 2 sin(theta/2) n  =>  theta = 2 asin(|P| / 2)
     let len = p_x.norm();
@@ -37,7 +40,9 @@ pub fn solve(pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
         Mat3::identity()
     } else {
         let theta = 2.0 * (0.5 * len).min(1.0).asin();
-        so3::exp(&(p_x * (theta / len))).to_rotation_matrix().into_inner()
+        so3::exp(&(p_x * (theta / len)))
+            .to_rotation_matrix()
+            .into_inner()
     };
     let t = solve_translation(pairs, &r, 0.0).ok_or(ClosedFormError::Degenerate("translation"))?;
     Ok(super::pose_from(&r, &t))

@@ -18,17 +18,34 @@ fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
         .iter()
         .map(|l| match l.fields.as_slice() {
             [t] if t.is_finite() => Ok(*t),
-            _ => Err(parse_error(path, l.line, "expected one time in seconds".into())),
+            _ => Err(parse_error(
+                path,
+                l.line,
+                "expected one time in seconds".into(),
+            )),
         })
         .collect()
 }
 
-pub(crate) fn parse(path: &Path, lines: &[DataLine], times: Option<&Path>, report: &mut TrajectoryReport) -> Result<Vec<RawPose>, IoError> {
+pub(crate) fn parse(
+    path: &Path,
+    lines: &[DataLine],
+    times: Option<&Path>,
+    report: &mut TrajectoryReport,
+) -> Result<Vec<RawPose>, IoError> {
     let times = match times {
         Some(t) => {
             let v = read_times(t)?;
             if v.len() != lines.len() {
-                return Err(invalid(t, format!("{} times for {} poses in {}: expected one time per pose", v.len(), lines.len(), path.display())));
+                return Err(invalid(
+                    t,
+                    format!(
+                        "{} times for {} poses in {}: expected one time per pose",
+                        v.len(),
+                        lines.len(),
+                        path.display()
+                    ),
+                ));
             }
             v
         }
@@ -51,7 +68,10 @@ pub(crate) fn parse(path: &Path, lines: &[DataLine], times: Option<&Path>, repor
             return Err(parse_error(path, l.line, format!("rotation block is not orthonormal (|R^T R - I| = {dev:.2e}): expected a rigid transform")));
         }
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&m));
-        out.push(RawPose { t_s: t, pose: Pose::from_parts(Translation3::new(f[3], f[7], f[11]), q) });
+        out.push(RawPose {
+            t_s: t,
+            pose: Pose::from_parts(Translation3::new(f[3], f[7], f[11]), q),
+        });
     }
     Ok(out)
 }

@@ -53,7 +53,11 @@ impl TrajectoryFormat {
 
     /// Guess the format from the extension, then from the first data line.
     pub fn detect(path: &Path, text: &str) -> Result<Self, IoError> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("")
+            .to_ascii_lowercase();
         match ext.as_str() {
             "tum" => return Ok(Self::Tum),
             "kitti" => return Ok(Self::Kitti),
@@ -61,10 +65,16 @@ impl TrajectoryFormat {
         }
         let first = data_lines(path, text)?.into_iter().next();
         let Some(first) = first else {
-            return Err(invalid(path, "no data lines: the file is empty or only comments"));
+            return Err(invalid(
+                path,
+                "no data lines: the file is empty or only comments",
+            ));
         };
         let n = first.fields.len();
-        let euroc_header = text.lines().next().is_some_and(|l| l.contains("p_RS_R") || l.contains("q_RS_w"));
+        let euroc_header = text
+            .lines()
+            .next()
+            .is_some_and(|l| l.contains("p_RS_R") || l.contains("q_RS_w"));
         Ok(match (n, ext.as_str()) {
             (12, _) => Self::Kitti,
             (8, "csv") if !euroc_header && first.fields[0] < 1e12 => Self::EthzCsv,
@@ -109,17 +119,39 @@ impl TrajectoryReport {
             w.push(format!("{p}: stamps were not in time order; sorted"));
         }
         if self.duplicates_dropped > 0 {
-            w.push(format!("{p}: {} poses with a repeated stamp dropped (first kept)", self.duplicates_dropped));
+            w.push(format!(
+                "{p}: {} poses with a repeated stamp dropped (first kept)",
+                self.duplicates_dropped
+            ));
         }
         if !self.non_finite_lines.is_empty() {
-            let shown: Vec<String> = self.non_finite_lines.iter().take(5).map(|l| l.to_string()).collect();
-            w.push(format!("{p}: {} lines with NaN/inf skipped (lines {}{})", self.non_finite_lines.len(), shown.join(", "), if self.non_finite_lines.len() > 5 { ", ..." } else { "" }));
+            let shown: Vec<String> = self
+                .non_finite_lines
+                .iter()
+                .take(5)
+                .map(|l| l.to_string())
+                .collect();
+            w.push(format!(
+                "{p}: {} lines with NaN/inf skipped (lines {}{})",
+                self.non_finite_lines.len(),
+                shown.join(", "),
+                if self.non_finite_lines.len() > 5 {
+                    ", ..."
+                } else {
+                    ""
+                }
+            ));
         }
         if self.normalised_quaternions > 0 {
-            w.push(format!("{p}: {} quaternions normalised (within 1% of unit length)", self.normalised_quaternions));
+            w.push(format!(
+                "{p}: {} quaternions normalised (within 1% of unit length)",
+                self.normalised_quaternions
+            ));
         }
         if self.synthetic_times {
-            w.push(format!("{p}: no times file for KITTI poses; assumed 10 Hz from t = 0 (pass a times file)"));
+            w.push(format!(
+                "{p}: no times file for KITTI poses; assumed 10 Hz from t = 0 (pass a times file)"
+            ));
         }
         w
     }
@@ -135,7 +167,13 @@ pub(crate) struct RawPose {
 const QUATERNION_NORM_TOL: f64 = 0.01;
 
 /// Build a pose from a translation and a quaternion (w, x, y, z), checking its norm.
-pub(crate) fn pose_from_quaternion(path: &Path, line: usize, t: [f64; 3], q_wxyz: [f64; 4], report: &mut TrajectoryReport) -> Result<Pose, IoError> {
+pub(crate) fn pose_from_quaternion(
+    path: &Path,
+    line: usize,
+    t: [f64; 3],
+    q_wxyz: [f64; 4],
+    report: &mut TrajectoryReport,
+) -> Result<Pose, IoError> {
     let q = Quaternion::new(q_wxyz[0], q_wxyz[1], q_wxyz[2], q_wxyz[3]);
     let n = q.norm();
     if (n - 1.0).abs() > QUATERNION_NORM_TOL {
@@ -144,18 +182,28 @@ pub(crate) fn pose_from_quaternion(path: &Path, line: usize, t: [f64; 3], q_wxyz
     if (n - 1.0).abs() > 1e-9 {
         report.normalised_quaternions += 1;
     }
-    Ok(Pose::from_parts(Translation3::new(t[0], t[1], t[2]), UnitQuaternion::from_quaternion(q)))
+    Ok(Pose::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
 }
 
 /// Read a trajectory. `format` overrides detection; `kitti_times` is the times file of a
 /// KITTI pose file (one time in seconds per line).
-pub fn read_trajectory(path: &Path, format: Option<TrajectoryFormat>, kitti_times: Option<&Path>) -> Result<(Trajectory, TrajectoryReport), IoError> {
+pub fn read_trajectory(
+    path: &Path,
+    format: Option<TrajectoryFormat>,
+    kitti_times: Option<&Path>,
+) -> Result<(Trajectory, TrajectoryReport), IoError> {
     let text = read_text(path)?;
     let format = match format {
         Some(f) => f,
         None => TrajectoryFormat::detect(path, &text)?,
     };
-    let mut report = TrajectoryReport { format: Some(format), ..Default::default() };
+    let mut report = TrajectoryReport {
+        format: Some(format),
+        ..Default::default()
+    };
     let lines = data_lines(path, &text)?;
     let raw = match format {
         TrajectoryFormat::Tum | TrajectoryFormat::EthzCsv => tum::parse(path, &lines, &mut report)?,
@@ -165,7 +213,14 @@ pub fn read_trajectory(path: &Path, format: Option<TrajectoryFormat>, kitti_time
     if raw.is_empty() {
         return Err(invalid(path, "no usable poses"));
     }
-    let (traj, sort) = Trajectory::from_unsorted(raw.into_iter().map(|r| StampedPose { t_s: r.t_s, world_from_sensor: r.pose }).collect());
+    let (traj, sort) = Trajectory::from_unsorted(
+        raw.into_iter()
+            .map(|r| StampedPose {
+                t_s: r.t_s,
+                world_from_sensor: r.pose,
+            })
+            .collect(),
+    );
     report.was_unsorted = sort.was_unsorted;
     report.duplicates_dropped = sort.duplicates_dropped;
     report.poses = traj.len();
@@ -178,16 +233,35 @@ pub fn write_tum(path: &Path, traj: &Trajectory) -> Result<(), IoError> {
     for p in &traj.poses {
         let t = p.world_from_sensor.translation.vector;
         let q = p.world_from_sensor.rotation;
-        s.push_str(&format!("{:.9} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}\n", p.t_s, t.x, t.y, t.z, q.i, q.j, q.k, q.w));
+        s.push_str(&format!(
+            "{:.9} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}\n",
+            p.t_s, t.x, t.y, t.z, q.i, q.j, q.k, q.w
+        ));
     }
-    std::fs::write(path, s).map_err(|source| IoError::Write { path: path.to_path_buf(), source })
+    std::fs::write(path, s).map_err(|source| IoError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Check a line has exactly `n` fields (or at least `n` when `at_least`).
-pub(crate) fn expect_fields(path: &Path, line: &crate::lines::DataLine, n: usize, at_least: bool, what: &str) -> Result<(), IoError> {
+pub(crate) fn expect_fields(
+    path: &Path,
+    line: &crate::lines::DataLine,
+    n: usize,
+    at_least: bool,
+    what: &str,
+) -> Result<(), IoError> {
     let k = line.fields.len();
     if k == n || (at_least && k > n) {
         return Ok(());
     }
-    Err(parse_error(path, line.line, format!("{k} fields, expected {}{n}: {what}", if at_least { "at least " } else { "" })))
+    Err(parse_error(
+        path,
+        line.line,
+        format!(
+            "{k} fields, expected {}{n}: {what}",
+            if at_least { "at least " } else { "" }
+        ),
+    ))
 }

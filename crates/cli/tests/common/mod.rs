@@ -1,0 +1,57 @@
+//! Shared helpers of the end-to-end tests: the real data folder and second-sensor cases.
+#![allow(dead_code)]
+
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::{se3, Pose, Trajectory};
+use std::path::PathBuf;
+
+/// `../shared/data` relative to the project root (or `$LIDARCAL_DATA`), if present.
+pub fn data_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("LIDARCAL_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: real data folder {} not found (set LIDARCAL_DATA to run this test)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// `n` poses of `traj` at `rate_hz` (nearest stamps) from its start, re-based at the first.
+pub fn resample(traj: &Trajectory, n: usize, rate_hz: f64) -> Trajectory {
+    let t0 = traj.poses[0].t_s;
+    let mut out = Vec::with_capacity(n);
+    let mut j = 0;
+    for k in 0..n {
+        let t = t0 + k as f64 / rate_hz;
+        while j + 1 < traj.len()
+            && (traj.poses[j + 1].t_s - t).abs() <= (traj.poses[j].t_s - t).abs()
+        {
+            j += 1;
+        }
+        out.push(traj.poses[j]);
+    }
+    let base = out[0].world_from_sensor.inverse();
+    Trajectory {
+        poses: out
+            .into_iter()
+            .map(|p| StampedPose {
+                t_s: p.t_s,
+                world_from_sensor: base * p.world_from_sensor,
+            })
+            .collect(),
+    }
+}
+
+/// `(rotation [rad], translation [m])` error of `est` against `truth`.
+pub fn pose_error(est: &Pose, truth: &Pose) -> (f64, f64) {
+    let e = se3::log(&(truth.inverse() * est));
+    (
+        e.fixed_rows::<3>(3).norm(),
+        (est.translation.vector - truth.translation.vector).norm(),
+    )
+}

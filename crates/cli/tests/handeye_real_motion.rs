@@ -1,0 +1,256 @@
+//! Acceptance of the hand-eye stage on real motion (`../shared/data/evo_testdata`): a second
+//! sensor is made from each real trajectory with a known extrinsic and per-step noise of
+//! 0.1 deg / 5 mm (200 poses at 5 Hz, re-based at the first pose), and the default method's
+//! RMSE over 50 trials is compared with the Cramer-Rao bound of the consecutive-pair model.
+
+mod common;
+
+use common::{data_dir, pose_error, resample};
+use lidarcal_core::{se3, Mat6, MotionPair, Trajectory, Vec6};
+use lidarcal_handeye::bound::{fisher_information, rmse_bounds};
+use lidarcal_handeye::mle::full_basis;
+use lidarcal_handeye::residual::PairData;
+use lidarcal_handeye::{calibrate, HandEyeParams};
+use lidarcal_io::read_trajectory;
+use lidarcal_sim::{make_case, CaseParams};
+use nalgebra::DMatrix;
+
+const TRIALS: u64 = 50;
+
+fn load(file: &str) -> Option<Trajectory> {
+    let dir = data_dir()?;
+    let (traj, _) =
+        read_trajectory(&dir.join("evo_testdata").join(file), None, None).expect("read");
+    Some(resample(&traj, 200, 5.0))
+}
+
+fn load_kitti() -> Option<Trajectory> {
+    let dir = data_dir()?.join("evo_testdata");
+    let (traj, _) = read_trajectory(
+        &dir.join("KITTI_00_gt.txt"),
+        None,
+        Some(&dir.join("KITTI_00_gt_times.txt")),
+    )
+    .expect("read");
+    Some(resample(&traj, 200, 5.0))
+}
+
+fn strip(pairs: &[MotionPair]) -> Vec<MotionPair> {
+    pairs
+        .iter()
+        .cloned()
+        .map(|p| MotionPair {
+            a_covariance: None,
+            b_covariance: None,
+            ..p
+        })
+        .collect()
+}
+
+struct Stats {
+    rot: f64,
+    trans: f64,
+    bound_rot: f64,
+    bound_trans: f64,
+}
+
+impl Stats {
+    fn ratios(&self) -> (f64, f64) {
+        (self.rot / self.bound_rot, self.trans / self.bound_trans)
+    }
+}
+
+/// RMSE over trials of the error projected on `basis` (all six directions by default), and
+/// the bound on the same subspace computed from the clean true pairs.
+fn trials(
+    traj: &Trajectory,
+    case: impl Fn(u64) -> CaseParams,
+    with_cov: bool,
+    basis: Option<DMatrix<f64>>,
+) -> Stats {
+    let (mut sr, mut st, mut br, mut bt) = (0.0, 0.0, 0.0, 0.0);
+    let basis_or_full = basis.clone().unwrap_or_else(full_basis);
+    for seed in 0..TRIALS {
+        let p = case(seed + 100);
+        let c = make_case(traj, &p);
+        let input = if with_cov {
+            c.pairs.clone()
+        } else {
+            strip(&c.pairs)
+        };
+        let sol = calibrate(&input, None, &HandEyeParams::default()).expect("calibrate");
+        match &basis {
+            None => {
+                let (er, et) = pose_error(&sol.a_from_b, &p.a_from_b);
+                sr += er * er;
+                st += et * et;
+            }
+            Some(b) => {
+                let e = se3::log(&(p.a_from_b.inverse() * sol.a_from_b));
+                let proj = b * (b.transpose() * nalgebra::DVector::from_column_slice(e.as_slice()));
+                sr += proj.rows(3, 3).norm_squared();
+                st += proj.rows(0, 3).norm_squared();
+            }
+        }
+        // The bound of this trial's clean pairs (the corrupted ones differ from trial to trial).
+        let clean: Vec<PairData> = c
+            .true_pairs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !c.corrupted.contains(k))
+            .map(|(_, q)| PairData::new(q))
+            .collect();
+        let info = fisher_information(&clean, &p.a_from_b, &Mat6::zeros(), &Mat6::zeros());
+        let (r, t) = rmse_bounds(&info, &basis_or_full).unwrap();
+        br += r * r;
+        bt += t * t;
+    }
+    let n = TRIALS as f64;
+    Stats {
+        rot: (sr / n).sqrt(),
+        trans: (st / n).sqrt(),
+        bound_rot: (br / n).sqrt(),
+        bound_trans: (bt / n).sqrt(),
+    }
+}
+
+fn report(name: &str, s: &Stats) {
+    let (r, t) = s.ratios();
+    eprintln!(
+        "{name}: rmse {:.4} deg / {:.2} mm, bound {:.4} deg / {:.2} mm, ratio {r:.3} / {t:.3}",
+        s.rot.to_degrees(),
+        s.trans * 1e3,
+        s.bound_rot.to_degrees(),
+        s.bound_trans * 1e3
+    );
+}
+
+#[test]
+fn six_dof_motion_reaches_the_bound_with_and_without_covariances() {
+    for file in ["V102_groundtruth.csv", "fr2_desk_groundtruth.txt"] {
+        let Some(traj) = load(file) else { return };
+        for with_cov in [true, false] {
+            let s = trials(
+                &traj,
+                |seed| CaseParams {
+                    seed,
+                    ..Default::default()
+                },
+                with_cov,
+                None,
+            );
+            report(&format!("{file} cov={with_cov}"), &s);
+            let (r, t) = s.ratios();
+            assert!(
+                r <= 1.15 && t <= 1.15,
+                "{file} cov={with_cov}: {r:.3} / {t:.3}"
+            );
+        }
+    }
+}
+
+#[test]
+fn twenty_percent_corrupted_motions_do_not_move_the_answer() {
+    for file in ["V102_groundtruth.csv", "fr2_desk_groundtruth.txt"] {
+        let Some(traj) = load(file) else { return };
+        for with_cov in [true, false] {
+            let s = trials(
+                &traj,
+                |seed| CaseParams {
+                    seed,
+                    outlier_fraction: 0.2,
+                    ..Default::default()
+                },
+                with_cov,
+                None,
+            );
+            report(&format!("{file} 20% outliers cov={with_cov}"), &s);
+            let (r, t) = s.ratios();
+            assert!(
+                r <= 1.5 && t <= 1.5,
+                "{file} outliers cov={with_cov}: {r:.3} / {t:.3}"
+            );
+        }
+    }
+}
+
+#[test]
+fn weighting_by_covariance_pays_when_noise_varies() {
+    for file in ["V102_groundtruth.csv", "fr2_desk_groundtruth.txt"] {
+        let Some(traj) = load(file) else { return };
+        // Noise level varying smoothly between 1x and 10x over the run.
+        let scale: Vec<f64> = (0..199)
+            .map(|k| 10f64.powf(0.5 + 0.5 * (k as f64 * std::f64::consts::TAU / 50.0).sin()))
+            .collect();
+        let case = |seed| CaseParams {
+            seed,
+            noise_scale: Some(scale.clone()),
+            ..Default::default()
+        };
+        let weighted = trials(&traj, case, true, None);
+        let unweighted = trials(&traj, case, false, None);
+        report(&format!("{file} varying noise, weighted"), &weighted);
+        report(&format!("{file} varying noise, unweighted"), &unweighted);
+        assert!(weighted.rot < unweighted.rot && weighted.trans < unweighted.trans);
+        let (r, t) = weighted.ratios();
+        assert!(r <= 1.2 && t <= 1.2, "{file}: {r:.3} / {t:.3}");
+    }
+}
+
+#[test]
+fn planar_kitti_marks_the_vertical_and_meets_the_bound_elsewhere() {
+    let Some(traj) = load_kitti() else { return };
+    let params = CaseParams {
+        seed: 5,
+        ..Default::default()
+    };
+    let c = make_case(&traj, &params);
+    let sol = calibrate(&c.pairs, None, &HandEyeParams::default()).expect("calibrate");
+    let labels: Vec<&str> = sol
+        .observability
+        .unobservable
+        .iter()
+        .map(|d| d.label.as_str())
+        .collect();
+    eprintln!("KITTI unobservable: {labels:?}");
+    assert_eq!(labels.len(), 1, "{labels:?}");
+    assert!(
+        labels[0].starts_with("translation along y")
+            || labels[0].starts_with("translation along -y"),
+        "{labels:?}"
+    );
+    // Held at the initial guess: the reported translation along lidar_a's y equals the initial guess's.
+    let (ty, ty0) = (
+        sol.a_from_b.translation.vector.y,
+        sol.initial_a_from_b.translation.vector.y,
+    );
+    assert!((ty - ty0).abs() < 5e-3, "{ty} vs initial {ty0}");
+    // Observable components within 1.3x of their bound: the bound's basis drops the weakest
+    // direction of the true information.
+    let clean: Vec<PairData> = c.true_pairs.iter().map(PairData::new).collect();
+    let info = fisher_information(&clean, &params.a_from_b, &Mat6::zeros(), &Mat6::zeros());
+    let eig = info.symmetric_eigen();
+    let weakest = eig.eigenvalues.imin();
+    let cols: Vec<Vec6> = (0..6)
+        .filter(|&k| k != weakest)
+        .map(|k| eig.eigenvectors.column(k).into_owned())
+        .collect();
+    let basis = DMatrix::from_fn(6, 5, |r, k| cols[k][r]);
+    for with_cov in [true, false] {
+        let s = trials(
+            &traj,
+            |seed| CaseParams {
+                seed,
+                ..Default::default()
+            },
+            with_cov,
+            Some(basis.clone()),
+        );
+        report(&format!("KITTI 00 observable part cov={with_cov}"), &s);
+        let (r, t) = s.ratios();
+        assert!(
+            r <= 1.3 && t <= 1.3,
+            "KITTI cov={with_cov}: {r:.3} / {t:.3}"
+        );
+    }
+}
