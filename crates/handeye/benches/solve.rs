@@ -9,12 +9,30 @@ use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
     let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 10_001, 5.0, 0.0);
-    let case = make_case(&traj, &CaseParams { outlier_fraction: 0.05, ..Default::default() });
-    let stripped: Vec<_> = case.pairs.iter().map(|p| lidarcal_core::MotionPair { a_covariance: None, b_covariance: None, ..p.clone() }).collect();
+    let case = make_case(
+        &traj,
+        &CaseParams {
+            outlier_fraction: 0.05,
+            ..Default::default()
+        },
+    );
+    let stripped: Vec<_> = case
+        .pairs
+        .iter()
+        .map(|p| lidarcal_core::MotionPair {
+            a_covariance: None,
+            b_covariance: None,
+            ..p.clone()
+        })
+        .collect();
     let mut group = c.benchmark_group("handeye");
     group.sample_size(20);
-    group.bench_function("mle_10k_pairs_with_covariance", |b| b.iter(|| calibrate(black_box(&case.pairs), None, &HandEyeParams::default()).unwrap()));
-    group.bench_function("mle_10k_pairs_estimated_noise", |b| b.iter(|| calibrate(black_box(&stripped), None, &HandEyeParams::default()).unwrap()));
+    group.bench_function("mle_10k_pairs_with_covariance", |b| {
+        b.iter(|| calibrate(black_box(&case.pairs), None, &HandEyeParams::default()).unwrap())
+    });
+    group.bench_function("mle_10k_pairs_estimated_noise", |b| {
+        b.iter(|| calibrate(black_box(&stripped), None, &HandEyeParams::default()).unwrap())
+    });
     group.finish();
 }
 

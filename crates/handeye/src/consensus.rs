@@ -24,6 +24,9 @@ use rand_chacha::ChaCha8Rng;
 /// rather than noise.
 const CONSENSUS_TRUNCATION: f64 = 1e-4;
 
+/// Most pairs the final refit of the consensus uses.
+const REFIT_MAX_PAIRS: usize = 1000;
+
 /// Parameters of [`consensus`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConsensusParams {
@@ -47,8 +50,8 @@ pub struct ConsensusParams {
 impl Default for ConsensusParams {
     fn default() -> Self {
         Self {
-            hypotheses: 96,
-            score_subset: 400,
+            hypotheses: 64,
+            score_subset: 300,
             screw_angle_tol_deg: 2.0,
             screw_pitch_tol_m: 0.1,
             score_length_m: 1.0,
@@ -81,16 +84,15 @@ fn hypothesis(pairs: &[&PairData], params: &ConsensusParams) -> Option<Pose> {
     let r = kabsch(&h)?;
     let t = solve_translation(pairs, &r, params.translation_ridge)?;
     let start = pose_from(&r, &t);
-    let owned: Vec<PairData> = pairs.iter().map(|p| (*p).clone()).collect();
     // Unweighted: rotation residuals scaled to metres by score_length_m.
     let l2 = params.score_length_m * params.score_length_m;
-    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
+    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); pairs.len()];
     let lm = LmParams {
         max_iterations: 15,
         truncation: CONSENSUS_TRUNCATION,
         ..Default::default()
     };
-    let out = refine(&owned, &w, &start, &full_basis(), Kernel::None, &lm);
+    let out = refine(pairs, &w, &start, &full_basis(), Kernel::None, &lm);
     Some(out.a_from_b)
 }
 
@@ -107,8 +109,8 @@ fn scores(all: &[PairData], subset: &[usize], x: &Pose, length: f64) -> Vec<f64>
 }
 
 fn median_of(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    let mid = v.len() / 2;
+    *v.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
 /// The consensus estimate of `a_from_b` from the informative pairs `candidates` (indices into
@@ -175,13 +177,18 @@ fn refit_on_better_half(
         .zip(&s)
         .filter(|(_, v)| **v <= med)
         .map(|(&i, _)| &all[i])
+        .collect::<Vec<_>>();
+    // An initial guess needs no more than REFIT_MAX_PAIRS pairs (evenly spaced).
+    let step = (good.len() as f64 / REFIT_MAX_PAIRS as f64).max(1.0);
+    let good: Vec<&PairData> = (0..good.len().min(REFIT_MAX_PAIRS))
+        .map(|k| good[(k as f64 * step) as usize])
         .collect();
-    let owned: Vec<PairData> = good.iter().map(|p| (*p).clone()).collect();
     let l2 = params.score_length_m * params.score_length_m;
-    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); owned.len()];
+    let w = vec![Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l2, l2, l2)); good.len()];
     let lm = LmParams {
+        max_iterations: 8,
         truncation: CONSENSUS_TRUNCATION,
         ..Default::default()
     };
-    Some(refine(&owned, &w, x, &full_basis(), Kernel::None, &lm).a_from_b)
+    Some(refine(&good, &w, x, &full_basis(), Kernel::None, &lm).a_from_b)
 }

@@ -9,7 +9,7 @@
 //! `E|r_r|^2 = s_r^2 tr(M_r,rr)` and `E|r_t|^2 = s_r^2 tr(M_r,tt) + s_t^2 tr(M_t,tt)`.
 
 use crate::residual::{noise_jacobians, residual, PairData, XData};
-use lidarcal_core::{Mat6, Vec6};
+use lidarcal_core::{Mat3, Mat6, Vec6};
 
 /// Median of chi-square with 3 degrees of freedom, divided by 3.
 const CHI2_3_MEDIAN_PER_DOF: f64 = 2.365_973_884 / 3.0;
@@ -57,8 +57,44 @@ impl NoiseModel {
                 (s, s)
             }
         };
-        ja * sa * ja.transpose() + jb * sb * jb.transpose()
+        sandwich_a(&ja, &sa) + sandwich_b(&jb, &sb)
     }
+}
+
+fn block(m: &Mat6, r: usize, c: usize) -> Mat3 {
+    m.fixed_view::<3, 3>(r, c).into()
+}
+
+fn assemble(tt: &Mat3, tr: &Mat3, rr: &Mat3) -> Mat6 {
+    let mut out = Mat6::zeros();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(tt);
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(tr);
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&tr.transpose());
+    out.fixed_view_mut::<3, 3>(3, 3).copy_from(rr);
+    out
+}
+
+/// `J S J^T` for `J = [[P, Q], [0, U]]` (the structure of `dr/d(A)`), `S` symmetric.
+fn sandwich_a(j: &Mat6, s: &Mat6) -> Mat6 {
+    let (p, q, u) = (block(j, 0, 0), block(j, 0, 3), block(j, 3, 3));
+    let (s11, s12, s22) = (block(s, 0, 0), block(s, 0, 3), block(s, 3, 3));
+    let top = p * s11 + q * s12.transpose(); // rows of J S, first block column
+    let top2 = p * s12 + q * s22; // second block column
+    let tt = top * p.transpose() + top2 * q.transpose();
+    let tr = top2 * u.transpose();
+    let rr = u * s22 * u.transpose();
+    assemble(&tt, &tr, &rr)
+}
+
+/// `J S J^T` for block-diagonal `J = [[P, 0], [0, U]]` (the structure of `dr/d(B)`).
+fn sandwich_b(j: &Mat6, s: &Mat6) -> Mat6 {
+    let (p, u) = (block(j, 0, 0), block(j, 3, 3));
+    let (s11, s12, s22) = (block(s, 0, 0), block(s, 0, 3), block(s, 3, 3));
+    assemble(
+        &(p * s11 * p.transpose()),
+        &(p * s12 * u.transpose()),
+        &(u * s22 * u.transpose()),
+    )
 }
 
 /// Inverse of a covariance, regularised if it is not positive definite.
@@ -74,7 +110,7 @@ pub fn information_of(cov: &Mat6) -> Mat6 {
 }
 
 /// Per-pair information matrices (inverse residual covariances) at `x`.
-pub fn weights(pairs: &[PairData], x: &XData, model: &NoiseModel) -> Vec<Mat6> {
+pub fn weights(pairs: &[&PairData], x: &XData, model: &NoiseModel) -> Vec<Mat6> {
     pairs
         .iter()
         .map(|p| {
@@ -111,7 +147,7 @@ fn median(v: &mut [f64]) -> f64 {
 /// `robust` uses medians (for a first estimate with outliers still present); otherwise
 /// means, corrected for the six estimated parameters.
 pub fn estimate_isotropic(
-    pairs: &[PairData],
+    pairs: &[&PairData],
     used: &[usize],
     x: &XData,
     robust: bool,
@@ -165,4 +201,42 @@ pub fn estimate_variance_factor(chi2: &[f64], robust: bool) -> f64 {
         chi2.iter().sum::<f64>() / (6.0 * n - 6.0).max(1.0)
     };
     factor.max(1e-12)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::residual::{noise_jacobians, residual, PairData, XData};
+    use lidarcal_core::{se3, MotionPair};
+
+    #[test]
+    fn structured_sandwich_matches_dense() {
+        let x = se3::exp(&Vec6::new(0.3, -0.2, 0.5, 0.4, -0.1, 0.8));
+        let a = se3::exp(&Vec6::new(0.7, 0.1, -0.4, 0.2, -0.5, 0.84));
+        let b = x.inverse() * a * x * se3::exp(&Vec6::new(0.01, 0.0, 0.02, 0.003, -0.002, 0.001));
+        let s = Mat6::from_fn(|r, c| {
+            if r == c {
+                1.0 + r as f64
+            } else {
+                0.1 * (r + c) as f64
+            }
+        });
+        let p = PairData::new(&MotionPair {
+            t0_s: 0.0,
+            t1_s: 1.0,
+            a_motion: a,
+            b_motion: b,
+            a_covariance: Some(s),
+            b_covariance: Some(s * 2.0),
+        });
+        let xd = XData::new(&x);
+        let r = residual(&p, &xd);
+        let (ja, jb) = noise_jacobians(&p, &xd, &r);
+        let dense = ja * s * ja.transpose() + jb * (s * 2.0) * jb.transpose();
+        let fast = NoiseModel::Given {
+            variance_factor: 1.0,
+        }
+        .residual_covariance(&p, &xd, &r);
+        assert!((dense - fast).norm() < 1e-12 * dense.norm());
+    }
 }

@@ -2,7 +2,7 @@
 //! observability, covariance and the seed's evaluation table.
 
 use crate::error::HandEyeError;
-use crate::loop_consistency::loop_stats;
+use crate::loop_consistency::{loop_stats, pair_variances};
 use crate::mle::{full_basis, mahalanobis_sq, normal_equations, refine};
 use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
 use crate::observability::{analyse, ObservabilityReport};
@@ -98,10 +98,9 @@ pub fn calibrate(
             |p| p.a_from_b,
         );
         initial = start;
-        let inlier_data: Vec<PairData> = used.iter().map(|p| (*p).clone()).collect();
-        let w = weights(&inlier_data, &XData::new(&start), &refined.model);
+        let w = weights(&used, &XData::new(&start), &refined.model);
         let out = refine(
-            &inlier_data,
+            &used,
             &w,
             &start,
             &report.observable_basis,
@@ -112,6 +111,7 @@ pub fn calibrate(
     };
     let (covariance, observable_covariance) =
         covariance_of(&refined.information, &report, prior, &refined.model);
+    let variances = pair_variances(&used, &a_from_b, &refined.model);
     let counts = PairCounts {
         used: refined.inliers.len(),
         rejected_by_covariance: sel.rejected_by_covariance,
@@ -123,8 +123,8 @@ pub fn calibrate(
         initial_a_from_b: initial,
         covariance,
         observable_covariance,
-        loop_initial: loop_stats(&used, &initial, &refined.model),
-        loop_final: loop_stats(&used, &a_from_b, &refined.model),
+        loop_initial: loop_stats(&used, &initial, &variances),
+        loop_final: loop_stats(&used, &a_from_b, &variances),
         observability: report,
         counts,
         noise: refined.model,
@@ -201,7 +201,8 @@ fn noise_model(
 ) -> NoiseModel {
     let xd = XData::new(x);
     if !given {
-        return estimate_isotropic(data, idx, &xd, robust);
+        let refs: Vec<&PairData> = data.iter().collect();
+        return estimate_isotropic(&refs, idx, &xd, robust);
     }
     let unit = NoiseModel::Given {
         variance_factor: 1.0,
@@ -221,8 +222,8 @@ fn noise_model(
     }
 }
 
-fn subset(data: &[PairData], idx: &[usize]) -> Vec<PairData> {
-    idx.iter().map(|&i| data[i].clone()).collect()
+fn subset<'a>(data: &'a [PairData], idx: &[usize]) -> Vec<&'a PairData> {
+    idx.iter().map(|&i| &data[i]).collect()
 }
 
 fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refined {
@@ -256,11 +257,12 @@ fn robust_refine(
 ) -> Result<Refined, HandEyeError> {
     const FIRST_ROUND_GATE_FACTOR: f64 = 10.0;
     let mut x = *initial;
-    let mut model = noise_model(data, usable, &x, given, true);
-    let mut inliers = usable.to_vec();
-    let mut converged = false;
     let all = subset(data, usable);
+    let (mut model, mut w_all) = initial_model_and_weights(&all, &x, given);
+    let mut inliers: Vec<usize> = Vec::new();
+    let mut converged = false;
     let mut cov_x: Option<Mat6> = None;
+    let mut information = Mat6::zeros();
     for round in 0..params.reweighting_rounds.max(1) {
         let gate = params.outlier_chi2
             * if round == 0 {
@@ -268,7 +270,17 @@ fn robust_refine(
             } else {
                 1.0
             };
-        inliers = gate_inliers(&all, usable, &x, &model, cov_x.as_ref(), gate);
+        if round > 0 {
+            // Cheap check with the previous weights first: a stable inlier set ends the loop.
+            let keep = gate_inliers(&all, &w_all, &x, &model, cov_x.as_ref(), gate);
+            if round > 1 && keep.iter().map(|&k| usable[k]).eq(inliers.iter().copied()) {
+                break; // the last refinement already used exactly these pairs
+            }
+            w_all = weights(&all, &XData::new(&x), &model);
+        }
+        let keep = gate_inliers(&all, &w_all, &x, &model, cov_x.as_ref(), gate);
+        let gated: Vec<usize> = keep.iter().map(|&k| usable[k]).collect();
+        inliers = gated;
         if inliers.len() < params.min_informative_pairs {
             return Err(HandEyeError::NoConsensus(format!(
                 "only {} of {} pairs agree with the best hypothesis",
@@ -276,19 +288,27 @@ fn robust_refine(
                 usable.len()
             )));
         }
-        let sub = subset(data, &inliers);
-        let wi = weights(&sub, &XData::new(&x), &model);
+        let sub: Vec<&PairData> = keep.iter().map(|&k| all[k]).collect();
+        let wi: Vec<Mat6> = keep.iter().map(|&k| w_all[k]).collect();
         let out = refine(&sub, &wi, &x, &full_basis(), params.kernel, &params.lm);
         x = out.a_from_b;
         converged = out.converged;
-        model = noise_model(data, &inliers, &x, given, false);
-        let w = weights(&sub, &XData::new(&x), &model);
-        let (h, _) = normal_equations(&sub, &w, &x, params.kernel);
-        cov_x = h.pseudo_inverse(1e-12 * h.norm()).ok();
+        let before = model;
+        model = noise_model_fast(&sub, &wi, &x, &before, given);
+        let ratio = model_ratio(&before, &model);
+        information = out.information / ratio;
+        cov_x = out
+            .information
+            .pseudo_inverse(1e-12 * out.information.norm())
+            .ok()
+            .map(|c| c * ratio);
     }
-    let sub = subset(data, &inliers);
-    let w = weights(&sub, &XData::new(&x), &model);
-    let (information, _) = normal_equations(&sub, &w, &x, params.kernel);
+    if !given {
+        // The two isotropic levels do not scale the information by one factor: recompute.
+        let sub = subset(data, &inliers);
+        let w = weights(&sub, &XData::new(&x), &model);
+        information = normal_equations(&sub, &w, &x, params.kernel).0;
+    }
     Ok(Refined {
         a_from_b: x,
         outliers: usable.len() - inliers.len(),
@@ -299,28 +319,108 @@ fn robust_refine(
     })
 }
 
-/// Indices (from `usable`, parallel to `all`) whose predictive chi-square is within `gate`.
+/// The first noise model (robust, at the consensus estimate) and the weights it gives.
+fn initial_model_and_weights(all: &[&PairData], x: &Pose, given: bool) -> (NoiseModel, Vec<Mat6>) {
+    let xd = XData::new(x);
+    if !given {
+        let idx: Vec<usize> = (0..all.len()).collect();
+        let model = estimate_isotropic(all, &idx, &xd, true);
+        return (model, weights(all, &xd, &model));
+    }
+    let unit = weights(
+        all,
+        &xd,
+        &NoiseModel::Given {
+            variance_factor: 1.0,
+        },
+    );
+    let chi2: Vec<f64> = all
+        .iter()
+        .zip(&unit)
+        .map(|(p, w)| mahalanobis_sq(&residual(p, &xd), w))
+        .collect();
+    let factor = estimate_variance_factor(&chi2, true);
+    (
+        NoiseModel::Given {
+            variance_factor: factor,
+        },
+        unit.into_iter().map(|w| w / factor).collect(),
+    )
+}
+
+/// How much larger the new model's variances are than the old one's (for rescaling a
+/// covariance computed with the old weights).
+fn model_ratio(old: &NoiseModel, new: &NoiseModel) -> f64 {
+    match (old, new) {
+        (NoiseModel::Given { variance_factor: a }, NoiseModel::Given { variance_factor: b }) => {
+            b / a
+        }
+        (
+            NoiseModel::Isotropic {
+                rot_std_rad: r0,
+                trans_std_m: t0,
+            },
+            NoiseModel::Isotropic {
+                rot_std_rad: r1,
+                trans_std_m: t1,
+            },
+        ) => ((r1 / r0).powi(2)).max((t1 / t0).powi(2)),
+        _ => 1.0,
+    }
+}
+
+/// Re-estimate the noise on the inliers `sub`, reusing their weights `w` (computed with
+/// `model`) for the variance factor of given covariances.
+fn noise_model_fast(
+    sub: &[&PairData],
+    w: &[Mat6],
+    x: &Pose,
+    model: &NoiseModel,
+    given: bool,
+) -> NoiseModel {
+    let xd = XData::new(x);
+    if !given {
+        let idx: Vec<usize> = (0..sub.len()).collect();
+        return estimate_isotropic(sub, &idx, &xd, false);
+    }
+    let factor = match model {
+        NoiseModel::Given { variance_factor } => *variance_factor,
+        NoiseModel::Isotropic { .. } => 1.0,
+    };
+    let chi2: Vec<f64> = sub
+        .iter()
+        .zip(w)
+        .map(|(p, w)| mahalanobis_sq(&residual(p, &xd), w) * factor)
+        .collect();
+    NoiseModel::Given {
+        variance_factor: estimate_variance_factor(&chi2, false),
+    }
+}
+
+/// Positions in `all` whose chi-square is within `gate`. A pair over the gate with the plain
+/// weights gets a second chance with its predictive covariance (the estimate's own
+/// uncertainty added), which only ever lowers the chi-square.
 fn gate_inliers(
-    all: &[PairData],
-    usable: &[usize],
+    all: &[&PairData],
+    w: &[Mat6],
     x: &Pose,
     model: &NoiseModel,
     cov_x: Option<&Mat6>,
     gate: f64,
 ) -> Vec<usize> {
     let xd = XData::new(x);
-    usable
-        .iter()
-        .zip(all)
-        .filter(|(_, p)| {
-            let (r, j) = crate::residual::residual_and_jacobian(p, &xd);
-            let mut s = model.residual_covariance(p, &xd, &r);
-            if let Some(c) = cov_x {
-                s += j * c * j.transpose();
+    (0..all.len())
+        .filter(|&k| {
+            let p = &all[k];
+            let r = residual(p, &xd);
+            if mahalanobis_sq(&r, &w[k]) <= gate {
+                return true;
             }
+            let Some(c) = cov_x else { return false };
+            let (r, j) = crate::residual::residual_and_jacobian(p, &xd);
+            let s = model.residual_covariance(p, &xd, &r) + j * c * j.transpose();
             mahalanobis_sq(&r, &crate::noise::information_of(&s)) <= gate
         })
-        .map(|(&i, _)| i)
         .collect()
 }
 

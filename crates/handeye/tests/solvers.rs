@@ -11,17 +11,31 @@ use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
 
 fn error(est: &Pose, truth: &Pose) -> (f64, f64) {
     let e = se3::log(&(truth.inverse() * est));
-    (e.fixed_rows::<3>(3).norm(), (est.translation.vector - truth.translation.vector).norm())
+    (
+        e.fixed_rows::<3>(3).norm(),
+        (est.translation.vector - truth.translation.vector).norm(),
+    )
 }
 
 fn noise_free(profile: MotionProfile) -> (Vec<MotionPair>, Pose) {
     let traj = smooth_trajectory(profile, 120, 5.0, 0.0);
-    let params = CaseParams { rot_std_rad: 0.0, trans_std_m: 0.0, ..Default::default() };
+    let params = CaseParams {
+        rot_std_rad: 0.0,
+        trans_std_m: 0.0,
+        ..Default::default()
+    };
     (make_case(&traj, &params).pairs, params.a_from_b)
 }
 
 fn without_covariance(pairs: &[MotionPair]) -> Vec<MotionPair> {
-    pairs.iter().map(|p| MotionPair { a_covariance: None, b_covariance: None, ..p.clone() }).collect()
+    pairs
+        .iter()
+        .map(|p| MotionPair {
+            a_covariance: None,
+            b_covariance: None,
+            ..p.clone()
+        })
+        .collect()
 }
 
 #[test]
@@ -29,12 +43,26 @@ fn every_solver_recovers_noise_free_extrinsic_exactly() {
     let (pairs, truth) = noise_free(MotionProfile::Smooth6Dof);
     for name in Method::NAMES {
         for cov in [true, false] {
-            let input = if cov { pairs.clone() } else { without_covariance(&pairs) };
-            let params = HandEyeParams { method: Method::from_name(name).unwrap(), ..Default::default() };
+            let input = if cov {
+                pairs.clone()
+            } else {
+                without_covariance(&pairs)
+            };
+            let params = HandEyeParams {
+                method: Method::from_name(name).unwrap(),
+                ..Default::default()
+            };
             let sol = calibrate(&input, None, &params).unwrap_or_else(|e| panic!("{name}: {e}"));
             let (er, et) = error(&sol.a_from_b, &truth);
-            assert!(er < 1e-9 && et < 1e-9, "{name} (cov {cov}): {er:e} rad, {et:e} m");
-            assert!(sol.observability.unobservable.is_empty(), "{name}: {:?}", sol.observability.unobservable);
+            assert!(
+                er < 1e-9 && et < 1e-9,
+                "{name} (cov {cov}): {er:e} rad, {et:e} m"
+            );
+            assert!(
+                sol.observability.unobservable.is_empty(),
+                "{name}: {:?}",
+                sol.observability.unobservable
+            );
         }
     }
 }
@@ -42,9 +70,18 @@ fn every_solver_recovers_noise_free_extrinsic_exactly() {
 #[test]
 fn closed_forms_on_three_pairs() {
     let (pairs, truth) = noise_free(MotionProfile::Smooth6Dof);
-    let data: Vec<PairData> = [3, 40, 77].iter().map(|&k| PairData::new(&pairs[k])).collect();
+    let data: Vec<PairData> = [3, 40, 77]
+        .iter()
+        .map(|&k| PairData::new(&pairs[k]))
+        .collect();
     let refs: Vec<&PairData> = data.iter().collect();
-    for c in [ClosedForm::Tsai, ClosedForm::Park, ClosedForm::Daniilidis, ClosedForm::Shiu, ClosedForm::Horaud] {
+    for c in [
+        ClosedForm::Tsai,
+        ClosedForm::Park,
+        ClosedForm::Daniilidis,
+        ClosedForm::Shiu,
+        ClosedForm::Horaud,
+    ] {
         let est = c.solve(&refs).unwrap();
         let (er, et) = error(&est, &truth);
         assert!(er < 1e-9 && et < 1e-9, "{}: {er:e} {et:e}", c.name());
@@ -56,7 +93,12 @@ fn closed_forms_report_parallel_axes_instead_of_a_number() {
     let (pairs, _) = noise_free(MotionProfile::Planar);
     let data: Vec<PairData> = pairs.iter().map(PairData::new).collect();
     let refs: Vec<&PairData> = data.iter().collect();
-    for c in [ClosedForm::Tsai, ClosedForm::Park, ClosedForm::Horaud, ClosedForm::Daniilidis] {
+    for c in [
+        ClosedForm::Tsai,
+        ClosedForm::Park,
+        ClosedForm::Horaud,
+        ClosedForm::Daniilidis,
+    ] {
         // Either an error, or a pose; never a panic. Tsai's normal matrix is singular here.
         let _ = c.solve(&refs);
     }
@@ -69,14 +111,27 @@ fn trials(n: u64, case: impl Fn(u64) -> CaseParams, strip: bool) -> (f64, f64) {
     for seed in 0..n {
         let p = case(seed);
         let c = make_case(&traj, &p);
-        let input = if strip { without_covariance(&c.pairs) } else { c.pairs.clone() };
+        let input = if strip {
+            without_covariance(&c.pairs)
+        } else {
+            c.pairs.clone()
+        };
         let sol = calibrate(&input, None, &HandEyeParams::default()).unwrap();
         let (er, et) = error(&sol.a_from_b, &p.a_from_b);
         sr += er * er;
         st += et * et;
-        let clean: Vec<PairData> =
-            c.true_pairs.iter().enumerate().filter(|(k, _)| !c.corrupted.contains(k)).map(|(_, q)| PairData::new(q)).collect();
-        let (r, t) = rmse_bounds(&fisher_information(&clean, &p.a_from_b, &Mat6::zeros(), &Mat6::zeros()), &full_basis()).unwrap();
+        let clean: Vec<PairData> = c
+            .true_pairs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !c.corrupted.contains(k))
+            .map(|(_, q)| PairData::new(q))
+            .collect();
+        let (r, t) = rmse_bounds(
+            &fisher_information(&clean, &p.a_from_b, &Mat6::zeros(), &Mat6::zeros()),
+            &full_basis(),
+        )
+        .unwrap();
         br += r * r;
         bt += t * t;
     }
@@ -86,7 +141,14 @@ fn trials(n: u64, case: impl Fn(u64) -> CaseParams, strip: bool) -> (f64, f64) {
 #[test]
 fn mle_reaches_the_bound_on_smooth_motion() {
     for strip in [false, true] {
-        let (r, t) = trials(30, |seed| CaseParams { seed, ..Default::default() }, strip);
+        let (r, t) = trials(
+            30,
+            |seed| CaseParams {
+                seed,
+                ..Default::default()
+            },
+            strip,
+        );
         eprintln!("strip_cov={strip}: {r:.3}x / {t:.3}x of the bound");
         assert!(r < 1.2 && t < 1.2, "{r} {t}");
     }
@@ -94,7 +156,15 @@ fn mle_reaches_the_bound_on_smooth_motion() {
 
 #[test]
 fn mle_ignores_twenty_percent_corrupted_motions() {
-    let (r, t) = trials(20, |seed| CaseParams { seed, outlier_fraction: 0.2, ..Default::default() }, false);
+    let (r, t) = trials(
+        20,
+        |seed| CaseParams {
+            seed,
+            outlier_fraction: 0.2,
+            ..Default::default()
+        },
+        false,
+    );
     eprintln!("20% outliers: {r:.3}x / {t:.3}x of the clean bound");
     assert!(r < 1.5 && t < 1.5, "{r} {t}");
 }
@@ -105,14 +175,29 @@ fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
     let params = CaseParams::default();
     let c = make_case(&traj, &params);
     let sol = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap();
-    let labels: Vec<&str> = sol.observability.unobservable.iter().map(|d| d.label.as_str()).collect();
+    let labels: Vec<&str> = sol
+        .observability
+        .unobservable
+        .iter()
+        .map(|d| d.label.as_str())
+        .collect();
     assert_eq!(labels, ["translation along z of lidar_a"], "{labels:?}");
     assert!(sol.observability.unobservable[0].reason.contains("planar"));
     // Without a prior the undetermined translation is held at zero, not at noise.
-    assert!(sol.a_from_b.translation.vector.z.abs() < 5e-3, "{}", sol.a_from_b.translation.vector.z);
+    assert!(
+        sol.a_from_b.translation.vector.z.abs() < 5e-3,
+        "{}",
+        sol.a_from_b.translation.vector.z
+    );
     // With a prior it is held at the prior's value, and the rest is still estimated.
-    let prior_pose = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.15), params.a_from_b.rotation);
-    let prior = Prior { a_from_b: prior_pose, covariance: None };
+    let prior_pose = Pose::from_parts(
+        nalgebra::Translation3::new(0.0, 0.0, 0.15),
+        params.a_from_b.rotation,
+    );
+    let prior = Prior {
+        a_from_b: prior_pose,
+        covariance: None,
+    };
     let sol = calibrate(&c.pairs, Some(&prior), &HandEyeParams::default()).unwrap();
     let (er, et) = error(&sol.a_from_b, &params.a_from_b);
     assert!(er < 0.5f64.to_radians() && et < 0.02, "{er} {et}");
@@ -122,13 +207,25 @@ fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
 #[test]
 fn pure_translation_is_an_error_that_says_why() {
     let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 50, 5.0, 0.0);
-    let mut c = make_case(&traj, &CaseParams { rot_std_rad: 0.0, ..Default::default() });
+    let mut c = make_case(
+        &traj,
+        &CaseParams {
+            rot_std_rad: 0.0,
+            ..Default::default()
+        },
+    );
     for p in &mut c.pairs {
         p.a_motion.rotation = nalgebra::UnitQuaternion::identity();
         p.b_motion.rotation = nalgebra::UnitQuaternion::identity();
     }
     let err = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap_err();
-    assert!(matches!(err, HandEyeError::TooFewInformativePairs { informative: 0, .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            HandEyeError::TooFewInformativePairs { informative: 0, .. }
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains("without rotation"));
 }
 
@@ -146,7 +243,10 @@ fn too_few_pairs_and_non_finite_pairs_are_errors_not_panics() {
     case.pairs[5].a_motion.translation.vector.x = f64::NAN;
     case.pairs[6].b_covariance = Some(Mat6::from_element(f64::NAN));
     let sol = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
-    assert_eq!(sol.counts.used + sol.counts.uninformative + sol.counts.rejected_as_outliers, 59);
+    assert_eq!(
+        sol.counts.used + sol.counts.uninformative + sol.counts.rejected_as_outliers,
+        59
+    );
     let _ = Vec6::zeros();
 }
 

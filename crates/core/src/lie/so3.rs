@@ -81,8 +81,10 @@ pub fn right_jacobian(phi: &Vec3) -> Mat3 {
 pub fn left_jacobian_inverse(phi: &Vec3) -> Mat3 {
     let theta = phi.norm();
     let k = hat(phi);
-    let c = if theta < SMALL_ANGLE_RAD {
-        1.0 / 12.0 + theta * theta / 720.0
+    let c = if theta < 0.02 {
+        // Series to theta^4; the next term (theta^6 / 1209600) is below 1e-16 here.
+        let t2 = theta * theta;
+        1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     } else {
         // 1/theta^2 - (1 + cos)/(2 theta sin) = 1/theta^2 - cot(theta/2)/(2 theta)
         let half = 0.5 * theta;
