@@ -155,8 +155,8 @@ pub fn estimate_isotropic(
     let mut rot_ratio = Vec::with_capacity(used.len());
     let mut stats = Vec::with_capacity(used.len());
     for &i in used {
-        let r = residual(&pairs[i], x);
-        let (m_r, m_t) = unit_covariances(&pairs[i], x, &r);
+        let r = residual(pairs[i], x);
+        let (m_r, m_t) = unit_covariances(pairs[i], x, &r);
         let (rr2, rt2) = (
             r.fixed_rows::<3>(3).norm_squared(),
             r.fixed_rows::<3>(0).norm_squared(),
