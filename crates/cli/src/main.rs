@@ -21,7 +21,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Extrinsic calibration from two trajectories (hand-eye, AX = XB).
-    Handeye(commands::handeye::HandeyeArgs),
+    Handeye(Box<commands::handeye::HandeyeArgs>),
     /// Run the whole calibration on a built-in simulated rig and compare with the truth.
     Demo(commands::demo::DemoArgs),
 }

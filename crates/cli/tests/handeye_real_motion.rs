@@ -38,11 +38,10 @@ fn load_kitti() -> Option<Trajectory> {
 fn strip(pairs: &[MotionPair]) -> Vec<MotionPair> {
     pairs
         .iter()
-        .cloned()
         .map(|p| MotionPair {
             a_covariance: None,
             b_covariance: None,
-            ..p
+            ..p.clone()
         })
         .collect()
 }

@@ -230,7 +230,17 @@ mod tests {
     fn log_mat_matches_quaternion_log_everywhere() {
         let axis = Vec3::new(0.3, -0.8, 0.52).normalize();
         for angle in [
-            0.0, 1e-9, 1e-5, 1e-4, 2e-4, 0.01, 1.0, 2.9, 3.0, 3.1, std::f64::consts::PI - 1e-6,
+            0.0,
+            1e-9,
+            1e-5,
+            1e-4,
+            2e-4,
+            0.01,
+            1.0,
+            2.9,
+            3.0,
+            3.1,
+            std::f64::consts::PI - 1e-6,
         ] {
             let q = so3::exp(&(axis * angle));
             let m = q.to_rotation_matrix().into_inner();
