@@ -24,9 +24,13 @@ const SYMMETRY_TOL: f64 = 1e-6;
 
 /// Read a covariance file, sorted by time.
 pub fn read_covariances(path: &Path) -> Result<Vec<StampedCovariance>, IoError> {
-    let text = read_text(path)?;
+    parse_covariances(path, &read_text(path)?)
+}
+
+/// Parse covariance text; `path` only names the source in messages.
+pub fn parse_covariances(path: &Path, text: &str) -> Result<Vec<StampedCovariance>, IoError> {
     let mut out = Vec::new();
-    for l in data_lines(path, &text)? {
+    for l in data_lines(path, text)? {
         if l.fields.len() != 37 {
             return Err(parse_error(path, l.line, format!("{} fields, expected 37: timestamp and the 36 entries of a row-major 6x6 covariance", l.fields.len())));
         }

@@ -8,4 +8,6 @@ pub mod result_json;
 pub mod trajectory;
 
 pub use error::IoError;
-pub use trajectory::{read_trajectory, write_tum, TrajectoryFormat, TrajectoryReport};
+pub use trajectory::{
+    parse_trajectory, read_trajectory, write_tum, TrajectoryFormat, TrajectoryReport,
+};

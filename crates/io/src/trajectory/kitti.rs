@@ -11,7 +11,7 @@ use std::path::Path;
 /// Largest accepted `|R^T R - I|` of a pose matrix.
 const ORTHONORMAL_TOL: f64 = 1e-3;
 
-fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
+pub(crate) fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
     let text = read_text(path)?;
     let lines = data_lines(path, &text)?;
     lines
@@ -30,12 +30,11 @@ fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
 pub(crate) fn parse(
     path: &Path,
     lines: &[DataLine],
-    times: Option<&Path>,
+    times: Option<(&Path, &[f64])>,
     report: &mut TrajectoryReport,
 ) -> Result<Vec<RawPose>, IoError> {
     let times = match times {
-        Some(t) => {
-            let v = read_times(t)?;
+        Some((t, v)) => {
             if v.len() != lines.len() {
                 return Err(invalid(
                     t,
@@ -47,7 +46,7 @@ pub(crate) fn parse(
                     ),
                 ));
             }
-            v
+            v.to_vec()
         }
         None => {
             report.synthetic_times = true;

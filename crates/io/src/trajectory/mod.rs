@@ -179,7 +179,7 @@ pub(crate) fn pose_from_quaternion(
     if (n - 1.0).abs() > QUATERNION_NORM_TOL {
         return Err(parse_error(path, line, format!("quaternion norm {n:.6} is far from 1: expected a unit quaternion (check the field order)")));
     }
-    if (n - 1.0).abs() > 1e-9 {
+    if (n - 1.0).abs() > 1e-6 {
         report.normalised_quaternions += 1;
     }
     Ok(Pose::from_parts(
@@ -196,22 +196,50 @@ pub fn read_trajectory(
     kitti_times: Option<&Path>,
 ) -> Result<(Trajectory, TrajectoryReport), IoError> {
     let text = read_text(path)?;
+    let times = kitti_times
+        .map(|t| kitti::read_times(t).map(|v| (t, v)))
+        .transpose()?;
+    parse_trajectory(
+        path,
+        &text,
+        format,
+        times.as_ref().map(|(p, v)| (*p, v.as_slice())),
+    )
+}
+
+/// Parse trajectory text; `path` only names the source in messages. `kitti_times` is the
+/// times file's path and its values.
+pub fn parse_trajectory(
+    path: &Path,
+    text: &str,
+    format: Option<TrajectoryFormat>,
+    kitti_times: Option<(&Path, &[f64])>,
+) -> Result<(Trajectory, TrajectoryReport), IoError> {
     let format = match format {
         Some(f) => f,
-        None => TrajectoryFormat::detect(path, &text)?,
+        None => TrajectoryFormat::detect(path, text)?,
     };
     let mut report = TrajectoryReport {
         format: Some(format),
         ..Default::default()
     };
-    let lines = data_lines(path, &text)?;
+    let lines = data_lines(path, text)?;
+    if lines.is_empty() {
+        return Err(invalid(
+            path,
+            "no data lines: the file is empty or only comments",
+        ));
+    }
     let raw = match format {
         TrajectoryFormat::Tum | TrajectoryFormat::EthzCsv => tum::parse(path, &lines, &mut report)?,
         TrajectoryFormat::Euroc => euroc::parse(path, &lines, &mut report)?,
         TrajectoryFormat::Kitti => kitti::parse(path, &lines, kitti_times, &mut report)?,
     };
     if raw.is_empty() {
-        return Err(invalid(path, "no usable poses"));
+        return Err(invalid(
+            path,
+            "no usable poses: every line was skipped (see the warnings)",
+        ));
     }
     let (traj, sort) = Trajectory::from_unsorted(
         raw.into_iter()
