@@ -1,0 +1,371 @@
+//! `lidarcal handeye` and `lidarcal demo` end to end, through the binary: output files, exit
+//! codes and the messages users see on bad input.
+
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::Trajectory;
+use lidarcal_io::covariance::{write_covariances, StampedCovariance};
+use lidarcal_io::write_tum;
+use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn lidarcal(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lidarcal"))
+        .args(args)
+        .output()
+        .expect("run lidarcal")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Write a case to `dir` and return the paths (a.tum, b.tum, a.cov, b.cov).
+fn write_case(dir: &Path, profile: MotionProfile, n: usize, shift_b_s: f64) -> [PathBuf; 4] {
+    let traj = smooth_trajectory(profile, n, 5.0, 100.0);
+    let case = make_case(&traj, &CaseParams::default());
+    let shifted = Trajectory {
+        poses: case
+            .b
+            .poses
+            .iter()
+            .map(|p| StampedPose {
+                t_s: p.t_s + shift_b_s,
+                ..*p
+            })
+            .collect(),
+    };
+    let paths = ["a.tum", "b.tum", "a.cov", "b.cov"].map(|f| dir.join(f));
+    write_tum(&paths[0], &case.a).unwrap();
+    write_tum(&paths[1], &shifted).unwrap();
+    for (k, path) in paths[2..].iter().enumerate() {
+        let rows: Vec<StampedCovariance> = case
+            .pairs
+            .iter()
+            .map(|p| StampedCovariance {
+                t_s: p.t1_s + if k == 1 { shift_b_s } else { 0.0 },
+                covariance: if k == 0 {
+                    p.a_covariance
+                } else {
+                    p.b_covariance
+                }
+                .unwrap(),
+            })
+            .collect();
+        write_covariances(path, &rows).unwrap();
+    }
+    paths
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn handeye_writes_the_result_schema_and_a_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, ca, cb] = write_case(dir.path(), MotionProfile::Smooth6Dof, 150, 0.0);
+    let out = dir.path().join("result.json");
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&cb),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("lidar_b in lidar_a (method mle)") && t.contains("all 6 directions determined"),
+        "{t}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    for key in [
+        "parent_frame",
+        "child_frame",
+        "translation_m",
+        "rotation_xyzw",
+        "rotation_rpy_deg",
+        "time_offset_s",
+        "covariance",
+        "observability",
+        "method",
+        "pairs",
+        "loop_consistency",
+    ] {
+        assert!(json.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(json["observability"]["degenerate"], false);
+    assert_eq!(json["covariance"].as_array().unwrap().len(), 6);
+    for key in [
+        "used",
+        "rejected_by_covariance",
+        "rejected_as_outliers",
+        "uninformative",
+    ] {
+        assert!(json["pairs"].get(key).is_some(), "missing pairs.{key}");
+    }
+    for key in [
+        "rmse_rot_rad",
+        "rmse_trans_m",
+        "weighted_rmse_rot",
+        "weighted_rmse_trans",
+        "initial",
+        "final",
+    ] {
+        assert!(
+            json["loop_consistency"].get(key).is_some(),
+            "missing loop_consistency.{key}"
+        );
+    }
+    let t = json["translation_m"].as_array().unwrap();
+    assert!((t[0].as_f64().unwrap() - 0.3).abs() < 0.02, "{t:?}");
+}
+
+#[test]
+fn every_method_runs_and_unknown_ones_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, _, _] = write_case(dir.path(), MotionProfile::Smooth6Dof, 100, 0.0);
+    for m in ["mle", "tsai", "park", "daniilidis", "shiu", "horaud"] {
+        let o = lidarcal(&[
+            "handeye",
+            "--a",
+            s(&a),
+            "--b",
+            s(&b),
+            "--method",
+            m,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{m}: {}", text(&o));
+        let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(json["method"], m);
+    }
+    let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--method", "magic"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("unknown --method 'magic'") && text(&o).contains("daniilidis"));
+}
+
+#[test]
+fn planar_motion_is_degenerate_but_succeeds_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, ca, cb] = write_case(dir.path(), MotionProfile::Planar, 150, 0.0);
+    let out = dir.path().join("r.json");
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&cb),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("NOT DETERMINED") && text(&o).contains("planar motion"),
+        "{}",
+        text(&o)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["observability"]["degenerate"], true);
+    assert_eq!(
+        json["observability"]["unobservable"][0]["label"],
+        "translation along z of lidar_a"
+    );
+    // A prior sets the undetermined height.
+    let prior = dir.path().join("prior.json");
+    let mut p = json.clone();
+    p["translation_m"][2] = serde_json::json!(0.15);
+    std::fs::write(&prior, p.to_string()).unwrap();
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--prior",
+        s(&prior),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        (r["translation_m"][2].as_f64().unwrap() - 0.15).abs() < 0.01,
+        "{}",
+        r["translation_m"]
+    );
+}
+
+#[test]
+fn bad_inputs_give_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, ca, _] = write_case(dir.path(), MotionProfile::Smooth6Dof, 60, 0.0);
+    // Missing file.
+    let o = lidarcal(&["handeye", "--a", "/no/such/a.tum", "--b", s(&b)]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("/no/such/a.tum: cannot read"),
+        "{}",
+        text(&o)
+    );
+    // Malformed line.
+    let bad = dir.path().join("bad.tum");
+    std::fs::write(
+        &bad,
+        format!("{}1.0 2.0 3.0\n", std::fs::read_to_string(&a).unwrap()),
+    )
+    .unwrap();
+    let o = lidarcal(&["handeye", "--a", s(&bad), "--b", s(&b)]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("bad.tum:62: 3 fields, expected 8"),
+        "{}",
+        text(&o)
+    );
+    // No time overlap.
+    let dir2 = tempfile::tempdir().unwrap();
+    let [a2, b2, _, _] = write_case(dir2.path(), MotionProfile::Smooth6Dof, 60, 1000.0);
+    let o = lidarcal(&["handeye", "--a", s(&a2), "--b", s(&b2)]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no time overlap"), "{}", text(&o));
+    // Fewer than 3 informative pairs.
+    let dir3 = tempfile::tempdir().unwrap();
+    let [a3, b3, _, _] = write_case(dir3.path(), MotionProfile::Smooth6Dof, 3, 0.0);
+    let o = lidarcal(&["handeye", "--a", s(&a3), "--b", s(&b3)]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("only 2 of 2 motion pairs rotate") && text(&o).contains("at least 3"),
+        "{}",
+        text(&o)
+    );
+    // A covariance file for the wrong trajectory.
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&ca),
+    ]);
+    assert!(o.status.success(), "same stamps: accepted ({})", text(&o));
+    let shifted = dir.path().join("shifted.cov");
+    let rows = lidarcal_io::covariance::read_covariances(&ca).unwrap();
+    let moved: Vec<StampedCovariance> = rows
+        .iter()
+        .map(|r| StampedCovariance {
+            t_s: r.t_s + 0.05,
+            ..*r
+        })
+        .collect();
+    write_covariances(&shifted, &moved).unwrap();
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&shifted),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("no row matches a pose stamp"),
+        "{}",
+        text(&o)
+    );
+    // Bad option values.
+    let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--max-dt=-1"]);
+    assert!(!o.status.success() && text(&o).contains("--max-dt must be positive"));
+    let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--format", "xyz"]);
+    assert!(!o.status.success() && text(&o).contains("unknown --format 'xyz'"));
+}
+
+#[test]
+fn duplicate_and_unsorted_stamps_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, _, _] = write_case(dir.path(), MotionProfile::Smooth6Dof, 80, 0.0);
+    let content = std::fs::read_to_string(&a).unwrap();
+    let mut lines: Vec<&str> = content.lines().collect();
+    lines.swap(10, 11);
+    let dup = lines[20].to_string();
+    lines.insert(21, &dup);
+    let a_bad = dir.path().join("a_bad.tum");
+    std::fs::write(&a_bad, lines.join("\n")).unwrap();
+    let o = lidarcal(&["handeye", "--a", s(&a_bad), "--b", s(&b)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("not in time order; sorted")
+            && t.contains("1 poses with a repeated stamp dropped"),
+        "{t}"
+    );
+}
+
+#[test]
+fn different_rates_are_interpolated() {
+    let dir = tempfile::tempdir().unwrap();
+    let traj_a = smooth_trajectory(MotionProfile::Smooth6Dof, 150, 5.0, 50.0);
+    let params = CaseParams {
+        rot_std_rad: 0.0,
+        trans_std_m: 0.0,
+        ..Default::default()
+    };
+    // b at 7 Hz: its poses are the exact truth of b at those instants.
+    let traj_b_world = smooth_trajectory(MotionProfile::Smooth6Dof, 210, 7.0, 50.0);
+    let x = params.a_from_b;
+    let b = Trajectory {
+        poses: traj_b_world
+            .poses
+            .iter()
+            .map(|p| StampedPose {
+                t_s: p.t_s,
+                world_from_sensor: p.world_from_sensor * x,
+            })
+            .collect(),
+    };
+    let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+    write_tum(&pa, &traj_a).unwrap();
+    write_tum(&pb, &b).unwrap();
+    let o = lidarcal(&["handeye", "--a", s(&pa), "--b", s(&pb), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("interpolated on SE(3)"), "{}", text(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = r["translation_m"].as_array().unwrap();
+    // Interpolating 7 Hz poses of smooth motion is accurate to millimetres.
+    assert!(
+        (t[0].as_f64().unwrap() - 0.3).abs() < 0.01 && (t[1].as_f64().unwrap() + 0.2).abs() < 0.01,
+        "{t:?}"
+    );
+}
+
+#[test]
+fn demo_prints_the_error_against_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = lidarcal(&["demo", "--out", s(dir.path())]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("error vs truth") && t.contains("NOT DETERMINED"),
+        "{t}"
+    );
+    assert!(dir.path().join("handheld/result.json").is_file());
+}

@@ -1,0 +1,88 @@
+//! Association in time and covariance compounding.
+
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::{se3, Mat6, Trajectory, Vec6};
+use lidarcal_sync::{associate, motion_pairs, AssociationParams, CovarianceTable, SyncError};
+
+fn traj(times: &[f64]) -> Trajectory {
+    Trajectory {
+        poses: times
+            .iter()
+            .map(|&t| StampedPose {
+                t_s: t,
+                world_from_sensor: se3::exp(&Vec6::new(t, 0.5 * t, 0.0, 0.1 * t, 0.0, 0.3 * t)),
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn nearest_stamps_within_tolerance() {
+    let a = traj(&[0.0, 1.0, 2.0, 3.0]);
+    let b = traj(&[0.0005, 1.0, 1.9995, 3.0]);
+    let r = associate(&a, &b, &AssociationParams::default()).unwrap();
+    assert_eq!((r.matched.len(), r.interpolated, r.unmatched), (4, 0, 0));
+}
+
+#[test]
+fn interpolation_between_bracketing_poses() {
+    let a = traj(&[0.0, 0.5, 1.0, 5.0]);
+    let b = traj(&[0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
+    let r = associate(&a, &b, &AssociationParams::default()).unwrap();
+    // 0.5 is interpolated between 0.4 and 0.6; 5.0 is outside b's span.
+    assert_eq!((r.matched.len(), r.interpolated, r.unmatched), (3, 1, 1));
+    let mid = r.matched[1].world_from_b;
+    let expected = se3::interpolate(
+        &b.poses[2].world_from_sensor,
+        &b.poses[3].world_from_sensor,
+        0.5,
+    );
+    assert!((mid.translation.vector - expected.translation.vector).norm() < 1e-12);
+}
+
+#[test]
+fn clock_offset_shifts_b() {
+    let a = traj(&[0.0, 1.0, 2.0]);
+    let b = traj(&[10.0, 11.0, 12.0]);
+    assert!(matches!(
+        associate(&a, &b, &AssociationParams::default()),
+        Err(SyncError::NoOverlap { .. })
+    ));
+    let p = AssociationParams {
+        time_offset_s: 10.0,
+        ..Default::default()
+    };
+    assert_eq!(associate(&a, &b, &p).unwrap().matched.len(), 3);
+}
+
+#[test]
+fn empty_and_single_match_are_errors() {
+    let a = traj(&[0.0, 1.0]);
+    assert!(matches!(
+        associate(&a, &Trajectory::default(), &AssociationParams::default()),
+        Err(SyncError::Empty("b"))
+    ));
+    let b = traj(&[1.0]);
+    assert!(matches!(
+        associate(&a, &b, &AssociationParams::default()),
+        Err(SyncError::TooFewMatches { .. })
+    ));
+}
+
+#[test]
+fn covariances_compound_over_skipped_poses() {
+    let a = traj(&[0.0, 1.0, 2.0]);
+    let s1 = Mat6::from_diagonal(&Vec6::new(1e-4, 2e-4, 3e-4, 1e-6, 2e-6, 3e-6));
+    let s2 = s1 * 2.0;
+    let (table, missing) = CovarianceTable::from_stamped(&a, &[(1.0, s1), (2.0, s2)], 1e-6);
+    assert_eq!(missing, 0);
+    // b has only the first and last stamps: the motion spans both steps of a.
+    let b = traj(&[0.0, 2.0]);
+    let assoc = associate(&b, &a, &AssociationParams::default()).unwrap();
+    let pairs = motion_pairs(&assoc, (&b, None), (&a, Some(&table)));
+    assert_eq!(pairs.len(), 1);
+    let m2 = a.poses[1].world_from_sensor.inverse() * a.poses[2].world_from_sensor;
+    let ad = se3::adjoint(&m2.inverse());
+    let expected = ad * s1 * ad.transpose() + s2;
+    assert!((pairs[0].b_covariance.unwrap() - expected).norm() < 1e-12 * expected.norm());
+}
