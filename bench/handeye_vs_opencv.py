@@ -72,9 +72,12 @@ def read_kitti(path, times):
 
 
 def resample(t, poses, n=200, rate=5.0):
-    idx = [int(np.argmin(np.abs(t - (t[0] + k / rate)))) for k in range(n)]
+    # The pose nearest to each 5 Hz instant, stamped with that instant (ground truth has gaps:
+    # the same pose may be picked twice, which is then a motion of zero, not a repeated stamp).
+    target = t[0] + np.arange(n) / rate
+    idx = [int(np.argmin(np.abs(t - s))) for s in target]
     base = np.linalg.inv(poses[idx[0]])
-    return t[idx], [base @ poses[i] for i in idx]
+    return target, [base @ poses[i] for i in idx]
 
 
 def synthetic(n=200, rate=5.0):

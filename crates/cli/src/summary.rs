@@ -35,6 +35,7 @@ pub fn print_summary(
     sol: &HandEyeSolution,
     pairs: usize,
     out: Option<&Path>,
+    prior_given: bool,
 ) {
     let p = &res.pairs;
     println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
@@ -78,9 +79,24 @@ pub fn print_summary(
     if res.observability.unobservable.is_empty() {
         println!("  observability     all 6 directions determined by the motion");
     } else {
-        println!("  observability     WARNING: {} direction(s) NOT determined by the motion; held at the {}:", res.observability.unobservable.len(), if res.method == "mle" { "prior or initial guess" } else { "closed form's value (not meaningful)" });
-        for d in &res.observability.unobservable {
+        println!("  observability     WARNING: {} direction(s) NOT determined by the motion; held at the {}:", res.observability.unobservable.len(), if res.method == "mle" { if prior_given { "prior" } else { "initial guess" } } else { "closed form's value (not meaningful)" });
+        for (d, u) in res
+            .observability
+            .unobservable
+            .iter()
+            .zip(&sol.observability.unobservable)
+        {
             println!("    - {}: {}", d.label, d.reason);
+            let ut: Vec3 = u.direction.fixed_rows::<3>(0).into();
+            if ut.norm() > 0.5 && res.method == "mle" {
+                let n_a = (sol.a_from_b.rotation * ut).normalize();
+                let held = n_a.dot(&sol.a_from_b.translation.vector);
+                if prior_given {
+                    println!("      held at {held:.4} m along it, the prior's value");
+                } else {
+                    println!("      held at {held:.4} m along it (no prior: zero); give --prior result.json with a measured value");
+                }
+            }
         }
     }
     if let Some(path) = out {

@@ -91,7 +91,7 @@ fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result
     let result = to_result(&out.solution, "mle", "lidar_a", "lidar_b");
     let path = dir.join("result.json");
     lidarcal_io::result_json::write_result(&path, &result)?;
-    print_summary(&result, &out.solution, out.pairs, Some(&path));
+    print_summary(&result, &out.solution, out.pairs, Some(&path), false);
     let (er, et) = report_error(&params.a_from_b, &out.solution.a_from_b);
     let t = params.a_from_b.translation.vector;
     println!(

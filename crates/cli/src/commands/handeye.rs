@@ -148,7 +148,13 @@ pub fn run(args: &HandeyeArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&result)?);
     } else {
-        print_summary(&result, &out.solution, out.pairs, args.out.as_deref());
+        print_summary(
+            &result,
+            &out.solution,
+            out.pairs,
+            args.out.as_deref(),
+            args.prior.is_some(),
+        );
     }
     Ok(())
 }

@@ -33,7 +33,12 @@ pub fn resample(traj: &Trajectory, n: usize, rate_hz: f64) -> Trajectory {
         {
             j += 1;
         }
-        out.push(traj.poses[j]);
+        // Stamped with the 5 Hz instant: ground truth has gaps, and the same pose picked twice
+        // is a motion of zero, not a repeated stamp.
+        out.push(StampedPose {
+            t_s: t,
+            ..traj.poses[j]
+        });
     }
     let base = out[0].world_from_sensor.inverse();
     Trajectory {
