@@ -6,10 +6,12 @@
 
 pub mod lie;
 pub mod motion;
+pub mod pointcloud;
 pub mod result;
 pub mod trajectory;
 
 pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
 pub use motion::{MotionPair, MotionPairs};
+pub use pointcloud::PointCloud;
 pub use result::CalibrationResult;
 pub use trajectory::{StampedPose, Trajectory};

@@ -4,6 +4,7 @@
 pub mod covariance;
 pub mod error;
 pub mod lines;
+pub mod pointcloud;
 pub mod result_json;
 pub mod trajectory;
 

@@ -1,0 +1,332 @@
+//! PCD (Point Cloud Library) files: `ascii`, `binary` and `binary_compressed`, any field layout.
+//!
+//! Written here rather than with `pcd-rs` because that crate decodes a `Vec` per field per
+//! point (allocation-bound on 100k-point scans) and reports no byte offsets; the format is a
+//! text header and one of three simple bodies. Keeps x y z and, when present, intensity
+//! (`intensity`, `i`, `reflectivity`), per-point time (`t` as nanoseconds when unsigned,
+//! `time`/`timestamp`/`offset_time` as seconds) and ring (`ring`, `channel`, `line`).
+
+use super::lzf;
+use crate::lines::{invalid, parse_error};
+use crate::IoError;
+use lidarcal_core::{PointCloud, Vec3};
+use std::path::Path;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    Float,
+    Signed,
+    Unsigned,
+}
+
+#[derive(Clone, Debug)]
+struct Field {
+    name: String,
+    size: usize,
+    kind: Kind,
+    count: usize,
+    /// Byte offset within a binary point record.
+    offset: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Data {
+    Ascii,
+    Binary,
+    Compressed,
+}
+
+struct Header {
+    fields: Vec<Field>,
+    points: usize,
+    data: Data,
+    /// Byte offset of the body.
+    body: usize,
+    record: usize,
+}
+
+fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
+    let (mut names, mut sizes, mut types, mut counts) = (None, None, None, None);
+    let (mut width, mut height, mut points) = (None, 1usize, None);
+    let mut pos = 0;
+    let mut line_no = 0;
+    while pos < bytes.len() {
+        let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| pos + e);
+        line_no += 1;
+        let line = String::from_utf8_lossy(&bytes[pos..end]).trim().to_string();
+        pos = (end + 1).min(bytes.len());
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let mut it = line.split_whitespace();
+        let key = it.next().unwrap_or("").to_ascii_uppercase();
+        let rest: Vec<String> = it.map(str::to_string).collect();
+        let nums = |what: &str| -> Result<Vec<usize>, IoError> {
+            rest.iter().map(|s| s.parse::<usize>().map_err(|_| parse_error(path, line_no, format!("{what}: '{s}' is not a count")))).collect()
+        };
+        match key.as_str() {
+            "VERSION" | "VIEWPOINT" => {}
+            "FIELDS" | "COLUMNS" => names = Some(rest.clone()),
+            "SIZE" => sizes = Some(nums("SIZE")?),
+            "TYPE" => types = Some(rest.clone()),
+            "COUNT" => counts = Some(nums("COUNT")?),
+            "WIDTH" => width = nums("WIDTH")?.first().copied(),
+            "HEIGHT" => height = nums("HEIGHT")?.first().copied().unwrap_or(1),
+            "POINTS" => points = nums("POINTS")?.first().copied(),
+            "DATA" => {
+                let data = match rest.first().map(|s| s.to_ascii_lowercase()).as_deref() {
+                    Some("ascii") => Data::Ascii,
+                    Some("binary") => Data::Binary,
+                    Some("binary_compressed") => Data::Compressed,
+                    other => return Err(parse_error(path, line_no, format!("DATA {other:?}: expected ascii, binary or binary_compressed"))),
+                };
+                let names = names.ok_or_else(|| invalid(path, "PCD header has no FIELDS line"))?;
+                let n = names.len();
+                let sizes = sizes.ok_or_else(|| invalid(path, "PCD header has no SIZE line"))?;
+                let types = types.ok_or_else(|| invalid(path, "PCD header has no TYPE line"))?;
+                let counts = counts.unwrap_or_else(|| vec![1; n]);
+                if sizes.len() != n || types.len() != n || counts.len() != n {
+                    return Err(invalid(path, format!("PCD header lists {n} FIELDS but {} SIZE, {} TYPE and {} COUNT entries", sizes.len(), types.len(), counts.len())));
+                }
+                let mut fields = Vec::with_capacity(n);
+                let mut offset = 0usize;
+                for k in 0..n {
+                    let kind = match types[k].as_str() {
+                        "F" if sizes[k] == 4 || sizes[k] == 8 => Kind::Float,
+                        "I" if matches!(sizes[k], 1 | 2 | 4 | 8) => Kind::Signed,
+                        "U" if matches!(sizes[k], 1 | 2 | 4 | 8) => Kind::Unsigned,
+                        t => return Err(invalid(path, format!("field '{}' has TYPE {t} SIZE {}: expected F 4/8, I or U 1/2/4/8", names[k], sizes[k]))),
+                    };
+                    if counts[k] == 0 || counts[k] > 4096 {
+                        return Err(invalid(path, format!("field '{}' has COUNT {}", names[k], counts[k])));
+                    }
+                    fields.push(Field { name: names[k].to_ascii_lowercase(), size: sizes[k], kind, count: counts[k], offset });
+                    offset += sizes[k] * counts[k];
+                }
+                let declared = width.map(|w| w.saturating_mul(height));
+                let points = match (points, declared) {
+                    (Some(p), Some(d)) if p != d => return Err(invalid(path, format!("header says POINTS {p} but WIDTH x HEIGHT = {d}: the header is inconsistent"))),
+                    (Some(p), _) => p,
+                    (None, Some(d)) => d,
+                    (None, None) => return Err(invalid(path, "PCD header has neither POINTS nor WIDTH")),
+                };
+                return Ok(Header { fields, points, data, body: pos, record: offset });
+            }
+            _ => return Err(parse_error(path, line_no, format!("unknown PCD header line '{key}': is this a PCD file?"))),
+        }
+    }
+    Err(invalid(path, "no DATA line: the PCD header is incomplete or the file is not a PCD"))
+}
+
+fn read_value(b: &[u8], kind: Kind) -> f64 {
+    match (kind, b.len()) {
+        (Kind::Float, 4) => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        (Kind::Float, 8) => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
+        (Kind::Signed, 1) => b[0] as i8 as f64,
+        (Kind::Signed, 2) => i16::from_le_bytes([b[0], b[1]]) as f64,
+        (Kind::Signed, 4) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        (Kind::Signed, 8) => i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64,
+        (Kind::Unsigned, 1) => b[0] as f64,
+        (Kind::Unsigned, 2) => u16::from_le_bytes([b[0], b[1]]) as f64,
+        (Kind::Unsigned, 4) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
+        (Kind::Unsigned, 8) => u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64,
+        _ => f64::NAN,
+    }
+}
+
+/// Column-major values of the first element of each wanted field.
+struct Columns {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    intensity: Option<Vec<f64>>,
+    time: Option<(Vec<f64>, f64)>,
+    ring: Option<Vec<f64>>,
+}
+
+fn find<'a>(fields: &'a [Field], names: &[&str]) -> Option<&'a Field> {
+    names.iter().find_map(|n| fields.iter().find(|f| f.name == *n))
+}
+
+/// Seconds per unit of a time field: unsigned `t` is nanoseconds (Ouster), else seconds.
+fn time_scale(f: &Field) -> f64 {
+    if f.kind == Kind::Unsigned || f.kind == Kind::Signed {
+        1e-9
+    } else {
+        1.0
+    }
+}
+
+fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
+    let get = |n: &[&str]| find(&h.fields, n).cloned();
+    let (x, y, z) = (get(&["x"]), get(&["y"]), get(&["z"]));
+    if x.is_none() || y.is_none() || z.is_none() {
+        return Err(invalid(path, "PCD has no x, y, z fields"));
+    }
+    Ok([x, y, z, get(&["intensity", "i", "reflectivity"]), get(&["t", "time", "timestamp", "offset_time"]), get(&["ring", "channel", "line"])])
+}
+
+fn columns_binary(h: &Header, body: &[u8], w: &[Option<Field>; 6], points: usize, column_major: bool) -> Columns {
+    let col = |f: &Option<Field>| -> Option<Vec<f64>> {
+        let f = f.as_ref()?;
+        Some(
+            (0..points)
+                .map(|i| {
+                    let at = if column_major { f.offset * points + i * f.size * f.count } else { i * h.record + f.offset };
+                    read_value(&body[at..at + f.size], f.kind)
+                })
+                .collect(),
+        )
+    };
+    Columns {
+        x: col(&w[0]).unwrap_or_default(),
+        y: col(&w[1]).unwrap_or_default(),
+        z: col(&w[2]).unwrap_or_default(),
+        intensity: col(&w[3]),
+        time: col(&w[4]).map(|v| (v, time_scale(w[4].as_ref().unwrap_or_else(|| unreachable!())))),
+        ring: col(&w[5]),
+    }
+}
+
+fn columns_ascii(path: &Path, h: &Header, body: &[u8], w: &[Option<Field>; 6]) -> Result<(Columns, usize), IoError> {
+    let text = String::from_utf8_lossy(body);
+    let per_point: usize = h.fields.iter().map(|f| f.count).sum();
+    // Token index of each wanted field.
+    let index = |f: &Option<Field>| f.as_ref().map(|f| h.fields.iter().take_while(|g| g.name != f.name).map(|g| g.count).sum::<usize>());
+    let idx: Vec<Option<usize>> = w.iter().map(index).collect();
+    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(h.points); 6];
+    let mut rows = 0;
+    for (k, line) in text.lines().enumerate() {
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        if tokens.is_empty() {
+            continue;
+        }
+        if tokens.len() != per_point {
+            return Err(invalid(path, format!("ascii point {} has {} values, expected {per_point}", k + 1, tokens.len())));
+        }
+        for (c, i) in idx.iter().enumerate() {
+            if let Some(i) = i {
+                let v = tokens[*i].parse::<f64>().unwrap_or(f64::NAN);
+                cols[c].push(v);
+            }
+        }
+        rows += 1;
+    }
+    let mut it = cols.into_iter();
+    let mut next = || it.next().unwrap_or_default();
+    let (x, y, z, i, t, r) = (next(), next(), next(), next(), next(), next());
+    let opt = |v: Vec<f64>, f: &Option<Field>| f.as_ref().map(|_| v);
+    Ok((
+        Columns {
+            x,
+            y,
+            z,
+            intensity: opt(i, &w[3]),
+            time: w[4].as_ref().map(|f| (t, time_scale(f))),
+            ring: opt(r, &w[5]),
+        },
+        rows,
+    ))
+}
+
+/// What the reader skipped or noticed.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PcdNotes {
+    /// The header's POINTS differs from the points found (ascii only; binary is an error).
+    pub declared_points: Option<usize>,
+}
+
+/// Parse a PCD file's bytes; `path` names it in messages.
+pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), IoError> {
+    let h = parse_header(path, bytes)?;
+    let w = wanted(&h, path)?;
+    let body = &bytes[h.body..];
+    let mut notes = PcdNotes::default();
+    let cols = match h.data {
+        Data::Ascii => {
+            let (c, rows) = columns_ascii(path, &h, body, &w)?;
+            if rows != h.points {
+                notes.declared_points = Some(h.points);
+            }
+            c
+        }
+        Data::Binary => {
+            let need = h.points.checked_mul(h.record).ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
+            if body.len() < need {
+                return Err(invalid(path, format!("truncated: the header promises {} points of {} bytes ({need} bytes) but only {} bytes follow; the file is cut short or the header's POINTS is wrong", h.points, h.record, body.len())));
+            }
+            columns_binary(&h, body, &w, h.points, false)
+        }
+        Data::Compressed => {
+            let word = |k: usize| body.get(k..k + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+            let (Some(comp), Some(raw)) = (word(0), word(4)) else {
+                return Err(invalid(path, "truncated binary_compressed body: no size words"));
+            };
+            let need = h.points.checked_mul(h.record).ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
+            if raw != need {
+                return Err(invalid(path, format!("binary_compressed body decompresses to {raw} bytes but the header promises {} points of {} bytes ({need}); the header's POINTS is wrong", h.points, h.record)));
+            }
+            let data = body.get(8..8 + comp).ok_or_else(|| invalid(path, format!("truncated: {comp} compressed bytes announced, {} present", body.len().saturating_sub(8))))?;
+            let plain = lzf::decompress(data, raw).ok_or_else(|| invalid(path, "corrupt binary_compressed data (LZF stream does not decode)"))?;
+            columns_binary(&h, &plain, &w, h.points, true)
+        }
+    };
+    Ok((to_cloud(cols), notes))
+}
+
+fn to_cloud(c: Columns) -> PointCloud {
+    let points = c.x.iter().zip(&c.y).zip(&c.z).map(|((x, y), z)| Vec3::new(*x, *y, *z)).collect();
+    PointCloud {
+        points,
+        intensity: c.intensity.map(|v| v.into_iter().map(|x| x as f32).collect()),
+        time_s: c.time.map(|(v, s)| v.into_iter().map(|x| x * s).collect()),
+        ring: c.ring.map(|v| v.into_iter().map(|x| if x.is_finite() && x >= 0.0 { x.min(65535.0) as u16 } else { 0 }).collect()),
+    }
+}
+
+/// Write a cloud as binary PCD with fields x y z (f32), and intensity, t (f32 seconds) and
+/// ring (u16) when present.
+pub fn write_pcd(cloud: &PointCloud) -> Vec<u8> {
+    let mut fields = vec!["x", "y", "z"];
+    let (mut sizes, mut types) = (vec!["4"; 3], vec!["F"; 3]);
+    if cloud.intensity.is_some() {
+        fields.push("intensity");
+        sizes.push("4");
+        types.push("F");
+    }
+    if cloud.time_s.is_some() {
+        fields.push("t");
+        sizes.push("4");
+        types.push("F");
+    }
+    if cloud.ring.is_some() {
+        fields.push("ring");
+        sizes.push("2");
+        types.push("U");
+    }
+    let n = cloud.len();
+    let mut out = format!(
+        "# .PCD v0.7 - written by lidarcal\nVERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}\nCOUNT {}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n",
+        fields.join(" "),
+        sizes.join(" "),
+        types.join(" "),
+        vec!["1"; fields.len()].join(" ")
+    )
+    .into_bytes();
+    for i in 0..n {
+        let p = cloud.points[i];
+        for v in [p.x, p.y, p.z] {
+            out.extend_from_slice(&(v as f32).to_le_bytes());
+        }
+        if let Some(v) = &cloud.intensity {
+            out.extend_from_slice(&v[i].to_le_bytes());
+        }
+        if let Some(v) = &cloud.time_s {
+            out.extend_from_slice(&(v[i] as f32).to_le_bytes());
+        }
+        if let Some(v) = &cloud.ring {
+            out.extend_from_slice(&v[i].to_le_bytes());
+        }
+    }
+    out
+}
