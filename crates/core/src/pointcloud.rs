@@ -18,7 +18,10 @@ pub struct PointCloud {
 impl PointCloud {
     /// A cloud of bare points.
     pub fn from_points(points: Vec<Vec3>) -> Self {
-        Self { points, ..Default::default() }
+        Self {
+            points,
+            ..Default::default()
+        }
     }
 
     /// Number of points.
@@ -53,7 +56,11 @@ impl PointCloud {
 
     /// Drop points with a NaN or infinite coordinate; returns how many were dropped.
     pub fn drop_non_finite(&mut self) -> usize {
-        let keep: Vec<bool> = self.points.iter().map(|p| p.iter().all(|v| v.is_finite())).collect();
+        let keep: Vec<bool> = self
+            .points
+            .iter()
+            .map(|p| p.iter().all(|v| v.is_finite()))
+            .collect();
         if keep.iter().all(|k| *k) {
             return 0;
         }
@@ -67,7 +74,11 @@ mod tests {
 
     #[test]
     fn retain_keeps_channels_aligned() {
-        let mut c = PointCloud::from_points(vec![Vec3::new(1.0, 0.0, 0.0), Vec3::new(f64::NAN, 0.0, 0.0), Vec3::new(3.0, 0.0, 0.0)]);
+        let mut c = PointCloud::from_points(vec![
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(f64::NAN, 0.0, 0.0),
+            Vec3::new(3.0, 0.0, 0.0),
+        ]);
         c.intensity = Some(vec![1.0, 2.0, 3.0]);
         assert_eq!(c.drop_non_finite(), 1);
         assert_eq!(c.intensity, Some(vec![1.0, 3.0]));

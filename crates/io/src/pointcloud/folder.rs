@@ -48,20 +48,41 @@ pub fn parse_stamp(s: &str) -> Option<f64> {
         return v.is_finite().then_some(v);
     }
     let (date, time) = s.split_once(' ')?;
-    let d: Vec<i64> = date.split('-').map(|x| x.parse().ok()).collect::<Option<_>>()?;
+    let d: Vec<i64> = date
+        .split('-')
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
     let (hms, frac) = time.split_once('.').unwrap_or((time, "0"));
-    let t: Vec<i64> = hms.split(':').map(|x| x.parse().ok()).collect::<Option<_>>()?;
-    if d.len() != 3 || t.len() != 3 || !(1..=12).contains(&d[1]) || !(1..=31).contains(&d[2]) || t[0] > 23 || t[1] > 59 || t[2] > 60 {
+    let t: Vec<i64> = hms
+        .split(':')
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
+    if d.len() != 3
+        || t.len() != 3
+        || !(1..=12).contains(&d[1])
+        || !(1..=31).contains(&d[2])
+        || t[0] > 23
+        || t[1] > 59
+        || t[2] > 60
+    {
         return None;
     }
     let frac: f64 = format!("0.{frac}").parse().ok()?;
-    Some((days_from_civil(d[0], d[1], d[2]) * 86_400 + t[0] * 3600 + t[1] * 60 + t[2]) as f64 + frac)
+    Some(
+        (days_from_civil(d[0], d[1], d[2]) * 86_400 + t[0] * 3600 + t[1] * 60 + t[2]) as f64 + frac,
+    )
 }
 
 /// List and stamp the scans of `dir`.
 pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, IoError> {
-    let entries = std::fs::read_dir(dir).map_err(|source| IoError::Open { path: dir.to_path_buf(), source })?;
-    let mut files: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_file() && ScanFormat::from_path(p).is_some()).collect();
+    let entries = std::fs::read_dir(dir).map_err(|source| IoError::Open {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && ScanFormat::from_path(p).is_some())
+        .collect();
     files.sort();
     if files.is_empty() {
         return Err(invalid(dir, "no .pcd, .ply or .bin scans in this folder"));
@@ -69,14 +90,49 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
     let ts = dir.join("timestamps.txt");
     if ts.is_file() {
         let text = read_text(&ts)?;
-        let lines: Vec<(usize, &str)> = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#')).collect();
+        let lines: Vec<(usize, &str)> = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .collect();
         if lines.len() != files.len() {
-            return Err(invalid(&ts, format!("{} stamps for {} scans: expected one line per scan file, in sorted name order", lines.len(), files.len())));
+            return Err(invalid(
+                &ts,
+                format!(
+                    "{} stamps for {} scans: expected one line per scan file, in sorted name order",
+                    lines.len(),
+                    files.len()
+                ),
+            ));
         }
-        let stamps = lines.iter().map(|(k, l)| parse_stamp(l).ok_or_else(|| parse_error(&ts, k + 1, format!("'{}' is not a time: expected seconds or YYYY-MM-DD HH:MM:SS.fff", l.trim())))).collect::<Result<Vec<f64>, _>>()?;
-        return checked(dir, ScanFolder { files, stamps_s: stamps, source: StampSource::TimestampsFile });
+        let stamps = lines
+            .iter()
+            .map(|(k, l)| {
+                parse_stamp(l).ok_or_else(|| {
+                    parse_error(
+                        &ts,
+                        k + 1,
+                        format!(
+                            "'{}' is not a time: expected seconds or YYYY-MM-DD HH:MM:SS.fff",
+                            l.trim()
+                        ),
+                    )
+                })
+            })
+            .collect::<Result<Vec<f64>, _>>()?;
+        return checked(
+            dir,
+            ScanFolder {
+                files,
+                stamps_s: stamps,
+                source: StampSource::TimestampsFile,
+            },
+        );
     }
-    let numeric: Option<Vec<f64>> = files.iter().map(|f| f.file_stem()?.to_str()?.parse::<f64>().ok()).collect();
+    let numeric: Option<Vec<f64>> = files
+        .iter()
+        .map(|f| f.file_stem()?.to_str()?.parse::<f64>().ok())
+        .collect();
     if let Some(mut stamps) = numeric {
         // KITTI-style frame numbers (0, 1, 2, ...) are not times; names above 1e12 are nanoseconds.
         let looks_like_index = stamps.iter().enumerate().all(|(k, s)| *s == k as f64);
@@ -84,7 +140,14 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
             if stamps.iter().any(|s| *s > 1e12) {
                 stamps.iter_mut().for_each(|s| *s *= 1e-9);
             }
-            return checked(dir, ScanFolder { files, stamps_s: stamps, source: StampSource::FileNames });
+            return checked(
+                dir,
+                ScanFolder {
+                    files,
+                    stamps_s: stamps,
+                    source: StampSource::FileNames,
+                },
+            );
         }
     }
     match rate_hz {

@@ -5,7 +5,9 @@
 
 /// Decompress `input` into exactly `expected_len` bytes; `None` on corrupt input.
 pub fn decompress(input: &[u8], expected_len: usize) -> Option<Vec<u8>> {
-    let mut out = Vec::with_capacity(expected_len);
+    // LZF expands at most ~88x (a 3-byte back-reference yields 264 bytes): never trust a
+    // header for the allocation.
+    let mut out = Vec::with_capacity(expected_len.min(input.len().saturating_mul(90) + 64));
     let mut i = 0;
     while i < input.len() {
         let ctrl = input[i] as usize;
@@ -52,7 +54,10 @@ mod tests {
         let data = [2, b'a', b'b', b'c', (4 << 5), 2];
         assert_eq!(decompress(&data, 9).unwrap(), b"abcabcabc");
         assert!(decompress(&data, 10).is_none());
-        assert!(decompress(&[0x20, 50], 5).is_none(), "offset before the start");
+        assert!(
+            decompress(&[0x20, 50], 5).is_none(),
+            "offset before the start"
+        );
         assert!(decompress(&[5, 1], 6).is_none(), "truncated literal");
     }
 }

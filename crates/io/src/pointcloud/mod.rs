@@ -49,7 +49,11 @@ impl ScanFormat {
 }
 
 /// Parse scan bytes of a known format.
-pub fn parse_scan(path: &Path, bytes: &[u8], format: ScanFormat) -> Result<(PointCloud, ScanReport), IoError> {
+pub fn parse_scan(
+    path: &Path,
+    bytes: &[u8],
+    format: ScanFormat,
+) -> Result<(PointCloud, ScanReport), IoError> {
     let mut report = ScanReport::default();
     let mut cloud = match format {
         ScanFormat::Pcd => {
@@ -67,7 +71,15 @@ pub fn parse_scan(path: &Path, bytes: &[u8], format: ScanFormat) -> Result<(Poin
 
 /// Read a scan file, format by extension.
 pub fn read_scan(path: &Path) -> Result<(PointCloud, ScanReport), IoError> {
-    let format = ScanFormat::from_path(path).ok_or_else(|| invalid(path, "unknown scan extension: expected .pcd, .ply or .bin (KITTI)"))?;
-    let bytes = std::fs::read(path).map_err(|source| IoError::Open { path: path.to_path_buf(), source })?;
+    let format = ScanFormat::from_path(path).ok_or_else(|| {
+        invalid(
+            path,
+            "unknown scan extension: expected .pcd, .ply or .bin (KITTI)",
+        )
+    })?;
+    let bytes = std::fs::read(path).map_err(|source| IoError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_scan(path, &bytes, format)
 }

@@ -51,7 +51,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
     let mut pos = 0;
     let mut line_no = 0;
     while pos < bytes.len() {
-        let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| pos + e);
+        let end = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map_or(bytes.len(), |e| pos + e);
         line_no += 1;
         let line = String::from_utf8_lossy(&bytes[pos..end]).trim().to_string();
         pos = (end + 1).min(bytes.len());
@@ -62,7 +65,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
         let key = it.next().unwrap_or("").to_ascii_uppercase();
         let rest: Vec<String> = it.map(str::to_string).collect();
         let nums = |what: &str| -> Result<Vec<usize>, IoError> {
-            rest.iter().map(|s| s.parse::<usize>().map_err(|_| parse_error(path, line_no, format!("{what}: '{s}' is not a count")))).collect()
+            rest.iter()
+                .map(|s| {
+                    s.parse::<usize>().map_err(|_| {
+                        parse_error(path, line_no, format!("{what}: '{s}' is not a count"))
+                    })
+                })
+                .collect()
         };
         match key.as_str() {
             "VERSION" | "VIEWPOINT" => {}
@@ -78,7 +87,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
                     Some("ascii") => Data::Ascii,
                     Some("binary") => Data::Binary,
                     Some("binary_compressed") => Data::Compressed,
-                    other => return Err(parse_error(path, line_no, format!("DATA {other:?}: expected ascii, binary or binary_compressed"))),
+                    other => {
+                        return Err(parse_error(
+                            path,
+                            line_no,
+                            format!("DATA {other:?}: expected ascii, binary or binary_compressed"),
+                        ))
+                    }
                 };
                 let names = names.ok_or_else(|| invalid(path, "PCD header has no FIELDS line"))?;
                 let n = names.len();
@@ -86,7 +101,15 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
                 let types = types.ok_or_else(|| invalid(path, "PCD header has no TYPE line"))?;
                 let counts = counts.unwrap_or_else(|| vec![1; n]);
                 if sizes.len() != n || types.len() != n || counts.len() != n {
-                    return Err(invalid(path, format!("PCD header lists {n} FIELDS but {} SIZE, {} TYPE and {} COUNT entries", sizes.len(), types.len(), counts.len())));
+                    return Err(invalid(
+                        path,
+                        format!(
+                            "PCD header lists {n} FIELDS but {} SIZE, {} TYPE and {} COUNT entries",
+                            sizes.len(),
+                            types.len(),
+                            counts.len()
+                        ),
+                    ));
                 }
                 let mut fields = Vec::with_capacity(n);
                 let mut offset = 0usize;
@@ -95,12 +118,29 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
                         "F" if sizes[k] == 4 || sizes[k] == 8 => Kind::Float,
                         "I" if matches!(sizes[k], 1 | 2 | 4 | 8) => Kind::Signed,
                         "U" if matches!(sizes[k], 1 | 2 | 4 | 8) => Kind::Unsigned,
-                        t => return Err(invalid(path, format!("field '{}' has TYPE {t} SIZE {}: expected F 4/8, I or U 1/2/4/8", names[k], sizes[k]))),
+                        t => {
+                            return Err(invalid(
+                                path,
+                                format!(
+                                "field '{}' has TYPE {t} SIZE {}: expected F 4/8, I or U 1/2/4/8",
+                                names[k], sizes[k]
+                            ),
+                            ))
+                        }
                     };
                     if counts[k] == 0 || counts[k] > 4096 {
-                        return Err(invalid(path, format!("field '{}' has COUNT {}", names[k], counts[k])));
+                        return Err(invalid(
+                            path,
+                            format!("field '{}' has COUNT {}", names[k], counts[k]),
+                        ));
                     }
-                    fields.push(Field { name: names[k].to_ascii_lowercase(), size: sizes[k], kind, count: counts[k], offset });
+                    fields.push(Field {
+                        name: names[k].to_ascii_lowercase(),
+                        size: sizes[k],
+                        kind,
+                        count: counts[k],
+                        offset,
+                    });
                     offset += sizes[k] * counts[k];
                 }
                 let declared = width.map(|w| w.saturating_mul(height));
@@ -110,12 +150,27 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError> {
                     (None, Some(d)) => d,
                     (None, None) => return Err(invalid(path, "PCD header has neither POINTS nor WIDTH")),
                 };
-                return Ok(Header { fields, points, data, body: pos, record: offset });
+                return Ok(Header {
+                    fields,
+                    points,
+                    data,
+                    body: pos,
+                    record: offset,
+                });
             }
-            _ => return Err(parse_error(path, line_no, format!("unknown PCD header line '{key}': is this a PCD file?"))),
+            _ => {
+                return Err(parse_error(
+                    path,
+                    line_no,
+                    format!("unknown PCD header line '{key}': is this a PCD file?"),
+                ))
+            }
         }
     }
-    Err(invalid(path, "no DATA line: the PCD header is incomplete or the file is not a PCD"))
+    Err(invalid(
+        path,
+        "no DATA line: the PCD header is incomplete or the file is not a PCD",
+    ))
 }
 
 fn read_value(b: &[u8], kind: Kind) -> f64 {
@@ -125,11 +180,15 @@ fn read_value(b: &[u8], kind: Kind) -> f64 {
         (Kind::Signed, 1) => b[0] as i8 as f64,
         (Kind::Signed, 2) => i16::from_le_bytes([b[0], b[1]]) as f64,
         (Kind::Signed, 4) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-        (Kind::Signed, 8) => i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64,
+        (Kind::Signed, 8) => {
+            i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
+        }
         (Kind::Unsigned, 1) => b[0] as f64,
         (Kind::Unsigned, 2) => u16::from_le_bytes([b[0], b[1]]) as f64,
         (Kind::Unsigned, 4) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-        (Kind::Unsigned, 8) => u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64,
+        (Kind::Unsigned, 8) => {
+            u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
+        }
         _ => f64::NAN,
     }
 }
@@ -145,7 +204,9 @@ struct Columns {
 }
 
 fn find<'a>(fields: &'a [Field], names: &[&str]) -> Option<&'a Field> {
-    names.iter().find_map(|n| fields.iter().find(|f| f.name == *n))
+    names
+        .iter()
+        .find_map(|n| fields.iter().find(|f| f.name == *n))
 }
 
 /// Seconds per unit of a time field: unsigned `t` is nanoseconds (Ouster), else seconds.
@@ -163,16 +224,33 @@ fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
     if x.is_none() || y.is_none() || z.is_none() {
         return Err(invalid(path, "PCD has no x, y, z fields"));
     }
-    Ok([x, y, z, get(&["intensity", "i", "reflectivity"]), get(&["t", "time", "timestamp", "offset_time"]), get(&["ring", "channel", "line"])])
+    Ok([
+        x,
+        y,
+        z,
+        get(&["intensity", "i", "reflectivity"]),
+        get(&["t", "time", "timestamp", "offset_time"]),
+        get(&["ring", "channel", "line"]),
+    ])
 }
 
-fn columns_binary(h: &Header, body: &[u8], w: &[Option<Field>; 6], points: usize, column_major: bool) -> Columns {
+fn columns_binary(
+    h: &Header,
+    body: &[u8],
+    w: &[Option<Field>; 6],
+    points: usize,
+    column_major: bool,
+) -> Columns {
     let col = |f: &Option<Field>| -> Option<Vec<f64>> {
         let f = f.as_ref()?;
         Some(
             (0..points)
                 .map(|i| {
-                    let at = if column_major { f.offset * points + i * f.size * f.count } else { i * h.record + f.offset };
+                    let at = if column_major {
+                        f.offset * points + i * f.size * f.count
+                    } else {
+                        i * h.record + f.offset
+                    };
                     read_value(&body[at..at + f.size], f.kind)
                 })
                 .collect(),
@@ -183,18 +261,38 @@ fn columns_binary(h: &Header, body: &[u8], w: &[Option<Field>; 6], points: usize
         y: col(&w[1]).unwrap_or_default(),
         z: col(&w[2]).unwrap_or_default(),
         intensity: col(&w[3]),
-        time: col(&w[4]).map(|v| (v, time_scale(w[4].as_ref().unwrap_or_else(|| unreachable!())))),
+        time: col(&w[4]).map(|v| {
+            (
+                v,
+                time_scale(w[4].as_ref().unwrap_or_else(|| unreachable!())),
+            )
+        }),
         ring: col(&w[5]),
     }
 }
 
-fn columns_ascii(path: &Path, h: &Header, body: &[u8], w: &[Option<Field>; 6]) -> Result<(Columns, usize), IoError> {
+fn columns_ascii(
+    path: &Path,
+    h: &Header,
+    body: &[u8],
+    w: &[Option<Field>; 6],
+) -> Result<(Columns, usize), IoError> {
     let text = String::from_utf8_lossy(body);
     let per_point: usize = h.fields.iter().map(|f| f.count).sum();
     // Token index of each wanted field.
-    let index = |f: &Option<Field>| f.as_ref().map(|f| h.fields.iter().take_while(|g| g.name != f.name).map(|g| g.count).sum::<usize>());
+    let index = |f: &Option<Field>| {
+        f.as_ref().map(|f| {
+            h.fields
+                .iter()
+                .take_while(|g| g.name != f.name)
+                .map(|g| g.count)
+                .sum::<usize>()
+        })
+    };
     let idx: Vec<Option<usize>> = w.iter().map(index).collect();
-    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(h.points); 6];
+    let mut cols: Vec<Vec<f64>> = (0..6)
+        .map(|_| Vec::with_capacity(h.points.min(1 << 24)))
+        .collect();
     let mut rows = 0;
     for (k, line) in text.lines().enumerate() {
         let tokens: Vec<&str> = line.split_whitespace().collect();
@@ -202,7 +300,14 @@ fn columns_ascii(path: &Path, h: &Header, body: &[u8], w: &[Option<Field>; 6]) -
             continue;
         }
         if tokens.len() != per_point {
-            return Err(invalid(path, format!("ascii point {} has {} values, expected {per_point}", k + 1, tokens.len())));
+            return Err(invalid(
+                path,
+                format!(
+                    "ascii point {} has {} values, expected {per_point}",
+                    k + 1,
+                    tokens.len()
+                ),
+            ));
         }
         for (c, i) in idx.iter().enumerate() {
             if let Some(i) = i {
@@ -251,23 +356,48 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), Io
             c
         }
         Data::Binary => {
-            let need = h.points.checked_mul(h.record).ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
+            let need = h
+                .points
+                .checked_mul(h.record)
+                .ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
             if body.len() < need {
                 return Err(invalid(path, format!("truncated: the header promises {} points of {} bytes ({need} bytes) but only {} bytes follow; the file is cut short or the header's POINTS is wrong", h.points, h.record, body.len())));
             }
             columns_binary(&h, body, &w, h.points, false)
         }
         Data::Compressed => {
-            let word = |k: usize| body.get(k..k + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
-            let (Some(comp), Some(raw)) = (word(0), word(4)) else {
-                return Err(invalid(path, "truncated binary_compressed body: no size words"));
+            let word = |k: usize| {
+                body.get(k..k + 4)
+                    .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
             };
-            let need = h.points.checked_mul(h.record).ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
+            let (Some(comp), Some(raw)) = (word(0), word(4)) else {
+                return Err(invalid(
+                    path,
+                    "truncated binary_compressed body: no size words",
+                ));
+            };
+            let need = h
+                .points
+                .checked_mul(h.record)
+                .ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
             if raw != need {
                 return Err(invalid(path, format!("binary_compressed body decompresses to {raw} bytes but the header promises {} points of {} bytes ({need}); the header's POINTS is wrong", h.points, h.record)));
             }
-            let data = body.get(8..8 + comp).ok_or_else(|| invalid(path, format!("truncated: {comp} compressed bytes announced, {} present", body.len().saturating_sub(8))))?;
-            let plain = lzf::decompress(data, raw).ok_or_else(|| invalid(path, "corrupt binary_compressed data (LZF stream does not decode)"))?;
+            let data = body.get(8..8 + comp).ok_or_else(|| {
+                invalid(
+                    path,
+                    format!(
+                        "truncated: {comp} compressed bytes announced, {} present",
+                        body.len().saturating_sub(8)
+                    ),
+                )
+            })?;
+            let plain = lzf::decompress(data, raw).ok_or_else(|| {
+                invalid(
+                    path,
+                    "corrupt binary_compressed data (LZF stream does not decode)",
+                )
+            })?;
             columns_binary(&h, &plain, &w, h.points, true)
         }
     };
@@ -275,12 +405,29 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), Io
 }
 
 fn to_cloud(c: Columns) -> PointCloud {
-    let points = c.x.iter().zip(&c.y).zip(&c.z).map(|((x, y), z)| Vec3::new(*x, *y, *z)).collect();
+    let points =
+        c.x.iter()
+            .zip(&c.y)
+            .zip(&c.z)
+            .map(|((x, y), z)| Vec3::new(*x, *y, *z))
+            .collect();
     PointCloud {
         points,
-        intensity: c.intensity.map(|v| v.into_iter().map(|x| x as f32).collect()),
+        intensity: c
+            .intensity
+            .map(|v| v.into_iter().map(|x| x as f32).collect()),
         time_s: c.time.map(|(v, s)| v.into_iter().map(|x| x * s).collect()),
-        ring: c.ring.map(|v| v.into_iter().map(|x| if x.is_finite() && x >= 0.0 { x.min(65535.0) as u16 } else { 0 }).collect()),
+        ring: c.ring.map(|v| {
+            v.into_iter()
+                .map(|x| {
+                    if x.is_finite() && x >= 0.0 {
+                        x.min(65535.0) as u16
+                    } else {
+                        0
+                    }
+                })
+                .collect()
+        }),
     }
 }
 

@@ -26,20 +26,35 @@ fn scalar(p: &Property) -> Option<f64> {
 pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<PointCloud, IoError> {
     let parser = Parser::<DefaultElement>::new();
     let mut reader = bytes;
-    let ply = parser.read_ply(&mut reader).map_err(|e| invalid(path, format!("not a readable PLY file: {e}")))?;
-    let vertices = ply.payload.get("vertex").ok_or_else(|| invalid(path, "PLY file has no 'vertex' element"))?;
-    let intensity_key = ["intensity", "scalar_intensity", "reflectance"].into_iter().find(|k| vertices.first().is_some_and(|v| v.contains_key(*k)));
+    let ply = parser
+        .read_ply(&mut reader)
+        .map_err(|e| invalid(path, format!("not a readable PLY file: {e}")))?;
+    let vertices = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| invalid(path, "PLY file has no 'vertex' element"))?;
+    let intensity_key = ["intensity", "scalar_intensity", "reflectance"]
+        .into_iter()
+        .find(|k| vertices.first().is_some_and(|v| v.contains_key(*k)));
     let mut points = Vec::with_capacity(vertices.len());
     let mut intensity = intensity_key.map(|_| Vec::with_capacity(vertices.len()));
     for (k, v) in vertices.iter().enumerate() {
         let get = |name: &str| v.get(name).and_then(scalar);
         let (Some(x), Some(y), Some(z)) = (get("x"), get("y"), get("z")) else {
-            return Err(invalid(path, format!("vertex {k} has no scalar x, y, z properties")));
+            return Err(invalid(
+                path,
+                format!("vertex {k} has no scalar x, y, z properties"),
+            ));
         };
         points.push(Vec3::new(x, y, z));
         if let (Some(out), Some(key)) = (&mut intensity, intensity_key) {
             out.push(get(key).unwrap_or(f64::NAN) as f32);
         }
     }
-    Ok(PointCloud { points, intensity, time_s: None, ring: None })
+    Ok(PointCloud {
+        points,
+        intensity,
+        time_s: None,
+        ring: None,
+    })
 }
