@@ -1,0 +1,234 @@
+//! The Gauss-Newton registration loop and its result with covariance.
+//!
+//! Each iteration: transform the source by the current `target_from_source`, associate every
+//! source point with its nearest target point within `max_correspondence_m`, linearise the
+//! chosen [`Factor`], reduce with the robust [`Kernel`]'s weights, solve for the right
+//! perturbation, update. The covariance of the result is the inverse of the information
+//! (the Gauss-Newton Hessian) scaled by the residual noise `chi2 / (dof - 6)`, times
+//! `covariance_inflation` for what the Hessian misses (correlated correspondences).
+
+use crate::covariances;
+use crate::factor::{Correspondence, Factor};
+use crate::index::KdIndex;
+use crate::kernel::Kernel;
+use crate::reduction::{reduce_parallel, reduce_serial, Normal};
+use lidarcal_core::{se3, Mat3, Mat6, Pose, Vec3, Vec6};
+
+/// A cloud ready to register: points, kd-tree, covariances and normals.
+pub struct PreparedCloud {
+    /// Points [m].
+    pub points: Vec<Vec3>,
+    /// Regularised GICP covariances.
+    pub covs: Vec<Mat3>,
+    /// Unit normals (zero where undefined).
+    pub normals: Vec<Vec3>,
+    /// Nearest-neighbour index over `points`.
+    pub index: KdIndex,
+}
+
+impl PreparedCloud {
+    /// Index `points` and estimate covariances from `k_neighbors` neighbours.
+    pub fn new(points: Vec<Vec3>, k_neighbors: usize) -> Self {
+        let index = KdIndex::new(&points);
+        let (covs, normals) = covariances::estimate(&points, &index, k_neighbors);
+        Self {
+            points,
+            covs,
+            normals,
+            index,
+        }
+    }
+}
+
+/// Parameters of [`register`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct RegistrationParams {
+    /// The residual.
+    pub factor: Factor,
+    /// The robust kernel (on the weighted squared residual).
+    pub kernel: Kernel,
+    /// Correspondences farther than this are ignored [m].
+    pub max_correspondence_m: f64,
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Converged when the rotation step is below this [rad] ...
+    pub rotation_tol_rad: f64,
+    /// ... and the translation step below this [m].
+    pub translation_tol_m: f64,
+    /// Reduce in parallel on the rayon pool (the result equals the serial one up to rounding).
+    pub parallel: bool,
+    /// Multiplier of the Hessian-based covariance for what it misses.
+    pub covariance_inflation: f64,
+    /// Fewer correspondences than this is an error.
+    pub min_correspondences: usize,
+}
+
+impl Default for RegistrationParams {
+    fn default() -> Self {
+        Self {
+            factor: Factor::Gicp,
+            kernel: Kernel::None,
+            max_correspondence_m: 1.0,
+            max_iterations: 50,
+            rotation_tol_rad: 1e-6,
+            translation_tol_m: 1e-5,
+            parallel: true,
+            covariance_inflation: 1.0,
+            min_correspondences: 20,
+        }
+    }
+}
+
+/// The outcome of a registration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RegistrationResult {
+    /// The estimate.
+    pub target_from_source: Pose,
+    /// Gauss-Newton information (x y z rx ry rz, right perturbation), unscaled.
+    pub information: Mat6,
+    /// Covariance of the estimate (right perturbation).
+    pub covariance: Mat6,
+    /// Correspondences at the last iteration.
+    pub inliers: usize,
+    /// Root mean square of the Euclidean residuals of the inliers [m].
+    pub rmse_m: f64,
+    /// The step tolerance was reached.
+    pub converged: bool,
+    /// Iterations run.
+    pub iterations: usize,
+}
+
+/// Why a registration could not run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RegistrationError {
+    /// The source or target has no points.
+    #[error("cannot register an empty {0} cloud")]
+    Empty(&'static str),
+    /// Too few source points found a target point within the correspondence distance: the
+    /// clouds do not overlap at this initial guess, or the distance is too small.
+    #[error("only {found} correspondences within {max_m} m (need {needed}): the scans do not overlap from this initial guess")]
+    TooFewCorrespondences {
+        /// Found.
+        found: usize,
+        /// Needed.
+        needed: usize,
+        /// Distance used [m].
+        max_m: f64,
+    },
+}
+
+/// Normal equations of `source` against `target` at `t`.
+pub fn linearize(
+    target: &PreparedCloud,
+    source: &PreparedCloud,
+    t: &Pose,
+    params: &RegistrationParams,
+) -> Normal {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let max2 = params.max_correspondence_m * params.max_correspondence_m;
+    let one = |i: usize| {
+        let p = &source.points[i];
+        let tp = r * p + t.translation.vector;
+        let (j, d2) = target.index.nearest(&tp)?;
+        if d2 > max2 {
+            return None;
+        }
+        let c = Correspondence {
+            p,
+            c_p: &source.covs[i],
+            q: &target.points[j],
+            c_q: &target.covs[j],
+            n_q: &target.normals[j],
+        };
+        let lin = params.factor.linearize(&c, &r, &tp);
+        let we = lin.w * lin.e;
+        let s = lin.e.dot(&we);
+        let k = params.kernel.weight(s);
+        let jtw = lin.j.transpose() * lin.w;
+        Some(Normal {
+            h: jtw * lin.j * k,
+            g: lin.j.transpose() * we * k,
+            chi2: s,
+            sq: lin.e.norm_squared(),
+            count: 1,
+        })
+    };
+    if params.parallel {
+        reduce_parallel(source.points.len(), one)
+    } else {
+        reduce_serial(source.points.len(), one)
+    }
+}
+
+fn solve_step(n: &Normal) -> Option<Vec6> {
+    let mut h = n.h;
+    // A tiny Levenberg damping keeps degenerate geometry (a corridor) from exploding.
+    let scale = h.diagonal().max().max(1e-12);
+    for d in 0..6 {
+        h[(d, d)] += 1e-9 * scale;
+    }
+    h.cholesky().map(|c| -c.solve(&n.g))
+}
+
+/// Register `source` to `target` from `initial` (`target_from_source`).
+pub fn register(
+    target: &PreparedCloud,
+    source: &PreparedCloud,
+    initial: &Pose,
+    params: &RegistrationParams,
+) -> Result<RegistrationResult, RegistrationError> {
+    if target.points.is_empty() {
+        return Err(RegistrationError::Empty("target"));
+    }
+    if source.points.is_empty() {
+        return Err(RegistrationError::Empty("source"));
+    }
+    let mut t = *initial;
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < params.max_iterations {
+        iterations += 1;
+        let last = linearize(target, source, &t, params);
+        if last.count < params.min_correspondences {
+            return Err(RegistrationError::TooFewCorrespondences {
+                found: last.count,
+                needed: params.min_correspondences,
+                max_m: params.max_correspondence_m,
+            });
+        }
+        let Some(step) = solve_step(&last) else { break };
+        t *= se3::exp(&step);
+        if step.fixed_rows::<3>(3).norm() < params.rotation_tol_rad
+            && step.fixed_rows::<3>(0).norm() < params.translation_tol_m
+        {
+            converged = true;
+            break;
+        }
+    }
+    let last = linearize(target, source, &t, params);
+    let dof = (last.count as f64 * dof_per_residual(params.factor) - 6.0).max(1.0);
+    let sigma2 = last.chi2 / dof;
+    let covariance = last
+        .h
+        .try_inverse()
+        .unwrap_or_else(|| Mat6::identity() * 1e6)
+        * sigma2
+        * params.covariance_inflation;
+    Ok(RegistrationResult {
+        target_from_source: t,
+        information: last.h,
+        covariance,
+        inliers: last.count,
+        rmse_m: (last.sq / last.count.max(1) as f64).sqrt(),
+        converged,
+        iterations,
+    })
+}
+
+/// Degrees of freedom each residual contributes to the chi-square.
+fn dof_per_residual(f: Factor) -> f64 {
+    match f {
+        Factor::PointToPlane => 1.0,
+        Factor::PointToPoint | Factor::Gicp => 3.0,
+    }
+}
