@@ -22,6 +22,8 @@ struct Cli {
 enum Command {
     /// Extrinsic calibration from two trajectories (hand-eye, AX = XB).
     Handeye(Box<commands::handeye::HandeyeArgs>),
+    /// Per-lidar odometry over a folder of scans: a TUM trajectory and motion covariances.
+    Odometry(Box<commands::odometry::OdometryArgs>),
     /// Run the whole calibration on a built-in simulated rig and compare with the truth.
     Demo(commands::demo::DemoArgs),
 }
@@ -30,6 +32,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Handeye(args) => commands::handeye::run(&args),
+        Command::Odometry(args) => commands::odometry::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
     };
     match result {

@@ -33,9 +33,105 @@ pub fn estimate(points: &[Vec3], index: &KdIndex, k: usize) -> (Vec<Mat3>, Vec<V
 
 /// `(eps, 1, 1)`-regularised covariance and unit normal of a sample covariance.
 pub fn regularise(c: &Mat3) -> (Mat3, Vec3) {
-    let eig = c.symmetric_eigen();
-    let k = eig.eigenvalues.imin();
-    let n: Vec3 = eig.eigenvectors.column(k).into();
+    let n = smallest_eigenvector(c);
     let reg = Mat3::identity() - n * n.transpose() * (1.0 - PLANE_EPSILON);
     (reg, n)
+}
+
+/// Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix, in closed form
+/// (trigonometric eigenvalues, Smith 1961; the vector as the largest cross product of two
+/// rows of `C - lambda I`), with an iterative fallback for (near-)repeated eigenvalues.
+pub fn smallest_eigenvector(c: &Mat3) -> Vec3 {
+    let p1 = c[(0, 1)].powi(2) + c[(0, 2)].powi(2) + c[(1, 2)].powi(2);
+    let q = c.trace() / 3.0;
+    let p2 = (c[(0, 0)] - q).powi(2) + (c[(1, 1)] - q).powi(2) + (c[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if p > 1e-12 * q.abs().max(1e-300) {
+        let b = (c - Mat3::identity() * q) / p;
+        let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+        let phi = r.acos() / 3.0;
+        // Smallest of the three eigenvalues q + 2p cos(phi + 2k pi / 3).
+        let lambda = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+        let m = c - Mat3::identity() * lambda;
+        let (r0, r1, r2) = (
+            m.row(0).transpose(),
+            m.row(1).transpose(),
+            m.row(2).transpose(),
+        );
+        let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+        let best = cands
+            .iter()
+            .max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()))
+            .copied()
+            .unwrap_or_else(Vec3::zeros);
+        let n2 = best.norm_squared();
+        // A well-separated smallest eigenvalue gives a large cross product.
+        if n2 > 1e-12 * (p * p).powi(2) {
+            return best / n2.sqrt();
+        }
+    }
+    let eig = c.symmetric_eigen();
+    eig.eigenvectors.column(eig.eigenvalues.imin()).into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_normal_matches_iterative() {
+        let cases = [
+            Mat3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.1),
+            Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1e-4),
+            Mat3::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0),
+            Mat3::new(1e-6, 0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 1.0, 5.0),
+        ];
+        for c in cases {
+            let n = smallest_eigenvector(&c);
+            let eig = c.symmetric_eigen();
+            let lmin = eig.eigenvalues.min();
+            assert!((n.norm() - 1.0).abs() < 1e-9);
+            assert!((c * n - n * lmin).norm() < 1e-6 * c.norm(), "{c}");
+        }
+    }
+}
+
+/// Covariances and normals of voxel-downsampled `points` (at most one per voxel of
+/// `voxel_m`) from the points in the 3x3x3 block of voxels around each: a fixed-radius
+/// neighbourhood found by 27 hash lookups instead of a kd-tree search. Points with fewer than
+/// 5 neighbours get an isotropic covariance and a zero normal.
+pub fn estimate_voxel_neighbourhood(points: &[Vec3], voxel_m: f64) -> (Vec<Mat3>, Vec<Vec3>) {
+    use crate::voxel::packed_key;
+    let inv = 1.0 / voxel_m;
+    let mut cells: rustc_hash::FxHashMap<u64, u32> = rustc_hash::FxHashMap::default();
+    cells.reserve(points.len());
+    for (i, p) in points.iter().enumerate() {
+        cells.insert(packed_key(p, inv), i as u32);
+    }
+    points
+        .par_iter()
+        .with_min_len(512)
+        .map(|p| {
+            let (mut n, mut sum, mut outer) = (0u32, Vec3::zeros(), Mat3::zeros());
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let q = p + Vec3::new(dx as f64, dy as f64, dz as f64) * voxel_m;
+                        if let Some(&j) = cells.get(&packed_key(&q, inv)) {
+                            let r = points[j as usize];
+                            n += 1;
+                            sum += r;
+                            outer += r * r.transpose();
+                        }
+                    }
+                }
+            }
+            if n < 5 {
+                return (Mat3::identity(), Vec3::zeros());
+            }
+            let mean = sum / n as f64;
+            let c = outer / n as f64 - mean * mean.transpose();
+            regularise(&c)
+        })
+        .unzip()
 }

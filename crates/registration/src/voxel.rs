@@ -28,25 +28,44 @@ pub fn voxel_downsample(points: &[Vec3], size_m: f64) -> Vec<Vec3> {
     out
 }
 
+/// A voxel key packed into one integer (21 bits per axis, +-1M voxels), so that hashing is a
+/// single multiply.
+#[inline]
+pub fn packed_key(p: &Vec3, inv_size: f64) -> u64 {
+    let f = |v: f64| (((v * inv_size).floor() as i64) & 0x1f_ffff) as u64;
+    f(p.x) | (f(p.y) << 21) | (f(p.z) << 42)
+}
+
 /// The centroid of the points of every occupied voxel of `size_m` (small_gicp's
 /// downsampling: smoother local geometry, better covariances for GICP).
 pub fn voxel_downsample_centroid(points: &[Vec3], size_m: f64) -> Vec<Vec3> {
-    let mut cells: FxHashMap<[i32; 3], (Vec3, u32)> = FxHashMap::default();
-    cells.reserve(points.len() / 4);
-    let mut order = Vec::with_capacity(points.len() / 4);
+    voxel_downsample_centroid_filtered(points, size_m, |_| true)
+}
+
+/// [`voxel_downsample_centroid`] of the points for which `keep` holds.
+pub fn voxel_downsample_centroid_filtered(
+    points: &[Vec3],
+    size_m: f64,
+    keep: impl Fn(&Vec3) -> bool,
+) -> Vec<Vec3> {
+    let inv = 1.0 / size_m;
+    let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
+    slot.reserve(points.len() / 4);
+    let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points.len() / 4);
     for p in points {
-        let key = voxel_of(p, size_m);
-        let e = cells.entry(key).or_insert_with(|| {
-            order.push(key);
-            (Vec3::zeros(), 0)
-        });
+        if !keep(p) {
+            continue;
+        }
+        let next = sums.len() as u32;
+        let s = *slot.entry(packed_key(p, inv)).or_insert(next);
+        if s == next {
+            sums.push((Vec3::zeros(), 0));
+        }
+        let e = &mut sums[s as usize];
         e.0 += p;
         e.1 += 1;
     }
-    order
-        .iter()
-        .map(|k| cells[k].0 / cells[k].1 as f64)
-        .collect()
+    sums.into_iter().map(|(s, n)| s / n as f64).collect()
 }
 
 #[cfg(test)]

@@ -2,3 +2,4 @@
 
 pub mod demo;
 pub mod handeye;
+pub mod odometry;

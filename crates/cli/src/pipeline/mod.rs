@@ -2,4 +2,5 @@
 //! stages in order (io -> sync -> handeye) and returns plain results; commands print them.
 
 pub mod handeye;
+pub mod odometry;
 pub mod result;

@@ -1,0 +1,204 @@
+//! `lidarcal odometry`: scan folder -> per-lidar odometry -> trajectory and motion covariances.
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::Trajectory;
+use lidarcal_io::covariance::StampedCovariance;
+use lidarcal_io::pointcloud::folder::open_scan_folder;
+use lidarcal_io::pointcloud::read_scan;
+use lidarcal_odometry::{Odometry, OdometryError, OdometryParams, PreparedScan};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The odometry section of a config file (TOML); every field optional, defaults in
+/// [`OdometryParams::default`].
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometryConfig {
+    /// Points beyond this are dropped [m].
+    pub max_range_m: Option<f64>,
+    /// Points nearer than this are dropped [m].
+    pub min_range_m: Option<f64>,
+    /// Map voxel size [m].
+    pub map_voxel_m: Option<f64>,
+    /// Scan downsampling voxel [m].
+    pub scan_voxel_m: Option<f64>,
+    /// Neighbours for point covariances (0: voxel neighbourhood).
+    pub k_neighbors: Option<usize>,
+    /// Points per map voxel.
+    pub max_points_per_voxel: Option<u32>,
+    /// Initial correspondence threshold [m].
+    pub initial_threshold_m: Option<f64>,
+    /// Deskew when points carry time.
+    pub deskew: Option<bool>,
+    /// Registration iteration limit.
+    pub max_iterations: Option<usize>,
+    /// Motion covariance inflation.
+    pub covariance_inflation: Option<f64>,
+    /// Coarse map voxel (0 disables the coarse stage) [m].
+    pub coarse_voxel_m: Option<f64>,
+}
+
+impl OdometryConfig {
+    /// Read a TOML file.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        toml::from_str(&text)
+            .with_context(|| format!("{}: not a valid odometry config", path.display()))
+    }
+
+    /// Apply to the defaults, checking every value.
+    pub fn params(&self) -> Result<OdometryParams> {
+        let d = OdometryParams::default();
+        let p = OdometryParams {
+            max_range_m: self.max_range_m.unwrap_or(d.max_range_m),
+            min_range_m: self.min_range_m.unwrap_or(d.min_range_m),
+            map_voxel_m: self.map_voxel_m.unwrap_or(d.map_voxel_m),
+            scan_voxel_m: self.scan_voxel_m.unwrap_or(d.scan_voxel_m),
+            k_neighbors: self.k_neighbors.unwrap_or(d.k_neighbors),
+            max_points_per_voxel: self.max_points_per_voxel.unwrap_or(d.max_points_per_voxel),
+            initial_threshold_m: self.initial_threshold_m.unwrap_or(d.initial_threshold_m),
+            min_motion_m: d.min_motion_m,
+            deskew: self.deskew.unwrap_or(d.deskew),
+            max_iterations: self.max_iterations.unwrap_or(d.max_iterations),
+            covariance_inflation: self.covariance_inflation.unwrap_or(d.covariance_inflation),
+            coarse_voxel_m: self.coarse_voxel_m.unwrap_or(d.coarse_voxel_m),
+        };
+        for (name, v) in [
+            ("max_range_m", p.max_range_m),
+            ("map_voxel_m", p.map_voxel_m),
+            ("scan_voxel_m", p.scan_voxel_m),
+            ("initial_threshold_m", p.initial_threshold_m),
+            ("covariance_inflation", p.covariance_inflation),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                bail!("config: {name} must be a positive number, got {v}");
+            }
+        }
+        if !(p.min_range_m >= 0.0 && p.min_range_m < p.max_range_m) {
+            bail!(
+                "config: min_range_m must be in [0, max_range_m), got {}",
+                p.min_range_m
+            );
+        }
+        if p.max_points_per_voxel == 0 || p.max_iterations == 0 {
+            bail!("config: max_points_per_voxel and max_iterations must be at least 1");
+        }
+        Ok(p)
+    }
+}
+
+/// What the odometry produced.
+pub struct OdometryOutput {
+    /// `world_from_sensor` per registered scan.
+    pub trajectory: Trajectory,
+    /// Motion covariance per pose except the first.
+    pub covariances: Vec<StampedCovariance>,
+    /// Warnings (counts of what was skipped).
+    pub warnings: Vec<String>,
+}
+
+/// Run odometry over a scan folder.
+pub fn run(
+    dir: &Path,
+    rate_hz: Option<f64>,
+    params: OdometryParams,
+    progress: bool,
+) -> Result<OdometryOutput> {
+    let folder = open_scan_folder(dir, rate_hz)?;
+    let bar = if progress {
+        ProgressBar::new(folder.files.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} scans {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    // A reader thread loads (and, when no deskewing is needed, prepares) the next scans while
+    // this thread registers the current one.
+    enum Item {
+        Ready(Box<PreparedScan>),
+        Raw(Box<lidarcal_core::PointCloud>),
+    }
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(Item, usize)>>(2);
+    let files = folder.files.clone();
+    let reader_params = params.clone();
+    let reader = std::thread::spawn(move || {
+        for file in files {
+            let item = read_scan(&file)
+                .map_err(anyhow::Error::from)
+                .map(|(cloud, report)| {
+                    let item = if Odometry::needs_deskew(&reader_params, &cloud) {
+                        Item::Raw(Box::new(cloud))
+                    } else {
+                        Item::Ready(Box::new(Odometry::prepare(&reader_params, &cloud)))
+                    };
+                    (item, report.non_finite_dropped)
+                });
+            if tx.send(item).is_err() {
+                return;
+            }
+        }
+    });
+    let mut odo = Odometry::new(params);
+    let (mut poses, mut covs, mut warnings) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut non_finite, mut empty, mut lost) = (0usize, Vec::new(), Vec::new());
+    for (file, &t) in folder.files.iter().zip(&folder.stamps_s) {
+        bar.inc(1);
+        let (item, dropped) = rx.recv().context("scan reader stopped")??;
+        non_finite += dropped;
+        let result = match item {
+            Item::Ready(scan) => odo.process_prepared(*scan),
+            Item::Raw(cloud) => odo.process(&cloud),
+        };
+        match result {
+            Ok(r) => {
+                if !poses.is_empty() {
+                    covs.push(StampedCovariance {
+                        t_s: t,
+                        covariance: r.covariance,
+                    });
+                }
+                poses.push(StampedPose {
+                    t_s: t,
+                    world_from_sensor: r.world_from_sensor,
+                });
+            }
+            Err(OdometryError::TooFewPoints(_)) => empty.push(file.display().to_string()),
+            Err(OdometryError::LostTrack(_)) => lost.push(file.display().to_string()),
+        }
+    }
+    let _ = reader.join();
+    bar.finish_and_clear();
+    if non_finite > 0 {
+        warnings.push(format!("{non_finite} NaN/inf points dropped"));
+    }
+    if !empty.is_empty() {
+        warnings.push(format!(
+            "{} scans skipped for too few usable points (first: {})",
+            empty.len(),
+            empty[0]
+        ));
+    }
+    if !lost.is_empty() {
+        warnings.push(format!(
+            "{} scans skipped: no overlap with the map (first: {})",
+            lost.len(),
+            lost[0]
+        ));
+    }
+    if poses.len() < 2 {
+        bail!(
+            "{}: fewer than 2 scans could be registered; nothing to write",
+            dir.display()
+        );
+    }
+    Ok(OdometryOutput {
+        trajectory: Trajectory { poses },
+        covariances: covs,
+        warnings,
+    })
+}

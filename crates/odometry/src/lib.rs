@@ -1,0 +1,14 @@
+//! Per-lidar odometry, after KISS-ICP (Vizzo et al. 2023): each scan is deskewed with the
+//! constant-velocity model, downsampled, and registered to a local map of the previous scans
+//! from the constant-velocity prediction, with a correspondence threshold that adapts to the
+//! prediction's recent errors (KISS-ICP sec. III-C). The map is a hash of voxels, each holding
+//! the Gaussian of its points (mean and averaged GICP covariance, as in VGICP, Koide et al.
+//! 2021), so that a correspondence is one hash lookup instead of a neighbour search.
+
+pub mod adaptive_threshold;
+pub mod deskew;
+pub mod gaussian_map;
+pub mod odometry;
+pub mod vgicp;
+
+pub use odometry::{FrameResult, Odometry, OdometryError, OdometryParams, PreparedScan};

@@ -1,0 +1,282 @@
+//! The odometry loop (KISS-ICP's `RegisterFrame`, with VGICP correspondences).
+
+use crate::adaptive_threshold::AdaptiveThreshold;
+use crate::deskew::deskew;
+use crate::gaussian_map::GaussianMap;
+use crate::vgicp::{register_to_map, VgicpParams};
+use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3};
+use lidarcal_registration::covariances;
+use lidarcal_registration::index::KdIndex;
+use lidarcal_registration::voxel::voxel_downsample_centroid_filtered;
+
+/// Parameters of [`Odometry`], defaults for a 64-beam automotive lidar.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OdometryParams {
+    /// Points beyond this are dropped, and map voxels beyond it pruned [m].
+    pub max_range_m: f64,
+    /// Points nearer than this (the vehicle itself) are dropped [m].
+    pub min_range_m: f64,
+    /// Map voxel size [m].
+    pub map_voxel_m: f64,
+    /// Scan downsampling voxel for registration [m].
+    pub scan_voxel_m: f64,
+    /// Neighbours (kd-tree) for the scan's point covariances; 0 uses the 3x3x3 block of
+    /// scan voxels instead (27 hash lookups: about 3x faster, slightly noisier).
+    pub k_neighbors: usize,
+    /// Points per map voxel.
+    pub max_points_per_voxel: u32,
+    /// KISS-ICP's initial threshold [m].
+    pub initial_threshold_m: f64,
+    /// KISS-ICP's minimum motion for a threshold update [m].
+    pub min_motion_m: f64,
+    /// Deskew when points carry time.
+    pub deskew: bool,
+    /// Registration iteration limit.
+    pub max_iterations: usize,
+    /// Multiplier of the Hessian-based motion covariance for what it misses.
+    pub covariance_inflation: f64,
+    /// Voxel size of the coarse map used first, for a wide basin (jerky hand-held motion);
+    /// 0 disables the coarse stage [m].
+    pub coarse_voxel_m: f64,
+}
+
+impl Default for OdometryParams {
+    fn default() -> Self {
+        Self {
+            max_range_m: 100.0,
+            min_range_m: 2.0,
+            map_voxel_m: 1.0,
+            scan_voxel_m: 0.5,
+            k_neighbors: 0,
+            max_points_per_voxel: 20,
+            initial_threshold_m: 2.0,
+            min_motion_m: 0.1,
+            deskew: true,
+            max_iterations: 30,
+            covariance_inflation: 1.0,
+            coarse_voxel_m: 3.0,
+        }
+    }
+}
+
+/// What one scan gave.
+#[derive(Clone, Debug)]
+pub struct FrameResult {
+    /// `world_from_sensor` at this scan (the first scan is the world).
+    pub world_from_sensor: Pose,
+    /// `previous_from_current`.
+    pub motion: Pose,
+    /// Covariance of `motion` (x y z rx ry rz, right perturbation); zero for the first scan.
+    pub covariance: Mat6,
+    /// Scan points used after downsampling.
+    pub points: usize,
+    /// Correspondences with the map.
+    pub correspondences: usize,
+    /// Registration converged.
+    pub converged: bool,
+}
+
+/// Why a scan could not be registered.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum OdometryError {
+    /// Too few points survive the range filter and downsampling.
+    #[error("scan has only {0} usable points after range filtering and downsampling (need 50)")]
+    TooFewPoints(usize),
+    /// Too few scan points fall in map voxels.
+    #[error("only {0} correspondences with the map: the scan does not overlap the previous ones (a jump, or a wrong scan)")]
+    LostTrack(usize),
+}
+
+/// A downsampled scan with its point covariances, ready to register.
+#[derive(Clone, Debug, Default)]
+pub struct PreparedScan {
+    /// Points (sensor frame) [m].
+    pub points: Vec<Vec3>,
+    /// Regularised point covariances.
+    pub covs: Vec<lidarcal_core::Mat3>,
+}
+
+/// Odometry state for one lidar.
+pub struct Odometry {
+    params: OdometryParams,
+    map: GaussianMap,
+    coarse: GaussianMap,
+    threshold: AdaptiveThreshold,
+    last_pose: Option<Pose>,
+    last_motion: Pose,
+}
+
+impl Odometry {
+    /// A fresh odometry.
+    pub fn new(params: OdometryParams) -> Self {
+        let map = GaussianMap::new(params.map_voxel_m, params.max_points_per_voxel);
+        let coarse = GaussianMap::new(
+            params.coarse_voxel_m.max(params.map_voxel_m),
+            params.max_points_per_voxel * 9,
+        );
+        let threshold = AdaptiveThreshold::new(
+            params.initial_threshold_m,
+            params.min_motion_m,
+            params.max_range_m,
+        );
+        Self {
+            params,
+            map,
+            coarse,
+            threshold,
+            last_pose: None,
+            last_motion: Pose::identity(),
+        }
+    }
+
+    /// Whether this scan must be deskewed with the current motion (so it cannot be prepared
+    /// ahead of time).
+    pub fn needs_deskew(params: &OdometryParams, cloud: &PointCloud) -> bool {
+        params.deskew && cloud.time_s.is_some()
+    }
+
+    /// Range filter, downsampling and point covariances of a scan that needs no deskewing:
+    /// independent of the odometry state, so it can run ahead on another thread.
+    pub fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
+        Self::prepare_points(params, &cloud.points)
+    }
+
+    fn prepare_points(params: &OdometryParams, raw: &[Vec3]) -> PreparedScan {
+        let (lo, hi) = (params.min_range_m.powi(2), params.max_range_m.powi(2));
+        let points = voxel_downsample_centroid_filtered(raw, params.scan_voxel_m, |p| {
+            (lo..=hi).contains(&p.norm_squared())
+        });
+        let (covs, _) = if params.k_neighbors == 0 {
+            covariances::estimate_voxel_neighbourhood(&points, params.scan_voxel_m)
+        } else {
+            covariances::estimate(&points, &KdIndex::new(&points), params.k_neighbors)
+        };
+        PreparedScan { points, covs }
+    }
+
+    /// Deskew (constant velocity, KISS-ICP sec. III-A) and prepare a scan with per-point time.
+    fn deskew_and_prepare(&self, cloud: &PointCloud) -> PreparedScan {
+        match (&cloud.time_s, self.last_pose.is_some()) {
+            (Some(t), true) if self.params.deskew => {
+                let points = deskew(&cloud.points, t, &se3::log(&self.last_motion));
+                Self::prepare_points(&self.params, &points)
+            }
+            _ => Self::prepare(&self.params, cloud),
+        }
+    }
+
+    fn coarse_to_fine(
+        &self,
+        points: &[Vec3],
+        covs: &[lidarcal_core::Mat3],
+        start: &Pose,
+        sigma: f64,
+    ) -> crate::vgicp::MapMatch {
+        let vp = VgicpParams {
+            max_correspondence_m: 3.0 * sigma,
+            kernel_scale_m2: (sigma / 3.0).powi(2),
+            max_iterations: self.params.max_iterations,
+            step_tol: 1e-5,
+        };
+        let start = if self.params.coarse_voxel_m > 0.0 {
+            let cv = self.coarse.voxel_m();
+            let cp = VgicpParams {
+                max_correspondence_m: (3.0 * sigma).max(cv),
+                kernel_scale_m2: (cv / 3.0).powi(2),
+                max_iterations: 10,
+                step_tol: 1e-3,
+            };
+            let (sp, sc): (Vec<Vec3>, Vec<lidarcal_core::Mat3>) = (0..points.len())
+                .step_by(4)
+                .map(|i| (points[i], covs[i]))
+                .unzip();
+            let c = register_to_map(&self.coarse, &sp, &sc, start, &cp);
+            if c.count >= 20 {
+                c.world_from_sensor
+            } else {
+                *start
+            }
+        } else {
+            *start
+        };
+        register_to_map(&self.map, points, covs, &start, &vp)
+    }
+
+    /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences).
+    pub fn process(&mut self, cloud: &PointCloud) -> Result<FrameResult, OdometryError> {
+        let scan = self.deskew_and_prepare(cloud);
+        self.process_prepared(scan)
+    }
+
+    /// Register a scan prepared by [`Odometry::prepare`].
+    pub fn process_prepared(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
+        let PreparedScan { points, covs } = scan;
+        if points.len() < 50 {
+            return Err(OdometryError::TooFewPoints(points.len()));
+        }
+        let Some(last) = self.last_pose else {
+            self.map.insert(&points, &covs, &Pose::identity());
+            self.coarse.insert(&points, &covs, &Pose::identity());
+            self.last_pose = Some(Pose::identity());
+            return Ok(FrameResult {
+                world_from_sensor: Pose::identity(),
+                motion: Pose::identity(),
+                covariance: Mat6::zeros(),
+                points: points.len(),
+                correspondences: 0,
+                converged: true,
+            });
+        };
+        // Constant-velocity prediction and the adaptive threshold (eq. 6).
+        let prediction = last * self.last_motion;
+        let sigma = self.threshold.sigma_m();
+        // Coarse to fine: the coarse map's wide voxels catch a poor prediction first.
+        let m = self.coarse_to_fine(&points, &covs, &prediction, sigma);
+        // A jerky motion can make the constant-velocity prediction worse than no motion at
+        // all: when the match is poor, also try from the last pose and keep the better match.
+        let m = if (m.count as f64) < 0.9 * points.len() as f64 || !m.converged {
+            let alt = self.coarse_to_fine(&points, &covs, &last, sigma);
+            if alt.count > m.count {
+                alt
+            } else {
+                m
+            }
+        } else {
+            m
+        };
+        if m.count < 50 {
+            return Err(OdometryError::LostTrack(m.count));
+        }
+        let pose = m.world_from_sensor;
+        let motion = last.inverse() * pose;
+        self.threshold
+            .update(&(prediction.inverse() * pose), &motion);
+        // Covariance of the motion: the scan-to-map information, scaled by the residual noise.
+        let sigma2 = m.chi2 / (3.0 * m.count as f64 - 6.0).max(1.0);
+        let covariance = m
+            .information
+            .try_inverse()
+            .unwrap_or_else(|| Mat6::identity())
+            * sigma2
+            * self.params.covariance_inflation;
+        // Map update.
+        self.map.insert(&points, &covs, &pose);
+        self.map
+            .prune(&pose.translation.vector, self.params.max_range_m);
+        if self.params.coarse_voxel_m > 0.0 {
+            self.coarse.insert(&points, &covs, &pose);
+            self.coarse
+                .prune(&pose.translation.vector, self.params.max_range_m);
+        }
+        self.last_motion = motion;
+        self.last_pose = Some(pose);
+        Ok(FrameResult {
+            world_from_sensor: pose,
+            motion,
+            covariance,
+            points: points.len(),
+            correspondences: m.count,
+            converged: m.converged,
+        })
+    }
+}

@@ -1,0 +1,128 @@
+//! Scan-to-map registration on the Gaussian voxel map (VGICP, Koide et al. 2021, eq. 6):
+//! residual `e = mu_v - T p` with weight `(C_v + R C_p R^T)^-1`, the voxel found by one hash
+//! lookup; Geman-McClure weights on the Euclidean distance with KISS-ICP's scale (sigma / 3)
+//! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation.
+
+use crate::gaussian_map::GaussianMap;
+use lidarcal_core::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_registration::reduction::{reduce_parallel, Normal};
+
+/// Parameters of [`register_to_map`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct VgicpParams {
+    /// Correspondences farther than this are dropped [m].
+    pub max_correspondence_m: f64,
+    /// Geman-McClure scale on the squared distance [m^2].
+    pub kernel_scale_m2: f64,
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Converged when the step norm is below this.
+    pub step_tol: f64,
+}
+
+/// The registration result.
+#[derive(Clone, Debug)]
+pub struct MapMatch {
+    /// `world_from_sensor`.
+    pub world_from_sensor: Pose,
+    /// Information (right perturbation) at the estimate.
+    pub information: Mat6,
+    /// Sum of `e^T W e` over correspondences.
+    pub chi2: f64,
+    /// Correspondences.
+    pub count: usize,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Converged.
+    pub converged: bool,
+}
+
+fn linearize(
+    map: &GaussianMap,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    p: &VgicpParams,
+) -> Normal {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    let max2 = p.max_correspondence_m * p.max_correspondence_m;
+    reduce_parallel(points.len(), |i| {
+        let q = r * points[i] + tr;
+        let v = map.get(&q)?;
+        let e = q - v.mean;
+        let d2 = e.norm_squared();
+        if d2 > max2 {
+            return None;
+        }
+        let w = (v.cov + r * covs[i] * r.transpose()).try_inverse()?;
+        let k = {
+            let d = p.kernel_scale_m2 + d2;
+            p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
+        };
+        // de/d[rho; phi] = [R, -R [p]x]
+        let a = r;
+        let b = -r * so3::hat(&points[i]);
+        let wa = w * a;
+        let wb = w * b;
+        let mut h = Mat6::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(a.transpose() * wa));
+        let hab = a.transpose() * wb;
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&hab);
+        h.fixed_view_mut::<3, 3>(3, 0).copy_from(&hab.transpose());
+        h.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&(b.transpose() * wb));
+        let we = w * e;
+        let (ga, gb) = (a.transpose() * we, b.transpose() * we);
+        Some(Normal {
+            h: h * k,
+            g: Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z) * k,
+            chi2: e.dot(&we),
+            sq: d2,
+            count: 1,
+        })
+    })
+}
+
+/// Register sensor-frame `points` (with covariances) to `map` from `initial`.
+pub fn register_to_map(
+    map: &GaussianMap,
+    points: &[Vec3],
+    covs: &[Mat3],
+    initial: &Pose,
+    p: &VgicpParams,
+) -> MapMatch {
+    let mut t = *initial;
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < p.max_iterations {
+        iterations += 1;
+        let n = linearize(map, points, covs, &t, p);
+        if n.count < 6 {
+            break;
+        }
+        let mut h = n.h;
+        let scale = h.diagonal().max().max(1e-12);
+        for d in 0..6 {
+            h[(d, d)] += 1e-9 * scale;
+        }
+        let Some(step) = h.cholesky().map(|c| -c.solve(&n.g)) else {
+            break;
+        };
+        t *= se3::exp(&step);
+        if step.norm() < p.step_tol {
+            converged = true;
+            break;
+        }
+    }
+    let n = linearize(map, points, covs, &t, p);
+    MapMatch {
+        world_from_sensor: t,
+        information: n.h,
+        chi2: n.chi2,
+        count: n.count,
+        iterations,
+        converged,
+    }
+}
