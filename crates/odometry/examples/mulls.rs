@@ -49,8 +49,8 @@ fn main() {
         }
         let rv = lidarcal_core::so3::log(&m.rotation);
         println!(
-            "{k}: {:.1} ms pts {} corr {} conv {} t [{:.4} {:.4} {:.4}] r [{:.5} {:.5} {:.5}]",
-            dt,
+            "{k}: {:.1} ms it {} pts {} corr {} conv {} t [{:.4} {:.4} {:.4}] r [{:.5} {:.5} {:.5}]",
+            dt, r.iterations,
             r.points,
             r.correspondences,
             r.converged,

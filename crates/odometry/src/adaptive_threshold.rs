@@ -27,7 +27,7 @@ impl AdaptiveThreshold {
     }
 
     /// Eq. 4: the largest displacement the pose error `deviation` causes within the range.
-    fn model_error(&self, deviation: &Pose) -> f64 {
+    pub fn model_error(&self, deviation: &Pose) -> f64 {
         let theta = deviation.rotation.angle();
         2.0 * self.max_range_m * (theta / 2.0).sin() + deviation.translation.vector.norm()
     }

@@ -74,6 +74,8 @@ pub struct FrameResult {
     pub correspondences: usize,
     /// Registration converged.
     pub converged: bool,
+    /// Fine registration iterations.
+    pub iterations: usize,
 }
 
 /// Why a scan could not be registered.
@@ -95,6 +97,11 @@ pub struct PreparedScan {
     /// Regularised point covariances.
     pub covs: Vec<lidarcal_core::Mat3>,
 }
+
+/// Below this fraction of scan points matched (or without convergence, or when the result is
+/// more than 3 sigma from the prediction), the registration is also tried from the last pose
+/// (zero motion).
+const FALLBACK_MATCH_FRACTION: f64 = 0.9;
 
 /// Odometry state for one lidar.
 pub struct Odometry {
@@ -176,7 +183,7 @@ impl Odometry {
             max_correspondence_m: 3.0 * sigma,
             kernel_scale_m2: (sigma / 3.0).powi(2),
             max_iterations: self.params.max_iterations,
-            step_tol: 1e-5,
+            step_tol: 1e-4,
         };
         let start = if self.params.coarse_voxel_m > 0.0 {
             let cv = self.coarse.voxel_m();
@@ -224,6 +231,7 @@ impl Odometry {
                 covariance: Mat6::zeros(),
                 points: points.len(),
                 correspondences: 0,
+                iterations: 0,
                 converged: true,
             });
         };
@@ -234,7 +242,14 @@ impl Odometry {
         let m = self.coarse_to_fine(&points, &covs, &prediction, sigma);
         // A jerky motion can make the constant-velocity prediction worse than no motion at
         // all: when the match is poor, also try from the last pose and keep the better match.
-        let m = if (m.count as f64) < 0.9 * points.len() as f64 || !m.converged {
+        let surprise = self
+            .threshold
+            .model_error(&(prediction.inverse() * m.world_from_sensor))
+            > 3.0 * sigma;
+        let m = if surprise
+            || (m.count as f64) < FALLBACK_MATCH_FRACTION * points.len() as f64
+            || !m.converged
+        {
             let alt = self.coarse_to_fine(&points, &covs, &last, sigma);
             if alt.count > m.count {
                 alt
@@ -277,6 +292,7 @@ impl Odometry {
             points: points.len(),
             correspondences: m.count,
             converged: m.converged,
+            iterations: m.iterations,
         })
     }
 }

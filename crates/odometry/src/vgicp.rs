@@ -47,15 +47,17 @@ fn linearize(
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     let max2 = p.max_correspondence_m * p.max_correspondence_m;
-    reduce_parallel(points.len(), |i| {
+    reduce_parallel(points.len(), |i, acc: &mut Normal| {
         let q = r * points[i] + tr;
-        let v = map.get(&q)?;
+        let Some(v) = map.get(&q) else { return };
         let e = q - v.mean;
         let d2 = e.norm_squared();
         if d2 > max2 {
-            return None;
+            return;
         }
-        let w = (v.cov + r * covs[i] * r.transpose()).try_inverse()?;
+        let Some(w) = (v.cov + r * covs[i] * r.transpose()).try_inverse() else {
+            return;
+        };
         let k = {
             let d = p.kernel_scale_m2 + d2;
             p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
@@ -63,25 +65,35 @@ fn linearize(
         // de/d[rho; phi] = [R, -R [p]x]
         let a = r;
         let b = -r * so3::hat(&points[i]);
-        let wa = w * a;
-        let wb = w * b;
-        let mut h = Mat6::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(a.transpose() * wa));
+        let wk = w * k;
+        let wa = wk * a;
+        let wb = wk * b;
+        let haa = a.transpose() * wa;
         let hab = a.transpose() * wb;
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&hab);
-        h.fixed_view_mut::<3, 3>(3, 0).copy_from(&hab.transpose());
-        h.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(b.transpose() * wb));
+        let hbb = b.transpose() * wb;
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
+            h += haa;
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
+            h += hab;
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
+            h += hab.transpose();
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
+            h += hbb;
+        }
         let we = w * e;
-        let (ga, gb) = (a.transpose() * we, b.transpose() * we);
-        Some(Normal {
-            h: h * k,
-            g: Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z) * k,
-            chi2: e.dot(&we),
-            sq: d2,
-            count: 1,
-        })
+        let wke = we * k;
+        let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
+        acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
+        acc.chi2 += e.dot(&we);
+        acc.sq += d2;
+        acc.count += 1;
     })
 }
 

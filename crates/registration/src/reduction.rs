@@ -32,22 +32,53 @@ impl std::ops::Add for Normal {
     }
 }
 
-/// One correspondence's contribution, or `None` when it has none.
-pub type Contribution = Option<Normal>;
-
-/// Serial reduction over `0..n`.
-pub fn reduce_serial(n: usize, f: impl Fn(usize) -> Contribution) -> Normal {
-    (0..n).filter_map(f).fold(Normal::default(), |a, b| a + b)
+impl std::ops::AddAssign for Normal {
+    fn add_assign(&mut self, o: Normal) {
+        self.h += o.h;
+        self.g += o.g;
+        self.chi2 += o.chi2;
+        self.sq += o.sq;
+        self.count += o.count;
+    }
 }
 
-/// Parallel reduction over `0..n` on the current rayon pool.
-pub fn reduce_parallel(n: usize, f: impl Fn(usize) -> Contribution + Sync) -> Normal {
-    (0..n)
+impl Normal {
+    /// Add one correspondence in place: `k J^T W J`, `k J^T W e` from the blocks
+    /// `jtwj` and `jtwe` already multiplied by the kernel weight.
+    #[inline]
+    pub fn add_terms(&mut self, jtwj: &Mat6, jtwe: &Vec6, chi2: f64, sq: f64) {
+        self.h += jtwj;
+        self.g += jtwe;
+        self.chi2 += chi2;
+        self.sq += sq;
+        self.count += 1;
+    }
+}
+
+/// Serial reduction over `0..n`: `f(i, acc)` adds correspondence `i` into `acc` (or not).
+pub fn reduce_serial(n: usize, f: impl Fn(usize, &mut Normal)) -> Normal {
+    let mut acc = Normal::default();
+    for i in 0..n {
+        f(i, &mut acc);
+    }
+    acc
+}
+
+/// Parallel reduction over `0..n` on the current rayon pool: per-thread accumulators in
+/// place, then summed.
+pub fn reduce_parallel(n: usize, f: impl Fn(usize, &mut Normal) + Sync) -> Normal {
+    // Fixed chunks, each summed serially into a local accumulator (no per-element copies of
+    // the 6x6 sums), then the chunk sums are added.
+    let chunks = (rayon::current_num_threads() * 4).max(1);
+    let size = n.div_ceil(chunks).max(256);
+    (0..n.div_ceil(size))
         .into_par_iter()
-        .with_min_len(256)
-        .fold(Normal::default, |acc, i| match f(i) {
-            Some(c) => acc + c,
-            None => acc,
+        .map(|c| {
+            let mut acc = Normal::default();
+            for i in c * size..((c + 1) * size).min(n) {
+                f(i, &mut acc);
+            }
+            acc
         })
         .reduce(Normal::default, |a, b| a + b)
 }

@@ -126,7 +126,7 @@ pub fn linearize(
 ) -> Normal {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let max2 = params.max_correspondence_m * params.max_correspondence_m;
-    let one = |i: usize| {
+    let term = |i: usize| {
         let p = &source.points[i];
         let tp = r * p + t.translation.vector;
         let (j, d2) = target.index.nearest(&tp)?;
@@ -145,13 +145,17 @@ pub fn linearize(
         let s = lin.e.dot(&we);
         let k = params.kernel.weight(s);
         let jtw = lin.j.transpose() * lin.w;
-        Some(Normal {
-            h: jtw * lin.j * k,
-            g: lin.j.transpose() * we * k,
-            chi2: s,
-            sq: lin.e.norm_squared(),
-            count: 1,
-        })
+        Some((
+            jtw * lin.j * k,
+            lin.j.transpose() * we * k,
+            s,
+            lin.e.norm_squared(),
+        ))
+    };
+    let one = |i: usize, acc: &mut Normal| {
+        if let Some((h, g, chi2, sq)) = term(i) {
+            acc.add_terms(&h, &g, chi2, sq);
+        }
     };
     if params.parallel {
         reduce_parallel(source.points.len(), one)

@@ -4,14 +4,22 @@
 use lidarcal_core::Vec3;
 use rustc_hash::FxHashMap;
 
+/// `floor` without a libm call (the baseline x86-64 target has no rounding instruction):
+/// truncate, then step down for negative non-integers. Exact for |x| < 2^52.
+#[inline]
+pub fn fast_floor(x: f64) -> i64 {
+    let t = x as i64;
+    t - i64::from((t as f64) > x)
+}
+
 /// Integer voxel coordinates of `p` for voxels of `size_m`.
 #[inline]
 pub fn voxel_of(p: &Vec3, size_m: f64) -> [i32; 3] {
     let inv = 1.0 / size_m;
     [
-        (p.x * inv).floor() as i32,
-        (p.y * inv).floor() as i32,
-        (p.z * inv).floor() as i32,
+        fast_floor(p.x * inv) as i32,
+        fast_floor(p.y * inv) as i32,
+        fast_floor(p.z * inv) as i32,
     ]
 }
 
@@ -32,7 +40,7 @@ pub fn voxel_downsample(points: &[Vec3], size_m: f64) -> Vec<Vec3> {
 /// single multiply.
 #[inline]
 pub fn packed_key(p: &Vec3, inv_size: f64) -> u64 {
-    let f = |v: f64| (((v * inv_size).floor() as i64) & 0x1f_ffff) as u64;
+    let f = |v: f64| ((fast_floor(v * inv_size)) & 0x1f_ffff) as u64;
     f(p.x) | (f(p.y) << 21) | (f(p.z) << 42)
 }
 
@@ -71,6 +79,25 @@ pub fn voxel_downsample_centroid_filtered(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_floor_matches_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -0.5,
+            -1e-12,
+            0.0,
+            1e-12,
+            0.5,
+            2.0,
+            2.5,
+            1e9 + 0.5,
+            -1e9 - 0.5,
+        ] {
+            assert_eq!(fast_floor(x), x.floor() as i64, "{x}");
+        }
+    }
 
     #[test]
     fn one_point_per_voxel() {
