@@ -46,7 +46,7 @@ impl Default for OdometryParams {
             max_range_m: 100.0,
             min_range_m: 2.0,
             map_voxel_m: 1.0,
-            scan_voxel_m: 0.5,
+            scan_voxel_m: 0.6,
             k_neighbors: 0,
             max_points_per_voxel: 20,
             initial_threshold_m: 2.0,
