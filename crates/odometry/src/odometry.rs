@@ -267,7 +267,9 @@ impl Odometry {
         self.threshold
             .update(&(prediction.inverse() * pose), &motion);
         // Covariance of the motion: the scan-to-map information, scaled by the residual noise.
-        let sigma2 = m.chi2 / (3.0 * m.count as f64 - 6.0).max(1.0);
+        // One effective degree of freedom per plane-regularised residual (see the registration
+        // crate's `dof_per_residual`).
+        let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
         let covariance = m
             .information
             .try_inverse()

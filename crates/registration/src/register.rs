@@ -229,10 +229,14 @@ pub fn register(
     })
 }
 
-/// Degrees of freedom each residual contributes to the chi-square.
+/// Degrees of freedom each residual contributes to the chi-square. A GICP residual weighted by
+/// plane-regularised covariances `(eps, 1, 1)` is, in effect, one number: its component along
+/// the normal dominates the weight by `1/eps`, and the in-plane components mostly measure point
+/// spacing, not noise. Counting it as 1 makes the residual-noise scale, and so the covariance,
+/// consistent (tests/covariance_nees.rs).
 fn dof_per_residual(f: Factor) -> f64 {
     match f {
-        Factor::PointToPlane => 1.0,
-        Factor::PointToPoint | Factor::Gicp => 3.0,
+        Factor::PointToPlane | Factor::Gicp => 1.0,
+        Factor::PointToPoint => 3.0,
     }
 }
