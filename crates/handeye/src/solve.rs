@@ -75,12 +75,14 @@ pub fn calibrate(
         Method::ClosedForm(_) => evaluate_at(&data, &sel.rotating, &initial, given),
     };
     let used: Vec<&PairData> = refined.inliers.iter().map(|&i| &data[i]).collect();
-    let report = analyse(
-        &refined.information,
-        &used,
-        &refined.a_from_b,
-        &params.observability,
-    );
+    // Judge observability on information never more optimistic than the given covariances.
+    let judged = match refined.model {
+        NoiseModel::Given { variance_factor } if variance_factor < 1.0 => {
+            refined.information * variance_factor
+        }
+        _ => refined.information,
+    };
+    let report = analyse(&judged, &used, &refined.a_from_b, &params.observability);
     if report.observable_basis.ncols() == 0 {
         let why = report
             .unobservable

@@ -27,3 +27,53 @@ pub fn deskew(points: &[Vec3], time_s: &[f64], sweep_motion: &Vec6) -> Vec<Vec3>
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::Pose;
+
+    #[test]
+    fn deskewing_with_the_true_motion_restores_the_scene() {
+        // A sensor moving with constant velocity xi per sweep measures a static scene: the point
+        // taken at normalised time s is p_s = Exp(s xi)^-1 p (in the frame at time s).
+        let xi = Vec6::new(1.0, 0.2, 0.0, 0.0, 0.02, 0.3);
+        let scene: Vec<Vec3> = (0..200)
+            .map(|i| {
+                Vec3::new(
+                    (i as f64 * 0.7).sin() * 10.0,
+                    (i as f64 * 0.3).cos() * 10.0,
+                    (i % 5) as f64,
+                )
+            })
+            .collect();
+        let times: Vec<f64> = (0..200).map(|i| 5.0 + i as f64 * 0.1 / 199.0).collect();
+        let measured: Vec<Vec3> = scene
+            .iter()
+            .zip(&times)
+            .map(|(p, t)| {
+                let s = (t - 5.0) / 0.1;
+                let start_from_s: Pose = se3::exp(&(xi * s));
+                (start_from_s.inverse() * Point3::from(*p)).coords
+            })
+            .collect();
+        let distorted = measured
+            .iter()
+            .zip(&scene)
+            .map(|(m, p)| (m - p).norm())
+            .fold(0.0, f64::max);
+        assert!(
+            distorted > 0.5,
+            "the sweep is visibly distorted ({distorted} m)"
+        );
+        let restored = deskew(&measured, &times, &xi);
+        let err = restored
+            .iter()
+            .zip(&scene)
+            .map(|(r, p)| (r - p).norm())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-9, "{err}");
+        // Without time spread nothing moves.
+        assert_eq!(deskew(&measured, &vec![1.0; 200], &xi), measured);
+    }
+}

@@ -33,9 +33,11 @@ pub struct OdometryParams {
     pub deskew: bool,
     /// Registration iteration limit.
     pub max_iterations: usize,
-    /// Multiplier of the Hessian-based motion covariance for what it misses.
+    /// Multiplier of the Hessian-based motion covariance for what it misses (the map's own
+    /// error, correlated correspondences); 2.5 is calibrated on synthetic scans with known
+    /// noise (tests/synthetic_nees.rs).
     pub covariance_inflation: f64,
-    /// Voxel size of the coarse map used first, for a wide basin (jerky hand-held motion);
+    /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
     pub coarse_voxel_m: f64,
 }
@@ -53,7 +55,7 @@ impl Default for OdometryParams {
             min_motion_m: 0.1,
             deskew: true,
             max_iterations: 30,
-            covariance_inflation: 1.0,
+            covariance_inflation: 2.5,
             coarse_voxel_m: 3.0,
         }
     }
@@ -270,10 +272,7 @@ impl Odometry {
         // One effective degree of freedom per plane-regularised residual (see the registration
         // crate's `dof_per_residual`).
         let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-        let covariance = m
-            .information
-            .try_inverse()
-            .unwrap_or_else(|| Mat6::identity())
+        let covariance = m.information.try_inverse().unwrap_or_else(Mat6::identity)
             * sigma2
             * self.params.covariance_inflation;
         // Map update.

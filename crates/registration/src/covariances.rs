@@ -74,28 +74,6 @@ pub fn smallest_eigenvector(c: &Mat3) -> Vec3 {
     eig.eigenvectors.column(eig.eigenvalues.imin()).into()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn closed_form_normal_matches_iterative() {
-        let cases = [
-            Mat3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.1),
-            Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1e-4),
-            Mat3::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0),
-            Mat3::new(1e-6, 0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 1.0, 5.0),
-        ];
-        for c in cases {
-            let n = smallest_eigenvector(&c);
-            let eig = c.symmetric_eigen();
-            let lmin = eig.eigenvalues.min();
-            assert!((n.norm() - 1.0).abs() < 1e-9);
-            assert!((c * n - n * lmin).norm() < 1e-6 * c.norm(), "{c}");
-        }
-    }
-}
-
 /// Covariances and normals of voxel-downsampled `points` (at most one per voxel of
 /// `voxel_m`) from the points in the 3x3x3 block of voxels around each: a fixed-radius
 /// neighbourhood found by 27 hash lookups instead of a kd-tree search. Points with fewer than
@@ -134,4 +112,26 @@ pub fn estimate_voxel_neighbourhood(points: &[Vec3], voxel_m: f64) -> (Vec<Mat3>
             regularise(&c)
         })
         .unzip()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closed_form_normal_matches_iterative() {
+        let cases = [
+            Mat3::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 0.1),
+            Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1e-4),
+            Mat3::new(2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0),
+            Mat3::new(1e-6, 0.0, 0.0, 0.0, 5.0, 1.0, 0.0, 1.0, 5.0),
+        ];
+        for c in cases {
+            let n = smallest_eigenvector(&c);
+            let eig = c.symmetric_eigen();
+            let lmin = eig.eigenvalues.min();
+            assert!((n.norm() - 1.0).abs() < 1e-9);
+            assert!((c * n - n * lmin).norm() < 1e-6 * c.norm(), "{c}");
+        }
+    }
 }

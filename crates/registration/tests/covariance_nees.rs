@@ -35,7 +35,10 @@ fn noisy(points: &[Vec3], sensor_from_room: &Pose, sigma: f64, rng: &mut ChaCha8
     let g = Normal::new(0.0, sigma).unwrap();
     points
         .iter()
-        .map(|p| (sensor_from_room * Point3::from(*p)).coords + Vec3::new(g.sample(rng), g.sample(rng), g.sample(rng)))
+        .map(|p| {
+            (sensor_from_room * Point3::from(*p)).coords
+                + Vec3::new(g.sample(rng), g.sample(rng), g.sample(rng))
+        })
         .collect()
 }
 
@@ -50,11 +53,27 @@ fn gicp_covariance_is_consistent_on_planes() {
         let motion = se3::exp(&Vec6::new(0.6, 0.2, 0.05, 0.02, -0.01, 0.1)); // a_from_b
         let b_from_room = motion.inverse() * a_from_room;
         // Independent samples of the same surfaces for the two scans (no point is seen twice).
-        let target = PreparedCloud::new(voxel_downsample_centroid(&noisy(&scene, &a_from_room, 0.02, &mut rng), 0.3), 10);
+        let target = PreparedCloud::new(
+            voxel_downsample_centroid(&noisy(&scene, &a_from_room, 0.02, &mut rng), 0.3),
+            10,
+        );
         let scene_b = room(&mut rng, 40_000);
-        let source = PreparedCloud::new(voxel_downsample_centroid(&noisy(&scene_b, &b_from_room, 0.02, &mut rng), 0.3), 10);
-        let params = RegistrationParams { factor: Factor::Gicp, max_correspondence_m: 1.0, ..Default::default() };
-        let r = register(&target, &source, &(motion * se3::exp(&Vec6::new(0.1, -0.1, 0.05, 0.01, 0.01, -0.02))), &params).unwrap();
+        let source = PreparedCloud::new(
+            voxel_downsample_centroid(&noisy(&scene_b, &b_from_room, 0.02, &mut rng), 0.3),
+            10,
+        );
+        let params = RegistrationParams {
+            factor: Factor::Gicp,
+            max_correspondence_m: 1.0,
+            ..Default::default()
+        };
+        let r = register(
+            &target,
+            &source,
+            &(motion * se3::exp(&Vec6::new(0.1, -0.1, 0.05, 0.01, 0.01, -0.02))),
+            &params,
+        )
+        .unwrap();
         let e = se3::log(&(motion.inverse() * r.target_from_source));
         nees += (r.covariance.try_inverse().unwrap() * e).dot(&e);
     }

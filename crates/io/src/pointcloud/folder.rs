@@ -88,20 +88,60 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
         return Err(invalid(dir, "no .pcd, .ply or .bin scans in this folder"));
     }
     // timestamps.txt beside the scans, or one level up (the KITTI raw layout).
-    let ts = [dir.join("timestamps.txt"), dir.join("..").join("timestamps.txt")].into_iter().find(|p| p.is_file());
+    let ts = [
+        dir.join("timestamps.txt"),
+        dir.join("..").join("timestamps.txt"),
+    ]
+    .into_iter()
+    .find(|p| p.is_file());
     if let Some(ts) = ts {
         let text = read_text(&ts)?;
-        let lines: Vec<(usize, &str)> = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#')).collect();
-        let stamp = |(k, l): &(usize, &str)| parse_stamp(l).ok_or_else(|| parse_error(&ts, k + 1, format!("'{}' is not a time: expected seconds or YYYY-MM-DD HH:MM:SS.fff", l.trim())));
+        let lines: Vec<(usize, &str)> = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+            .collect();
+        let stamp = |(k, l): &(usize, &str)| {
+            parse_stamp(l).ok_or_else(|| {
+                parse_error(
+                    &ts,
+                    k + 1,
+                    format!(
+                        "'{}' is not a time: expected seconds or YYYY-MM-DD HH:MM:SS.fff",
+                        l.trim()
+                    ),
+                )
+            })
+        };
         if lines.len() == files.len() {
             let stamps = lines.iter().map(stamp).collect::<Result<Vec<f64>, _>>()?;
-            return checked(dir, ScanFolder { files, stamps_s: stamps, source: StampSource::TimestampsFile });
+            return checked(
+                dir,
+                ScanFolder {
+                    files,
+                    stamps_s: stamps,
+                    source: StampSource::TimestampsFile,
+                },
+            );
         }
         // KITTI raw: files named by frame index select their line.
-        let indices: Option<Vec<usize>> = files.iter().map(|f| f.file_stem()?.to_str()?.parse::<usize>().ok()).collect();
+        let indices: Option<Vec<usize>> = files
+            .iter()
+            .map(|f| f.file_stem()?.to_str()?.parse::<usize>().ok())
+            .collect();
         if let Some(idx) = indices.filter(|idx| idx.iter().all(|&i| i < lines.len())) {
-            let stamps = idx.iter().map(|&i| stamp(&lines[i])).collect::<Result<Vec<f64>, _>>()?;
-            return checked(dir, ScanFolder { files, stamps_s: stamps, source: StampSource::TimestampsFile });
+            let stamps = idx
+                .iter()
+                .map(|&i| stamp(&lines[i]))
+                .collect::<Result<Vec<f64>, _>>()?;
+            return checked(
+                dir,
+                ScanFolder {
+                    files,
+                    stamps_s: stamps,
+                    source: StampSource::TimestampsFile,
+                },
+            );
         }
         return Err(invalid(&ts, format!("{} stamps for {} scans: expected one line per scan file in sorted name order (or files named by their line index)", lines.len(), files.len())));
     }
