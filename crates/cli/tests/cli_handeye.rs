@@ -1,28 +1,15 @@
 //! `lidarcal handeye` and `lidarcal demo` end to end, through the binary: output files, exit
 //! codes and the messages users see on bad input.
 
+mod common;
+
+use common::{lidarcal, s, text};
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::Trajectory;
 use lidarcal_io::covariance::{write_covariances, StampedCovariance};
 use lidarcal_io::write_tum;
 use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn lidarcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lidarcal"))
-        .args(args)
-        .output()
-        .expect("run lidarcal")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 /// Write a case to `dir` and return the paths (a.tum, b.tum, a.cov, b.cov).
 fn write_case(dir: &Path, profile: MotionProfile, n: usize, shift_b_s: f64) -> [PathBuf; 4] {
@@ -59,10 +46,6 @@ fn write_case(dir: &Path, profile: MotionProfile, n: usize, shift_b_s: f64) -> [
         write_covariances(path, &rows).unwrap();
     }
     paths
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]

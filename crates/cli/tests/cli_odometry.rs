@@ -2,29 +2,10 @@
 
 mod common;
 
+use common::{lidarcal, s, text};
+
 use lidarcal_core::{PointCloud, Vec3};
 use lidarcal_io::pointcloud::kitti_bin::write_kitti_bin;
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn lidarcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lidarcal"))
-        .args(args)
-        .output()
-        .expect("run lidarcal")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 #[test]
 fn odometry_on_real_hdl64_scans_writes_a_plausible_trajectory_and_covariances() {

@@ -20,6 +20,7 @@ pub mod noise;
 pub mod observability;
 pub mod params;
 pub mod residual;
+mod robust;
 pub mod select;
 pub mod solve;
 

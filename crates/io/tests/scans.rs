@@ -3,7 +3,7 @@
 use lidarcal_core::{PointCloud, Vec3};
 use lidarcal_io::pointcloud::folder::{open_scan_folder, StampSource};
 use lidarcal_io::pointcloud::kitti_bin::write_kitti_bin;
-use lidarcal_io::pointcloud::pcd::write_pcd;
+use lidarcal_io::pointcloud::pcd_write::write_pcd;
 use lidarcal_io::pointcloud::{parse_scan, read_scan, ScanFormat};
 use std::path::{Path, PathBuf};
 

@@ -3,7 +3,30 @@
 
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{se3, Pose, Trajectory};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Run the `lidarcal` binary.
+pub fn lidarcal(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lidarcal"))
+        .args(args)
+        .output()
+        .expect("run lidarcal")
+}
+
+/// Stdout and stderr of a run.
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A path as `&str`.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
 
 /// `../shared/data` relative to the project root (or `$LIDARCAL_DATA`), if present.
 pub fn data_dir() -> Option<PathBuf> {

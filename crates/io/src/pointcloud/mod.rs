@@ -7,6 +7,7 @@ pub mod folder;
 pub mod kitti_bin;
 mod lzf;
 pub mod pcd;
+pub mod pcd_write;
 pub mod ply;
 
 use crate::lines::invalid;
