@@ -1,0 +1,137 @@
+//! The simulator's geometry: exact ranges in a known box room, determinism, and motion
+//! distortion that deskewing with the true motion removes.
+
+use glam::vec3a;
+use lidarcal_core::{se3, PointCloud, Pose, Vec3, Vec6};
+use lidarcal_sim::lidar::{scan, LidarModel};
+use lidarcal_sim::raycast::Caster;
+use lidarcal_sim::world::{push_box, TunnelParams, World};
+use nalgebra::Point3;
+
+fn box_room() -> Caster {
+    let mut tris = Vec::new();
+    push_box(&mut tris, vec3a(-5.0, -4.0, 0.0), vec3a(5.0, 4.0, 3.0));
+    Caster::new(World { triangles: tris })
+}
+
+/// Exact distance from `o` along unit `d` to the inside of the box [-5,5]x[-4,4]x[0,3].
+fn analytic(o: &Vec3, d: &Vec3) -> f64 {
+    let (lo, hi) = (Vec3::new(-5.0, -4.0, 0.0), Vec3::new(5.0, 4.0, 3.0));
+    (0..3)
+        .filter(|&k| d[k].abs() > 1e-12)
+        .map(|k| {
+            if d[k] > 0.0 {
+                (hi[k] - o[k]) / d[k]
+            } else {
+                (lo[k] - o[k]) / d[k]
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn noiseless() -> LidarModel {
+    LidarModel {
+        range_noise_m: 0.0,
+        ..LidarModel::vlp16()
+    }
+}
+
+#[test]
+fn ranges_in_a_box_room_are_exact_to_a_millimetre() {
+    let caster = box_room();
+    let pose = se3::exp(&Vec6::new(1.0, -0.5, 1.2, 0.05, -0.03, 0.7));
+    let cloud = scan(&caster, &noiseless(), 0.0, |_| pose, 1);
+    assert!(
+        cloud.len() > 28_000,
+        "every ray hits a closed room: {}",
+        cloud.len()
+    );
+    let o = pose.translation.vector;
+    let worst = cloud
+        .points
+        .iter()
+        .map(|p| {
+            let d = pose.rotation * p.normalize();
+            (p.norm() - analytic(&o, &d)).abs()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-3, "worst range error {worst} m");
+}
+
+fn deskew_with(cloud: &PointCloud, start_from: impl Fn(f64) -> Pose) -> Vec<Vec3> {
+    let t = cloud.time_s.as_ref().unwrap();
+    cloud
+        .points
+        .iter()
+        .zip(t)
+        .map(|(p, t)| (start_from(*t) * Point3::from(*p)).coords)
+        .collect()
+}
+
+#[test]
+fn motion_distorts_the_sweep_and_the_true_motion_undoes_it() {
+    let caster = box_room();
+    let start = se3::exp(&Vec6::new(0.0, 0.0, 1.2, 0.0, 0.0, 0.0));
+    // 2 m/s forward and 90 deg/s of yaw: a fast robot.
+    let velocity = Vec6::new(2.0, 0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    let at = |t: f64| start * se3::exp(&(velocity * t));
+    let moving = scan(&caster, &noiseless(), 0.0, at, 1);
+    let still = scan(&caster, &noiseless(), 0.0, |_| start, 1);
+    let to_world = |c: &[Vec3]| -> Vec<Vec3> {
+        c.iter()
+            .map(|p| (start * Point3::from(*p)).coords)
+            .collect()
+    };
+    // Distorted: the raw points, placed at the start pose, are off the walls by centimetres.
+    let off = |pts: &[Vec3]| pts.iter().map(|p| wall_distance(p)).fold(0.0, f64::max);
+    assert!(off(&to_world(&moving.points)) > 0.05);
+    // Deskewed with the true motion (points into the start frame), they lie on the walls again.
+    let fixed = deskew_with(&moving, |t| se3::exp(&(velocity * t)));
+    assert!(off(&to_world(&fixed)) < 1e-3, "{}", off(&to_world(&fixed)));
+    assert!(off(&to_world(&still.points)) < 1e-3);
+}
+
+/// Distance of a world point from the nearest face of the box room.
+fn wall_distance(p: &Vec3) -> f64 {
+    let (lo, hi) = (Vec3::new(-5.0, -4.0, 0.0), Vec3::new(5.0, 4.0, 3.0));
+    (0..3)
+        .map(|k| (p[k] - lo[k]).abs().min((hi[k] - p[k]).abs()))
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn same_seed_same_world_and_scan_different_seed_different_world() {
+    let params = TunnelParams {
+        length_m: 60.0,
+        ..Default::default()
+    };
+    let (w1, shape) = World::tunnel(&params, 3);
+    let (w2, _) = World::tunnel(&params, 3);
+    let (w3, _) = World::tunnel(&params, 4);
+    assert_eq!(w1.triangles.len(), w2.triangles.len());
+    assert!(w1
+        .triangles
+        .iter()
+        .zip(&w2.triangles)
+        .all(|(a, b)| a.v0 == b.v0 && a.v1 == b.v1 && a.v2 == b.v2));
+    assert!(w1
+        .triangles
+        .iter()
+        .zip(&w3.triangles)
+        .any(|(a, b)| a.v0 != b.v0));
+    let st = shape.station(20.0);
+    let c = st.floor_centre;
+    let pose = Pose::from_parts(
+        nalgebra::Translation3::new(c.x as f64, c.y as f64, c.z as f64 + 1.0),
+        nalgebra::UnitQuaternion::identity(),
+    );
+    let caster = Caster::new(w1);
+    let a = scan(&caster, &LidarModel::vlp16(), 0.0, |_| pose, 9);
+    let b = scan(&Caster::new(w2), &LidarModel::vlp16(), 0.0, |_| pose, 9);
+    assert_eq!(a, b);
+    assert!(
+        a.len() > 20_000,
+        "inside the tunnel most rays hit: {}",
+        a.len()
+    );
+}
