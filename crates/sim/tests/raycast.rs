@@ -83,7 +83,7 @@ fn motion_distorts_the_sweep_and_the_true_motion_undoes_it() {
             .collect()
     };
     // Distorted: the raw points, placed at the start pose, are off the walls by centimetres.
-    let off = |pts: &[Vec3]| pts.iter().map(|p| wall_distance(p)).fold(0.0, f64::max);
+    let off = |pts: &[Vec3]| pts.iter().map(wall_distance).fold(0.0, f64::max);
     assert!(off(&to_world(&moving.points)) > 0.05);
     // Deskewed with the true motion (points into the start frame), they lie on the walls again.
     let fixed = deskew_with(&moving, |t| se3::exp(&(velocity * t)));
