@@ -5,6 +5,7 @@
 pub mod lidar;
 pub mod motion;
 pub mod raycast;
+pub mod rig;
 pub mod second_sensor;
 pub mod world;
 

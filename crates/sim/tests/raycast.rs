@@ -135,3 +135,49 @@ fn same_seed_same_world_and_scan_different_seed_different_world() {
         a.len()
     );
 }
+
+#[test]
+fn a_rig_in_the_tunnel_sees_walls_and_keeps_its_extrinsic() {
+    use lidarcal_sim::rig::{simulate, Motion, Profile, RigLidar};
+    let (world, shape) = World::tunnel(
+        &TunnelParams {
+            length_m: 30.0,
+            ..Default::default()
+        },
+        2,
+    );
+    let caster = Caster::new(world);
+    let motion = Motion {
+        shape: &shape,
+        speed_mps: 1.0,
+        profile: Profile::Legged,
+        base_height_m: 0.6,
+    };
+    let a = RigLidar {
+        name: "lidar_a".into(),
+        robot_from_lidar: se3::exp(&Vec6::new(0.1, 0.0, 0.4, 0.0, 0.0, 0.0)),
+        model: LidarModel::vlp16(),
+    };
+    let b = RigLidar {
+        name: "lidar_b".into(),
+        robot_from_lidar: se3::exp(&Vec6::new(-0.3, 0.25, 0.2, 0.35, 0.1, 1.6)),
+        model: LidarModel::vlp16(),
+    };
+    let runs = simulate(&caster, &motion, &[a.clone(), b.clone()], 0.5, 1);
+    let x = a.robot_from_lidar.inverse() * b.robot_from_lidar;
+    for (pa, pb) in runs[0].truth.poses.iter().zip(&runs[1].truth.poses) {
+        let e = se3::log(&(x.inverse() * pa.world_from_sensor.inverse() * pb.world_from_sensor));
+        assert!(e.norm() < 1e-6, "{}", e.norm());
+    }
+    assert_eq!(runs[0].scans.len(), 5);
+    assert!(
+        runs.iter()
+            .all(|r| r.scans.iter().all(|(_, c)| c.len() > 15_000)),
+        "both lidars see the tunnel"
+    );
+    // The legged profile rolls and pitches.
+    let tilt: f64 = (0..50)
+        .map(|k| motion.pose(k as f64 * 0.1).rotation.euler_angles().0.abs())
+        .fold(0.0, f64::max);
+    assert!(tilt > 0.03, "{tilt}");
+}
