@@ -34,6 +34,9 @@ pub struct TunnelParams {
     pub roughness: f64,
     /// Boxes of rubble.
     pub boxes: usize,
+    /// Amplitude of metre-scale bumps of the walls (relative): what gives a lidar a grip
+    /// along the tunnel's axis.
+    pub bumps: f64,
 }
 
 impl Default for TunnelParams {
@@ -46,6 +49,7 @@ impl Default for TunnelParams {
             height_m: 4.0,
             roughness: 0.06,
             boxes: 60,
+            bumps: 0.0,
         }
     }
 }
@@ -142,6 +146,20 @@ impl TunnelShape {
     }
 }
 
+/// Smooth metre-scale bumps of the wall at arc length `s` and vault angle `a`: a few seeded
+/// 2-D sinusoids with wavelengths of 1.5-6 m along the tunnel.
+fn bump(seed: u64, s: f64, a: f64) -> f64 {
+    let mut acc = 0.0;
+    for k in 0..4u64 {
+        let h = rough(seed ^ 0xB11B, k as usize, 7) * 0.5 + 0.5;
+        let wl = 1.5 + 4.5 * h;
+        let phase = rough(seed ^ 0x5EED, k as usize, 3) * std::f64::consts::PI;
+        acc += (std::f64::consts::TAU * s / wl + phase + (k as f64 + 1.0) * a).sin()
+            / (k as f64 + 1.0);
+    }
+    acc / 2.08
+}
+
 /// Deterministic roughness at (station, vertex).
 fn rough(seed: u64, i: usize, j: usize) -> f64 {
     let mut x = seed
@@ -229,7 +247,9 @@ impl World {
             (0..=m)
                 .map(|j| {
                     let a = std::f64::consts::PI * j as f64 / m as f64; // 0 (right) .. pi (left)
-                    let r = 1.0 + params.roughness * rough(seed, i, j % m);
+                    let r = 1.0
+                        + params.roughness * rough(seed, i, j % m)
+                        + params.bumps * bump(seed, i as f64 * params.station_m, a);
                     let y = -(a.cos()) * st.half_width * r;
                     let z = (a.sin() * st.height * r).max(0.0);
                     st.floor_centre + st.left * y as f32 + Vec3A::Z * z as f32
