@@ -100,10 +100,6 @@ pub struct PreparedScan {
     pub covs: Vec<lidarcal_core::Mat3>,
 }
 
-/// Damping of the coarse stage (relative to the largest information): its wide voxels blur
-/// the geometry that fixes weak directions, so it must not move along them.
-const COARSE_DAMPING: f64 = 1e-2;
-
 /// Below this fraction of scan points matched (or without convergence, or when the result is
 /// more than 3 sigma from the prediction), the registration is also tried from the last pose
 /// (zero motion).
@@ -190,7 +186,6 @@ impl Odometry {
             kernel_scale_m2: (sigma / 3.0).powi(2),
             max_iterations: self.params.max_iterations,
             step_tol: 1e-4,
-            damping: 1e-9,
         };
         let start = if self.params.coarse_voxel_m > 0.0 {
             let cv = self.coarse.voxel_m();
@@ -199,7 +194,6 @@ impl Odometry {
                 kernel_scale_m2: (cv / 3.0).powi(2),
                 max_iterations: 10,
                 step_tol: 1e-3,
-                damping: COARSE_DAMPING,
             };
             let (sp, sc): (Vec<Vec3>, Vec<lidarcal_core::Mat3>) = (0..points.len())
                 .step_by(4)

@@ -18,10 +18,6 @@ pub struct VgicpParams {
     pub max_iterations: usize,
     /// Converged when the step norm is below this.
     pub step_tol: f64,
-    /// Levenberg damping relative to the largest diagonal of the normal matrix: directions
-    /// the scan barely constrains (a tunnel's axis at a coarse voxel size) stay near the start
-    /// instead of sliding on noise.
-    pub damping: f64,
 }
 
 /// The registration result.
@@ -121,7 +117,7 @@ pub fn register_to_map(
         let mut h = n.h;
         let scale = h.diagonal().max().max(1e-12);
         for d in 0..6 {
-            h[(d, d)] += p.damping.max(1e-9) * scale;
+            h[(d, d)] += 1e-9 * scale;
         }
         let Some(step) = h.cholesky().map(|c| -c.solve(&n.g)) else {
             break;
