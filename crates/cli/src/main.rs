@@ -24,6 +24,8 @@ enum Command {
     Handeye(Box<commands::handeye::HandeyeArgs>),
     /// Per-lidar odometry over a folder of scans: a TUM trajectory and motion covariances.
     Odometry(Box<commands::odometry::OdometryArgs>),
+    /// Simulate a robot with several lidars in a procedural tunnel, with exact truth.
+    Simulate(Box<commands::simulate::SimulateArgs>),
     /// Run the whole calibration on a built-in simulated rig and compare with the truth.
     Demo(commands::demo::DemoArgs),
 }
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Handeye(args) => commands::handeye::run(&args),
         Command::Odometry(args) => commands::odometry::run(&args),
+        Command::Simulate(args) => commands::simulate::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
     };
     match result {

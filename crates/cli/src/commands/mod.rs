@@ -3,3 +3,4 @@
 pub mod demo;
 pub mod handeye;
 pub mod odometry;
+pub mod simulate;

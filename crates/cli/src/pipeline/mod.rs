@@ -4,3 +4,4 @@
 pub mod handeye;
 pub mod odometry;
 pub mod result;
+pub mod simulate;
