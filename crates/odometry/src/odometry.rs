@@ -100,6 +100,9 @@ pub struct PreparedScan {
     pub covs: Vec<lidarcal_core::Mat3>,
 }
 
+/// Weight of the newest motion in the smoothed deskew velocity.
+const DESKEW_SMOOTHING: f64 = 0.5;
+
 /// Below this fraction of scan points matched (or without convergence, or when the result is
 /// more than 3 sigma from the prediction), the registration is also tried from the last pose
 /// (zero motion).
@@ -113,6 +116,8 @@ pub struct Odometry {
     threshold: AdaptiveThreshold,
     last_pose: Option<Pose>,
     last_motion: Pose,
+    /// Smoothed sweep motion used for deskewing (tangent, right perturbation).
+    deskew_xi: lidarcal_core::Vec6,
 }
 
 impl Odometry {
@@ -135,6 +140,7 @@ impl Odometry {
             threshold,
             last_pose: None,
             last_motion: Pose::identity(),
+            deskew_xi: lidarcal_core::Vec6::zeros(),
         }
     }
 
@@ -167,7 +173,7 @@ impl Odometry {
     fn deskew_and_prepare(&self, cloud: &PointCloud) -> PreparedScan {
         match (&cloud.time_s, self.last_pose.is_some()) {
             (Some(t), true) if self.params.deskew => {
-                let points = deskew(&cloud.points, t, &se3::log(&self.last_motion));
+                let points = deskew(&cloud.points, t, &self.deskew_xi);
                 Self::prepare_points(&self.params, &points)
             }
             _ => Self::prepare(&self.params, cloud),
@@ -285,6 +291,12 @@ impl Odometry {
                 .prune(&pose.translation.vector, self.params.max_range_m);
         }
         self.last_motion = motion;
+        // Deskew with a smoothed velocity, updated only by converged matches, so that one poor
+        // estimate does not distort the next sweep and feed on itself.
+        if m.converged {
+            self.deskew_xi =
+                self.deskew_xi * (1.0 - DESKEW_SMOOTHING) + se3::log(&motion) * DESKEW_SMOOTHING;
+        }
         self.last_pose = Some(pose);
         Ok(FrameResult {
             world_from_sensor: pose,
