@@ -352,3 +352,62 @@ fn demo_prints_the_error_against_the_truth() {
     );
     assert!(dir.path().join("handheld/result.json").is_file());
 }
+
+#[test]
+fn pair_interval_spaces_the_motion_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    // 50 Hz poses: consecutive motions rotate little; 0.2 s pairs rotate ten times more.
+    let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 500, 50.0, 10.0);
+    let params = CaseParams {
+        rot_std_rad: 0.0,
+        trans_std_m: 0.0,
+        ..Default::default()
+    };
+    let case = make_case(&traj, &params);
+    let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+    write_tum(&pa, &case.a).unwrap();
+    write_tum(&pb, &case.b).unwrap();
+    let run = |interval: &str| -> serde_json::Value {
+        let o = lidarcal(&[
+            "handeye",
+            "--a",
+            s(&pa),
+            "--b",
+            s(&pb),
+            "--pair-interval",
+            interval,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let all = |r: &serde_json::Value| {
+        [
+            "used",
+            "rejected_by_covariance",
+            "rejected_as_outliers",
+            "uninformative",
+        ]
+        .iter()
+        .map(|k| r["pairs"][k].as_u64().unwrap())
+        .sum::<u64>()
+    };
+    let (consecutive, spaced) = (run("0"), run("0.2"));
+    assert_eq!(all(&consecutive), 499);
+    assert_eq!(all(&spaced), 49);
+    let t = spaced["translation_m"].as_array().unwrap();
+    assert!((t[0].as_f64().unwrap() - 0.3).abs() < 1e-6, "{t:?}");
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&pa),
+        "--b",
+        s(&pb),
+        "--pair-interval=-1",
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("--pair-interval must be"),
+        "{}",
+        text(&o)
+    );
+}

@@ -148,3 +148,21 @@ pub fn associate(
     }
     Ok(out)
 }
+
+/// Keep the first matched instant and then each one at least `min_interval_s` after the last
+/// kept, so that consecutive motion pairs span at least that long (high-rate odometry gives
+/// motions too small to inform hand-eye; a longer interval gives larger rotations for the same
+/// per-motion error). 0 keeps everything.
+pub fn thin(assoc: &mut Association, min_interval_s: f64) {
+    if !(min_interval_s > 0.0) {
+        return;
+    }
+    let mut last = f64::NEG_INFINITY;
+    assoc.matched.retain(|m| {
+        let keep = m.t_s - last >= min_interval_s - 1e-9;
+        if keep {
+            last = m.t_s;
+        }
+        keep
+    });
+}

@@ -10,5 +10,5 @@
 pub mod associate;
 pub mod covariance;
 
-pub use associate::{associate, Association, AssociationParams, SyncError};
+pub use associate::{associate, thin, Association, AssociationParams, SyncError};
 pub use covariance::{motion_pairs, CovarianceTable};

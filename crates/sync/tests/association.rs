@@ -2,7 +2,7 @@
 
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{se3, Mat6, Trajectory, Vec6};
-use lidarcal_sync::{associate, motion_pairs, AssociationParams, CovarianceTable, SyncError};
+use lidarcal_sync::{associate, motion_pairs, thin, AssociationParams, CovarianceTable, SyncError};
 
 fn traj(times: &[f64]) -> Trajectory {
     Trajectory {
@@ -85,4 +85,25 @@ fn covariances_compound_over_skipped_poses() {
     let ad = se3::adjoint(&m2.inverse());
     let expected = ad * s1 * ad.transpose() + s2;
     assert!((pairs[0].b_covariance.unwrap() - expected).norm() < 1e-12 * expected.norm());
+}
+
+#[test]
+fn thinning_spaces_the_pairs_and_compounds_their_covariances() {
+    let times: Vec<f64> = (0..51).map(|k| k as f64 * 0.02).collect();
+    let a = traj(&times);
+    let s1 = Mat6::identity() * 1e-6;
+    let rows: Vec<(f64, Mat6)> = times.iter().skip(1).map(|t| (*t, s1)).collect();
+    let (table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6);
+    let mut assoc = associate(&a, &a, &AssociationParams::default()).unwrap();
+    thin(&mut assoc, 0.2);
+    assert_eq!(assoc.matched.len(), 6);
+    let pairs = motion_pairs(&assoc, (&a, Some(&table)), (&a, Some(&table)));
+    assert_eq!(pairs.len(), 5);
+    assert!((pairs[0].t1_s - pairs[0].t0_s - 0.2).abs() < 1e-9);
+    // Ten steps compounded: roughly ten times one step's variance.
+    let tr = pairs[0].a_covariance.unwrap().trace() / s1.trace();
+    assert!((8.0..14.0).contains(&tr), "{tr}");
+    let mut all = associate(&a, &a, &AssociationParams::default()).unwrap();
+    thin(&mut all, 0.0);
+    assert_eq!(all.matched.len(), 51);
 }

@@ -86,6 +86,7 @@ fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result
         prior: None,
         params: Default::default(),
         association: Default::default(),
+        pair_interval_s: 0.0,
     };
     let out = run_pipeline(&inputs)?;
     let result = to_result(&out.solution, "mle", "lidar_a", "lidar_b");

@@ -58,6 +58,10 @@ pub struct HandeyeArgs {
     /// Reject a pair whose motion rotation standard deviation exceeds this [deg].
     #[arg(long, default_value_t = 2.0)]
     pub max_rotation_std_deg: f64,
+    /// Shortest time a motion pair spans [s]: with high-rate odometry, consecutive motions
+    /// rotate too little to inform the extrinsic; 0 uses consecutive poses.
+    #[arg(long, default_value_t = 0.0)]
+    pub pair_interval: f64,
     /// Name of the parent frame in result.json.
     #[arg(long, default_value = "lidar_a")]
     pub parent_frame: String,
@@ -101,6 +105,12 @@ pub fn run(args: &HandeyeArgs) -> Result<()> {
             return Err(anyhow!("{name} must be positive, got {v}"));
         }
     }
+    if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
+        return Err(anyhow!(
+            "--pair-interval must be a non-negative number of seconds, got {}",
+            args.pair_interval
+        ));
+    }
     if !(args.min_rotation_deg >= 0.0) {
         return Err(anyhow!(
             "--min-rotation-deg must be non-negative, got {}",
@@ -126,6 +136,7 @@ pub fn run(args: &HandeyeArgs) -> Result<()> {
             max_rotation_std_deg: args.max_rotation_std_deg,
             ..Default::default()
         },
+        pair_interval_s: args.pair_interval,
         association: AssociationParams {
             max_dt_s: args.max_dt,
             max_gap_s: args.max_gap,

@@ -34,6 +34,8 @@ pub struct HandeyeInputs {
     pub params: HandEyeParams,
     /// Association parameters.
     pub association: AssociationParams,
+    /// Shortest time a motion pair spans (0: consecutive poses) [s].
+    pub pair_interval_s: f64,
 }
 
 /// What the pipeline produced.
@@ -95,7 +97,7 @@ fn load_prior(path: &Path) -> Result<Prior> {
 pub fn build_pairs(inputs: &HandeyeInputs, warnings: &mut Vec<String>) -> Result<Vec<MotionPair>> {
     let (a, cov_a) = load(&inputs.a, warnings)?;
     let (b, cov_b) = load(&inputs.b, warnings)?;
-    let assoc = associate(&a, &b, &inputs.association).with_context(|| {
+    let mut assoc = associate(&a, &b, &inputs.association).with_context(|| {
         format!(
             "associating {} with {}",
             inputs.a.trajectory.display(),
@@ -111,6 +113,7 @@ pub fn build_pairs(inputs: &HandeyeInputs, warnings: &mut Vec<String>) -> Result
             assoc.interpolated
         ));
     }
+    lidarcal_sync::thin(&mut assoc, inputs.pair_interval_s);
     Ok(motion_pairs(
         &assoc,
         (&a, cov_a.as_ref()),
