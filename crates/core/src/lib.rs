@@ -4,6 +4,7 @@
 //! Everything else in the workspace depends on this crate; it depends on nothing of ours.
 //! See [`lie`] for the one tangent convention used everywhere.
 
+pub mod drift;
 pub mod lie;
 pub mod motion;
 pub mod pointcloud;

@@ -1,7 +1,7 @@
 //! The odometry loop (KISS-ICP's `RegisterFrame`, with VGICP correspondences).
 
 use crate::adaptive_threshold::AdaptiveThreshold;
-use crate::deskew::deskew;
+use crate::deskew::deskew_to;
 use crate::gaussian_map::GaussianMap;
 use crate::vgicp::{register_to_map, VgicpParams};
 use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3};
@@ -144,6 +144,25 @@ impl Odometry {
         }
     }
 
+    /// The parameters.
+    pub fn params(&self) -> &OdometryParams {
+        &self.params
+    }
+
+    /// The instant a scan's pose refers to, relative to the scan's per-point time origin: the
+    /// sweep's middle when the scan is deskewed (see [`crate::deskew`]), else `None` (the
+    /// stamp).
+    pub fn sweep_middle_s(params: &OdometryParams, cloud: &PointCloud) -> Option<f64> {
+        let t = cloud.time_s.as_ref().filter(|_| params.deskew)?;
+        let (lo, hi) = t
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+        (hi >= lo).then_some(0.5 * (lo + hi))
+    }
+
     /// Whether this scan must be deskewed with the current motion (so it cannot be prepared
     /// ahead of time).
     pub fn needs_deskew(params: &OdometryParams, cloud: &PointCloud) -> bool {
@@ -173,14 +192,14 @@ impl Odometry {
     fn deskew_and_prepare(&self, cloud: &PointCloud) -> PreparedScan {
         match (&cloud.time_s, self.last_pose.is_some()) {
             (Some(t), true) if self.params.deskew => {
-                let points = deskew(&cloud.points, t, &self.deskew_xi);
+                let points = deskew_to(&cloud.points, t, &self.deskew_xi, 0.5);
                 Self::prepare_points(&self.params, &points)
             }
             _ => Self::prepare(&self.params, cloud),
         }
     }
 
-    fn coarse_to_fine(
+    fn fine(
         &self,
         points: &[Vec3],
         covs: &[lidarcal_core::Mat3],
@@ -193,6 +212,16 @@ impl Odometry {
             max_iterations: self.params.max_iterations,
             step_tol: 1e-4,
         };
+        register_to_map(&self.map, points, covs, start, &vp)
+    }
+
+    fn coarse_to_fine(
+        &self,
+        points: &[Vec3],
+        covs: &[lidarcal_core::Mat3],
+        start: &Pose,
+        sigma: f64,
+    ) -> crate::vgicp::MapMatch {
         let start = if self.params.coarse_voxel_m > 0.0 {
             let cv = self.coarse.voxel_m();
             let cp = VgicpParams {
@@ -214,7 +243,7 @@ impl Odometry {
         } else {
             *start
         };
-        register_to_map(&self.map, points, covs, &start, &vp)
+        self.fine(points, covs, &start, sigma)
     }
 
     /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences).
@@ -246,32 +275,40 @@ impl Odometry {
         // Constant-velocity prediction and the adaptive threshold (eq. 6).
         let prediction = last * self.last_motion;
         let sigma = self.threshold.sigma_m();
-        // Coarse to fine: the coarse map's wide voxels catch a poor prediction first.
-        let m = self.coarse_to_fine(&points, &covs, &prediction, sigma);
-        // A jerky motion can make the constant-velocity prediction worse than no motion at
-        // all: when the match is poor, also try from the last pose and keep the better match.
-        let surprise = self
-            .threshold
-            .model_error(&(prediction.inverse() * m.world_from_sensor))
-            > 3.0 * sigma;
-        let m = if surprise
-            || (m.count as f64) < FALLBACK_MATCH_FRACTION * points.len() as f64
-            || !m.converged
-        {
-            let alt = self.coarse_to_fine(&points, &covs, &last, sigma);
-            if alt.count > m.count {
-                alt
-            } else {
-                m
+        // The fine map from the prediction first. When that match is poor (a jerky motion
+        // can make the constant-velocity prediction worse than no motion at all), also go
+        // coarse to fine, from the prediction and from the last pose, and keep the best match.
+        // The coarse map's wide voxels catch a poor start but blur a narrow space (in a 6 m
+        // tunnel 3 m voxels mix floor and walls), so it is a fallback, not the first try.
+        let fine = self.fine(&points, &covs, &prediction, sigma);
+        let poor = |m: &crate::vgicp::MapMatch| {
+            self.threshold
+                .model_error(&(prediction.inverse() * m.world_from_sensor))
+                > 3.0 * sigma
+                || (m.count as f64) < FALLBACK_MATCH_FRACTION * points.len() as f64
+                || !m.converged
+        };
+        let m = if poor(&fine) {
+            let mut best = fine;
+            for start in [prediction, last] {
+                let alt = self.coarse_to_fine(&points, &covs, &start, sigma);
+                if alt.count > best.count {
+                    best = alt;
+                }
             }
+            best
         } else {
-            m
+            fine
         };
         if m.count < 50 {
             return Err(OdometryError::LostTrack(m.count));
         }
-        let pose = m.world_from_sensor;
-        let motion = last.inverse() * pose;
+        // Renormalise: the odometry recursion (prediction from the last motion, motion from the
+        // last pose) amplifies a quaternion's rounding error by 1 + sqrt(2) per frame.
+        let mut pose = m.world_from_sensor;
+        pose.rotation.renormalize();
+        let mut motion = last.inverse() * pose;
+        motion.rotation.renormalize();
         self.threshold
             .update(&(prediction.inverse() * pose), &motion);
         // Covariance of the motion: the scan-to-map information, scaled by the residual noise.

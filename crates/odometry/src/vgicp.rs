@@ -123,6 +123,7 @@ pub fn register_to_map(
             break;
         };
         t *= se3::exp(&step);
+        t.rotation.renormalize_fast();
         if step.norm() < p.step_tol {
             converged = true;
             break;

@@ -202,6 +202,7 @@ pub fn register(
         }
         let Some(step) = solve_step(&last) else { break };
         t *= se3::exp(&step);
+        t.rotation.renormalize_fast();
         if step.fixed_rows::<3>(3).norm() < params.rotation_tol_rad
             && step.fixed_rows::<3>(0).norm() < params.translation_tol_m
         {

@@ -1,7 +1,7 @@
 //! A robot driving through a world with several lidars: smooth motion by profile, each lidar's
 //! extrinsic, and the scans they take with exact truth.
 
-use crate::lidar::{scan, LidarModel};
+use crate::lidar::{scan_mounted, Body, LidarModel, Mount};
 use crate::raycast::Caster;
 use crate::world::TunnelShape;
 use lidarcal_core::trajectory::StampedPose;
@@ -12,12 +12,15 @@ use rayon::prelude::*;
 /// How the robot moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Profile {
-    /// Walking: follows the floor with roll and pitch oscillation and a bounce.
+    /// Walking: weaves along the floor with roll and pitch oscillation, yaw sway and a bounce.
     Legged,
-    /// A ground vehicle: follows the floor, no oscillation (planar on a flat floor).
+    /// A ground vehicle: slaloms on the floor, no oscillation (planar on a flat floor).
     Wheeled,
     /// Carried by hand: large rotations about every axis.
     Handheld,
+    /// Figure eights along the way over ramps: yaw swings of +-30 deg with pitch, roll and
+    /// height changes, exciting every axis.
+    Figure8Ramp,
 }
 
 impl Profile {
@@ -27,6 +30,7 @@ impl Profile {
             "legged" => Self::Legged,
             "wheeled" => Self::Wheeled,
             "handheld" => Self::Handheld,
+            "figure8-ramp" => Self::Figure8Ramp,
             _ => return None,
         })
     }
@@ -43,11 +47,48 @@ pub struct RigLidar {
     pub model: LidarModel,
 }
 
-/// The robot's path through a tunnel at `speed_mps`, with the profile's oscillations.
+/// The ground a robot follows: a floor centreline with a horizontal frame at every arc length.
+pub trait Ground: Sync {
+    /// Floor centre, unit forward (horizontal) and unit left at arc length `s` [m].
+    fn frame(&self, s: f64) -> (Vec3, Vec3, Vec3);
+    /// How far from the centreline the robot may stray [m].
+    fn free_half_width_m(&self) -> f64;
+}
+
+fn v64(v: glam::Vec3A) -> Vec3 {
+    Vec3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+impl Ground for TunnelShape {
+    fn frame(&self, s: f64) -> (Vec3, Vec3, Vec3) {
+        let st = self.station(s);
+        (v64(st.floor_centre), v64(st.forward), v64(st.left))
+    }
+    fn free_half_width_m(&self) -> f64 {
+        TunnelShape::free_half_width_m(self)
+    }
+}
+
+/// The straight centreline of a flat hall along x (see [`crate::world::World::hall`]).
+pub struct HallGround {
+    /// Free half-width either side of the centreline [m].
+    pub free_half_width_m: f64,
+}
+
+impl Ground for HallGround {
+    fn frame(&self, s: f64) -> (Vec3, Vec3, Vec3) {
+        (Vec3::new(s, 0.0, 0.0), Vec3::x(), Vec3::y())
+    }
+    fn free_half_width_m(&self) -> f64 {
+        self.free_half_width_m
+    }
+}
+
+/// The robot's path over a ground at `speed_mps`, with the profile's oscillations.
 pub struct Motion<'a> {
-    /// The tunnel the robot follows.
-    pub shape: &'a TunnelShape,
-    /// Forward speed [m/s].
+    /// The ground the robot follows.
+    pub ground: &'a dyn Ground,
+    /// Mean forward speed [m/s].
     pub speed_mps: f64,
     /// Profile.
     pub profile: Profile,
@@ -55,45 +96,72 @@ pub struct Motion<'a> {
     pub base_height_m: f64,
 }
 
+/// Sinusoid `a sin(w t + p)`.
+fn sine(a: f64, w: f64, p: f64, t: f64) -> f64 {
+    a * (w * t + p).sin()
+}
+
 impl Motion<'_> {
-    /// `world_from_robot` at time `t` [s] (smooth: sums of sinusoids on the tunnel's floor).
+    /// Arc length along the ground and lateral offset at `t` (the track the robot steers).
+    fn track(&self, t: f64) -> (f64, f64) {
+        let free = self.ground.free_half_width_m();
+        let v = self.speed_mps;
+        match self.profile {
+            Profile::Legged => (2.0 + v * t, (0.8f64).min(free) * (0.25 * t).sin()),
+            Profile::Wheeled => (2.0 + v * t, (1.0f64).min(free) * (0.2 * t).sin()),
+            Profile::Handheld => (2.0 + v * t, (0.5f64).min(free) * (0.3 * t).sin()),
+            Profile::Figure8Ramp => {
+                // A lemniscate riding on the forward motion; the forward speed stays positive.
+                let w = 0.5;
+                let a = free.min(1.2);
+                (
+                    2.0 + v * t + 0.35 * v / w * (2.0 * w * t).sin(),
+                    a * (w * t).sin(),
+                )
+            }
+        }
+    }
+
+    fn track_point(&self, t: f64) -> Vec3 {
+        let (s, lat) = self.track(t);
+        let (c, _, left) = self.ground.frame(s);
+        c + left * lat
+    }
+
+    /// `world_from_robot` at time `t` [s]: smooth (sums of sinusoids over a smooth floor),
+    /// heading along the track's velocity.
     pub fn pose(&self, t: f64) -> Pose {
-        let s = 2.0 + self.speed_mps * t;
-        let (st, ahead) = (self.shape.station(s), self.shape.station(s + 0.5));
-        let fwd = (ahead.floor_centre - st.floor_centre).normalize();
-        let f = Vec3::new(fwd.x as f64, fwd.y as f64, fwd.z as f64);
-        let up0 = Vec3::z();
-        let left = up0.cross(&f).normalize();
+        let h = 0.02;
+        let p = self.track_point(t);
+        let f = (self.track_point(t + h) - self.track_point(t - h)).normalize();
+        let left = Vec3::z().cross(&f).normalize();
         let up = f.cross(&left);
         let base = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[f, left, up]));
-        let (lat, osc) = match self.profile {
+        // Body rotation (roll, pitch, yaw about the track frame) and height above the floor.
+        let (osc, lift) = match self.profile {
             Profile::Legged => (
-                0.3 * (0.21 * t).sin(),
                 Vec3::new(
-                    0.07 * (2.0 * t).sin(),
-                    0.05 * (1.7 * t + 0.4).sin(),
-                    0.12 * (0.4 * t).sin(),
+                    sine(0.10, 1.3, 0.0, t),
+                    sine(0.08, 1.1, 0.4, t),
+                    sine(0.20, 0.45, 1.0, t),
                 ),
+                sine(0.03, 4.0, 0.0, t),
             ),
-            Profile::Wheeled => (0.2 * (0.15 * t).sin(), Vec3::zeros()),
+            Profile::Wheeled => (Vec3::zeros(), 0.0),
             Profile::Handheld => (
-                0.5 * (0.3 * t).sin(),
                 Vec3::new(
-                    0.35 * (0.9 * t).sin(),
-                    0.3 * (0.7 * t + 1.0).sin(),
-                    0.5 * (0.5 * t).sin(),
+                    sine(0.35, 0.9, 0.0, t),
+                    sine(0.3, 0.7, 1.0, t),
+                    sine(0.5, 0.5, 0.0, t),
                 ),
+                sine(0.1, 0.8, 0.3, t),
+            ),
+            Profile::Figure8Ramp => (
+                Vec3::new(sine(0.12, 0.7, 1.0, t), sine(0.15, 0.5, 0.0, t), 0.0),
+                sine(0.25, 0.5, 1.5, t),
             ),
         };
-        let bounce = if self.profile == Profile::Legged {
-            0.03 * (4.0 * t).sin()
-        } else {
-            0.0
-        };
-        let c = st.floor_centre;
-        let p = Vec3::new(c.x as f64, c.y as f64, c.z as f64)
-            + left * lat
-            + up * (self.base_height_m + bounce);
+        let p = p + up * (self.base_height_m + lift);
         Pose::from_parts(
             Translation3::from(p),
             UnitQuaternion::from_rotation_matrix(&base) * so3::exp(&osc),
@@ -116,6 +184,7 @@ pub fn simulate(
     caster: &Caster,
     motion: &Motion,
     rig: &[RigLidar],
+    body: &Body,
     duration_s: f64,
     seed: u64,
 ) -> Vec<LidarRun> {
@@ -131,11 +200,15 @@ pub fn simulate(
                     let at = |t: f64| motion.pose(t) * lidar.robot_from_lidar;
                     (
                         t0,
-                        scan(
+                        scan_mounted(
                             caster,
                             &lidar.model,
                             t0,
                             at,
+                            Some(Mount {
+                                body,
+                                robot_from_sensor: lidar.robot_from_lidar,
+                            }),
                             seed ^ ((l as u64) << 32) ^ k as u64,
                         ),
                     )

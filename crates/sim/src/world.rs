@@ -34,9 +34,13 @@ pub struct TunnelParams {
     pub roughness: f64,
     /// Boxes of rubble.
     pub boxes: usize,
-    /// Amplitude of metre-scale bumps of the walls (relative): what gives a lidar a grip
-    /// along the tunnel's axis.
+    /// Amplitude of metre-scale bumps of the walls (relative).
     pub bumps: f64,
+    /// Mean spacing of the support ribs (steel sets, 15 cm proud of the rock; 0: none) [m].
+    pub rib_spacing_m: f64,
+    /// Mean spacing of the cross-cuts (dead-end side drifts, 3-6 m deep, alternating sides;
+    /// 0: none) [m]: the junctions, and with the ribs what gives a lidar a grip along the axis.
+    pub crosscut_spacing_m: f64,
 }
 
 impl Default for TunnelParams {
@@ -47,9 +51,11 @@ impl Default for TunnelParams {
             ring_vertices: 48,
             half_width_m: 3.0,
             height_m: 4.0,
-            roughness: 0.06,
+            roughness: 0.015,
             boxes: 60,
             bumps: 0.0,
+            rib_spacing_m: 3.0,
+            crosscut_spacing_m: 20.0,
         }
     }
 }
@@ -104,45 +110,71 @@ pub struct TunnelShape {
     width: Wiggle,
     height: Wiggle,
     params: TunnelParams,
+    /// Floor centre at every multiple of [`CENTRELINE_STEP_M`] (heading and grade integrated
+    /// by the midpoint rule), so that a station costs O(1).
+    centreline: Vec<[f64; 3]>,
 }
+
+/// Integration step of the centreline [m].
+const CENTRELINE_STEP_M: f64 = 0.25;
 
 impl TunnelShape {
     /// The shape of the tunnel of `seed`.
     pub fn new(params: &TunnelParams, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        Self {
+        let mut shape = Self {
             heading: Wiggle::new(&mut rng, 0.6, 80.0),
             grade: Wiggle::new(&mut rng, 0.08, 50.0),
             width: Wiggle::new(&mut rng, 0.25, 30.0),
             height: Wiggle::new(&mut rng, 0.2, 40.0),
             params: params.clone(),
+            centreline: vec![[0.0; 3]],
+        };
+        let n = ((params.length_m + 20.0) / CENTRELINE_STEP_M).ceil() as usize;
+        for k in 0..n {
+            let p = shape.advance(
+                shape.centreline[k],
+                k as f64 * CENTRELINE_STEP_M,
+                CENTRELINE_STEP_M,
+            );
+            shape.centreline.push(p);
         }
+        shape
     }
 
-    /// The station at arc length `s` (integrating heading and grade numerically).
+    fn advance(&self, p: [f64; 3], s: f64, ds: f64) -> [f64; 3] {
+        let u = s + 0.5 * ds;
+        let (h, g) = (self.heading.at(u), self.grade.at(u));
+        [p[0] + h.cos() * ds, p[1] + h.sin() * ds, p[2] + g * ds]
+    }
+
+    /// The station at arc length `s` (clamped to the integrated range).
     pub fn station(&self, s: f64) -> Station {
-        let n = (s / 0.25).ceil().max(1.0) as usize;
-        let ds = s / n as f64;
-        let mut p = Vec3A::ZERO;
-        for k in 0..n {
-            let u = (k as f64 + 0.5) * ds;
-            let (h, g) = (self.heading.at(u), self.grade.at(u));
-            p += vec3a(
-                (h.cos() * ds) as f32,
-                (h.sin() * ds) as f32,
-                (g * ds) as f32,
-            );
-        }
+        let max = (self.centreline.len() - 1) as f64 * CENTRELINE_STEP_M;
+        let s = s.clamp(0.0, max);
+        let k = ((s / CENTRELINE_STEP_M).floor() as usize).min(self.centreline.len() - 1);
+        let s0 = k as f64 * CENTRELINE_STEP_M;
+        let p = self.advance(self.centreline[k], s0, s - s0);
         let h = self.heading.at(s);
         let forward = vec3a(h.cos() as f32, h.sin() as f32, 0.0);
         let left = vec3a(-(h.sin() as f32), h.cos() as f32, 0.0);
         Station {
-            floor_centre: p,
+            floor_centre: vec3a(p[0] as f32, p[1] as f32, p[2] as f32),
             forward,
             left,
             half_width: self.params.half_width_m * (1.0 + self.width.at(s)),
             height: self.params.height_m * (1.0 + self.height.at(s)),
         }
+    }
+
+    /// The tunnel's length [m].
+    pub fn length_m(&self) -> f64 {
+        self.params.length_m
+    }
+
+    /// How far from the centreline the robot may stray without touching walls or rubble [m].
+    pub fn free_half_width_m(&self) -> f64 {
+        0.3 * self.params.half_width_m
     }
 }
 
@@ -158,6 +190,40 @@ fn bump(seed: u64, s: f64, a: f64) -> f64 {
             / (k as f64 + 1.0);
     }
     acc / 2.08
+}
+
+/// Where the tunnel's ribs and cross-cuts are, from the seed.
+struct Features {
+    /// Arc lengths of the ribs [m].
+    ribs: Vec<f64>,
+    /// Cross-cuts: (start, end) arc length [m], side (+1 left, -1 right), depth [m].
+    crosscuts: Vec<(f64, f64, f64, f64)>,
+}
+
+impl Features {
+    fn new(params: &TunnelParams, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x51B5);
+        let mut ribs = Vec::new();
+        if params.rib_spacing_m > 0.0 {
+            let mut s = rng.gen_range(0.5..1.5) * params.rib_spacing_m;
+            while s < params.length_m {
+                ribs.push(s);
+                s += rng.gen_range(0.5..1.5) * params.rib_spacing_m;
+            }
+        }
+        let mut crosscuts = Vec::new();
+        if params.crosscut_spacing_m > 0.0 {
+            let mut s = rng.gen_range(0.4..1.0) * params.crosscut_spacing_m;
+            let mut side = if rng.gen::<bool>() { 1.0 } else { -1.0 };
+            while s + 6.0 < params.length_m {
+                let width = rng.gen_range(3.0..4.5);
+                crosscuts.push((s, s + width, side, rng.gen_range(3.0..6.0)));
+                side = -side;
+                s += width + rng.gen_range(0.6..1.4) * params.crosscut_spacing_m;
+            }
+        }
+        Self { ribs, crosscuts }
+    }
 }
 
 /// Deterministic roughness at (station, vertex).
@@ -243,12 +309,16 @@ impl World {
         let stations = (params.length_m / params.station_m).ceil() as usize + 1;
         let m = params.ring_vertices;
         // Cross-section: floor from -w to w, then a vault over the top.
-        let ring = |i: usize, st: &Station| -> Vec<Vec3A> {
+        let features = Features::new(params, seed);
+        let ring = |i: usize, st: &Station, rib: bool| -> Vec<Vec3A> {
             (0..=m)
                 .map(|j| {
                     let a = std::f64::consts::PI * j as f64 / m as f64; // 0 (right) .. pi (left)
-                    let r = 1.0
-                        + params.roughness * rough(seed, i, j % m)
+                    let r = if rib {
+                        1.0 - 0.15 / st.half_width.min(st.height)
+                    } else {
+                        1.0
+                    } + params.roughness * rough(seed, i, j % m)
                         + params.bumps * bump(seed, i as f64 * params.station_m, a);
                     let y = -(a.cos()) * st.half_width * r;
                     let z = (a.sin() * st.height * r).max(0.0);
@@ -257,26 +327,39 @@ impl World {
                 .collect()
         };
         let mut tris = Vec::new();
-        let mut prev: Option<(Vec<Vec3A>, Station)> = None;
+        let mut prev: Option<Vec<Vec3A>> = None;
         for i in 0..stations {
             let st = shape.station(i as f64 * params.station_m);
-            let cur = ring(i, &st);
-            if let Some((p, pst)) = &prev {
+            let s_i = i as f64 * params.station_m;
+            let rib = features
+                .ribs
+                .iter()
+                .any(|r| (r - s_i).abs() < 0.5 * params.station_m);
+            let cut = features.crosscuts.iter().find(|c| c.0 <= s_i && s_i <= c.1);
+            let mut cur = ring(i, &st, rib);
+            if let Some(&(_, _, side, depth)) = cut {
+                // Push the wall of that side out horizontally: a side drift `depth` deep.
+                let sector = 56f64.to_radians();
+                for (j, v) in cur.iter_mut().enumerate() {
+                    let a = std::f64::consts::PI * j as f64 / m as f64;
+                    let on_side = if side > 0.0 {
+                        a >= std::f64::consts::PI - sector
+                    } else {
+                        a <= sector
+                    };
+                    if on_side {
+                        *v += st.left * (side * depth) as f32;
+                    }
+                }
+            }
+            if let Some(p) = &prev {
                 for j in 0..m {
                     push_quad(&mut tris, p[j], cur[j], cur[j + 1], p[j + 1]);
                 }
-                // Floor strip between the two rings' ends.
-                let (pl, pr) = (
-                    pst.floor_centre + pst.left * pst.half_width as f32,
-                    pst.floor_centre - pst.left * pst.half_width as f32,
-                );
-                let (cl, cr) = (
-                    st.floor_centre + st.left * st.half_width as f32,
-                    st.floor_centre - st.left * st.half_width as f32,
-                );
-                push_quad(&mut tris, pr, pl, cl, cr);
+                // Floor strip between the two rings' ends (right end j = 0, left end j = m).
+                push_quad(&mut tris, p[0], p[m], cur[m], cur[0]);
             }
-            prev = Some((cur, st));
+            prev = Some(cur);
         }
         // Rubble: boxes near the walls, never in the middle lane the robot drives.
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xB0C5);
@@ -314,7 +397,8 @@ impl World {
         while x < length_m - 3.0 {
             let mut y = -width_m / 2.0 + 2.0;
             while y < width_m / 2.0 - 2.0 {
-                if rng.gen::<f32>() < 0.5 {
+                // Pillars stand clear of the 5 m lane along the centreline the robot drives.
+                if rng.gen::<f32>() < 0.5 && (y + 2.8 < -2.5 || y > 2.5) {
                     let (px, py, w) = (
                         x + rng.gen_range(0.0..2.0),
                         y + rng.gen_range(0.0..2.0),

@@ -5,9 +5,27 @@
 //! compounded covariance: for right perturbations, the covariance of `M_1 M_2` is
 //! `Ad(M_2^-1) S_1 Ad(M_2^-1)^T + S_2`; a fraction `f` of a step contributes `f S`
 //! (the step's noise spread evenly over its duration).
+//!
+//! That holds when the steps' errors are independent (scan-to-scan odometry). A scan-to-map
+//! odometry (KISS-ICP, lidarcal's own) registers every scan to the same local map: its pose
+//! errors are a jitter about the map, and a step's error is the difference of two poses'
+//! jitters, so over several steps they telescope. [`StepErrors::MapAnchored`] models that:
+//! the motion from pose i to pose j has the covariance `(Ad S_i Ad^T + S_j) / 2` of the
+//! steps ending there (each step's covariance being twice a pose's jitter), whatever the
+//! number of steps between (the map's slow drift is neglected).
 
 use crate::associate::Association;
 use lidarcal_core::{se3, Mat6, MotionPair, Pose, Trajectory};
+
+/// How the errors of consecutive odometry steps relate (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StepErrors {
+    /// Independent steps (scan-to-scan odometry): covariances compound.
+    #[default]
+    Independent,
+    /// Steps registered to a common map: pose errors do not accumulate over short spans.
+    MapAnchored,
+}
 
 /// Per-step covariances of one trajectory: entry `k` is the motion from pose `k-1` to `k`
 /// (entry 0 unused).
@@ -17,6 +35,8 @@ pub struct CovarianceTable {
     pub steps: Vec<Option<Mat6>>,
     /// Stamps of the trajectory's poses [s].
     pub times: Vec<f64>,
+    /// How the steps' errors relate.
+    pub model: StepErrors,
 }
 
 impl CovarianceTable {
@@ -36,6 +56,7 @@ impl CovarianceTable {
             Self {
                 steps,
                 times: traj.poses.iter().map(|p| p.t_s).collect(),
+                model: StepErrors::Independent,
             },
             missing,
         )
@@ -45,6 +66,7 @@ impl CovarianceTable {
     fn between(&self, traj: &Trajectory, t0: f64, t1: f64) -> Option<Mat6> {
         let times = &self.times;
         let mut cov = Mat6::zeros();
+        let (mut first_full, mut last_full, mut count) = (Mat6::zeros(), Mat6::zeros(), 0usize);
         let end = pose_at(traj, t1);
         let first = times.partition_point(|&t| t <= t0).max(1);
         for k in first..times.len() {
@@ -61,7 +83,16 @@ impl CovarianceTable {
             // Transport to the end frame of the whole motion.
             let after = traj.poses[k].world_from_sensor.inverse() * end;
             let ad = se3::adjoint(&after.inverse());
-            cov += ad * step * ad.transpose() * frac;
+            let full = ad * step * ad.transpose();
+            cov += full * frac;
+            if count == 0 {
+                first_full = full;
+            }
+            last_full = full;
+            count += 1;
+        }
+        if self.model == StepErrors::MapAnchored && count > 1 {
+            return Some((first_full + last_full) * 0.5);
         }
         Some(cov)
     }
@@ -91,19 +122,39 @@ pub fn motion_pairs(
     a: (&Trajectory, Option<&CovarianceTable>),
     b: (&Trajectory, Option<&CovarianceTable>),
 ) -> Vec<MotionPair> {
-    assoc
-        .matched
-        .windows(2)
-        .map(|w| {
-            let (m0, m1) = (&w[0], &w[1]);
-            MotionPair {
-                t0_s: m0.t_s,
-                t1_s: m1.t_s,
-                a_motion: m0.world_from_a.inverse() * m1.world_from_a,
-                b_motion: m0.world_from_b.inverse() * m1.world_from_b,
-                a_covariance: a.1.and_then(|c| c.between(a.0, m0.t_s, m1.t_s)),
-                b_covariance: b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
-            }
-        })
-        .collect()
+    motion_pairs_spanning(assoc, a, b, 0.0)
+}
+
+/// Motion pairs that span at least `min_interval_s`: one starting at every matched instant
+/// and ending at the first instant that far after it (0: consecutive instants). Sliding
+/// pairs use every pose; with a scan-to-map odometry their errors are those of their two end
+/// poses, so that overlapping pairs still carry fresh information.
+pub fn motion_pairs_spanning(
+    assoc: &Association,
+    a: (&Trajectory, Option<&CovarianceTable>),
+    b: (&Trajectory, Option<&CovarianceTable>),
+    min_interval_s: f64,
+) -> Vec<MotionPair> {
+    let m = &assoc.matched;
+    let mut pairs = Vec::new();
+    let mut j = 0;
+    for i in 0..m.len() {
+        j = j.max(i + 1);
+        while j < m.len() && m[j].t_s - m[i].t_s < min_interval_s - 1e-9 {
+            j += 1;
+        }
+        if j >= m.len() {
+            break;
+        }
+        let (m0, m1) = (&m[i], &m[j]);
+        pairs.push(MotionPair {
+            t0_s: m0.t_s,
+            t1_s: m1.t_s,
+            a_motion: m0.world_from_a.inverse() * m1.world_from_a,
+            b_motion: m0.world_from_b.inverse() * m1.world_from_b,
+            a_covariance: a.1.and_then(|c| c.between(a.0, m0.t_s, m1.t_s)),
+            b_covariance: b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
+        });
+    }
+    pairs
 }

@@ -11,4 +11,4 @@ pub mod associate;
 pub mod covariance;
 
 pub use associate::{associate, thin, Association, AssociationParams, SyncError};
-pub use covariance::{motion_pairs, CovarianceTable};
+pub use covariance::{motion_pairs, motion_pairs_spanning, CovarianceTable, StepErrors};

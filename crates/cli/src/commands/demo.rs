@@ -1,137 +1,133 @@
-//! `lidarcal demo [--out DIR]`: two trajectories of a rigid pair with a known extrinsic, from
-//! built-in smooth 6-DoF motion with realistic per-motion noise (0.1 deg, 5 mm, like lidar
-//! odometry at 5 Hz), written as TUM files with covariances, calibrated through the same
-//! pipeline as `lidarcal handeye`, and compared with the truth. Then the same rig driven like a
-//! ground vehicle (planar), to show the verdict on what the motion cannot determine.
+//! `lidarcal demo [--out DIR]`: a legged robot walks 60 s through a simulated mine tunnel with
+//! two lidars (the second partly blocked by the robot's payload); odometry runs on each lidar's
+//! scans, hand-eye calibrates the pair with the motion covariances (and, for comparison,
+//! without), and the result is compared with the simulator's exact truth.
 
-use crate::pipeline::handeye::{run as run_pipeline, HandeyeInputs, SensorInput};
+use crate::pipeline::demo::{run as run_demo, ExtrinsicError};
 use crate::pipeline::result::to_result;
+use crate::pipeline::simulate::SimConfig;
 use crate::summary::print_summary;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
-use lidarcal_core::{se3, Pose};
-use lidarcal_io::covariance::{write_covariances, StampedCovariance};
-use lidarcal_io::write_tum;
-use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, HandEyeCase, MotionProfile};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Arguments of `lidarcal demo`.
 #[derive(Args, Debug)]
 pub struct DemoArgs {
-    /// Folder for the simulated files and results (default: a folder under the system temp dir).
+    /// Folder for the simulated run and the results (default: a folder under the system temp
+    /// dir).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Random seed of the noise.
+    /// Random seed of the world and the noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Shortest time a hand-eye motion pair spans [s].
+    #[arg(long, default_value_t = DEFAULT_PAIR_INTERVAL_S)]
+    pub pair_interval: f64,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
-fn write_case(dir: &Path, case: &HandEyeCase) -> Result<(SensorInput, SensorInput)> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut inputs = Vec::new();
-    for (name, traj, pick) in [("a", &case.a, 0usize), ("b", &case.b, 1)] {
-        let tum = dir.join(format!("lidar_{name}.tum"));
-        let cov = dir.join(format!("lidar_{name}.cov"));
-        write_tum(&tum, traj)?;
-        let rows: Vec<StampedCovariance> = case
-            .pairs
-            .iter()
-            .map(|p| StampedCovariance {
-                t_s: p.t1_s,
-                covariance: if pick == 0 {
-                    p.a_covariance
-                } else {
-                    p.b_covariance
-                }
-                .unwrap_or_default(),
-            })
-            .collect();
-        write_covariances(&cov, &rows)?;
-        inputs.push(SensorInput {
-            trajectory: tum,
-            format: None,
-            times: None,
-            covariance: Some(cov),
-        });
-    }
-    let b = inputs.pop().unwrap_or_else(|| unreachable!());
-    let a = inputs.pop().unwrap_or_else(|| unreachable!());
-    Ok((a, b))
-}
+/// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
+/// under a degree, too little against the odometry's noise.
+pub const DEFAULT_PAIR_INTERVAL_S: f64 = 2.0;
 
-fn report_error(truth: &Pose, est: &Pose) -> (f64, f64) {
-    let e = se3::log(&(truth.inverse() * est));
-    (
-        e.fixed_rows::<3>(3).norm().to_degrees(),
-        (est.translation.vector - truth.translation.vector).norm() * 1e3,
-    )
-}
-
-fn run_one(label: &str, dir: &Path, profile: MotionProfile, seed: u64) -> Result<()> {
-    let params = CaseParams {
-        seed,
-        ..Default::default()
-    };
-    let traj = smooth_trajectory(profile, 300, 5.0, 1000.0);
-    let case = make_case(&traj, &params);
-    let (a, b) = write_case(dir, &case)?;
-    println!(
-        "\n== {label}: {} poses at 5 Hz per lidar, noise 0.1 deg / 5 mm per motion, files in {}",
-        traj.len(),
-        dir.display()
-    );
-    let inputs = HandeyeInputs {
-        a,
-        b,
-        prior: None,
-        params: Default::default(),
-        association: Default::default(),
-        pair_interval_s: 0.0,
-    };
-    let out = run_pipeline(&inputs)?;
-    let result = to_result(&out.solution, "mle", "lidar_a", "lidar_b");
-    let path = dir.join("result.json");
-    lidarcal_io::result_json::write_result(&path, &result)?;
-    print_summary(&result, &out.solution, out.pairs, Some(&path), false);
-    let (er, et) = report_error(&params.a_from_b, &out.solution.a_from_b);
-    let t = params.a_from_b.translation.vector;
-    println!(
-        "  truth             translation [{:.4}, {:.4}, {:.4}] m",
-        t.x, t.y, t.z
-    );
-    if out.solution.observability.unobservable.is_empty() {
-        println!("  error vs truth    rotation {er:.4} deg, translation {et:.2} mm");
+fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
+    if all_determined {
+        format!(
+            "rotation {:.3} deg, translation {:.2} cm",
+            e.rotation_rad.to_degrees(),
+            e.translation_m * 100.0
+        )
     } else {
-        let basis = &out.solution.observability.observable_basis;
-        let e = se3::log(&(params.a_from_b.inverse() * out.solution.a_from_b));
-        let proj = basis * (basis.transpose() * nalgebra::DVector::from_column_slice(e.as_slice()));
-        let (pr, pt) = (
-            proj.rows(3, 3).norm().to_degrees(),
-            proj.rows(0, 3).norm() * 1e3,
-        );
-        println!("  error vs truth    in the determined directions: rotation {pr:.4} deg, translation {pt:.2} mm (full error {er:.3} deg, {et:.1} mm, all of it in the undetermined direction)");
+        format!(
+            "in the determined directions rotation {:.3} deg, translation {:.2} cm (full error {:.3} deg, {:.2} cm)",
+            e.determined.0.to_degrees(),
+            e.determined.1 * 100.0,
+            e.rotation_rad.to_degrees(),
+            e.translation_m * 100.0
+        )
     }
-    Ok(())
 }
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
-    let root = args
+    let out = args
         .out
         .clone()
         .unwrap_or_else(|| std::env::temp_dir().join("lidarcal-demo"));
-    println!("lidarcal demo: a rigid pair of lidars with a known extrinsic, calibrated from motion alone");
-    run_one(
-        "6-DoF motion (hand-held)",
-        &root.join("handheld"),
-        MotionProfile::Smooth6Dof,
-        args.seed,
-    )?;
-    run_one(
-        "planar motion (ground vehicle)",
-        &root.join("planar"),
-        MotionProfile::Planar,
-        args.seed,
-    )?;
+    let config = SimConfig {
+        seed: args.seed,
+        ..Default::default()
+    };
+    println!(
+        "lidarcal demo: a legged robot walks {} s through a simulated mine tunnel with two lidars; \
+         each lidar's odometry, then hand-eye calibration, checked against the exact truth (files in {})",
+        config.duration_s,
+        out.display()
+    );
+    let f = run_demo(&config, &out, args.pair_interval, !args.quiet)?;
+    println!(
+        "\n== simulation: {:.1} s of scans in {:.1} s",
+        config.duration_s, f.simulation_seconds
+    );
+    println!("\n== odometry against the truth");
+    for l in &f.lidars {
+        println!(
+            "  {:8} {:4.0}% of rays blocked by the robot; drift {:.2}% and {:.2} deg/100 m over {:.0} m \
+             ({} segments of 5-40 m; end point {:.2}%); median motion std {:.2} mm, {:.4} deg; {:.1} s",
+            l.name,
+            100.0 * l.blocked_fraction,
+            l.drift.translation_percent,
+            l.drift.rotation_deg_per_100m,
+            l.drift.path_length_m,
+            l.drift.segments,
+            l.drift.end_point_percent,
+            1e3 * l.median_translation_std_m,
+            l.median_rotation_std_rad.to_degrees(),
+            l.seconds
+        );
+    }
+    let (a, b) = (&f.lidars[0].name, &f.lidars[1].name);
+    println!(
+        "\n== hand-eye with the motion covariances (pairs spanning >= {} s)",
+        args.pair_interval
+    );
+    let result = to_result(&f.weighted.solution, "mle", a, b);
+    let path = out.join("result.json");
+    lidarcal_io::result_json::write_result(&path, &result)?;
+    for w in &f.weighted.warnings {
+        eprintln!("warning: {w}");
+    }
+    print_summary(
+        &result,
+        &f.weighted.solution,
+        f.weighted.pairs,
+        Some(&path),
+        false,
+    );
+    let t = f.truth.translation.vector;
+    let all_w = f.weighted.solution.observability.unobservable.is_empty();
+    let all_u = f.unweighted.solution.observability.unobservable.is_empty();
+    println!(
+        "\n== against the truth (translation [{:.4}, {:.4}, {:.4}] m)",
+        t.x, t.y, t.z
+    );
+    println!(
+        "  weighted by the covariances  {}",
+        describe(&f.errors.0, all_w)
+    );
+    println!(
+        "  unweighted                   {}",
+        describe(&f.errors.1, all_u)
+    );
+    println!(
+        "  median motion std: {b} {:.2} mm / {:.4} deg against {a} {:.2} mm / {:.4} deg",
+        1e3 * f.lidars[1].median_translation_std_m,
+        f.lidars[1].median_rotation_std_rad.to_degrees(),
+        1e3 * f.lidars[0].median_translation_std_m,
+        f.lidars[0].median_rotation_std_rad.to_degrees()
+    );
     Ok(())
 }

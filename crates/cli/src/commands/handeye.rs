@@ -7,7 +7,7 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 use lidarcal_handeye::{HandEyeParams, Method};
 use lidarcal_io::TrajectoryFormat;
-use lidarcal_sync::AssociationParams;
+use lidarcal_sync::{AssociationParams, StepErrors};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal handeye`.
@@ -62,6 +62,11 @@ pub struct HandeyeArgs {
     /// rotate too little to inform the extrinsic; 0 uses consecutive poses.
     #[arg(long, default_value_t = 0.0)]
     pub pair_interval: f64,
+    /// How the odometry's step errors relate when a pair spans several steps: `map`
+    /// (scan-to-map odometry such as `lidarcal odometry` or KISS-ICP: errors do not add up
+    /// over short spans) or `steps` (scan-to-scan: covariances compound).
+    #[arg(long, default_value = "map", value_parser = ["map", "steps"])]
+    pub step_errors: String,
     /// Name of the parent frame in result.json.
     #[arg(long, default_value = "lidar_a")]
     pub parent_frame: String,
@@ -137,6 +142,11 @@ pub fn run(args: &HandeyeArgs) -> Result<()> {
             ..Default::default()
         },
         pair_interval_s: args.pair_interval,
+        step_errors: if args.step_errors == "steps" {
+            StepErrors::Independent
+        } else {
+            StepErrors::MapAnchored
+        },
         association: AssociationParams {
             max_dt_s: args.max_dt,
             max_gap_s: args.max_gap,

@@ -5,7 +5,9 @@ use lidarcal_core::{Mat6, MotionPair, Trajectory};
 use lidarcal_handeye::{calibrate, HandEyeParams, HandEyeSolution, Prior};
 use lidarcal_io::covariance::read_covariances;
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
-use lidarcal_sync::{associate, motion_pairs, AssociationParams, CovarianceTable};
+use lidarcal_sync::{
+    associate, motion_pairs_spanning, AssociationParams, CovarianceTable, StepErrors,
+};
 use std::path::{Path, PathBuf};
 
 /// One sensor's input files.
@@ -36,6 +38,8 @@ pub struct HandeyeInputs {
     pub association: AssociationParams,
     /// Shortest time a motion pair spans (0: consecutive poses) [s].
     pub pair_interval_s: f64,
+    /// How the covariance files' step errors relate over a pair spanning several steps.
+    pub step_errors: StepErrors,
 }
 
 /// What the pipeline produced.
@@ -50,6 +54,7 @@ pub struct HandeyeOutput {
 
 fn load(
     input: &SensorInput,
+    step_errors: StepErrors,
     warnings: &mut Vec<String>,
 ) -> Result<(Trajectory, Option<CovarianceTable>)> {
     let (traj, report) = read_trajectory(&input.trajectory, input.format, input.times.as_deref())?;
@@ -68,7 +73,8 @@ fn load(
                 .into_iter()
                 .map(|r| (r.t_s, r.covariance))
                 .collect();
-            let (table, missing) = CovarianceTable::from_stamped(&traj, &rows, 1e-6);
+            let (mut table, missing) = CovarianceTable::from_stamped(&traj, &rows, 1e-6);
+            table.model = step_errors;
             if missing == traj.len() - 1 {
                 bail!("{}: no row matches a pose stamp of {} (rows must carry the stamp of the pose that ends each motion)", path.display(), input.trajectory.display());
             }
@@ -95,9 +101,9 @@ fn load_prior(path: &Path) -> Result<Prior> {
 
 /// Motion pairs from the two sensors' files.
 pub fn build_pairs(inputs: &HandeyeInputs, warnings: &mut Vec<String>) -> Result<Vec<MotionPair>> {
-    let (a, cov_a) = load(&inputs.a, warnings)?;
-    let (b, cov_b) = load(&inputs.b, warnings)?;
-    let mut assoc = associate(&a, &b, &inputs.association).with_context(|| {
+    let (a, cov_a) = load(&inputs.a, inputs.step_errors, warnings)?;
+    let (b, cov_b) = load(&inputs.b, inputs.step_errors, warnings)?;
+    let assoc = associate(&a, &b, &inputs.association).with_context(|| {
         format!(
             "associating {} with {}",
             inputs.a.trajectory.display(),
@@ -113,11 +119,11 @@ pub fn build_pairs(inputs: &HandeyeInputs, warnings: &mut Vec<String>) -> Result
             assoc.interpolated
         ));
     }
-    lidarcal_sync::thin(&mut assoc, inputs.pair_interval_s);
-    Ok(motion_pairs(
+    Ok(motion_pairs_spanning(
         &assoc,
         (&a, cov_a.as_ref()),
         (&b, cov_b.as_ref()),
+        inputs.pair_interval_s,
     ))
 }
 

@@ -146,24 +146,37 @@ pub fn run(
     let mut odo = Odometry::new(params);
     let (mut poses, mut covs, mut warnings) = (Vec::new(), Vec::new(), Vec::new());
     let (mut non_finite, mut empty, mut lost) = (0usize, Vec::new(), Vec::new());
+    let mut absolute_times = 0usize;
     for (file, &t) in folder.files.iter().zip(&folder.stamps_s) {
         bar.inc(1);
         let (item, dropped) = rx.recv().context("scan reader stopped")??;
         non_finite += dropped;
+        // A deskewed scan's pose is the sensor's at the sweep's middle: stamp it there. Point
+        // times relative to the scan (under a second) shift the stamp; absolute ones replace
+        // it when they agree with it within a second.
+        let mut stamp = t;
         let result = match item {
             Item::Ready(scan) => odo.process_prepared(*scan),
-            Item::Raw(cloud) => odo.process(&cloud),
+            Item::Raw(cloud) => {
+                match Odometry::sweep_middle_s(odo.params(), &cloud) {
+                    Some(mid) if mid.abs() < 1.0 => stamp = t + mid,
+                    Some(mid) if (mid - t).abs() < 1.0 => stamp = mid,
+                    Some(_) => absolute_times += 1,
+                    None => {}
+                }
+                odo.process(&cloud)
+            }
         };
         match result {
             Ok(r) => {
                 if !poses.is_empty() {
                     covs.push(StampedCovariance {
-                        t_s: t,
+                        t_s: stamp,
                         covariance: r.covariance,
                     });
                 }
                 poses.push(StampedPose {
-                    t_s: t,
+                    t_s: stamp,
                     world_from_sensor: r.world_from_sensor,
                 });
             }
@@ -173,6 +186,9 @@ pub fn run(
     }
     let _ = reader.join();
     bar.finish_and_clear();
+    if absolute_times > 0 {
+        warnings.push(format!("{absolute_times} scans carry per-point times neither relative to the scan (under 1 s) nor within 1 s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle"));
+    }
     if non_finite > 0 {
         warnings.push(format!("{non_finite} NaN/inf points dropped"));
     }

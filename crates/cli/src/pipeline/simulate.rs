@@ -4,15 +4,15 @@
 //! parent = the first lidar, and every clock offset).
 
 use anyhow::{bail, Context, Result};
-use lidarcal_core::{CalibrationResult, Pose};
+use lidarcal_core::{CalibrationResult, Pose, Trajectory, Vec3};
 use lidarcal_io::pointcloud::pcd_write::write_pcd;
-use lidarcal_sim::lidar::LidarModel;
+use lidarcal_sim::lidar::{Body, LidarModel, Mount};
 use lidarcal_sim::raycast::Caster;
-use lidarcal_sim::rig::{simulate, Motion, Profile, RigLidar};
+use lidarcal_sim::rig::{simulate, Ground, HallGround, Motion, Profile, RigLidar};
 use lidarcal_sim::world::{TunnelParams, World};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One lidar of a simulation config.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -20,7 +20,7 @@ use std::path::Path;
 pub struct LidarConfig {
     /// Frame name.
     pub name: String,
-    /// `vlp16` or `os1-64`.
+    /// `vlp16`, `os1-64`, `os1-128` or `livox`.
     pub model: String,
     /// Revolutions per second [Hz].
     #[serde(default = "default_rate")]
@@ -38,11 +38,17 @@ pub struct LidarConfig {
     /// Maximum range [m].
     #[serde(default = "default_range")]
     pub max_range_m: f64,
+    /// Points taken at their own firing time as the robot moves (a real lidar's distortion).
+    #[serde(default = "default_true")]
+    pub motion_distortion: bool,
     /// This lidar's clock runs `clock_offset_s` ahead of the first lidar's [s].
     #[serde(default)]
     pub clock_offset_s: f64,
 }
 
+fn default_true() -> bool {
+    true
+}
 fn default_rate() -> f64 {
     10.0
 }
@@ -53,6 +59,16 @@ fn default_range() -> f64 {
     100.0
 }
 
+/// A box of the robot's body, which blocks the lidars' view.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyBox {
+    /// Minimum corner in the robot frame [m].
+    pub min_m: [f64; 3],
+    /// Maximum corner in the robot frame [m].
+    pub max_m: [f64; 3],
+}
+
 /// A simulation config (TOML); unknown keys are errors.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -61,14 +77,24 @@ pub struct SimConfig {
     pub seed: u64,
     /// Simulated time [s].
     pub duration_s: f64,
-    /// `legged`, `wheeled` or `handheld`.
+    /// `legged`, `wheeled`, `handheld` or `figure8-ramp`.
     pub profile: String,
-    /// Forward speed [m/s].
+    /// `tunnel` (underground, ramps, cross-cuts, rubble) or `hall` (flat, pillars).
+    #[serde(default = "default_world")]
+    pub world: String,
+    /// Mean forward speed [m/s].
     pub speed_mps: f64,
-    /// Tunnel length [m].
+    /// Tunnel length [m] (the hall is as long as the run needs).
     pub tunnel_length_m: f64,
+    /// The robot's body (none when absent).
+    #[serde(default)]
+    pub body: Vec<BodyBox>,
     /// The lidars; the first is the parent of every extrinsic in truth.json.
     pub lidar: Vec<LidarConfig>,
+}
+
+fn default_world() -> String {
+    "tunnel".into()
 }
 
 impl Default for SimConfig {
@@ -83,20 +109,39 @@ impl Default for SimConfig {
             dropout: 0.0,
             max_range_m: 100.0,
             clock_offset_s: 0.0,
+            motion_distortion: true,
         };
         Self {
             seed: 1,
             duration_s: 60.0,
             profile: "legged".into(),
+            world: default_world(),
             speed_mps: 1.0,
             tunnel_length_m: 120.0,
-            // lidar_b: 0.3 m behind and to the left, rolled 20 deg and turned 90 deg.
+            // A legged robot's trunk, and a payload case beside lidar_b that blocks part of
+            // its view (lidar_a sits on a mast above it all).
+            body: vec![
+                BodyBox {
+                    min_m: [-0.45, -0.22, -0.15],
+                    max_m: [0.45, 0.22, 0.15],
+                },
+                BodyBox {
+                    min_m: [-0.45, -0.05, 0.15],
+                    max_m: [0.1, 0.24, 0.6],
+                },
+                BodyBox {
+                    min_m: [-0.6, 0.0, 0.6],
+                    max_m: [-0.15, 0.25, 0.95],
+                },
+            ],
+            // lidar_b: behind and to the left, beside the payload, turned 90 deg to look left, then
+            // tilted 10 deg about the robot's forward axis.
             lidar: vec![
-                lidar("lidar_a", [0.1, 0.0, 0.4], [0.0, 0.0, 0.0, 1.0]),
+                lidar("lidar_a", [0.2, 0.0, 0.75], [0.0, 0.0, 0.0, 1.0]),
                 lidar(
                     "lidar_b",
-                    [-0.3, 0.25, 0.2],
-                    [0.1228, 0.1228, 0.6964, 0.6964],
+                    [-0.3, 0.32, 0.75],
+                    [0.0616, -0.0616, 0.7044, 0.7044],
                 ),
             ],
         }
@@ -113,13 +158,30 @@ impl SimConfig {
     }
 
     /// Check every field; the error names it.
-    pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>)> {
+    pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>, Body)> {
         let profile = Profile::from_name(&self.profile).with_context(|| {
             format!(
-                "profile: unknown '{}', expected legged, wheeled or handheld",
+                "profile: unknown '{}', expected legged, wheeled, handheld or figure8-ramp",
                 self.profile
             )
         })?;
+        if !matches!(self.world.as_str(), "tunnel" | "hall") {
+            bail!("world: unknown '{}', expected tunnel or hall", self.world);
+        }
+        let mut body = Body::default();
+        for (i, b) in self.body.iter().enumerate() {
+            let ok = (0..3).all(|k| {
+                b.min_m[k].is_finite() && b.max_m[k].is_finite() && b.min_m[k] < b.max_m[k]
+            });
+            if !ok {
+                bail!(
+                    "body[{i}]: min_m must be below max_m on every axis, got {:?} .. {:?}",
+                    b.min_m,
+                    b.max_m
+                );
+            }
+            body.boxes.push((Vec3::from(b.min_m), Vec3::from(b.max_m)));
+        }
         if !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
             bail!("duration_s must be positive, got {}", self.duration_s);
         }
@@ -132,7 +194,7 @@ impl SimConfig {
                 self.tunnel_length_m
             );
         }
-        if self.speed_mps * self.duration_s + 7.0 > self.tunnel_length_m {
+        if self.world == "tunnel" && self.speed_mps * self.duration_s + 7.0 > self.tunnel_length_m {
             bail!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {} (keep 7 m spare)", self.speed_mps * self.duration_s, self.tunnel_length_m);
         }
         if self.lidar.is_empty() {
@@ -141,10 +203,11 @@ impl SimConfig {
         let mut rig = Vec::new();
         for (i, l) in self.lidar.iter().enumerate() {
             let at = format!("lidar[{i}] ({})", l.name);
-            let mut model = match l.model.as_str() {
-                "vlp16" => LidarModel::vlp16(),
-                "os1-64" => LidarModel::os1_64(),
-                m => bail!("{at}.model: unknown '{m}', expected vlp16 or os1-64"),
+            let Some(mut model) = LidarModel::from_name(&l.model) else {
+                bail!(
+                    "{at}.model: unknown '{}', expected vlp16, os1-64, os1-128 or livox",
+                    l.model
+                );
             };
             for (field, v, ok) in [
                 ("rate_hz", l.rate_hz, l.rate_hz > 0.0 && l.rate_hz <= 100.0),
@@ -172,6 +235,7 @@ impl SimConfig {
             model.range_noise_m = l.range_noise_m;
             model.dropout = l.dropout;
             model.max_range_m = l.max_range_m;
+            model.motion_distortion = l.motion_distortion;
             let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
             let [tx, ty, tz] = l.translation_m;
             rig.push(RigLidar {
@@ -180,7 +244,22 @@ impl SimConfig {
                 model,
             });
         }
-        Ok((profile, rig))
+        for l in &rig {
+            if body
+                .hit(&l.robot_from_lidar.translation.vector, &Vec3::x())
+                .is_some()
+                && body.boxes.iter().any(|(lo, hi)| {
+                    let p = l.robot_from_lidar.translation.vector;
+                    (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k])
+                })
+            {
+                bail!(
+                    "lidar {}: translation_m lies inside a body box; it would see nothing",
+                    l.name
+                );
+            }
+        }
+        Ok((profile, rig, body))
     }
 }
 
@@ -188,6 +267,7 @@ impl SimConfig {
 struct TruthLidar {
     name: String,
     clock_offset_s: f64,
+    blocked_fraction: f64,
     trajectory: String,
     scans: String,
     extrinsic: CalibrationResult,
@@ -200,26 +280,63 @@ struct Truth {
     config: SimConfig,
 }
 
+/// One simulated lidar, as written.
+pub struct SimLidar {
+    /// Frame name.
+    pub name: String,
+    /// Its scan folder.
+    pub scans: PathBuf,
+    /// Its true trajectory (`world_from_lidar` at each scan start, on the first lidar's clock).
+    pub truth: Trajectory,
+    /// `first_lidar_from_lidar`.
+    pub parent_from_lidar: Pose,
+    /// Its clock runs this far ahead of the first lidar's [s].
+    pub clock_offset_s: f64,
+    /// Fraction of its rays the robot's body blocks.
+    pub blocked_fraction: f64,
+}
+
 /// Run the simulation and write everything under `out`.
-pub fn run(config: &SimConfig, out: &Path) -> Result<()> {
-    let (profile, rig) = config.validate()?;
-    let params = TunnelParams {
-        length_m: config.tunnel_length_m,
-        ..Default::default()
+pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>> {
+    let (profile, rig, body) = config.validate()?;
+    let (world, tunnel, hall);
+    let ground: &dyn Ground = if config.world == "hall" {
+        let length = config.speed_mps * config.duration_s + 20.0;
+        world = World::hall(length as f32, 30.0, 6.0, config.seed);
+        hall = HallGround {
+            free_half_width_m: 2.0,
+        };
+        &hall
+    } else {
+        let params = TunnelParams {
+            length_m: config.tunnel_length_m,
+            ..Default::default()
+        };
+        let (w, shape) = World::tunnel(&params, config.seed);
+        world = w;
+        tunnel = shape;
+        &tunnel
     };
-    let (world, shape) = World::tunnel(&params, config.seed);
     let caster = Caster::new(world);
     let motion = Motion {
-        shape: &shape,
+        ground,
         speed_mps: config.speed_mps,
         profile,
         base_height_m: 0.6,
     };
-    let runs = simulate(&caster, &motion, &rig, config.duration_s, config.seed);
+    let runs = simulate(
+        &caster,
+        &motion,
+        &rig,
+        &body,
+        config.duration_s,
+        config.seed,
+    );
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let parent = rig[0].robot_from_lidar;
     let mut lidars = Vec::new();
-    for (run, cfg) in runs.iter().zip(&config.lidar) {
+    let mut written = Vec::new();
+    for (run, cfg) in runs.into_iter().zip(&config.lidar) {
         let dir = out.join(&run.lidar.name);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let mut stamps = String::new();
@@ -232,19 +349,30 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<()> {
         std::fs::write(dir.join("timestamps.txt"), stamps)?;
         let traj = format!("truth_{}.tum", run.lidar.name);
         lidarcal_io::write_tum(&out.join(&traj), &run.truth)?;
-        let mut extrinsic = CalibrationResult::new(
-            &rig[0].name,
-            &run.lidar.name,
-            &(parent.inverse() * run.lidar.robot_from_lidar),
-            "truth",
-        );
+        let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
+        let mut extrinsic =
+            CalibrationResult::new(&rig[0].name, &run.lidar.name, &parent_from_lidar, "truth");
         extrinsic.time_offset_s = cfg.clock_offset_s - config.lidar[0].clock_offset_s;
+        let blocked_fraction = Mount {
+            body: &body,
+            robot_from_sensor: run.lidar.robot_from_lidar,
+        }
+        .blocked_fraction(&run.lidar.model);
         lidars.push(TruthLidar {
             name: run.lidar.name.clone(),
             clock_offset_s: cfg.clock_offset_s,
+            blocked_fraction,
             trajectory: traj,
             scans: run.lidar.name.clone(),
             extrinsic,
+        });
+        written.push(SimLidar {
+            name: run.lidar.name.clone(),
+            scans: dir,
+            truth: run.truth,
+            parent_from_lidar,
+            clock_offset_s: cfg.clock_offset_s,
+            blocked_fraction,
         });
     }
     let truth = Truth {
@@ -256,5 +384,5 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<()> {
         out.join("truth.json"),
         serde_json::to_string_pretty(&truth)? + "\n",
     )?;
-    Ok(())
+    Ok(written)
 }
