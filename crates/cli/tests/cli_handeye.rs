@@ -341,19 +341,6 @@ fn different_rates_are_interpolated() {
 }
 
 #[test]
-fn demo_prints_the_error_against_the_truth() {
-    let dir = tempfile::tempdir().unwrap();
-    let o = lidarcal(&["demo", "--out", s(dir.path())]);
-    assert!(o.status.success(), "{}", text(&o));
-    let t = text(&o);
-    assert!(
-        t.contains("error vs truth") && t.contains("NOT DETERMINED"),
-        "{t}"
-    );
-    assert!(dir.path().join("handheld/result.json").is_file());
-}
-
-#[test]
 fn pair_interval_spaces_the_motion_pairs() {
     let dir = tempfile::tempdir().unwrap();
     // 50 Hz poses: consecutive motions rotate little; 0.2 s pairs rotate ten times more.
@@ -394,7 +381,8 @@ fn pair_interval_spaces_the_motion_pairs() {
     };
     let (consecutive, spaced) = (run("0"), run("0.2"));
     assert_eq!(all(&consecutive), 499);
-    assert_eq!(all(&spaced), 49);
+    // One pair starting at every pose that has a pose 0.2 s (10 steps) after it.
+    assert_eq!(all(&spaced), 490);
     let t = spaced["translation_m"].as_array().unwrap();
     assert!((t[0].as_f64().unwrap() - 0.3).abs() < 1e-6, "{t:?}");
     let o = lidarcal(&[

@@ -96,6 +96,27 @@ fn bad_configs_name_the_field() {
         ),
         (base.to_string() + "lidar = []\n", "at least one lidar"),
         (format!("{base}colour = \"red\"\n"), "unknown field"),
+        (
+            format!(
+                "world = \"moon\"\n{base}{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "world: unknown 'moon'",
+        ),
+        (
+            format!(
+                "{base}[[body]]\nmin_m = [0.0, 0.0, 0.0]\nmax_m = [1.0, -1.0, 1.0]\n{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "body[0]: min_m must be below max_m",
+        ),
+        (
+            format!(
+                "{base}[[body]]\nmin_m = [-1.0, -1.0, -1.0]\nmax_m = [1.0, 1.0, 1.0]\n{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "lies inside a body box",
+        ),
     ] {
         std::fs::write(&cfg, body).unwrap();
         let o = lidarcal(&[
@@ -125,4 +146,95 @@ fn bad_configs_name_the_field() {
         "{}",
         text(&o)
     );
+}
+
+/// Truth interpolated at `t` (odometry stamps a deskewed pose at its sweep's middle).
+fn truth_at(truth: &lidarcal_core::Trajectory, t: f64) -> Option<lidarcal_core::Pose> {
+    let p = &truth.poses;
+    let k = p.partition_point(|q| q.t_s <= t);
+    (k > 0 && k < p.len()).then(|| {
+        let s = (t - p[k - 1].t_s) / (p[k].t_s - p[k - 1].t_s);
+        lidarcal_core::se3::interpolate(&p[k - 1].world_from_sensor, &p[k].world_from_sensor, s)
+    })
+}
+
+#[test]
+fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
+    // The acceptance of the simulator issue (and the odometry issue's drift check): the demo's
+    // rig, 60 s (60 m) through the tunnel, through the two commands a user runs; drift over
+    // segments of 10-40 m.
+    let dir = tempfile::tempdir().unwrap();
+    let o = lidarcal(&["simulate", "--out", s(dir.path())]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cfg = dir.path().join("odometry.toml");
+    std::fs::write(
+        &cfg,
+        "map_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n",
+    )
+    .unwrap();
+    for name in ["lidar_a", "lidar_b"] {
+        let out = dir.path().join(format!("{name}.tum"));
+        let o = lidarcal(&[
+            "odometry",
+            "--scans",
+            s(&dir.path().join(name)),
+            "--out",
+            s(&out),
+            "--config",
+            s(&cfg),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let (est, _) = lidarcal_io::read_trajectory(&out, None, None).unwrap();
+        let (truth, _) =
+            lidarcal_io::read_trajectory(&dir.path().join(format!("truth_{name}.tum")), None, None)
+                .unwrap();
+        let (mut r, mut e) = (Vec::new(), Vec::new());
+        for p in &est.poses {
+            if let Some(q) = truth_at(&truth, p.t_s) {
+                r.push(q);
+                e.push(p.world_from_sensor);
+            }
+        }
+        assert!(r.len() > 590, "{name}: {} poses", r.len());
+        let d = lidarcal_core::drift::drift(&r, &e, &[10.0, 20.0, 40.0], 5).unwrap();
+        assert!(d.path_length_m > 55.0, "{d:?}");
+        assert!(d.translation_percent < 1.0, "{name}: {d:?}");
+    }
+}
+
+#[test]
+fn the_hall_livox_and_figure8_configs_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("sim.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 2\nduration_s = 0.35\nprofile = \"figure8-ramp\"\nworld = \"hall\"\nspeed_mps = 0.8\ntunnel_length_m = 50.0\n\
+         [[lidar]]\nname = \"os\"\nmodel = \"os1-128\"\ntranslation_m = [0.0, 0.0, 0.5]\nrotation_xyzw = [0.0, 0.0, 0.0, 1.0]\n\
+         [[lidar]]\nname = \"livox\"\nmodel = \"livox\"\ntranslation_m = [0.3, 0.0, 0.3]\nrotation_xyzw = [0.0, 0.0, 0.0, 1.0]\nclock_offset_s = 0.037\n",
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = lidarcal(&["simulate", "--out", s(&out), "--config", s(&cfg)]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (name, rays) in [("os", 128 * 1024), ("livox", 10_000)] {
+        let folder =
+            lidarcal_io::pointcloud::folder::open_scan_folder(&out.join(name), None).unwrap();
+        assert_eq!(folder.files.len(), 3);
+        let (cloud, _) = lidarcal_io::pointcloud::read_scan(&folder.files[0]).unwrap();
+        // The hall is closed: nearly every ray returns.
+        assert!(
+            cloud.len() as f64 > 0.95 * rays as f64,
+            "{name}: {}",
+            cloud.len()
+        );
+    }
+    let stamps = std::fs::read_to_string(out.join("livox/timestamps.txt")).unwrap();
+    assert!(
+        stamps.starts_with("0.037"),
+        "the clock offset is in the stamps: {stamps}"
+    );
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("truth.json")).unwrap()).unwrap();
+    assert_eq!(truth["lidars"][1]["extrinsic"]["time_offset_s"], 0.037);
 }

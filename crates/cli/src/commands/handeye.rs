@@ -59,7 +59,8 @@ pub struct HandeyeArgs {
     #[arg(long, default_value_t = 2.0)]
     pub max_rotation_std_deg: f64,
     /// Shortest time a motion pair spans [s]: with high-rate odometry, consecutive motions
-    /// rotate too little to inform the extrinsic; 0 uses consecutive poses.
+    /// rotate too little to inform the extrinsic. One pair starts at every pose and ends at
+    /// the first pose this long after it; 0 uses consecutive poses.
     #[arg(long, default_value_t = 0.0)]
     pub pair_interval: f64,
     /// How the odometry's step errors relate when a pair spans several steps: `map`

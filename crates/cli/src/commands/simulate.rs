@@ -20,7 +20,7 @@ pub struct SimulateArgs {
     /// Simulated time [s] (overrides the config).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Motion profile: legged, wheeled, handheld (overrides the config).
+    /// Motion profile: legged, wheeled, handheld, figure8-ramp (overrides the config).
     #[arg(long)]
     pub profile: Option<String>,
 }

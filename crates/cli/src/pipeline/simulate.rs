@@ -245,13 +245,11 @@ impl SimConfig {
             });
         }
         for l in &rig {
+            let p = l.robot_from_lidar.translation.vector;
             if body
-                .hit(&l.robot_from_lidar.translation.vector, &Vec3::x())
-                .is_some()
-                && body.boxes.iter().any(|(lo, hi)| {
-                    let p = l.robot_from_lidar.translation.vector;
-                    (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k])
-                })
+                .boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k]))
             {
                 bail!(
                     "lidar {}: translation_m lies inside a body box; it would see nothing",
