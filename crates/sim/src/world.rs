@@ -2,7 +2,8 @@
 //!
 //! The tunnel follows a smooth curved centreline with ramps (so that a robot on its floor
 //! pitches and rolls); its cross-section is a rounded vault of varying width and height with
-//! rough walls, a flat floor, and boxes of rubble on the floor. The hall is a flat box room
+//! rough walls, a flat floor, steel ribs, dead-end cross-cuts, a ventilation duct and a pipe
+//! along the walls, and boxes of rubble on the floor. The hall is a flat box room
 //! with pillars, for planar-motion cases.
 
 use glam::{vec3a, Vec3A};
@@ -41,6 +42,12 @@ pub struct TunnelParams {
     /// Mean spacing of the cross-cuts (dead-end side drifts, 3-6 m deep, alternating sides;
     /// 0: none) [m]: the junctions, and with the ribs what gives a lidar a grip along the axis.
     pub crosscut_spacing_m: f64,
+    /// Radius of the ventilation duct hung along the right of the vault (0: none) [m]. A
+    /// tunnel's vault is nearly symmetric about its axis; the duct and the pipe are what tell
+    /// a lidar its roll about it, as in a real mine drift.
+    pub duct_radius_m: f64,
+    /// Radius of the pipe along the left wall (0: none) [m].
+    pub pipe_radius_m: f64,
 }
 
 impl Default for TunnelParams {
@@ -56,6 +63,8 @@ impl Default for TunnelParams {
             bumps: 0.0,
             rib_spacing_m: 3.0,
             crosscut_spacing_m: 20.0,
+            duct_radius_m: 0.3,
+            pipe_radius_m: 0.1,
         }
     }
 }
@@ -250,6 +259,39 @@ fn push_quad(tris: &mut Vec<Triangle>, a: Vec3A, b: Vec3A, c: Vec3A, d: Vec3A) {
     });
 }
 
+/// A tube of `radius` along the tunnel, its centre at `side` x half-width to the left and
+/// `height` x height above the floor of every station (12 sides).
+fn push_tube(
+    tris: &mut Vec<Triangle>,
+    shape: &TunnelShape,
+    params: &TunnelParams,
+    radius: f64,
+    side: f64,
+    height: f64,
+) {
+    const SIDES: usize = 12;
+    let stations = (params.length_m / params.station_m).ceil() as usize + 1;
+    let mut prev: Option<Vec<Vec3A>> = None;
+    for i in 0..stations {
+        let st = shape.station(i as f64 * params.station_m);
+        let c = st.floor_centre
+            + st.left * (side * st.half_width) as f32
+            + Vec3A::Z * (height * st.height) as f32;
+        let ring: Vec<Vec3A> = (0..=SIDES)
+            .map(|k| {
+                let (sa, ca) = (std::f64::consts::TAU * k as f64 / SIDES as f64).sin_cos();
+                c + st.left * (radius * ca) as f32 + Vec3A::Z * (radius * sa) as f32
+            })
+            .collect();
+        if let Some(p) = &prev {
+            for k in 0..SIDES {
+                push_quad(tris, p[k], ring[k], ring[k + 1], p[k + 1]);
+            }
+        }
+        prev = Some(ring);
+    }
+}
+
 /// An axis-aligned box (12 triangles).
 pub fn push_box(tris: &mut Vec<Triangle>, lo: Vec3A, hi: Vec3A) {
     let c = |x: bool, y: bool, z: bool| {
@@ -360,6 +402,16 @@ impl World {
                 push_quad(&mut tris, p[0], p[m], cur[m], cur[0]);
             }
             prev = Some(cur);
+        }
+        // Services along the tunnel: a duct high on the right, a pipe on the left wall, each a
+        // tube following the centreline at a fixed place in the cross-section.
+        for (radius, side, height) in [
+            (params.duct_radius_m, -0.62, 0.62),
+            (params.pipe_radius_m, 0.9, 0.3),
+        ] {
+            if radius > 0.0 {
+                push_tube(&mut tris, &shape, params, radius, side, height);
+            }
         }
         // Rubble: boxes near the walls, never in the middle lane the robot drives.
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xB0C5);

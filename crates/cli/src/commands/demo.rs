@@ -30,8 +30,10 @@ pub struct DemoArgs {
 }
 
 /// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
-/// under a degree, too little against the odometry's noise.
-pub const DEFAULT_PAIR_INTERVAL_S: f64 = 2.0;
+/// under a degree, too little against the odometry's noise; over 4 s its yaw sway and roll
+/// swing fully (measured on seeds 1, 3, 6: weighted translation error 2.1, 2.8, 1.6 cm with
+/// 2 s pairs, 1.4, 1.3, 0.9 cm with 4 s pairs, 1.9, 1.4, 2.2 cm with 6 s pairs).
+pub const DEFAULT_PAIR_INTERVAL_S: f64 = 4.0;
 
 fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
     if all_determined {

@@ -12,6 +12,7 @@ use lidarcal_sim::rig::{simulate, Ground, HallGround, Motion, Profile, RigLidar}
 use lidarcal_sim::world::{TunnelParams, World};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_1_SQRT_2;
 use std::path::{Path, PathBuf};
 
 /// One lidar of a simulation config.
@@ -134,14 +135,15 @@ impl Default for SimConfig {
                     max_m: [-0.15, 0.25, 0.95],
                 },
             ],
-            // lidar_b: behind and to the left, beside the payload, turned 90 deg to look left, then
-            // tilted 10 deg about the robot's forward axis.
+            // lidar_b: behind and to the left, at lidar_a's height, turned 90 deg to look left,
+            // beside the payload case that blocks its view to the right: the same sensor and
+            // mount as lidar_a but for the occlusion, so that the two can be compared.
             lidar: vec![
                 lidar("lidar_a", [0.2, 0.0, 0.75], [0.0, 0.0, 0.0, 1.0]),
                 lidar(
                     "lidar_b",
                     [-0.3, 0.32, 0.75],
-                    [0.0616, -0.0616, 0.7044, 0.7044],
+                    [0.0, 0.0, FRAC_1_SQRT_2, FRAC_1_SQRT_2],
                 ),
             ],
         }
