@@ -189,6 +189,14 @@ fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
         let (truth, _) =
             lidarcal_io::read_trajectory(&dir.path().join(format!("truth_{name}.tum")), None, None)
                 .unwrap();
+        // Deskewed scans are stamped at their sweep's middle: the scan stamp (0, 0.1, ...) plus
+        // half of the 0.1 s sweep (its last firing is at 0.0999 s).
+        let mid = 0.5 * 0.1 * 1799.0 / 1800.0;
+        assert!(
+            (est.poses[0].t_s - mid).abs() < 1e-6,
+            "{}",
+            est.poses[0].t_s
+        );
         let (mut r, mut e) = (Vec::new(), Vec::new());
         for p in &est.poses {
             if let Some(q) = truth_at(&truth, p.t_s) {

@@ -107,3 +107,30 @@ fn thinning_spaces_the_pairs_and_compounds_their_covariances() {
     thin(&mut all, 0.0);
     assert_eq!(all.matched.len(), 51);
 }
+
+#[test]
+fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow() {
+    use lidarcal_sync::{motion_pairs_spanning, StepErrors};
+    let times: Vec<f64> = (0..51).map(|k| k as f64 * 0.02).collect();
+    let a = traj(&times);
+    let s1 = Mat6::identity() * 1e-6;
+    let rows: Vec<(f64, Mat6)> = times.iter().skip(1).map(|t| (*t, s1)).collect();
+    let (mut table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6);
+    let assoc = associate(&a, &a, &AssociationParams::default()).unwrap();
+    let pairs = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.2);
+    // One pair from each of the 41 poses that have a pose 0.2 s (10 steps) later.
+    assert_eq!(pairs.len(), 41);
+    assert!(pairs.iter().all(|p| (p.t1_s - p.t0_s - 0.2).abs() < 1e-9));
+    assert!(pairs.iter().all(|p| p.b_covariance.is_none()));
+    let compounded = pairs[0].a_covariance.unwrap().trace() / s1.trace();
+    table.model = StepErrors::MapAnchored;
+    let pairs = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.2);
+    let anchored = pairs[0].a_covariance.unwrap().trace() / s1.trace();
+    assert!((8.0..14.0).contains(&compounded), "{compounded}");
+    // Two end poses' jitter, each half a step's variance: about one step, however long.
+    assert!((0.8..1.3).contains(&anchored), "{anchored}");
+    // Consecutive pairs are single steps under either model.
+    let single = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.0);
+    assert_eq!(single.len(), 50);
+    assert!((single[3].a_covariance.unwrap() - s1).norm() < 1e-12);
+}

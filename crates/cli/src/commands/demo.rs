@@ -55,6 +55,12 @@ fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
+    if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
+        anyhow::bail!(
+            "--pair-interval must be a non-negative number of seconds, got {}",
+            args.pair_interval
+        );
+    }
     let out = args
         .out
         .clone()
