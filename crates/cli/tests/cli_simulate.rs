@@ -246,3 +246,68 @@ fn the_hall_livox_and_figure8_configs_run() {
         serde_json::from_slice(&std::fs::read(out.join("truth.json")).unwrap()).unwrap();
     assert_eq!(truth["lidars"][1]["extrinsic"]["time_offset_s"], 0.037);
 }
+
+#[test]
+fn a_wheeled_robot_in_the_hall_gets_an_honest_answer_about_height() {
+    // Planar motion: every rotation axis is vertical, so the height between the lidars cannot
+    // be determined. Through simulate, odometry and handeye, the tool must say so and still
+    // get the rest right.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("sim.toml");
+    std::fs::write(
+        &cfg,
+        "seed = 3\nduration_s = 30.0\nprofile = \"wheeled\"\nworld = \"hall\"\nspeed_mps = 1.0\ntunnel_length_m = 50.0\n\
+         [[lidar]]\nname = \"lidar_a\"\nmodel = \"vlp16\"\ntranslation_m = [0.2, 0.0, 0.75]\nrotation_xyzw = [0.0, 0.0, 0.0, 1.0]\n\
+         [[lidar]]\nname = \"lidar_b\"\nmodel = \"vlp16\"\ntranslation_m = [-0.3, 0.3, 0.5]\nrotation_xyzw = [0.0, 0.0, 0.7071068, 0.7071068]\n",
+    )
+    .unwrap();
+    let sim = dir.path().join("sim");
+    let o = lidarcal(&["simulate", "--out", s(&sim), "--config", s(&cfg)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let odo_cfg = dir.path().join("odometry.toml");
+    std::fs::write(
+        &odo_cfg,
+        "map_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n",
+    )
+    .unwrap();
+    for n in ["lidar_a", "lidar_b"] {
+        let o = lidarcal(&[
+            "odometry",
+            "--scans",
+            s(&sim.join(n)),
+            "--out",
+            s(&dir.path().join(format!("{n}.tum"))),
+            "--cov-out",
+            s(&dir.path().join(format!("{n}.cov"))),
+            "--config",
+            s(&odo_cfg),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let p = |f: &str| dir.path().join(f);
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&p("lidar_a.tum")),
+        "--b",
+        s(&p("lidar_b.tum")),
+        "--cov-a",
+        s(&p("lidar_a.cov")),
+        "--cov-b",
+        s(&p("lidar_b.cov")),
+        "--pair-interval",
+        "4",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("translation along z of lidar_a"),
+        "{}",
+        text(&o)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = r["translation_m"].as_array().unwrap();
+    let (x, y) = (t[0].as_f64().unwrap(), t[1].as_f64().unwrap());
+    assert!((x + 0.5).abs() < 0.03 && (y - 0.3).abs() < 0.03, "{t:?}");
+}
