@@ -109,7 +109,13 @@ pub fn calibrate(
             params.kernel,
             &params.lm,
         );
-        (out.a_from_b, out.converged)
+        // Refining the rotation turns the held direction a little: without a prior, zero the
+        // held component again, so that it is exactly the stated default.
+        let held = match prior {
+            Some(_) => out.a_from_b,
+            None => zero_unobservable_translation(&out.a_from_b, &report),
+        };
+        (held, out.converged)
     };
     let (covariance, observable_covariance) =
         covariance_of(&refined.information, &report, prior, &refined.model);
