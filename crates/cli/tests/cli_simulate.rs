@@ -52,6 +52,13 @@ fn same_seed_gives_byte_identical_output_and_another_seed_another_world() {
         "5 scans and a timestamps.txt per lidar, 2 trajectories, truth.json"
     );
     assert!(fa == fb, "same seed, same bytes");
+    // A second run into the same folder would mix its scans with the first's: refused.
+    let o = lidarcal(&["simulate", "--out", s(a.path()), "--duration", "0.5"]);
+    assert!(
+        !o.status.success() && text(&o).contains("already holds scans"),
+        "{}",
+        text(&o)
+    );
     let scans_differ = fa
         .iter()
         .zip(&fc)

@@ -5,7 +5,7 @@
 use crate::pipeline::handeye::{run as run_handeye, HandeyeInputs, HandeyeOutput, SensorInput};
 use crate::pipeline::odometry::run as run_odometry;
 use crate::pipeline::simulate::{run as run_simulation, SimConfig, SimLidar};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use lidarcal_core::drift::{drift, Drift};
 use lidarcal_core::{se3, Pose};
 use lidarcal_io::covariance::write_covariances;
@@ -161,7 +161,13 @@ pub fn run(
         );
     }
     let start = Instant::now();
-    let sim = run_simulation(config, &out.join("sim"))?;
+    // The demo owns its `sim` folder: clear an earlier demo's (recognised by its truth.json).
+    let sim_dir = out.join("sim");
+    if sim_dir.join("truth.json").is_file() {
+        std::fs::remove_dir_all(&sim_dir)
+            .with_context(|| format!("removing the earlier demo run in {}", sim_dir.display()))?;
+    }
+    let sim = run_simulation(config, &sim_dir)?;
     let simulation_seconds = start.elapsed().as_secs_f64();
     if progress {
         eprintln!(

@@ -299,6 +299,19 @@ pub struct SimLidar {
 /// Run the simulation and write everything under `out`.
 pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>> {
     let (profile, rig, body) = config.validate()?;
+    // Scans left by an earlier run would mix with these (and outnumber the new stamps).
+    for l in &config.lidar {
+        let dir = out.join(&l.name);
+        let stale = std::fs::read_dir(&dir).is_ok_and(|mut entries| {
+            entries.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "pcd")))
+        });
+        if stale {
+            bail!(
+                "{} already holds scans from an earlier run; give an empty --out folder or remove it",
+                dir.display()
+            );
+        }
+    }
     let (world, tunnel, hall);
     let ground: &dyn Ground = if config.world == "hall" {
         let length = config.speed_mps * config.duration_s + 20.0;
