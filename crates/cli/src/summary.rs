@@ -71,8 +71,11 @@ pub fn print_summary(
         q[0], q[1], q[2], q[3]
     );
     match sol.noise {
-        NoiseModel::Given { variance_factor } => println!("  noise             given covariances, variance factor {variance_factor:.2} (1 = consistent with the residuals)"),
+        NoiseModel::Given { variance_factor, extra_rot_std_rad, extra_trans_std_m } => println!("  noise             given covariances x {variance_factor:.2} (1 = as given), plus {:.3} deg, {:.1} mm per motion they do not model", extra_rot_std_rad.to_degrees(), extra_trans_std_m * 1e3),
         NoiseModel::Isotropic { rot_std_rad, trans_std_m } => println!("  noise             estimated per motion: {:.3} deg, {:.1} mm (no covariances given)", rot_std_rad.to_degrees(), trans_std_m * 1e3),
+    }
+    if sol.correlation_inflation > 1.05 {
+        println!("  uncertainty       x{:.1} the noise model's: the residuals of overlapping pairs are correlated in time", sol.correlation_inflation);
     }
     let (i, f) = (&res.loop_consistency.initial, &res.loop_consistency.r#final);
     println!("  loop consistency  rmse {:.3} deg / {:.1} mm initial -> {:.3} deg / {:.1} mm final (weighted {:.3} deg / {:.1} mm)", i.rmse_rot_rad.to_degrees(), i.rmse_trans_m * 1e3, f.rmse_rot_rad.to_degrees(), f.rmse_trans_m * 1e3, f.weighted_rmse_rot.to_degrees(), f.weighted_rmse_trans * 1e3);

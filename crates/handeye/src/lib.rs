@@ -5,6 +5,7 @@
 //! * [`consensus`]: screw-congruence pre-test and least-median sample consensus.
 //! * [`mle`]: Levenberg-Marquardt on SE(3) weighted by each pair's propagated covariance.
 //! * [`observability`]: which directions the motion determines, and why not.
+//! * [`serial`]: the estimate's covariance with pairs correlated in time (HAC sandwich).
 //! * [`bound`]: the Cramer-Rao lower bound of the consecutive-pair model.
 //! * [`calibrate`]: all of it in order, returning a [`HandEyeSolution`].
 //!
@@ -22,6 +23,7 @@ pub mod params;
 pub mod residual;
 mod robust;
 pub mod select;
+pub mod serial;
 pub mod solve;
 
 pub use error::HandEyeError;

@@ -52,7 +52,8 @@ pub struct LmOutcome {
     pub converged: bool,
 }
 
-fn kernel_weight(kernel: Kernel, s: f64) -> f64 {
+/// The robust kernel's weight of a residual with squared Mahalanobis norm `s`.
+pub(crate) fn kernel_weight(kernel: Kernel, s: f64) -> f64 {
     match kernel {
         Kernel::None => 1.0,
         Kernel::Huber(k) => {

@@ -1,8 +1,14 @@
 //! The noise model of the motions and the per-pair weights it implies.
 //!
-//! When covariance files are given, each motion carries its own 6x6 covariance and only a
-//! global variance factor is estimated (to gate outliers and to scale the reported
-//! covariance when the given covariances are too optimistic). Without them, both sensors
+//! When covariance files are given, each motion carries its own 6x6 covariance `C`, and the
+//! motion's error is modelled as `f C + diag(u_t^2 I, u_r^2 I)`: a global variance factor `f`
+//! (the given covariances too optimistic or pessimistic as a whole) plus an isotropic part
+//! the covariances do not model (an odometry's Hessian sees the scan's noise, not the map's
+//! own error or a wrong deskew; measured on the simulated tunnel, its pitch error was 2.5x
+//! the stated one while its weak roll was stated right). The three are variance components,
+//! estimated by maximum likelihood on the residuals (Fisher scoring, see
+//! [`estimate_given_components`]); when the covariances are right, `u` comes out near zero.
+//! Without them, both sensors
 //! are assumed to have the same isotropic per-motion noise, `S = diag(s_t^2 I, s_r^2 I)`,
 //! whose two levels are estimated from the residuals by the method of moments: with
 //! `M_r`, `M_t` the residual covariances per unit rotation and translation variance,
@@ -21,10 +27,15 @@ const MIN_STD: f64 = 1e-9;
 /// How each motion's covariance is obtained.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum NoiseModel {
-    /// Per-motion covariances were given; `variance_factor` scales them.
+    /// Per-motion covariances were given; `variance_factor` scales them, and an isotropic
+    /// part they do not model is added to every motion of both sensors.
     Given {
         /// Estimated `sigma_0^2` (1 when the given covariances are right).
         variance_factor: f64,
+        /// Unmodelled rotation noise per motion [rad] (0 when the covariances are right).
+        extra_rot_std_rad: f64,
+        /// Unmodelled translation noise per motion [m].
+        extra_trans_std_m: f64,
     },
     /// Isotropic noise shared by both sensors, estimated from the residuals.
     Isotropic {
@@ -41,14 +52,47 @@ impl NoiseModel {
         Mat6::from_diagonal(&Vec6::new(t2, t2, t2, r2, r2, r2))
     }
 
+    /// Given covariances scaled by `variance_factor`, nothing added.
+    pub fn given(variance_factor: f64) -> Self {
+        Self::Given {
+            variance_factor,
+            extra_rot_std_rad: 0.0,
+            extra_trans_std_m: 0.0,
+        }
+    }
+
+    /// The same model with the variance factor of given covariances raised to 1 if below:
+    /// what the data may not make more optimistic than the covariances state.
+    pub fn not_below_given(&self) -> Self {
+        match *self {
+            Self::Given {
+                variance_factor,
+                extra_rot_std_rad,
+                extra_trans_std_m,
+            } => Self::Given {
+                variance_factor: variance_factor.max(1.0),
+                extra_rot_std_rad,
+                extra_trans_std_m,
+            },
+            iso => iso,
+        }
+    }
+
     /// Covariance of the residual of pair `p` at `x`.
     pub fn residual_covariance(&self, p: &PairData, x: &XData, r: &Vec6) -> Mat6 {
         let (ja, jb) = noise_jacobians(p, x, r);
         let (sa, sb) = match *self {
-            Self::Given { variance_factor } => (
-                p.cov_a.unwrap_or_else(Mat6::zeros) * variance_factor,
-                p.cov_b.unwrap_or_else(Mat6::zeros) * variance_factor,
-            ),
+            Self::Given {
+                variance_factor,
+                extra_rot_std_rad,
+                extra_trans_std_m,
+            } => {
+                let extra = Self::isotropic(extra_rot_std_rad, extra_trans_std_m);
+                (
+                    p.cov_a.unwrap_or_else(Mat6::zeros) * variance_factor + extra,
+                    p.cov_b.unwrap_or_else(Mat6::zeros) * variance_factor + extra,
+                )
+            }
             Self::Isotropic {
                 rot_std_rad,
                 trans_std_m,
@@ -189,6 +233,97 @@ pub fn estimate_isotropic(
     }
 }
 
+/// A pair's residual and its covariance per unit of each variance component.
+type Part = (Vec6, [Mat6; 3]);
+
+/// Iterations of Fisher scoring for the variance components.
+const SCORING_ITERATIONS: usize = 30;
+/// The variance components are estimated on at most this many pairs (evenly spread): three
+/// numbers need far fewer, and the solve stays linear in the pair count.
+const MAX_COMPONENT_PAIRS: usize = 1000;
+
+/// Maximum-likelihood variance components of given covariances at `x` on the pairs `used`:
+/// the residual covariance of pair `i` is `f G_i + u_r^2 M_r,i + u_t^2 M_t,i`, where `G_i`
+/// propagates the given covariances and `M_r,i`, `M_t,i` unit isotropic rotation and
+/// translation noise on both sensors' motions. Fisher scoring (the REML-free form of Helmert's
+/// variance component estimation) from `start`, components kept non-negative; `f` is kept
+/// positive. Residuals should be free of outliers (gate first).
+pub fn estimate_given_components(
+    pairs: &[&PairData],
+    used: &[usize],
+    x: &XData,
+    start: f64,
+) -> NoiseModel {
+    let stride = used.len().div_ceil(MAX_COMPONENT_PAIRS).max(1);
+    let unit = NoiseModel::given(1.0);
+    let parts: Vec<Part> = used
+        .iter()
+        .step_by(stride)
+        .map(|&i| {
+            let r = residual(pairs[i], x);
+            let (m_r, m_t) = unit_covariances(pairs[i], x, &r);
+            (r, [unit.residual_covariance(pairs[i], x, &r), m_r, m_t])
+        })
+        .collect();
+    if parts.len() < 10 {
+        return NoiseModel::given(start.max(1e-12));
+    }
+    // Start: the variance factor, and isotropic parts worth 1% of the residuals (a positive
+    // start keeps the first Fisher matrix well conditioned).
+    let mean = |f: &dyn Fn(&Part) -> f64| parts.iter().map(f).sum::<f64>() / parts.len() as f64;
+    let residual_scale = mean(&|p| p.0.norm_squared()).max(1e-300);
+    let trace_scale: Vec<f64> = (0..3)
+        .map(|k| mean(&|p| p.1[k].trace()).max(1e-300))
+        .collect();
+    let mut theta = [
+        start.max(1e-12),
+        0.01 * residual_scale / trace_scale[1],
+        0.01 * residual_scale / trace_scale[2],
+    ];
+    for _ in 0..SCORING_ITERATIONS {
+        let mut score = nalgebra::Vector3::<f64>::zeros();
+        let mut fisher = nalgebra::Matrix3::<f64>::zeros();
+        for (r, v) in &parts {
+            let cov = v[0] * theta[0] + v[1] * theta[1] + v[2] * theta[2];
+            let p = information_of(&cov);
+            let u = p * r;
+            let pv: [Mat6; 3] = [p * v[0], p * v[1], p * v[2]];
+            for k in 0..3 {
+                score[k] += 0.5 * (u.dot(&(v[k] * u)) - pv[k].trace());
+                for l in k..3 {
+                    let f = 0.5 * (pv[k] * pv[l]).trace();
+                    fisher[(k, l)] += f;
+                    if l != k {
+                        fisher[(l, k)] += f;
+                    }
+                }
+            }
+        }
+        let Some(step) = fisher.try_inverse().map(|f| f * score) else {
+            break;
+        };
+        let old = theta;
+        for k in 0..3 {
+            // Halve towards the bound rather than jump past it.
+            let next = theta[k] + step[k];
+            theta[k] = if next > 0.0 { next } else { 0.5 * theta[k] };
+        }
+        theta[0] = theta[0].max(1e-12);
+        // Converged when no component moves the residual variance by a millionth.
+        let change = (0..3)
+            .map(|k| (theta[k] - old[k]).abs() * trace_scale[k] / residual_scale)
+            .fold(0.0, f64::max);
+        if change < 1e-6 {
+            break;
+        }
+    }
+    NoiseModel::Given {
+        variance_factor: theta[0],
+        extra_rot_std_rad: theta[1].max(0.0).sqrt(),
+        extra_trans_std_m: theta[2].max(0.0).sqrt(),
+    }
+}
+
 /// Estimate the variance factor of given covariances from the squared Mahalanobis residuals.
 pub fn estimate_variance_factor(chi2: &[f64], robust: bool) -> f64 {
     if chi2.is_empty() {
@@ -233,10 +368,7 @@ mod tests {
         let r = residual(&p, &xd);
         let (ja, jb) = noise_jacobians(&p, &xd, &r);
         let dense = ja * s * ja.transpose() + jb * (s * 2.0) * jb.transpose();
-        let fast = NoiseModel::Given {
-            variance_factor: 1.0,
-        }
-        .residual_covariance(&p, &xd, &r);
+        let fast = NoiseModel::given(1.0).residual_covariance(&p, &xd, &r);
         assert!((dense - fast).norm() < 1e-12 * dense.norm());
     }
 }

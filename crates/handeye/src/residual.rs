@@ -40,6 +40,10 @@ pub struct PairData {
     pub cov_a: Option<Mat6>,
     /// Covariance of a right perturbation of B, if known.
     pub cov_b: Option<Mat6>,
+    /// Start of the pair's motion [s].
+    pub t0_s: f64,
+    /// End of the pair's motion [s].
+    pub t1_s: f64,
 }
 
 impl PairData {
@@ -52,6 +56,8 @@ impl PairData {
             tb: pair.b_motion.translation.vector,
             cov_a: pair.a_covariance,
             cov_b: pair.b_covariance,
+            t0_s: pair.t0_s,
+            t1_s: pair.t1_s,
         }
     }
 

@@ -3,8 +3,10 @@
 //! robust kernel, re-estimate the noise, until the inlier set is stable.
 
 use crate::error::HandEyeError;
-use crate::mle::{full_basis, mahalanobis_sq, normal_equations, refine};
-use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
+use crate::mle::{full_basis, mahalanobis_sq, refine};
+use crate::noise::{
+    estimate_given_components, estimate_isotropic, estimate_variance_factor, weights, NoiseModel,
+};
 use crate::params::HandEyeParams;
 use crate::residual::{residual, PairData, XData};
 use crate::solve::{subset, Refined};
@@ -31,7 +33,6 @@ pub(crate) fn robust_refine(
     let mut inliers: Vec<usize> = Vec::new();
     let mut converged = false;
     let mut cov_x: Option<Mat6> = None;
-    let mut information = Mat6::zeros();
     for round in 0..params.reweighting_rounds.max(1) {
         let gate = params.outlier_chi2
             * if round == 0 {
@@ -63,27 +64,19 @@ pub(crate) fn robust_refine(
         x = out.a_from_b;
         converged = out.converged;
         let before = model;
-        model = noise_model_fast(&sub, &wi, &x, &before, given);
+        model = noise_model_fast(&sub, &x, &before, given);
         let ratio = model_ratio(&before, &model);
-        information = out.information / ratio;
         cov_x = out
             .information
             .pseudo_inverse(1e-12 * out.information.norm())
             .ok()
             .map(|c| c * ratio);
     }
-    if !given {
-        // The two isotropic levels do not scale the information by one factor: recompute.
-        let sub = subset(data, &inliers);
-        let w = weights(&sub, &XData::new(&x), &model);
-        information = normal_equations(&sub, &w, &x, params.kernel).0;
-    }
     Ok(Refined {
         a_from_b: x,
         outliers: usable.len() - inliers.len(),
         inliers,
         model,
-        information,
         converged,
     })
 }
@@ -96,13 +89,7 @@ fn initial_model_and_weights(all: &[&PairData], x: &Pose, given: bool) -> (Noise
         let model = estimate_isotropic(all, &idx, &xd, true);
         return (model, weights(all, &xd, &model));
     }
-    let unit = weights(
-        all,
-        &xd,
-        &NoiseModel::Given {
-            variance_factor: 1.0,
-        },
-    );
+    let unit = weights(all, &xd, &NoiseModel::given(1.0));
     let chi2: Vec<f64> = all
         .iter()
         .zip(&unit)
@@ -110,20 +97,29 @@ fn initial_model_and_weights(all: &[&PairData], x: &Pose, given: bool) -> (Noise
         .collect();
     let factor = estimate_variance_factor(&chi2, true);
     (
-        NoiseModel::Given {
-            variance_factor: factor,
-        },
+        NoiseModel::given(factor),
         unit.into_iter().map(|w| w / factor).collect(),
     )
 }
 
 /// How much larger the new model's variances are than the old one's (for rescaling a
-/// covariance computed with the old weights).
+/// covariance computed with the old weights; the largest component ratio, so that the
+/// rescaled covariance errs on the large side).
 fn model_ratio(old: &NoiseModel, new: &NoiseModel) -> f64 {
+    let ratio = |a: f64, b: f64| if a > 0.0 { (b / a).powi(2) } else { 1.0 };
     match (old, new) {
-        (NoiseModel::Given { variance_factor: a }, NoiseModel::Given { variance_factor: b }) => {
-            b / a
-        }
+        (
+            NoiseModel::Given {
+                variance_factor: f0,
+                extra_rot_std_rad: r0,
+                extra_trans_std_m: t0,
+            },
+            NoiseModel::Given {
+                variance_factor: f1,
+                extra_rot_std_rad: r1,
+                extra_trans_std_m: t1,
+            },
+        ) => (f1 / f0).max(ratio(*r0, *r1)).max(ratio(*t0, *t1)),
         (
             NoiseModel::Isotropic {
                 rot_std_rad: r0,
@@ -133,37 +129,26 @@ fn model_ratio(old: &NoiseModel, new: &NoiseModel) -> f64 {
                 rot_std_rad: r1,
                 trans_std_m: t1,
             },
-        ) => ((r1 / r0).powi(2)).max((t1 / t0).powi(2)),
+        ) => ratio(*r0, *r1).max(ratio(*t0, *t1)),
         _ => 1.0,
     }
 }
 
-/// Re-estimate the noise on the inliers `sub`, reusing their weights `w` (computed with
-/// `model`) for the variance factor of given covariances.
-fn noise_model_fast(
-    sub: &[&PairData],
-    w: &[Mat6],
-    x: &Pose,
-    model: &NoiseModel,
-    given: bool,
-) -> NoiseModel {
+/// Re-estimate the noise on the inliers `sub` (isotropic levels, or the variance components
+/// of the given covariances, started from the current variance factor).
+fn noise_model_fast(sub: &[&PairData], x: &Pose, model: &NoiseModel, given: bool) -> NoiseModel {
     let xd = XData::new(x);
+    let idx: Vec<usize> = (0..sub.len()).collect();
     if !given {
-        let idx: Vec<usize> = (0..sub.len()).collect();
         return estimate_isotropic(sub, &idx, &xd, false);
     }
     let factor = match model {
-        NoiseModel::Given { variance_factor } => *variance_factor,
+        NoiseModel::Given {
+            variance_factor, ..
+        } => *variance_factor,
         NoiseModel::Isotropic { .. } => 1.0,
     };
-    let chi2: Vec<f64> = sub
-        .iter()
-        .zip(w)
-        .map(|(p, w)| mahalanobis_sq(&residual(p, &xd), w) * factor)
-        .collect();
-    NoiseModel::Given {
-        variance_factor: estimate_variance_factor(&chi2, false),
-    }
+    estimate_given_components(sub, &idx, &xd, factor)
 }
 
 /// Positions in `all` whose chi-square is within `gate`. A pair over the gate with the plain

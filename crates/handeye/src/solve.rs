@@ -48,6 +48,9 @@ pub struct HandEyeSolution {
     pub loop_final: LoopStats,
     /// The noise model used (given covariances or estimated levels).
     pub noise: NoiseModel,
+    /// How much the residuals' correlation in time raised the reported uncertainty over the
+    /// noise model's (largest standard-deviation ratio; 1 when it did not).
+    pub correlation_inflation: f64,
     /// Indices of the pairs in the final estimate.
     pub inliers: Vec<usize>,
     /// Levenberg-Marquardt converged (always true for closed forms).
@@ -75,13 +78,17 @@ pub fn calibrate(
         Method::ClosedForm(_) => evaluate_at(&data, &sel.rotating, &initial, given),
     };
     let used: Vec<&PairData> = refined.inliers.iter().map(|&i| &data[i]).collect();
-    // Judge observability on information never more optimistic than the given covariances.
-    let judged = match refined.model {
-        NoiseModel::Given { variance_factor } if variance_factor < 1.0 => {
-            refined.information * variance_factor
-        }
-        _ => refined.information,
+    // Judge observability, and report, with a noise model never more optimistic than the
+    // given covariances: the variance factor is used as estimated for the weights, but not
+    // below 1 for the information and covariance.
+    let kernel = match params.method {
+        Method::Mle => params.kernel,
+        Method::ClosedForm(_) => crate::params::Kernel::None,
     };
+    let reporting = refined.model.not_below_given();
+    let w = weights(&used, &XData::new(&refined.a_from_b), &reporting);
+    let judged = normal_equations(&used, &w, &refined.a_from_b, kernel).0;
+    let meat = crate::serial::hac_meat(&used, &w, &refined.a_from_b, kernel);
     let report = analyse(&judged, &used, &refined.a_from_b, &params.observability);
     if report.observable_basis.ncols() == 0 {
         let why = report
@@ -117,8 +124,8 @@ pub fn calibrate(
         };
         (held, out.converged)
     };
-    let (covariance, observable_covariance) =
-        covariance_of(&refined.information, &report, prior, &refined.model);
+    let (covariance, observable_covariance, correlation_inflation) =
+        covariance_of(&judged, &meat, &report, prior);
     let variances = pair_variances(&used, &a_from_b, &refined.model);
     let counts = PairCounts {
         used: refined.inliers.len(),
@@ -136,6 +143,7 @@ pub fn calibrate(
         observability: report,
         counts,
         noise: refined.model,
+        correlation_inflation,
         inliers: refined.inliers,
         converged,
     })
@@ -196,7 +204,6 @@ pub(crate) struct Refined {
     pub(crate) inliers: Vec<usize>,
     pub(crate) outliers: usize,
     pub(crate) model: NoiseModel,
-    pub(crate) information: Mat6,
     pub(crate) converged: bool,
 }
 
@@ -212,9 +219,8 @@ fn noise_model(
         let refs: Vec<&PairData> = data.iter().collect();
         return estimate_isotropic(&refs, idx, &xd, robust);
     }
-    let unit = NoiseModel::Given {
-        variance_factor: 1.0,
-    };
+    let unit = NoiseModel::given(1.0);
+    let refs: Vec<&PairData> = data.iter().collect();
     let chi2: Vec<f64> = idx
         .iter()
         .map(|&i| {
@@ -225,8 +231,11 @@ fn noise_model(
             )
         })
         .collect();
-    NoiseModel::Given {
-        variance_factor: estimate_variance_factor(&chi2, robust),
+    let factor = estimate_variance_factor(&chi2, robust);
+    if robust {
+        NoiseModel::given(factor)
+    } else {
+        crate::noise::estimate_given_components(&refs, idx, &xd, factor)
     }
 }
 
@@ -235,29 +244,25 @@ pub(crate) fn subset<'a>(data: &'a [PairData], idx: &[usize]) -> Vec<&'a PairDat
 }
 
 fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refined {
-    let model = noise_model(data, idx, x, given, false);
-    let sub = subset(data, idx);
-    let w = weights(&sub, &XData::new(x), &model);
-    let (information, _) = normal_equations(&sub, &w, x, crate::params::Kernel::None);
     Refined {
         a_from_b: *x,
         inliers: idx.to_vec(),
         outliers: 0,
-        model,
-        information,
+        model: noise_model(data, idx, x, given, false),
         converged: true,
     }
 }
 
-/// Covariance: the inverse information on the observable subspace; the prior's covariance
-/// (or [`UNOBSERVABLE_VARIANCE`]) on the unobservable directions. Given covariances are
-/// never made more optimistic by the variance factor.
+/// Covariance on the observable subspace: the inverse information of the noise model, raised
+/// to the HAC sandwich wherever the residuals' correlation in time says the error is larger (see
+/// [`crate::serial`]); the prior's covariance (or [`UNOBSERVABLE_VARIANCE`]) on the
+/// unobservable directions. Also returns the largest std ratio of sandwich to model.
 fn covariance_of(
     information: &Mat6,
+    meat: &Mat6,
     report: &ObservabilityReport,
     prior: Option<&Prior>,
-    model: &NoiseModel,
-) -> (Mat6, Mat6) {
+) -> (Mat6, Mat6, f64) {
     let p = &report.observable_basis;
     let info = DMatrix::from_column_slice(6, 6, information.as_slice());
     let reduced = p.transpose() * &info * p;
@@ -266,13 +271,11 @@ fn covariance_of(
         .cholesky()
         .map(|c| c.inverse())
         .unwrap_or_else(|| DMatrix::zeros(p.ncols(), p.ncols()));
-    let obs = p * inv * p.transpose();
-    let mut cov = Mat6::from_fn(|r, c| obs[(r, c)]);
-    if let NoiseModel::Given { variance_factor } = model {
-        if *variance_factor < 1.0 {
-            cov /= *variance_factor;
-        }
-    }
+    let to_mat6 = |m: DMatrix<f64>| Mat6::from_fn(|r, c| m[(r, c)]);
+    let cov = to_mat6(p * &inv * p.transpose());
+    let m = DMatrix::from_column_slice(6, 6, meat.as_slice());
+    let sandwich = to_mat6(p * &inv * (p.transpose() * m * p) * &inv * p.transpose());
+    let (mut cov, inflation) = crate::serial::at_least(&cov, &sandwich);
     let observable = cov;
     for d in &report.unobservable {
         let u = d.direction;
@@ -281,7 +284,7 @@ fn covariance_of(
             .map_or(UNOBSERVABLE_VARIANCE, |c| (c * u).dot(&u));
         cov += u * u.transpose() * var;
     }
-    (cov, observable)
+    (cov, observable, inflation)
 }
 
 /// Without a prior, an unobservable translation is held at zero: the initial guess has its

@@ -57,6 +57,13 @@ impl GaussianMap {
         self.cells.get(&voxel_of(q, self.voxel_m))
     }
 
+    /// The voxel containing `q` with its key, if occupied.
+    #[inline]
+    pub fn get_keyed(&self, q: &Vec3) -> Option<([i32; 3], &Voxel)> {
+        let key = voxel_of(q, self.voxel_m);
+        self.cells.get(&key).map(|v| (key, v))
+    }
+
     /// Add sensor-frame `points` with covariances `covs` seen at `world_from_sensor`.
     pub fn insert(&mut self, points: &[Vec3], covs: &[Mat3], world_from_sensor: &Pose) {
         let r: Mat3 = world_from_sensor.rotation.to_rotation_matrix().into_inner();

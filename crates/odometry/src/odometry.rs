@@ -3,7 +3,7 @@
 use crate::adaptive_threshold::AdaptiveThreshold;
 use crate::deskew::deskew_to;
 use crate::gaussian_map::GaussianMap;
-use crate::vgicp::{register_to_map, VgicpParams};
+use crate::vgicp::{clustered_covariance, register_to_map, VgicpParams};
 use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3};
 use lidarcal_registration::covariances;
 use lidarcal_registration::index::KdIndex;
@@ -31,11 +31,18 @@ pub struct OdometryParams {
     pub min_motion_m: f64,
     /// Deskew when points carry time.
     pub deskew: bool,
+    /// Passes over a whole sequence when deskewing (for a pipeline that has all scans, such as
+    /// `lidarcal odometry`; one [`Odometry`] is always one pass): 2 runs the odometry again,
+    /// each sweep deskewed with the first pass's velocity around it
+    /// ([`crate::velocity::body_velocities`]); 1 is online, KISS-ICP-like.
+    pub deskew_passes: usize,
     /// Registration iteration limit.
     pub max_iterations: usize,
-    /// Multiplier of the Hessian-based motion covariance for what it misses (the map's own
-    /// error, correlated correspondences); 2.5 is calibrated on synthetic scans with known
-    /// noise (tests/synthetic_nees.rs).
+    /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
+    /// shared across voxels: a wall's reconstruction in the map, the map's own pose error);
+    /// 7 is calibrated on synthetic scans with known noise (tests/synthetic_nees.rs; the
+    /// unclustered Hessian needed 2.5, but it was also inflated by the robust kernel's
+    /// down-weighting, which the sandwich does not double-count).
     pub covariance_inflation: f64,
     /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
@@ -54,8 +61,9 @@ impl Default for OdometryParams {
             initial_threshold_m: 2.0,
             min_motion_m: 0.1,
             deskew: true,
+            deskew_passes: 2,
             max_iterations: 30,
-            covariance_inflation: 2.5,
+            covariance_inflation: 7.0,
             coarse_voxel_m: 3.0,
         }
     }
@@ -99,6 +107,17 @@ pub struct PreparedScan {
     /// Regularised point covariances.
     pub covs: Vec<lidarcal_core::Mat3>,
 }
+
+/// A registration and what its Hessian cannot see.
+struct Matched {
+    m: crate::vgicp::MapMatch,
+    /// Outer products of the offsets to rival matches (other starts that matched nearly as
+    /// many points but ended elsewhere), added to the motion's covariance.
+    spread: Mat6,
+}
+
+/// A rival match counts when it matched at least this fraction of the chosen one's points.
+const RIVAL_MATCH_FRACTION: f64 = 0.9;
 
 /// Weight of the newest motion in the smoothed deskew velocity.
 const DESKEW_SMOOTHING: f64 = 0.5;
@@ -189,13 +208,22 @@ impl Odometry {
     }
 
     /// Deskew (constant velocity, KISS-ICP sec. III-A) and prepare a scan with per-point time.
-    fn deskew_and_prepare(&self, cloud: &PointCloud) -> PreparedScan {
+    fn deskew_and_prepare(&self, cloud: &PointCloud, xi: &lidarcal_core::Vec6) -> PreparedScan {
         match (&cloud.time_s, self.last_pose.is_some()) {
             (Some(t), true) if self.params.deskew => {
-                let points = deskew_to(&cloud.points, t, &self.deskew_xi, 0.5);
+                let points = deskew_to(&cloud.points, t, xi, 0.5);
                 Self::prepare_points(&self.params, &points)
             }
             _ => Self::prepare(&self.params, cloud),
+        }
+    }
+
+    fn fine_params(&self, sigma: f64) -> VgicpParams {
+        VgicpParams {
+            max_correspondence_m: 3.0 * sigma,
+            kernel_scale_m2: (sigma / 3.0).powi(2),
+            max_iterations: self.params.max_iterations,
+            step_tol: 1e-4,
         }
     }
 
@@ -206,13 +234,7 @@ impl Odometry {
         start: &Pose,
         sigma: f64,
     ) -> crate::vgicp::MapMatch {
-        let vp = VgicpParams {
-            max_correspondence_m: 3.0 * sigma,
-            kernel_scale_m2: (sigma / 3.0).powi(2),
-            max_iterations: self.params.max_iterations,
-            step_tol: 1e-4,
-        };
-        register_to_map(&self.map, points, covs, start, &vp)
+        register_to_map(&self.map, points, covs, start, &self.fine_params(sigma))
     }
 
     fn coarse_to_fine(
@@ -247,31 +269,102 @@ impl Odometry {
     }
 
     /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences).
+    ///
+    /// A scan with per-point times is deskewed twice: first with the smoothed velocity of the
+    /// earlier scans, then, once registered, with the motion just estimated for this scan
+    /// (the velocity one scan period later than KISS-ICP's constant-velocity guess), and
+    /// registered again from there.
     pub fn process(&mut self, cloud: &PointCloud) -> Result<FrameResult, OdometryError> {
-        let scan = self.deskew_and_prepare(cloud);
+        let scan = self.deskew_and_prepare(cloud, &self.deskew_xi);
+        let (Some(last), Some(_), true) = (self.last_pose, &cloud.time_s, self.params.deskew)
+        else {
+            return self.process_prepared(scan);
+        };
+        let first = self.match_scan(&scan, &last)?;
+        let xi = se3::log(&(last.inverse() * first.m.world_from_sensor));
+        let again = self.deskew_and_prepare(cloud, &xi);
+        let sigma = self.threshold.sigma_m();
+        let second = self.fine(
+            &again.points,
+            &again.covs,
+            &first.m.world_from_sensor,
+            sigma,
+        );
+        if second.converged && second.count as f64 >= 0.9 * first.m.count as f64 {
+            let second = Matched {
+                m: second,
+                spread: first.spread,
+            };
+            self.accept(again, second, &last)
+        } else {
+            self.accept(scan, first, &last)
+        }
+    }
+
+    /// Register a scan deskewed with a known motion over its sweep (`Log` of start-to-end,
+    /// right perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass:
+    /// one registration, no constant-velocity guess.
+    pub fn process_with_sweep_motion(
+        &mut self,
+        cloud: &PointCloud,
+        sweep_motion: &lidarcal_core::Vec6,
+    ) -> Result<FrameResult, OdometryError> {
+        let scan = match &cloud.time_s {
+            Some(t) if self.params.deskew => Self::prepare_points(
+                &self.params,
+                &deskew_to(&cloud.points, t, sweep_motion, 0.5),
+            ),
+            _ => Self::prepare(&self.params, cloud),
+        };
         self.process_prepared(scan)
+    }
+
+    /// The time a scan's sweep spans (first to last finite per-point time) [s], if it has times.
+    pub fn sweep_span_s(cloud: &PointCloud) -> Option<f64> {
+        let t = cloud.time_s.as_ref()?;
+        let (lo, hi) = t
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+        (hi > lo).then_some(hi - lo)
     }
 
     /// Register a scan prepared by [`Odometry::prepare`].
     pub fn process_prepared(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
+        let Some(last) = self.last_pose else {
+            return self.first_scan(scan);
+        };
+        let m = self.match_scan(&scan, &last)?;
+        self.accept(scan, m, &last)
+    }
+
+    fn first_scan(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
         let PreparedScan { points, covs } = scan;
         if points.len() < 50 {
             return Err(OdometryError::TooFewPoints(points.len()));
         }
-        let Some(last) = self.last_pose else {
-            self.map.insert(&points, &covs, &Pose::identity());
-            self.coarse.insert(&points, &covs, &Pose::identity());
-            self.last_pose = Some(Pose::identity());
-            return Ok(FrameResult {
-                world_from_sensor: Pose::identity(),
-                motion: Pose::identity(),
-                covariance: Mat6::zeros(),
-                points: points.len(),
-                correspondences: 0,
-                iterations: 0,
-                converged: true,
-            });
-        };
+        self.map.insert(&points, &covs, &Pose::identity());
+        self.coarse.insert(&points, &covs, &Pose::identity());
+        self.last_pose = Some(Pose::identity());
+        Ok(FrameResult {
+            world_from_sensor: Pose::identity(),
+            motion: Pose::identity(),
+            covariance: Mat6::zeros(),
+            points: points.len(),
+            correspondences: 0,
+            iterations: 0,
+            converged: true,
+        })
+    }
+
+    /// Match a scan against the map, from the constant-velocity prediction (KISS-ICP).
+    fn match_scan(&self, scan: &PreparedScan, last: &Pose) -> Result<Matched, OdometryError> {
+        let (points, covs) = (&scan.points, &scan.covs);
+        if points.len() < 50 {
+            return Err(OdometryError::TooFewPoints(points.len()));
+        }
         // Constant-velocity prediction and the adaptive threshold (eq. 6).
         let prediction = last * self.last_motion;
         let sigma = self.threshold.sigma_m();
@@ -280,7 +373,7 @@ impl Odometry {
         // coarse to fine, from the prediction and from the last pose, and keep the best match.
         // The coarse map's wide voxels catch a poor start but blur a narrow space (in a 6 m
         // tunnel 3 m voxels mix floor and walls), so it is a fallback, not the first try.
-        let fine = self.fine(&points, &covs, &prediction, sigma);
+        let fine = self.fine(points, covs, &prediction, sigma);
         let poor = |m: &crate::vgicp::MapMatch| {
             self.threshold
                 .model_error(&(prediction.inverse() * m.world_from_sensor))
@@ -289,20 +382,47 @@ impl Odometry {
                 || !m.converged
         };
         let m = if poor(&fine) {
-            let mut best = fine;
-            for start in [prediction, last] {
-                let alt = self.coarse_to_fine(&points, &covs, &start, sigma);
-                if alt.count > best.count {
-                    best = alt;
-                }
+            let mut candidates = vec![fine];
+            for start in [prediction, *last] {
+                candidates.push(self.coarse_to_fine(points, covs, &start, sigma));
             }
-            best
+            let best = (0..candidates.len())
+                .max_by_key(|&k| candidates[k].count)
+                .unwrap_or(0);
+            let m = candidates.swap_remove(best);
+            // Matches nearly as good that ended elsewhere: the scan does not tell them apart
+            // (a tunnel along its axis, a lidar that sees one wall), whatever the Hessian says.
+            let rivals = candidates
+                .iter()
+                .filter(|c| c.count as f64 >= RIVAL_MATCH_FRACTION * m.count as f64)
+                .map(|c| se3::log(&(m.world_from_sensor.inverse() * c.world_from_sensor)));
+            let spread = rivals.map(|d| d * d.transpose()).sum::<Mat6>();
+            Matched { m, spread }
         } else {
-            fine
+            Matched {
+                m: fine,
+                spread: Mat6::zeros(),
+            }
         };
-        if m.count < 50 {
-            return Err(OdometryError::LostTrack(m.count));
+        if m.m.count < 50 {
+            return Err(OdometryError::LostTrack(m.m.count));
         }
+        Ok(m)
+    }
+
+    /// Take a match: the pose, its covariance, the map and the motion models.
+    fn accept(
+        &mut self,
+        scan: PreparedScan,
+        matched: Matched,
+        last: &Pose,
+    ) -> Result<FrameResult, OdometryError> {
+        let PreparedScan { points, covs } = scan;
+        let Matched { m, spread } = matched;
+        // The registration's parameters, before this match updates the threshold.
+        let fine_params = self.fine_params(self.threshold.sigma_m());
+        let last = *last;
+        let prediction = last * self.last_motion;
         // Renormalise: the odometry recursion (prediction from the last motion, motion from the
         // last pose) amplifies a quaternion's rounding error by 1 + sqrt(2) per frame.
         let mut pose = m.world_from_sensor;
@@ -311,13 +431,22 @@ impl Odometry {
         motion.rotation.renormalize();
         self.threshold
             .update(&(prediction.inverse() * pose), &motion);
-        // Covariance of the motion: the scan-to-map information, scaled by the residual noise.
-        // One effective degree of freedom per plane-regularised residual (see the registration
-        // crate's `dof_per_residual`).
-        let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-        let covariance = m.information.try_inverse().unwrap_or_else(Mat6::identity)
-            * sigma2
-            * self.params.covariance_inflation;
+        // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
+        // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
+        let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
+            .unwrap_or_else(|| {
+                let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
+                m.information.try_inverse().unwrap_or_else(Mat6::identity) * sigma2
+            });
+        // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
+        // the iteration limit stopped a match that still moved, its last step (an oscillating
+        // match is uncertain by about that much).
+        let unconverged = if m.converged {
+            Mat6::zeros()
+        } else {
+            m.last_step * m.last_step.transpose()
+        };
+        let covariance = base * self.params.covariance_inflation + spread + unconverged;
         // Map update.
         self.map.insert(&points, &covs, &pose);
         self.map

@@ -35,6 +35,9 @@ pub struct MapMatch {
     pub iterations: usize,
     /// Converged.
     pub converged: bool,
+    /// The last Gauss-Newton step (right perturbation): its size is how far the estimate
+    /// still moves when the iteration limit stops a match that has not converged.
+    pub last_step: Vec6,
 }
 
 fn linearize(
@@ -97,6 +100,59 @@ fn linearize(
     })
 }
 
+/// Covariance of a registration at `t` that clusters the residuals by map voxel: the
+/// sandwich `H^-1 M H^-1` with `M = sum_v g_v g_v^T`, `g_v` the sum of the scores
+/// `J_i^T W_i k_i e_i` of the scan points matched to voxel `v`.
+///
+/// The Hessian alone (`sigma^2 H^-1`) counts every correspondence as independent. Scan
+/// points that fall in one voxel share its Gaussian, so whatever is wrong with that Gaussian
+/// (too few map points, a rough or curved surface, the map's own pose error) moves them
+/// together; and a sensor whose points crowd into few voxels (a lidar beside a wall, the
+/// rest of its view blocked) is then no better determined than those few voxels allow. The
+/// clustered sandwich measures this from the residuals themselves (a cluster-robust
+/// covariance); with independent residuals it equals `sigma^2 H^-1` on average.
+pub fn clustered_covariance(
+    map: &GaussianMap,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    p: &VgicpParams,
+) -> Option<Mat6> {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    let max2 = p.max_correspondence_m * p.max_correspondence_m;
+    let mut h = Mat6::zeros();
+    let mut scores: rustc_hash::FxHashMap<[i32; 3], Vec6> = rustc_hash::FxHashMap::default();
+    for (pt, c) in points.iter().zip(covs) {
+        let q = r * pt + tr;
+        let Some((key, v)) = map.get_keyed(&q) else {
+            continue;
+        };
+        let e = q - v.mean;
+        let d2 = e.norm_squared();
+        if d2 > max2 {
+            continue;
+        }
+        let Some(w) = (v.cov + r * c * r.transpose()).try_inverse() else {
+            continue;
+        };
+        let k = {
+            let d = p.kernel_scale_m2 + d2;
+            p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
+        };
+        let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        j.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-r * so3::hat(pt)));
+        let jtw = j.transpose() * w * k;
+        h += jtw * j;
+        *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
+    }
+    let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
+    let hinv = h.try_inverse()?;
+    Some(hinv * meat * hinv)
+}
+
 /// Register sensor-frame `points` (with covariances) to `map` from `initial`.
 pub fn register_to_map(
     map: &GaussianMap,
@@ -108,6 +164,7 @@ pub fn register_to_map(
     let mut t = *initial;
     let mut converged = false;
     let mut iterations = 0;
+    let mut last_step = Vec6::zeros();
     while iterations < p.max_iterations {
         iterations += 1;
         let n = linearize(map, points, covs, &t, p);
@@ -124,6 +181,7 @@ pub fn register_to_map(
         };
         t *= se3::exp(&step);
         t.rotation.renormalize_fast();
+        last_step = step;
         if step.norm() < p.step_tol {
             converged = true;
             break;
@@ -137,5 +195,6 @@ pub fn register_to_map(
         count: n.count,
         iterations,
         converged,
+        last_step,
     }
 }

@@ -1,7 +1,8 @@
 //! Odometry on synthetic scans of a corridor of planes with known Gaussian point noise: the
 //! motions are recovered, and their covariances are honest (mean NEES near 6; acceptance
 //! [0.5, 2] x 6) with the default `covariance_inflation`, which was calibrated here: the
-//! scan-to-map Hessian alone ignores the map's own error and is 2-3x too optimistic.
+//! voxel-clustered sandwich alone ignores errors shared across voxels and is about 3x too
+//! optimistic here.
 //! The simulator issue replaces this with ray-cast scans.
 
 use lidarcal_core::{se3, PointCloud, Pose, Vec3, Vec6};

@@ -4,9 +4,12 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::Trajectory;
+use lidarcal_core::{Mat6, Pose, Vec6};
 use lidarcal_io::covariance::StampedCovariance;
 use lidarcal_io::pointcloud::folder::open_scan_folder;
+use lidarcal_io::pointcloud::folder::ScanFolder;
 use lidarcal_io::pointcloud::read_scan;
+use lidarcal_odometry::velocity::body_velocities;
 use lidarcal_odometry::{Odometry, OdometryError, OdometryParams, PreparedScan};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -32,6 +35,8 @@ pub struct OdometryConfig {
     pub initial_threshold_m: Option<f64>,
     /// Deskew when points carry time.
     pub deskew: Option<bool>,
+    /// 2: a second pass deskewed with the first pass's velocities; 1: one online pass.
+    pub deskew_passes: Option<usize>,
     /// Registration iteration limit.
     pub max_iterations: Option<usize>,
     /// Motion covariance inflation.
@@ -62,6 +67,7 @@ impl OdometryConfig {
             initial_threshold_m: self.initial_threshold_m.unwrap_or(d.initial_threshold_m),
             min_motion_m: d.min_motion_m,
             deskew: self.deskew.unwrap_or(d.deskew),
+            deskew_passes: self.deskew_passes.unwrap_or(d.deskew_passes),
             max_iterations: self.max_iterations.unwrap_or(d.max_iterations),
             covariance_inflation: self.covariance_inflation.unwrap_or(d.covariance_inflation),
             coarse_voxel_m: self.coarse_voxel_m.unwrap_or(d.coarse_voxel_m),
@@ -83,6 +89,12 @@ impl OdometryConfig {
                 p.min_range_m
             );
         }
+        if !(1..=2).contains(&p.deskew_passes) {
+            bail!(
+                "config: deskew_passes must be 1 or 2, got {}",
+                p.deskew_passes
+            );
+        }
         if p.max_points_per_voxel == 0 || p.max_iterations == 0 {
             bail!("config: max_points_per_voxel and max_iterations must be at least 1");
         }
@@ -100,7 +112,11 @@ pub struct OdometryOutput {
     pub warnings: Vec<String>,
 }
 
-/// Run odometry over a scan folder.
+/// Poses within this many of a sweep on each side fit its velocity in the second pass.
+const VELOCITY_HALF_WINDOW: usize = 2;
+
+/// Run odometry over a scan folder: one pass, or, when scans carry per-point times and
+/// `params.deskew_passes` is 2, a second pass deskewed with the first pass's velocities.
 pub fn run(
     dir: &Path,
     rate_hz: Option<f64>,
@@ -117,6 +133,52 @@ pub fn run(
         ProgressStyle::with_template("{bar:40} {pos}/{len} scans {per_sec} eta {eta}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    let mut out = pass(&folder, &params, None, &bar)?;
+    if params.deskew && params.deskew_passes >= 2 && out.deskewed > 0 {
+        let (stamps, poses): (Vec<f64>, Vec<Pose>) = out
+            .frames
+            .iter()
+            .flatten()
+            .map(|f| (f.t_s, f.world_from_sensor))
+            .unzip();
+        let mut fitted = body_velocities(&stamps, &poses, VELOCITY_HALF_WINDOW).into_iter();
+        let velocities: Vec<Option<Vec6>> = out
+            .frames
+            .iter()
+            .map(|f| f.as_ref().and_then(|_| fitted.next().flatten()))
+            .collect();
+        bar.set_length(2 * folder.files.len() as u64);
+        out = pass(&folder, &params, Some(&velocities), &bar)?;
+    }
+    bar.finish_and_clear();
+    finish(dir, out)
+}
+
+/// One registered scan.
+struct Frame {
+    t_s: f64,
+    world_from_sensor: Pose,
+    covariance: Mat6,
+}
+
+/// What one pass over the folder gave, per file.
+struct Pass {
+    frames: Vec<Option<Frame>>,
+    deskewed: usize,
+    non_finite: usize,
+    empty: Vec<String>,
+    lost: Vec<String>,
+    absolute_times: usize,
+}
+
+/// One pass of the odometry over the folder; `velocities` (per file) deskew each sweep with
+/// a known velocity instead of the online guess.
+fn pass(
+    folder: &ScanFolder,
+    params: &OdometryParams,
+    velocities: Option<&[Option<Vec6>]>,
+    bar: &ProgressBar,
+) -> Result<Pass> {
     // A reader thread loads (and, when no deskewing is needed, prepares) the next scans while
     // this thread registers the current one.
     enum Item {
@@ -143,14 +205,19 @@ pub fn run(
             }
         }
     });
-    let mut odo = Odometry::new(params);
-    let (mut poses, mut covs, mut warnings) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut non_finite, mut empty, mut lost) = (0usize, Vec::new(), Vec::new());
-    let mut absolute_times = 0usize;
-    for (file, &t) in folder.files.iter().zip(&folder.stamps_s) {
+    let mut odo = Odometry::new(params.clone());
+    let mut out = Pass {
+        frames: Vec::with_capacity(folder.files.len()),
+        deskewed: 0,
+        non_finite: 0,
+        empty: Vec::new(),
+        lost: Vec::new(),
+        absolute_times: 0,
+    };
+    for (k, (file, &t)) in folder.files.iter().zip(&folder.stamps_s).enumerate() {
         bar.inc(1);
         let (item, dropped) = rx.recv().context("scan reader stopped")??;
-        non_finite += dropped;
+        out.non_finite += dropped;
         // A deskewed scan's pose is the sensor's at the sweep's middle: stamp it there. Point
         // times relative to the scan (under a second) shift the stamp; absolute ones replace
         // it when they agree with it within a second.
@@ -158,34 +225,66 @@ pub fn run(
         let result = match item {
             Item::Ready(scan) => odo.process_prepared(*scan),
             Item::Raw(cloud) => {
+                out.deskewed += 1;
                 match Odometry::sweep_middle_s(odo.params(), &cloud) {
                     Some(mid) if mid.abs() < 1.0 => stamp = t + mid,
                     Some(mid) if (mid - t).abs() < 1.0 => stamp = mid,
-                    Some(_) => absolute_times += 1,
+                    Some(_) => out.absolute_times += 1,
                     None => {}
                 }
-                odo.process(&cloud)
+                let known = velocities
+                    .and_then(|v| v.get(k).copied().flatten())
+                    .zip(Odometry::sweep_span_s(&cloud));
+                match known {
+                    Some((v, span)) => odo.process_with_sweep_motion(&cloud, &(v * span)),
+                    None => odo.process(&cloud),
+                }
             }
         };
-        match result {
-            Ok(r) => {
-                if !poses.is_empty() {
-                    covs.push(StampedCovariance {
-                        t_s: stamp,
-                        covariance: r.covariance,
-                    });
-                }
-                poses.push(StampedPose {
-                    t_s: stamp,
-                    world_from_sensor: r.world_from_sensor,
-                });
+        out.frames.push(match result {
+            Ok(r) => Some(Frame {
+                t_s: stamp,
+                world_from_sensor: r.world_from_sensor,
+                covariance: r.covariance,
+            }),
+            Err(OdometryError::TooFewPoints(_)) => {
+                out.empty.push(file.display().to_string());
+                None
             }
-            Err(OdometryError::TooFewPoints(_)) => empty.push(file.display().to_string()),
-            Err(OdometryError::LostTrack(_)) => lost.push(file.display().to_string()),
-        }
+            Err(OdometryError::LostTrack(_)) => {
+                out.lost.push(file.display().to_string());
+                None
+            }
+        });
     }
     let _ = reader.join();
-    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// The trajectory, covariances and warnings of the last pass.
+fn finish(dir: &Path, out: Pass) -> Result<OdometryOutput> {
+    let Pass {
+        frames,
+        non_finite,
+        empty,
+        lost,
+        absolute_times,
+        ..
+    } = out;
+    let mut warnings = Vec::new();
+    let (mut poses, mut covs) = (Vec::new(), Vec::new());
+    for f in frames.into_iter().flatten() {
+        if !poses.is_empty() {
+            covs.push(StampedCovariance {
+                t_s: f.t_s,
+                covariance: f.covariance,
+            });
+        }
+        poses.push(StampedPose {
+            t_s: f.t_s,
+            world_from_sensor: f.world_from_sensor,
+        });
+    }
     if absolute_times > 0 {
         warnings.push(format!("{absolute_times} scans carry per-point times neither relative to the scan (under 1 s) nor within 1 s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle"));
     }
