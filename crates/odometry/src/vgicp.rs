@@ -6,6 +6,7 @@
 use crate::gaussian_map::GaussianMap;
 use lidarcal_core::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::{reduce_parallel, Normal};
+use rayon::prelude::*;
 
 /// Parameters of [`register_to_map`].
 #[derive(Clone, Debug, PartialEq)]
@@ -121,32 +122,49 @@ pub fn clustered_covariance(
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     let max2 = p.max_correspondence_m * p.max_correspondence_m;
+    type Scores = rustc_hash::FxHashMap<[i32; 3], Vec6>;
+    // Fixed chunks, summed in order: the result does not depend on the thread schedule.
+    const CHUNK: usize = 1024;
+    let parts: Vec<(Mat6, Scores)> = points
+        .par_chunks(CHUNK)
+        .zip(covs.par_chunks(CHUNK))
+        .map(|(pts, cs)| {
+            let mut h = Mat6::zeros();
+            let mut scores = Scores::default();
+            for (pt, c) in pts.iter().zip(cs) {
+                let q = r * pt + tr;
+                let Some((key, v)) = map.get_keyed(&q) else {
+                    continue;
+                };
+                let e = q - v.mean;
+                let d2 = e.norm_squared();
+                if d2 > max2 {
+                    continue;
+                }
+                let Some(w) = (v.cov + r * c * r.transpose()).try_inverse() else {
+                    continue;
+                };
+                let k = {
+                    let d = p.kernel_scale_m2 + d2;
+                    p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
+                };
+                let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-r * so3::hat(pt)));
+                let jtw = j.transpose() * w * k;
+                h += jtw * j;
+                *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
+            }
+            (h, scores)
+        })
+        .collect();
     let mut h = Mat6::zeros();
-    let mut scores: rustc_hash::FxHashMap<[i32; 3], Vec6> = rustc_hash::FxHashMap::default();
-    for (pt, c) in points.iter().zip(covs) {
-        let q = r * pt + tr;
-        let Some((key, v)) = map.get_keyed(&q) else {
-            continue;
-        };
-        let e = q - v.mean;
-        let d2 = e.norm_squared();
-        if d2 > max2 {
-            continue;
+    let mut scores = Scores::default();
+    for (hp, sp) in parts {
+        h += hp;
+        for (key, g) in sp {
+            *scores.entry(key).or_insert_with(Vec6::zeros) += g;
         }
-        let Some(w) = (v.cov + r * c * r.transpose()).try_inverse() else {
-            continue;
-        };
-        let k = {
-            let d = p.kernel_scale_m2 + d2;
-            p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
-        };
-        let mut j = nalgebra::Matrix3x6::<f64>::zeros();
-        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        j.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&(-r * so3::hat(pt)));
-        let jtw = j.transpose() * w * k;
-        h += jtw * j;
-        *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
     }
     let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
     let hinv = h.try_inverse()?;
