@@ -280,6 +280,7 @@ pub fn estimate_given_components(
         0.01 * residual_scale / trace_scale[1],
         0.01 * residual_scale / trace_scale[2],
     ];
+    let mut active = [true; 3];
     for _ in 0..SCORING_ITERATIONS {
         let mut score = nalgebra::Vector3::<f64>::zeros();
         let mut fisher = nalgebra::Matrix3::<f64>::zeros();
@@ -299,14 +300,29 @@ pub fn estimate_given_components(
                 }
             }
         }
-        let Some(step) = fisher.try_inverse().map(|f| f * score) else {
+        // Active set: a component at zero whose score points further down stays there (its
+        // row is dropped from the system); one whose score points up rejoins.
+        for k in 1..3 {
+            if theta[k] == 0.0 && score[k] > 0.0 {
+                active[k] = true;
+            }
+        }
+        let idx: Vec<usize> = (0..3).filter(|&k| active[k]).collect();
+        let reduced =
+            nalgebra::DMatrix::from_fn(idx.len(), idx.len(), |a, b| fisher[(idx[a], idx[b])]);
+        let rhs = nalgebra::DVector::from_fn(idx.len(), |a, _| score[idx[a]]);
+        let Some(step) = reduced.try_inverse().map(|f| f * rhs) else {
             break;
         };
         let old = theta;
-        for k in 0..3 {
-            // Halve towards the bound rather than jump past it.
-            let next = theta[k] + step[k];
-            theta[k] = if next > 0.0 { next } else { 0.5 * theta[k] };
+        for (a, &k) in idx.iter().enumerate() {
+            let next = theta[k] + step[a];
+            if next > 0.0 || k == 0 {
+                theta[k] = next;
+            } else {
+                theta[k] = 0.0;
+                active[k] = false;
+            }
         }
         theta[0] = theta[0].max(1e-12);
         // Converged when no component moves the residual variance by a millionth.

@@ -70,6 +70,12 @@ fn stated_uncertainty_covers_drifting_errors_of_overlapping_pairs() {
     let n = trials as f64;
     let ratio = (sq_err / n).map(f64::sqrt).component_div(&(std_sum / n));
     let min_inflation = inflation.iter().copied().fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "error RMS / stated std per axis (x y z rx ry rz): {:.2?}; inflation over the noise model {:.1}-{:.1}",
+        ratio.as_slice(),
+        min_inflation,
+        inflation.iter().copied().fold(0.0, f64::max)
+    );
     assert!(min_inflation > 2.0, "inflation {inflation:?}");
     for (axis, r) in ratio.iter().enumerate() {
         assert!(

@@ -150,7 +150,8 @@ pub fn clustered_covariance(
                 };
                 let mut j = nalgebra::Matrix3x6::<f64>::zeros();
                 j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-r * so3::hat(pt)));
+                j.fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&(-r * so3::hat(pt)));
                 let jtw = j.transpose() * w * k;
                 h += jtw * j;
                 *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
@@ -214,5 +215,101 @@ pub fn register_to_map(
         iterations,
         converged,
         last_step,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    /// Points on the floor, the ceiling and four walls of a 9 m box, `n` per face (planes
+    /// off the voxel boundaries, so that 1 cm of noise does not move a point to another voxel).
+    fn box_points(rng: &mut ChaCha8Rng, n: usize) -> Vec<(Vec3, Vec3)> {
+        let mut out = Vec::new();
+        for face in 0..6 {
+            for _ in 0..n {
+                let (u, v) = (rng.gen_range(-4.5..4.5), rng.gen_range(-4.5..4.5));
+                let (p, normal) = match face {
+                    0 => (Vec3::new(u, v, -2.3), Vec3::z()),
+                    1 => (Vec3::new(u, v, 2.7), Vec3::z()),
+                    2 => (Vec3::new(-4.6, u, v * 0.5), Vec3::x()),
+                    3 => (Vec3::new(4.6, u, v * 0.5), Vec3::x()),
+                    4 => (Vec3::new(u, -4.6, v * 0.5), Vec3::y()),
+                    _ => (Vec3::new(u, 4.6, v * 0.5), Vec3::y()),
+                };
+                out.push((p, normal));
+            }
+        }
+        out
+    }
+
+    fn plane_cov(normal: &Vec3) -> Mat3 {
+        // Plane-regularised: 1e-3 of the in-plane spread along the normal.
+        (Mat3::identity() - normal * normal.transpose()) * 0.01 + normal * normal.transpose() * 1e-5
+    }
+
+    /// Over repeated noisy scans, the clustered covariance matches the spread of the
+    /// registered poses, both when the points' errors are independent and when every point of
+    /// a voxel shares its voxel's error (where the noise-scaled Hessian is far too small).
+    #[test]
+    fn clustered_covariance_matches_the_spread_of_the_estimates() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let voxel = 1.0;
+        let mut map = GaussianMap::new(voxel, 1000);
+        let reference = box_points(&mut rng, 20_000);
+        let (pts, covs): (Vec<Vec3>, Vec<Mat3>) =
+            reference.iter().map(|(p, n)| (*p, plane_cov(n))).unzip();
+        map.insert(&pts, &covs, &Pose::identity());
+        let params = VgicpParams {
+            max_correspondence_m: 1.0,
+            kernel_scale_m2: 1.0,
+            max_iterations: 10,
+            step_tol: 1e-10,
+        };
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let scan = box_points(&mut rng, 1500);
+        let covs: Vec<Mat3> = scan.iter().map(|(_, n)| plane_cov(n)).collect();
+        for shared in [false, true] {
+            let trials = 40;
+            let (mut spread, mut stated, mut hessian) = (0.0, 0.0, 0.0);
+            for _ in 0..trials {
+                let mut offsets: rustc_hash::FxHashMap<[i32; 3], f64> = Default::default();
+                let noisy: Vec<Vec3> = scan
+                    .iter()
+                    .map(|(p, n)| {
+                        let o = if shared {
+                            let key = lidarcal_registration::voxel::voxel_of(p, voxel);
+                            *offsets.entry(key).or_insert_with(|| noise.sample(&mut rng))
+                        } else {
+                            noise.sample(&mut rng)
+                        };
+                        p + n * o
+                    })
+                    .collect();
+                let m = register_to_map(&map, &noisy, &covs, &Pose::identity(), &params);
+                spread += m.world_from_sensor.translation.vector.norm_squared();
+                let c = clustered_covariance(&map, &noisy, &covs, &m.world_from_sensor, &params)
+                    .expect("well-posed");
+                stated += c.fixed_view::<3, 3>(0, 0).trace();
+                let sigma2 = m.chi2 / (m.count as f64 - 6.0);
+                let h = m.information.try_inverse().expect("full rank") * sigma2;
+                hessian += h.fixed_view::<3, 3>(0, 0).trace();
+            }
+            let ratio = stated / spread;
+            eprintln!(
+                "shared {shared}: clustered / spread {ratio:.2}, Hessian / spread {:.2}",
+                hessian / spread
+            );
+            assert!(
+                (0.5..2.0).contains(&ratio),
+                "shared {shared}: stated {stated:e} against spread {spread:e}"
+            );
+            if shared {
+                assert!(hessian < 0.2 * spread, "the Hessian misses shared errors");
+            }
+        }
     }
 }
