@@ -155,6 +155,23 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "{}",
         text(&o)
     );
+    std::fs::write(&cfg, "deskew_passes = 3\n").unwrap();
+    let o = lidarcal(&[
+        "odometry",
+        "--scans",
+        s(dir.path()),
+        "--rate",
+        "10",
+        "--out",
+        s(&out),
+        "--config",
+        s(&cfg),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("deskew_passes must be 1 or 2"),
+        "{}",
+        text(&o)
+    );
     std::fs::write(&cfg, "voxel = 1.0\n").unwrap();
     let o = lidarcal(&[
         "odometry",
