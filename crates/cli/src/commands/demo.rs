@@ -30,10 +30,14 @@ pub struct DemoArgs {
 }
 
 /// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
-/// under a degree, too little against the odometry's noise; over 4 s its yaw sway and roll
-/// swing fully (measured on seeds 1, 3, 6: weighted translation error 2.1, 2.8, 1.6 cm with
-/// 2 s pairs, 1.4, 1.3, 0.9 cm with 4 s pairs, 1.9, 1.4, 2.2 cm with 6 s pairs).
-pub const DEFAULT_PAIR_INTERVAL_S: f64 = 4.0;
+/// under a degree, too little against the odometry's noise; over a few seconds its yaw sway and
+/// roll swing, while the odometry's drift over the pair stays small. Session 2 (one deskewing
+/// pass) measured 2.1, 2.8, 1.6 cm weighted translation error on seeds 1, 3, 6 with 2 s pairs
+/// and 1.4, 1.3, 0.9 cm with 4 s. With the odometry of session 3 (two-pass deskewing,
+/// clustered covariances) 3 s is better: RMS over seeds 1-10 0.060 deg / 0.91 cm against 0.071 deg /
+/// 1.26 cm at 4 s, and on seeds 11-20, held out when choosing, 0.046 deg / 0.80 cm against
+/// 0.049 deg / 0.95 cm (2 s and 3.5 s: 0.060 / 0.98 and 0.070 / 1.00 on seeds 1-10).
+pub const DEFAULT_PAIR_INTERVAL_S: f64 = 3.0;
 
 fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
     if all_determined {
