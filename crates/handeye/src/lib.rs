@@ -13,6 +13,7 @@
 
 pub mod bound;
 pub mod closed_form;
+pub mod components;
 pub mod consensus;
 pub mod error;
 pub mod loop_consistency;

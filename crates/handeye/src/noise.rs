@@ -7,7 +7,7 @@
 //! own error or a wrong deskew; measured on the simulated tunnel, its pitch error was 2.5x
 //! the stated one while its weak roll was stated right). The three are variance components,
 //! estimated by maximum likelihood on the residuals (Fisher scoring, see
-//! [`estimate_given_components`]); when the covariances are right, `u` comes out near zero.
+//! [`crate::components`]); when the covariances are right, `u` comes out near zero.
 //! Without them, both sensors
 //! are assumed to have the same isotropic per-motion noise, `S = diag(s_t^2 I, s_r^2 I)`,
 //! whose two levels are estimated from the residuals by the method of moments: with
@@ -165,7 +165,7 @@ pub fn weights(pairs: &[&PairData], x: &XData, model: &NoiseModel) -> Vec<Mat6> 
 }
 
 /// Unit-variance residual covariances of one pair: `(M_r, M_t)`.
-fn unit_covariances(p: &PairData, x: &XData, r: &Vec6) -> (Mat6, Mat6) {
+pub(crate) fn unit_covariances(p: &PairData, x: &XData, r: &Vec6) -> (Mat6, Mat6) {
     let (ja, jb) = noise_jacobians(p, x, r);
     let (ja_t, ja_r) = (ja.fixed_columns::<3>(0), ja.fixed_columns::<3>(3));
     let (jb_t, jb_r) = (jb.fixed_columns::<3>(0), jb.fixed_columns::<3>(3));
@@ -230,113 +230,6 @@ pub fn estimate_isotropic(
     NoiseModel::Isotropic {
         rot_std_rad: rot_var.max(0.0).sqrt().max(MIN_STD),
         trans_std_m: trans_var.max(0.0).sqrt().max(MIN_STD),
-    }
-}
-
-/// A pair's residual and its covariance per unit of each variance component.
-type Part = (Vec6, [Mat6; 3]);
-
-/// Iterations of Fisher scoring for the variance components.
-const SCORING_ITERATIONS: usize = 30;
-/// The variance components are estimated on at most this many pairs (evenly spread): three
-/// numbers need far fewer, and the solve stays linear in the pair count.
-const MAX_COMPONENT_PAIRS: usize = 1000;
-
-/// Maximum-likelihood variance components of given covariances at `x` on the pairs `used`:
-/// the residual covariance of pair `i` is `f G_i + u_r^2 M_r,i + u_t^2 M_t,i`, where `G_i`
-/// propagates the given covariances and `M_r,i`, `M_t,i` unit isotropic rotation and
-/// translation noise on both sensors' motions. Fisher scoring (the REML-free form of Helmert's
-/// variance component estimation) from `start`, components kept non-negative; `f` is kept
-/// positive. Residuals should be free of outliers (gate first).
-pub fn estimate_given_components(
-    pairs: &[&PairData],
-    used: &[usize],
-    x: &XData,
-    start: f64,
-) -> NoiseModel {
-    let stride = used.len().div_ceil(MAX_COMPONENT_PAIRS).max(1);
-    let unit = NoiseModel::given(1.0);
-    let parts: Vec<Part> = used
-        .iter()
-        .step_by(stride)
-        .map(|&i| {
-            let r = residual(pairs[i], x);
-            let (m_r, m_t) = unit_covariances(pairs[i], x, &r);
-            (r, [unit.residual_covariance(pairs[i], x, &r), m_r, m_t])
-        })
-        .collect();
-    if parts.len() < 10 {
-        return NoiseModel::given(start.max(1e-12));
-    }
-    // Start: the variance factor, and isotropic parts worth 1% of the residuals (a positive
-    // start keeps the first Fisher matrix well conditioned).
-    let mean = |f: &dyn Fn(&Part) -> f64| parts.iter().map(f).sum::<f64>() / parts.len() as f64;
-    let residual_scale = mean(&|p| p.0.norm_squared()).max(1e-300);
-    let trace_scale: Vec<f64> = (0..3)
-        .map(|k| mean(&|p| p.1[k].trace()).max(1e-300))
-        .collect();
-    let mut theta = [
-        start.max(1e-12),
-        0.01 * residual_scale / trace_scale[1],
-        0.01 * residual_scale / trace_scale[2],
-    ];
-    let mut active = [true; 3];
-    for _ in 0..SCORING_ITERATIONS {
-        let mut score = nalgebra::Vector3::<f64>::zeros();
-        let mut fisher = nalgebra::Matrix3::<f64>::zeros();
-        for (r, v) in &parts {
-            let cov = v[0] * theta[0] + v[1] * theta[1] + v[2] * theta[2];
-            let p = information_of(&cov);
-            let u = p * r;
-            let pv: [Mat6; 3] = [p * v[0], p * v[1], p * v[2]];
-            for k in 0..3 {
-                score[k] += 0.5 * (u.dot(&(v[k] * u)) - pv[k].trace());
-                for l in k..3 {
-                    let f = 0.5 * (pv[k] * pv[l]).trace();
-                    fisher[(k, l)] += f;
-                    if l != k {
-                        fisher[(l, k)] += f;
-                    }
-                }
-            }
-        }
-        // Active set: a component at zero whose score points further down stays there (its
-        // row is dropped from the system); one whose score points up rejoins.
-        for k in 1..3 {
-            if theta[k] == 0.0 && score[k] > 0.0 {
-                active[k] = true;
-            }
-        }
-        let idx: Vec<usize> = (0..3).filter(|&k| active[k]).collect();
-        let reduced =
-            nalgebra::DMatrix::from_fn(idx.len(), idx.len(), |a, b| fisher[(idx[a], idx[b])]);
-        let rhs = nalgebra::DVector::from_fn(idx.len(), |a, _| score[idx[a]]);
-        let Some(step) = reduced.try_inverse().map(|f| f * rhs) else {
-            break;
-        };
-        let old = theta;
-        for (a, &k) in idx.iter().enumerate() {
-            let next = theta[k] + step[a];
-            if next > 0.0 || k == 0 {
-                theta[k] = next;
-            } else {
-                theta[k] = 0.0;
-                active[k] = false;
-            }
-        }
-        theta[0] = theta[0].max(1e-12);
-        // Converged when no component moves the residual variance by a millionth.
-        let change = (0..3)
-            .map(|k| (theta[k] - old[k]).abs() * trace_scale[k] / residual_scale)
-            .fold(0.0, f64::max);
-        if change < 1e-6 {
-            break;
-        }
-    }
-    NoiseModel::Given {
-        variance_factor: theta[0],
-        extra_rot_std_rad: theta[1].max(0.0).sqrt(),
-        extra_trans_std_m: theta[2].max(0.0).sqrt(),
     }
 }
 

@@ -2,11 +2,10 @@
 //! current estimate, gate outliers with the predictive covariance, Levenberg-Marquardt with a
 //! robust kernel, re-estimate the noise, until the inlier set is stable.
 
+use crate::components::estimate_given_components;
 use crate::error::HandEyeError;
 use crate::mle::{full_basis, mahalanobis_sq, refine};
-use crate::noise::{
-    estimate_given_components, estimate_isotropic, estimate_variance_factor, weights, NoiseModel,
-};
+use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
 use crate::params::HandEyeParams;
 use crate::residual::{residual, PairData, XData};
 use crate::solve::{subset, Refined};

@@ -235,7 +235,7 @@ fn noise_model(
     if robust {
         NoiseModel::given(factor)
     } else {
-        crate::noise::estimate_given_components(&refs, idx, &xd, factor)
+        crate::components::estimate_given_components(&refs, idx, &xd, factor)
     }
 }
 

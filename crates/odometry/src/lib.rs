@@ -9,6 +9,7 @@ pub mod adaptive_threshold;
 pub mod deskew;
 pub mod gaussian_map;
 pub mod odometry;
+pub mod params;
 pub mod velocity;
 pub mod vgicp;
 

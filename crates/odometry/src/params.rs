@@ -1,0 +1,61 @@
+//! The odometry's parameters and their defaults.
+
+/// Parameters of [`Odometry`], defaults for a 64-beam automotive lidar.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OdometryParams {
+    /// Points beyond this are dropped, and map voxels beyond it pruned [m].
+    pub max_range_m: f64,
+    /// Points nearer than this (the vehicle itself) are dropped [m].
+    pub min_range_m: f64,
+    /// Map voxel size [m].
+    pub map_voxel_m: f64,
+    /// Scan downsampling voxel for registration [m].
+    pub scan_voxel_m: f64,
+    /// Neighbours (kd-tree) for the scan's point covariances; 0 uses the 3x3x3 block of
+    /// scan voxels instead (27 hash lookups: about 3x faster, slightly noisier).
+    pub k_neighbors: usize,
+    /// Points per map voxel.
+    pub max_points_per_voxel: u32,
+    /// KISS-ICP's initial threshold [m].
+    pub initial_threshold_m: f64,
+    /// KISS-ICP's minimum motion for a threshold update [m].
+    pub min_motion_m: f64,
+    /// Deskew when points carry time.
+    pub deskew: bool,
+    /// Passes over a whole sequence when deskewing (for a pipeline that has all scans, such as
+    /// `lidarcal odometry`; one [`Odometry`] is always one pass): 2 runs the odometry again,
+    /// each sweep deskewed with the first pass's velocity around it
+    /// ([`crate::velocity::body_velocities`]); 1 is online, KISS-ICP-like.
+    pub deskew_passes: usize,
+    /// Registration iteration limit.
+    pub max_iterations: usize,
+    /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
+    /// shared across voxels: a wall's reconstruction in the map, the map's own pose error);
+    /// 7 is calibrated on synthetic scans with known noise (tests/synthetic_nees.rs; the
+    /// unclustered Hessian needed 2.5, but it was also inflated by the robust kernel's
+    /// down-weighting, which the sandwich does not double-count).
+    pub covariance_inflation: f64,
+    /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
+    /// 0 disables the coarse stage [m].
+    pub coarse_voxel_m: f64,
+}
+
+impl Default for OdometryParams {
+    fn default() -> Self {
+        Self {
+            max_range_m: 100.0,
+            min_range_m: 2.0,
+            map_voxel_m: 1.0,
+            scan_voxel_m: 0.6,
+            k_neighbors: 0,
+            max_points_per_voxel: 20,
+            initial_threshold_m: 2.0,
+            min_motion_m: 0.1,
+            deskew: true,
+            deskew_passes: 2,
+            max_iterations: 30,
+            covariance_inflation: 7.0,
+            coarse_voxel_m: 3.0,
+        }
+    }
+}
