@@ -15,7 +15,7 @@ import subprocess
 import sys
 import tempfile
 
-BIN = "target/release/lidarcal"
+BIN = os.environ.get("LIDARCAL_BIN", "target/release/lidarcal")
 
 
 def after(line, key):

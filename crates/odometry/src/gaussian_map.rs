@@ -16,6 +16,8 @@ pub struct Voxel {
     pub mean: Vec3,
     /// Cached averaged covariance.
     pub cov: Mat3,
+    /// Cached inverse of `cov` (zero if singular): the metric that picks a point's voxel.
+    pub info: Mat3,
 }
 
 /// The Gaussian voxel map (world frame).
@@ -57,11 +59,35 @@ impl GaussianMap {
         self.cells.get(&voxel_of(q, self.voxel_m))
     }
 
-    /// The voxel containing `q` with its key, if occupied.
+    /// Of the voxel containing `q` and the seven that share the corner nearest to `q`, the
+    /// occupied one nearest to `q` in its own metric (`e^T C^-1 e`: the distance to its
+    /// surface, not to its centroid), with its key. A point near a voxel's face then finds
+    /// the surface across it; with the single lookup of VGICP's DIRECT1 a point whose voxel
+    /// holds another surface (or none) is matched wrongly or not at all, and the cost jumps
+    /// as points cross faces. Nearest by Euclidean distance to the means instead matched
+    /// floor points to wall voxels at corners (steps 45% worse on the simulated tunnel).
     #[inline]
-    pub fn get_keyed(&self, q: &Vec3) -> Option<([i32; 3], &Voxel)> {
+    pub fn nearest_keyed(&self, q: &Vec3) -> Option<([i32; 3], &Voxel)> {
         let key = voxel_of(q, self.voxel_m);
-        self.cells.get(&key).map(|v| (key, v))
+        let inv = 1.0 / self.voxel_m;
+        let side = |c: f64, k: i32| if c * inv - k as f64 >= 0.5 { 1 } else { -1 };
+        let (sx, sy, sz) = (side(q.x, key[0]), side(q.y, key[1]), side(q.z, key[2]));
+        let mut best: Option<([i32; 3], &Voxel, f64)> = None;
+        for dx in [0, sx] {
+            for dy in [0, sy] {
+                for dz in [0, sz] {
+                    let k = [key[0] + dx, key[1] + dy, key[2] + dz];
+                    if let Some(v) = self.cells.get(&k) {
+                        let e = q - v.mean;
+                        let d2 = e.dot(&(v.info * e));
+                        if best.is_none_or(|b| d2 < b.2) {
+                            best = Some((k, v, d2));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(k, v, _)| (k, v))
     }
 
     /// Add sensor-frame `points` with covariances `covs` seen at `world_from_sensor`.
@@ -79,6 +105,7 @@ impl GaussianMap {
                     cov_sum: Mat3::zeros(),
                     mean: q,
                     cov: Mat3::identity(),
+                    info: Mat3::identity(),
                 });
             if v.n >= self.max_points {
                 continue;
@@ -88,6 +115,7 @@ impl GaussianMap {
             v.cov_sum += r * c * r.transpose();
             v.mean = v.sum / v.n as f64;
             v.cov = v.cov_sum / v.n as f64;
+            v.info = v.cov.try_inverse().unwrap_or_else(Mat3::zeros);
         }
     }
 
@@ -96,5 +124,52 @@ impl GaussianMap {
         let max2 = max_distance_m * max_distance_m;
         self.cells
             .retain(|_, v| (v.mean - origin).norm_squared() <= max2);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 10x10 grid of points `origin + 0.05 (i u + j v)` with the plane-like covariance of
+    /// the plane spanned by `u` and `v`.
+    fn patch(origin: Vec3, u: Vec3, v: Vec3) -> (Vec<Vec3>, Vec<Mat3>) {
+        let n = u.cross(&v).normalize();
+        let cov = (Mat3::identity() - n * n.transpose()) * 0.01 + n * n.transpose() * 1e-5;
+        let pts: Vec<Vec3> = (0..100)
+            .map(|k| origin + (u * (k / 10) as f64 + v * (k % 10) as f64) * 0.05)
+            .collect();
+        let covs = vec![cov; pts.len()];
+        (pts, covs)
+    }
+
+    #[test]
+    fn a_point_finds_the_nearest_surface_across_voxel_faces() {
+        let mut map = GaussianMap::new(1.0, 1000);
+        // A floor at z = 1.02, just above the face between the voxel layers 0 and 1.
+        let (p, c) = patch(Vec3::new(0.25, 0.25, 1.02), Vec3::x(), Vec3::y());
+        map.insert(&p, &c, &Pose::identity());
+        // A point 1 cm below it lies in the empty voxel under it.
+        let below = Vec3::new(0.5, 0.5, 0.99);
+        assert!(map.get(&below).is_none());
+        let (key, v) = map.nearest_keyed(&below).expect("across the face");
+        assert_eq!(key, [0, 0, 1]);
+        assert!((v.mean.z - 1.02).abs() < 1e-9);
+        // A wall in the next voxel whose centroid is nearer to the query than the floor's:
+        // the floor, 1 cm away, still wins (distance to the surface, not to the centroid).
+        let (p, c) = patch(Vec3::new(1.05, 0.25, 1.05), Vec3::y(), Vec3::z());
+        map.insert(&p, &c, &Pose::identity());
+        let q = Vec3::new(0.9, 0.5, 1.01);
+        let wall = map
+            .get(&Vec3::new(1.05, 0.5, 1.3))
+            .expect("the wall's voxel");
+        let floor = map
+            .get(&Vec3::new(0.5, 0.5, 1.02))
+            .expect("the floor's voxel");
+        assert!((q - wall.mean).norm() < (q - floor.mean).norm());
+        let (key, _) = map.nearest_keyed(&q).expect("a voxel");
+        assert_eq!(key, [0, 0, 1]);
+        // Nothing in reach.
+        assert!(map.nearest_keyed(&Vec3::new(5.5, 5.5, 5.5)).is_none());
     }
 }

@@ -1,6 +1,7 @@
 //! Scan-to-map registration on the Gaussian voxel map (VGICP, Koide et al. 2021, eq. 6):
-//! residual `e = mu_v - T p` with weight `(C_v + R C_p R^T)^-1`, the voxel found by one hash
-//! lookup; Geman-McClure weights on the Euclidean distance with KISS-ICP's scale (sigma / 3)
+//! residual `e = mu_v - T p` with weight `(C_v + R C_p R^T)^-1`, the voxel the nearest (in its
+//! own metric) of the eight around the point's nearest voxel corner
+//! ([`GaussianMap::nearest_keyed`]); Geman-McClure weights on the Euclidean distance with KISS-ICP's scale (sigma / 3)
 //! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation.
 
 use crate::gaussian_map::GaussianMap;
@@ -53,7 +54,9 @@ fn linearize(
     let max2 = p.max_correspondence_m * p.max_correspondence_m;
     reduce_parallel(points.len(), |i, acc: &mut Normal| {
         let q = r * points[i] + tr;
-        let Some(v) = map.get(&q) else { return };
+        let Some((_, v)) = map.nearest_keyed(&q) else {
+            return;
+        };
         let e = q - v.mean;
         let d2 = e.norm_squared();
         if d2 > max2 {
@@ -133,7 +136,7 @@ pub fn clustered_covariance(
             let mut scores = Scores::default();
             for (pt, c) in pts.iter().zip(cs) {
                 let q = r * pt + tr;
-                let Some((key, v)) = map.get_keyed(&q) else {
+                let Some((key, v)) = map.nearest_keyed(&q) else {
                     continue;
                 };
                 let e = q - v.mean;
