@@ -71,8 +71,25 @@ pub fn print_summary(
         q[0], q[1], q[2], q[3]
     );
     match sol.noise {
-        NoiseModel::Given { variance_factor, extra_rot_std_rad, extra_trans_std_m } => println!("  noise             given covariances x {variance_factor:.2} (1 = as given), plus {:.3} deg, {:.1} mm per motion they do not model", extra_rot_std_rad.to_degrees(), extra_trans_std_m * 1e3),
-        NoiseModel::Isotropic { rot_std_rad, trans_std_m } => println!("  noise             estimated per motion: {:.3} deg, {:.1} mm (no covariances given)", rot_std_rad.to_degrees(), trans_std_m * 1e3),
+        NoiseModel::Given {
+            variance_factor,
+            drift_factor,
+            extra_rot_std_rad,
+            extra_trans_std_m,
+        } => {
+            println!("  noise             given covariances x {variance_factor:.2} (1 = as given), plus {:.3} deg, {:.1} mm per motion they do not model", extra_rot_std_rad.to_degrees(), extra_trans_std_m * 1e3);
+            if drift_factor > 0.0 {
+                println!("  drift             x {drift_factor:.3} the steps' covariances compounded over each pair (the random walk of the odometry's map)");
+            }
+        }
+        NoiseModel::Isotropic {
+            rot_std_rad,
+            trans_std_m,
+        } => println!(
+            "  noise             estimated per motion: {:.3} deg, {:.1} mm (no covariances given)",
+            rot_std_rad.to_degrees(),
+            trans_std_m * 1e3
+        ),
     }
     if sol.correlation_inflation > 1.05 {
         println!("  uncertainty       x{:.1} the noise model's: the residuals of overlapping pairs are correlated in time", sol.correlation_inflation);

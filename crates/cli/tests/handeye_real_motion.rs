@@ -41,6 +41,8 @@ fn strip(pairs: &[MotionPair]) -> Vec<MotionPair> {
         .map(|p| MotionPair {
             a_covariance: None,
             b_covariance: None,
+            a_drift_covariance: None,
+            b_drift_covariance: None,
             ..p.clone()
         })
         .collect()

@@ -21,6 +21,12 @@ pub struct MotionPair {
     pub a_covariance: Option<Mat6>,
     /// Covariance of a right perturbation of `b_motion`, if known.
     pub b_covariance: Option<Mat6>,
+    /// When `a_covariance` is map-anchored (the jitter of the two end poses), the covariance
+    /// of the steps compounded over the motion: the shape of the random walk of the odometry's
+    /// slowly drifting map, whose size the hand-eye estimates (a variance component).
+    pub a_drift_covariance: Option<Mat6>,
+    /// The same for `b_motion`.
+    pub b_drift_covariance: Option<Mat6>,
 }
 
 /// A sequence of consecutive motion pairs.

@@ -22,6 +22,8 @@ fn bench(c: &mut Criterion) {
         .map(|p| lidarcal_core::MotionPair {
             a_covariance: None,
             b_covariance: None,
+            a_drift_covariance: None,
+            b_drift_covariance: None,
             ..p.clone()
         })
         .collect();

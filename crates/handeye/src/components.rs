@@ -1,25 +1,31 @@
 //! Maximum-likelihood variance components of given covariances: a variance factor on the
-//! given motion covariances and an isotropic part they do not model (see [`crate::noise`]).
+//! given motion covariances, one on their drift covariances, and an isotropic part they do
+//! not model (see [`crate::noise`]).
 
 use crate::noise::{information_of, unit_covariances, NoiseModel};
 use crate::residual::{residual, PairData, XData};
 use lidarcal_core::{Mat6, Vec6};
 
+/// Number of variance components: the factor of the given covariances, the factor of the
+/// drift covariances, isotropic rotation and translation variances.
+const N: usize = 4;
+
 /// A pair's residual and its covariance per unit of each variance component.
-type Part = (Vec6, [Mat6; 3]);
+type Part = (Vec6, [Mat6; N]);
 
 /// Iterations of Fisher scoring for the variance components.
 const SCORING_ITERATIONS: usize = 30;
-/// The variance components are estimated on at most this many pairs (evenly spread): three
+/// The variance components are estimated on at most this many pairs (evenly spread): four
 /// numbers need far fewer, and the solve stays linear in the pair count.
 const MAX_COMPONENT_PAIRS: usize = 1000;
 
 /// Maximum-likelihood variance components of given covariances at `x` on the pairs `used`:
-/// the residual covariance of pair `i` is `f G_i + u_r^2 M_r,i + u_t^2 M_t,i`, where `G_i`
-/// propagates the given covariances and `M_r,i`, `M_t,i` unit isotropic rotation and
-/// translation noise on both sensors' motions. Fisher scoring (the REML-free form of Helmert's
-/// variance component estimation) from `start`, components kept non-negative; `f` is kept
-/// positive. Residuals should be free of outliers (gate first).
+/// the residual covariance of pair `i` is `f G_i + g D_i + u_r^2 M_r,i + u_t^2 M_t,i`, where
+/// `G_i` propagates the given covariances, `D_i` the drift covariances (when given, see
+/// [`lidarcal_core::MotionPair::a_drift_covariance`]) and `M_r,i`, `M_t,i` unit isotropic
+/// rotation and translation noise on both sensors' motions. Fisher scoring (the REML-free
+/// form of Helmert's variance component estimation) from `start`, components kept
+/// non-negative; `f` is kept positive. Residuals should be free of outliers (gate first).
 pub fn estimate_given_components(
     pairs: &[&PairData],
     used: &[usize],
@@ -28,42 +34,53 @@ pub fn estimate_given_components(
 ) -> NoiseModel {
     let stride = used.len().div_ceil(MAX_COMPONENT_PAIRS).max(1);
     let unit = NoiseModel::given(1.0);
+    let drift = NoiseModel::Given {
+        variance_factor: 0.0,
+        drift_factor: 1.0,
+        extra_rot_std_rad: 0.0,
+        extra_trans_std_m: 0.0,
+    };
     let parts: Vec<Part> = used
         .iter()
         .step_by(stride)
         .map(|&i| {
             let r = residual(pairs[i], x);
             let (m_r, m_t) = unit_covariances(pairs[i], x, &r);
-            (r, [unit.residual_covariance(pairs[i], x, &r), m_r, m_t])
+            let g = unit.residual_covariance(pairs[i], x, &r);
+            let d = drift.residual_covariance(pairs[i], x, &r);
+            (r, [g, d, m_r, m_t])
         })
         .collect();
     if parts.len() < 10 {
         return NoiseModel::given(start.max(1e-12));
     }
-    // Start: the variance factor, and isotropic parts worth 1% of the residuals (a positive
-    // start keeps the first Fisher matrix well conditioned).
+    // Start: the variance factor, and the other parts worth 1% of the residuals each (a
+    // positive start keeps the first Fisher matrix well conditioned). Without drift
+    // covariances that component stays at zero.
     let mean = |f: &dyn Fn(&Part) -> f64| parts.iter().map(f).sum::<f64>() / parts.len() as f64;
     let residual_scale = mean(&|p| p.0.norm_squared()).max(1e-300);
-    let trace_scale: Vec<f64> = (0..3)
-        .map(|k| mean(&|p| p.1[k].trace()).max(1e-300))
-        .collect();
-    let mut theta = [
-        start.max(1e-12),
-        0.01 * residual_scale / trace_scale[1],
-        0.01 * residual_scale / trace_scale[2],
-    ];
-    let mut active = [true; 3];
+    let trace_scale: Vec<f64> = (0..N).map(|k| mean(&|p| p.1[k].trace())).collect();
+    let has_drift = trace_scale[1] > 0.0;
+    let mut theta = [0.0; N];
+    theta[0] = start.max(1e-12);
+    for k in 1..N {
+        theta[k] = 0.01 * residual_scale / trace_scale[k].max(1e-300);
+    }
+    let mut active = [true; N];
+    if !has_drift {
+        (theta[1], active[1]) = (0.0, false);
+    }
     for _ in 0..SCORING_ITERATIONS {
-        let mut score = nalgebra::Vector3::<f64>::zeros();
-        let mut fisher = nalgebra::Matrix3::<f64>::zeros();
+        let mut score = nalgebra::SVector::<f64, N>::zeros();
+        let mut fisher = nalgebra::SMatrix::<f64, N, N>::zeros();
         for (r, v) in &parts {
-            let cov = v[0] * theta[0] + v[1] * theta[1] + v[2] * theta[2];
+            let cov: Mat6 = (0..N).map(|k| v[k] * theta[k]).sum();
             let p = information_of(&cov);
             let u = p * r;
-            let pv: [Mat6; 3] = [p * v[0], p * v[1], p * v[2]];
-            for k in 0..3 {
+            let pv: [Mat6; N] = std::array::from_fn(|k| p * v[k]);
+            for k in 0..N {
                 score[k] += 0.5 * (u.dot(&(v[k] * u)) - pv[k].trace());
-                for l in k..3 {
+                for l in k..N {
                     let f = 0.5 * (pv[k] * pv[l]).trace();
                     fisher[(k, l)] += f;
                     if l != k {
@@ -74,12 +91,12 @@ pub fn estimate_given_components(
         }
         // Active set: a component at zero whose score points further down stays there (its
         // row is dropped from the system); one whose score points up rejoins.
-        for k in 1..3 {
-            if theta[k] == 0.0 && score[k] > 0.0 {
+        for k in 1..N {
+            if theta[k] == 0.0 && score[k] > 0.0 && (k != 1 || has_drift) {
                 active[k] = true;
             }
         }
-        let idx: Vec<usize> = (0..3).filter(|&k| active[k]).collect();
+        let idx: Vec<usize> = (0..N).filter(|&k| active[k]).collect();
         let reduced =
             nalgebra::DMatrix::from_fn(idx.len(), idx.len(), |a, b| fisher[(idx[a], idx[b])]);
         let rhs = nalgebra::DVector::from_fn(idx.len(), |a, _| score[idx[a]]);
@@ -98,7 +115,7 @@ pub fn estimate_given_components(
         }
         theta[0] = theta[0].max(1e-12);
         // Converged when no component moves the residual variance by a millionth.
-        let change = (0..3)
+        let change = (0..N)
             .map(|k| (theta[k] - old[k]).abs() * trace_scale[k] / residual_scale)
             .fold(0.0, f64::max);
         if change < 1e-6 {
@@ -107,7 +124,8 @@ pub fn estimate_given_components(
     }
     NoiseModel::Given {
         variance_factor: theta[0],
-        extra_rot_std_rad: theta[1].max(0.0).sqrt(),
-        extra_trans_std_m: theta[2].max(0.0).sqrt(),
+        drift_factor: theta[1].max(0.0),
+        extra_rot_std_rad: theta[2].max(0.0).sqrt(),
+        extra_trans_std_m: theta[3].max(0.0).sqrt(),
     }
 }

@@ -1,11 +1,13 @@
 //! The noise model of the motions and the per-pair weights it implies.
 //!
 //! When covariance files are given, each motion carries its own 6x6 covariance `C`, and the
-//! motion's error is modelled as `f C + diag(u_t^2 I, u_r^2 I)`: a global variance factor `f`
-//! (the given covariances too optimistic or pessimistic as a whole) plus an isotropic part
+//! motion's error is modelled as `f C + g D + diag(u_t^2 I, u_r^2 I)`: a global variance
+//! factor `f` (the given covariances too optimistic or pessimistic as a whole), a drift
+//! factor `g` on the compounded covariance `D` of the steps a map-anchored motion spans (the
+//! slow drift of the odometry's map; `D` is absent otherwise), plus an isotropic part
 //! the covariances do not model (an odometry's Hessian sees the scan's noise, not the map's
 //! own error or a wrong deskew; measured on the simulated tunnel, its pitch error was 2.5x
-//! the stated one while its weak roll was stated right). The three are variance components,
+//! the stated one while its weak roll was stated right). The four are variance components,
 //! estimated by maximum likelihood on the residuals (Fisher scoring, see
 //! [`crate::components`]); when the covariances are right, `u` comes out near zero.
 //! Without them, both sensors
@@ -32,6 +34,9 @@ pub enum NoiseModel {
     Given {
         /// Estimated `sigma_0^2` (1 when the given covariances are right).
         variance_factor: f64,
+        /// Estimated factor of the drift covariances (0 when none are given, or when the
+        /// residuals show no drift).
+        drift_factor: f64,
         /// Unmodelled rotation noise per motion [rad] (0 when the covariances are right).
         extra_rot_std_rad: f64,
         /// Unmodelled translation noise per motion [m].
@@ -56,6 +61,7 @@ impl NoiseModel {
     pub fn given(variance_factor: f64) -> Self {
         Self::Given {
             variance_factor,
+            drift_factor: 0.0,
             extra_rot_std_rad: 0.0,
             extra_trans_std_m: 0.0,
         }
@@ -67,10 +73,12 @@ impl NoiseModel {
         match *self {
             Self::Given {
                 variance_factor,
+                drift_factor,
                 extra_rot_std_rad,
                 extra_trans_std_m,
             } => Self::Given {
                 variance_factor: variance_factor.max(1.0),
+                drift_factor,
                 extra_rot_std_rad,
                 extra_trans_std_m,
             },
@@ -84,14 +92,19 @@ impl NoiseModel {
         let (sa, sb) = match *self {
             Self::Given {
                 variance_factor,
+                drift_factor,
                 extra_rot_std_rad,
                 extra_trans_std_m,
             } => {
                 let extra = Self::isotropic(extra_rot_std_rad, extra_trans_std_m);
-                (
-                    p.cov_a.unwrap_or_else(Mat6::zeros) * variance_factor + extra,
-                    p.cov_b.unwrap_or_else(Mat6::zeros) * variance_factor + extra,
-                )
+                let part = |c: Option<Mat6>, d: Option<Mat6>| {
+                    let mut s = c.unwrap_or_else(Mat6::zeros) * variance_factor + extra;
+                    if let (Some(d), true) = (d, drift_factor > 0.0) {
+                        s += d * drift_factor;
+                    }
+                    s
+                };
+                (part(p.cov_a, p.drift_a), part(p.cov_b, p.drift_b))
             }
             Self::Isotropic {
                 rot_std_rad,
@@ -272,6 +285,8 @@ mod tests {
             b_motion: b,
             a_covariance: Some(s),
             b_covariance: Some(s * 2.0),
+            a_drift_covariance: None,
+            b_drift_covariance: None,
         });
         let xd = XData::new(&x);
         let r = residual(&p, &xd);

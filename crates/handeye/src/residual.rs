@@ -40,6 +40,10 @@ pub struct PairData {
     pub cov_a: Option<Mat6>,
     /// Covariance of a right perturbation of B, if known.
     pub cov_b: Option<Mat6>,
+    /// Shape of A's drift over the pair (see [`MotionPair::a_drift_covariance`]), if known.
+    pub drift_a: Option<Mat6>,
+    /// Shape of B's drift over the pair.
+    pub drift_b: Option<Mat6>,
     /// Start of the pair's motion [s].
     pub t0_s: f64,
     /// End of the pair's motion [s].
@@ -56,6 +60,8 @@ impl PairData {
             tb: pair.b_motion.translation.vector,
             cov_a: pair.a_covariance,
             cov_b: pair.b_covariance,
+            drift_a: pair.a_drift_covariance,
+            drift_b: pair.b_drift_covariance,
             t0_s: pair.t0_s,
             t1_s: pair.t1_s,
         }
@@ -174,6 +180,8 @@ mod tests {
             b_motion: b,
             a_covariance: None,
             b_covariance: None,
+            a_drift_covariance: None,
+            b_drift_covariance: None,
         })
     }
 

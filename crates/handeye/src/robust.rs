@@ -110,15 +110,20 @@ fn model_ratio(old: &NoiseModel, new: &NoiseModel) -> f64 {
         (
             NoiseModel::Given {
                 variance_factor: f0,
+                drift_factor: d0,
                 extra_rot_std_rad: r0,
                 extra_trans_std_m: t0,
             },
             NoiseModel::Given {
                 variance_factor: f1,
+                drift_factor: d1,
                 extra_rot_std_rad: r1,
                 extra_trans_std_m: t1,
             },
-        ) => (f1 / f0).max(ratio(*r0, *r1)).max(ratio(*t0, *t1)),
+        ) => (f1 / f0)
+            .max(ratio(d0.sqrt(), d1.sqrt()))
+            .max(ratio(*r0, *r1))
+            .max(ratio(*t0, *t1)),
         (
             NoiseModel::Isotropic {
                 rot_std_rad: r0,

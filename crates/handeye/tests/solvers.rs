@@ -33,6 +33,8 @@ fn without_covariance(pairs: &[MotionPair]) -> Vec<MotionPair> {
         .map(|p| MotionPair {
             a_covariance: None,
             b_covariance: None,
+            a_drift_covariance: None,
+            b_drift_covariance: None,
             ..p.clone()
         })
         .collect()

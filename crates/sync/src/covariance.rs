@@ -12,7 +12,11 @@
 //! jitters, so over several steps they telescope. [`StepErrors::MapAnchored`] models that:
 //! the motion from pose i to pose j has the covariance `(Ad S_i Ad^T + S_j) / 2` of the
 //! steps ending there (each step's covariance being twice a pose's jitter), whatever the
-//! number of steps between (the map's slow drift is neglected).
+//! number of steps between. The map itself drifts slowly, so a pair's error also holds a
+//! random walk over the steps between; its shape, the compounded covariance, is carried
+//! alongside (`MotionPair::a_drift_covariance`) and its size left to the hand-eye to
+//! estimate: on the simulated tunnel the rotation error of 3 s pairs was all random walk,
+//! 5-19x (per axis) what the two end poses' jitter states.
 
 use crate::associate::Association;
 use lidarcal_core::{se3, Mat6, MotionPair, Pose, Trajectory};
@@ -62,8 +66,10 @@ impl CovarianceTable {
         )
     }
 
-    /// Covariance of the motion from time `t0` to `t1` of `traj` (stamps on its own clock).
-    fn between(&self, traj: &Trajectory, t0: f64, t1: f64) -> Option<Mat6> {
+    /// Covariance of the motion from time `t0` to `t1` of `traj` (stamps on its own clock),
+    /// and, when it is map-anchored, the compounded covariance of the steps between (the
+    /// drift's shape).
+    fn between(&self, traj: &Trajectory, t0: f64, t1: f64) -> Option<(Mat6, Option<Mat6>)> {
         let times = &self.times;
         let mut cov = Mat6::zeros();
         let (mut first_full, mut last_full, mut count) = (Mat6::zeros(), Mat6::zeros(), 0usize);
@@ -92,9 +98,9 @@ impl CovarianceTable {
             count += 1;
         }
         if self.model == StepErrors::MapAnchored && count > 1 {
-            return Some((first_full + last_full) * 0.5);
+            return Some(((first_full + last_full) * 0.5, Some(cov)));
         }
-        Some(cov)
+        Some((cov, None))
     }
 }
 
@@ -147,13 +153,19 @@ pub fn motion_pairs_spanning(
             break;
         }
         let (m0, m1) = (&m[i], &m[j]);
+        let (a_cov, b_cov) = (
+            a.1.and_then(|c| c.between(a.0, m0.t_s, m1.t_s)),
+            b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
+        );
         pairs.push(MotionPair {
             t0_s: m0.t_s,
             t1_s: m1.t_s,
             a_motion: m0.world_from_a.inverse() * m1.world_from_a,
             b_motion: m0.world_from_b.inverse() * m1.world_from_b,
-            a_covariance: a.1.and_then(|c| c.between(a.0, m0.t_s, m1.t_s)),
-            b_covariance: b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
+            a_covariance: a_cov.map(|c| c.0),
+            b_covariance: b_cov.map(|c| c.0),
+            a_drift_covariance: a_cov.and_then(|c| c.1),
+            b_drift_covariance: b_cov.and_then(|c| c.1),
         });
     }
     pairs

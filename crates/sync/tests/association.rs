@@ -109,7 +109,8 @@ fn thinning_spaces_the_pairs_and_compounds_their_covariances() {
 }
 
 #[test]
-fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow() {
+fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow_but_carry_the_drift()
+{
     use lidarcal_sync::{motion_pairs_spanning, StepErrors};
     let times: Vec<f64> = (0..51).map(|k| k as f64 * 0.02).collect();
     let a = traj(&times);
@@ -123,12 +124,19 @@ fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow() 
     assert!(pairs.iter().all(|p| (p.t1_s - p.t0_s - 0.2).abs() < 1e-9));
     assert!(pairs.iter().all(|p| p.b_covariance.is_none()));
     let compounded = pairs[0].a_covariance.unwrap().trace() / s1.trace();
+    // Independent steps: the covariance is the compounded one, with no separate drift.
+    assert!(pairs.iter().all(|p| p.a_drift_covariance.is_none()));
     table.model = StepErrors::MapAnchored;
-    let pairs = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.2);
-    let anchored = pairs[0].a_covariance.unwrap().trace() / s1.trace();
+    let anchored_pairs = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.2);
+    let anchored = anchored_pairs[0].a_covariance.unwrap().trace() / s1.trace();
     assert!((8.0..14.0).contains(&compounded), "{compounded}");
     // Two end poses' jitter, each half a step's variance: about one step, however long.
     assert!((0.8..1.3).contains(&anchored), "{anchored}");
+    // The drift's shape is the compounded covariance, for the hand-eye to size.
+    for (m, i) in anchored_pairs.iter().zip(&pairs) {
+        assert!((m.a_drift_covariance.unwrap() - i.a_covariance.unwrap()).norm() < 1e-15);
+        assert!(m.b_drift_covariance.is_none());
+    }
     // Consecutive pairs are single steps under either model.
     let single = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.0);
     assert_eq!(single.len(), 50);
