@@ -31,9 +31,13 @@ pub struct OdometryParams {
     pub max_iterations: usize,
     /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
     /// shared across voxels: a wall's reconstruction in the map, the map's own pose error);
-    /// 7 is calibrated on synthetic scans with known noise (tests/synthetic_nees.rs; the
-    /// unclustered Hessian needed 2.5, but it was also inflated by the robust kernel's
-    /// down-weighting, which the sandwich does not double-count).
+    /// 10 is calibrated on synthetic scans with known noise (tests/synthetic_nees.rs: mean
+    /// NEES 6.9; it was 7 until each point searched the voxels around it, which brought the
+    /// NEES at 7 to 9.9; the unclustered Hessian needed 2.5, but it was also inflated by the
+    /// robust kernel's down-weighting, which the sandwich does not double-count). On the
+    /// demo's simulated tunnel the per-step NEES against the truth then has a median of 5.1
+    /// (lidar_a) and 7.0 (the occluded lidar_b), where a chi-square with 6 degrees of freedom
+    /// has 5.3; their means, 14 and 38, say that the errors have heavy tails.
     pub covariance_inflation: f64,
     /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
@@ -54,7 +58,7 @@ impl Default for OdometryParams {
             deskew: true,
             deskew_passes: 2,
             max_iterations: 30,
-            covariance_inflation: 7.0,
+            covariance_inflation: 10.0,
             coarse_voxel_m: 3.0,
         }
     }
