@@ -172,6 +172,23 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "{}",
         text(&o)
     );
+    std::fs::write(&cfg, "doubtful_match_deg = -1.0\n").unwrap();
+    let o = lidarcal(&[
+        "odometry",
+        "--scans",
+        s(dir.path()),
+        "--rate",
+        "10",
+        "--out",
+        s(&out),
+        "--config",
+        s(&cfg),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("doubtful_match_deg must be 0 (off)"),
+        "{}",
+        text(&o)
+    );
     std::fs::write(&cfg, "voxel = 1.0\n").unwrap();
     let o = lidarcal(&[
         "odometry",

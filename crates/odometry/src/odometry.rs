@@ -27,6 +27,9 @@ pub struct FrameResult {
     pub converged: bool,
     /// Fine registration iterations.
     pub iterations: usize,
+    /// The scan was added to the map (false when its match was doubtful, see
+    /// [`OdometryParams::doubtful_match_deg`]).
+    pub in_map: bool,
 }
 
 /// Why a scan could not be registered.
@@ -297,6 +300,7 @@ impl Odometry {
             correspondences: 0,
             iterations: 0,
             converged: true,
+            in_map: true,
         })
     }
 
@@ -388,19 +392,31 @@ impl Odometry {
             m.last_step * m.last_step.transpose()
         };
         let covariance = base * self.params.covariance_inflation + spread + unconverged;
-        // Map update.
-        self.map.insert(&points, &covs, &pose);
-        self.map
-            .prune(&pose.translation.vector, self.params.max_range_m);
-        if self.params.coarse_voxel_m > 0.0 {
-            self.coarse.insert(&points, &covs, &pose);
-            self.coarse
+        // A doubtful match (rivals that ended elsewhere, an iteration that still moved) is
+        // kept out of the map: a pose a few degrees off would otherwise put a tilted copy of
+        // the walls into the map, and the next scans would match it (on the simulated tunnel
+        // that is how the occluded lidar's worst drift came about).
+        let doubt_rad = (spread + unconverged)
+            .fixed_view::<3, 3>(3, 3)
+            .trace()
+            .max(0.0)
+            .sqrt();
+        let in_map = !(self.params.doubtful_match_deg > 0.0
+            && doubt_rad > self.params.doubtful_match_deg.to_radians());
+        if in_map {
+            self.map.insert(&points, &covs, &pose);
+            self.map
                 .prune(&pose.translation.vector, self.params.max_range_m);
+            if self.params.coarse_voxel_m > 0.0 {
+                self.coarse.insert(&points, &covs, &pose);
+                self.coarse
+                    .prune(&pose.translation.vector, self.params.max_range_m);
+            }
         }
         self.last_motion = motion;
-        // Deskew with a smoothed velocity, updated only by converged matches, so that one poor
-        // estimate does not distort the next sweep and feed on itself.
-        if m.converged {
+        // Deskew with a smoothed velocity, updated only by converged matches that are in the
+        // map, so that one poor estimate does not distort the next sweep and feed on itself.
+        if m.converged && in_map {
             self.deskew_xi =
                 self.deskew_xi * (1.0 - DESKEW_SMOOTHING) + se3::log(&motion) * DESKEW_SMOOTHING;
         }
@@ -413,6 +429,7 @@ impl Odometry {
             correspondences: m.count,
             converged: m.converged,
             iterations: m.iterations,
+            in_map,
         })
     }
 }

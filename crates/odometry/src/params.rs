@@ -39,6 +39,11 @@ pub struct OdometryParams {
     /// (lidar_a) and 7.0 (the occluded lidar_b), where a chi-square with 6 degrees of freedom
     /// has 5.3; their means, 14 and 38, say that the errors have heavy tails.
     pub covariance_inflation: f64,
+    /// A scan whose match is doubtful by more than this rotation (the standard deviation that
+    /// rival matches and an unfinished iteration add to its covariance) [deg] is not added to
+    /// the map, nor to the deskewing velocity: its pose and covariance are still reported, but
+    /// a wrong pose does not corrupt the map the next scans register to. 0 adds every scan.
+    pub doubtful_match_deg: f64,
     /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
     pub coarse_voxel_m: f64,
@@ -59,6 +64,7 @@ impl Default for OdometryParams {
             deskew_passes: 2,
             max_iterations: 30,
             covariance_inflation: 10.0,
+            doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
         }
     }

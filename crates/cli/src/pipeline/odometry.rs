@@ -43,6 +43,9 @@ pub struct OdometryConfig {
     pub covariance_inflation: Option<f64>,
     /// Coarse map voxel (0 disables the coarse stage) [m].
     pub coarse_voxel_m: Option<f64>,
+    /// Scans whose match is doubtful by more than this rotation are kept out of the map
+    /// (0: none) [deg].
+    pub doubtful_match_deg: Option<f64>,
 }
 
 impl OdometryConfig {
@@ -71,6 +74,7 @@ impl OdometryConfig {
             max_iterations: self.max_iterations.unwrap_or(d.max_iterations),
             covariance_inflation: self.covariance_inflation.unwrap_or(d.covariance_inflation),
             coarse_voxel_m: self.coarse_voxel_m.unwrap_or(d.coarse_voxel_m),
+            doubtful_match_deg: self.doubtful_match_deg.unwrap_or(d.doubtful_match_deg),
         };
         for (name, v) in [
             ("max_range_m", p.max_range_m),
@@ -87,6 +91,12 @@ impl OdometryConfig {
             bail!(
                 "config: min_range_m must be in [0, max_range_m), got {}",
                 p.min_range_m
+            );
+        }
+        if !(p.doubtful_match_deg >= 0.0 && p.doubtful_match_deg.is_finite()) {
+            bail!(
+                "config: doubtful_match_deg must be 0 (off) or a positive number of degrees, got {}",
+                p.doubtful_match_deg
             );
         }
         if !(1..=2).contains(&p.deskew_passes) {
@@ -156,6 +166,7 @@ pub fn run(
 
 /// One registered scan.
 struct Frame {
+    kept_out_of_map: bool,
     t_s: f64,
     world_from_sensor: Pose,
     covariance: Mat6,
@@ -243,6 +254,7 @@ fn pass(
         };
         out.frames.push(match result {
             Ok(r) => Some(Frame {
+                kept_out_of_map: !r.in_map,
                 t_s: stamp,
                 world_from_sensor: r.world_from_sensor,
                 covariance: r.covariance,
@@ -273,6 +285,14 @@ fn finish(dir: &Path, out: Pass) -> Result<OdometryOutput> {
     } = out;
     let mut warnings = Vec::new();
     let (mut poses, mut covs) = (Vec::new(), Vec::new());
+    let kept_out = frames
+        .iter()
+        .flatten()
+        .filter(|f| f.kept_out_of_map)
+        .count();
+    if kept_out > 0 {
+        warnings.push(format!("{kept_out} scans matched the map ambiguously (rival matches or an unfinished iteration beyond doubtful_match_deg): kept out of the map; their motions carry that uncertainty in the covariance file"));
+    }
     for f in frames.into_iter().flatten() {
         if !poses.is_empty() {
             covs.push(StampedCovariance {
