@@ -1,10 +1,10 @@
-//! `lidarcal`: calibrate the lidars of a robot against each other.
+//! `lidarcal`: calibrate the lidars of a robot against each other. This binary parses flags,
+//! calls the pipeline library (`lidarcal-pipeline`) and prints; it computes nothing itself.
 
 mod commands;
-mod pipeline;
 mod summary;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -30,10 +30,37 @@ enum Command {
     Demo(commands::demo::DemoArgs),
 }
 
+/// An error and its causes on one line, each cause shown once (a cause whose text the
+/// message already holds is not repeated).
+fn message(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.contains(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    let sub = |name: &str| {
+        matches
+            .subcommand_matches(name)
+            .cloned()
+            .unwrap_or_default()
+    };
     let result = match cli.command {
-        Command::Handeye(args) => commands::handeye::run(&args),
+        Command::Handeye(args) => commands::handeye::run(&args, &sub("handeye")),
         Command::Odometry(args) => commands::odometry::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
@@ -41,7 +68,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(&e));
             ExitCode::FAILURE
         }
     }

@@ -277,7 +277,10 @@ fn bad_inputs_give_clear_errors() {
     );
     // Bad option values.
     let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--max-dt=-1"]);
-    assert!(!o.status.success() && text(&o).contains("--max-dt must be positive"));
+    assert!(
+        !o.status.success()
+            && text(&o).contains("--max-dt (association.max_dt_s): must be a positive number")
+    );
     let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--format", "xyz"]);
     assert!(!o.status.success() && text(&o).contains("unknown --format 'xyz'"));
 }
@@ -394,7 +397,7 @@ fn pair_interval_spaces_the_motion_pairs() {
         "--pair-interval=-1",
     ]);
     assert!(
-        !o.status.success() && text(&o).contains("--pair-interval must be"),
+        !o.status.success() && text(&o).contains("--pair-interval (pairs.interval_s): must be"),
         "{}",
         text(&o)
     );

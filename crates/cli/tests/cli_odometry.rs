@@ -151,7 +151,8 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         s(&cfg),
     ]);
     assert!(
-        !o.status.success() && text(&o).contains("scan_voxel_m must be a positive number"),
+        !o.status.success()
+            && text(&o).contains("odometry.scan_voxel_m: must be a positive number"),
         "{}",
         text(&o)
     );
@@ -168,7 +169,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         s(&cfg),
     ]);
     assert!(
-        !o.status.success() && text(&o).contains("deskew_passes must be 1 or 2"),
+        !o.status.success() && text(&o).contains("odometry.deskew_passes: must be 1 or 2"),
         "{}",
         text(&o)
     );
@@ -185,7 +186,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         s(&cfg),
     ]);
     assert!(
-        !o.status.success() && text(&o).contains("doubtful_match_deg must be 0 (off)"),
+        !o.status.success() && text(&o).contains("odometry.doubtful_match_deg: must be 0 (off)"),
         "{}",
         text(&o)
     );

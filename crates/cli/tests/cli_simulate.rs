@@ -155,16 +155,6 @@ fn bad_configs_name_the_field() {
     );
 }
 
-/// Truth interpolated at `t` (odometry stamps a deskewed pose at its sweep's middle).
-fn truth_at(truth: &lidarcal_core::Trajectory, t: f64) -> Option<lidarcal_core::Pose> {
-    let p = &truth.poses;
-    let k = p.partition_point(|q| q.t_s <= t);
-    (k > 0 && k < p.len()).then(|| {
-        let s = (t - p[k - 1].t_s) / (p[k].t_s - p[k - 1].t_s);
-        lidarcal_core::se3::interpolate(&p[k - 1].world_from_sensor, &p[k].world_from_sensor, s)
-    })
-}
-
 #[test]
 fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
     // The acceptance of the simulator issue (and the odometry issue's drift check): the demo's
@@ -206,7 +196,7 @@ fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
         );
         let (mut r, mut e) = (Vec::new(), Vec::new());
         for p in &est.poses {
-            if let Some(q) = truth_at(&truth, p.t_s) {
+            if let Some(q) = truth.pose_at(p.t_s) {
                 r.push(q);
                 e.push(p.world_from_sensor);
             }

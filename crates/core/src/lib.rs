@@ -5,14 +5,18 @@
 //! See [`lie`] for the one tangent convention used everywhere.
 
 pub mod drift;
+pub mod kernel;
 pub mod lie;
 pub mod motion;
+pub mod params;
 pub mod pointcloud;
 pub mod result;
 pub mod trajectory;
 
+pub use kernel::Kernel;
 pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
 pub use motion::{MotionPair, MotionPairs};
+pub use params::ParamError;
 pub use pointcloud::PointCloud;
 pub use result::CalibrationResult;
 pub use trajectory::{StampedPose, Trajectory};

@@ -1,6 +1,6 @@
 //! Time-stamped trajectories: `world_from_sensor` poses sorted by time.
 
-use crate::Pose;
+use crate::{se3, Pose};
 
 /// One pose of a trajectory: `world_from_sensor` at `t_s` [s].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,5 +54,84 @@ impl Trajectory {
     /// Time span `(first, last)` [s], `None` when empty.
     pub fn span_s(&self) -> Option<(f64, f64)> {
         Some((self.poses.first()?.t_s, self.poses.last()?.t_s))
+    }
+
+    /// Where `t` falls: `(i, j, s)` with `t` between the stamps of poses `i` and `j = i + 1`
+    /// at fraction `s` in [0, 1) (`i == j`, `s = 0` when `t` is a stamp). `None` before the
+    /// first stamp or after the last.
+    pub fn bracket(&self, t: f64) -> Option<(usize, usize, f64)> {
+        let k = self.poses.partition_point(|p| p.t_s < t); // first pose at or after t
+        let at = self.poses.get(k)?;
+        if at.t_s == t {
+            return Some((k, k, 0.0));
+        }
+        if k == 0 {
+            return None;
+        }
+        let (t0, t1) = (self.poses[k - 1].t_s, at.t_s);
+        Some((k - 1, k, (t - t0) / (t1 - t0)))
+    }
+
+    /// The pose at `t`: the pose stamped `t`, or the SE(3) interpolation (constant body
+    /// velocity, [`se3::interpolate`]) of the two around it; `None` outside the trajectory's
+    /// span. The one pose-at-time of the workspace.
+    pub fn pose_at(&self, t: f64) -> Option<Pose> {
+        let (i, j, s) = self.bracket(t)?;
+        let (a, b) = (
+            &self.poses[i].world_from_sensor,
+            &self.poses[j].world_from_sensor,
+        );
+        Some(if i == j {
+            *a
+        } else {
+            se3::interpolate(a, b, s)
+        })
+    }
+
+    /// [`Trajectory::pose_at`], held at the first or last pose outside the span.
+    ///
+    /// # Panics
+    /// On an empty trajectory.
+    pub fn pose_at_clamped(&self, t: f64) -> Pose {
+        let (first, last) = (&self.poses[0], &self.poses[self.poses.len() - 1]);
+        if t <= first.t_s {
+            first.world_from_sensor
+        } else if t >= last.t_s {
+            last.world_from_sensor
+        } else {
+            self.pose_at(t).unwrap_or(last.world_from_sensor)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Vec6;
+
+    fn traj() -> Trajectory {
+        let poses = [0.0, 1.0, 3.0]
+            .iter()
+            .map(|&t| StampedPose {
+                t_s: t,
+                world_from_sensor: se3::exp(&Vec6::new(t, 0.0, 0.0, 0.0, 0.0, 0.1 * t)),
+            })
+            .collect();
+        Trajectory { poses }
+    }
+
+    #[test]
+    fn pose_at_interpolates_inside_and_refuses_outside() {
+        let tr = traj();
+        assert_eq!(tr.bracket(2.0), Some((1, 2, 0.5)));
+        assert_eq!(tr.bracket(1.0), Some((1, 1, 0.0)));
+        assert_eq!(tr.pose_at(3.0), Some(tr.poses[2].world_from_sensor));
+        assert!(tr.pose_at(-0.1).is_none() && tr.pose_at(3.1).is_none());
+        // Constant velocity between 1 and 3: the middle is Exp(2 * xi).
+        let mid = tr.pose_at(2.0).unwrap();
+        let expected = se3::exp(&Vec6::new(2.0, 0.0, 0.0, 0.0, 0.0, 0.2));
+        assert!(se3::log(&(expected.inverse() * mid)).norm() < 1e-12);
+        assert_eq!(tr.pose_at_clamped(9.0), tr.poses[2].world_from_sensor);
+        assert_eq!(tr.pose_at_clamped(-9.0), tr.poses[0].world_from_sensor);
     }
 }

@@ -11,8 +11,9 @@
 //! is refined on the better half of the pairs.
 
 use crate::closed_form::{park::kabsch, pose_from, translation::solve_translation};
-use crate::mle::{full_basis, refine, LmParams};
-use crate::params::Kernel;
+use crate::mle::{full_basis, refine};
+pub use crate::params::ConsensusParams;
+use crate::params::{Kernel, LmParams};
 use crate::residual::{log_mat, residual, PairData, XData};
 use lidarcal_core::{Mat6, Pose, Vec3, Vec6};
 use rand::{Rng, SeedableRng};
@@ -26,40 +27,6 @@ const CONSENSUS_TRUNCATION: f64 = 1e-4;
 
 /// Most pairs the final refit of the consensus uses.
 const REFIT_MAX_PAIRS: usize = 1000;
-
-/// Parameters of [`consensus`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct ConsensusParams {
-    /// Hypotheses drawn.
-    pub hypotheses: usize,
-    /// Pairs the score is computed on (a fixed, evenly spaced subset).
-    pub score_subset: usize,
-    /// Screw congruence: largest rotation-angle difference [deg].
-    pub screw_angle_tol_deg: f64,
-    /// Screw congruence: largest difference of translation along the axis [m].
-    pub screw_pitch_tol_m: f64,
-    /// Scale that makes rotation and translation residuals comparable in the score [m/rad].
-    pub score_length_m: f64,
-    /// Random seed (the result is deterministic for a given seed).
-    pub seed: u64,
-    /// Ridge of the translation solve, damping directions the motion does not determine
-    /// towards zero (relative to the largest eigenvalue).
-    pub translation_ridge: f64,
-}
-
-impl Default for ConsensusParams {
-    fn default() -> Self {
-        Self {
-            hypotheses: 64,
-            score_subset: 300,
-            screw_angle_tol_deg: 2.0,
-            screw_pitch_tol_m: 0.1,
-            score_length_m: 1.0,
-            seed: 7,
-            translation_ridge: 1e-3,
-        }
-    }
-}
 
 /// Whether a pair passes the screw-congruence test.
 pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {

@@ -8,34 +8,10 @@
 //! others stay where they started.
 
 use crate::params::Kernel;
+pub use crate::params::LmParams;
 use crate::residual::{residual, residual_and_jacobian, PairData, XData};
 use lidarcal_core::{se3, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::{DMatrix, DVector};
-
-/// Parameters of [`refine`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct LmParams {
-    /// Iteration limit.
-    pub max_iterations: usize,
-    /// Stop when the step norm falls below this.
-    pub step_tolerance: f64,
-    /// Initial damping, relative to the diagonal of the normal matrix.
-    pub initial_lambda: f64,
-    /// Eigen-directions of the normal matrix below this fraction of the largest eigenvalue
-    /// are not updated (a truncated pseudo-inverse), so that undetermined directions stay put.
-    pub truncation: f64,
-}
-
-impl Default for LmParams {
-    fn default() -> Self {
-        Self {
-            max_iterations: 60,
-            step_tolerance: 1e-11,
-            initial_lambda: 1e-6,
-            truncation: 1e-12,
-        }
-    }
-}
 
 /// What [`refine`] found.
 #[derive(Clone, Debug)]
@@ -52,40 +28,13 @@ pub struct LmOutcome {
     pub converged: bool,
 }
 
-/// The robust kernel's weight of a residual with squared Mahalanobis norm `s`.
-pub(crate) fn kernel_weight(kernel: Kernel, s: f64) -> f64 {
-    match kernel {
-        Kernel::None => 1.0,
-        Kernel::Huber(k) => {
-            if s <= k * k {
-                1.0
-            } else {
-                k / s.sqrt()
-            }
-        }
-    }
-}
-
-fn kernel_cost(kernel: Kernel, s: f64) -> f64 {
-    match kernel {
-        Kernel::None => s,
-        Kernel::Huber(k) => {
-            if s <= k * k {
-                s
-            } else {
-                2.0 * k * s.sqrt() - k * k
-            }
-        }
-    }
-}
-
 /// Total robust cost at `x`.
 pub fn cost(pairs: &[&PairData], weights: &[Mat6], x: &Pose, kernel: Kernel) -> f64 {
     let xd = XData::new(x);
     pairs
         .iter()
         .zip(weights)
-        .map(|(p, w)| kernel_cost(kernel, mahalanobis_sq(&residual(p, &xd), w)))
+        .map(|(p, w)| kernel.cost(mahalanobis_sq(&residual(p, &xd), w)))
         .sum()
 }
 
@@ -110,7 +59,7 @@ pub fn normal_equations(
     for (p, w) in pairs.iter().zip(weights) {
         let (r, j) = residual_and_jacobian(p, &xd);
         let wr = w * r;
-        let k = kernel_weight(kernel, wr.dot(&r));
+        let k = kernel.weight(wr.dot(&r));
         let a: Mat3 = j.fixed_view::<3, 3>(0, 0).into();
         let b: Mat3 = j.fixed_view::<3, 3>(0, 3).into();
         let c: Mat3 = j.fixed_view::<3, 3>(3, 3).into();
@@ -151,7 +100,7 @@ pub fn normal_equations_dense(
     for (p, w) in pairs.iter().zip(weights) {
         let (r, j) = residual_and_jacobian(p, &xd);
         let wr = w * r;
-        let k = kernel_weight(kernel, wr.dot(&r));
+        let k = kernel.weight(wr.dot(&r));
         let jtw = j.transpose() * w;
         h += jtw * j * k;
         g += jtw * r * k;

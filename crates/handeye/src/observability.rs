@@ -9,34 +9,10 @@
 //! declared unobservable, because `(R_A - I)` annihilates it and what little information the
 //! small tilts give is dominated by model errors in practice.
 
+pub use crate::params::ObservabilityParams;
 use crate::residual::{log_mat, PairData};
 use lidarcal_core::{Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::DMatrix;
-
-/// Parameters of [`analyse`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct ObservabilityParams {
-    /// Metres per radian used to compare rotation with translation [m/rad].
-    pub length_scale_m: f64,
-    /// A direction whose standard deviation exceeds this is unobservable [m, or m-equivalent].
-    pub max_std: f64,
-    /// ... or whose eigenvalue is below this fraction of the largest.
-    pub relative_floor: f64,
-    /// Rotation axes count as parallel when the angle-weighted spread of their directions
-    /// around the common axis is below this [deg] (KITTI 00, a car: 14 deg; hand-held: 20+).
-    pub parallel_axes_deg: f64,
-}
-
-impl Default for ObservabilityParams {
-    fn default() -> Self {
-        Self {
-            length_scale_m: 1.0,
-            max_std: 0.25,
-            relative_floor: 1e-9,
-            parallel_axes_deg: 15.0,
-        }
-    }
-}
 
 /// One unobservable direction.
 #[derive(Clone, Debug, PartialEq)]

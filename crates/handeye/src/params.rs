@@ -1,7 +1,14 @@
-//! Parameters of the hand-eye stage, with their defaults in one place.
+//! Parameters of the hand-eye stage (the `handeye` section of the config tree), with their
+//! defaults, written once, and their checks. Every sub-stage's parameters live here, so that
+//! the stages import their parameters and the parameters import no stage.
 
-/// How the extrinsic is estimated.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+use lidarcal_core::params::{positive, ParamError};
+pub use lidarcal_core::Kernel;
+use serde::{Deserialize, Serialize};
+
+/// How the extrinsic is estimated (`method = "mle"`, or a closed form's name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum Method {
     /// Sample consensus, then weighted Levenberg-Marquardt on SE(3) (the default).
     Mle,
@@ -36,17 +43,27 @@ impl Method {
     pub const NAMES: [&'static str; 6] = ["mle", "tsai", "park", "daniilidis", "shiu", "horaud"];
 }
 
-/// Robust kernel applied to the Mahalanobis norm of each pair's residual.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Kernel {
-    /// Plain least squares.
-    None,
-    /// Huber with the given threshold on the Mahalanobis norm.
-    Huber(f64),
+impl TryFrom<String> for Method {
+    type Error = String;
+    fn try_from(name: String) -> Result<Self, String> {
+        Self::from_name(&name).ok_or_else(|| {
+            format!(
+                "unknown method '{name}': expected one of {}",
+                Self::NAMES.join(", ")
+            )
+        })
+    }
+}
+
+impl From<Method> for String {
+    fn from(m: Method) -> String {
+        m.name().to_string()
+    }
 }
 
 /// Parameters of [`crate::calibrate`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct HandEyeParams {
     /// The estimator.
     pub method: Method,
@@ -66,18 +83,25 @@ pub struct HandEyeParams {
     /// Pairs whose squared Mahalanobis residual exceeds this are outliers (chi-square, 6 dof;
     /// 27.86 is the 0.9999 quantile).
     pub outlier_chi2: f64,
-    /// Robust kernel of the final refinement.
+    /// Robust kernel of the final refinement, on the Mahalanobis norm of each pair's
+    /// residual ([`HUBER_THRESHOLD`] by default).
     pub kernel: Kernel,
     /// Sample-consensus settings.
-    pub consensus: crate::consensus::ConsensusParams,
+    pub consensus: ConsensusParams,
     /// Observability settings.
-    pub observability: crate::observability::ObservabilityParams,
+    pub observability: ObservabilityParams,
     /// Levenberg-Marquardt settings.
-    pub lm: crate::mle::LmParams,
+    pub lm: LmParams,
     /// Re-weighting rounds (outlier gate, noise re-estimate, covariance propagation at the
     /// new estimate).
     pub reweighting_rounds: usize,
 }
+
+/// Huber threshold on a pair's Mahalanobis norm: a residual of 6 standard-normal components
+/// has norm `sqrt(chi2_6)`, whose 0.9 quantile is 3.26 and 0.975 quantile 3.80; at 4.1 (the
+/// 0.99 quantile) fewer than 1% of inlier pairs are down-weighted, so the kernel costs the
+/// estimate almost no efficiency while an outlier's pull grows only linearly.
+pub const HUBER_THRESHOLD: f64 = 4.1;
 
 impl Default for HandEyeParams {
     fn default() -> Self {
@@ -89,11 +113,196 @@ impl Default for HandEyeParams {
             max_translation_std_m: 0.2,
             max_rotation_std_deg: 2.0,
             outlier_chi2: 27.86,
-            kernel: Kernel::Huber(4.1),
+            kernel: Kernel::Huber(HUBER_THRESHOLD),
             consensus: Default::default(),
             observability: Default::default(),
             lm: Default::default(),
             reweighting_rounds: 4,
         }
+    }
+}
+
+/// Parameters of [`crate::consensus::consensus`] (`handeye.consensus`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConsensusParams {
+    /// Hypotheses drawn.
+    pub hypotheses: usize,
+    /// Pairs the score is computed on (a fixed, evenly spaced subset).
+    pub score_subset: usize,
+    /// Screw congruence: largest rotation-angle difference [deg].
+    pub screw_angle_tol_deg: f64,
+    /// Screw congruence: largest difference of translation along the axis [m].
+    pub screw_pitch_tol_m: f64,
+    /// Scale that makes rotation and translation residuals comparable in the score [m/rad].
+    pub score_length_m: f64,
+    /// Random seed (the result is deterministic for a given seed).
+    pub seed: u64,
+    /// Ridge of the translation solve, damping directions the motion does not determine
+    /// towards zero (relative to the largest eigenvalue).
+    pub translation_ridge: f64,
+}
+
+impl Default for ConsensusParams {
+    fn default() -> Self {
+        Self {
+            hypotheses: 64,
+            score_subset: 300,
+            screw_angle_tol_deg: 2.0,
+            screw_pitch_tol_m: 0.1,
+            score_length_m: 1.0,
+            seed: 7,
+            translation_ridge: 1e-3,
+        }
+    }
+}
+
+/// Parameters of [`crate::observability::analyse`] (`handeye.observability`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservabilityParams {
+    /// Metres per radian used to compare rotation with translation [m/rad].
+    pub length_scale_m: f64,
+    /// A direction whose standard deviation exceeds this is unobservable [m, or m-equivalent].
+    pub max_std: f64,
+    /// ... or whose eigenvalue is below this fraction of the largest.
+    pub relative_floor: f64,
+    /// Rotation axes count as parallel when the angle-weighted spread of their directions
+    /// around the common axis is below this [deg] (KITTI 00, a car: 14 deg; hand-held: 20+).
+    pub parallel_axes_deg: f64,
+}
+
+impl Default for ObservabilityParams {
+    fn default() -> Self {
+        Self {
+            length_scale_m: 1.0,
+            max_std: 0.25,
+            relative_floor: 1e-9,
+            parallel_axes_deg: 15.0,
+        }
+    }
+}
+
+/// Parameters of the Levenberg-Marquardt refinement ([`crate::mle::refine`], `handeye.lm`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LmParams {
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Stop when the step norm falls below this.
+    pub step_tolerance: f64,
+    /// Initial damping, relative to the diagonal of the normal matrix.
+    pub initial_lambda: f64,
+    /// Eigen-directions of the normal matrix below this fraction of the largest eigenvalue
+    /// are not updated (a truncated pseudo-inverse), so that undetermined directions stay put.
+    pub truncation: f64,
+}
+
+impl Default for LmParams {
+    fn default() -> Self {
+        Self {
+            max_iterations: 60,
+            step_tolerance: 1e-11,
+            initial_lambda: 1e-6,
+            truncation: 1e-12,
+        }
+    }
+}
+
+impl HandEyeParams {
+    /// The section's name in the config tree.
+    pub const SECTION: &'static str = "handeye";
+
+    /// Check every value; the error names the parameter (`handeye.min_rotation_deg`).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let s = Self::SECTION;
+        positive(s, "max_translation_std_m", self.max_translation_std_m)?;
+        positive(s, "max_rotation_std_deg", self.max_rotation_std_deg)?;
+        positive(s, "outlier_chi2", self.outlier_chi2)?;
+        for (name, v) in [
+            ("min_rotation_deg", self.min_rotation_deg),
+            ("min_translation_m", self.min_translation_m),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(ParamError::new(
+                    s,
+                    name,
+                    format!("must be a non-negative number, got {v}"),
+                ));
+            }
+        }
+        if self.min_informative_pairs < 2 {
+            return Err(ParamError::new(
+                s,
+                "min_informative_pairs",
+                format!(
+                    "must be at least 2 (two rotation axes determine a rotation), got {}",
+                    self.min_informative_pairs
+                ),
+            ));
+        }
+        match self.kernel {
+            Kernel::None => {}
+            Kernel::Huber(k) | Kernel::GemanMcClure(k) => positive(s, "kernel", k)?,
+        }
+        let c = &self.consensus;
+        for (name, v) in [
+            ("consensus.hypotheses", c.hypotheses),
+            ("consensus.score_subset", c.score_subset),
+        ] {
+            if v == 0 {
+                return Err(ParamError::new(s, name, "must be at least 1"));
+            }
+        }
+        positive(s, "consensus.screw_angle_tol_deg", c.screw_angle_tol_deg)?;
+        positive(s, "consensus.screw_pitch_tol_m", c.screw_pitch_tol_m)?;
+        positive(s, "consensus.score_length_m", c.score_length_m)?;
+        let o = &self.observability;
+        positive(s, "observability.length_scale_m", o.length_scale_m)?;
+        positive(s, "observability.max_std", o.max_std)?;
+        positive(s, "observability.parallel_axes_deg", o.parallel_axes_deg)?;
+        if self.lm.max_iterations == 0 {
+            return Err(ParamError::new(
+                s,
+                "lm.max_iterations",
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_round_trip_through_toml() {
+        let d = HandEyeParams::default();
+        d.validate().unwrap();
+        let text = toml::to_string(&d).unwrap();
+        let back: HandEyeParams = toml::from_str(&text).unwrap();
+        assert_eq!(back, d);
+        let p: HandEyeParams =
+            toml::from_str("method = \"park\"\n[consensus]\nseed = 3\n").unwrap();
+        assert_eq!(p.method.name(), "park");
+        assert_eq!(p.consensus.seed, 3);
+        assert_eq!(p.consensus.hypotheses, d.consensus.hypotheses);
+        assert!(toml::from_str::<HandEyeParams>("method = \"magic\"\n").is_err());
+        assert!(toml::from_str::<HandEyeParams>("colour = 1\n").is_err());
+    }
+
+    #[test]
+    fn bad_values_name_the_parameter() {
+        let e = HandEyeParams {
+            max_rotation_std_deg: 0.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(
+            e.to_string().starts_with("handeye.max_rotation_std_deg"),
+            "{e}"
+        );
     }
 }

@@ -14,7 +14,6 @@
 //! pairs that overlap weigh in fully correlated and pairs a span apart (sharing only an end
 //! pose) at one half; the triangle kernel keeps `M` positive semi-definite for any pair times.
 
-use crate::mle::kernel_weight;
 use crate::params::Kernel;
 use crate::residual::{residual_and_jacobian, PairData, XData};
 use lidarcal_core::{Mat6, Pose, Vec6};
@@ -28,7 +27,7 @@ pub fn hac_meat(pairs: &[&PairData], weights: &[Mat6], x: &Pose, kernel: Kernel)
         .map(|(p, w)| {
             let (r, j) = residual_and_jacobian(p, &xd);
             let wr = w * r;
-            let k = kernel_weight(kernel, wr.dot(&r));
+            let k = kernel.weight(wr.dot(&r));
             (p.t0_s, j.transpose() * wr * k)
         })
         .collect();

@@ -10,7 +10,12 @@ pub mod deskew;
 pub mod gaussian_map;
 pub mod odometry;
 pub mod params;
+pub mod sequence;
 pub mod velocity;
 pub mod vgicp;
 
-pub use odometry::{FrameResult, Odometry, OdometryError, OdometryParams, PreparedScan};
+pub use odometry::{FrameResult, Odometry, OdometryError, PreparedScan};
+pub use params::{OdometryParams, ParamsError};
+pub use sequence::{
+    run_sequence, OdometryRun, ReadScan, ScanReadError, ScanSource, SequenceError, SequenceFrame,
+};

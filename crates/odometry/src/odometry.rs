@@ -36,10 +36,10 @@ pub struct FrameResult {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum OdometryError {
     /// Too few points survive the range filter and downsampling.
-    #[error("scan has only {0} usable points after range filtering and downsampling (need 50)")]
+    #[error("scan has only {0} usable points after range filtering and downsampling (need {MIN_POINTS})")]
     TooFewPoints(usize),
     /// Too few scan points fall in map voxels.
-    #[error("only {0} correspondences with the map: the scan does not overlap the previous ones (a jump, or a wrong scan)")]
+    #[error("only {0} correspondences with the map (need {MIN_POINTS}): the scan does not overlap the previous ones (a jump, or a wrong scan)")]
     LostTrack(usize),
 }
 
@@ -59,6 +59,31 @@ struct Matched {
     /// many points but ended elsewhere), added to the motion's covariance.
     spread: Mat6,
 }
+
+/// Fewest scan points, and fewest correspondences with the map, a registration rests on: a
+/// 6-DoF match needs several points on each of at least three non-parallel surfaces, and
+/// below about 50 downsampled points a scan has lost most of its view (an empty or blocked
+/// scan), so its covariance would mean nothing.
+pub const MIN_POINTS: usize = 50;
+
+/// The fine stage stops when its step (norm of the right perturbation, metres and radians
+/// alike) is below this: 0.1 mm / 0.006 deg, far below a step's noise.
+const FINE_STEP_TOL: f64 = 1e-4;
+
+/// The coarse stage only has to bring the match into the fine stage's basin: a few
+/// iterations, a loose tolerance (1 mm / 0.06 deg) and a quarter of the points suffice.
+const COARSE_MAX_ITERATIONS: usize = 10;
+/// See [`COARSE_MAX_ITERATIONS`].
+const COARSE_STEP_TOL: f64 = 1e-3;
+/// See [`COARSE_MAX_ITERATIONS`]: every `COARSE_POINT_STRIDE`-th point.
+const COARSE_POINT_STRIDE: usize = 4;
+/// A coarse match on fewer correspondences than this is ignored (the fine stage starts from
+/// the unrefined guess instead).
+const COARSE_MIN_CORRESPONDENCES: usize = 20;
+
+/// The re-deskewed registration replaces the first when it converged on at least this
+/// fraction of the first's correspondences (fewer: the new deskew moved points off the map).
+const REDESKEW_KEEP_FRACTION: f64 = 0.9;
 
 /// A rival match counts when it matched at least this fraction of the chosen one's points.
 const RIVAL_MATCH_FRACTION: f64 = 0.9;
@@ -167,7 +192,7 @@ impl Odometry {
             max_correspondence_m: 3.0 * sigma,
             kernel_scale_m2: (sigma / 3.0).powi(2),
             max_iterations: self.params.max_iterations,
-            step_tol: 1e-4,
+            step_tol: FINE_STEP_TOL,
         }
     }
 
@@ -193,15 +218,15 @@ impl Odometry {
             let cp = VgicpParams {
                 max_correspondence_m: (3.0 * sigma).max(cv),
                 kernel_scale_m2: (cv / 3.0).powi(2),
-                max_iterations: 10,
-                step_tol: 1e-3,
+                max_iterations: COARSE_MAX_ITERATIONS,
+                step_tol: COARSE_STEP_TOL,
             };
             let (sp, sc): (Vec<Vec3>, Vec<lidarcal_core::Mat3>) = (0..points.len())
-                .step_by(4)
+                .step_by(COARSE_POINT_STRIDE)
                 .map(|i| (points[i], covs[i]))
                 .unzip();
             let c = register_to_map(&self.coarse, &sp, &sc, start, &cp);
-            if c.count >= 20 {
+            if c.count >= COARSE_MIN_CORRESPONDENCES {
                 c.world_from_sensor
             } else {
                 *start
@@ -234,7 +259,8 @@ impl Odometry {
             &first.m.world_from_sensor,
             sigma,
         );
-        if second.converged && second.count as f64 >= 0.9 * first.m.count as f64 {
+        if second.converged && second.count as f64 >= REDESKEW_KEEP_FRACTION * first.m.count as f64
+        {
             let second = Matched {
                 m: second,
                 spread: first.spread,
@@ -286,7 +312,7 @@ impl Odometry {
 
     fn first_scan(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
         let PreparedScan { points, covs } = scan;
-        if points.len() < 50 {
+        if points.len() < MIN_POINTS {
             return Err(OdometryError::TooFewPoints(points.len()));
         }
         self.map.insert(&points, &covs, &Pose::identity());
@@ -307,7 +333,7 @@ impl Odometry {
     /// Match a scan against the map, from the constant-velocity prediction (KISS-ICP).
     fn match_scan(&self, scan: &PreparedScan, last: &Pose) -> Result<Matched, OdometryError> {
         let (points, covs) = (&scan.points, &scan.covs);
-        if points.len() < 50 {
+        if points.len() < MIN_POINTS {
             return Err(OdometryError::TooFewPoints(points.len()));
         }
         // Constant-velocity prediction and the adaptive threshold (eq. 6).
@@ -349,7 +375,7 @@ impl Odometry {
                 spread: Mat6::zeros(),
             }
         };
-        if m.m.count < 50 {
+        if m.m.count < MIN_POINTS {
             return Err(OdometryError::LostTrack(m.m.count));
         }
         Ok(m)

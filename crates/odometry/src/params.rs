@@ -1,7 +1,16 @@
-//! The odometry's parameters and their defaults.
+//! The odometry's parameters, their defaults (written here once) and their checks.
 
-/// Parameters of [`Odometry`], defaults for a 64-beam automotive lidar.
-#[derive(Clone, Debug, PartialEq)]
+use lidarcal_core::params::{positive, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// The odometry's section of the config tree.
+pub const SECTION: &str = "odometry";
+
+/// Parameters of [`crate::Odometry`] and [`crate::run_sequence`], defaults for a 64-beam
+/// automotive lidar. In a config file (TOML) every field is optional and unknown keys are
+/// errors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct OdometryParams {
     /// Points beyond this are dropped, and map voxels beyond it pruned [m].
     pub max_range_m: f64,
@@ -23,7 +32,7 @@ pub struct OdometryParams {
     /// Deskew when points carry time.
     pub deskew: bool,
     /// Passes over a whole sequence when deskewing (for a pipeline that has all scans, such as
-    /// `lidarcal odometry`; one [`Odometry`] is always one pass): 2 runs the odometry again,
+    /// `lidarcal odometry`; one [`crate::Odometry`] is always one pass): 2 runs the odometry again,
     /// each sweep deskewed with the first pass's velocity around it
     /// ([`crate::velocity::body_velocities`]); 1 is online, KISS-ICP-like.
     pub deskew_passes: usize,
@@ -67,5 +76,113 @@ impl Default for OdometryParams {
             doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
         }
+    }
+}
+
+/// Why odometry parameters were refused.
+pub type ParamsError = ParamError;
+
+impl OdometryParams {
+    /// Check every value; the error names the parameter (`odometry.map_voxel_m`).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (name, v) in [
+            ("max_range_m", self.max_range_m),
+            ("map_voxel_m", self.map_voxel_m),
+            ("scan_voxel_m", self.scan_voxel_m),
+            ("initial_threshold_m", self.initial_threshold_m),
+            ("covariance_inflation", self.covariance_inflation),
+        ] {
+            positive(SECTION, name, v)?;
+        }
+        if !(self.min_range_m >= 0.0 && self.min_range_m < self.max_range_m) {
+            return Err(ParamError::new(
+                SECTION,
+                "min_range_m",
+                format!("must be in [0, max_range_m), got {}", self.min_range_m),
+            ));
+        }
+        if !(self.min_motion_m >= 0.0 && self.min_motion_m.is_finite()) {
+            return Err(ParamError::new(
+                SECTION,
+                "min_motion_m",
+                format!("must be a non-negative number, got {}", self.min_motion_m),
+            ));
+        }
+        if !(self.doubtful_match_deg >= 0.0 && self.doubtful_match_deg.is_finite()) {
+            return Err(ParamError::new(
+                SECTION,
+                "doubtful_match_deg",
+                format!(
+                    "must be 0 (off) or a positive number of degrees, got {}",
+                    self.doubtful_match_deg
+                ),
+            ));
+        }
+        if !(self.coarse_voxel_m >= 0.0 && self.coarse_voxel_m.is_finite()) {
+            return Err(ParamError::new(
+                SECTION,
+                "coarse_voxel_m",
+                format!(
+                    "must be 0 (no coarse stage) or a positive size, got {}",
+                    self.coarse_voxel_m
+                ),
+            ));
+        }
+        if !(1..=2).contains(&self.deskew_passes) {
+            return Err(ParamError::new(
+                SECTION,
+                "deskew_passes",
+                format!("must be 1 or 2, got {}", self.deskew_passes),
+            ));
+        }
+        for (name, v) in [
+            ("max_points_per_voxel", self.max_points_per_voxel as usize),
+            ("max_iterations", self.max_iterations),
+        ] {
+            if v == 0 {
+                return Err(ParamError::new(SECTION, name, "must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_a_partial_file_keeps_the_rest() {
+        OdometryParams::default().validate().unwrap();
+        let p: OdometryParams = toml::from_str("map_voxel_m = 0.5\n").unwrap();
+        assert_eq!(p.map_voxel_m, 0.5);
+        assert_eq!(p.scan_voxel_m, OdometryParams::default().scan_voxel_m);
+        assert!(toml::from_str::<OdometryParams>("voxel = 1.0\n").is_err());
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_parameter() {
+        let bad = |p: OdometryParams| p.validate().unwrap_err().to_string();
+        let d = OdometryParams::default();
+        assert!(bad(OdometryParams {
+            scan_voxel_m: -1.0,
+            ..d.clone()
+        })
+        .starts_with("odometry.scan_voxel_m: must be a positive number"));
+        assert!(bad(OdometryParams {
+            deskew_passes: 3,
+            ..d.clone()
+        })
+        .contains("deskew_passes: must be 1 or 2"));
+        assert!(bad(OdometryParams {
+            min_range_m: 200.0,
+            ..d.clone()
+        })
+        .contains("min_range_m"));
+        assert!(bad(OdometryParams {
+            max_iterations: 0,
+            ..d
+        })
+        .contains("max_iterations: must be at least 1"));
     }
 }

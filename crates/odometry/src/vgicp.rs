@@ -5,7 +5,7 @@
 //! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation.
 
 use crate::gaussian_map::GaussianMap;
-use lidarcal_core::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_core::{se3, so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::{reduce_parallel, Normal};
 use rayon::prelude::*;
 
@@ -20,6 +20,13 @@ pub struct VgicpParams {
     pub max_iterations: usize,
     /// Converged when the step norm is below this.
     pub step_tol: f64,
+}
+
+impl VgicpParams {
+    /// The robust kernel: Geman-McClure on the squared Euclidean distance.
+    pub fn kernel(&self) -> Kernel {
+        Kernel::GemanMcClure(self.kernel_scale_m2)
+    }
 }
 
 /// The registration result.
@@ -65,10 +72,7 @@ fn linearize(
         let Some(w) = (v.cov + r * covs[i] * r.transpose()).try_inverse() else {
             return;
         };
-        let k = {
-            let d = p.kernel_scale_m2 + d2;
-            p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
-        };
+        let k = p.kernel().weight(d2);
         // de/d[rho; phi] = [R, -R [p]x]
         let a = r;
         let b = -r * so3::hat(&points[i]);
@@ -147,10 +151,7 @@ pub fn clustered_covariance(
                 let Some(w) = (v.cov + r * c * r.transpose()).try_inverse() else {
                     continue;
                 };
-                let k = {
-                    let d = p.kernel_scale_m2 + d2;
-                    p.kernel_scale_m2 * p.kernel_scale_m2 / (d * d)
-                };
+                let k = p.kernel().weight(d2);
                 let mut j = nalgebra::Matrix3x6::<f64>::zeros();
                 j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
                 j.fixed_view_mut::<3, 3>(0, 3)

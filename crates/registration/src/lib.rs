@@ -9,14 +9,13 @@
 pub mod covariances;
 pub mod factor;
 pub mod index;
-pub mod kernel;
 pub mod multiscale;
 pub mod reduction;
 pub mod register;
 pub mod voxel;
 
 pub use factor::Factor;
-pub use kernel::Kernel;
+pub use lidarcal_core::Kernel;
 pub use register::{
     register, PreparedCloud, RegistrationError, RegistrationParams, RegistrationResult,
 };

@@ -10,9 +10,8 @@
 use crate::covariances;
 use crate::factor::{Correspondence, Factor};
 use crate::index::KdIndex;
-use crate::kernel::Kernel;
 use crate::reduction::{reduce_parallel, reduce_serial, Normal};
-use lidarcal_core::{se3, Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 
 /// A cloud ready to register: points, kd-tree, covariances and normals.
 pub struct PreparedCloud {

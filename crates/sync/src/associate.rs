@@ -1,27 +1,7 @@
 //! Nearest-stamp or interpolated association of two trajectories.
 
-use lidarcal_core::{se3, Pose, Trajectory};
-
-/// Parameters of [`associate`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct AssociationParams {
-    /// Nearest-stamp tolerance [s].
-    pub max_dt_s: f64,
-    /// Largest gap between the two b poses an interpolation may bridge [s].
-    pub max_gap_s: f64,
-    /// Clock offset of b: a stamp t on b's clock is t - d on a's clock [s].
-    pub time_offset_s: f64,
-}
-
-impl Default for AssociationParams {
-    fn default() -> Self {
-        Self {
-            max_dt_s: 1e-3,
-            max_gap_s: 0.25,
-            time_offset_s: 0.0,
-        }
-    }
-}
+pub use crate::params::AssociationParams;
+use lidarcal_core::{Pose, Trajectory};
 
 /// One instant seen by both sensors.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,15 +92,7 @@ pub fn associate(
                 Some((b.poses[j].world_from_sensor, false))
             }
             _ if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s => {
-                let s = (t - bt[k - 1]) / (bt[k] - bt[k - 1]);
-                Some((
-                    se3::interpolate(
-                        &b.poses[k - 1].world_from_sensor,
-                        &b.poses[k].world_from_sensor,
-                        s,
-                    ),
-                    true,
-                ))
+                b.pose_at(t + d).map(|pose| (pose, true))
             }
             _ => None,
         };

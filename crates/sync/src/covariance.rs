@@ -19,16 +19,42 @@
 //! 5-19x (per axis) what the two end poses' jitter states.
 
 use crate::associate::Association;
-use lidarcal_core::{se3, Mat6, MotionPair, Pose, Trajectory};
+use lidarcal_core::{se3, Mat6, MotionPair, Trajectory};
 
 /// How the errors of consecutive odometry steps relate (see the module docs).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+///
+/// The default is [`StepErrors::MapAnchored`]: what `lidarcal odometry` and KISS-ICP produce.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum StepErrors {
     /// Independent steps (scan-to-scan odometry): covariances compound.
-    #[default]
+    #[serde(rename = "steps")]
     Independent,
     /// Steps registered to a common map: pose errors do not accumulate over short spans.
+    #[default]
+    #[serde(rename = "map")]
     MapAnchored,
+}
+
+impl StepErrors {
+    /// The names a config file and the command line use.
+    pub const NAMES: [&'static str; 2] = ["map", "steps"];
+
+    /// From its name (`map` or `steps`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "map" => Some(Self::MapAnchored),
+            "steps" => Some(Self::Independent),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MapAnchored => "map",
+            Self::Independent => "steps",
+        }
+    }
 }
 
 /// Per-step covariances of one trajectory: entry `k` is the motion from pose `k-1` to `k`
@@ -44,9 +70,15 @@ pub struct CovarianceTable {
 }
 
 impl CovarianceTable {
-    /// Match stamped covariances to the poses of `traj` by end stamp within `tol_s`.
-    /// Returns the table and the number of trajectory steps with no covariance.
-    pub fn from_stamped(traj: &Trajectory, rows: &[(f64, Mat6)], tol_s: f64) -> (Self, usize) {
+    /// Match stamped covariances to the poses of `traj` by end stamp within `tol_s`, their
+    /// steps' errors related as `model` says. Returns the table and the number of trajectory
+    /// steps with no covariance.
+    pub fn from_stamped(
+        traj: &Trajectory,
+        rows: &[(f64, Mat6)],
+        tol_s: f64,
+        model: StepErrors,
+    ) -> (Self, usize) {
         let mut steps = vec![None; traj.len()];
         let mut missing = 0;
         for (k, p) in traj.poses.iter().enumerate().skip(1) {
@@ -60,7 +92,7 @@ impl CovarianceTable {
             Self {
                 steps,
                 times: traj.poses.iter().map(|p| p.t_s).collect(),
-                model: StepErrors::Independent,
+                model,
             },
             missing,
         )
@@ -73,7 +105,7 @@ impl CovarianceTable {
         let times = &self.times;
         let mut cov = Mat6::zeros();
         let (mut first_full, mut last_full, mut count) = (Mat6::zeros(), Mat6::zeros(), 0usize);
-        let end = pose_at(traj, t1);
+        let end = traj.pose_at_clamped(t1);
         let first = times.partition_point(|&t| t <= t0).max(1);
         for k in first..times.len() {
             let (s0, s1) = (times[k - 1], times[k]);
@@ -102,23 +134,6 @@ impl CovarianceTable {
         }
         Some((cov, None))
     }
-}
-
-fn pose_at(traj: &Trajectory, t: f64) -> Pose {
-    let k = traj.poses.partition_point(|p| p.t_s < t);
-    if k == 0 {
-        return traj.poses[0].world_from_sensor;
-    }
-    if k >= traj.len() {
-        return traj.poses[traj.len() - 1].world_from_sensor;
-    }
-    let (p0, p1) = (&traj.poses[k - 1], &traj.poses[k]);
-    let s = if p1.t_s > p0.t_s {
-        (t - p0.t_s) / (p1.t_s - p0.t_s)
-    } else {
-        0.0
-    };
-    se3::interpolate(&p0.world_from_sensor, &p1.world_from_sensor, s)
 }
 
 /// Consecutive motion pairs of an association. `a`/`b` and their optional covariance tables

@@ -9,6 +9,8 @@
 
 pub mod associate;
 pub mod covariance;
+pub mod params;
 
-pub use associate::{associate, thin, Association, AssociationParams, SyncError};
+pub use associate::{associate, thin, Association, SyncError};
 pub use covariance::{motion_pairs, motion_pairs_spanning, CovarianceTable, StepErrors};
+pub use params::{AssociationParams, PairParams};

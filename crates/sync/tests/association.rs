@@ -2,7 +2,9 @@
 
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{se3, Mat6, Trajectory, Vec6};
-use lidarcal_sync::{associate, motion_pairs, thin, AssociationParams, CovarianceTable, SyncError};
+use lidarcal_sync::{
+    associate, motion_pairs, thin, AssociationParams, CovarianceTable, StepErrors, SyncError,
+};
 
 fn traj(times: &[f64]) -> Trajectory {
     Trajectory {
@@ -74,7 +76,8 @@ fn covariances_compound_over_skipped_poses() {
     let a = traj(&[0.0, 1.0, 2.0]);
     let s1 = Mat6::from_diagonal(&Vec6::new(1e-4, 2e-4, 3e-4, 1e-6, 2e-6, 3e-6));
     let s2 = s1 * 2.0;
-    let (table, missing) = CovarianceTable::from_stamped(&a, &[(1.0, s1), (2.0, s2)], 1e-6);
+    let (table, missing) =
+        CovarianceTable::from_stamped(&a, &[(1.0, s1), (2.0, s2)], 1e-6, StepErrors::Independent);
     assert_eq!(missing, 0);
     // b has only the first and last stamps: the motion spans both steps of a.
     let b = traj(&[0.0, 2.0]);
@@ -93,7 +96,7 @@ fn thinning_spaces_the_pairs_and_compounds_their_covariances() {
     let a = traj(&times);
     let s1 = Mat6::identity() * 1e-6;
     let rows: Vec<(f64, Mat6)> = times.iter().skip(1).map(|t| (*t, s1)).collect();
-    let (table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6);
+    let (table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6, StepErrors::Independent);
     let mut assoc = associate(&a, &a, &AssociationParams::default()).unwrap();
     thin(&mut assoc, 0.2);
     assert_eq!(assoc.matched.len(), 6);
@@ -111,12 +114,12 @@ fn thinning_spaces_the_pairs_and_compounds_their_covariances() {
 #[test]
 fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow_but_carry_the_drift()
 {
-    use lidarcal_sync::{motion_pairs_spanning, StepErrors};
+    use lidarcal_sync::motion_pairs_spanning;
     let times: Vec<f64> = (0..51).map(|k| k as f64 * 0.02).collect();
     let a = traj(&times);
     let s1 = Mat6::identity() * 1e-6;
     let rows: Vec<(f64, Mat6)> = times.iter().skip(1).map(|t| (*t, s1)).collect();
-    let (mut table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6);
+    let (mut table, _) = CovarianceTable::from_stamped(&a, &rows, 1e-6, StepErrors::Independent);
     let assoc = associate(&a, &a, &AssociationParams::default()).unwrap();
     let pairs = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.2);
     // One pair from each of the 41 poses that have a pose 0.2 s (10 steps) later.

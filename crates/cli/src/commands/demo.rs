@@ -3,12 +3,16 @@
 //! scans, hand-eye calibrates the pair with the motion covariances (and, for comparison,
 //! without), and the result is compared with the simulator's exact truth.
 
-use crate::pipeline::demo::{run as run_demo, ExtrinsicError};
-use crate::pipeline::result::to_result;
-use crate::pipeline::simulate::SimConfig;
+use super::progress::Bars;
 use crate::summary::print_summary;
 use anyhow::Result;
 use clap::Args;
+use lidarcal_pipeline::demo::{
+    demo_config, run as run_demo, ExtrinsicError, DEFAULT_PAIR_INTERVAL_S,
+};
+use lidarcal_pipeline::result::to_result;
+use lidarcal_pipeline::simulate::SimConfig;
+use lidarcal_pipeline::{Progress, Silent};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal demo`.
@@ -28,16 +32,6 @@ pub struct DemoArgs {
     #[arg(long)]
     pub quiet: bool,
 }
-
-/// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
-/// under a degree, too little against the odometry's noise; over a few seconds its yaw sway and
-/// roll swing, while the odometry's drift over the pair stays small. Session 2 (one deskewing
-/// pass) measured 2.1, 2.8, 1.6 cm weighted translation error on seeds 1, 3, 6 with 2 s pairs
-/// and 1.4, 1.3, 0.9 cm with 4 s. With the odometry of session 3 (two-pass deskewing,
-/// clustered covariances) 3 s is better: RMS over seeds 1-10 0.060 deg / 0.91 cm against 0.071 deg /
-/// 1.26 cm at 4 s, and on seeds 11-20, held out when choosing, 0.046 deg / 0.80 cm against
-/// 0.049 deg / 0.95 cm (2 s and 3.5 s: 0.060 / 0.98 and 0.070 / 1.00 on seeds 1-10).
-pub const DEFAULT_PAIR_INTERVAL_S: f64 = 3.0;
 
 fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
     if all_determined {
@@ -61,7 +55,7 @@ fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
 pub fn run(args: &DemoArgs) -> Result<()> {
     if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
         anyhow::bail!(
-            "--pair-interval must be a non-negative number of seconds, got {}",
+            "--pair-interval (pairs.interval_s): must be a non-negative number of seconds, got {}",
             args.pair_interval
         );
     }
@@ -79,7 +73,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         config.duration_s,
         out.display()
     );
-    let f = run_demo(&config, &out, args.pair_interval, !args.quiet)?;
+    let mut bars = Bars::new();
+    let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
+    let f = run_demo(&config, &demo_config(args.pair_interval), &out, progress)?;
     println!(
         "\n== simulation: {:.1} s of scans in {:.1} s",
         config.duration_s, f.simulation_seconds
@@ -101,7 +97,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             l.seconds
         );
     }
-    let (a, b) = (&f.lidars[0].name, &f.lidars[1].name);
+    let (a, b) = (&f.frames.0, &f.frames.1);
     println!(
         "\n== hand-eye with the motion covariances (pairs spanning >= {} s)",
         args.pair_interval
@@ -109,9 +105,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let result = to_result(&f.weighted.solution, "mle", a, b);
     let path = out.join("result.json");
     lidarcal_io::result_json::write_result(&path, &result)?;
-    for w in &f.weighted.warnings {
-        eprintln!("warning: {w}");
-    }
+    super::print_warnings(&f.weighted.diagnostics);
     print_summary(
         &result,
         &f.weighted.solution,

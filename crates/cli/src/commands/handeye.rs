@@ -1,14 +1,30 @@
 //! `lidarcal handeye --a A.tum --b B.tum [--cov-a A.cov] [--cov-b B.cov] [--method M] [--out result.json]`
+//!
+//! The flags map onto the config tree ([`lidarcal_pipeline::Config`]); their defaults are the
+//! stages' own `Default`s. With `--config`, the file's values apply and a flag given on the
+//! command line overrides them.
 
-use crate::pipeline::handeye::{run as run_pipeline, HandeyeInputs, SensorInput};
-use crate::pipeline::result::to_result;
 use crate::summary::print_summary;
 use anyhow::{anyhow, Result};
-use clap::Args;
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args};
 use lidarcal_handeye::{HandEyeParams, Method};
 use lidarcal_io::TrajectoryFormat;
-use lidarcal_sync::{AssociationParams, StepErrors};
+use lidarcal_pipeline::calibrate::{calibrate_pair, read_prior, TrackFiles};
+use lidarcal_pipeline::result::to_result;
+use lidarcal_pipeline::{Config, Diagnostics, PipelineError};
+use lidarcal_sync::{AssociationParams, PairParams, StepErrors};
 use std::path::PathBuf;
+
+fn handeye_default() -> HandEyeParams {
+    HandEyeParams::default()
+}
+fn association_default() -> AssociationParams {
+    AssociationParams::default()
+}
+fn pairs_default() -> PairParams {
+    PairParams::default()
+}
 
 /// Arguments of `lidarcal handeye`.
 #[derive(Args, Debug)]
@@ -25,8 +41,11 @@ pub struct HandeyeArgs {
     /// Motion covariances of b.
     #[arg(long)]
     pub cov_b: Option<PathBuf>,
-    /// Solver: mle (default), tsai, park, daniilidis, shiu, horaud.
-    #[arg(long, default_value = "mle")]
+    /// Config tree (TOML: [association], [pairs], [handeye] sections); flags override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Solver: mle, tsai, park, daniilidis, shiu, horaud.
+    #[arg(long, default_value_t = handeye_default().method.name().to_string())]
     pub method: String,
     /// Write result.json here.
     #[arg(long)]
@@ -43,30 +62,33 @@ pub struct HandeyeArgs {
     /// A result.json whose pose holds the directions the motion cannot determine.
     #[arg(long)]
     pub prior: Option<PathBuf>,
-    /// Nearest-stamp association tolerance [s].
-    #[arg(long, default_value_t = 1e-3)]
+    /// Nearest-stamp association tolerance [s] (association.max_dt_s).
+    #[arg(long, default_value_t = association_default().max_dt_s)]
     pub max_dt: f64,
-    /// Largest gap between two poses of b that interpolation may bridge [s].
-    #[arg(long, default_value_t = 0.25)]
+    /// Largest gap between two poses of b that interpolation may bridge [s] (association.max_gap_s).
+    #[arg(long, default_value_t = association_default().max_gap_s)]
     pub max_gap: f64,
-    /// Pairs rotating less than this are not used by closed forms and consensus [deg].
-    #[arg(long, default_value_t = 0.1)]
+    /// Pairs rotating less than this are not used by closed forms and consensus [deg]
+    /// (handeye.min_rotation_deg).
+    #[arg(long, default_value_t = handeye_default().min_rotation_deg)]
     pub min_rotation_deg: f64,
-    /// Reject a pair whose motion translation standard deviation exceeds this [m].
-    #[arg(long, default_value_t = 0.2)]
+    /// Reject a pair whose motion translation standard deviation exceeds this [m]
+    /// (handeye.max_translation_std_m).
+    #[arg(long, default_value_t = handeye_default().max_translation_std_m)]
     pub max_translation_std: f64,
-    /// Reject a pair whose motion rotation standard deviation exceeds this [deg].
-    #[arg(long, default_value_t = 2.0)]
+    /// Reject a pair whose motion rotation standard deviation exceeds this [deg]
+    /// (handeye.max_rotation_std_deg).
+    #[arg(long, default_value_t = handeye_default().max_rotation_std_deg)]
     pub max_rotation_std_deg: f64,
     /// Shortest time a motion pair spans [s]: with high-rate odometry, consecutive motions
     /// rotate too little to inform the extrinsic. One pair starts at every pose and ends at
-    /// the first pose this long after it; 0 uses consecutive poses.
-    #[arg(long, default_value_t = 0.0)]
+    /// the first pose this long after it; 0 uses consecutive poses (pairs.interval_s).
+    #[arg(long, default_value_t = pairs_default().interval_s)]
     pub pair_interval: f64,
     /// How the odometry's step errors relate when a pair spans several steps: `map`
     /// (scan-to-map odometry such as `lidarcal odometry` or KISS-ICP: errors do not add up
-    /// over short spans) or `steps` (scan-to-scan: covariances compound).
-    #[arg(long, default_value = "map", value_parser = ["map", "steps"])]
+    /// over short spans) or `steps` (scan-to-scan: covariances compound) (pairs.step_errors).
+    #[arg(long, default_value_t = pairs_default().step_errors.name().to_string(), value_parser = StepErrors::NAMES)]
     pub step_errors: String,
     /// Name of the parent frame in result.json.
     #[arg(long, default_value = "lidar_a")]
@@ -78,6 +100,30 @@ pub struct HandeyeArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// The flags that set a parameter of the tree: (argument id, flag, parameter path).
+const FLAGS: [(&str, &str, &str); 8] = [
+    ("method", "--method", "handeye.method"),
+    ("max_dt", "--max-dt", "association.max_dt_s"),
+    ("max_gap", "--max-gap", "association.max_gap_s"),
+    (
+        "min_rotation_deg",
+        "--min-rotation-deg",
+        "handeye.min_rotation_deg",
+    ),
+    (
+        "max_translation_std",
+        "--max-translation-std",
+        "handeye.max_translation_std_m",
+    ),
+    (
+        "max_rotation_std_deg",
+        "--max-rotation-std-deg",
+        "handeye.max_rotation_std_deg",
+    ),
+    ("pair_interval", "--pair-interval", "pairs.interval_s"),
+    ("step_errors", "--step-errors", "pairs.step_errors"),
+];
 
 fn parse_format(name: &Option<String>) -> Result<Option<TrajectoryFormat>> {
     name.as_deref()
@@ -92,75 +138,95 @@ fn parse_format(name: &Option<String>) -> Result<Option<TrajectoryFormat>> {
         .transpose()
 }
 
-/// Run the command.
-pub fn run(args: &HandeyeArgs) -> Result<()> {
-    let method = Method::from_name(&args.method).ok_or_else(|| {
-        anyhow!(
-            "unknown --method '{}': expected one of {}",
-            args.method,
-            Method::NAMES.join(", ")
-        )
-    })?;
-    for (name, v) in [
-        ("--max-dt", args.max_dt),
-        ("--max-gap", args.max_gap),
-        ("--max-translation-std", args.max_translation_std),
-        ("--max-rotation-std-deg", args.max_rotation_std_deg),
+/// The config tree: the file's (or the defaults), with every flag given on the command line
+/// (or, without a file, every flag) applied.
+fn config_of(args: &HandeyeArgs, matches: &ArgMatches) -> Result<Config> {
+    let mut config = match &args.config {
+        Some(path) => Config::read(path)?,
+        None => Config::default(),
+    };
+    let given = |id: &str| {
+        args.config.is_none() || matches.value_source(id) == Some(ValueSource::CommandLine)
+    };
+    if given("method") {
+        config.handeye.method = Method::from_name(&args.method).ok_or_else(|| {
+            anyhow!(
+                "unknown --method '{}': expected one of {}",
+                args.method,
+                Method::NAMES.join(", ")
+            )
+        })?;
+    }
+    let h = &mut config.handeye;
+    for (id, field, value) in [
+        (
+            "min_rotation_deg",
+            &mut h.min_rotation_deg,
+            args.min_rotation_deg,
+        ),
+        (
+            "max_translation_std",
+            &mut h.max_translation_std_m,
+            args.max_translation_std,
+        ),
+        (
+            "max_rotation_std_deg",
+            &mut h.max_rotation_std_deg,
+            args.max_rotation_std_deg,
+        ),
+        ("max_dt", &mut config.association.max_dt_s, args.max_dt),
+        ("max_gap", &mut config.association.max_gap_s, args.max_gap),
+        (
+            "pair_interval",
+            &mut config.pairs.interval_s,
+            args.pair_interval,
+        ),
     ] {
-        if !(v > 0.0) {
-            return Err(anyhow!("{name} must be positive, got {v}"));
+        if given(id) {
+            *field = value;
         }
     }
-    if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
-        return Err(anyhow!(
-            "--pair-interval must be a non-negative number of seconds, got {}",
-            args.pair_interval
-        ));
+    if given("step_errors") {
+        config.pairs.step_errors = StepErrors::from_name(&args.step_errors)
+            .ok_or_else(|| anyhow!("unknown --step-errors '{}'", args.step_errors))?;
     }
-    if !(args.min_rotation_deg >= 0.0) {
-        return Err(anyhow!(
-            "--min-rotation-deg must be non-negative, got {}",
-            args.min_rotation_deg
-        ));
+    if let Err(e) = config.validate() {
+        return Err(name_the_flag(e));
     }
+    Ok(config)
+}
+
+/// A parameter error from a value a flag set, told with the flag's name.
+fn name_the_flag(e: PipelineError) -> anyhow::Error {
+    if let PipelineError::Param(p) = &e {
+        if let Some((_, flag, _)) = FLAGS.iter().find(|f| f.2 == p.field) {
+            return anyhow!("{flag} ({}): {}", p.field, p.message);
+        }
+    }
+    e.into()
+}
+
+/// Run the command.
+pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
+    let config = config_of(args, matches)?;
     let format = parse_format(&args.format)?;
-    let sensor =
-        |trajectory: &PathBuf, times: &Option<PathBuf>, covariance: &Option<PathBuf>| SensorInput {
+    let files =
+        |trajectory: &PathBuf, times: &Option<PathBuf>, covariance: &Option<PathBuf>| TrackFiles {
             trajectory: trajectory.clone(),
             format,
             times: times.clone(),
             covariance: covariance.clone(),
         };
-    let inputs = HandeyeInputs {
-        a: sensor(&args.a, &args.times_a, &args.cov_a),
-        b: sensor(&args.b, &args.times_b, &args.cov_b),
-        prior: args.prior.clone(),
-        params: HandEyeParams {
-            method,
-            min_rotation_deg: args.min_rotation_deg,
-            max_translation_std_m: args.max_translation_std,
-            max_rotation_std_deg: args.max_rotation_std_deg,
-            ..Default::default()
-        },
-        pair_interval_s: args.pair_interval,
-        step_errors: if args.step_errors == "steps" {
-            StepErrors::Independent
-        } else {
-            StepErrors::MapAnchored
-        },
-        association: AssociationParams {
-            max_dt_s: args.max_dt,
-            max_gap_s: args.max_gap,
-            time_offset_s: 0.0,
-        },
-    };
-    let out = run_pipeline(&inputs)?;
-    for w in &out.warnings {
-        eprintln!("warning: {w}");
-    }
+    let mut diagnostics = Diagnostics::default();
+    let a = files(&args.a, &args.times_a, &args.cov_a).read(&mut diagnostics)?;
+    let b = files(&args.b, &args.times_b, &args.cov_b).read(&mut diagnostics)?;
+    let prior = args.prior.as_deref().map(read_prior).transpose()?;
+    let out = calibrate_pair(&a, &b, prior.as_ref(), &config)?;
+    diagnostics.append(out.diagnostics.clone());
+    super::print_warnings(&diagnostics);
     let result = to_result(
         &out.solution,
-        method.name(),
+        config.handeye.method.name(),
         &args.parent_frame,
         &args.child_frame,
     );

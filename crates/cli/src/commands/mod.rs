@@ -3,4 +3,12 @@
 pub mod demo;
 pub mod handeye;
 pub mod odometry;
+pub mod progress;
 pub mod simulate;
+
+/// Print the pipeline's warnings to stderr.
+pub fn print_warnings(d: &lidarcal_pipeline::Diagnostics) {
+    for w in d.iter() {
+        eprintln!("warning: {w}");
+    }
+}

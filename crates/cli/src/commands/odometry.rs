@@ -1,8 +1,11 @@
 //! `lidarcal odometry --scans DIR --out traj.tum [--cov-out traj.cov] [--config FILE] [--rate HZ]`
 
-use crate::pipeline::odometry::{run as run_pipeline, OdometryConfig};
+use super::progress::Bars;
 use anyhow::Result;
 use clap::Args;
+use lidarcal_odometry::OdometryParams;
+use lidarcal_pipeline::odometry::odometry_of_folder;
+use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal odometry`.
@@ -17,7 +20,8 @@ pub struct OdometryArgs {
     /// Output motion covariances (the format `lidarcal handeye --cov-a` reads).
     #[arg(long)]
     pub cov_out: Option<PathBuf>,
-    /// Odometry config (TOML); unknown keys are errors.
+    /// Odometry config (TOML): the odometry's keys at the top level, or a config tree with an
+    /// [odometry] section; unknown keys are errors.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Scan rate when the folder has no times [Hz].
@@ -30,32 +34,22 @@ pub struct OdometryArgs {
 
 /// Run the command.
 pub fn run(args: &OdometryArgs) -> Result<()> {
-    let config = match &args.config {
-        Some(p) => OdometryConfig::read(p)?,
-        None => OdometryConfig::default(),
+    let params = match &args.config {
+        Some(p) => Config::read_odometry(p)?,
+        None => OdometryParams::default(),
     };
-    let params = config.params()?;
-    let out = run_pipeline(&args.scans, args.rate, params, !args.quiet)?;
-    for w in &out.warnings {
-        eprintln!("warning: {w}");
-    }
+    let mut bars = Bars::new();
+    let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
+    let out = odometry_of_folder(&args.scans, args.rate, &params, progress)?;
+    super::print_warnings(&out.diagnostics);
     lidarcal_io::write_tum(&args.out, &out.trajectory)?;
     if let Some(c) = &args.cov_out {
         lidarcal_io::covariance::write_covariances(c, &out.covariances)?;
     }
-    let path_len: f64 = out
-        .trajectory
-        .poses
-        .windows(2)
-        .map(|w| {
-            (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector)
-                .norm()
-        })
-        .sum();
     eprintln!(
         "{} poses, {:.1} m travelled, written to {}",
         out.trajectory.len(),
-        path_len,
+        out.path_length_m(),
         args.out.display()
     );
     Ok(())

@@ -1,8 +1,8 @@
 //! `lidarcal simulate --out DIR [--config sim.toml] [--seed N] [--duration S] [--profile P]`
 
-use crate::pipeline::simulate::{run as run_pipeline, SimConfig};
 use anyhow::Result;
 use clap::Args;
+use lidarcal_pipeline::simulate::{run as run_pipeline, SimConfig};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal simulate`.

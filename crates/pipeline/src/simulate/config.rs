@@ -1,19 +1,14 @@
-//! `lidarcal simulate`: a robot with several lidars in a procedural tunnel, written as one scan
-//! folder per lidar (PCD with x y z intensity t ring, `timestamps.txt` on that lidar's clock),
-//! the true trajectories (TUM) and `truth.json` (every extrinsic in the result.json schema,
-//! parent = the first lidar, and every clock offset).
+//! The simulator's config schema (TOML; unknown keys are errors) and its checks, each error
+//! naming the field.
 
-use anyhow::{bail, Context, Result};
-use lidarcal_core::{CalibrationResult, Pose, Trajectory, Vec3};
-use lidarcal_io::pointcloud::pcd_write::write_pcd;
-use lidarcal_sim::lidar::{Body, LidarModel, Mount};
-use lidarcal_sim::raycast::Caster;
-use lidarcal_sim::rig::{simulate, Ground, HallGround, Motion, Profile, RigLidar};
-use lidarcal_sim::world::{TunnelParams, World};
+use crate::error::PipelineError;
+use lidarcal_core::{Pose, Vec3};
+use lidarcal_sim::lidar::{Body, LidarModel};
+use lidarcal_sim::rig::{Profile, RigLidar};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_1_SQRT_2;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// One lidar of a simulation config.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -152,23 +147,31 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// Read a TOML file.
-    pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read", path.display()))?;
-        toml::from_str(&text)
-            .with_context(|| format!("{}: not a valid simulation config", path.display()))
+    pub fn read(path: &Path) -> Result<Self, PipelineError> {
+        let text = std::fs::read_to_string(path).map_err(|source| lidarcal_io::IoError::Open {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| PipelineError::Config {
+            path: path.to_path_buf(),
+            what: "simulation config",
+            message: e.to_string(),
+        })
     }
 
     /// Check every field; the error names it.
-    pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>, Body)> {
-        let profile = Profile::from_name(&self.profile).with_context(|| {
-            format!(
+    pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>, Body), PipelineError> {
+        let profile = Profile::from_name(&self.profile).ok_or_else(|| {
+            PipelineError::Input(format!(
                 "profile: unknown '{}', expected legged, wheeled, handheld or figure8-ramp",
                 self.profile
-            )
+            ))
         })?;
         if !matches!(self.world.as_str(), "tunnel" | "hall") {
-            bail!("world: unknown '{}', expected tunnel or hall", self.world);
+            return Err(PipelineError::Input(format!(
+                "world: unknown '{}', expected tunnel or hall",
+                self.world
+            )));
         }
         let mut body = Body::default();
         for (i, b) in self.body.iter().enumerate() {
@@ -176,40 +179,47 @@ impl SimConfig {
                 b.min_m[k].is_finite() && b.max_m[k].is_finite() && b.min_m[k] < b.max_m[k]
             });
             if !ok {
-                bail!(
+                return Err(PipelineError::Input(format!(
                     "body[{i}]: min_m must be below max_m on every axis, got {:?} .. {:?}",
-                    b.min_m,
-                    b.max_m
-                );
+                    b.min_m, b.max_m
+                )));
             }
             body.boxes.push((Vec3::from(b.min_m), Vec3::from(b.max_m)));
         }
         if !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
-            bail!("duration_s must be positive, got {}", self.duration_s);
+            return Err(PipelineError::Input(format!(
+                "duration_s must be positive, got {}",
+                self.duration_s
+            )));
         }
         if !(self.speed_mps >= 0.0 && self.speed_mps.is_finite()) {
-            bail!("speed_mps must be non-negative, got {}", self.speed_mps);
+            return Err(PipelineError::Input(format!(
+                "speed_mps must be non-negative, got {}",
+                self.speed_mps
+            )));
         }
         if !(self.tunnel_length_m >= 10.0 && self.tunnel_length_m.is_finite()) {
-            bail!(
+            return Err(PipelineError::Input(format!(
                 "tunnel_length_m must be at least 10 m (an empty world cannot be scanned), got {}",
                 self.tunnel_length_m
-            );
+            )));
         }
         if self.world == "tunnel" && self.speed_mps * self.duration_s + 7.0 > self.tunnel_length_m {
-            bail!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {} (keep 7 m spare)", self.speed_mps * self.duration_s, self.tunnel_length_m);
+            return Err(PipelineError::Input(format!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {} (keep 7 m spare)", self.speed_mps * self.duration_s, self.tunnel_length_m)));
         }
         if self.lidar.is_empty() {
-            bail!("lidar: at least one lidar is needed");
+            return Err(PipelineError::Input(
+                "lidar: at least one lidar is needed".into(),
+            ));
         }
         let mut rig = Vec::new();
         for (i, l) in self.lidar.iter().enumerate() {
             let at = format!("lidar[{i}] ({})", l.name);
             let Some(mut model) = LidarModel::from_name(&l.model) else {
-                bail!(
+                return Err(PipelineError::Input(format!(
                     "{at}.model: unknown '{}', expected vlp16, os1-64, os1-128 or livox",
                     l.model
-                );
+                )));
             };
             for (field, v, ok) in [
                 ("rate_hz", l.rate_hz, l.rate_hz > 0.0 && l.rate_hz <= 100.0),
@@ -222,16 +232,22 @@ impl SimConfig {
                 ("max_range_m", l.max_range_m, l.max_range_m > 1.0),
             ] {
                 if !(ok && v.is_finite()) {
-                    bail!("{at}.{field}: {v} is out of range");
+                    return Err(PipelineError::Input(format!(
+                        "{at}.{field}: {v} is out of range"
+                    )));
                 }
             }
             let [x, y, z, w] = l.rotation_xyzw;
             let n = (x * x + y * y + z * z + w * w).sqrt();
             if !((n - 1.0).abs() < 1e-3) {
-                bail!("{at}.rotation_xyzw: norm {n:.4}, expected a unit quaternion");
+                return Err(PipelineError::Input(format!(
+                    "{at}.rotation_xyzw: norm {n:.4}, expected a unit quaternion"
+                )));
             }
             if l.translation_m.iter().any(|v| !v.is_finite()) {
-                bail!("{at}.translation_m: not finite");
+                return Err(PipelineError::Input(format!(
+                    "{at}.translation_m: not finite"
+                )));
             }
             model.rate_hz = l.rate_hz;
             model.range_noise_m = l.range_noise_m;
@@ -253,149 +269,12 @@ impl SimConfig {
                 .iter()
                 .any(|(lo, hi)| (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k]))
             {
-                bail!(
+                return Err(PipelineError::Input(format!(
                     "lidar {}: translation_m lies inside a body box; it would see nothing",
                     l.name
-                );
+                )));
             }
         }
         Ok((profile, rig, body))
     }
-}
-
-#[derive(Serialize)]
-struct TruthLidar {
-    name: String,
-    clock_offset_s: f64,
-    blocked_fraction: f64,
-    trajectory: String,
-    scans: String,
-    extrinsic: CalibrationResult,
-}
-
-#[derive(Serialize)]
-struct Truth {
-    parent_frame: String,
-    lidars: Vec<TruthLidar>,
-    config: SimConfig,
-}
-
-/// One simulated lidar, as written.
-pub struct SimLidar {
-    /// Frame name.
-    pub name: String,
-    /// Its scan folder.
-    pub scans: PathBuf,
-    /// Its true trajectory (`world_from_lidar` at each scan start, on the first lidar's clock).
-    pub truth: Trajectory,
-    /// `first_lidar_from_lidar`.
-    pub parent_from_lidar: Pose,
-    /// Its clock runs this far ahead of the first lidar's [s].
-    pub clock_offset_s: f64,
-    /// Fraction of its rays the robot's body blocks.
-    pub blocked_fraction: f64,
-}
-
-/// Run the simulation and write everything under `out`.
-pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>> {
-    let (profile, rig, body) = config.validate()?;
-    // Scans left by an earlier run would mix with these (and outnumber the new stamps).
-    for l in &config.lidar {
-        let dir = out.join(&l.name);
-        let stale = std::fs::read_dir(&dir).is_ok_and(|mut entries| {
-            entries.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "pcd")))
-        });
-        if stale {
-            bail!(
-                "{} already holds scans from an earlier run; give an empty --out folder or remove it",
-                dir.display()
-            );
-        }
-    }
-    let (world, tunnel, hall);
-    let ground: &dyn Ground = if config.world == "hall" {
-        let length = config.speed_mps * config.duration_s + 20.0;
-        world = World::hall(length as f32, 30.0, 6.0, config.seed);
-        hall = HallGround {
-            free_half_width_m: 2.0,
-        };
-        &hall
-    } else {
-        let params = TunnelParams {
-            length_m: config.tunnel_length_m,
-            ..Default::default()
-        };
-        let (w, shape) = World::tunnel(&params, config.seed);
-        world = w;
-        tunnel = shape;
-        &tunnel
-    };
-    let caster = Caster::new(world);
-    let motion = Motion {
-        ground,
-        speed_mps: config.speed_mps,
-        profile,
-        base_height_m: 0.6,
-    };
-    let runs = simulate(
-        &caster,
-        &motion,
-        &rig,
-        &body,
-        config.duration_s,
-        config.seed,
-    );
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let parent = rig[0].robot_from_lidar;
-    let mut lidars = Vec::new();
-    let mut written = Vec::new();
-    for (run, cfg) in runs.into_iter().zip(&config.lidar) {
-        let dir = out.join(&run.lidar.name);
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        let mut stamps = String::new();
-        for (k, (t, cloud)) in run.scans.iter().enumerate() {
-            let path = dir.join(format!("{k:06}.pcd"));
-            std::fs::write(&path, write_pcd(cloud))
-                .with_context(|| format!("writing {}", path.display()))?;
-            stamps.push_str(&format!("{:.9}\n", t + cfg.clock_offset_s));
-        }
-        std::fs::write(dir.join("timestamps.txt"), stamps)?;
-        let traj = format!("truth_{}.tum", run.lidar.name);
-        lidarcal_io::write_tum(&out.join(&traj), &run.truth)?;
-        let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
-        let mut extrinsic =
-            CalibrationResult::new(&rig[0].name, &run.lidar.name, &parent_from_lidar, "truth");
-        extrinsic.time_offset_s = cfg.clock_offset_s - config.lidar[0].clock_offset_s;
-        let blocked_fraction = Mount {
-            body: &body,
-            robot_from_sensor: run.lidar.robot_from_lidar,
-        }
-        .blocked_fraction(&run.lidar.model);
-        lidars.push(TruthLidar {
-            name: run.lidar.name.clone(),
-            clock_offset_s: cfg.clock_offset_s,
-            blocked_fraction,
-            trajectory: traj,
-            scans: run.lidar.name.clone(),
-            extrinsic,
-        });
-        written.push(SimLidar {
-            name: run.lidar.name.clone(),
-            scans: dir,
-            truth: run.truth,
-            parent_from_lidar,
-            clock_offset_s: cfg.clock_offset_s,
-            blocked_fraction,
-        });
-    }
-    let truth = Truth {
-        parent_frame: rig[0].name.clone(),
-        lidars,
-        config: config.clone(),
-    };
-    std::fs::write(
-        out.join("truth.json"),
-        serde_json::to_string_pretty(&truth)? + "\n",
-    )?;
-    Ok(written)
 }

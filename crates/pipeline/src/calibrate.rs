@@ -1,0 +1,182 @@
+//! Calibration of a pair of sensors: two tracks (trajectories with optional motion
+//! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
+
+use crate::config::Config;
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use lidarcal_core::{Mat6, MotionPair, Trajectory};
+use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
+use lidarcal_io::covariance::{read_covariances, StampedCovariance};
+use lidarcal_io::{read_trajectory, TrajectoryFormat};
+use lidarcal_sync::{
+    associate, motion_pairs_spanning, AssociationParams, CovarianceTable, PairParams,
+};
+use std::path::{Path, PathBuf};
+
+/// Stamps of a covariance row and of the pose ending its motion agree within this [s]: the
+/// rows are written with the poses' own stamps, so only rounding separates them.
+const COVARIANCE_STAMP_TOL_S: f64 = 1e-6;
+
+/// One sensor's motion: a trajectory and, if known, the covariance of each motion.
+#[derive(Clone, Debug)]
+pub struct Track {
+    /// Where it came from, for messages (a file, "odometry of lidar_a").
+    pub origin: String,
+    /// `world_from_sensor` over time.
+    pub trajectory: Trajectory,
+    /// Covariance of each motion, stamped with the pose that ends it, and where they came
+    /// from.
+    pub covariances: Option<(String, Vec<StampedCovariance>)>,
+}
+
+/// One sensor's input files.
+#[derive(Clone, Debug)]
+pub struct TrackFiles {
+    /// Trajectory file.
+    pub trajectory: PathBuf,
+    /// Format, or `None` to detect.
+    pub format: Option<TrajectoryFormat>,
+    /// KITTI times file.
+    pub times: Option<PathBuf>,
+    /// Motion covariance file.
+    pub covariance: Option<PathBuf>,
+}
+
+impl TrackFiles {
+    /// Read the files (the reader's fixes go to `diagnostics`).
+    pub fn read(&self, diagnostics: &mut Diagnostics) -> Result<Track, PipelineError> {
+        let (trajectory, report) =
+            read_trajectory(&self.trajectory, self.format, self.times.as_deref())?;
+        diagnostics.extend_messages(report.warnings(&self.trajectory));
+        let covariances = match &self.covariance {
+            None => None,
+            Some(path) => Some((path.display().to_string(), read_covariances(path)?)),
+        };
+        Ok(Track {
+            origin: self.trajectory.display().to_string(),
+            trajectory,
+            covariances,
+        })
+    }
+}
+
+/// A track's trajectory and its covariances as a table over its steps.
+fn steps_of(
+    track: &Track,
+    pairs: &PairParams,
+    diagnostics: &mut Diagnostics,
+) -> Result<Option<CovarianceTable>, PipelineError> {
+    let traj = &track.trajectory;
+    if traj.len() < 2 {
+        return Err(PipelineError::Input(format!(
+            "{}: only {} pose(s); at least 2 are needed to form a motion",
+            track.origin,
+            traj.len()
+        )));
+    }
+    let Some((origin, rows)) = &track.covariances else {
+        return Ok(None);
+    };
+    let rows: Vec<(f64, Mat6)> = rows.iter().map(|r| (r.t_s, r.covariance)).collect();
+    let (table, missing) =
+        CovarianceTable::from_stamped(traj, &rows, COVARIANCE_STAMP_TOL_S, pairs.step_errors);
+    if missing == traj.len() - 1 {
+        return Err(PipelineError::Input(format!("{origin}: no row matches a pose stamp of {} (rows must carry the stamp of the pose that ends each motion)", track.origin)));
+    }
+    if missing > 0 {
+        diagnostics.warn(missing, format!("{origin}: {missing} of {} motions have no covariance row; noise levels will be estimated from the residuals instead", traj.len() - 1));
+    }
+    Ok(Some(table))
+}
+
+/// Motion pairs of two tracks: associated in time, spanning at least `pairs.interval_s`.
+pub fn motion_pairs_of(
+    a: &Track,
+    b: &Track,
+    association: &AssociationParams,
+    pairs: &PairParams,
+    diagnostics: &mut Diagnostics,
+) -> Result<Vec<MotionPair>, PipelineError> {
+    association.validate()?;
+    pairs.validate()?;
+    let cov_a = steps_of(a, pairs, diagnostics)?;
+    let cov_b = steps_of(b, pairs, diagnostics)?;
+    let (ta, tb) = (&a.trajectory, &b.trajectory);
+    let assoc = associate(ta, tb, association).map_err(|source| PipelineError::Sync {
+        a: a.origin.clone(),
+        b: b.origin.clone(),
+        source,
+    })?;
+    if assoc.unmatched > 0 {
+        diagnostics.warn(assoc.unmatched, format!("{} of {} poses of a had no pose of b within {} s (or an interpolation gap under {} s) and were skipped", assoc.unmatched, ta.len(), association.max_dt_s, association.max_gap_s));
+    }
+    if assoc.interpolated > 0 {
+        diagnostics.warn(
+            assoc.interpolated,
+            format!(
+                "{} poses of b were interpolated on SE(3) to a's stamps",
+                assoc.interpolated
+            ),
+        );
+    }
+    Ok(motion_pairs_spanning(
+        &assoc,
+        (ta, cov_a.as_ref()),
+        (tb, cov_b.as_ref()),
+        pairs.interval_s,
+    ))
+}
+
+/// What the calibration of a pair produced.
+#[derive(Clone, Debug)]
+pub struct PairCalibration {
+    /// The hand-eye solution.
+    pub solution: HandEyeSolution,
+    /// Motion pairs built.
+    pub pairs: usize,
+    /// What was skipped or fixed on the way.
+    pub diagnostics: Diagnostics,
+}
+
+/// Calibrate `a_from_b` from the two tracks with `config`'s association, pair and hand-eye
+/// sections; unobservable directions are held at `prior` when given.
+pub fn calibrate_pair(
+    a: &Track,
+    b: &Track,
+    prior: Option<&Prior>,
+    config: &Config,
+) -> Result<PairCalibration, PipelineError> {
+    config.handeye.validate()?;
+    let mut diagnostics = Diagnostics::default();
+    let pairs = motion_pairs_of(a, b, &config.association, &config.pairs, &mut diagnostics)?;
+    let solution = calibrate(&pairs, prior, &config.handeye)?;
+    if pairs.iter().any(|p| p.a_covariance.is_some())
+        && matches!(
+            solution.noise,
+            lidarcal_handeye::noise::NoiseModel::Isotropic { .. }
+        )
+    {
+        diagnostics.warn(1, "covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead");
+    }
+    Ok(PairCalibration {
+        solution,
+        pairs: pairs.len(),
+        diagnostics,
+    })
+}
+
+/// A prior from a `result.json`: its pose, and its covariance when positive definite.
+pub fn read_prior(path: &Path) -> Result<Prior, PipelineError> {
+    let res = lidarcal_io::result_json::read_result(path)?;
+    let pose = res.parent_from_child().ok_or_else(|| {
+        PipelineError::Input(format!(
+            "{}: the prior has an unusable pose",
+            path.display()
+        ))
+    })?;
+    let cov = res.covariance_matrix();
+    Ok(Prior {
+        a_from_b: pose,
+        covariance: cov.cholesky().is_some().then_some(cov),
+    })
+}

@@ -1,0 +1,28 @@
+//! The pipeline: the only place that knows every stage. Each function takes data in memory
+//! (or a source to read), runs the stages in order (odometry -> sync -> hand-eye) and returns
+//! plain values with a [`Diagnostics`] of what was skipped or fixed. It never prints and never
+//! exits: the binary parses flags, calls it, prints.
+//!
+//! * [`config`]: the one config tree, a section per stage, each stage's defaults and checks
+//!   its own.
+//! * [`odometry`]: the odometry of a scan folder (or any [`lidarcal_odometry::ScanSource`]).
+//! * [`calibrate`]: tracks (trajectories with motion covariances) to motion pairs to the
+//!   hand-eye estimate of a pair, and its `result.json`.
+//! * [`simulate`]: the simulator's config schema, a simulated run written to disk, `truth.json`.
+//! * [`demo`]: all of it on a simulated rig, measured against the truth.
+
+pub mod calibrate;
+pub mod config;
+pub mod demo;
+pub mod diagnostics;
+pub mod error;
+pub mod odometry;
+pub mod progress;
+pub mod result;
+pub mod simulate;
+pub mod source;
+
+pub use config::Config;
+pub use diagnostics::{Diagnostics, Warning};
+pub use error::PipelineError;
+pub use progress::{Progress, Silent};

@@ -1,0 +1,135 @@
+//! Per-lidar odometry of a scan source: the odometry crate's [`run_sequence`], its frames as a
+//! trajectory with motion covariances, and what it skipped as warnings.
+
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use crate::progress::Progress;
+use crate::source::FolderSource;
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::Trajectory;
+use lidarcal_io::covariance::StampedCovariance;
+use lidarcal_odometry::{run_sequence, OdometryParams, OdometryRun, ScanSource};
+use std::path::Path;
+
+/// What the odometry produced.
+#[derive(Clone, Debug)]
+pub struct OdometryOutput {
+    /// `world_from_sensor` per registered scan.
+    pub trajectory: Trajectory,
+    /// Motion covariance per pose except the first.
+    pub covariances: Vec<StampedCovariance>,
+    /// Counts of what was skipped or doubted.
+    pub diagnostics: Diagnostics,
+}
+
+impl OdometryOutput {
+    /// Length of the path travelled [m].
+    pub fn path_length_m(&self) -> f64 {
+        self.trajectory
+            .poses
+            .windows(2)
+            .map(|w| {
+                (w[1].world_from_sensor.translation.vector
+                    - w[0].world_from_sensor.translation.vector)
+                    .norm()
+            })
+            .sum()
+    }
+}
+
+/// Odometry over the scan folder `dir` (see [`odometry_of`]).
+pub fn odometry_of_folder(
+    dir: &Path,
+    rate_hz: Option<f64>,
+    params: &OdometryParams,
+    progress: &mut dyn Progress,
+) -> Result<OdometryOutput, PipelineError> {
+    params.validate()?;
+    let source = FolderSource::open(dir, rate_hz)?;
+    odometry_of(&source, &dir.display().to_string(), params, progress)
+}
+
+/// Odometry over `source` (named `origin` in messages): one pass, or, when scans carry
+/// per-point times and `params.deskew_passes` is 2, a second pass deskewed with the first
+/// pass's velocities.
+pub fn odometry_of(
+    source: &dyn ScanSource,
+    origin: &str,
+    params: &OdometryParams,
+    progress: &mut dyn Progress,
+) -> Result<OdometryOutput, PipelineError> {
+    params.validate()?;
+    let stage = format!("odometry of {origin}");
+    progress.start(&stage, source.len());
+    let start = std::time::Instant::now();
+    let run = run_sequence(source, params, &mut |done, total| {
+        progress.advance(done, total)
+    })?;
+    progress.finish(&stage, start.elapsed().as_secs_f64());
+    output(source, origin, run)
+}
+
+/// The trajectory, covariances and warnings of a finished run.
+fn output(
+    source: &dyn ScanSource,
+    origin: &str,
+    run: OdometryRun,
+) -> Result<OdometryOutput, PipelineError> {
+    let mut diagnostics = Diagnostics::default();
+    let kept_out = run.kept_out_of_map();
+    if kept_out > 0 {
+        diagnostics.warn(kept_out, format!("{kept_out} scans matched the map ambiguously (rival matches or an unfinished iteration beyond doubtful_match_deg): kept out of the map; their motions carry that uncertainty in the covariance file"));
+    }
+    if run.unrelated_times > 0 {
+        let n = run.unrelated_times;
+        diagnostics.warn(n, format!("{n} scans carry per-point times neither relative to the scan (under {} s) nor within {} s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle", lidarcal_odometry::sequence::RELATIVE_TIME_LIMIT_S, lidarcal_odometry::sequence::ABSOLUTE_TIME_AGREEMENT_S));
+    }
+    if run.non_finite_points > 0 {
+        let n = run.non_finite_points;
+        diagnostics.warn(n, format!("{n} NaN/inf points dropped"));
+    }
+    if let Some(&first) = run.too_few_points.first() {
+        let n = run.too_few_points.len();
+        diagnostics.warn(
+            n,
+            format!(
+                "{n} scans skipped for too few usable points (first: {})",
+                source.name(first)
+            ),
+        );
+    }
+    if let Some(&first) = run.lost_track.first() {
+        let n = run.lost_track.len();
+        diagnostics.warn(
+            n,
+            format!(
+                "{n} scans skipped: no overlap with the map (first: {})",
+                source.name(first)
+            ),
+        );
+    }
+    if run.frames.len() < 2 {
+        return Err(PipelineError::Input(format!(
+            "{origin}: fewer than 2 scans could be registered; nothing to write"
+        )));
+    }
+    let mut poses = Vec::with_capacity(run.frames.len());
+    let mut covariances = Vec::with_capacity(run.frames.len());
+    for f in &run.frames {
+        if !poses.is_empty() {
+            covariances.push(StampedCovariance {
+                t_s: f.t_s,
+                covariance: f.covariance,
+            });
+        }
+        poses.push(StampedPose {
+            t_s: f.t_s,
+            world_from_sensor: f.world_from_sensor,
+        });
+    }
+    Ok(OdometryOutput {
+        trajectory: Trajectory { poses },
+        covariances,
+        diagnostics,
+    })
+}

@@ -1,0 +1,23 @@
+//! `truth.json`: every extrinsic of a simulated run (in the result.json schema, parent = the
+//! first lidar) and every clock offset, with the config that made it.
+
+use super::config::SimConfig;
+use lidarcal_core::CalibrationResult;
+use serde::Serialize;
+
+#[derive(Serialize)]
+pub(crate) struct TruthLidar {
+    pub(crate) name: String,
+    pub(crate) clock_offset_s: f64,
+    pub(crate) blocked_fraction: f64,
+    pub(crate) trajectory: String,
+    pub(crate) scans: String,
+    pub(crate) extrinsic: CalibrationResult,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Truth {
+    pub(crate) parent_frame: String,
+    pub(crate) lidars: Vec<TruthLidar>,
+    pub(crate) config: SimConfig,
+}

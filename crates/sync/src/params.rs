@@ -1,0 +1,108 @@
+//! The parameters of time association and of motion pairs, their defaults and their checks.
+
+use crate::covariance::StepErrors;
+use lidarcal_core::params::{non_negative, positive, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Parameters of [`crate::associate`] (the `association` section of the config tree).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AssociationParams {
+    /// Nearest-stamp tolerance [s]: a pose of b this close to a pose of a is taken as is;
+    /// otherwise b is interpolated on SE(3) between its two poses around a's stamp.
+    pub max_dt_s: f64,
+    /// Largest gap between the two b poses an interpolation may bridge [s].
+    pub max_gap_s: f64,
+    /// Clock offset of b: a stamp t on b's clock is t - d on a's clock [s].
+    pub time_offset_s: f64,
+}
+
+impl Default for AssociationParams {
+    fn default() -> Self {
+        Self {
+            max_dt_s: 1e-3,
+            max_gap_s: 0.25,
+            time_offset_s: 0.0,
+        }
+    }
+}
+
+impl AssociationParams {
+    /// The section's name in the config tree.
+    pub const SECTION: &'static str = "association";
+
+    /// Check every value; the error names the parameter.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive(Self::SECTION, "max_dt_s", self.max_dt_s)?;
+        positive(Self::SECTION, "max_gap_s", self.max_gap_s)?;
+        if !self.time_offset_s.is_finite() {
+            return Err(ParamError::new(
+                Self::SECTION,
+                "time_offset_s",
+                format!(
+                    "must be a finite number of seconds, got {}",
+                    self.time_offset_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// How motion pairs are formed from two associated trajectories (the `pairs` section).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PairParams {
+    /// Shortest time a pair spans [s]: one pair starts at every associated pose and ends at
+    /// the first one this long after it (see [`crate::motion_pairs_spanning`]); 0 uses
+    /// consecutive poses.
+    pub interval_s: f64,
+    /// How the given step covariances relate over a pair spanning several steps.
+    pub step_errors: StepErrors,
+}
+
+impl Default for PairParams {
+    fn default() -> Self {
+        Self {
+            interval_s: 0.0,
+            step_errors: StepErrors::MapAnchored,
+        }
+    }
+}
+
+impl PairParams {
+    /// The section's name in the config tree.
+    pub const SECTION: &'static str = "pairs";
+
+    /// Check every value; the error names the parameter.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        non_negative(Self::SECTION, "interval_s", self.interval_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_name_the_parameter() {
+        AssociationParams::default().validate().unwrap();
+        PairParams::default().validate().unwrap();
+        let e = AssociationParams {
+            max_dt_s: 0.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e
+            .to_string()
+            .starts_with("association.max_dt_s: must be a positive"));
+        let e = PairParams {
+            interval_s: -1.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().starts_with("pairs.interval_s"));
+    }
+}
