@@ -6,7 +6,7 @@
 mod common;
 
 use common::{data_dir, pose_error, resample};
-use lidarcal_core::{se3, Mat6, MotionPair, Trajectory, Vec6};
+use lidarcal_core::{se3, FramePair, Mat6, MotionPair, Trajectory, Vec6};
 use lidarcal_handeye::bound::{fisher_information, rmse_bounds};
 use lidarcal_handeye::mle::full_basis;
 use lidarcal_handeye::residual::PairData;
@@ -79,7 +79,13 @@ fn trials(
         } else {
             strip(&c.pairs)
         };
-        let sol = calibrate(&input, None, &HandEyeParams::default()).expect("calibrate");
+        let sol = calibrate(
+            &input,
+            &FramePair::default(),
+            None,
+            &HandEyeParams::default(),
+        )
+        .expect("calibrate");
         match &basis {
             None => {
                 let (er, et) = pose_error(&sol.a_from_b, &p.a_from_b);
@@ -206,7 +212,13 @@ fn planar_kitti_marks_the_vertical_and_meets_the_bound_elsewhere() {
         ..Default::default()
     };
     let c = make_case(&traj, &params);
-    let sol = calibrate(&c.pairs, None, &HandEyeParams::default()).expect("calibrate");
+    let sol = calibrate(
+        &c.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    )
+    .expect("calibrate");
     let labels: Vec<&str> = sol
         .observability
         .unobservable

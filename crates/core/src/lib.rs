@@ -5,6 +5,7 @@
 //! See [`lie`] for the one tangent convention used everywhere.
 
 pub mod drift;
+pub mod extrinsic;
 pub mod kernel;
 pub mod lie;
 pub mod motion;
@@ -13,6 +14,7 @@ pub mod pointcloud;
 pub mod result;
 pub mod trajectory;
 
+pub use extrinsic::{Extrinsic, FramePair};
 pub use kernel::Kernel;
 pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
 pub use motion::{MotionPair, MotionPairs};

@@ -11,9 +11,17 @@ use serde::{Deserialize, Serialize};
 /// A direction of the extrinsic that the data do not determine.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UnobservableDirection {
-    /// Unit 6-vector in the covariance's coordinates (x y z rx ry rz, right perturbation).
+    /// Unit 6-vector (x y z rx ry rz) in the axes of `frame`, the frame the label names (the
+    /// parent's: where `translation_m` lives).
     pub direction: [f64; 6],
-    /// Human-readable name, e.g. "translation along z".
+    /// The frame `direction` is expressed in.
+    #[serde(default)]
+    pub frame: String,
+    /// The same direction in the covariance's coordinates (right perturbation, the child's
+    /// frame): `covariance` along it is the variance held there.
+    #[serde(default)]
+    pub perturbation: [f64; 6],
+    /// Human-readable name, e.g. "translation along z of lidar_a".
     pub label: String,
     /// Why the data cannot determine it.
     pub reason: String,
@@ -97,8 +105,12 @@ pub struct CalibrationResult {
     pub rotation_rpy_deg: [f64; 3],
     /// d such that a stamp t on the child's clock is time t - d on the parent's clock [s].
     pub time_offset_s: f64,
-    /// 6x6 covariance, order x y z rx ry rz, right perturbation.
+    /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
+    /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
+    /// The frame whose axes `covariance` is in: the child's (a right perturbation).
+    #[serde(default)]
+    pub covariance_frame: String,
     /// What the data determine.
     pub observability: Observability,
     /// The solver used.
@@ -126,12 +138,27 @@ impl CalibrationResult {
             rotation_rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
             time_offset_s: 0.0,
             covariance: [[0.0; 6]; 6],
+            covariance_frame: child.to_string(),
             observability: Observability::default(),
             method: method.to_string(),
             pairs: PairCounts::default(),
             loop_consistency: LoopConsistency::default(),
             initial_guess: None,
         }
+    }
+
+    /// A result for an extrinsic: its frames, pose, covariance and clock offset, with empty
+    /// diagnostics.
+    pub fn from_extrinsic(e: &crate::Extrinsic, method: &str) -> Self {
+        let mut res = Self::new(
+            &e.frames.parent,
+            &e.frames.child,
+            &e.parent_from_child,
+            method,
+        );
+        res.set_covariance(&e.covariance);
+        res.time_offset_s = e.time_offset_s;
+        res
     }
 
     /// `parent_from_child` as a pose; `None` when the quaternion is not finite or is zero.

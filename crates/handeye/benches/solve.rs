@@ -3,6 +3,7 @@
 //! `cargo bench -p lidarcal-handeye --bench solve`
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use lidarcal_core::FramePair;
 use lidarcal_handeye::{calibrate, HandEyeParams};
 use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
 use std::hint::black_box;
@@ -30,10 +31,26 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("handeye");
     group.sample_size(20);
     group.bench_function("mle_10k_pairs_with_covariance", |b| {
-        b.iter(|| calibrate(black_box(&case.pairs), None, &HandEyeParams::default()).unwrap())
+        b.iter(|| {
+            calibrate(
+                black_box(&case.pairs),
+                &FramePair::default(),
+                None,
+                &HandEyeParams::default(),
+            )
+            .unwrap()
+        })
     });
     group.bench_function("mle_10k_pairs_estimated_noise", |b| {
-        b.iter(|| calibrate(black_box(&stripped), None, &HandEyeParams::default()).unwrap())
+        b.iter(|| {
+            calibrate(
+                black_box(&stripped),
+                &FramePair::default(),
+                None,
+                &HandEyeParams::default(),
+            )
+            .unwrap()
+        })
     });
     group.finish();
 }

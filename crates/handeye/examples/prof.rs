@@ -1,4 +1,5 @@
 //! Timing of the stages on 10k pairs (development aid).
+use lidarcal_core::FramePair;
 use lidarcal_handeye::residual::PairData;
 use lidarcal_handeye::{calibrate, HandEyeParams};
 use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
@@ -23,7 +24,13 @@ fn main() {
     );
     for _ in 0..3 {
         let t = std::time::Instant::now();
-        let s = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
+        let s = calibrate(
+            &case.pairs,
+            &FramePair::default(),
+            None,
+            &HandEyeParams::default(),
+        )
+        .unwrap();
         eprintln!("{:?} {:?}", t.elapsed(), s.counts);
     }
 }

@@ -11,15 +11,19 @@
 
 pub use crate::params::ObservabilityParams;
 use crate::residual::{log_mat, PairData};
-use lidarcal_core::{Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_core::{FramePair, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::DMatrix;
 
 /// One unobservable direction.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Direction {
-    /// Unit 6-vector (x y z rx ry rz, right perturbation of `a_from_b`).
+    /// Unit 6-vector (x y z rx ry rz) of the right perturbation of `a_from_b`: in the child's
+    /// (b's) frame, the coordinates of the covariance.
     pub direction: Vec6,
-    /// E.g. "translation along z".
+    /// The same direction in the parent's (a's) axes, the frame the label names (see
+    /// [`lidarcal_core::Extrinsic::direction_in_parent`]).
+    pub in_parent: Vec6,
+    /// E.g. "translation along z of lidar_a" (in the parent's axes).
     pub label: String,
     /// Why.
     pub reason: String,
@@ -83,6 +87,7 @@ pub fn analyse(
     information: &Mat6,
     pairs: &[&PairData],
     a_from_b: &Pose,
+    frames: &FramePair,
     params: &ObservabilityParams,
 ) -> ObservabilityReport {
     let l = params.length_scale_m;
@@ -99,7 +104,7 @@ pub fn analyse(
             } else {
                 f64::INFINITY
             };
-            unobservable.push(describe(&dir, std, axis, a_from_b, params));
+            unobservable.push(describe(&dir, std, axis, a_from_b, frames, params));
         }
     }
     // Information test on the complement of what is already flagged.
@@ -129,7 +134,7 @@ pub fn analyse(
                 a_from_b,
                 params,
             );
-            let desc = describe(&dir, std, axis, a_from_b, params);
+            let desc = describe(&dir, std, axis, a_from_b, frames, params);
             dirs.push(desc.direction);
             unobservable.push(desc);
         }
@@ -217,6 +222,7 @@ fn describe(
     std: f64,
     axis: Option<(Vec3, f64)>,
     a_from_b: &Pose,
+    frames: &FramePair,
     params: &ObservabilityParams,
 ) -> Direction {
     let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
@@ -224,9 +230,17 @@ fn describe(
     let in_a = |v: &Vec3| (a_from_b.rotation * v).normalize();
     let is_translation = t.norm() >= r.norm() * params.length_scale_m;
     let label = if is_translation {
-        format!("translation along {} of lidar_a", axis_name(&in_a(&t)))
+        format!(
+            "translation along {} of {}",
+            axis_name(&in_a(&t)),
+            frames.parent
+        )
     } else {
-        format!("rotation about {} of lidar_a", axis_name(&in_a(&r)))
+        format!(
+            "rotation about {} of {}",
+            axis_name(&in_a(&r)),
+            frames.parent
+        )
     };
     let std_text = if std.is_finite() {
         format!("{std:.3}")
@@ -237,8 +251,9 @@ fn describe(
         Some((k, spread)) if spread < params.parallel_axes_deg.to_radians() => {
             let motion = if is_translation { "planar motion or a single rotation axis" } else { "a single rotation axis with too little translation across it" };
             format!(
-                "all rotation axes parallel to {} in lidar_a (spread {:.2} deg): {motion}; the data alone give a standard deviation of {std_text} (limit {})",
+                "all rotation axes parallel to {} in {} (spread {:.2} deg): {motion}; the data alone give a standard deviation of {std_text} (limit {})",
                 axis_name(&k),
+                frames.parent,
                 spread.to_degrees(),
                 params.max_std
             )
@@ -248,8 +263,10 @@ fn describe(
             params.max_std
         ),
     };
+    let (ta, ra) = (a_from_b.rotation * t, a_from_b.rotation * r);
     Direction {
         direction: *dir,
+        in_parent: Vec6::new(ta.x, ta.y, ta.z, ra.x, ra.y, ra.z),
         label,
         reason,
         std,

@@ -8,8 +8,20 @@ use crate::mle::{full_basis, mahalanobis_sq, refine};
 use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
 use crate::params::HandEyeParams;
 use crate::residual::{residual, PairData, XData};
-use crate::solve::{subset, Refined};
 use lidarcal_core::{Mat6, Pose};
+
+/// An estimate with the pairs it rests on and its information.
+pub(crate) struct Refined {
+    pub(crate) a_from_b: Pose,
+    pub(crate) inliers: Vec<usize>,
+    pub(crate) outliers: usize,
+    pub(crate) model: NoiseModel,
+    pub(crate) converged: bool,
+}
+
+pub(crate) fn subset<'a>(data: &'a [PairData], idx: &[usize]) -> Vec<&'a PairData> {
+    idx.iter().map(|&i| &data[i]).collect()
+}
 
 /// Rounds of: propagate covariances at the current estimate, gate outliers by chi-square,
 /// Levenberg-Marquardt with a robust kernel, re-estimate the noise on the inliers.

@@ -8,9 +8,10 @@ use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseM
 use crate::observability::{analyse, ObservabilityReport};
 use crate::params::{HandEyeParams, Method};
 use crate::residual::{residual, PairData, XData};
+use crate::robust::Refined;
 use crate::select::{select_pairs, Selection};
 use lidarcal_core::result::{LoopStats, PairCounts};
-use lidarcal_core::{Mat6, MotionPair, Pose};
+use lidarcal_core::{Extrinsic, FramePair, Mat6, MotionPair, Pose};
 use nalgebra::DMatrix;
 
 /// Variance given to a direction the data do not determine (and no prior covers) [m^2 or
@@ -55,11 +56,27 @@ pub struct HandEyeSolution {
     pub inliers: Vec<usize>,
     /// Levenberg-Marquardt converged (always true for closed forms).
     pub converged: bool,
+    /// The frames: `a_from_b` is `frames.child` in `frames.parent`.
+    pub frames: FramePair,
 }
 
-/// Calibrate `lidar_a_from_lidar_b` from consecutive motion pairs.
+impl HandEyeSolution {
+    /// The estimate as a rig-level extrinsic (the clock offset is the association's, 0 here).
+    pub fn extrinsic(&self) -> Extrinsic {
+        Extrinsic {
+            frames: self.frames.clone(),
+            parent_from_child: self.a_from_b,
+            covariance: self.covariance,
+            time_offset_s: 0.0,
+        }
+    }
+}
+
+/// Calibrate `parent_from_child` (`a_from_b`, the frames named by `frames`) from motion
+/// pairs.
 pub fn calibrate(
     pairs: &[MotionPair],
+    frames: &FramePair,
     prior: Option<&Prior>,
     params: &HandEyeParams,
 ) -> Result<HandEyeSolution, HandEyeError> {
@@ -89,7 +106,13 @@ pub fn calibrate(
     let w = weights(&used, &XData::new(&refined.a_from_b), &reporting);
     let judged = normal_equations(&used, &w, &refined.a_from_b, kernel).0;
     let meat = crate::serial::hac_meat(&used, &w, &refined.a_from_b, kernel);
-    let report = analyse(&judged, &used, &refined.a_from_b, &params.observability);
+    let report = analyse(
+        &judged,
+        &used,
+        &refined.a_from_b,
+        frames,
+        &params.observability,
+    );
     if report.observable_basis.ncols() == 0 {
         let why = report
             .unobservable
@@ -146,6 +169,7 @@ pub fn calibrate(
         correlation_inflation,
         inliers: refined.inliers,
         converged,
+        frames: frames.clone(),
     })
 }
 
@@ -198,15 +222,6 @@ fn initial_guess(
     }
 }
 
-/// An estimate with the pairs it rests on and its information.
-pub(crate) struct Refined {
-    pub(crate) a_from_b: Pose,
-    pub(crate) inliers: Vec<usize>,
-    pub(crate) outliers: usize,
-    pub(crate) model: NoiseModel,
-    pub(crate) converged: bool,
-}
-
 fn noise_model(
     data: &[PairData],
     idx: &[usize],
@@ -237,10 +252,6 @@ fn noise_model(
     } else {
         crate::components::estimate_given_components(&refs, idx, &xd, factor)
     }
-}
-
-pub(crate) fn subset<'a>(data: &'a [PairData], idx: &[usize]) -> Vec<&'a PairData> {
-    idx.iter().map(|&i| &data[i]).collect()
 }
 
 fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refined {

@@ -3,7 +3,7 @@
 //! with the number of overlapping pairs. Given the drift's shape as well, its size is
 //! estimated (a variance component) beside the jitter's.
 
-use lidarcal_core::{se3, Mat6, MotionPair, Pose, Vec6};
+use lidarcal_core::{se3, FramePair, Mat6, MotionPair, Pose, Vec6};
 use lidarcal_handeye::noise::NoiseModel;
 use lidarcal_handeye::{calibrate, HandEyeParams};
 use lidarcal_sim::{smooth_trajectory, MotionProfile};
@@ -82,6 +82,7 @@ fn stated_uncertainty_covers_drifting_errors_of_overlapping_pairs() {
     for seed in 0..trials {
         let sol = calibrate(
             &case(seed, &a_from_b, ISOTROPIC, false),
+            &FramePair::default(),
             None,
             &HandEyeParams::default(),
         )
@@ -130,13 +131,23 @@ fn a_given_drift_is_sized_from_the_residuals_and_improves_the_estimate() {
     let mut factors = Vec::new();
     for seed in 0..trials {
         let params = HandEyeParams::default();
-        let sol = calibrate(&case(seed, &a_from_b, errors, true), None, &params)
-            .expect("a well-excited case calibrates");
+        let sol = calibrate(
+            &case(seed, &a_from_b, errors, true),
+            &FramePair::default(),
+            None,
+            &params,
+        )
+        .expect("a well-excited case calibrates");
         let e = se3::log(&(a_from_b.inverse() * sol.a_from_b));
         sq_err += e.component_mul(&e);
         std_sum += sol.covariance.diagonal().map(f64::sqrt);
-        let without = calibrate(&case(seed, &a_from_b, errors, false), None, &params)
-            .expect("a well-excited case calibrates");
+        let without = calibrate(
+            &case(seed, &a_from_b, errors, false),
+            &FramePair::default(),
+            None,
+            &params,
+        )
+        .expect("a well-excited case calibrates");
         let e = se3::log(&(a_from_b.inverse() * without.a_from_b));
         sq_err_without += e.component_mul(&e);
         let NoiseModel::Given {

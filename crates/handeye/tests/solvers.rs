@@ -1,7 +1,7 @@
 //! Every solver on noise-free data (exact recovery), and the maximum-likelihood solver on noisy
 //! synthetic data against the Cramer-Rao bound, with degenerate and bad input.
 
-use lidarcal_core::{se3, Mat6, MotionPair, Pose, Vec6};
+use lidarcal_core::{se3, FramePair, Mat6, MotionPair, Pose, Vec6};
 use lidarcal_handeye::bound::{fisher_information, rmse_bounds};
 use lidarcal_handeye::closed_form::ClosedForm;
 use lidarcal_handeye::mle::full_basis;
@@ -54,7 +54,8 @@ fn every_solver_recovers_noise_free_extrinsic_exactly() {
                 method: Method::from_name(name).unwrap(),
                 ..Default::default()
             };
-            let sol = calibrate(&input, None, &params).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let sol = calibrate(&input, &FramePair::default(), None, &params)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
             let (er, et) = error(&sol.a_from_b, &truth);
             assert!(
                 er < 1e-9 && et < 1e-9,
@@ -118,7 +119,13 @@ fn trials(n: u64, case: impl Fn(u64) -> CaseParams, strip: bool) -> (f64, f64) {
         } else {
             c.pairs.clone()
         };
-        let sol = calibrate(&input, None, &HandEyeParams::default()).unwrap();
+        let sol = calibrate(
+            &input,
+            &FramePair::default(),
+            None,
+            &HandEyeParams::default(),
+        )
+        .unwrap();
         let (er, et) = error(&sol.a_from_b, &p.a_from_b);
         sr += er * er;
         st += et * et;
@@ -176,7 +183,13 @@ fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
     let traj = smooth_trajectory(MotionProfile::Planar, 200, 5.0, 0.0);
     let params = CaseParams::default();
     let c = make_case(&traj, &params);
-    let sol = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap();
+    let sol = calibrate(
+        &c.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    )
+    .unwrap();
     let labels: Vec<&str> = sol
         .observability
         .unobservable
@@ -200,7 +213,13 @@ fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
         a_from_b: prior_pose,
         covariance: None,
     };
-    let sol = calibrate(&c.pairs, Some(&prior), &HandEyeParams::default()).unwrap();
+    let sol = calibrate(
+        &c.pairs,
+        &FramePair::default(),
+        Some(&prior),
+        &HandEyeParams::default(),
+    )
+    .unwrap();
     let (er, et) = error(&sol.a_from_b, &params.a_from_b);
     assert!(er < 0.5f64.to_radians() && et < 0.02, "{er} {et}");
     assert!(sol.covariance[(2, 2)] > 1.0 || sol.covariance.diagonal().max() >= 1.0);
@@ -220,7 +239,13 @@ fn pure_translation_is_an_error_that_says_why() {
         p.a_motion.rotation = nalgebra::UnitQuaternion::identity();
         p.b_motion.rotation = nalgebra::UnitQuaternion::identity();
     }
-    let err = calibrate(&c.pairs, None, &HandEyeParams::default()).unwrap_err();
+    let err = calibrate(
+        &c.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    )
+    .unwrap_err();
     assert!(
         matches!(
             err,
@@ -235,16 +260,27 @@ fn pure_translation_is_an_error_that_says_why() {
 fn too_few_pairs_and_non_finite_pairs_are_errors_not_panics() {
     let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 3, 5.0, 0.0);
     let case = make_case(&traj, &CaseParams::default());
-    match calibrate(&case.pairs, None, &HandEyeParams::default()) {
+    match calibrate(
+        &case.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    ) {
         Err(HandEyeError::TooFewInformativePairs { informative, .. }) => assert_eq!(informative, 2),
         other => panic!("{other:?}"),
     }
-    assert!(calibrate(&[], None, &HandEyeParams::default()).is_err());
+    assert!(calibrate(&[], &FramePair::default(), None, &HandEyeParams::default()).is_err());
     let traj = smooth_trajectory(MotionProfile::Smooth6Dof, 60, 5.0, 0.0);
     let mut case = make_case(&traj, &CaseParams::default());
     case.pairs[5].a_motion.translation.vector.x = f64::NAN;
     case.pairs[6].b_covariance = Some(Mat6::from_element(f64::NAN));
-    let sol = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
+    let sol = calibrate(
+        &case.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    )
+    .unwrap();
     assert_eq!(
         sol.counts.used + sol.counts.uninformative + sol.counts.rejected_as_outliers,
         59
@@ -259,6 +295,12 @@ fn covariance_test_rejects_uncertain_motions() {
     for p in case.pairs.iter_mut().take(10) {
         p.a_covariance = Some(Mat6::identity() * 1.0);
     }
-    let sol = calibrate(&case.pairs, None, &HandEyeParams::default()).unwrap();
+    let sol = calibrate(
+        &case.pairs,
+        &FramePair::default(),
+        None,
+        &HandEyeParams::default(),
+    )
+    .unwrap();
     assert_eq!(sol.counts.rejected_by_covariance, 10);
 }

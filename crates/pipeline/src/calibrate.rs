@@ -4,7 +4,7 @@
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use lidarcal_core::{Mat6, MotionPair, Trajectory};
+use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
 use lidarcal_io::covariance::{read_covariances, StampedCovariance};
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
@@ -138,18 +138,19 @@ pub struct PairCalibration {
     pub diagnostics: Diagnostics,
 }
 
-/// Calibrate `a_from_b` from the two tracks with `config`'s association, pair and hand-eye
+/// Calibrate `a_from_b` (`frames.child` in `frames.parent`) from the two tracks with `config`'s association, pair and hand-eye
 /// sections; unobservable directions are held at `prior` when given.
 pub fn calibrate_pair(
     a: &Track,
     b: &Track,
+    frames: &FramePair,
     prior: Option<&Prior>,
     config: &Config,
 ) -> Result<PairCalibration, PipelineError> {
     config.handeye.validate()?;
     let mut diagnostics = Diagnostics::default();
     let pairs = motion_pairs_of(a, b, &config.association, &config.pairs, &mut diagnostics)?;
-    let solution = calibrate(&pairs, prior, &config.handeye)?;
+    let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
     if pairs.iter().any(|p| p.a_covariance.is_some())
         && matches!(
             solution.noise,

@@ -10,7 +10,7 @@ use crate::odometry::{odometry_of_folder, OdometryOutput};
 use crate::progress::Progress;
 use crate::simulate::{run as run_simulation, SimConfig, SimLidar};
 use lidarcal_core::drift::{drift, Drift};
-use lidarcal_core::{se3, Pose};
+use lidarcal_core::{se3, FramePair, Pose};
 use lidarcal_io::covariance::write_covariances;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_sync::{PairParams, StepErrors};
@@ -90,8 +90,8 @@ pub struct DemoFigures {
     pub errors: (ExtrinsicError, ExtrinsicError),
     /// The true `first_from_second`.
     pub truth: Pose,
-    /// Frame names of the pair (parent, child).
-    pub frames: (String, String),
+    /// The pair's frames.
+    pub frames: FramePair,
     /// Simulation wall time [s].
     pub simulation_seconds: f64,
 }
@@ -213,19 +213,26 @@ pub fn run(
             covariances: Some((format!("motion covariances of {}", l.name), odo.covariances)),
         });
     }
-    let weighted = calibrate_pair(&tracks[0], &tracks[1], None, config)?;
+    let frames = FramePair::new(&lidars_sim[0].name, &lidars_sim[1].name);
+    let weighted = calibrate_pair(&tracks[0], &tracks[1], &frames, None, config)?;
     let without = |t: &Track| Track {
         covariances: None,
         ..t.clone()
     };
-    let unweighted = calibrate_pair(&without(&tracks[0]), &without(&tracks[1]), None, config)?;
+    let unweighted = calibrate_pair(
+        &without(&tracks[0]),
+        &without(&tracks[1]),
+        &frames,
+        None,
+        config,
+    )?;
     let truth = lidars_sim[1].parent_from_lidar;
     let errors = (
         ExtrinsicError::of(&weighted, &truth),
         ExtrinsicError::of(&unweighted, &truth),
     );
     Ok(DemoFigures {
-        frames: (lidars_sim[0].name.clone(), lidars_sim[1].name.clone()),
+        frames,
         lidars,
         weighted,
         unweighted,

@@ -1,18 +1,13 @@
 //! From a hand-eye solution to the `result.json` schema.
 
-use lidarcal_core::result::{LoopConsistency, Observability, UnobservableDirection};
+use lidarcal_core::result::{LoopConsistency, Observability, PoseJson, UnobservableDirection};
 use lidarcal_core::CalibrationResult;
 use lidarcal_handeye::HandEyeSolution;
 
-/// Fill the result schema from a solution.
-pub fn to_result(
-    sol: &HandEyeSolution,
-    method: &str,
-    parent: &str,
-    child: &str,
-) -> CalibrationResult {
-    let mut res = CalibrationResult::new(parent, child, &sol.a_from_b, method);
-    res.set_covariance(&sol.covariance);
+/// Fill the result schema from a solution (its frames name parent and child).
+pub fn to_result(sol: &HandEyeSolution, method: &str) -> CalibrationResult {
+    let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
+    let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     res.observability = Observability {
         degenerate: !sol.observability.unobservable.is_empty(),
         unobservable: sol
@@ -20,14 +15,9 @@ pub fn to_result(
             .unobservable
             .iter()
             .map(|d| UnobservableDirection {
-                direction: [
-                    d.direction[0],
-                    d.direction[1],
-                    d.direction[2],
-                    d.direction[3],
-                    d.direction[4],
-                    d.direction[5],
-                ],
+                direction: array(&d.in_parent),
+                frame: sol.frames.parent.clone(),
+                perturbation: array(&d.direction),
                 label: d.label.clone(),
                 reason: d.reason.clone(),
             })
@@ -43,10 +33,11 @@ pub fn to_result(
         initial: sol.loop_initial,
         r#final: sol.loop_final,
     };
-    let init = CalibrationResult::new(parent, child, &sol.initial_a_from_b, method);
-    res.initial_guess = Some(lidarcal_core::result::PoseJson {
-        translation_m: init.translation_m,
-        rotation_xyzw: init.rotation_xyzw,
+    let t = sol.initial_a_from_b.translation.vector;
+    let q = sol.initial_a_from_b.rotation;
+    res.initial_guess = Some(PoseJson {
+        translation_m: [t.x, t.y, t.z],
+        rotation_xyzw: [q.i, q.j, q.k, q.w],
     });
     res
 }

@@ -19,43 +19,8 @@
 //! 5-19x (per axis) what the two end poses' jitter states.
 
 use crate::associate::Association;
+pub use crate::params::StepErrors;
 use lidarcal_core::{se3, Mat6, MotionPair, Trajectory};
-
-/// How the errors of consecutive odometry steps relate (see the module docs).
-///
-/// The default is [`StepErrors::MapAnchored`]: what `lidarcal odometry` and KISS-ICP produce.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum StepErrors {
-    /// Independent steps (scan-to-scan odometry): covariances compound.
-    #[serde(rename = "steps")]
-    Independent,
-    /// Steps registered to a common map: pose errors do not accumulate over short spans.
-    #[default]
-    #[serde(rename = "map")]
-    MapAnchored,
-}
-
-impl StepErrors {
-    /// The names a config file and the command line use.
-    pub const NAMES: [&'static str; 2] = ["map", "steps"];
-
-    /// From its name (`map` or `steps`).
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "map" => Some(Self::MapAnchored),
-            "steps" => Some(Self::Independent),
-            _ => None,
-        }
-    }
-
-    /// Its name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::MapAnchored => "map",
-            Self::Independent => "steps",
-        }
-    }
-}
 
 /// Per-step covariances of one trajectory: entry `k` is the motion from pose `k-1` to `k`
 /// (entry 0 unused).

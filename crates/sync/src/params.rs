@@ -1,8 +1,43 @@
 //! The parameters of time association and of motion pairs, their defaults and their checks.
 
-use crate::covariance::StepErrors;
 use lidarcal_core::params::{non_negative, positive, ParamError};
 use serde::{Deserialize, Serialize};
+
+/// How the errors of consecutive odometry steps relate (see [`crate::covariance`]).
+///
+/// The default is [`StepErrors::MapAnchored`]: what `lidarcal odometry` and KISS-ICP produce.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StepErrors {
+    /// Independent steps (scan-to-scan odometry): covariances compound.
+    #[serde(rename = "steps")]
+    Independent,
+    /// Steps registered to a common map: pose errors do not accumulate over short spans.
+    #[default]
+    #[serde(rename = "map")]
+    MapAnchored,
+}
+
+impl StepErrors {
+    /// The names a config file and the command line use.
+    pub const NAMES: [&'static str; 2] = ["map", "steps"];
+
+    /// From its name (`map` or `steps`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "map" => Some(Self::MapAnchored),
+            "steps" => Some(Self::Independent),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MapAnchored => "map",
+            Self::Independent => "steps",
+        }
+    }
+}
 
 /// Parameters of [`crate::associate`] (the `association` section of the config tree).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

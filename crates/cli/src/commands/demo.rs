@@ -97,12 +97,12 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             l.seconds
         );
     }
-    let (a, b) = (&f.frames.0, &f.frames.1);
+    let (a, b) = (&f.frames.parent, &f.frames.child);
     println!(
         "\n== hand-eye with the motion covariances (pairs spanning >= {} s)",
         args.pair_interval
     );
-    let result = to_result(&f.weighted.solution, "mle", a, b);
+    let result = to_result(&f.weighted.solution, "mle");
     let path = out.join("result.json");
     lidarcal_io::result_json::write_result(&path, &result)?;
     super::print_warnings(&f.weighted.diagnostics);

@@ -8,6 +8,7 @@ use crate::summary::print_summary;
 use anyhow::{anyhow, Result};
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args};
+use lidarcal_core::FramePair;
 use lidarcal_handeye::{HandEyeParams, Method};
 use lidarcal_io::TrajectoryFormat;
 use lidarcal_pipeline::calibrate::{calibrate_pair, read_prior, TrackFiles};
@@ -221,15 +222,11 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     let a = files(&args.a, &args.times_a, &args.cov_a).read(&mut diagnostics)?;
     let b = files(&args.b, &args.times_b, &args.cov_b).read(&mut diagnostics)?;
     let prior = args.prior.as_deref().map(read_prior).transpose()?;
-    let out = calibrate_pair(&a, &b, prior.as_ref(), &config)?;
+    let frames = FramePair::new(&args.parent_frame, &args.child_frame);
+    let out = calibrate_pair(&a, &b, &frames, prior.as_ref(), &config)?;
     diagnostics.append(out.diagnostics.clone());
     super::print_warnings(&diagnostics);
-    let result = to_result(
-        &out.solution,
-        config.handeye.method.name(),
-        &args.parent_frame,
-        &args.child_frame,
-    );
+    let result = to_result(&out.solution, config.handeye.method.name());
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }

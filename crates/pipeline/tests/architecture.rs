@@ -1,0 +1,212 @@
+//! The workspace's structure, checked: no module imports a module that imports it back (at
+//! any level: siblings under one parent, across the whole workspace), and no library crate
+//! prints (only the binary, `crates/cli`, talks to the terminal).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn workspace() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Every `.rs` file under `dir`.
+fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            sources(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// The module path of a source file relative to its crate's `src` (`closed_form/tsai.rs` is
+/// `[closed_form, tsai]`; `lib.rs`, `main.rs` are the root).
+fn module_of(src: &Path, file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(src).unwrap();
+    let mut parts: Vec<String> = rel
+        .iter()
+        .map(|c| c.to_string_lossy().trim_end_matches(".rs").to_string())
+        .collect();
+    if matches!(
+        parts.last().map(String::as_str),
+        Some("mod" | "lib" | "main")
+    ) {
+        parts.pop();
+    }
+    parts
+}
+
+/// The code of a file without comments and without its `#[cfg(test)]` tail.
+fn code(text: &str) -> String {
+    let text = text.split("#[cfg(test)]").next().unwrap_or("");
+    text.lines()
+        .map(|l| match l.find("//") {
+            Some(i) => &l[..i],
+            None => l,
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Module paths named after `crate::` in `code` (identifiers only; a trailing item name is
+/// resolved away by the caller).
+fn crate_paths(code: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    let mut rest = code;
+    while let Some(i) = rest.find("crate::") {
+        let before = rest[..i].chars().last();
+        rest = &rest[i + 7..];
+        if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
+            continue; // e.g. `lidarcal_crate::`
+        }
+        let path: Vec<String> = rest
+            .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
+            .next()
+            .unwrap_or("")
+            .split("::")
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+            .collect();
+        out.push(path);
+        // `use crate::{a::x, b}`: the braces hold more paths.
+        if rest.starts_with('{') {
+            let end = rest.find('}').unwrap_or(rest.len());
+            for item in rest[1..end].split(',') {
+                let p: Vec<String> = item
+                    .trim()
+                    .split("::")
+                    .filter(|s| !s.is_empty())
+                    .map(|s| s.trim().to_string())
+                    .collect();
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+/// Finds a cycle in a directed graph, if any.
+fn cycle(edges: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    fn visit(
+        n: &str,
+        edges: &BTreeMap<String, BTreeSet<String>>,
+        state: &mut BTreeMap<String, u8>,
+        stack: &mut Vec<String>,
+    ) -> Option<Vec<String>> {
+        state.insert(n.to_string(), 1);
+        stack.push(n.to_string());
+        for m in edges.get(n).into_iter().flatten() {
+            match state.get(m.as_str()).copied().unwrap_or(0) {
+                1 => {
+                    let at = stack.iter().position(|s| s == m).unwrap();
+                    let mut c = stack[at..].to_vec();
+                    c.push(m.clone());
+                    return Some(c);
+                }
+                0 => {
+                    if let Some(c) = visit(m, edges, state, stack) {
+                        return Some(c);
+                    }
+                }
+                _ => {}
+            }
+        }
+        stack.pop();
+        state.insert(n.to_string(), 2);
+        None
+    }
+    let mut state = BTreeMap::new();
+    for n in edges.keys() {
+        if state.get(n.as_str()).copied().unwrap_or(0) == 0 {
+            if let Some(c) = visit(n, edges, &mut state, &mut Vec::new()) {
+                return Some(c);
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn no_module_imports_a_module_that_imports_it_back() {
+    let crates = workspace().join("crates");
+    let mut found = Vec::new();
+    for krate in std::fs::read_dir(&crates).unwrap().flatten() {
+        let src = krate.path().join("src");
+        let mut files = Vec::new();
+        sources(&src, &mut files);
+        let modules: BTreeSet<Vec<String>> = files.iter().map(|f| module_of(&src, f)).collect();
+        // Edges between siblings: `a::b` naming `a::c::x` is an edge b -> c under `a`.
+        let mut graphs: BTreeMap<Vec<String>, BTreeMap<String, BTreeSet<String>>> = BTreeMap::new();
+        for f in &files {
+            let from = module_of(&src, f);
+            let text = std::fs::read_to_string(f).unwrap();
+            for path in crate_paths(&code(&text)) {
+                // The longest prefix of `path` that is a module of the crate.
+                let to: Vec<String> = (0..=path.len())
+                    .rev()
+                    .map(|n| path[..n].to_vec())
+                    .find(|p| modules.contains(p))
+                    .unwrap_or_default();
+                let common = from.iter().zip(&to).take_while(|(a, b)| a == b).count();
+                if common == from.len() || common == to.len() {
+                    continue; // a module and its own ancestors or descendants are one unit
+                }
+                graphs
+                    .entry(from[..common].to_vec())
+                    .or_default()
+                    .entry(from[common].clone())
+                    .or_default()
+                    .insert(to[common].clone());
+            }
+        }
+        for (parent, edges) in &graphs {
+            if let Some(c) = cycle(edges) {
+                found.push(format!(
+                    "{} {}: {}",
+                    krate.file_name().to_string_lossy(),
+                    if parent.is_empty() {
+                        "(crate root)".to_string()
+                    } else {
+                        parent.join("::")
+                    },
+                    c.join(" -> ")
+                ));
+            }
+        }
+    }
+    assert!(found.is_empty(), "import cycles:\n{}", found.join("\n"));
+}
+
+#[test]
+fn no_library_crate_prints() {
+    let crates = workspace().join("crates");
+    let mut found = Vec::new();
+    for krate in std::fs::read_dir(&crates).unwrap().flatten() {
+        if krate.file_name() == "cli" {
+            continue;
+        }
+        let mut files = Vec::new();
+        sources(&krate.path().join("src"), &mut files);
+        for f in files {
+            let text = code(&std::fs::read_to_string(&f).unwrap());
+            for (n, line) in text.lines().enumerate() {
+                if ["println!", "eprintln!", "print!(", "eprint!(", "dbg!("]
+                    .iter()
+                    .any(|m| line.contains(m))
+                {
+                    found.push(format!("{}:{}: {}", f.display(), n + 1, line.trim()));
+                }
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "library code that prints:\n{}",
+        found.join("\n")
+    );
+}
