@@ -6,15 +6,18 @@
 
 pub mod drift;
 pub mod extrinsic;
+pub mod information;
 pub mod kernel;
 pub mod lie;
 pub mod motion;
 pub mod params;
 pub mod pointcloud;
 pub mod result;
+pub mod solver;
 pub mod trajectory;
 
 pub use extrinsic::{Extrinsic, FramePair};
+pub use information::{covariance_from_information, UNKNOWN_VARIANCE};
 pub use kernel::Kernel;
 pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
 pub use motion::{MotionPair, MotionPairs};

@@ -1,7 +1,5 @@
 //! Errors of the hand-eye stage. Each variant says when it occurs and what the caller can do.
 
-use lidarcal_core::Pose;
-
 /// Why the hand-eye problem could not be solved.
 #[derive(Debug, thiserror::Error)]
 pub enum HandEyeError {
@@ -41,12 +39,4 @@ pub enum HandEyeError {
     /// Every direction of the extrinsic is unobservable.
     #[error("the motion determines no part of the extrinsic: {0}")]
     NothingObservable(String),
-    /// The optimiser did not converge; the best estimate is kept.
-    #[error("Levenberg-Marquardt did not converge in {iterations} iterations")]
-    NotConverged {
-        /// The best estimate found.
-        best_a_from_b: Pose,
-        /// Iterations run.
-        iterations: usize,
-    },
 }

@@ -1,4 +1,5 @@
-//! Weighted maximum likelihood on SE(3) by Levenberg-Marquardt.
+//! Weighted maximum likelihood on SE(3) by Levenberg-Marquardt (the workspace's solver,
+//! [`lidarcal_core::solver`]).
 //!
 //! Minimises `sum_i rho(r_i(X)^T W_i r_i(X))` over `X = a_from_b`, with `r_i` the pair
 //! residual of [`crate::residual`], `W_i` the inverse of its propagated covariance
@@ -10,6 +11,7 @@
 use crate::params::Kernel;
 pub use crate::params::LmParams;
 use crate::residual::{residual, residual_and_jacobian, PairData, XData};
+use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
 use lidarcal_core::{se3, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::{DMatrix, DVector};
 
@@ -24,7 +26,10 @@ pub struct LmOutcome {
     pub cost: f64,
     /// Iterations run.
     pub iterations: usize,
-    /// True when the step tolerance was reached.
+    /// Why the refinement stopped.
+    pub termination: Termination,
+    /// At a minimum: the step or decrease tolerance was reached, or no damped step could lower
+    /// the cost ([`Termination::at_minimum`]); false when the iteration limit stopped it.
     pub converged: bool,
 }
 
@@ -108,6 +113,62 @@ pub fn normal_equations_dense(
     (h, g)
 }
 
+/// The weighted hand-eye problem on the subspace `basis` spans, for the workspace's solver.
+struct HandEye<'a> {
+    pairs: &'a [&'a PairData],
+    weights: &'a [Mat6],
+    basis: &'a DMatrix<f64>,
+    kernel: Kernel,
+    tolerance: f64,
+    /// The full 6x6 normal matrix of the last linearisation (the information at the estimate
+    /// when the solver ends there).
+    last_h: Mat6,
+}
+
+impl Problem for HandEye<'_> {
+    type State = Pose;
+    type Error = std::convert::Infallible;
+
+    fn normal_equations(
+        &mut self,
+        x: &Pose,
+    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, Self::Error> {
+        let (h, g) = normal_equations(self.pairs, self.weights, x, self.kernel);
+        self.last_h = h;
+        let hy =
+            self.basis.transpose() * DMatrix::from_column_slice(6, 6, h.as_slice()) * self.basis;
+        let gy = self.basis.transpose() * DVector::from_column_slice(g.as_slice());
+        Ok(Some((hy, gy)))
+    }
+
+    fn cost(&mut self, x: &Pose) -> f64 {
+        cost(self.pairs, self.weights, x, self.kernel)
+    }
+
+    fn retract(&self, x: &Pose, step: &DVector<f64>) -> Pose {
+        x * se3::exp(&self.delta(step))
+    }
+
+    fn is_small(&self, step: &DVector<f64>) -> bool {
+        self.delta(step).norm() < self.tolerance
+    }
+}
+
+impl HandEye<'_> {
+    /// A step in the subspace's coordinates as a 6-vector.
+    fn delta(&self, step: &DVector<f64>) -> Vec6 {
+        Vec6::from_column_slice((self.basis * step).as_slice())
+    }
+}
+
+/// Damped steps tried per iteration (damping x10 each) before the cost is taken to be at its
+/// minimum: the twelfth is 1e11 times more damped than the first, a steepest-descent step.
+const LM_TRIES: usize = 12;
+
+/// A step lowering the cost by less than this fraction of it ends the refinement (the
+/// estimate moves by far less than its standard deviation).
+const LM_RELATIVE_DECREASE: f64 = 1e-10;
+
 /// Levenberg-Marquardt from `start`, updating only along the columns of `basis` (6 x k).
 pub fn refine(
     pairs: &[&PairData],
@@ -117,77 +178,37 @@ pub fn refine(
     kernel: Kernel,
     params: &LmParams,
 ) -> LmOutcome {
-    let mut x = *start;
-    let mut current = cost(pairs, weights, &x, kernel);
-    let mut lambda = params.initial_lambda;
-    let mut converged = false;
-    let mut iterations = 0;
-    let mut last_h: Option<Mat6> = None;
-    while iterations < params.max_iterations {
-        iterations += 1;
-        let (h, g) = normal_equations(pairs, weights, &x, kernel);
-        last_h = Some(h);
-        let hy = basis.transpose() * DMatrix::from_column_slice(6, 6, h.as_slice()) * basis;
-        let gy = basis.transpose() * DVector::from_column_slice(g.as_slice());
-        let mut improved = false;
-        for _ in 0..12 {
-            let mut damped = hy.clone();
-            for d in 0..damped.nrows() {
-                damped[(d, d)] += lambda * hy[(d, d)];
-            }
-            let step = truncated_solve(&damped, &(-&gy), params.truncation);
-            let delta = Vec6::from_column_slice((basis * &step).as_slice());
-            if delta.norm() < params.step_tolerance {
-                // The step is below the tolerance: at the minimum to numerical precision.
-                converged = true;
-                improved = true;
-                break;
-            }
-            let candidate = x * se3::exp(&delta);
-            let c = cost(pairs, weights, &candidate, kernel);
-            if c <= current {
-                x = candidate;
-                last_h = None;
-                let decrease = current - c;
-                current = c;
-                lambda = (lambda * 0.1).max(1e-12);
-                improved = true;
-                if decrease <= 1e-10 * current.max(1e-300) {
-                    converged = true;
-                }
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved || converged {
-            // No decrease possible from here: at a minimum to numerical precision.
-            converged = true;
-            break;
-        }
-    }
-    let information = last_h.unwrap_or_else(|| normal_equations(pairs, weights, &x, kernel).0);
+    let mut problem = HandEye {
+        pairs,
+        weights,
+        basis,
+        kernel,
+        tolerance: params.step_tolerance,
+        last_h: Mat6::zeros(),
+    };
+    let solver = SolverParams {
+        max_iterations: params.max_iterations,
+        damping: Damping::LevenbergMarquardt {
+            initial_lambda: params.initial_lambda,
+            max_tries: LM_TRIES,
+            relative_decrease: LM_RELATIVE_DECREASE,
+        },
+        linear: LinearSolve::Truncated(params.truncation),
+    };
+    let Ok(out) = solve(&mut problem, *start, &solver);
+    let information = if out.normal_equations.is_some() {
+        problem.last_h
+    } else {
+        normal_equations(pairs, weights, &out.state, kernel).0
+    };
     LmOutcome {
-        a_from_b: x,
+        a_from_b: out.state,
         information,
-        cost: current,
-        iterations,
-        converged,
+        cost: out.cost,
+        iterations: out.iterations,
+        termination: out.termination,
+        converged: out.termination.at_minimum(),
     }
-}
-
-/// `A^+ b` for symmetric `A`, ignoring eigen-directions below `rel` of the largest eigenvalue.
-fn truncated_solve(a: &DMatrix<f64>, b: &DVector<f64>, rel: f64) -> DVector<f64> {
-    let eig = a.clone().symmetric_eigen();
-    let max = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(*v));
-    let mut x = DVector::zeros(b.len());
-    for k in 0..eig.eigenvalues.len() {
-        let l = eig.eigenvalues[k];
-        if l > rel * max && l > 0.0 {
-            let v = eig.eigenvectors.column(k);
-            x += v * (v.dot(b) / l);
-        }
-    }
-    x
 }
 
 /// The full 6-dimensional basis.

@@ -15,8 +15,8 @@ use lidarcal_core::{Extrinsic, FramePair, Mat6, MotionPair, Pose};
 use nalgebra::DMatrix;
 
 /// Variance given to a direction the data do not determine (and no prior covers) [m^2 or
-/// rad^2]: a marker of "unknown", not an estimate.
-pub const UNOBSERVABLE_VARIANCE: f64 = 1e2;
+/// rad^2]: the workspace's marker of "unknown", not an estimate.
+pub const UNOBSERVABLE_VARIANCE: f64 = lidarcal_core::UNKNOWN_VARIANCE;
 
 /// A prior on the extrinsic: where unobservable directions are held.
 #[derive(Clone, Debug, PartialEq)]

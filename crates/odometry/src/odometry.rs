@@ -407,7 +407,7 @@ impl Odometry {
         let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
             .unwrap_or_else(|| {
                 let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-                m.information.try_inverse().unwrap_or_else(Mat6::identity) * sigma2
+                lidarcal_core::covariance_from_information(&m.information) * sigma2
             });
         // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
         // the iteration limit stopped a match that still moved, its last step (an oscillating

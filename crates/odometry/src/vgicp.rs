@@ -2,11 +2,15 @@
 //! residual `e = mu_v - T p` with weight `(C_v + R C_p R^T)^-1`, the voxel the nearest (in its
 //! own metric) of the eight around the point's nearest voxel corner
 //! ([`GaussianMap::nearest_keyed`]); Geman-McClure weights on the Euclidean distance with KISS-ICP's scale (sigma / 3)
-//! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation.
+//! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation
+//! ([`lidarcal_core::solver`]).
 
 use crate::gaussian_map::GaussianMap;
+use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
 use lidarcal_core::{se3, so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::{reduce_parallel, Normal};
+use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
+use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 /// Parameters of [`register_to_map`].
@@ -176,6 +180,49 @@ pub fn clustered_covariance(
     Some(hinv * meat * hinv)
 }
 
+/// The scan-to-map match as a least-squares problem for the workspace's solver.
+struct ScanToMap<'a> {
+    map: &'a GaussianMap,
+    points: &'a [Vec3],
+    covs: &'a [Mat3],
+    params: &'a VgicpParams,
+}
+
+/// Fewest correspondences a step rests on (six unknowns).
+const MIN_STEP_CORRESPONDENCES: usize = 6;
+
+impl Problem for ScanToMap<'_> {
+    type State = Pose;
+    type Error = std::convert::Infallible;
+
+    fn normal_equations(
+        &mut self,
+        t: &Pose,
+    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, Self::Error> {
+        let n = linearize(self.map, self.points, self.covs, t, self.params);
+        Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
+            (
+                DMatrix::from_column_slice(6, 6, n.h.as_slice()),
+                DVector::from_column_slice(n.g.as_slice()),
+            )
+        }))
+    }
+
+    fn cost(&mut self, t: &Pose) -> f64 {
+        linearize(self.map, self.points, self.covs, t, self.params).chi2
+    }
+
+    fn retract(&self, t: &Pose, step: &DVector<f64>) -> Pose {
+        let mut out = t * se3::exp(&Vec6::from_column_slice(step.as_slice()));
+        out.rotation.renormalize_fast();
+        out
+    }
+
+    fn is_small(&self, step: &DVector<f64>) -> bool {
+        step.norm() < self.params.step_tol
+    }
+}
+
 /// Register sensor-frame `points` (with covariances) to `map` from `initial`.
 pub fn register_to_map(
     map: &GaussianMap,
@@ -184,40 +231,34 @@ pub fn register_to_map(
     initial: &Pose,
     p: &VgicpParams,
 ) -> MapMatch {
-    let mut t = *initial;
-    let mut converged = false;
-    let mut iterations = 0;
-    let mut last_step = Vec6::zeros();
-    while iterations < p.max_iterations {
-        iterations += 1;
-        let n = linearize(map, points, covs, &t, p);
-        if n.count < 6 {
-            break;
-        }
-        let mut h = n.h;
-        let scale = h.diagonal().max().max(1e-12);
-        for d in 0..6 {
-            h[(d, d)] += 1e-9 * scale;
-        }
-        let Some(step) = h.cholesky().map(|c| -c.solve(&n.g)) else {
-            break;
-        };
-        t *= se3::exp(&step);
-        t.rotation.renormalize_fast();
-        last_step = step;
-        if step.norm() < p.step_tol {
-            converged = true;
-            break;
-        }
-    }
+    let solver = SolverParams {
+        max_iterations: p.max_iterations,
+        damping: Damping::GaussNewton {
+            relative: GAUSS_NEWTON_DAMPING,
+        },
+        linear: LinearSolve::Cholesky,
+    };
+    let mut problem = ScanToMap {
+        map,
+        points,
+        covs,
+        params: p,
+    };
+    let Ok(out) = solve(&mut problem, *initial, &solver);
+    let t = out.state;
+    let last_step = if out.last_step.len() == 6 {
+        Vec6::from_column_slice(out.last_step.as_slice())
+    } else {
+        Vec6::zeros()
+    };
     let n = linearize(map, points, covs, &t, p);
     MapMatch {
         world_from_sensor: t,
         information: n.h,
         chi2: n.chi2,
         count: n.count,
-        iterations,
-        converged,
+        iterations: out.iterations,
+        converged: out.termination == Termination::Converged,
         last_step,
     }
 }

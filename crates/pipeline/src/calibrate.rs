@@ -159,6 +159,9 @@ pub fn calibrate_pair(
     {
         diagnostics.warn(1, "covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead");
     }
+    if !solution.converged {
+        diagnostics.warn(1, format!("the hand-eye refinement stopped at its iteration limit (handeye.lm.max_iterations = {}) before converging: the estimate is the best found, and its uncertainty may be understated", config.handeye.lm.max_iterations));
+    }
     Ok(PairCalibration {
         solution,
         pairs: pairs.len(),

@@ -1,4 +1,5 @@
-//! The Gauss-Newton registration loop and its result with covariance.
+//! Registration (Gauss-Newton on the workspace's solver, [`lidarcal_core::solver`]) and its
+//! result with covariance.
 //!
 //! Each iteration: transform the source by the current `target_from_source`, associate every
 //! source point with its nearest target point within `max_correspondence_m`, linearise the
@@ -11,7 +12,9 @@ use crate::covariances;
 use crate::factor::{Correspondence, Factor};
 use crate::index::KdIndex;
 use crate::reduction::{reduce_parallel, reduce_serial, Normal};
-use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
+use lidarcal_core::{covariance_from_information, se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
+use nalgebra::{DMatrix, DVector};
 
 /// A cloud ready to register: points, kd-tree, covariances and normals.
 pub struct PreparedCloud {
@@ -163,15 +166,55 @@ pub fn linearize(
     }
 }
 
-fn solve_step(n: &Normal) -> Option<Vec6> {
-    let mut h = n.h;
-    // A tiny Levenberg damping keeps degenerate geometry (a corridor) from exploding.
-    let scale = h.diagonal().max().max(1e-12);
-    for d in 0..6 {
-        h[(d, d)] += 1e-9 * scale;
-    }
-    h.cholesky().map(|c| -c.solve(&n.g))
+/// Registration as a least-squares problem for the workspace's solver.
+struct Registration<'a> {
+    target: &'a PreparedCloud,
+    source: &'a PreparedCloud,
+    params: &'a RegistrationParams,
 }
+
+impl Problem for Registration<'_> {
+    type State = Pose;
+    type Error = RegistrationError;
+
+    fn normal_equations(
+        &mut self,
+        t: &Pose,
+    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, RegistrationError> {
+        let n = linearize(self.target, self.source, t, self.params);
+        if n.count < self.params.min_correspondences {
+            return Err(RegistrationError::TooFewCorrespondences {
+                found: n.count,
+                needed: self.params.min_correspondences,
+                max_m: self.params.max_correspondence_m,
+            });
+        }
+        Ok(Some((
+            DMatrix::from_column_slice(6, 6, n.h.as_slice()),
+            DVector::from_column_slice(n.g.as_slice()),
+        )))
+    }
+
+    fn cost(&mut self, t: &Pose) -> f64 {
+        linearize(self.target, self.source, t, self.params).chi2
+    }
+
+    fn retract(&self, t: &Pose, step: &DVector<f64>) -> Pose {
+        let mut out = t * se3::exp(&Vec6::from_column_slice(step.as_slice()));
+        out.rotation.renormalize_fast();
+        out
+    }
+
+    fn is_small(&self, step: &DVector<f64>) -> bool {
+        step.rows(3, 3).norm() < self.params.rotation_tol_rad
+            && step.rows(0, 3).norm() < self.params.translation_tol_m
+    }
+}
+
+/// Gauss-Newton, the correspondences re-found at every iteration: a tiny Levenberg term
+/// (relative to the largest diagonal entry) keeps degenerate geometry (a corridor) from
+/// exploding.
+pub const GAUSS_NEWTON_DAMPING: f64 = 1e-9;
 
 /// Register `source` to `target` from `initial` (`target_from_source`).
 pub fn register(
@@ -186,38 +229,28 @@ pub fn register(
     if source.points.is_empty() {
         return Err(RegistrationError::Empty("source"));
     }
-    let mut t = *initial;
-    let mut converged = false;
-    let mut iterations = 0;
-    while iterations < params.max_iterations {
-        iterations += 1;
-        let last = linearize(target, source, &t, params);
-        if last.count < params.min_correspondences {
-            return Err(RegistrationError::TooFewCorrespondences {
-                found: last.count,
-                needed: params.min_correspondences,
-                max_m: params.max_correspondence_m,
-            });
-        }
-        let Some(step) = solve_step(&last) else { break };
-        t *= se3::exp(&step);
-        t.rotation.renormalize_fast();
-        if step.fixed_rows::<3>(3).norm() < params.rotation_tol_rad
-            && step.fixed_rows::<3>(0).norm() < params.translation_tol_m
-        {
-            converged = true;
-            break;
-        }
-    }
+    let solver = SolverParams {
+        max_iterations: params.max_iterations,
+        damping: Damping::GaussNewton {
+            relative: GAUSS_NEWTON_DAMPING,
+        },
+        linear: LinearSolve::Cholesky,
+    };
+    let mut problem = Registration {
+        target,
+        source,
+        params,
+    };
+    let out = solve(&mut problem, *initial, &solver)?;
+    let (t, converged, iterations) = (
+        out.state,
+        out.termination == Termination::Converged,
+        out.iterations,
+    );
     let last = linearize(target, source, &t, params);
     let dof = (last.count as f64 * dof_per_residual(params.factor) - 6.0).max(1.0);
     let sigma2 = last.chi2 / dof;
-    let covariance = last
-        .h
-        .try_inverse()
-        .unwrap_or_else(|| Mat6::identity() * 1e6)
-        * sigma2
-        * params.covariance_inflation;
+    let covariance = covariance_from_information(&last.h) * sigma2 * params.covariance_inflation;
     Ok(RegistrationResult {
         target_from_source: t,
         information: last.h,
