@@ -12,6 +12,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
+/// Normal equations `(H, g)` in the coordinates of the step.
+pub type NormalEquations = (DMatrix<f64>, DVector<f64>);
+
 /// A least-squares problem on a manifold: its normal equations, its cost, and how a step
 /// moves an estimate.
 pub trait Problem {
@@ -22,10 +25,8 @@ pub trait Problem {
     /// Normal equations `(H, g)` at `x` (`H = J^T W J`, `g = J^T W r` with the robust
     /// kernel's weights), in the coordinates of the step. `Ok(None)` stops the solver with the
     /// current estimate (too few correspondences here, say).
-    fn normal_equations(
-        &mut self,
-        x: &Self::State,
-    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, Self::Error>;
+    fn normal_equations(&mut self, x: &Self::State)
+        -> Result<Option<NormalEquations>, Self::Error>;
     /// The (robust) cost at `x`; only Levenberg-Marquardt calls it.
     fn cost(&mut self, x: &Self::State) -> f64;
     /// `x` moved by `step` (a right perturbation, say).
@@ -111,7 +112,7 @@ pub struct Outcome<S> {
     pub last_step: DVector<f64>,
     /// The normal equations at the final estimate, when the last linearisation was there
     /// (Levenberg-Marquardt; `None` when the estimate moved after it).
-    pub normal_equations: Option<(DMatrix<f64>, DVector<f64>)>,
+    pub normal_equations: Option<NormalEquations>,
     /// Cost at the estimate (Levenberg-Marquardt; `NaN` for Gauss-Newton, which does not
     /// evaluate it).
     pub cost: f64,
@@ -284,10 +285,7 @@ mod tests {
     impl Problem for Rosenbrock {
         type State = [f64; 2];
         type Error = ();
-        fn normal_equations(
-            &mut self,
-            p: &[f64; 2],
-        ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, ()> {
+        fn normal_equations(&mut self, p: &[f64; 2]) -> Result<Option<NormalEquations>, ()> {
             let [x, y] = *p;
             let r = DVector::from_vec(vec![10.0 * (y - x * x), 1.0 - x]);
             let j = DMatrix::from_row_slice(2, 2, &[-20.0 * x, 10.0, -1.0, 0.0]);
@@ -343,10 +341,7 @@ mod tests {
         impl Problem for Line {
             type State = f64;
             type Error = ();
-            fn normal_equations(
-                &mut self,
-                x: &f64,
-            ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, ()> {
+            fn normal_equations(&mut self, x: &f64) -> Result<Option<NormalEquations>, ()> {
                 Ok(Some((
                     DMatrix::from_element(1, 1, 4.0),
                     DVector::from_element(1, 4.0 * (x - 3.0)),

@@ -11,7 +11,9 @@
 use crate::params::Kernel;
 pub use crate::params::LmParams;
 use crate::residual::{residual, residual_and_jacobian, PairData, XData};
-use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
+use lidarcal_core::solver::{
+    solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
+};
 use lidarcal_core::{se3, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::{DMatrix, DVector};
 
@@ -129,10 +131,7 @@ impl Problem for HandEye<'_> {
     type State = Pose;
     type Error = std::convert::Infallible;
 
-    fn normal_equations(
-        &mut self,
-        x: &Pose,
-    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, Self::Error> {
+    fn normal_equations(&mut self, x: &Pose) -> Result<Option<NormalEquations>, Self::Error> {
         let (h, g) = normal_equations(self.pairs, self.weights, x, self.kernel);
         self.last_h = h;
         let hy =

@@ -6,7 +6,9 @@
 //! ([`lidarcal_core::solver`]).
 
 use crate::gaussian_map::GaussianMap;
-use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
+use lidarcal_core::solver::{
+    solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
+};
 use lidarcal_core::{se3, so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::{reduce_parallel, Normal};
 use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
@@ -195,10 +197,7 @@ impl Problem for ScanToMap<'_> {
     type State = Pose;
     type Error = std::convert::Infallible;
 
-    fn normal_equations(
-        &mut self,
-        t: &Pose,
-    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, Self::Error> {
+    fn normal_equations(&mut self, t: &Pose) -> Result<Option<NormalEquations>, Self::Error> {
         let n = linearize(self.map, self.points, self.covs, t, self.params);
         Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
             (

@@ -12,7 +12,9 @@ use crate::covariances;
 use crate::factor::{Correspondence, Factor};
 use crate::index::KdIndex;
 use crate::reduction::{reduce_parallel, reduce_serial, Normal};
-use lidarcal_core::solver::{solve, Damping, LinearSolve, Problem, SolverParams, Termination};
+use lidarcal_core::solver::{
+    solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
+};
 use lidarcal_core::{covariance_from_information, se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::{DMatrix, DVector};
 
@@ -177,10 +179,7 @@ impl Problem for Registration<'_> {
     type State = Pose;
     type Error = RegistrationError;
 
-    fn normal_equations(
-        &mut self,
-        t: &Pose,
-    ) -> Result<Option<(DMatrix<f64>, DVector<f64>)>, RegistrationError> {
+    fn normal_equations(&mut self, t: &Pose) -> Result<Option<NormalEquations>, RegistrationError> {
         let n = linearize(self.target, self.source, t, self.params);
         if n.count < self.params.min_correspondences {
             return Err(RegistrationError::TooFewCorrespondences {
