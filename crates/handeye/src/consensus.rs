@@ -10,12 +10,12 @@
 //! of squared residuals over a fixed subset of pairs (no noise level needed), and the best one
 //! is refined on the better half of the pairs.
 
-use crate::closed_form::{park::kabsch, pose_from, translation::solve_translation};
+use crate::closed_form::{park::procrustes_rotation, pose_from, translation::solve_translation};
 use crate::mle::{full_basis, refine};
 pub use crate::params::ConsensusParams;
 use crate::params::{Kernel, LmParams};
-use crate::residual::{log_mat, residual, PairData, XData};
-use lidarcal_core::{Mat6, Pose, Vec3, Vec6};
+use crate::residual::{residual, PairData, XData};
+use lidarcal_core::{so3, Mat6, Pose, Vec3, Vec6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -30,7 +30,7 @@ const REFIT_MAX_PAIRS: usize = 1000;
 
 /// Whether a pair passes the screw-congruence test.
 pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {
-    let (ka, kb) = (log_mat(&p.ra), log_mat(&p.rb));
+    let (ka, kb) = (so3::log_matrix(&p.ra), so3::log_matrix(&p.rb));
     let angle_ok = (ka.norm() - kb.norm()).abs() <= params.screw_angle_tol_deg.to_radians();
     let axis = |k: &Vec3| {
         if k.norm() > 1e-12 {
@@ -44,11 +44,7 @@ pub fn screw_congruent(p: &PairData, params: &ConsensusParams) -> bool {
 }
 
 fn hypothesis(pairs: &[&PairData], params: &ConsensusParams) -> Option<Pose> {
-    let mut h = lidarcal_core::Mat3::zeros();
-    for p in pairs {
-        h += log_mat(&p.ra) * log_mat(&p.rb).transpose();
-    }
-    let r = kabsch(&h)?;
+    let r = procrustes_rotation(pairs)?;
     let t = solve_translation(pairs, &r, params.translation_ridge)?;
     let start = pose_from(&r, &t);
     // Unweighted: rotation residuals scaled to metres by score_length_m.

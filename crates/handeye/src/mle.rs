@@ -214,3 +214,59 @@ pub fn refine(
 pub fn full_basis() -> DMatrix<f64> {
     DMatrix::identity(6, 6)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::MotionPair;
+
+    /// The block-structured normal equations equal the dense `J^T W J` sandwich, with and
+    /// without the robust kernel (some residuals beyond the Huber threshold).
+    #[test]
+    fn fast_normal_equations_equal_the_dense_ones() {
+        let x = se3::exp(&Vec6::new(0.3, -0.2, 0.5, 0.4, -0.1, 0.8));
+        let data: Vec<PairData> = (0..12)
+            .map(|k| {
+                let f = k as f64;
+                let a = se3::exp(&Vec6::new(0.5 - 0.1 * f, 0.2, 0.1 * f, 0.3, -0.2 * f, 0.7));
+                let noise = se3::exp(&(Vec6::new(1.0, -2.0, 0.5, 0.3, 0.2, -0.4) * 0.01 * f));
+                PairData::new(&MotionPair {
+                    t0_s: f,
+                    t1_s: f + 1.0,
+                    a_motion: a,
+                    b_motion: x.inverse() * a * x * noise,
+                    a_covariance: None,
+                    b_covariance: None,
+                    a_drift_covariance: None,
+                    b_drift_covariance: None,
+                })
+            })
+            .collect();
+        let refs: Vec<&PairData> = data.iter().collect();
+        let w: Vec<Mat6> = (0..refs.len())
+            .map(|k| {
+                let d = Vec6::new(1e4, 2e4, 3e4, 1e5, 2e5, 3e5) * (1.0 + k as f64);
+                let mut m = Mat6::from_diagonal(&d);
+                m[(0, 4)] = 1e3;
+                m[(4, 0)] = 1e3;
+                m
+            })
+            .collect();
+        for kernel in [Kernel::None, Kernel::Huber(4.1)] {
+            let (h, g) = normal_equations(&refs, &w, &x, kernel);
+            let (hd, gd) = normal_equations_dense(&refs, &w, &x, kernel);
+            assert!((h - hd).norm() <= 1e-12 * hd.norm(), "{kernel:?}");
+            assert!(
+                (g - gd).norm() <= 1e-12 * gd.norm().max(1e-300),
+                "{kernel:?}"
+            );
+        }
+        // The kernel did down-weight some pairs (the test exercises both branches).
+        let s: Vec<f64> = refs
+            .iter()
+            .zip(&w)
+            .map(|(p, w)| mahalanobis_sq(&residual(p, &XData::new(&x)), w))
+            .collect();
+        assert!(s.iter().any(|&v| v > 4.1 * 4.1) && s.iter().any(|&v| v < 4.1 * 4.1));
+    }
+}

@@ -10,8 +10,8 @@
 //! small tilts give is dominated by model errors in practice.
 
 pub use crate::params::ObservabilityParams;
-use crate::residual::{log_mat, PairData};
-use lidarcal_core::{FramePair, Mat3, Mat6, Pose, Vec3, Vec6};
+use crate::residual::PairData;
+use lidarcal_core::{so3, FramePair, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::DMatrix;
 
 /// One unobservable direction.
@@ -47,7 +47,7 @@ pub struct ObservabilityReport {
 pub fn common_axis(pairs: &[&PairData]) -> Option<(Vec3, f64)> {
     let mut s = Mat3::zeros();
     for p in pairs {
-        let phi = log_mat(&p.ra);
+        let phi = so3::log_matrix(&p.ra);
         s += phi * phi.transpose();
     }
     let eig = s.symmetric_eigen();

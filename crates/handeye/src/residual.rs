@@ -85,27 +85,6 @@ pub fn rotation_angle(r: &Mat3) -> f64 {
     s.atan2(c)
 }
 
-/// Log of a rotation matrix.
-///
-/// From the antisymmetric part (`|vee(R)| = sin(theta)`) and the trace (`cos(theta)`), which
-/// is accurate up to about 170 deg and cheap; beyond, through the quaternion, which stays
-/// accurate up to a half turn.
-pub fn log_mat(r: &Mat3) -> Vec3 {
-    let v = so3::vee(r);
-    let c = 0.5 * (r.trace() - 1.0);
-    if c > -0.98 {
-        let s = v.norm();
-        if s < 1e-4 && c > 0.0 {
-            // theta / sin(theta) = 1 + s^2/6 + 3 s^4/40 + O(s^6)
-            let s2 = s * s;
-            return v * (1.0 + s2 / 6.0 + 3.0 * s2 * s2 / 40.0);
-        }
-        return v * (s.atan2(c) / s);
-    }
-    let rot = nalgebra::Rotation3::from_matrix_unchecked(*r);
-    so3::log(&nalgebra::UnitQuaternion::from_rotation_matrix(&rot))
-}
-
 /// The extrinsic as matrices, computed once per evaluation.
 #[derive(Clone, Copy, Debug)]
 pub struct XData {
@@ -128,7 +107,7 @@ impl XData {
 /// The residual `[r_t; r_r]`.
 pub fn residual(p: &PairData, x: &XData) -> Vec6 {
     let rt = p.ra * x.t + p.ta - x.r * p.tb - x.t;
-    let rr = log_mat(&(p.ra * x.r * p.rb.transpose() * x.r.transpose()));
+    let rr = so3::log_matrix(&(p.ra * x.r * p.rb.transpose() * x.r.transpose()));
     Vec6::new(rt.x, rt.y, rt.z, rr.x, rr.y, rr.z)
 }
 
@@ -237,28 +216,6 @@ mod tests {
             let num_b = numeric(|e| residual(&pair(a, b * se3::exp(e)), &xd));
             assert!((num_a - ja).norm() < 1e-6, "\n{num_a}\n{ja}");
             assert!((num_b - jb).norm() < 1e-6, "\n{num_b}\n{jb}");
-        }
-    }
-
-    #[test]
-    fn log_mat_matches_quaternion_log_everywhere() {
-        let axis = Vec3::new(0.3, -0.8, 0.52).normalize();
-        for angle in [
-            0.0,
-            1e-9,
-            1e-5,
-            1e-4,
-            2e-4,
-            0.01,
-            1.0,
-            2.9,
-            3.0,
-            3.1,
-            std::f64::consts::PI - 1e-6,
-        ] {
-            let q = so3::exp(&(axis * angle));
-            let m = q.to_rotation_matrix().into_inner();
-            assert!((log_mat(&m) - so3::log(&q)).norm() < 1e-12, "{angle}");
         }
     }
 

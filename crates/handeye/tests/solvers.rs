@@ -1,12 +1,14 @@
 //! Every solver on noise-free data (exact recovery), and the maximum-likelihood solver on noisy
 //! synthetic data against the Cramer-Rao bound, with degenerate and bad input.
 
-use lidarcal_core::{se3, FramePair, Mat6, MotionPair, Pose, Vec6};
+use lidarcal_core::{se3, FramePair, Mat6, MotionPair, Pose};
 use lidarcal_handeye::bound::{fisher_information, rmse_bounds};
-use lidarcal_handeye::closed_form::ClosedForm;
+use lidarcal_handeye::closed_form::{ClosedForm, ClosedFormError};
 use lidarcal_handeye::mle::full_basis;
 use lidarcal_handeye::residual::PairData;
-use lidarcal_handeye::{calibrate, HandEyeError, HandEyeParams, Method, Prior};
+use lidarcal_handeye::{
+    calibrate, HandEyeError, HandEyeParams, Method, Prior, UNOBSERVABLE_VARIANCE,
+};
 use lidarcal_sim::{make_case, smooth_trajectory, CaseParams, MotionProfile};
 
 fn error(est: &Pose, truth: &Pose) -> (f64, f64) {
@@ -78,13 +80,7 @@ fn closed_forms_on_three_pairs() {
         .map(|&k| PairData::new(&pairs[k]))
         .collect();
     let refs: Vec<&PairData> = data.iter().collect();
-    for c in [
-        ClosedForm::Tsai,
-        ClosedForm::Park,
-        ClosedForm::Daniilidis,
-        ClosedForm::Shiu,
-        ClosedForm::Horaud,
-    ] {
+    for c in ClosedForm::ALL {
         let est = c.solve(&refs).unwrap();
         let (er, et) = error(&est, &truth);
         assert!(er < 1e-9 && et < 1e-9, "{}: {er:e} {et:e}", c.name());
@@ -96,16 +92,24 @@ fn closed_forms_report_parallel_axes_instead_of_a_number() {
     let (pairs, _) = noise_free(MotionProfile::Planar);
     let data: Vec<PairData> = pairs.iter().map(PairData::new).collect();
     let refs: Vec<&PairData> = data.iter().collect();
-    for c in [
-        ClosedForm::Tsai,
-        ClosedForm::Park,
-        ClosedForm::Horaud,
-        ClosedForm::Daniilidis,
-    ] {
-        // Either an error, or a pose; never a panic. Tsai's normal matrix is singular here.
-        let _ = c.solve(&refs);
+    // Every method, not one: all rotation axes are parallel (planar motion), so the
+    // translation along them is undetermined and each must say so rather than give a number.
+    for c in ClosedForm::ALL {
+        match c.solve(&refs) {
+            Err(ClosedFormError::Degenerate(what)) => {
+                assert!(
+                    !what.is_empty(),
+                    "{}: names what is not determined",
+                    c.name()
+                )
+            }
+            Ok(p) => panic!(
+                "{} gave a number on planar motion: {:?}",
+                c.name(),
+                p.translation.vector
+            ),
+        }
     }
-    assert!(ClosedForm::Tsai.solve(&refs).is_err());
 }
 
 fn trials(n: u64, case: impl Fn(u64) -> CaseParams, strip: bool) -> (f64, f64) {
@@ -222,7 +226,19 @@ fn planar_motion_marks_translation_along_the_axis_and_holds_it() {
     .unwrap();
     let (er, et) = error(&sol.a_from_b, &params.a_from_b);
     assert!(er < 0.5f64.to_radians() && et < 0.02, "{er} {et}");
-    assert!(sol.covariance[(2, 2)] > 1.0 || sol.covariance.diagonal().max() >= 1.0);
+    // The held direction carries the "unknown" variance (the prior gave no covariance), and
+    // the translation along the axis is the prior's.
+    let u = sol.observability.unobservable[0].direction;
+    let held_variance = (sol.covariance * u).dot(&u);
+    assert!(
+        (held_variance - UNOBSERVABLE_VARIANCE).abs() < 1e-6 * UNOBSERVABLE_VARIANCE,
+        "{held_variance}"
+    );
+    let axis = sol.a_from_b.rotation * u.fixed_rows::<3>(0).into_owned();
+    let along = axis.dot(&sol.a_from_b.translation.vector);
+    assert!((along.abs() - 0.15).abs() < 1e-3, "held at {along} m");
+    // The determined directions are not marked unknown.
+    assert!(sol.observable_covariance.diagonal().max() < 1e-2);
 }
 
 #[test]
@@ -285,7 +301,6 @@ fn too_few_pairs_and_non_finite_pairs_are_errors_not_panics() {
         sol.counts.used + sol.counts.uninformative + sol.counts.rejected_as_outliers,
         59
     );
-    let _ = Vec6::zeros();
 }
 
 #[test]

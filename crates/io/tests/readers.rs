@@ -253,14 +253,10 @@ fn bad_result_json_is_an_error_with_line() {
     assert!(e.contains("r.json:2"), "{e}");
 }
 
+/// The real data folder (see `lidarcal_testdata`: skipped with a line when absent, a
+/// failure when present but incomplete).
 fn data() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("SKIPPED: {} not found", d.display());
-        None
-    }
+    lidarcal_testdata::dataset(".")
 }
 
 #[test]

@@ -191,13 +191,10 @@ fn scan_folders_and_their_stamps() {
         .contains("no .pcd, .ply or .bin scans"));
 }
 
+/// The real data folder (see `lidarcal_testdata`: skipped with a line when absent, a
+/// failure when present but incomplete).
 fn data() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if d.is_dir() {
-        return Some(d);
-    }
-    eprintln!("SKIPPED: {} not found", d.display());
-    None
+    lidarcal_testdata::dataset(".")
 }
 
 #[test]

@@ -10,14 +10,10 @@ use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
 
+/// The real data folder (see `lidarcal_testdata`: skipped with a line when absent, a
+/// failure when present but incomplete).
 fn data() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!("SKIPPED: {} not found", d.display());
-        None
-    }
+    lidarcal_testdata::dataset(".")
 }
 
 fn prepared(path: &std::path::Path, voxel: f64) -> PreparedCloud {

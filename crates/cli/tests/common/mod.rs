@@ -28,20 +28,10 @@ pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// `../shared/data` relative to the project root (or `$LIDARCAL_DATA`), if present.
+/// The real data folder (see `lidarcal_testdata`: skipped with a line when absent, a
+/// failure when present but incomplete).
 pub fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("LIDARCAL_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: real data folder {} not found (set LIDARCAL_DATA to run this test)",
-            dir.display()
-        );
-        None
-    }
+    lidarcal_testdata::dataset(".")
 }
 
 /// `n` poses of `traj` at `rate_hz` (nearest stamps) from its start, re-based at the first.

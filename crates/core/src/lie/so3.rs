@@ -53,6 +53,39 @@ pub fn log(q: &UnitQuaternion<f64>) -> Vec3 {
     v * (2.0 * n.atan2(w) / n)
 }
 
+/// `Log(R)` of a rotation matrix: the same as [`log`] of its quaternion (tested to 1e-12).
+///
+/// From the antisymmetric part (`|vee(R)| = sin(theta)`) and the trace (`cos(theta)`), which
+/// is accurate up to about 170 deg and cheap; beyond, through the quaternion, which stays
+/// accurate up to a half turn.
+pub fn log_matrix(r: &Mat3) -> Vec3 {
+    let v = vee(r);
+    let c = 0.5 * (r.trace() - 1.0);
+    if c > -0.98 {
+        let s = v.norm();
+        if s < 1e-4 && c > 0.0 {
+            // theta / sin(theta) = 1 + s^2/6 + 3 s^4/40 + O(s^6)
+            let s2 = s * s;
+            return v * (1.0 + s2 / 6.0 + 3.0 * s2 * s2 / 40.0);
+        }
+        return v * (s.atan2(c) / s);
+    }
+    let rot = nalgebra::Rotation3::from_matrix_unchecked(*r);
+    log(&UnitQuaternion::from_rotation_matrix(&rot))
+}
+
+/// The rotation `R` maximising `tr(R^T H)` (orthogonal Procrustes, Kabsch): with
+/// `H = sum_i alpha_i beta_i^T`, the `R` minimising `sum_i |alpha_i - R beta_i|^2`. By SVD,
+/// the determinant fixed to +1; `None` when the SVD fails or gives non-finite values.
+pub fn procrustes(h: &Mat3) -> Option<Mat3> {
+    let svd = h.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let d = (u * v_t).determinant().signum();
+    let fix = Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d));
+    let r = u * fix * v_t;
+    r.iter().all(|v| v.is_finite()).then_some(r)
+}
+
 /// Left Jacobian `J_l(phi)`: `Exp(phi + d) ~= Exp(J_l(phi) d) Exp(phi)`.
 pub fn left_jacobian(phi: &Vec3) -> Mat3 {
     let theta = phi.norm();

@@ -208,3 +208,42 @@ fn averages() {
     assert!(so3::average(&[], None).is_none());
     assert!(se3::average(&[]).is_none());
 }
+
+#[test]
+fn log_matrix_matches_quaternion_log_everywhere() {
+    let axis = Vec3::new(0.3, -0.8, 0.52).normalize();
+    for angle in [
+        0.0,
+        1e-9,
+        1e-5,
+        1e-4,
+        2e-4,
+        0.01,
+        1.0,
+        2.9,
+        3.0,
+        3.1,
+        std::f64::consts::PI - 1e-6,
+    ] {
+        let q = so3::exp(&(axis * angle));
+        let m = q.to_rotation_matrix().into_inner();
+        assert!(
+            (so3::log_matrix(&m) - so3::log(&q)).norm() < 1e-12,
+            "{angle}"
+        );
+    }
+}
+
+#[test]
+fn procrustes_recovers_a_rotation_from_rotated_vectors() {
+    let r = so3::exp(&Vec3::new(0.4, -1.1, 2.0))
+        .to_rotation_matrix()
+        .into_inner();
+    let betas = [
+        Vec3::x(),
+        Vec3::new(0.2, 1.0, -0.3),
+        Vec3::new(-0.5, 0.1, 0.9),
+    ];
+    let h: Mat3 = betas.iter().map(|b| (r * b) * b.transpose()).sum();
+    assert!((so3::procrustes(&h).unwrap() - r).norm() < 1e-12);
+}

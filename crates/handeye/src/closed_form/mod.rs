@@ -39,6 +39,15 @@ pub enum ClosedForm {
 }
 
 impl ClosedForm {
+    /// Every closed form.
+    pub const ALL: [ClosedForm; 5] = [
+        Self::Tsai,
+        Self::Park,
+        Self::Daniilidis,
+        Self::Shiu,
+        Self::Horaud,
+    ];
+
     /// Solve with this method.
     pub fn solve(self, pairs: &[&PairData]) -> Result<Pose, ClosedFormError> {
         match self {

@@ -12,7 +12,7 @@
 //! Translation follows by least squares.
 
 use super::{translation::solve_translation, ClosedFormError};
-use crate::residual::{log_mat, PairData};
+use crate::residual::PairData;
 use lidarcal_core::{so3, Mat3, Vec3};
 use nalgebra::{Matrix2, Rotation3, SMatrix, UnitQuaternion, Vector2};
 
@@ -51,7 +51,7 @@ fn rotation_between(from: &Vec3, to: &Vec3) -> Mat3 {
 
 impl AxisPair {
     fn new(p: &PairData) -> Option<Self> {
-        let (ka, kb) = (log_mat(&p.ra), log_mat(&p.rb));
+        let (ka, kb) = (so3::log_matrix(&p.ra), so3::log_matrix(&p.rb));
         if ka.norm() < 1e-12 || kb.norm() < 1e-12 {
             return None;
         }

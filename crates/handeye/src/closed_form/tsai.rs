@@ -7,11 +7,11 @@
 //! `P_X = 2 P'_X / sqrt(1 + |P'_X|^2)`. Translation follows by least squares.
 
 use super::{translation::solve_translation, ClosedFormError};
-use crate::residual::{log_mat, PairData};
+use crate::residual::PairData;
 use lidarcal_core::{so3, Mat3, Pose, Vec3};
 
 fn modified_rodrigues(r: &Mat3) -> Vec3 {
-    let phi = log_mat(r);
+    let phi = so3::log_matrix(r);
     let theta = phi.norm();
     if theta < 1e-12 {
         return phi;
