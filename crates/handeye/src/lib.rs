@@ -19,6 +19,7 @@ pub mod error;
 pub mod loop_consistency;
 pub mod mle;
 pub mod noise;
+pub mod noise_estimate;
 pub mod observability;
 pub mod params;
 pub mod residual;

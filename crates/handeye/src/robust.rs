@@ -2,10 +2,10 @@
 //! current estimate, gate outliers with the predictive covariance, Levenberg-Marquardt with a
 //! robust kernel, re-estimate the noise, until the inlier set is stable.
 
-use crate::components::estimate_given_components;
 use crate::error::HandEyeError;
 use crate::mle::{full_basis, mahalanobis_sq, refine};
-use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
+use crate::noise::{weights, NoiseModel};
+use crate::noise_estimate::{estimate_noise, NoiseEstimate};
 use crate::params::HandEyeParams;
 use crate::residual::{residual, PairData, XData};
 use lidarcal_core::{Mat6, Pose};
@@ -95,22 +95,19 @@ pub(crate) fn robust_refine(
 /// The first noise model (robust, at the consensus estimate) and the weights it gives.
 fn initial_model_and_weights(all: &[&PairData], x: &Pose, given: bool) -> (NoiseModel, Vec<Mat6>) {
     let xd = XData::new(x);
-    if !given {
-        let idx: Vec<usize> = (0..all.len()).collect();
-        let model = estimate_isotropic(all, &idx, &xd, true);
-        return (model, weights(all, &xd, &model));
-    }
-    let unit = weights(all, &xd, &NoiseModel::given(1.0));
-    let chi2: Vec<f64> = all
-        .iter()
-        .zip(&unit)
-        .map(|(p, w)| mahalanobis_sq(&residual(p, &xd), w))
-        .collect();
-    let factor = estimate_variance_factor(&chi2, true);
-    (
-        NoiseModel::given(factor),
-        unit.into_iter().map(|w| w / factor).collect(),
-    )
+    let model = estimate_noise(all, &xd, given, NoiseEstimate::Robust);
+    let w = match model {
+        // The given covariances' weights divided by the factor (as `weights` would give, up
+        // to rounding, without a second inversion per pair).
+        NoiseModel::Given {
+            variance_factor, ..
+        } if given => weights(all, &xd, &NoiseModel::given(1.0))
+            .into_iter()
+            .map(|w| w / variance_factor)
+            .collect(),
+        _ => weights(all, &xd, &model),
+    };
+    (model, w)
 }
 
 /// How much larger the new model's variances are than the old one's (for rescaling a
@@ -153,18 +150,18 @@ fn model_ratio(old: &NoiseModel, new: &NoiseModel) -> f64 {
 /// Re-estimate the noise on the inliers `sub` (isotropic levels, or the variance components
 /// of the given covariances, started from the current variance factor).
 fn noise_model_fast(sub: &[&PairData], x: &Pose, model: &NoiseModel, given: bool) -> NoiseModel {
-    let xd = XData::new(x);
-    let idx: Vec<usize> = (0..sub.len()).collect();
-    if !given {
-        return estimate_isotropic(sub, &idx, &xd, false);
-    }
     let factor = match model {
         NoiseModel::Given {
             variance_factor, ..
         } => *variance_factor,
         NoiseModel::Isotropic { .. } => 1.0,
     };
-    estimate_given_components(sub, &idx, &xd, factor)
+    estimate_noise(
+        sub,
+        &XData::new(x),
+        given,
+        NoiseEstimate::Components(factor),
+    )
 }
 
 /// Positions in `all` whose chi-square is within `gate`. A pair over the gate with the plain

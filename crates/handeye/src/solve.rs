@@ -1,13 +1,15 @@
 //! The hand-eye stage end to end: select pairs, initial guess, robust weighted refinement,
 //! observability, covariance and the seed's evaluation table.
 
+use crate::closed_form::ClosedForm;
 use crate::error::HandEyeError;
 use crate::loop_consistency::{loop_stats, pair_variances};
-use crate::mle::{mahalanobis_sq, normal_equations, refine};
-use crate::noise::{estimate_isotropic, estimate_variance_factor, weights, NoiseModel};
+use crate::mle::{normal_equations, refine};
+use crate::noise::{weights, NoiseModel};
+use crate::noise_estimate::{estimate_noise, NoiseEstimate};
 use crate::observability::{analyse, ObservabilityReport};
-use crate::params::{HandEyeParams, Method};
-use crate::residual::{residual, PairData, XData};
+use crate::params::{HandEyeParams, Kernel, Method};
+use crate::residual::{PairData, XData};
 use crate::robust::Refined;
 use crate::select::{select_pairs, Selection};
 use lidarcal_core::result::{LoopStats, PairCounts};
@@ -74,6 +76,11 @@ impl HandEyeSolution {
 
 /// Calibrate `parent_from_child` (`a_from_b`, the frames named by `frames`) from motion
 /// pairs.
+///
+/// The maximum-likelihood path (the default) starts from sample consensus, refines with the
+/// weighted robust solve, and holds what the motion cannot determine at the prior; a closed
+/// form is a comparison method: its estimate is evaluated and reported as is. Both are then
+/// judged alike (observability, covariance, loop consistency).
 pub fn calibrate(
     pairs: &[MotionPair],
     frames: &FramePair,
@@ -84,77 +91,29 @@ pub fn calibrate(
     // The seed's r_i test and the informativeness test.
     let sel = select_pairs(&data, params);
     check_enough(&sel, pairs.len(), params)?;
-    let initial = initial_guess(&data, &sel, params)?;
     let given = sel
         .usable
         .iter()
         .all(|&i| usable_covariance(&data[i].cov_a) && usable_covariance(&data[i].cov_b));
-    // Weighted maximum likelihood with outlier gating (closed forms keep their estimate).
-    let refined = match params.method {
-        Method::Mle => crate::robust::robust_refine(&data, &sel.usable, &initial, given, params)?,
-        Method::ClosedForm(_) => evaluate_at(&data, &sel.rotating, &initial, given),
+    let estimate = match params.method {
+        Method::Mle => maximum_likelihood(&data, &sel, given, params)?,
+        Method::ClosedForm(c) => closed_form(c, &data, &sel, given)?,
     };
-    let used: Vec<&PairData> = refined.inliers.iter().map(|&i| &data[i]).collect();
-    // Judge observability, and report, with a noise model never more optimistic than the
-    // given covariances: the variance factor is used as estimated for the weights, but not
-    // below 1 for the information and covariance.
-    let kernel = match params.method {
-        Method::Mle => params.kernel,
-        Method::ClosedForm(_) => crate::params::Kernel::None,
-    };
-    let reporting = refined.model.not_below_given();
-    let w = weights(&used, &XData::new(&refined.a_from_b), &reporting);
-    let judged = normal_equations(&used, &w, &refined.a_from_b, kernel).0;
-    let meat = crate::serial::hac_meat(&used, &w, &refined.a_from_b, kernel);
-    let report = analyse(
-        &judged,
-        &used,
-        &refined.a_from_b,
-        frames,
-        &params.observability,
-    );
-    if report.observable_basis.ncols() == 0 {
-        let why = report
-            .unobservable
-            .first()
-            .map_or(String::new(), |d| d.reason.clone());
-        return Err(HandEyeError::NothingObservable(why));
-    }
-    // Hold unobservable directions at the prior or the initial guess; re-solve the rest.
-    let mut initial = initial;
-    let (a_from_b, converged) = if report.unobservable.is_empty() || params.method != Method::Mle {
-        (refined.a_from_b, refined.converged)
-    } else {
-        let start = prior.map_or_else(
-            || zero_unobservable_translation(&initial, &report),
-            |p| p.a_from_b,
-        );
-        initial = start;
-        let w = weights(&used, &XData::new(&start), &refined.model);
-        let out = refine(
-            &used,
-            &w,
-            &start,
-            &report.observable_basis,
-            params.kernel,
-            &params.lm,
-        );
-        // Refining the rotation turns the held direction a little: without a prior, zero the
-        // held component again, so that it is exactly the stated default.
-        let held = match prior {
-            Some(_) => out.a_from_b,
-            None => zero_unobservable_translation(&out.a_from_b, &report),
-        };
-        (held, out.converged)
+    let used: Vec<&PairData> = estimate.refined.inliers.iter().map(|&i| &data[i]).collect();
+    let judged = judge(&used, &estimate, frames, params)?;
+    let (a_from_b, initial, converged) = match params.method {
+        Method::Mle => hold_unobservable(&used, &estimate, &judged.report, prior, params),
+        Method::ClosedForm(_) => (estimate.refined.a_from_b, estimate.initial, true),
     };
     let (covariance, observable_covariance, correlation_inflation) =
-        covariance_of(&judged, &meat, &report, prior);
+        covariance_of(&judged.information, &judged.meat, &judged.report, prior);
+    let refined = estimate.refined;
     let variances = pair_variances(&used, &a_from_b, &refined.model);
     let counts = PairCounts {
         used: refined.inliers.len(),
         rejected_by_covariance: sel.rejected_by_covariance,
         rejected_as_outliers: refined.outliers,
-        uninformative: pairs.len() - sel.rejected_by_covariance - candidates(&sel, params).len(),
+        uninformative: pairs.len() - sel.rejected_by_covariance - estimate.candidates,
     };
     Ok(HandEyeSolution {
         a_from_b,
@@ -163,7 +122,7 @@ pub fn calibrate(
         observable_covariance,
         loop_initial: loop_stats(&used, &initial, &variances),
         loop_final: loop_stats(&used, &a_from_b, &variances),
-        observability: report,
+        observability: judged.report,
         counts,
         noise: refined.model,
         correlation_inflation,
@@ -173,16 +132,131 @@ pub fn calibrate(
     })
 }
 
+/// An estimate before it is judged: the refined pose with its pairs and noise model, where it
+/// started, the kernel its cost used, and how many pairs it could have used.
+struct Estimate {
+    refined: Refined,
+    initial: Pose,
+    kernel: Kernel,
+    candidates: usize,
+}
+
+/// Sample consensus, then the weighted robust maximum likelihood with outlier gating.
+fn maximum_likelihood(
+    data: &[PairData],
+    sel: &Selection,
+    given: bool,
+    params: &HandEyeParams,
+) -> Result<Estimate, HandEyeError> {
+    let initial = crate::consensus::consensus(data, &sel.rotating, &sel.usable, &params.consensus)
+        .ok_or_else(|| {
+            HandEyeError::NoConsensus("no two rotating pairs have different rotation axes".into())
+        })?;
+    let refined = crate::robust::robust_refine(data, &sel.usable, &initial, given, params)?;
+    Ok(Estimate {
+        refined,
+        initial,
+        kernel: params.kernel,
+        candidates: sel.usable.len(),
+    })
+}
+
+/// A closed form on the rotating pairs, evaluated as it is (least squares, no kernel).
+fn closed_form(
+    c: ClosedForm,
+    data: &[PairData],
+    sel: &Selection,
+    given: bool,
+) -> Result<Estimate, HandEyeError> {
+    let refs: Vec<&PairData> = sel.rotating.iter().map(|&i| &data[i]).collect();
+    let initial = c.solve(&refs).map_err(|source| HandEyeError::ClosedForm {
+        method: c.name(),
+        source,
+    })?;
+    Ok(Estimate {
+        refined: evaluate_at(data, &sel.rotating, &initial, given),
+        initial,
+        kernel: Kernel::None,
+        candidates: sel.rotating.len(),
+    })
+}
+
+/// What the data say about an estimate: its information, the HAC meat, and which
+/// directions they determine.
+struct Judged {
+    information: Mat6,
+    meat: Mat6,
+    report: ObservabilityReport,
+}
+
+/// Judge observability, and report, with a noise model never more optimistic than the given
+/// covariances: the variance factor is used as estimated for the weights, but not below 1 for
+/// the information and covariance.
+fn judge(
+    used: &[&PairData],
+    estimate: &Estimate,
+    frames: &FramePair,
+    params: &HandEyeParams,
+) -> Result<Judged, HandEyeError> {
+    let x = &estimate.refined.a_from_b;
+    let reporting = estimate.refined.model.not_below_given();
+    let w = weights(used, &XData::new(x), &reporting);
+    let information = normal_equations(used, &w, x, estimate.kernel).0;
+    let meat = crate::serial::hac_meat(used, &w, x, estimate.kernel);
+    let report = analyse(&information, used, x, frames, &params.observability);
+    if report.observable_basis.ncols() == 0 {
+        let why = report
+            .unobservable
+            .first()
+            .map_or(String::new(), |d| d.reason.clone());
+        return Err(HandEyeError::NothingObservable(why));
+    }
+    Ok(Judged {
+        information,
+        meat,
+        report,
+    })
+}
+
+/// Hold the unobservable directions at the prior (or, without one, the translation along them
+/// at zero) and re-solve the observable ones; returns the estimate, the start it was held at,
+/// and whether the solve converged.
+fn hold_unobservable(
+    used: &[&PairData],
+    estimate: &Estimate,
+    report: &ObservabilityReport,
+    prior: Option<&Prior>,
+    params: &HandEyeParams,
+) -> (Pose, Pose, bool) {
+    let refined = &estimate.refined;
+    if report.unobservable.is_empty() {
+        return (refined.a_from_b, estimate.initial, refined.converged);
+    }
+    let start = prior.map_or_else(
+        || zero_unobservable_translation(&estimate.initial, report),
+        |p| p.a_from_b,
+    );
+    let w = weights(used, &XData::new(&start), &refined.model);
+    let out = refine(
+        used,
+        &w,
+        &start,
+        &report.observable_basis,
+        params.kernel,
+        &params.lm,
+    );
+    // Refining the rotation turns the held direction a little: without a prior, zero the
+    // held component again, so that it is exactly the stated default.
+    let held = match prior {
+        Some(_) => out.a_from_b,
+        None => zero_unobservable_translation(&out.a_from_b, report),
+    };
+    (held, start, out.converged)
+}
+
 /// A given covariance is used when it is positive definite; otherwise the noise is estimated.
 fn usable_covariance(c: &Option<Mat6>) -> bool {
     c.is_some_and(|m| m.cholesky().is_some())
-}
-
-fn candidates<'a>(sel: &'a Selection, params: &HandEyeParams) -> &'a [usize] {
-    match params.method {
-        Method::Mle => &sel.usable,
-        Method::ClosedForm(_) => &sel.rotating,
-    }
 }
 
 fn check_enough(sel: &Selection, total: usize, params: &HandEyeParams) -> Result<(), HandEyeError> {
@@ -198,68 +272,17 @@ fn check_enough(sel: &Selection, total: usize, params: &HandEyeParams) -> Result
     Ok(())
 }
 
-fn initial_guess(
-    data: &[PairData],
-    sel: &Selection,
-    params: &HandEyeParams,
-) -> Result<Pose, HandEyeError> {
-    match params.method {
-        Method::Mle => {
-            crate::consensus::consensus(data, &sel.rotating, &sel.usable, &params.consensus)
-                .ok_or_else(|| {
-                    HandEyeError::NoConsensus(
-                        "no two rotating pairs have different rotation axes".into(),
-                    )
-                })
-        }
-        Method::ClosedForm(c) => {
-            let refs: Vec<&PairData> = sel.rotating.iter().map(|&i| &data[i]).collect();
-            c.solve(&refs).map_err(|source| HandEyeError::ClosedForm {
-                method: c.name(),
-                source,
-            })
-        }
-    }
-}
-
-fn noise_model(
-    data: &[PairData],
-    idx: &[usize],
-    x: &Pose,
-    given: bool,
-    robust: bool,
-) -> NoiseModel {
-    let xd = XData::new(x);
-    if !given {
-        let refs: Vec<&PairData> = data.iter().collect();
-        return estimate_isotropic(&refs, idx, &xd, robust);
-    }
-    let unit = NoiseModel::given(1.0);
-    let refs: Vec<&PairData> = data.iter().collect();
-    let chi2: Vec<f64> = idx
-        .iter()
-        .map(|&i| {
-            let r = residual(&data[i], &xd);
-            mahalanobis_sq(
-                &r,
-                &crate::noise::information_of(&unit.residual_covariance(&data[i], &xd, &r)),
-            )
-        })
-        .collect();
-    let factor = estimate_variance_factor(&chi2, robust);
-    if robust {
-        NoiseModel::given(factor)
-    } else {
-        crate::components::estimate_given_components(&refs, idx, &xd, factor)
-    }
-}
-
 fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refined {
     Refined {
         a_from_b: *x,
         inliers: idx.to_vec(),
         outliers: 0,
-        model: noise_model(data, idx, x, given, false),
+        model: estimate_noise(
+            &crate::robust::subset(data, idx),
+            &XData::new(x),
+            given,
+            NoiseEstimate::ComponentsFromMean,
+        ),
         converged: true,
     }
 }
