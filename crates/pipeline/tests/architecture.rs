@@ -187,7 +187,8 @@ fn no_library_crate_prints() {
     let crates = workspace().join("crates");
     let mut found = Vec::new();
     for krate in std::fs::read_dir(&crates).unwrap().flatten() {
-        if krate.file_name() == "cli" {
+        // The binary prints by design; so does the tests' data helper (its skip line).
+        if krate.file_name() == "cli" || krate.file_name() == "testdata" {
             continue;
         }
         let mut files = Vec::new();
