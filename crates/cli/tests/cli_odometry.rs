@@ -88,7 +88,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "--quiet",
     ]);
     assert!(
-        !o.status.success() && text(&o).contains("pass --rate HZ"),
+        !o.status.success() && text(&o).contains("--rate HZ gives the scan rate"),
         "{}",
         text(&o)
     );

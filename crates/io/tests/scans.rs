@@ -158,7 +158,7 @@ fn scan_folders_and_their_stamps() {
     assert!(
         e.contains("timestamps.txt")
             && e.contains("name the files by their time")
-            && e.contains("--rate"),
+            && e.contains("give the scan rate"),
         "{e}"
     );
     let f = open_scan_folder(dir.path(), Some(10.0)).unwrap();

@@ -40,7 +40,15 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
     };
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let out = odometry_of_folder(&args.scans, args.rate, &params, progress)?;
+    // The library speaks of the scan rate; here it is a flag.
+    let out = odometry_of_folder(&args.scans, args.rate, &params, progress).map_err(|e| {
+        let text = e.to_string();
+        if text.contains("scan rate") {
+            anyhow::anyhow!("{text} (--rate HZ gives the scan rate)")
+        } else {
+            e.into()
+        }
+    })?;
     super::print_warnings(&out.diagnostics);
     lidarcal_io::write_tum(&args.out, &out.trajectory)?;
     if let Some(c) = &args.cov_out {

@@ -171,17 +171,17 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
             let stamps = (0..files.len()).map(|k| k as f64 / r).collect();
             Ok(ScanFolder { files, stamps_s: stamps, source: StampSource::Rate })
         }
-        Some(r) => Err(invalid(dir, format!("--rate {r} must be a positive number of scans per second"))),
+        Some(r) => Err(invalid(dir, format!("the scan rate {r} must be a positive number of scans per second"))),
         None => Err(invalid(
             dir,
-            "no scan times: put a timestamps.txt beside the scans (one time per scan, seconds or YYYY-MM-DD HH:MM:SS.fff), name the files by their time (seconds or nanoseconds), or pass --rate HZ",
+            "no scan times: put a timestamps.txt beside the scans (one time per scan, seconds or YYYY-MM-DD HH:MM:SS.fff), name the files by their time (seconds or nanoseconds), or give the scan rate (Hz)",
         )),
     }
 }
 
 fn checked(dir: &Path, f: ScanFolder) -> Result<ScanFolder, IoError> {
     if let Some(k) = f.stamps_s.windows(2).position(|w| w[1] <= w[0]) {
-        return Err(invalid(dir, format!("scan times are not increasing at {} -> {} ({} then {}): fix the stamps or pass --rate", f.files[k].display(), f.files[k + 1].display(), f.stamps_s[k], f.stamps_s[k + 1])));
+        return Err(invalid(dir, format!("scan times are not increasing at {} -> {} ({} then {}): fix the stamps or give the scan rate instead", f.files[k].display(), f.files[k + 1].display(), f.stamps_s[k], f.stamps_s[k + 1])));
     }
     Ok(f)
 }

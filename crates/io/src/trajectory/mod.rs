@@ -84,7 +84,7 @@ impl TrajectoryFormat {
                 return Err(parse_error(
                     path,
                     first.line,
-                    format!("{n} fields: expected 8 (TUM or CSV), 12 (KITTI) or at least 8 with a nanosecond stamp (EuRoC); pass --format"),
+                    format!("{n} fields: expected 8 (TUM or CSV), 12 (KITTI) or at least 8 with a nanosecond stamp (EuRoC); name the format explicitly (tum, kitti, euroc or csv)"),
                 ))
             }
         })
