@@ -3,6 +3,7 @@
 //! points per voxel, and pruned beyond a distance from the sensor.
 
 use lidarcal_core::{Mat3, Pose, Vec3};
+use lidarcal_registration::target::{Element, Target};
 use lidarcal_registration::voxel::voxel_of;
 use rustc_hash::FxHashMap;
 
@@ -124,6 +125,23 @@ impl GaussianMap {
         let max2 = max_distance_m * max_distance_m;
         self.cells
             .retain(|_, v| (v.mean - origin).norm_squared() <= max2);
+    }
+}
+
+/// The map as a registration target: a point's element is its voxel, chosen by
+/// [`GaussianMap::nearest_keyed`], and the voxels are the clusters of the covariance.
+impl Target for GaussianMap {
+    type Key = [i32; 3];
+
+    #[inline]
+    fn correspond(&self, q: &Vec3) -> Option<Element<'_, [i32; 3]>> {
+        let (key, v) = self.nearest_keyed(q)?;
+        Some(Element {
+            key,
+            mean: &v.mean,
+            cov: &v.cov,
+            normal: None,
+        })
     }
 }
 

@@ -1,19 +1,20 @@
-//! Scan-to-map registration on the Gaussian voxel map (VGICP, Koide et al. 2021, eq. 6):
-//! residual `e = mu_v - T p` with weight `(C_v + R C_p R^T)^-1`, the voxel the nearest (in its
-//! own metric) of the eight around the point's nearest voxel corner
-//! ([`GaussianMap::nearest_keyed`]); Geman-McClure weights on the Euclidean distance with KISS-ICP's scale (sigma / 3)
-//! and correspondences beyond 3 sigma dropped; Gauss-Newton on the right perturbation
-//! ([`lidarcal_core::solver`]).
+//! Scan-to-map registration on the Gaussian voxel map (VGICP, Koide et al. 2021, eq. 6): the
+//! registration crate's GICP residual ([`lidarcal_registration::target`]) against the map as
+//! a target, the voxel the nearest (in its own metric) of the eight around the point's nearest
+//! voxel corner ([`GaussianMap::nearest_keyed`]); Geman-McClure weights on the Euclidean
+//! distance with KISS-ICP's scale (sigma / 3) and correspondences beyond 3 sigma dropped;
+//! Gauss-Newton on the right perturbation ([`lidarcal_core::solver`]).
 
 use crate::gaussian_map::GaussianMap;
 use lidarcal_core::solver::{
     solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
 };
-use lidarcal_core::{se3, so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
-use lidarcal_registration::reduction::{reduce_parallel, Normal};
+use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
+use lidarcal_registration::reduction::Normal;
 use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
+use lidarcal_registration::target::{KernelOn, Linearization};
+use lidarcal_registration::Factor;
 use nalgebra::{DMatrix, DVector};
-use rayon::prelude::*;
 
 /// Parameters of [`register_to_map`].
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +56,19 @@ pub struct MapMatch {
     pub last_step: Vec6,
 }
 
+impl VgicpParams {
+    /// GICP residuals against the voxels' Gaussians, Geman-McClure on the squared distance.
+    pub fn linearization(&self) -> Linearization {
+        Linearization {
+            factor: Factor::Gicp,
+            kernel: self.kernel(),
+            kernel_on: KernelOn::Euclidean,
+            max_correspondence_m: self.max_correspondence_m,
+            parallel: true,
+        }
+    }
+}
+
 fn linearize(
     map: &GaussianMap,
     points: &[Vec3],
@@ -62,69 +76,11 @@ fn linearize(
     t: &Pose,
     p: &VgicpParams,
 ) -> Normal {
-    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
-    let tr = t.translation.vector;
-    let max2 = p.max_correspondence_m * p.max_correspondence_m;
-    reduce_parallel(points.len(), |i, acc: &mut Normal| {
-        let q = r * points[i] + tr;
-        let Some((_, v)) = map.nearest_keyed(&q) else {
-            return;
-        };
-        let e = q - v.mean;
-        let d2 = e.norm_squared();
-        if d2 > max2 {
-            return;
-        }
-        let Some(w) = (v.cov + r * covs[i] * r.transpose()).try_inverse() else {
-            return;
-        };
-        let k = p.kernel().weight(d2);
-        // de/d[rho; phi] = [R, -R [p]x]
-        let a = r;
-        let b = -r * so3::hat(&points[i]);
-        let wk = w * k;
-        let wa = wk * a;
-        let wb = wk * b;
-        let haa = a.transpose() * wa;
-        let hab = a.transpose() * wb;
-        let hbb = b.transpose() * wb;
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
-            h += haa;
-        }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
-            h += hab;
-        }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
-            h += hab.transpose();
-        }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
-            h += hbb;
-        }
-        let we = w * e;
-        let wke = we * k;
-        let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
-        acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
-        acc.chi2 += e.dot(&we);
-        acc.sq += d2;
-        acc.count += 1;
-    })
+    lidarcal_registration::target::linearize(map, points, covs, t, &p.linearization())
 }
 
-/// Covariance of a registration at `t` that clusters the residuals by map voxel: the
-/// sandwich `H^-1 M H^-1` with `M = sum_v g_v g_v^T`, `g_v` the sum of the scores
-/// `J_i^T W_i k_i e_i` of the scan points matched to voxel `v`.
-///
-/// The Hessian alone (`sigma^2 H^-1`) counts every correspondence as independent. Scan
-/// points that fall in one voxel share its Gaussian, so whatever is wrong with that Gaussian
-/// (too few map points, a rough or curved surface, the map's own pose error) moves them
-/// together; and a sensor whose points crowd into few voxels (a lidar beside a wall, the
-/// rest of its view blocked) is then no better determined than those few voxels allow. The
-/// clustered sandwich measures this from the residuals themselves (a cluster-robust
-/// covariance); with independent residuals it equals `sigma^2 H^-1` on average.
+/// Covariance of a registration at `t` clustered by map voxel (see
+/// [`lidarcal_registration::target::clustered_covariance`]).
 pub fn clustered_covariance(
     map: &GaussianMap,
     points: &[Vec3],
@@ -132,54 +88,7 @@ pub fn clustered_covariance(
     t: &Pose,
     p: &VgicpParams,
 ) -> Option<Mat6> {
-    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
-    let tr = t.translation.vector;
-    let max2 = p.max_correspondence_m * p.max_correspondence_m;
-    type Scores = rustc_hash::FxHashMap<[i32; 3], Vec6>;
-    // Fixed chunks, summed in order: the result does not depend on the thread schedule.
-    const CHUNK: usize = 1024;
-    let parts: Vec<(Mat6, Scores)> = points
-        .par_chunks(CHUNK)
-        .zip(covs.par_chunks(CHUNK))
-        .map(|(pts, cs)| {
-            let mut h = Mat6::zeros();
-            let mut scores = Scores::default();
-            for (pt, c) in pts.iter().zip(cs) {
-                let q = r * pt + tr;
-                let Some((key, v)) = map.nearest_keyed(&q) else {
-                    continue;
-                };
-                let e = q - v.mean;
-                let d2 = e.norm_squared();
-                if d2 > max2 {
-                    continue;
-                }
-                let Some(w) = (v.cov + r * c * r.transpose()).try_inverse() else {
-                    continue;
-                };
-                let k = p.kernel().weight(d2);
-                let mut j = nalgebra::Matrix3x6::<f64>::zeros();
-                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                j.fixed_view_mut::<3, 3>(0, 3)
-                    .copy_from(&(-r * so3::hat(pt)));
-                let jtw = j.transpose() * w * k;
-                h += jtw * j;
-                *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
-            }
-            (h, scores)
-        })
-        .collect();
-    let mut h = Mat6::zeros();
-    let mut scores = Scores::default();
-    for (hp, sp) in parts {
-        h += hp;
-        for (key, g) in sp {
-            *scores.entry(key).or_insert_with(Vec6::zeros) += g;
-        }
-    }
-    let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
-    let hinv = h.try_inverse()?;
-    Some(hinv * meat * hinv)
+    lidarcal_registration::target::clustered_covariance(map, points, covs, t, &p.linearization())
 }
 
 /// The scan-to-map match as a least-squares problem for the workspace's solver.

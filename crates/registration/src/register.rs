@@ -9,9 +9,10 @@
 //! `covariance_inflation` for what the Hessian misses (correlated correspondences).
 
 use crate::covariances;
-use crate::factor::{Correspondence, Factor};
+use crate::factor::Factor;
 use crate::index::KdIndex;
-use crate::reduction::{reduce_parallel, reduce_serial, Normal};
+use crate::reduction::Normal;
+use crate::target::{Element, KernelOn, Linearization, Target};
 use lidarcal_core::solver::{
     solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
 };
@@ -121,6 +122,33 @@ pub enum RegistrationError {
     },
 }
 
+impl Target for PreparedCloud {
+    type Key = usize;
+
+    fn correspond(&self, q: &Vec3) -> Option<Element<'_, usize>> {
+        let (j, _) = self.index.nearest(q)?;
+        Some(Element {
+            key: j,
+            mean: &self.points[j],
+            cov: &self.covs[j],
+            normal: Some(&self.normals[j]),
+        })
+    }
+}
+
+impl RegistrationParams {
+    /// How its correspondences become normal equations.
+    pub fn linearization(&self) -> Linearization {
+        Linearization {
+            factor: self.factor,
+            kernel: self.kernel,
+            kernel_on: KernelOn::Mahalanobis,
+            max_correspondence_m: self.max_correspondence_m,
+            parallel: self.parallel,
+        }
+    }
+}
+
 /// Normal equations of `source` against `target` at `t`.
 pub fn linearize(
     target: &PreparedCloud,
@@ -128,44 +156,13 @@ pub fn linearize(
     t: &Pose,
     params: &RegistrationParams,
 ) -> Normal {
-    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
-    let max2 = params.max_correspondence_m * params.max_correspondence_m;
-    let term = |i: usize| {
-        let p = &source.points[i];
-        let tp = r * p + t.translation.vector;
-        let (j, d2) = target.index.nearest(&tp)?;
-        if d2 > max2 {
-            return None;
-        }
-        let c = Correspondence {
-            p,
-            c_p: &source.covs[i],
-            q: &target.points[j],
-            c_q: &target.covs[j],
-            n_q: &target.normals[j],
-        };
-        let lin = params.factor.linearize(&c, &r, &tp);
-        let we = lin.w * lin.e;
-        let s = lin.e.dot(&we);
-        let k = params.kernel.weight(s);
-        let jtw = lin.j.transpose() * lin.w;
-        Some((
-            jtw * lin.j * k,
-            lin.j.transpose() * we * k,
-            s,
-            lin.e.norm_squared(),
-        ))
-    };
-    let one = |i: usize, acc: &mut Normal| {
-        if let Some((h, g, chi2, sq)) = term(i) {
-            acc.add_terms(&h, &g, chi2, sq);
-        }
-    };
-    if params.parallel {
-        reduce_parallel(source.points.len(), one)
-    } else {
-        reduce_serial(source.points.len(), one)
-    }
+    crate::target::linearize(
+        target,
+        &source.points,
+        &source.covs,
+        t,
+        &params.linearization(),
+    )
 }
 
 /// Registration as a least-squares problem for the workspace's solver.

@@ -1,0 +1,265 @@
+//! The seam between a registration and what it registers to: a [`Target`] finds, for a
+//! source point moved into its frame, the element it corresponds to (a point of a kd-tree, a
+//! voxel's Gaussian). The residual, its weight, the robust kernel and the reduction into
+//! normal equations are written once here, for every target: [`linearize`] for the solver,
+//! [`clustered_covariance`] for the estimate's covariance.
+//!
+//! The residual of one correspondence is `e = T p - mu` with Jacobian `J = [R, -R [p]x]` for
+//! the right perturbation `T Exp([rho; phi])`, weighted by the [`Factor`]'s `W`
+//! (GICP: `(C_mu + R C_p R^T)^-1`, Segal et al. 2009; VGICP when `mu`, `C_mu` are a voxel's,
+//! Koide et al. 2021).
+
+use crate::factor::Factor;
+use crate::reduction::{reduce_parallel, reduce_serial, Normal};
+use lidarcal_core::{so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
+use rayon::prelude::*;
+
+/// What a source point corresponds to.
+#[derive(Clone, Copy, Debug)]
+pub struct Element<'a, K> {
+    /// Which element: points that share it share its error (the clustered covariance groups
+    /// by it).
+    pub key: K,
+    /// Its position (a point, a voxel's mean) [m].
+    pub mean: &'a Vec3,
+    /// Its covariance (GICP).
+    pub cov: &'a Mat3,
+    /// Its unit normal (point-to-plane), when it has one.
+    pub normal: Option<&'a Vec3>,
+}
+
+/// A registration target.
+pub trait Target: Sync {
+    /// The key of an element.
+    type Key: Copy + Eq + std::hash::Hash + Send;
+    /// The element the point `q` (target frame) corresponds to, if any.
+    fn correspond(&self, q: &Vec3) -> Option<Element<'_, Self::Key>>;
+}
+
+/// What the robust kernel is applied to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelOn {
+    /// The weighted squared residual `e^T W e`.
+    Mahalanobis,
+    /// The squared distance `|e|^2` (KISS-ICP's choice for its threshold-scaled kernel).
+    Euclidean,
+}
+
+/// How correspondences become normal equations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Linearization {
+    /// The residual's weight.
+    pub factor: Factor,
+    /// The robust kernel.
+    pub kernel: Kernel,
+    /// What the kernel is applied to.
+    pub kernel_on: KernelOn,
+    /// Correspondences farther than this are dropped [m].
+    pub max_correspondence_m: f64,
+    /// Reduce on the rayon pool (equal to the serial sum up to rounding).
+    pub parallel: bool,
+}
+
+/// One correspondence at `(r, tr)`: the residual, its squared length, its weight matrix and
+/// kernel weight; `None` when it has none (too far, no element, a singular weight).
+#[inline]
+fn correspondence<T: Target>(
+    target: &T,
+    lin: &Linearization,
+    r: &Mat3,
+    tr: &Vec3,
+    p: &Vec3,
+    c_p: &Mat3,
+) -> Option<(T::Key, Vec3, f64, Mat3, f64)> {
+    let q = r * p + tr;
+    let el = target.correspond(&q)?;
+    let e = q - el.mean;
+    let d2 = e.norm_squared();
+    if d2 > lin.max_correspondence_m * lin.max_correspondence_m {
+        return None;
+    }
+    let w = match lin.factor {
+        Factor::PointToPoint => Mat3::identity(),
+        Factor::PointToPlane => {
+            let n = el.normal?;
+            n * n.transpose()
+        }
+        Factor::Gicp => (el.cov + r * c_p * r.transpose()).try_inverse()?,
+    };
+    let k = match lin.kernel_on {
+        KernelOn::Euclidean => lin.kernel.weight(d2),
+        KernelOn::Mahalanobis => lin.kernel.weight(e.dot(&(w * e))),
+    };
+    Some((el.key, e, d2, w, k))
+}
+
+/// Normal equations of the source `points` (with covariances) against `target` at `t`
+/// (`target_from_source`).
+pub fn linearize<T: Target>(
+    target: &T,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    lin: &Linearization,
+) -> Normal {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    let one = |i: usize, acc: &mut Normal| {
+        let Some((_, e, d2, w, k)) = correspondence(target, lin, &r, &tr, &points[i], &covs[i])
+        else {
+            return;
+        };
+        // de/d[rho; phi] = [A, B] = [R, -R [p]x], accumulated by blocks.
+        let a = r;
+        let b = -r * so3::hat(&points[i]);
+        let wk = w * k;
+        let wa = wk * a;
+        let wb = wk * b;
+        let haa = a.transpose() * wa;
+        let hab = a.transpose() * wb;
+        let hbb = b.transpose() * wb;
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
+            h += haa;
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
+            h += hab;
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
+            h += hab.transpose();
+        }
+        {
+            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
+            h += hbb;
+        }
+        let we = w * e;
+        let wke = we * k;
+        let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
+        acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
+        acc.chi2 += e.dot(&we);
+        acc.sq += d2;
+        acc.count += 1;
+    };
+    if lin.parallel {
+        reduce_parallel(points.len(), one)
+    } else {
+        reduce_serial(points.len(), one)
+    }
+}
+
+/// Covariance of a registration at `t` that clusters the residuals by target element: the
+/// sandwich `H^-1 M H^-1` with `M = sum_v g_v g_v^T`, `g_v` the sum of the scores
+/// `J_i^T W_i k_i e_i` of the source points matched to element `v`.
+///
+/// The Hessian alone (`sigma^2 H^-1`) counts every correspondence as independent. Source
+/// points that fall on one element (a voxel) share its Gaussian, so whatever is wrong with it
+/// (too few points, a rough or curved surface, the map's own pose error) moves them together;
+/// and a sensor whose points crowd into few elements (a lidar beside a wall, the rest of its
+/// view blocked) is then no better determined than those few allow. The clustered sandwich
+/// measures this from the residuals themselves (a cluster-robust covariance); with independent
+/// residuals it equals `sigma^2 H^-1` on average. `None` when `H` is singular.
+pub fn clustered_covariance<T: Target>(
+    target: &T,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    lin: &Linearization,
+) -> Option<Mat6> {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    type Scores<K> = rustc_hash::FxHashMap<K, Vec6>;
+    // Fixed chunks, summed in order: the result does not depend on the thread schedule.
+    const CHUNK: usize = 1024;
+    let parts: Vec<(Mat6, Scores<T::Key>)> = points
+        .par_chunks(CHUNK)
+        .zip(covs.par_chunks(CHUNK))
+        .map(|(pts, cs)| {
+            let mut h = Mat6::zeros();
+            let mut scores = Scores::default();
+            for (pt, c) in pts.iter().zip(cs) {
+                let Some((key, e, _, w, k)) = correspondence(target, lin, &r, &tr, pt, c) else {
+                    continue;
+                };
+                let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+                j.fixed_view_mut::<3, 3>(0, 3)
+                    .copy_from(&(-r * so3::hat(pt)));
+                let jtw = j.transpose() * w * k;
+                h += jtw * j;
+                *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
+            }
+            (h, scores)
+        })
+        .collect();
+    let mut h = Mat6::zeros();
+    let mut scores = Scores::default();
+    for (hp, sp) in parts {
+        h += hp;
+        for (key, g) in sp {
+            *scores.entry(key).or_insert_with(Vec6::zeros) += g;
+        }
+    }
+    let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
+    let hinv = h.try_inverse()?;
+    Some(hinv * meat * hinv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::se3;
+
+    /// One fixed target point.
+    struct OnePoint(Vec3, Mat3);
+
+    impl Target for OnePoint {
+        type Key = ();
+        fn correspond(&self, _q: &Vec3) -> Option<Element<'_, ()>> {
+            Some(Element {
+                key: (),
+                mean: &self.0,
+                cov: &self.1,
+                normal: None,
+            })
+        }
+    }
+
+    /// The gradient `g = J^T W e` is half the derivative of `e^T W e` along the right
+    /// perturbation (so the Jacobian `[R, -R [p]x]` is right), for point-to-point and GICP.
+    #[test]
+    fn gradient_matches_central_differences_of_the_cost() {
+        let t = se3::exp(&Vec6::new(0.3, -0.2, 0.1, 0.2, 0.5, -0.3));
+        let p = [Vec3::new(1.0, 2.0, -0.5)];
+        let c = [Mat3::from_diagonal(&Vec3::new(0.01, 0.02, 0.005))];
+        let target = OnePoint(Vec3::new(0.5, 0.5, 0.5), Mat3::identity() * 0.03);
+        for factor in [Factor::PointToPoint, Factor::Gicp] {
+            let lin = Linearization {
+                factor,
+                kernel: Kernel::None,
+                kernel_on: KernelOn::Mahalanobis,
+                max_correspondence_m: 100.0,
+                parallel: false,
+            };
+            let n = linearize(&target, &p, &c, &t, &lin);
+            assert_eq!(n.count, 1);
+            let h = 1e-6;
+            for k in 0..6 {
+                let mut d = Vec6::zeros();
+                d[k] = h;
+                let cost = |d: Vec6| linearize(&target, &p, &c, &(t * se3::exp(&d)), &lin).chi2;
+                let num = (cost(d) - cost(-d)) / (2.0 * h);
+                // GICP's weight changes with R too; its derivative is second order here
+                // only in the translation block, so compare that block for GICP.
+                if factor == Factor::PointToPoint || k < 3 {
+                    assert!(
+                        (num - 2.0 * n.g[k]).abs() < 1e-6,
+                        "{factor:?} {k}: {num} {}",
+                        n.g[k]
+                    );
+                }
+            }
+        }
+    }
+}
