@@ -1,22 +1,13 @@
-//! Procedural worlds as triangle meshes, seeded and deterministic.
-//!
-//! The tunnel follows a smooth curved centreline with ramps (so that a robot on its floor
-//! pitches and rolls); its cross-section is a rounded vault of varying width and height with
-//! rough walls, a flat floor, steel ribs, dead-end cross-cuts, a ventilation duct and a pipe
-//! along the walls, and boxes of rubble on the floor. The hall is a flat box room
-//! with pillars, for planar-motion cases.
+//! The procedural mine tunnel: a smooth curved centreline with ramps, a rounded vault of
+//! varying width and height with rough walls, a flat floor, steel ribs, dead-end cross-cuts,
+//! a ventilation duct and a pipe, and rubble.
 
+use super::mesh::{push_box, push_quad, rough};
+use super::World;
 use glam::{vec3a, Vec3A};
 use obvhs::triangle::Triangle;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// A triangle mesh.
-#[derive(Clone, Debug, Default)]
-pub struct World {
-    /// The triangles (world frame, metres).
-    pub triangles: Vec<Triangle>,
-}
 
 /// Parameters of [`World::tunnel`].
 #[derive(Clone, Debug, PartialEq)]
@@ -235,115 +226,6 @@ impl Features {
     }
 }
 
-/// Deterministic roughness at (station, vertex).
-fn rough(seed: u64, i: usize, j: usize) -> f64 {
-    let mut x = seed
-        ^ ((i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
-        ^ ((j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
-    x ^= x >> 33;
-    x = x.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    x ^= x >> 33;
-    (x as f64 / u64::MAX as f64) * 2.0 - 1.0
-}
-
-fn push_quad(tris: &mut Vec<Triangle>, a: Vec3A, b: Vec3A, c: Vec3A, d: Vec3A) {
-    tris.push(Triangle {
-        v0: a,
-        v1: b,
-        v2: c,
-    });
-    tris.push(Triangle {
-        v0: a,
-        v1: c,
-        v2: d,
-    });
-}
-
-/// A tube of `radius` along the tunnel, its centre at `side` x half-width to the left and
-/// `height` x height above the floor of every station (12 sides).
-fn push_tube(
-    tris: &mut Vec<Triangle>,
-    shape: &TunnelShape,
-    params: &TunnelParams,
-    radius: f64,
-    side: f64,
-    height: f64,
-) {
-    const SIDES: usize = 12;
-    let stations = (params.length_m / params.station_m).ceil() as usize + 1;
-    let mut prev: Option<Vec<Vec3A>> = None;
-    for i in 0..stations {
-        let st = shape.station(i as f64 * params.station_m);
-        let c = st.floor_centre
-            + st.left * (side * st.half_width) as f32
-            + Vec3A::Z * (height * st.height) as f32;
-        let ring: Vec<Vec3A> = (0..=SIDES)
-            .map(|k| {
-                let (sa, ca) = (std::f64::consts::TAU * k as f64 / SIDES as f64).sin_cos();
-                c + st.left * (radius * ca) as f32 + Vec3A::Z * (radius * sa) as f32
-            })
-            .collect();
-        if let Some(p) = &prev {
-            for k in 0..SIDES {
-                push_quad(tris, p[k], ring[k], ring[k + 1], p[k + 1]);
-            }
-        }
-        prev = Some(ring);
-    }
-}
-
-/// An axis-aligned box (12 triangles).
-pub fn push_box(tris: &mut Vec<Triangle>, lo: Vec3A, hi: Vec3A) {
-    let c = |x: bool, y: bool, z: bool| {
-        vec3a(
-            if x { hi.x } else { lo.x },
-            if y { hi.y } else { lo.y },
-            if z { hi.z } else { lo.z },
-        )
-    };
-    let faces = [
-        [
-            c(false, false, false),
-            c(true, false, false),
-            c(true, true, false),
-            c(false, true, false),
-        ],
-        [
-            c(false, false, true),
-            c(false, true, true),
-            c(true, true, true),
-            c(true, false, true),
-        ],
-        [
-            c(false, false, false),
-            c(false, false, true),
-            c(true, false, true),
-            c(true, false, false),
-        ],
-        [
-            c(false, true, false),
-            c(true, true, false),
-            c(true, true, true),
-            c(false, true, true),
-        ],
-        [
-            c(false, false, false),
-            c(false, true, false),
-            c(false, true, true),
-            c(false, false, true),
-        ],
-        [
-            c(true, false, false),
-            c(true, false, true),
-            c(true, true, true),
-            c(true, true, false),
-        ],
-    ];
-    for f in faces {
-        push_quad(tris, f[0], f[1], f[2], f[3]);
-    }
-}
-
 impl World {
     /// The tunnel of `seed` (see the module docs).
     pub fn tunnel(params: &TunnelParams, seed: u64) -> (Self, TunnelShape) {
@@ -434,38 +316,37 @@ impl World {
         }
         (Self { triangles: tris }, shape)
     }
+}
 
-    /// A flat hall `length x width x height` with a jittered grid of pillars (planar cases).
-    pub fn hall(length_m: f32, width_m: f32, height_m: f32, seed: u64) -> Self {
-        let mut tris = Vec::new();
-        // Inside-out box: floor, ceiling, four walls.
-        push_box(
-            &mut tris,
-            vec3a(-5.0, -width_m / 2.0, 0.0),
-            vec3a(length_m, width_m / 2.0, height_m),
-        );
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut x = 0.0f32;
-        while x < length_m - 3.0 {
-            let mut y = -width_m / 2.0 + 2.0;
-            while y < width_m / 2.0 - 2.0 {
-                // Pillars stand clear of the 5 m lane along the centreline the robot drives.
-                if rng.gen::<f32>() < 0.5 && (y + 2.8 < -2.5 || y > 2.5) {
-                    let (px, py, w) = (
-                        x + rng.gen_range(0.0..2.0),
-                        y + rng.gen_range(0.0..2.0),
-                        rng.gen_range(0.3..0.8),
-                    );
-                    push_box(
-                        &mut tris,
-                        vec3a(px, py, 0.0),
-                        vec3a(px + w, py + w, height_m),
-                    );
-                }
-                y += 5.0;
+/// A tube of `radius` along the tunnel, its centre at `side` x half-width to the left and
+/// `height` x height above the floor of every station (12 sides).
+fn push_tube(
+    tris: &mut Vec<Triangle>,
+    shape: &TunnelShape,
+    params: &TunnelParams,
+    radius: f64,
+    side: f64,
+    height: f64,
+) {
+    const SIDES: usize = 12;
+    let stations = (params.length_m / params.station_m).ceil() as usize + 1;
+    let mut prev: Option<Vec<Vec3A>> = None;
+    for i in 0..stations {
+        let st = shape.station(i as f64 * params.station_m);
+        let c = st.floor_centre
+            + st.left * (side * st.half_width) as f32
+            + Vec3A::Z * (height * st.height) as f32;
+        let ring: Vec<Vec3A> = (0..=SIDES)
+            .map(|k| {
+                let (sa, ca) = (std::f64::consts::TAU * k as f64 / SIDES as f64).sin_cos();
+                c + st.left * (radius * ca) as f32 + Vec3A::Z * (radius * sa) as f32
+            })
+            .collect();
+        if let Some(p) = &prev {
+            for k in 0..SIDES {
+                push_quad(tris, p[k], ring[k], ring[k + 1], p[k + 1]);
             }
-            x += 5.0;
         }
-        Self { triangles: tris }
+        prev = Some(ring);
     }
 }

@@ -1,0 +1,89 @@
+//! Taking a match: the motion's covariance (clustered residuals, inflation, rival matches, an
+//! unfinished iteration), whether the scan enters the map, and the motion models' update.
+
+use super::{FrameResult, Matched, Odometry, OdometryError, PreparedScan};
+use crate::vgicp::clustered_covariance;
+use lidarcal_core::{se3, Mat6, Pose};
+
+/// Weight of the newest motion in the smoothed deskew velocity.
+const DESKEW_SMOOTHING: f64 = 0.5;
+
+impl Odometry {
+    /// Take a match: the pose, its covariance, the map and the motion models.
+    pub(super) fn accept(
+        &mut self,
+        scan: PreparedScan,
+        matched: Matched,
+        last: &Pose,
+    ) -> Result<FrameResult, OdometryError> {
+        let PreparedScan { points, covs } = scan;
+        let Matched { m, spread } = matched;
+        // The registration's parameters, before this match updates the threshold.
+        let fine_params = self.fine_params(self.threshold.sigma_m());
+        let last = *last;
+        let prediction = last * self.last_motion;
+        // Renormalise: the odometry recursion (prediction from the last motion, motion from the
+        // last pose) amplifies a quaternion's rounding error by 1 + sqrt(2) per frame.
+        let mut pose = m.world_from_sensor;
+        pose.rotation.renormalize();
+        let mut motion = last.inverse() * pose;
+        motion.rotation.renormalize();
+        self.threshold
+            .update(&(prediction.inverse() * pose), &motion);
+        // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
+        // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
+        let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
+            .unwrap_or_else(|| {
+                let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
+                lidarcal_core::covariance_from_information(&m.information) * sigma2
+            });
+        // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
+        // the iteration limit stopped a match that still moved, its last step (an oscillating
+        // match is uncertain by about that much).
+        let unconverged = if m.converged {
+            Mat6::zeros()
+        } else {
+            m.last_step * m.last_step.transpose()
+        };
+        let covariance = base * self.params.covariance_inflation + spread + unconverged;
+        // A doubtful match (rivals that ended elsewhere, an iteration that still moved) is
+        // kept out of the map: a pose a few degrees off would otherwise put a tilted copy of
+        // the walls into the map, and the next scans would match it (on the simulated tunnel
+        // that is how the occluded lidar's worst drift came about).
+        let doubt_rad = (spread + unconverged)
+            .fixed_view::<3, 3>(3, 3)
+            .trace()
+            .max(0.0)
+            .sqrt();
+        let in_map = !(self.params.doubtful_match_deg > 0.0
+            && doubt_rad > self.params.doubtful_match_deg.to_radians());
+        if in_map {
+            self.map.insert(&points, &covs, &pose);
+            self.map
+                .prune(&pose.translation.vector, self.params.max_range_m);
+            if self.params.coarse_voxel_m > 0.0 {
+                self.coarse.insert(&points, &covs, &pose);
+                self.coarse
+                    .prune(&pose.translation.vector, self.params.max_range_m);
+            }
+        }
+        self.last_motion = motion;
+        // Deskew with a smoothed velocity, updated only by converged matches that are in the
+        // map, so that one poor estimate does not distort the next sweep and feed on itself.
+        if m.converged && in_map {
+            self.deskew_xi =
+                self.deskew_xi * (1.0 - DESKEW_SMOOTHING) + se3::log(&motion) * DESKEW_SMOOTHING;
+        }
+        self.last_pose = Some(pose);
+        Ok(FrameResult {
+            world_from_sensor: pose,
+            motion,
+            covariance,
+            points: points.len(),
+            correspondences: m.count,
+            converged: m.converged,
+            iterations: m.iterations,
+            in_map,
+        })
+    }
+}

@@ -1,0 +1,202 @@
+//! The odometry loop (KISS-ICP's `RegisterFrame`, with VGICP correspondences), in three
+//! parts along its seams:
+//!
+//! * [`prepare`]: range filter, downsampling, point covariances and deskewing of a scan;
+//! * [`matching`]: the scan-to-map match from the constant-velocity prediction, coarse to fine
+//!   when it is poor, with rival matches;
+//! * [`admission`]: the motion's covariance and whether the scan enters the map.
+//!
+//! This file holds the state and the per-scan entry points that run them in order.
+
+mod admission;
+mod matching;
+mod prepare;
+
+use crate::adaptive_threshold::AdaptiveThreshold;
+use crate::deskew::deskew_to;
+use crate::gaussian_map::GaussianMap;
+pub use crate::params::OdometryParams;
+use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3};
+
+/// What one scan gave.
+#[derive(Clone, Debug)]
+pub struct FrameResult {
+    /// `world_from_sensor` at this scan (the first scan is the world).
+    pub world_from_sensor: Pose,
+    /// `previous_from_current`.
+    pub motion: Pose,
+    /// Covariance of `motion` (x y z rx ry rz, right perturbation); zero for the first scan.
+    pub covariance: Mat6,
+    /// Scan points used after downsampling.
+    pub points: usize,
+    /// Correspondences with the map.
+    pub correspondences: usize,
+    /// Registration converged.
+    pub converged: bool,
+    /// Fine registration iterations.
+    pub iterations: usize,
+    /// The scan was added to the map (false when its match was doubtful, see
+    /// [`OdometryParams::doubtful_match_deg`]).
+    pub in_map: bool,
+}
+
+/// Why a scan could not be registered.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum OdometryError {
+    /// Too few points survive the range filter and downsampling.
+    #[error("scan has only {0} usable points after range filtering and downsampling (need {MIN_POINTS})")]
+    TooFewPoints(usize),
+    /// Too few scan points fall in map voxels.
+    #[error("only {0} correspondences with the map (need {MIN_POINTS}): the scan does not overlap the previous ones (a jump, or a wrong scan)")]
+    LostTrack(usize),
+}
+
+/// A downsampled scan with its point covariances, ready to register.
+#[derive(Clone, Debug, Default)]
+pub struct PreparedScan {
+    /// Points (sensor frame) [m].
+    pub points: Vec<Vec3>,
+    /// Regularised point covariances.
+    pub covs: Vec<lidarcal_core::Mat3>,
+}
+
+/// A registration and what its Hessian cannot see.
+pub(crate) struct Matched {
+    pub(crate) m: crate::vgicp::MapMatch,
+    /// Outer products of the offsets to rival matches (other starts that matched nearly as
+    /// many points but ended elsewhere), added to the motion's covariance.
+    pub(crate) spread: Mat6,
+}
+
+/// Fewest scan points, and fewest correspondences with the map, a registration rests on: a
+/// 6-DoF match needs several points on each of at least three non-parallel surfaces, and
+/// below about 50 downsampled points a scan has lost most of its view (an empty or blocked
+/// scan), so its covariance would mean nothing.
+pub const MIN_POINTS: usize = 50;
+
+/// The re-deskewed registration replaces the first when it converged on at least this
+/// fraction of the first's correspondences (fewer: the new deskew moved points off the map).
+const REDESKEW_KEEP_FRACTION: f64 = 0.9;
+
+/// Odometry state for one lidar.
+pub struct Odometry {
+    params: OdometryParams,
+    map: GaussianMap,
+    coarse: GaussianMap,
+    threshold: AdaptiveThreshold,
+    last_pose: Option<Pose>,
+    last_motion: Pose,
+    /// Smoothed sweep motion used for deskewing (tangent, right perturbation).
+    deskew_xi: lidarcal_core::Vec6,
+}
+
+impl Odometry {
+    /// A fresh odometry.
+    pub fn new(params: OdometryParams) -> Self {
+        let map = GaussianMap::new(params.map_voxel_m, params.max_points_per_voxel);
+        let coarse = GaussianMap::new(
+            params.coarse_voxel_m.max(params.map_voxel_m),
+            params.max_points_per_voxel * 9,
+        );
+        let threshold = AdaptiveThreshold::new(
+            params.initial_threshold_m,
+            params.min_motion_m,
+            params.max_range_m,
+        );
+        Self {
+            params,
+            map,
+            coarse,
+            threshold,
+            last_pose: None,
+            last_motion: Pose::identity(),
+            deskew_xi: lidarcal_core::Vec6::zeros(),
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &OdometryParams {
+        &self.params
+    }
+
+    /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences).
+    ///
+    /// A scan with per-point times is deskewed twice: first with the smoothed velocity of the
+    /// earlier scans, then, once registered, with the motion just estimated for this scan
+    /// (the velocity one scan period later than KISS-ICP's constant-velocity guess), and
+    /// registered again from there.
+    pub fn process(&mut self, cloud: &PointCloud) -> Result<FrameResult, OdometryError> {
+        let scan = self.deskew_and_prepare(cloud, &self.deskew_xi);
+        let (Some(last), Some(_), true) = (self.last_pose, &cloud.time_s, self.params.deskew)
+        else {
+            return self.process_prepared(scan);
+        };
+        let first = self.match_scan(&scan, &last)?;
+        let xi = se3::log(&(last.inverse() * first.m.world_from_sensor));
+        let again = self.deskew_and_prepare(cloud, &xi);
+        let sigma = self.threshold.sigma_m();
+        let second = self.fine(
+            &again.points,
+            &again.covs,
+            &first.m.world_from_sensor,
+            sigma,
+        );
+        if second.converged && second.count as f64 >= REDESKEW_KEEP_FRACTION * first.m.count as f64
+        {
+            let second = Matched {
+                m: second,
+                spread: first.spread,
+            };
+            self.accept(again, second, &last)
+        } else {
+            self.accept(scan, first, &last)
+        }
+    }
+
+    /// Register a scan deskewed with a known motion over its sweep (`Log` of start-to-end,
+    /// right perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass:
+    /// one registration, no constant-velocity guess.
+    pub fn process_with_sweep_motion(
+        &mut self,
+        cloud: &PointCloud,
+        sweep_motion: &lidarcal_core::Vec6,
+    ) -> Result<FrameResult, OdometryError> {
+        let scan = match &cloud.time_s {
+            Some(t) if self.params.deskew => Self::prepare_points(
+                &self.params,
+                &deskew_to(&cloud.points, t, sweep_motion, 0.5),
+            ),
+            _ => Self::prepare(&self.params, cloud),
+        };
+        self.process_prepared(scan)
+    }
+
+    /// Register a scan prepared by [`Odometry::prepare`].
+    pub fn process_prepared(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
+        let Some(last) = self.last_pose else {
+            return self.first_scan(scan);
+        };
+        let m = self.match_scan(&scan, &last)?;
+        self.accept(scan, m, &last)
+    }
+
+    fn first_scan(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
+        let PreparedScan { points, covs } = scan;
+        if points.len() < MIN_POINTS {
+            return Err(OdometryError::TooFewPoints(points.len()));
+        }
+        self.map.insert(&points, &covs, &Pose::identity());
+        self.coarse.insert(&points, &covs, &Pose::identity());
+        self.last_pose = Some(Pose::identity());
+        Ok(FrameResult {
+            world_from_sensor: Pose::identity(),
+            motion: Pose::identity(),
+            covariance: Mat6::zeros(),
+            points: points.len(),
+            correspondences: 0,
+            iterations: 0,
+            converged: true,
+            in_map: true,
+        })
+    }
+}
