@@ -4,6 +4,10 @@
 //! prediction's recent errors (KISS-ICP sec. III-C). The map is a hash of voxels, each holding
 //! the Gaussian of its points (mean and averaged GICP covariance, as in VGICP, Koide et al.
 //! 2021), so that a correspondence is one hash lookup instead of a neighbour search.
+//!
+//! Two entry points: [`run_sequence`] for a whole recording (reading ahead on a second
+//! thread, stamping each pose at its sweep's middle, and the second deskewing pass), and
+//! [`Odometry::process`] for one online pass, scan by scan.
 
 pub mod adaptive_threshold;
 pub mod deskew;

@@ -78,7 +78,8 @@ pub const MIN_POINTS: usize = 50;
 /// fraction of the first's correspondences (fewer: the new deskew moved points off the map).
 const REDESKEW_KEEP_FRACTION: f64 = 0.9;
 
-/// Odometry state for one lidar.
+/// Odometry state for one lidar: one online pass, [`Odometry::process`] per scan (a whole
+/// recording goes through [`crate::run_sequence`]).
 pub struct Odometry {
     params: OdometryParams,
     map: GaussianMap,
@@ -156,7 +157,7 @@ impl Odometry {
     /// Register a scan deskewed with a known motion over its sweep (`Log` of start-to-end,
     /// right perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass:
     /// one registration, no constant-velocity guess.
-    pub fn process_with_sweep_motion(
+    pub(crate) fn process_with_sweep_motion(
         &mut self,
         cloud: &PointCloud,
         sweep_motion: &lidarcal_core::Vec6,
@@ -172,7 +173,10 @@ impl Odometry {
     }
 
     /// Register a scan prepared by [`Odometry::prepare`].
-    pub fn process_prepared(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
+    pub(crate) fn process_prepared(
+        &mut self,
+        scan: PreparedScan,
+    ) -> Result<FrameResult, OdometryError> {
         let Some(last) = self.last_pose else {
             return self.first_scan(scan);
         };

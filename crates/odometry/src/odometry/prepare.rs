@@ -12,7 +12,7 @@ impl Odometry {
     /// The instant a scan's pose refers to, relative to the scan's per-point time origin: the
     /// sweep's middle when the scan is deskewed (see [`crate::deskew`]), else `None` (the
     /// stamp).
-    pub fn sweep_middle_s(params: &OdometryParams, cloud: &PointCloud) -> Option<f64> {
+    pub(crate) fn sweep_middle_s(params: &OdometryParams, cloud: &PointCloud) -> Option<f64> {
         let t = cloud.time_s.as_ref().filter(|_| params.deskew)?;
         let (lo, hi) = t
             .iter()
@@ -25,13 +25,13 @@ impl Odometry {
 
     /// Whether this scan must be deskewed with the current motion (so it cannot be prepared
     /// ahead of time).
-    pub fn needs_deskew(params: &OdometryParams, cloud: &PointCloud) -> bool {
+    pub(crate) fn needs_deskew(params: &OdometryParams, cloud: &PointCloud) -> bool {
         params.deskew && cloud.time_s.is_some()
     }
 
     /// Range filter, downsampling and point covariances of a scan that needs no deskewing:
     /// independent of the odometry state, so it can run ahead on another thread.
-    pub fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
+    pub(crate) fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
         Self::prepare_points(params, &cloud.points)
     }
 
@@ -64,7 +64,7 @@ impl Odometry {
     }
 
     /// The time a scan's sweep spans (first to last finite per-point time) [s], if it has times.
-    pub fn sweep_span_s(cloud: &PointCloud) -> Option<f64> {
+    pub(crate) fn sweep_span_s(cloud: &PointCloud) -> Option<f64> {
         let t = cloud.time_s.as_ref()?;
         let (lo, hi) = t
             .iter()
