@@ -119,20 +119,42 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "{}",
         text(&o)
     );
-    // A truncated scan is an error naming it.
+    // A truncated scan is skipped with a warning naming it; the run goes on.
     std::fs::write(dir.path().join("000005.bin"), &scan[..scan.len() - 3]).unwrap();
-    let o = lidarcal(&[
-        "odometry",
-        "--scans",
-        s(dir.path()),
-        "--rate",
-        "10",
-        "--out",
-        s(&out),
-        "--quiet",
-    ]);
+    let run = || {
+        lidarcal(&[
+            "odometry",
+            "--scans",
+            s(dir.path()),
+            "--rate",
+            "10",
+            "--out",
+            s(&out),
+            "--quiet",
+        ])
+    };
+    let o = run();
     assert!(
-        !o.status.success() && text(&o).contains("000005.bin") && text(&o).contains("truncated"),
+        o.status.success()
+            && text(&o).contains("1 scans could not be read and were skipped")
+            && text(&o).contains("000005.bin")
+            && text(&o).contains("truncated"),
+        "{}",
+        text(&o)
+    );
+    // A folder that is mostly damaged is refused, naming the first bad file.
+    let names: Vec<std::path::PathBuf> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+        .collect();
+    for p in names.iter().take(names.len() * 2 / 3 + 1) {
+        std::fs::write(p, [1u8, 2, 3]).unwrap();
+    }
+    let o = run();
+    assert!(
+        !o.status.success() && text(&o).contains("scans could not be read (first:"),
         "{}",
         text(&o)
     );

@@ -91,7 +91,17 @@ pub struct OdometryRun {
     /// Scans whose per-point times were neither relative to the scan nor near its stamp:
     /// stamped at the scan's stamp.
     pub unrelated_times: usize,
+    /// Scans that could not be read (truncated, damaged): their indices and the first
+    /// reader's message. They are skipped; see [`MAX_UNREADABLE_FRACTION`].
+    pub unreadable: Vec<usize>,
+    /// The reader's message for the first unreadable scan.
+    pub first_unreadable: Option<String>,
 }
+
+/// A run fails when more than this fraction of its scans cannot be read: one damaged file in
+/// a long recording is skipped (counted), but a folder that is mostly unreadable is the wrong
+/// folder or format, and an odometry over its remnants would mean nothing.
+pub const MAX_UNREADABLE_FRACTION: f64 = 0.5;
 
 impl OdometryRun {
     /// Frames whose match was doubtful and so were kept out of the map.
@@ -103,14 +113,15 @@ impl OdometryRun {
 /// Why a sequence could not be run.
 #[derive(Debug, thiserror::Error)]
 pub enum SequenceError {
-    /// A scan could not be read.
-    #[error("{name}: {source}")]
-    Read {
-        /// The scan's name.
-        name: String,
-        /// The reader's error.
-        #[source]
-        source: ScanReadError,
+    /// Most scans could not be read.
+    #[error("{unreadable} of {total} scans could not be read (first: {first}): the folder does not hold scans of a format lidarcal reads, or its files are damaged")]
+    Unreadable {
+        /// Scans that could not be read.
+        unreadable: usize,
+        /// All scans.
+        total: usize,
+        /// The reader's message for the first of them.
+        first: String,
     },
     /// The reader thread stopped without an error (it panicked).
     #[error("the scan reader stopped at scan {0}")]
@@ -185,26 +196,18 @@ fn pass(
 ) -> Result<OdometryRun, SequenceError> {
     let n = source.len();
     std::thread::scope(|scope| {
-        let (tx, rx) =
-            std::sync::mpsc::sync_channel::<Result<(Item, usize), SequenceError>>(READ_AHEAD);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(Item, usize), String>>(READ_AHEAD);
         scope.spawn(move || {
             for k in 0..n {
-                let item = source
-                    .read(k)
-                    .map_err(|e| SequenceError::Read {
-                        name: source.name(k),
-                        source: e,
-                    })
-                    .map(|scan| {
-                        let item = if Odometry::needs_deskew(params, &scan.cloud) {
-                            Item::Raw(Box::new(scan.cloud))
-                        } else {
-                            Item::Ready(Box::new(Odometry::prepare(params, &scan.cloud)))
-                        };
-                        (item, scan.non_finite_dropped)
-                    });
-                let failed = item.is_err();
-                if tx.send(item).is_err() || failed {
+                let item = source.read(k).map_err(|e| e.to_string()).map(|scan| {
+                    let item = if Odometry::needs_deskew(params, &scan.cloud) {
+                        Item::Raw(Box::new(scan.cloud))
+                    } else {
+                        Item::Ready(Box::new(Odometry::prepare(params, &scan.cloud)))
+                    };
+                    (item, scan.non_finite_dropped)
+                });
+                if tx.send(item).is_err() {
                     return;
                 }
             }
@@ -216,7 +219,14 @@ fn pass(
         };
         for k in 0..n {
             progress(k + 1);
-            let (item, dropped) = rx.recv().map_err(|_| SequenceError::ReaderStopped(k))??;
+            let (item, dropped) = match rx.recv().map_err(|_| SequenceError::ReaderStopped(k))? {
+                Ok(read) => read,
+                Err(message) => {
+                    out.unreadable.push(k);
+                    out.first_unreadable.get_or_insert(message);
+                    continue;
+                }
+            };
             out.non_finite_points += dropped;
             let mut stamp = source.stamp_s(k);
             let result = match item {
@@ -249,6 +259,13 @@ fn pass(
                 Err(OdometryError::TooFewPoints(_)) => out.too_few_points.push(k),
                 Err(OdometryError::LostTrack(_)) => out.lost_track.push(k),
             }
+        }
+        if out.unreadable.len() as f64 > MAX_UNREADABLE_FRACTION * n as f64 {
+            return Err(SequenceError::Unreadable {
+                unreadable: out.unreadable.len(),
+                total: n,
+                first: out.first_unreadable.clone().unwrap_or_default(),
+            });
         }
         Ok(out)
     })

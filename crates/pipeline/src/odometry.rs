@@ -84,6 +84,13 @@ fn output(
         let n = run.unrelated_times;
         diagnostics.warn(n, format!("{n} scans carry per-point times neither relative to the scan (under {} s) nor within {} s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle", lidarcal_odometry::sequence::RELATIVE_TIME_LIMIT_S, lidarcal_odometry::sequence::ABSOLUTE_TIME_AGREEMENT_S));
     }
+    if let Some(first) = &run.first_unreadable {
+        let n = run.unreadable.len();
+        diagnostics.warn(
+            n,
+            format!("{n} scans could not be read and were skipped (first: {first})"),
+        );
+    }
     if run.non_finite_points > 0 {
         let n = run.non_finite_points;
         diagnostics.warn(n, format!("{n} NaN/inf points dropped"));
