@@ -287,3 +287,33 @@ fn real_files_of_every_format() {
         "98 lines, 11 repeated stamps"
     );
 }
+
+#[test]
+fn scans_bags_and_results_passed_as_trajectories_say_what_they_are() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, bytes, expected) in [
+        (
+            "scan.pcd",
+            b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\n".to_vec(),
+            "PCD point cloud, a scan, not a trajectory",
+        ),
+        (
+            "cloud.txt",
+            b"ply\nformat ascii 1.0\n".to_vec(),
+            "PLY point cloud",
+        ),
+        ("run.bag", b"#ROSBAG V2.0\n\x01\x02".to_vec(), "ROS1 bag"),
+        ("run.mcap", b"\x89MCAP0\r\n".to_vec(), "MCAP"),
+        ("run.db3", b"SQLite format 3\0".to_vec(), "ROS2 bag (.db3)"),
+        (
+            "result.json",
+            b"{\n \"parent_frame\": \"a\"\n}".to_vec(),
+            "result.json?",
+        ),
+    ] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        let e = read_trajectory(&path, None, None).unwrap_err().to_string();
+        assert!(e.contains(expected) && e.contains(name), "{name}: {e}");
+    }
+}

@@ -16,7 +16,7 @@ mod euroc;
 mod kitti;
 mod tum;
 
-use crate::lines::{data_lines, invalid, parse_error, read_text};
+use crate::lines::{data_lines, invalid, parse_error};
 use crate::IoError;
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{Pose, Trajectory};
@@ -188,6 +188,48 @@ pub(crate) fn pose_from_quaternion(
     ))
 }
 
+/// The other kinds of file a user may pass as a trajectory by mistake, told by their magic
+/// bytes or extension: an error that says what the file is and where it goes instead.
+fn not_a_trajectory(path: &Path, bytes: &[u8]) -> Option<IoError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let head = &bytes[..bytes.len().min(64)];
+    let text_head = String::from_utf8_lossy(head);
+    let scan = "a scan, not a trajectory: give a folder of scans to the odometry, which writes the trajectory and its motion covariances";
+    let bag = "not a trajectory file: reading its pose or odometry topics is not supported yet; export them as TUM (`t x y z qx qy qz qw`)";
+    let what = if text_head.starts_with("# .PCD")
+        || text_head.starts_with("VERSION .")
+        || ext.as_deref() == Some("pcd")
+    {
+        format!("this is a PCD point cloud, {scan}")
+    } else if head.starts_with(b"ply\n")
+        || head.starts_with(b"ply\r\n")
+        || ext.as_deref() == Some("ply")
+    {
+        format!("this is a PLY point cloud, {scan}")
+    } else if head.starts_with(b"#ROSBAG V2.0") || ext.as_deref() == Some("bag") {
+        format!("this is a ROS1 bag, {bag}")
+    } else if head.starts_with(b"\x89MCAP") || ext.as_deref() == Some("mcap") {
+        format!("this is an MCAP (ROS2) bag, {bag}")
+    } else if head.starts_with(b"SQLite format 3\0") || ext.as_deref() == Some("db3") {
+        format!("this is a ROS2 bag (.db3), {bag}")
+    } else if text_head.trim_start().starts_with('{') {
+        "this is a JSON file (a result.json?), not a trajectory; a result.json is a prior"
+            .to_string()
+    } else if ext.as_deref() == Some("bin")
+        && bytes.len() % 16 == 0
+        && !bytes.is_empty()
+        && bytes.iter().take(256).any(|b| !b.is_ascii())
+    {
+        format!("this looks like a KITTI .bin point cloud, {scan}")
+    } else {
+        return None;
+    };
+    Some(crate::lines::invalid(path, what))
+}
+
 /// Read a trajectory. `format` overrides detection; `kitti_times` is the times file of a
 /// KITTI pose file (one time in seconds per line).
 pub fn read_trajectory(
@@ -195,7 +237,14 @@ pub fn read_trajectory(
     format: Option<TrajectoryFormat>,
     kitti_times: Option<&Path>,
 ) -> Result<(Trajectory, TrajectoryReport), IoError> {
-    let text = read_text(path)?;
+    let bytes = std::fs::read(path).map_err(|source| IoError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if let Some(e) = not_a_trajectory(path, &bytes) {
+        return Err(e);
+    }
+    let text = String::from_utf8_lossy(&bytes).into_owned();
     let times = kitti_times
         .map(|t| kitti::read_times(t).map(|v| (t, v)))
         .transpose()?;
