@@ -317,3 +317,33 @@ fn scans_bags_and_results_passed_as_trajectories_say_what_they_are() {
         assert!(e.contains(expected) && e.contains(name), "{name}: {e}");
     }
 }
+
+#[test]
+fn a_prior_needs_only_a_translation_and_a_rotation() {
+    use lidarcal_io::result_json::read_pose_prior;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("prior.json");
+    std::fs::write(
+        &p,
+        r#"{"translation_m": [0.1, 0.2, 0.3], "rotation_xyzw": [0, 0, 0, 1]}"#,
+    )
+    .unwrap();
+    let prior = read_pose_prior(&p).unwrap();
+    assert_eq!(prior.parent_from_child.translation.vector.z, 0.3);
+    assert!(prior.covariance.is_none());
+    std::fs::write(&p, r#"{"translation_m": [0.1, 0.2, 0.3]}"#).unwrap();
+    let e = read_pose_prior(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("a prior needs at least") && e.contains("prior.json"),
+        "{e}"
+    );
+    std::fs::write(
+        &p,
+        r#"{"translation_m": [0.1, 0.2, 0.3], "rotation_xyzw": [0, 0, 0, 3]}"#,
+    )
+    .unwrap();
+    assert!(read_pose_prior(&p)
+        .unwrap_err()
+        .to_string()
+        .contains("norm 3.0000"));
+}

@@ -169,18 +169,12 @@ pub fn calibrate_pair(
     })
 }
 
-/// A prior from a `result.json`: its pose, and its covariance when positive definite.
+/// A prior from a `result.json` (or any JSON with at least `translation_m` and
+/// `rotation_xyzw`): its pose, and its covariance when given and positive definite.
 pub fn read_prior(path: &Path) -> Result<Prior, PipelineError> {
-    let res = lidarcal_io::result_json::read_result(path)?;
-    let pose = res.parent_from_child().ok_or_else(|| {
-        PipelineError::Input(format!(
-            "{}: the prior has an unusable pose",
-            path.display()
-        ))
-    })?;
-    let cov = res.covariance_matrix();
+    let p = lidarcal_io::result_json::read_pose_prior(path)?;
     Ok(Prior {
-        a_from_b: pose,
-        covariance: cov.cholesky().is_some().then_some(cov),
+        a_from_b: p.parent_from_child,
+        covariance: p.covariance.filter(|c| c.cholesky().is_some()),
     })
 }
