@@ -207,6 +207,28 @@ fn bad_inputs_give_clear_errors() {
         "{}",
         text(&o)
     );
+    // An output in a missing folder is refused before any work, and an OS error is told once.
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--out",
+        "/no/such/dir/r.json",
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("the folder /no/such/dir does not exist"),
+        "{}",
+        text(&o)
+    );
+    let o = lidarcal(&["handeye", "--a", "/no/such/a.tum", "--b", s(&b)]);
+    assert_eq!(
+        text(&o).matches("No such file or directory").count(),
+        1,
+        "{}",
+        text(&o)
+    );
     // Malformed line.
     let bad = dir.path().join("bad.tum");
     std::fs::write(

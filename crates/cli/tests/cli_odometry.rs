@@ -229,6 +229,19 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "{}",
         text(&o)
     );
+    // Outputs in a missing folder are refused before any work.
+    let o = lidarcal(&[
+        "odometry",
+        "--scans",
+        s(dir.path()),
+        "--out",
+        "/no/such/dir/a.tum",
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("the folder /no/such/dir does not exist"),
+        "{}",
+        text(&o)
+    );
     let o = lidarcal(&[
         "odometry",
         "--scans",

@@ -209,6 +209,9 @@ fn name_the_flag(e: PipelineError) -> anyhow::Error {
 
 /// Run the command.
 pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
+    if let Some(out) = &args.out {
+        super::check_output("--out", out)?;
+    }
     let config = config_of(args, matches)?;
     let format = parse_format(&args.format)?;
     let files =

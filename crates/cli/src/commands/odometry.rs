@@ -34,6 +34,10 @@ pub struct OdometryArgs {
 
 /// Run the command.
 pub fn run(args: &OdometryArgs) -> Result<()> {
+    super::check_output("--out", &args.out)?;
+    if let Some(c) = &args.cov_out {
+        super::check_output("--cov-out", c)?;
+    }
     let params = match &args.config {
         Some(p) => Config::read_odometry(p)?,
         None => OdometryParams::default(),
