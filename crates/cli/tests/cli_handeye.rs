@@ -424,3 +424,79 @@ fn pair_interval_spaces_the_motion_pairs() {
         text(&o)
     );
 }
+
+#[test]
+fn mis_scaled_covariances_are_named_as_the_likely_cause() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, ca, cb] = write_case(dir.path(), MotionProfile::Smooth6Dof, 150, 0.0);
+    // Covariances 1e4 too small (a standard deviation 100x too small: metres taken for
+    // centimetres, say).
+    for path in [&ca, &cb] {
+        let rows: Vec<StampedCovariance> = lidarcal_io::covariance::read_covariances(path)
+            .unwrap()
+            .into_iter()
+            .map(|r| StampedCovariance {
+                covariance: r.covariance * 1e-4,
+                ..r
+            })
+            .collect();
+        write_covariances(path, &rows).unwrap();
+    }
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&cb),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("what the given motion covariances predict")
+            && text(&o).contains("other units"),
+        "{}",
+        text(&o)
+    );
+    // ... and result.json carries it.
+    let out = dir.path().join("r.json");
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&cb),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success());
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        json["warnings"][0]
+            .as_str()
+            .unwrap()
+            .contains("covariances predict"),
+        "{json}"
+    );
+    // As given, no such warning.
+    let [a, b, ca, cb] = write_case(dir.path(), MotionProfile::Smooth6Dof, 150, 0.0);
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a),
+        "--b",
+        s(&b),
+        "--cov-a",
+        s(&ca),
+        "--cov-b",
+        s(&cb),
+    ]);
+    assert!(!text(&o).contains("covariances predict"), "{}", text(&o));
+}

@@ -122,6 +122,9 @@ pub struct CalibrationResult {
     /// The initial guess (where unobservable directions are held when no prior is given).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_guess: Option<PoseJson>,
+    /// What the run skipped, fixed or doubted (the summary's warnings), for a reader of the file.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl CalibrationResult {
@@ -144,6 +147,7 @@ impl CalibrationResult {
             pairs: PairCounts::default(),
             loop_consistency: LoopConsistency::default(),
             initial_guess: None,
+            warnings: Vec::new(),
         }
     }
 

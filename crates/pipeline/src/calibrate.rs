@@ -17,6 +17,10 @@ use std::path::{Path, PathBuf};
 /// rows are written with the poses' own stamps, so only rounding separates them.
 const COVARIANCE_STAMP_TOL_S: f64 = 1e-6;
 
+/// A variance factor outside this range means the given covariances do not describe the
+/// motions (an odometry's stated covariance is rarely more than 4x off in standard deviation).
+const VARIANCE_FACTOR_PLAUSIBLE: (f64, f64) = (0.05, 20.0);
+
 /// One sensor's motion: a trajectory and, if known, the covariance of each motion.
 #[derive(Clone, Debug)]
 pub struct Track {
@@ -158,6 +162,14 @@ pub fn calibrate_pair(
         )
     {
         diagnostics.warn(1, "covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead");
+    }
+    if let lidarcal_handeye::noise::NoiseModel::Given {
+        variance_factor, ..
+    } = solution.noise
+    {
+        if !(VARIANCE_FACTOR_PLAUSIBLE.0..=VARIANCE_FACTOR_PLAUSIBLE.1).contains(&variance_factor) {
+            diagnostics.warn(1, format!("the residuals are {variance_factor:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
+        }
     }
     if !solution.converged {
         diagnostics.warn(1, format!("the hand-eye refinement stopped at its iteration limit (handeye.lm.max_iterations = {}) before converging: the estimate is the best found, and its uncertainty may be understated", config.handeye.lm.max_iterations));

@@ -4,8 +4,13 @@ use lidarcal_core::result::{LoopConsistency, Observability, PoseJson, Unobservab
 use lidarcal_core::CalibrationResult;
 use lidarcal_handeye::HandEyeSolution;
 
-/// Fill the result schema from a solution (its frames name parent and child).
-pub fn to_result(sol: &HandEyeSolution, method: &str) -> CalibrationResult {
+/// Fill the result schema from a solution (its frames name parent and child) and the run's
+/// warnings.
+pub fn to_result(
+    sol: &HandEyeSolution,
+    method: &str,
+    diagnostics: &crate::Diagnostics,
+) -> CalibrationResult {
     let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     res.observability = Observability {
@@ -25,6 +30,7 @@ pub fn to_result(sol: &HandEyeSolution, method: &str) -> CalibrationResult {
         information_eigenvalues: sol.observability.information_eigenvalues,
     };
     res.pairs = sol.counts;
+    res.warnings = diagnostics.iter().map(|w| w.message.clone()).collect();
     res.loop_consistency = LoopConsistency {
         rmse_rot_rad: sol.loop_final.rmse_rot_rad,
         rmse_trans_m: sol.loop_final.rmse_trans_m,

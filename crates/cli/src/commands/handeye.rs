@@ -229,7 +229,7 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     let out = calibrate_pair(&a, &b, &frames, prior.as_ref(), &config)?;
     diagnostics.append(out.diagnostics.clone());
     super::print_warnings(&diagnostics);
-    let result = to_result(&out.solution, config.handeye.method.name());
+    let result = to_result(&out.solution, config.handeye.method.name(), &diagnostics);
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }
