@@ -219,7 +219,7 @@ fn not_a_trajectory(path: &Path, bytes: &[u8]) -> Option<IoError> {
         "this is a JSON file (a result.json?), not a trajectory; a result.json is a prior"
             .to_string()
     } else if ext.as_deref() == Some("bin")
-        && bytes.len() % 16 == 0
+        && bytes.len().is_multiple_of(16)
         && !bytes.is_empty()
         && bytes.iter().take(256).any(|b| !b.is_ascii())
     {
