@@ -1,6 +1,6 @@
 //! The short human summary printed after a calibration.
 
-use lidarcal_core::{CalibrationResult, Mat3, Vec3};
+use lidarcal_core::{CalibrationResult, Vec3};
 use lidarcal_handeye::noise::NoiseModel;
 use lidarcal_handeye::HandEyeSolution;
 use std::path::Path;
@@ -39,32 +39,62 @@ pub fn print_summary(
 ) {
     let p = &res.pairs;
     println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
-    let cov = sol.observable_covariance;
     let (ut, ur) = undetermined_axes(sol);
-    // Translation covariance in the parent frame: R C_tt R^T (the perturbation is in the child frame).
-    let r: Mat3 = sol.a_from_b.rotation.to_rotation_matrix().into_inner();
-    let ct = r * cov.fixed_view::<3, 3>(0, 0) * r.transpose();
+    // Per-axis uncertainty in the parent's axes (where translation_m lives), from the full
+    // covariance: what a held direction leaks into an axis is part of that axis's uncertainty.
+    let extrinsic = sol.extrinsic();
+    let ct = extrinsic.covariance_in_parent();
+    let crpy = extrinsic.rpy_covariance();
+    let observable = lidarcal_core::Extrinsic {
+        covariance: sol.observable_covariance,
+        ..extrinsic.clone()
+    };
+    let (ot, orpy) = (
+        observable.covariance_in_parent(),
+        observable.rpy_covariance(),
+    );
+    // An axis whose variance is mostly the held direction's is marked: its ± is the prior's
+    // (or the "unknown" marker's) leak, not something the motion measured.
+    let mut leaked = false;
+    let mut mark = |full: f64, determined: f64| {
+        let m = full > 2.0 * determined.max(0.0) && full > 1e-12;
+        leaked |= m;
+        if m {
+            "*"
+        } else {
+            ""
+        }
+    };
+    let tm: Vec<&str> = (0..3).map(|i| mark(ct[(i, i)], ot[(i, i)])).collect();
+    let rm: Vec<&str> = (0..3).map(|i| mark(crpy[(i, i)], orpy[(i, i)])).collect();
     let t = res.translation_m;
+    let cell = |v: f64, d: usize, unit: &str, scale: f64, und: bool, m: &str| {
+        let m = if und { "" } else { m };
+        format!("{}{m}", std_text(v, scale, unit, d, und))
+    };
     println!(
         "  translation [m]   x {:>9.4} {:<16} y {:>9.4} {:<16} z {:>9.4} {}",
         t[0],
-        std_text(ct[(0, 0)], 1.0, "m", 4, ut[0]),
+        cell(ct[(0, 0)], 4, "m", 1.0, ut[0], tm[0]),
         t[1],
-        std_text(ct[(1, 1)], 1.0, "m", 4, ut[1]),
+        cell(ct[(1, 1)], 4, "m", 1.0, ut[1], tm[1]),
         t[2],
-        std_text(ct[(2, 2)], 1.0, "m", 4, ut[2])
+        cell(ct[(2, 2)], 4, "m", 1.0, ut[2], tm[2])
     );
     let e = res.rotation_rpy_deg;
     let deg = 180.0 / std::f64::consts::PI;
     println!(
         "  rotation [deg]    roll {:>8.3} {:<14} pitch {:>8.3} {:<14} yaw {:>8.3} {}",
         e[0],
-        std_text(cov[(3, 3)], deg, "deg", 3, ur[0]),
+        cell(crpy[(0, 0)], 3, "deg", deg, ur[0], rm[0]),
         e[1],
-        std_text(cov[(4, 4)], deg, "deg", 3, ur[1]),
+        cell(crpy[(1, 1)], 3, "deg", deg, ur[1], rm[1]),
         e[2],
-        std_text(cov[(5, 5)], deg, "deg", 3, ur[2])
+        cell(crpy[(2, 2)], 3, "deg", deg, ur[2], rm[2])
     );
+    if leaked {
+        println!("                    * mostly what the undetermined direction leaks into this axis (the prior's uncertainty, or \"unknown\" without one)");
+    }
     let q = res.rotation_xyzw;
     println!(
         "  quaternion xyzw   [{:.6}, {:.6}, {:.6}, {:.6}]",

@@ -171,6 +171,17 @@ fn planar_motion_is_degenerate_but_succeeds_and_says_so() {
         json["observability"]["unobservable"][0]["label"],
         "translation along z of lidar_a"
     );
+    // The file says what its numbers mean: the direction in the frame its label names, the
+    // covariance's frame, and the covariance a ROS PoseWithCovariance carries (parent frame).
+    let u = &json["observability"]["unobservable"][0];
+    assert_eq!(u["frame"], "lidar_a");
+    assert!(u["direction"][2].as_f64().unwrap().abs() > 0.99, "{u}");
+    assert_eq!(json["covariance_frame"], "lidar_b");
+    let ros_zz = json["covariance_ros"][2][2].as_f64().unwrap();
+    assert!(
+        ros_zz >= 99.0,
+        "the held height is unknown in the parent frame too: {ros_zz}"
+    );
     // A prior sets the undetermined height.
     let prior = dir.path().join("prior.json");
     let mut p = json.clone();

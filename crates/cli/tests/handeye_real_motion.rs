@@ -267,3 +267,35 @@ fn planar_kitti_marks_the_vertical_and_meets_the_bound_elsewhere() {
         );
     }
 }
+
+/// A held direction that is not exactly along an axis leaks into the others: on KITTI 00 (a
+/// car, the height held) the summary's ± on the other translation axes include that leak and
+/// say so, instead of the observable part alone (0.012-0.014 m before).
+#[test]
+fn the_summary_uncertainty_includes_what_a_held_direction_leaks() {
+    let Some(d) = data_dir() else { return };
+    let evo = d.join("evo_testdata");
+    let p = |f: &str| evo.join(f).to_string_lossy().into_owned();
+    let o = common::lidarcal(&[
+        "handeye",
+        "--a",
+        &p("KITTI_00_gt.txt"),
+        "--times-a",
+        &p("KITTI_00_gt_times.txt"),
+        "--b",
+        &p("KITTI_00_ORB.txt"),
+        "--times-b",
+        &p("KITTI_00_gt_times.txt"),
+    ]);
+    let t = common::text(&o);
+    assert!(o.status.success(), "{t}");
+    let line = t.lines().find(|l| l.contains("translation [m]")).unwrap();
+    assert!(
+        line.contains("NOT DETERMINED") && line.contains(" m*"),
+        "{t}"
+    );
+    assert!(
+        t.contains("mostly what the undetermined direction leaks"),
+        "{t}"
+    );
+}

@@ -67,6 +67,34 @@ impl Extrinsic {
         m * self.covariance * m.transpose()
     }
 
+    /// Covariance of `(roll, pitch, yaw)` [rad^2] (`R = Rz(yaw) Ry(pitch) Rx(roll)`, as
+    /// `result.json`'s `rotation_rpy_deg`), propagated from the rotation block through the
+    /// Euler angles' Jacobian (central differences; near pitch = +-90 deg roll and yaw are
+    /// not separable and their variances grow without bound, as they should).
+    pub fn rpy_covariance(&self) -> crate::Mat3 {
+        let q = self.parent_from_child.rotation;
+        let rpy = |d: &crate::Vec3| {
+            let (r, p, y) = (q * crate::so3::exp(d)).euler_angles();
+            crate::Vec3::new(r, p, y)
+        };
+        let h = 1e-6;
+        let base = rpy(&crate::Vec3::zeros());
+        let wrap = |a: f64| {
+            (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        };
+        let mut j = crate::Mat3::zeros();
+        for k in 0..3 {
+            let mut d = crate::Vec3::zeros();
+            d[k] = h;
+            let (plus, minus) = (rpy(&d), rpy(&-d));
+            for i in 0..3 {
+                j[(i, k)] = (wrap(plus[i] - base[i]) - wrap(minus[i] - base[i])) / (2.0 * h);
+            }
+        }
+        let c: crate::Mat3 = self.covariance.fixed_view::<3, 3>(3, 3).into();
+        j * c * j.transpose()
+    }
+
     /// A direction of the right perturbation (child's frame) in the parent's axes, as
     /// [`Extrinsic::covariance_in_parent`] maps it.
     pub fn direction_in_parent(&self, direction: &Vec6) -> Vec6 {
@@ -123,5 +151,33 @@ mod tests {
         let dir = e.direction_in_parent(&Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0));
         let z_in_parent = pose.rotation * crate::Vec3::z();
         assert!((dir.fixed_rows::<3>(0) - z_in_parent).norm() < 1e-12);
+    }
+
+    #[test]
+    fn euler_angle_variances_follow_their_axes() {
+        // Yaw 90 deg: roll is about the child's x, yaw about the parent's z (= the child's z).
+        let pose = se3::exp(&Vec6::new(
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        ));
+        let cov = Mat6::from_diagonal(&Vec6::new(0.0, 0.0, 0.0, 1e-6, 4e-6, 9e-6));
+        let e = Extrinsic {
+            frames: FramePair::default(),
+            parent_from_child: pose,
+            covariance: cov,
+            time_offset_s: 0.0,
+        };
+        let c = e.rpy_covariance();
+        for (k, v) in [1e-6, 4e-6, 9e-6].iter().enumerate() {
+            assert!(
+                (c[(k, k)] - v).abs() < 1e-9 * v.max(1e-6),
+                "{k}: {}",
+                c[(k, k)]
+            );
+        }
     }
 }

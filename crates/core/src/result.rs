@@ -90,6 +90,10 @@ pub struct PoseJson {
     pub rotation_xyzw: [f64; 4],
 }
 
+fn zero_covariance() -> [[f64; 6]; 6] {
+    [[0.0; 6]; 6]
+}
+
 /// `result.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
@@ -111,6 +115,11 @@ pub struct CalibrationResult {
     /// The frame whose axes `covariance` is in: the child's (a right perturbation).
     #[serde(default)]
     pub covariance_frame: String,
+    /// The covariance a ROS `geometry_msgs/PoseWithCovariance` carries for this pose in the
+    /// parent frame: translation along the parent's axes, rotation about the parent's fixed
+    /// axes, order x y z rot_x rot_y rot_z ([`crate::Extrinsic::covariance_in_parent`]).
+    #[serde(default = "zero_covariance")]
+    pub covariance_ros: [[f64; 6]; 6],
     /// What the data determine.
     pub observability: Observability,
     /// The solver used.
@@ -142,6 +151,7 @@ impl CalibrationResult {
             time_offset_s: 0.0,
             covariance: [[0.0; 6]; 6],
             covariance_frame: child.to_string(),
+            covariance_ros: [[0.0; 6]; 6],
             observability: Observability::default(),
             method: method.to_string(),
             pairs: PairCounts::default(),
@@ -161,6 +171,12 @@ impl CalibrationResult {
             method,
         );
         res.set_covariance(&e.covariance);
+        let ros = e.covariance_in_parent();
+        for r in 0..6 {
+            for c in 0..6 {
+                res.covariance_ros[r][c] = ros[(r, c)];
+            }
+        }
         res.time_offset_s = e.time_offset_s;
         res
     }
