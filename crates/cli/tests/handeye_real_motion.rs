@@ -299,3 +299,27 @@ fn the_summary_uncertainty_includes_what_a_held_direction_leaks() {
         "{t}"
     );
 }
+
+/// A KITTI pose file without its times is never paired silently with stamped poses (it gave
+/// "assumed 10 Hz from t = 0" and a translation 8x the truth before).
+#[test]
+fn made_up_times_are_not_paired_with_real_stamps() {
+    let Some(d) = data_dir() else { return };
+    let evo = d.join("evo_testdata");
+    let p = |f: &str| evo.join(f).to_string_lossy().into_owned();
+    let o = common::lidarcal(&[
+        "handeye",
+        "--a",
+        &p("KITTI_00_gt.txt"),
+        "--b",
+        &p("KITTI_00_ORB.txt"),
+        "--times-b",
+        &p("KITTI_00_gt_times.txt"),
+    ]);
+    let t = common::text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(
+        t.contains("has no times") && t.contains("KITTI_00_gt.txt") && t.contains("--times-a"),
+        "{t}"
+    );
+}

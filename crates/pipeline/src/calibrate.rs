@@ -31,6 +31,9 @@ pub struct Track {
     /// Covariance of each motion, stamped with the pose that ends it, and where they came
     /// from.
     pub covariances: Option<(String, Vec<StampedCovariance>)>,
+    /// The stamps were made up (a KITTI pose file without its times: 10 Hz from t = 0), not
+    /// read: such a track pairs only with another of made-up stamps.
+    pub assumed_times: bool,
 }
 
 /// One sensor's input files.
@@ -60,6 +63,7 @@ impl TrackFiles {
             origin: self.trajectory.display().to_string(),
             trajectory,
             covariances,
+            assumed_times: report.synthetic_times,
         })
     }
 }
@@ -103,6 +107,10 @@ pub fn motion_pairs_of(
 ) -> Result<Vec<MotionPair>, PipelineError> {
     association.validate()?;
     pairs.validate()?;
+    if a.assumed_times != b.assumed_times {
+        let (assumed, real) = if a.assumed_times { (a, b) } else { (b, a) };
+        return Err(PipelineError::Input(format!("{} has no times (10 Hz from t = 0 was assumed) but {} carries real stamps: the two cannot be put on one clock; give the times file of {} (KITTI's times.txt)", assumed.origin, real.origin, assumed.origin)));
+    }
     let cov_a = steps_of(a, pairs, diagnostics)?;
     let cov_b = steps_of(b, pairs, diagnostics)?;
     let (ta, tb) = (&a.trajectory, &b.trajectory);

@@ -211,6 +211,7 @@ pub fn run(
             origin: format!("odometry of {}", l.name),
             trajectory: odo.trajectory,
             covariances: Some((format!("motion covariances of {}", l.name), odo.covariances)),
+            assumed_times: false,
         });
     }
     let frames = FramePair::new(&lidars_sim[0].name, &lidars_sim[1].name);

@@ -226,7 +226,14 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     let b = files(&args.b, &args.times_b, &args.cov_b).read(&mut diagnostics)?;
     let prior = args.prior.as_deref().map(read_prior).transpose()?;
     let frames = FramePair::new(&args.parent_frame, &args.child_frame);
-    let out = calibrate_pair(&a, &b, &frames, prior.as_ref(), &config)?;
+    let out = calibrate_pair(&a, &b, &frames, prior.as_ref(), &config).map_err(|e| {
+        let text = e.to_string();
+        if text.contains("give the times file") {
+            anyhow!("{text} (--times-a / --times-b)")
+        } else {
+            e.into()
+        }
+    })?;
     diagnostics.append(out.diagnostics.clone());
     super::print_warnings(&diagnostics);
     let result = to_result(&out.solution, config.handeye.method.name(), &diagnostics);

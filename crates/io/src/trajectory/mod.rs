@@ -150,7 +150,7 @@ impl TrajectoryReport {
         }
         if self.synthetic_times {
             w.push(format!(
-                "{p}: no times file for KITTI poses; assumed 10 Hz from t = 0 (pass a times file)"
+                "{p}: no times file for KITTI poses; assumed 10 Hz from t = 0 (give its times file)"
             ));
         }
         w
