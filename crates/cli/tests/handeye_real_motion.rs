@@ -323,3 +323,23 @@ fn made_up_times_are_not_paired_with_real_stamps() {
         "{t}"
     );
 }
+
+/// The association tolerance never changes the method: on the ethz robot arm, `--max-dt
+/// 0.02` switched to nearest stamps and moved roll from -91 to -128 deg before.
+#[test]
+fn the_association_tolerance_does_not_change_the_answer() {
+    let Some(d) = data_dir() else { return };
+    let arm = d.join("ethz_hand_eye/robot_arm_w_color_camera_real/robot_arm");
+    let p = |f: &str| arm.join(f).to_string_lossy().into_owned();
+    let (a, b) = (
+        p("robot_arm_complete_bag_color_and_ir_base_link_sr300_hinge.csv"),
+        p("robot_arm_complete_bag_color_and_ir_target_ir.csv"),
+    );
+    let run = |dt: &str| {
+        let o = common::lidarcal(&["handeye", "--a", &a, "--b", &b, "--max-dt", dt, "--json"]);
+        assert!(o.status.success(), "{}", common::text(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["rotation_xyzw"].clone()
+    };
+    assert_eq!(run("0.001"), run("0.02"));
+}

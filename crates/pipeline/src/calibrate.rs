@@ -120,7 +120,13 @@ pub fn motion_pairs_of(
         source,
     })?;
     if assoc.unmatched > 0 {
-        diagnostics.warn(assoc.unmatched, format!("{} of {} poses of a had no pose of b within {} s (or an interpolation gap under {} s) and were skipped", assoc.unmatched, ta.len(), association.max_dt_s, association.max_gap_s));
+        diagnostics.warn(assoc.unmatched, match association.matching {
+            lidarcal_sync::Matching::Interpolate => format!("{} of {} poses of a fell outside b's span or in a gap of b longer than {} s and were skipped", assoc.unmatched, ta.len(), association.max_gap_s),
+            lidarcal_sync::Matching::Nearest => format!("{} of {} poses of a had no pose of b within {} s and were skipped", assoc.unmatched, ta.len(), association.max_dt_s),
+        });
+    }
+    if assoc.reused > 0 {
+        diagnostics.warn(assoc.reused, format!("{} poses of b were matched to more than one pose of a (nearest-stamp matching, b at a lower rate): the motions that share them are not independent; interpolation (the default matching) avoids it", assoc.reused));
     }
     if assoc.interpolated > 0 {
         diagnostics.warn(

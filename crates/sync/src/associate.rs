@@ -1,6 +1,7 @@
-//! Nearest-stamp or interpolated association of two trajectories.
+//! Association of two trajectories in time: b's pose at each of a's stamps, interpolated on
+//! SE(3) (the default) or, as an explicit choice, the nearest pose of b.
 
-pub use crate::params::AssociationParams;
+pub use crate::params::{AssociationParams, Matching};
 use lidarcal_core::{Pose, Trajectory};
 
 /// One instant seen by both sensors.
@@ -29,6 +30,9 @@ pub struct Association {
     pub unmatched: usize,
     /// How many b poses were interpolated.
     pub interpolated: usize,
+    /// Nearest-stamp matching: how many matches reused a pose of b that an earlier pose of a
+    /// had already taken (their motions are then not independent).
+    pub reused: usize,
 }
 
 /// Why two trajectories cannot be associated.
@@ -50,7 +54,7 @@ pub enum SyncError {
     #[error("trajectory {0} is empty")]
     Empty(&'static str),
     /// The overlap holds fewer than two matched poses.
-    #[error("only {matched} poses could be matched in time (tolerance {max_dt_s} s, interpolation gap {max_gap_s} s); the stamps may be on different clocks or the rates too different")]
+    #[error("only {matched} poses could be matched in time (nearest-stamp tolerance {max_dt_s} s, interpolation gap {max_gap_s} s); the stamps may be on different clocks or the rates too different")]
     TooFewMatches {
         /// Matched count.
         matched: usize,
@@ -80,21 +84,34 @@ pub fn associate(
     }
     let bt: Vec<f64> = b.poses.iter().map(|p| p.t_s - d).collect();
     let mut out = Association::default();
+    let mut last_nearest: Option<usize> = None;
     for (i, pa) in a.poses.iter().enumerate() {
         let t = pa.t_s;
         let k = bt.partition_point(|&x| x < t); // first b at or after t
-        let nearest = [k.checked_sub(1), (k < bt.len()).then_some(k)]
-            .into_iter()
-            .flatten()
-            .min_by(|&x, &y| (bt[x] - t).abs().total_cmp(&(bt[y] - t).abs()));
-        let matched = match nearest {
-            Some(j) if (bt[j] - t).abs() <= params.max_dt_s => {
-                Some((b.poses[j].world_from_sensor, false))
+        let matched = match params.matching {
+            Matching::Interpolate => {
+                if k < bt.len() && bt[k] == t {
+                    Some((b.poses[k].world_from_sensor, false))
+                } else if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s {
+                    b.pose_at(t + d).map(|pose| (pose, true))
+                } else {
+                    None
+                }
             }
-            _ if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s => {
-                b.pose_at(t + d).map(|pose| (pose, true))
+            Matching::Nearest => {
+                let nearest = [k.checked_sub(1), (k < bt.len()).then_some(k)]
+                    .into_iter()
+                    .flatten()
+                    .min_by(|&x, &y| (bt[x] - t).abs().total_cmp(&(bt[y] - t).abs()))
+                    .filter(|&j| (bt[j] - t).abs() <= params.max_dt_s);
+                nearest.map(|j| {
+                    if last_nearest == Some(j) {
+                        out.reused += 1;
+                    }
+                    last_nearest = Some(j);
+                    (b.poses[j].world_from_sensor, false)
+                })
             }
-            _ => None,
         };
         match matched {
             Some((world_from_b, interpolated)) => {

@@ -3,9 +3,10 @@
 //!
 //! Sensor a's clock is the reference. A stamp `t` of sensor b is mapped to a's clock as
 //! `t - time_offset_s` (the `time_offset_s` of `result.json`). For every pose of a, b's pose
-//! at the same instant is the nearest b pose within `max_dt_s`, or else the SE(3)
-//! interpolation of the two b poses around it when they are at most `max_gap_s` apart;
-//! otherwise that pose of a is skipped (and counted).
+//! at the same instant is the SE(3) interpolation of the two b poses around it when they are
+//! at most `max_gap_s` apart (b's own pose at an equal stamp), or, when nearest-stamp
+//! matching is chosen, the nearest b pose within `max_dt_s`; otherwise that pose of a is
+//! skipped (and counted).
 
 pub mod associate;
 pub mod covariance;
@@ -13,4 +14,4 @@ pub mod params;
 
 pub use associate::{associate, thin, Association, SyncError};
 pub use covariance::{motion_pairs, motion_pairs_spanning, CovarianceTable, StepErrors};
-pub use params::{AssociationParams, PairParams};
+pub use params::{AssociationParams, Matching, PairParams};

@@ -39,12 +39,48 @@ impl StepErrors {
     }
 }
 
+/// How b's pose at a's stamp is found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Matching {
+    /// SE(3) interpolation between b's two poses around a's stamp (b's pose itself at an
+    /// equal stamp), across gaps up to `max_gap_s`: the default, whatever the stamps.
+    #[default]
+    Interpolate,
+    /// b's nearest pose within `max_dt_s`, as it is (a pose of b may serve several of a's:
+    /// counted and warned).
+    Nearest,
+}
+
+impl Matching {
+    /// The names a config file and the command line use.
+    pub const NAMES: [&'static str; 2] = ["interpolate", "nearest"];
+
+    /// From its name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "interpolate" => Some(Self::Interpolate),
+            "nearest" => Some(Self::Nearest),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Interpolate => "interpolate",
+            Self::Nearest => "nearest",
+        }
+    }
+}
+
 /// Parameters of [`crate::associate`] (the `association` section of the config tree).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AssociationParams {
-    /// Nearest-stamp tolerance [s]: a pose of b this close to a pose of a is taken as is;
-    /// otherwise b is interpolated on SE(3) between its two poses around a's stamp.
+    /// How b's pose at a's stamp is found; the tolerances never change it.
+    pub matching: Matching,
+    /// Nearest-stamp tolerance of [`Matching::Nearest`] [s].
     pub max_dt_s: f64,
     /// Largest gap between the two b poses an interpolation may bridge [s].
     pub max_gap_s: f64,
@@ -55,6 +91,7 @@ pub struct AssociationParams {
 impl Default for AssociationParams {
     fn default() -> Self {
         Self {
+            matching: Matching::Interpolate,
             max_dt_s: 1e-3,
             max_gap_s: 0.25,
             time_offset_s: 0.0,

@@ -3,7 +3,8 @@
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{se3, Mat6, Trajectory, Vec6};
 use lidarcal_sync::{
-    associate, motion_pairs, thin, AssociationParams, CovarianceTable, StepErrors, SyncError,
+    associate, motion_pairs, thin, AssociationParams, CovarianceTable, Matching, StepErrors,
+    SyncError,
 };
 
 fn traj(times: &[f64]) -> Trajectory {
@@ -19,11 +20,45 @@ fn traj(times: &[f64]) -> Trajectory {
 }
 
 #[test]
-fn nearest_stamps_within_tolerance() {
+fn nearest_stamps_only_when_asked_and_the_tolerance_never_changes_the_method() {
     let a = traj(&[0.0, 1.0, 2.0, 3.0]);
     let b = traj(&[0.0005, 1.0, 1.9995, 3.0]);
-    let r = associate(&a, &b, &AssociationParams::default()).unwrap();
+    let nearest = AssociationParams {
+        matching: Matching::Nearest,
+        ..Default::default()
+    };
+    let r = associate(&a, &b, &nearest).unwrap();
     assert_eq!((r.matched.len(), r.interpolated, r.unmatched), (4, 0, 0));
+    // The default interpolates (equal stamps give b's own pose), whatever the tolerance: 0.0
+    // is before b's first stamp, 2.0 lies between 1.9995 and 3.0.
+    for max_dt_s in [1e-3, 0.02, 1.0] {
+        let p = AssociationParams {
+            max_dt_s,
+            max_gap_s: 2.0,
+            ..Default::default()
+        };
+        let r = associate(&a, &b, &p).unwrap();
+        assert_eq!(
+            (r.matched.len(), r.interpolated, r.unmatched),
+            (3, 1, 1),
+            "{max_dt_s}"
+        );
+    }
+}
+
+#[test]
+fn a_pose_of_b_used_twice_by_nearest_matching_is_counted() {
+    let a = traj(&[0.0, 0.1, 0.2, 0.3, 0.4]);
+    let b = traj(&[0.0, 0.2, 0.4]);
+    let nearest = AssociationParams {
+        matching: Matching::Nearest,
+        max_dt_s: 0.11,
+        ..Default::default()
+    };
+    let r = associate(&a, &b, &nearest).unwrap();
+    assert_eq!((r.matched.len(), r.reused), (5, 2));
+    let r = associate(&a, &b, &AssociationParams::default()).unwrap();
+    assert_eq!((r.matched.len(), r.reused, r.interpolated), (5, 0, 2));
 }
 
 #[test]

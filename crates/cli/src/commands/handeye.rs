@@ -14,7 +14,7 @@ use lidarcal_io::TrajectoryFormat;
 use lidarcal_pipeline::calibrate::{calibrate_pair, read_prior, TrackFiles};
 use lidarcal_pipeline::result::to_result;
 use lidarcal_pipeline::{Config, Diagnostics, PipelineError};
-use lidarcal_sync::{AssociationParams, PairParams, StepErrors};
+use lidarcal_sync::{AssociationParams, Matching, PairParams, StepErrors};
 use std::path::PathBuf;
 
 fn handeye_default() -> HandEyeParams {
@@ -63,7 +63,13 @@ pub struct HandeyeArgs {
     /// A result.json whose pose holds the directions the motion cannot determine.
     #[arg(long)]
     pub prior: Option<PathBuf>,
-    /// Nearest-stamp association tolerance [s] (association.max_dt_s).
+    /// How b's pose at each of a's stamps is found: `interpolate` (SE(3) between b's poses
+    /// around it, across gaps up to --max-gap) or `nearest` (b's nearest pose within
+    /// --max-dt, as it is) (association.matching).
+    #[arg(long = "match", default_value_t = association_default().matching.name().to_string(), value_parser = Matching::NAMES)]
+    pub matching: String,
+    /// Tolerance of `--match nearest` [s] (association.max_dt_s); the default matching
+    /// interpolates and ignores it.
     #[arg(long, default_value_t = association_default().max_dt_s)]
     pub max_dt: f64,
     /// Largest gap between two poses of b that interpolation may bridge [s] (association.max_gap_s).
@@ -103,7 +109,8 @@ pub struct HandeyeArgs {
 }
 
 /// The flags that set a parameter of the tree: (argument id, flag, parameter path).
-const FLAGS: [(&str, &str, &str); 8] = [
+const FLAGS: [(&str, &str, &str); 9] = [
+    ("matching", "--match", "association.matching"),
     ("method", "--method", "handeye.method"),
     ("max_dt", "--max-dt", "association.max_dt_s"),
     ("max_gap", "--max-gap", "association.max_gap_s"),
@@ -186,6 +193,10 @@ fn config_of(args: &HandeyeArgs, matches: &ArgMatches) -> Result<Config> {
         if given(id) {
             *field = value;
         }
+    }
+    if given("matching") {
+        config.association.matching = Matching::from_name(&args.matching)
+            .ok_or_else(|| anyhow!("unknown --match '{}'", args.matching))?;
     }
     if given("step_errors") {
         config.pairs.step_errors = StepErrors::from_name(&args.step_errors)
