@@ -4,12 +4,12 @@
 use crate::closed_form::ClosedForm;
 use crate::error::HandEyeError;
 use crate::loop_consistency::{loop_stats, pair_variances};
-use crate::mle::{normal_equations, refine};
+use crate::mle::{mahalanobis_sq, normal_equations, refine};
 use crate::noise::{weights, NoiseModel};
 use crate::noise_estimate::{estimate_noise, NoiseEstimate};
 use crate::observability::{analyse, ObservabilityReport};
 use crate::params::{HandEyeParams, Kernel, Method};
-use crate::residual::{PairData, XData};
+use crate::residual::{residual, PairData, XData};
 use crate::robust::Refined;
 use crate::select::{select_pairs, Selection};
 use lidarcal_core::result::{LoopStats, PairCounts};
@@ -199,11 +199,23 @@ fn judge(
     params: &HandEyeParams,
 ) -> Result<Judged, HandEyeError> {
     let x = &estimate.refined.a_from_b;
+    let xd = XData::new(x);
     let reporting = estimate.refined.model.not_below_given();
-    let w = weights(used, &XData::new(x), &reporting);
-    let information = normal_equations(used, &w, x, estimate.kernel).0;
+    let w = weights(used, &xd, &reporting);
+    // The information the motion shows above its noise: each pair weighted as the robust
+    // cost weighs it, but a rotation within the noise counts as no rotation (its linearisation
+    // would credit noise with information about the extrinsic's rotation, and, through the
+    // lever arm, about its translation).
+    let signal = above_noise(used, &xd, &reporting);
+    let signal_refs: Vec<&PairData> = signal.iter().collect();
+    let kernel_weighted: Vec<Mat6> = used
+        .iter()
+        .zip(&w)
+        .map(|(p, w)| w * estimate.kernel.weight(mahalanobis_sq(&residual(p, &xd), w)))
+        .collect();
+    let information = normal_equations(&signal_refs, &kernel_weighted, x, Kernel::None).0;
     let meat = crate::serial::hac_meat(used, &w, x, estimate.kernel);
-    let report = analyse(&information, used, x, frames, &params.observability);
+    let report = analyse(&information, &signal_refs, x, frames, &params.observability);
     if report.observable_basis.ncols() == 0 {
         let why = report
             .unobservable
@@ -216,6 +228,34 @@ fn judge(
         meat,
         report,
     })
+}
+
+/// A pair's rotation counts as motion when its angle exceeds this many standard deviations
+/// of the rotation noise of its residual (both sensors' motions): a pure-noise rotation of 3
+/// components exceeds it with a probability below 0.2%.
+const ROTATION_SIGNAL_SIGMAS: f64 = 3.0;
+
+/// The pairs as the motion determines them: a pair whose two rotations are both within
+/// [`ROTATION_SIGNAL_SIGMAS`] of its rotation noise keeps its translations but not its
+/// rotations.
+fn above_noise(used: &[&PairData], x: &XData, model: &NoiseModel) -> Vec<PairData> {
+    used.iter()
+        .map(|p| {
+            let r = residual(p, x);
+            let c = model.residual_covariance(p, x, &r);
+            let sigma = (c.fixed_view::<3, 3>(3, 3).trace().max(0.0) / 3.0).sqrt();
+            let angle = p.angle_a().max(p.angle_b());
+            if angle > ROTATION_SIGNAL_SIGMAS * sigma {
+                (*p).clone()
+            } else {
+                PairData {
+                    ra: lidarcal_core::Mat3::identity(),
+                    rb: lidarcal_core::Mat3::identity(),
+                    ..(*p).clone()
+                }
+            }
+        })
+        .collect()
 }
 
 /// Hold the unobservable directions at the prior (or, without one, the translation along them

@@ -319,3 +319,104 @@ fn covariance_test_rejects_uncertain_motions() {
     .unwrap();
     assert_eq!(sol.counts.rejected_by_covariance, 10);
 }
+
+/// A straight line at constant heading (a car on a straight road, a cart in a corridor):
+/// rotations at the noise level carry no information about the extrinsic's rotation, so the
+/// rotation about the direction of travel must be flagged, not estimated. Before, it came out
+/// as `roll -52 deg ± 1.1` (truth 5) and, on other noise seeds, -100, -151, -76, each "± 1.1".
+///
+/// Still failing (issue 11, open): rotations within the noise no longer count, but the
+/// lateral noise of b's translations still credits the rotation about the travel direction
+/// with information (eigenvalue ~1e3 against ~5e4 for the determined rotations); the
+/// judgment must subtract what translation noise alone contributes.
+#[test]
+#[ignore = "known defect, issue 11: translation noise still informs the rotation about the travel direction"]
+fn driving_straight_leaves_the_rotation_about_the_travel_direction_undetermined() {
+    use lidarcal_core::trajectory::StampedPose;
+    use lidarcal_core::{so3, Trajectory, Vec3};
+    let straight = Trajectory {
+        poses: (0..1000)
+            .map(|k| StampedPose {
+                t_s: k as f64 * 0.1,
+                world_from_sensor: Pose::from_parts(
+                    nalgebra::Translation3::new(k as f64 * 0.1, 0.0, 0.0),
+                    nalgebra::UnitQuaternion::identity(),
+                ),
+            })
+            .collect(),
+    };
+    let truth = Pose::from_parts(
+        nalgebra::Translation3::new(0.5, -0.3, 0.2),
+        so3::exp(&Vec3::new(
+            5f64.to_radians(),
+            -3f64.to_radians(),
+            10f64.to_radians(),
+        )),
+    );
+    let mut solved = 0;
+    for seed in 0..4 {
+        let c = make_case(
+            &straight,
+            &CaseParams {
+                a_from_b: truth,
+                rot_std_rad: 0.1f64.to_radians(),
+                trans_std_m: 0.01,
+                seed,
+                ..Default::default()
+            },
+        );
+        for input in [c.pairs.clone(), without_covariance(&c.pairs)] {
+            let sol = match calibrate(
+                &input,
+                &FramePair::default(),
+                None,
+                &HandEyeParams::default(),
+            ) {
+                Ok(s) => s,
+                // Refusing is honest too.
+                Err(_) => continue,
+            };
+            solved += 1;
+            // Every direction the motion leaves free (all translation, the rotation about x,
+            // the direction of travel, in the child's frame) is flagged: the determined subspace
+            // holds only the rotations about axes across the travel direction.
+            let basis = &sol.observability.observable_basis;
+            assert!(
+                basis.ncols() <= 2,
+                "seed {seed}: {} directions determined, eigenvalues {:?}",
+                basis.ncols(),
+                sol.observability.information_eigenvalues
+            );
+            let travel_in_b = truth.rotation.inverse() * Vec3::x();
+            for k in 0..basis.ncols() {
+                let v = basis.column(k);
+                let rot = Vec3::new(v[3], v[4], v[5]);
+                assert!(
+                    Vec3::new(v[0], v[1], v[2]).norm() < 1e-6,
+                    "seed {seed}: translation determined"
+                );
+                assert!(
+                    rot.dot(&travel_in_b).abs() < 0.05,
+                    "seed {seed}: rotation about travel determined"
+                );
+            }
+            // What it does state is right within its uncertainty.
+            let e = se3::log(&(truth.inverse() * sol.a_from_b));
+            let proj =
+                basis * (basis.transpose() * nalgebra::DVector::from_column_slice(e.as_slice()));
+            let cov = &sol.observable_covariance;
+            let dcov = nalgebra::DMatrix::from_column_slice(6, 6, cov.as_slice());
+            let reduced = basis.transpose() * &dcov * basis;
+            let coords = basis.transpose() * &proj;
+            let nees = (coords.transpose() * reduced.try_inverse().unwrap() * &coords)[(0, 0)];
+            assert!(
+                nees < 4.0f64.powi(2) * basis.ncols() as f64,
+                "seed {seed}: NEES {nees}"
+            );
+        }
+    }
+    assert!(
+        solved >= 4,
+        "the case exercises the solve ({solved} of 8 runs solved)"
+    );
+}
