@@ -20,6 +20,7 @@ pub mod loop_consistency;
 pub mod mle;
 pub mod noise;
 pub mod noise_estimate;
+pub mod noise_information;
 pub mod observability;
 pub mod params;
 pub mod residual;

@@ -7,6 +7,7 @@ use crate::loop_consistency::{loop_stats, pair_variances};
 use crate::mle::{mahalanobis_sq, normal_equations, refine};
 use crate::noise::{weights, NoiseModel};
 use crate::noise_estimate::{estimate_noise, NoiseEstimate};
+use crate::noise_information::{noise_information, without_noise};
 use crate::observability::{analyse, ObservabilityReport};
 use crate::params::{HandEyeParams, Kernel, Method};
 use crate::residual::{residual, PairData, XData};
@@ -213,7 +214,9 @@ fn judge(
         .zip(&w)
         .map(|(p, w)| w * estimate.kernel.weight(mahalanobis_sq(&residual(p, &xd), w)))
         .collect();
-    let information = normal_equations(&signal_refs, &kernel_weighted, x, Kernel::None).0;
+    let measured = normal_equations(&signal_refs, &kernel_weighted, x, Kernel::None).0;
+    let noise = noise_information(&signal_refs, &kernel_weighted, &xd, &reporting);
+    let information = without_noise(&measured, &noise);
     let meat = crate::serial::hac_meat(used, &w, x, estimate.kernel);
     let report = analyse(&information, &signal_refs, x, frames, &params.observability);
     if report.observable_basis.ncols() == 0 {
