@@ -511,3 +511,80 @@ fn mis_scaled_covariances_are_named_as_the_likely_cause() {
     ]);
     assert!(!text(&o).contains("covariances predict"), "{}", text(&o));
 }
+
+/// Driving straight, through the command line, with and without a pair interval: no
+/// translation and no rotation about the direction of travel is stated as determined (before:
+/// "all 6 directions determined" and `x -5.58 ± 0.24 m` with `--pair-interval 3`).
+#[test]
+fn driving_straight_is_not_a_confident_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    let straight = Trajectory {
+        poses: (0..1000)
+            .map(|k| StampedPose {
+                t_s: 100.0 + k as f64 * 0.1,
+                world_from_sensor: lidarcal_core::Pose::from_parts(
+                    nalgebra::Translation3::new(k as f64 * 0.1, 0.0, 0.0),
+                    nalgebra::UnitQuaternion::identity(),
+                ),
+            })
+            .collect(),
+    };
+    let truth = lidarcal_core::Pose::from_parts(
+        nalgebra::Translation3::new(0.5, -0.3, 0.2),
+        lidarcal_core::so3::exp(&lidarcal_core::Vec3::new(
+            5f64.to_radians(),
+            -3f64.to_radians(),
+            10f64.to_radians(),
+        )),
+    );
+    let mut solved = 0;
+    for seed in 0..3 {
+        let case = make_case(
+            &straight,
+            &CaseParams {
+                a_from_b: truth,
+                rot_std_rad: 0.1f64.to_radians(),
+                trans_std_m: 0.01,
+                seed,
+                ..Default::default()
+            },
+        );
+        let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+        write_tum(&pa, &case.a).unwrap();
+        write_tum(&pb, &case.b).unwrap();
+        for interval in ["0", "3"] {
+            let o = lidarcal(&[
+                "handeye",
+                "--a",
+                s(&pa),
+                "--b",
+                s(&pb),
+                "--pair-interval",
+                interval,
+                "--json",
+            ]);
+            if !o.status.success() {
+                continue; // a refusal with a message is honest too
+            }
+            solved += 1;
+            if let Ok(keep) = std::env::var("LIDARCAL_KEEP_STRAIGHT") {
+                std::fs::copy(&pa, format!("{keep}/a{seed}.tum")).unwrap();
+                std::fs::copy(&pb, format!("{keep}/b{seed}.tum")).unwrap();
+            }
+            let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            let n = json["observability"]["unobservable"]
+                .as_array()
+                .unwrap()
+                .len();
+            assert!(
+                n >= 4,
+                "seed {seed}, interval {interval}: only {n} directions flagged: {}",
+                json["observability"]
+            );
+        }
+    }
+    assert!(
+        solved >= 3,
+        "the case exercises the solve ({solved} of 6 runs solved)"
+    );
+}
