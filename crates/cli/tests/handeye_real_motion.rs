@@ -343,3 +343,58 @@ fn the_association_tolerance_does_not_change_the_answer() {
     };
     assert_eq!(run("0.001"), run("0.02"));
 }
+
+/// A clock offset the run does not model shows as residuals correlated in time although the
+/// pairs do not overlap: fr2_desk's second sensor 50 ms late (it gave roll 19.7 deg, truth 5,
+/// and no warning before).
+#[test]
+fn an_unmodelled_clock_offset_is_named_as_a_likely_cause() {
+    use lidarcal_core::trajectory::StampedPose;
+    let Some(dir) = data_dir() else { return };
+    let (traj, _) = read_trajectory(
+        &dir.join("evo_testdata/fr2_desk_groundtruth.txt"),
+        None,
+        None,
+    )
+    .expect("read");
+    // 30 Hz ground truth as the motion; b's stamps 50 ms late.
+    let truth_a = resample(&traj, 600, 30.0);
+    let case = make_case(
+        &truth_a,
+        &CaseParams {
+            rot_std_rad: 0.02f64.to_radians(),
+            trans_std_m: 0.001,
+            ..Default::default()
+        },
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let (pa, pb) = (tmp.path().join("a.tum"), tmp.path().join("b.tum"));
+    lidarcal_io::write_tum(&pa, &case.a).unwrap();
+    let run = |shift: f64| {
+        let late = Trajectory {
+            poses: case
+                .b
+                .poses
+                .iter()
+                .map(|p| StampedPose {
+                    t_s: p.t_s + shift,
+                    ..*p
+                })
+                .collect(),
+        };
+        lidarcal_io::write_tum(&pb, &late).unwrap();
+        let o = common::lidarcal(&[
+            "handeye",
+            "--a",
+            pa.to_str().unwrap(),
+            "--b",
+            pb.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", common::text(&o));
+        common::text(&o)
+    };
+    let late = run(0.05);
+    assert!(late.contains("clock offset"), "{late}");
+    let on_time = run(0.0);
+    assert!(!on_time.contains("clock offset"), "{on_time}");
+}

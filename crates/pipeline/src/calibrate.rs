@@ -9,7 +9,8 @@ use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
 use lidarcal_io::covariance::{read_covariances, StampedCovariance};
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
 use lidarcal_sync::{
-    associate, motion_pairs_spanning, AssociationParams, CovarianceTable, PairParams,
+    angular_speed_offset, associate, motion_pairs_spanning, AssociationParams, CovarianceTable,
+    PairParams,
 };
 use std::path::{Path, PathBuf};
 
@@ -20,6 +21,15 @@ const COVARIANCE_STAMP_TOL_S: f64 = 1e-6;
 /// A variance factor outside this range means the given covariances do not describe the
 /// motions (an odometry's stated covariance is rarely more than 4x off in standard deviation).
 const VARIANCE_FACTOR_PLAUSIBLE: (f64, f64) = (0.05, 20.0);
+
+/// The clock-offset check searches this far either side of the configured offset [s].
+const OFFSET_SEARCH_S: f64 = 1.0;
+/// Offsets below this are not reported [s] (10 ms: a tenth of a 10 Hz scan period).
+const OFFSET_NEGLIGIBLE_S: f64 = 0.01;
+/// The angular speeds must correlate at least this well at the best lag ...
+const OFFSET_MIN_CORRELATION: f64 = 0.5;
+/// ... and this much better than at the configured offset.
+const OFFSET_MIN_GAIN: f64 = 0.05;
 
 /// One sensor's motion: a trajectory and, if known, the covariance of each motion.
 #[derive(Clone, Debug)]
@@ -183,6 +193,20 @@ pub fn calibrate_pair(
     {
         if !(VARIANCE_FACTOR_PLAUSIBLE.0..=VARIANCE_FACTOR_PLAUSIBLE.1).contains(&variance_factor) {
             diagnostics.warn(1, format!("the residuals are {variance_factor:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
+        }
+    }
+    if let Some(e) = angular_speed_offset(
+        &a.trajectory,
+        &b.trajectory,
+        config.association.time_offset_s,
+        OFFSET_SEARCH_S,
+    ) {
+        let off = e.offset_s - config.association.time_offset_s;
+        if off.abs() > OFFSET_NEGLIGIBLE_S.max(0.25 * e.step_s)
+            && e.correlation >= OFFSET_MIN_CORRELATION
+            && e.correlation > e.correlation_at_assumed + OFFSET_MIN_GAIN
+        {
+            diagnostics.warn(1, format!("the two trajectories' angular speeds line up best with b's stamps {:.0} ms {} a's (correlation {:.2}, against {:.2} as associated): a clock offset the association does not model, which biases the extrinsic; give it (association.time_offset_s = {:.4})", off.abs() * 1e3, if off > 0.0 { "later than" } else { "earlier than" }, e.correlation, e.correlation_at_assumed, e.offset_s));
         }
     }
     if !solution.converged {
