@@ -43,6 +43,7 @@ fn strip(pairs: &[MotionPair]) -> Vec<MotionPair> {
             b_covariance: None,
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
             ..p.clone()
         })
         .collect()

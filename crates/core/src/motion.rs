@@ -4,7 +4,7 @@
 //! how `b` moved. With the extrinsic `X = a_from_b`, `a0_from_b1 = A X = X B`, so
 //! `A_i X = X B_i`: the hand-eye equation.
 
-use crate::{Mat6, Pose};
+use crate::{Mat6, Pose, Vec6};
 
 /// One interval seen by both sensors.
 #[derive(Clone, Debug, PartialEq)]
@@ -27,6 +27,12 @@ pub struct MotionPair {
     pub a_drift_covariance: Option<Mat6>,
     /// The same for `b_motion`.
     pub b_drift_covariance: Option<Mat6>,
+    /// How `b_motion` changes with b's clock offset `d` (see `lidarcal_sync`'s convention: b's
+    /// stamp `t` was taken at `t - d` on a's clock), as a right-perturbation rate per second:
+    /// `B(d + e) = B(d) Exp(b_rate e)` to first order. It is b's body velocity at the pair's end
+    /// minus that at its start carried through B: zero when b moves at constant velocity,
+    /// which is why such motion cannot tell the offset. `None` when not computed.
+    pub b_rate: Option<Vec6>,
 }
 
 /// A sequence of consecutive motion pairs.

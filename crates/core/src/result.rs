@@ -94,6 +94,10 @@ fn zero_covariance() -> [[f64; 6]; 6] {
     [[0.0; 6]; 6]
 }
 
+fn zero_covariance7() -> [[f64; 7]; 7] {
+    [[0.0; 7]; 7]
+}
+
 /// `result.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
@@ -109,6 +113,9 @@ pub struct CalibrationResult {
     pub rotation_rpy_deg: [f64; 3],
     /// d such that a stamp t on the child's clock is time t - d on the parent's clock [s].
     pub time_offset_s: f64,
+    /// Standard deviation of `time_offset_s` [s]: 0 when it was given rather than estimated.
+    #[serde(default)]
+    pub time_offset_std_s: f64,
     /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
     /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
@@ -120,6 +127,10 @@ pub struct CalibrationResult {
     /// axes, order x y z rot_x rot_y rot_z ([`crate::Extrinsic::covariance_in_parent`]).
     #[serde(default = "zero_covariance")]
     pub covariance_ros: [[f64; 6]; 6],
+    /// 7x7 covariance of the extrinsic's right perturbation and the clock offset, order x y z
+    /// rx ry rz dt (the extrinsic's block is `covariance`).
+    #[serde(default = "zero_covariance7")]
+    pub covariance_with_time: [[f64; 7]; 7],
     /// What the data determine.
     pub observability: Observability,
     /// The solver used.
@@ -149,7 +160,9 @@ impl CalibrationResult {
             rotation_xyzw: [q.i, q.j, q.k, q.w],
             rotation_rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
             time_offset_s: 0.0,
+            time_offset_std_s: 0.0,
             covariance: [[0.0; 6]; 6],
+            covariance_with_time: [[0.0; 7]; 7],
             covariance_frame: child.to_string(),
             covariance_ros: [[0.0; 6]; 6],
             observability: Observability::default(),
@@ -201,13 +214,25 @@ impl CalibrationResult {
         Mat6::from_fn(|r, c| self.covariance[r][c])
     }
 
-    /// Set the covariance from a matrix.
+    /// Set the covariance from a matrix (and the extrinsic's block of `covariance_with_time`).
     pub fn set_covariance(&mut self, cov: &Mat6) {
         for r in 0..6 {
             for c in 0..6 {
                 self.covariance[r][c] = cov[(r, c)];
+                self.covariance_with_time[r][c] = cov[(r, c)];
             }
         }
+    }
+
+    /// Set the clock offset, its variance and its covariance with the extrinsic.
+    pub fn set_time_offset(&mut self, offset_s: f64, variance_s2: f64, cross: &crate::Vec6) {
+        self.time_offset_s = offset_s;
+        self.time_offset_std_s = variance_s2.max(0.0).sqrt();
+        for r in 0..6 {
+            self.covariance_with_time[r][6] = cross[r];
+            self.covariance_with_time[6][r] = cross[r];
+        }
+        self.covariance_with_time[6][6] = variance_s2;
     }
 }
 

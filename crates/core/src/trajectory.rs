@@ -1,6 +1,6 @@
 //! Time-stamped trajectories: `world_from_sensor` poses sorted by time.
 
-use crate::{se3, Pose};
+use crate::{se3, Pose, Vec6};
 
 /// One pose of a trajectory: `world_from_sensor` at `t_s` [s].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -88,6 +88,32 @@ impl Trajectory {
         })
     }
 
+    /// Body velocity at `t` (a right-perturbation rate: `pose(t + e) = pose(t) Exp(v e)` to
+    /// first order) [m/s, rad/s], by central difference over one sample spacing either side
+    /// (a one-sided difference at the ends); `None` outside the span or with fewer than two
+    /// poses.
+    pub fn velocity_at(&self, t: f64) -> Option<Vec6> {
+        let (i, j, _) = self.bracket(t)?;
+        let n = self.poses.len();
+        if n < 2 {
+            return None;
+        }
+        let h = if i == j {
+            let lo = self.poses[i.saturating_sub(1)].t_s;
+            let hi = self.poses[(i + 1).min(n - 1)].t_s;
+            0.5 * (hi - lo)
+        } else {
+            self.poses[j].t_s - self.poses[i].t_s
+        };
+        let (first, last) = (self.poses[0].t_s, self.poses[n - 1].t_s);
+        let (t0, t1) = ((t - h).max(first), (t + h).min(last));
+        if !(t1 > t0) {
+            return None;
+        }
+        let (p0, p1) = (self.pose_at(t0)?, self.pose_at(t1)?);
+        Some(se3::log(&(p0.inverse() * p1)) / (t1 - t0))
+    }
+
     /// [`Trajectory::pose_at`], held at the first or last pose outside the span.
     ///
     /// # Panics
@@ -107,7 +133,6 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Vec6;
 
     fn traj() -> Trajectory {
         let poses = [0.0, 1.0, 3.0]
@@ -118,6 +143,20 @@ mod tests {
             })
             .collect();
         Trajectory { poses }
+    }
+
+    #[test]
+    fn velocity_is_the_constant_rate_between_samples() {
+        let tr = traj();
+        // Constant body velocity (1, 0, 0, 0, 0, 0.1) per second throughout.
+        for t in [0.0, 0.5, 1.0, 2.2, 3.0] {
+            let v = tr.velocity_at(t).unwrap();
+            assert!(
+                (v - Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.1)).norm() < 1e-12,
+                "{t}: {v}"
+            );
+        }
+        assert!(tr.velocity_at(3.5).is_none());
     }
 
     #[test]

@@ -25,6 +25,7 @@ fn bench(c: &mut Criterion) {
             b_covariance: None,
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
             ..p.clone()
         })
         .collect();

@@ -28,6 +28,7 @@ mod robust;
 pub mod select;
 pub mod serial;
 pub mod solve;
+pub mod time_offset;
 
 pub use error::HandEyeError;
 pub use params::{HandEyeParams, Kernel, Method};

@@ -239,6 +239,7 @@ mod tests {
                     b_covariance: None,
                     a_drift_covariance: None,
                     b_drift_covariance: None,
+                    b_rate: None,
                 })
             })
             .collect();

@@ -287,6 +287,7 @@ mod tests {
             b_covariance: Some(s * 2.0),
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
         });
         let xd = XData::new(&x);
         let r = residual(&p, &xd);

@@ -44,6 +44,8 @@ pub struct PairData {
     pub drift_a: Option<Mat6>,
     /// Shape of B's drift over the pair.
     pub drift_b: Option<Mat6>,
+    /// How B changes with b's clock offset (see [`MotionPair::b_rate`]), if computed.
+    pub rate_b: Option<Vec6>,
     /// Start of the pair's motion [s].
     pub t0_s: f64,
     /// End of the pair's motion [s].
@@ -62,6 +64,7 @@ impl PairData {
             cov_b: pair.b_covariance,
             drift_a: pair.a_drift_covariance,
             drift_b: pair.b_drift_covariance,
+            rate_b: pair.b_rate,
             t0_s: pair.t0_s,
             t1_s: pair.t1_s,
         }
@@ -161,6 +164,7 @@ mod tests {
             b_covariance: None,
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
         })
     }
 

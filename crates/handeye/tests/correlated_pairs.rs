@@ -70,6 +70,7 @@ fn case(
             b_covariance: Some(stated),
             a_drift_covariance: drift_given.then(|| compounded(&a, i, span, &q)),
             b_drift_covariance: drift_given.then(|| compounded(&b, i, span, &q)),
+            b_rate: None,
         })
         .collect()
 }

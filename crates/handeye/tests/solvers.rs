@@ -37,6 +37,7 @@ fn without_covariance(pairs: &[MotionPair]) -> Vec<MotionPair> {
             b_covariance: None,
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
             ..p.clone()
         })
         .collect()

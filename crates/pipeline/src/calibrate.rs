@@ -4,7 +4,9 @@
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
+use crate::time::{after_round, starting_offset, Round, TimeEstimate, TimeStatus};
 use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
+use lidarcal_handeye::time_offset::offset_step;
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
 use lidarcal_io::covariance::{read_covariances, StampedCovariance};
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
@@ -158,16 +160,25 @@ pub fn motion_pairs_of(
 /// What the calibration of a pair produced.
 #[derive(Clone, Debug)]
 pub struct PairCalibration {
-    /// The hand-eye solution.
+    /// The hand-eye solution at the offset found; its covariance is the extrinsic's marginal
+    /// one (the offset's uncertainty included).
     pub solution: HandEyeSolution,
-    /// Motion pairs built.
+    /// b's clock offset.
+    pub time: TimeEstimate,
+    /// Motion pairs built (in the last round).
     pub pairs: usize,
     /// What was skipped or fixed on the way.
     pub diagnostics: Diagnostics,
 }
 
-/// Calibrate `a_from_b` (`frames.child` in `frames.parent`) from the two tracks with `config`'s association, pair and hand-eye
-/// sections; unobservable directions are held at `prior` when given.
+/// Calibrate `a_from_b` (`frames.child` in `frames.parent`) and b's clock offset from the two
+/// tracks with `config`'s association, time, pair and hand-eye sections; unobservable
+/// directions are held at `prior` when given.
+///
+/// With `time.estimate` (the default) the offset starts at the angular speeds' best lag and is
+/// refined jointly with the extrinsic: each round forms the pairs at the current offset,
+/// solves the hand-eye, and takes the joint Gauss-Newton step of the offset, until the step
+/// is below `time.tolerance_s`.
 pub fn calibrate_pair(
     a: &Track,
     b: &Track,
@@ -175,10 +186,62 @@ pub fn calibrate_pair(
     prior: Option<&Prior>,
     config: &Config,
 ) -> Result<PairCalibration, PipelineError> {
-    config.handeye.validate()?;
+    config.validate_calibration()?;
     let mut diagnostics = Diagnostics::default();
-    let pairs = motion_pairs_of(a, b, &config.association, &config.pairs, &mut diagnostics)?;
-    let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
+    let (mut d, coarse) = if config.time.estimate {
+        starting_offset(a, b, config, &mut diagnostics)?
+    } else {
+        (config.association.time_offset_s, None)
+    };
+    let mut round = 0;
+    let (solution, time, pairs, round_diagnostics) = loop {
+        round += 1;
+        let mut here = Diagnostics::default();
+        let association = AssociationParams {
+            time_offset_s: d,
+            ..config.association.clone()
+        };
+        let pairs = motion_pairs_of(a, b, &association, &config.pairs, &mut here)?;
+        let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
+        if !config.time.estimate {
+            break (solution, TimeEstimate::given(d), pairs, here);
+        }
+        let step = offset_step(&pairs, &solution, &config.handeye);
+        match after_round(d, round, step.as_ref(), coarse.as_ref(), config) {
+            Round::Next(next) => d = next,
+            Round::Done(time) => break (solution, time, pairs, here),
+        }
+    };
+    diagnostics.append(round_diagnostics);
+    let mut solution = solution;
+    let increase = Mat6::from_fn(|r, c| {
+        if time.variance_s2 > 0.0 {
+            time.cross[r] * time.cross[c] / time.variance_s2
+        } else {
+            0.0
+        }
+    });
+    solution.covariance += increase;
+    solution.observable_covariance += increase;
+    warn_about(&solution, &time, &pairs, a, b, config, &mut diagnostics);
+    Ok(PairCalibration {
+        solution,
+        time,
+        pairs: pairs.len(),
+        diagnostics,
+    })
+}
+
+/// The warnings a finished pair calibration earns.
+fn warn_about(
+    solution: &HandEyeSolution,
+    time: &TimeEstimate,
+    pairs: &[MotionPair],
+    a: &Track,
+    b: &Track,
+    config: &Config,
+    diagnostics: &mut Diagnostics,
+) {
     if pairs.iter().any(|p| p.a_covariance.is_some())
         && matches!(
             solution.noise,
@@ -195,6 +258,23 @@ pub fn calibrate_pair(
             diagnostics.warn(1, format!("the residuals are {variance_factor:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
         }
     }
+    if matches!(time.status, TimeStatus::Given) {
+        warn_if_offset_unmodelled(a, b, config, diagnostics);
+    }
+    if let TimeStatus::Estimated {
+        rounds,
+        converged: false,
+    } = time.status
+    {
+        diagnostics.warn(1, format!("the clock offset was still moving after {rounds} rounds (time.max_iterations): {:.4} s is the last value", time.offset_s));
+    }
+    if !solution.converged {
+        diagnostics.warn(1, format!("the hand-eye refinement stopped at its iteration limit (handeye.lm.max_iterations = {}) before converging: the estimate is the best found, and its uncertainty may be understated", config.handeye.lm.max_iterations));
+    }
+}
+
+/// With the offset given rather than estimated: warn when the angular speeds say it is off.
+fn warn_if_offset_unmodelled(a: &Track, b: &Track, config: &Config, diagnostics: &mut Diagnostics) {
     if let Some(e) = angular_speed_offset(
         &a.trajectory,
         &b.trajectory,
@@ -206,17 +286,9 @@ pub fn calibrate_pair(
             && e.correlation >= OFFSET_MIN_CORRELATION
             && e.correlation > e.correlation_at_assumed + OFFSET_MIN_GAIN
         {
-            diagnostics.warn(1, format!("the two trajectories' angular speeds line up best with b's stamps {:.0} ms {} a's (correlation {:.2}, against {:.2} as associated): a clock offset the association does not model, which biases the extrinsic; give it (association.time_offset_s = {:.4})", off.abs() * 1e3, if off > 0.0 { "later than" } else { "earlier than" }, e.correlation, e.correlation_at_assumed, e.offset_s));
+            diagnostics.warn(1, format!("the two trajectories' angular speeds line up best with b's stamps {:.0} ms {} a's (correlation {:.2}, against {:.2} as associated): a clock offset the association does not model, which biases the extrinsic; give it (association.time_offset_s = {:.4}) or let it be estimated (time.estimate = true)", off.abs() * 1e3, if off > 0.0 { "later than" } else { "earlier than" }, e.correlation, e.correlation_at_assumed, e.offset_s));
         }
     }
-    if !solution.converged {
-        diagnostics.warn(1, format!("the hand-eye refinement stopped at its iteration limit (handeye.lm.max_iterations = {}) before converging: the estimate is the best found, and its uncertainty may be understated", config.handeye.lm.max_iterations));
-    }
-    Ok(PairCalibration {
-        solution,
-        pairs: pairs.len(),
-        diagnostics,
-    })
 }
 
 /// A prior from a `result.json` (or any JSON with at least `translation_m` and

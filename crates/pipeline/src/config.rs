@@ -7,6 +7,8 @@
 //! map_voxel_m = 0.5
 //! [association]
 //! max_dt_s = 0.001
+//! [time]
+//! max_offset_s = 0.5
 //! [pairs]
 //! interval_s = 3.0
 //! step_errors = "map"
@@ -19,7 +21,7 @@
 use crate::error::PipelineError;
 use lidarcal_handeye::HandEyeParams;
 use lidarcal_odometry::OdometryParams;
-use lidarcal_sync::{AssociationParams, PairParams};
+use lidarcal_sync::{AssociationParams, PairParams, TimeParams};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -31,6 +33,8 @@ pub struct Config {
     pub odometry: OdometryParams,
     /// Association of two trajectories in time.
     pub association: AssociationParams,
+    /// Estimating the clock offset of b.
+    pub time: TimeParams,
     /// Motion pairs from associated trajectories.
     pub pairs: PairParams,
     /// Hand-eye calibration.
@@ -38,13 +42,23 @@ pub struct Config {
 }
 
 /// The section names of [`Config`].
-pub const SECTIONS: [&str; 4] = ["odometry", "association", "pairs", "handeye"];
+pub const SECTIONS: [&str; 5] = ["odometry", "association", "time", "pairs", "handeye"];
 
 impl Config {
     /// Check every section.
     pub fn validate(&self) -> Result<(), PipelineError> {
         self.odometry.validate()?;
         self.association.validate()?;
+        self.time.validate()?;
+        self.pairs.validate()?;
+        self.handeye.validate()?;
+        Ok(())
+    }
+
+    /// Check the sections a pair calibration uses (association, time, pairs, hand-eye).
+    pub fn validate_calibration(&self) -> Result<(), PipelineError> {
+        self.association.validate()?;
+        self.time.validate()?;
         self.pairs.validate()?;
         self.handeye.validate()?;
         Ok(())

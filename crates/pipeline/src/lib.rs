@@ -16,11 +16,13 @@ pub mod config;
 pub mod demo;
 pub mod diagnostics;
 pub mod error;
+pub mod joint;
 pub mod odometry;
 pub mod progress;
 pub mod result;
 pub mod simulate;
 pub mod source;
+pub mod time;
 
 pub use config::Config;
 pub use diagnostics::{Diagnostics, Warning};

@@ -1,32 +1,49 @@
 //! From a hand-eye solution to the `result.json` schema.
 
+use crate::time::{TimeEstimate, TimeStatus};
 use lidarcal_core::result::{LoopConsistency, Observability, PoseJson, UnobservableDirection};
 use lidarcal_core::CalibrationResult;
 use lidarcal_handeye::HandEyeSolution;
+
+/// The `observability` label of an undetermined clock offset (its direction vectors are zero:
+/// it is not a direction of the extrinsic).
+pub const TIME_OFFSET_LABEL: &str = "time offset";
 
 /// Fill the result schema from a solution (its frames name parent and child) and the run's
 /// warnings.
 pub fn to_result(
     sol: &HandEyeSolution,
+    time: &TimeEstimate,
     method: &str,
     diagnostics: &crate::Diagnostics,
 ) -> CalibrationResult {
     let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
+    res.set_time_offset(time.offset_s, time.variance_s2, &time.cross);
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
+    let mut unobservable: Vec<UnobservableDirection> = sol
+        .observability
+        .unobservable
+        .iter()
+        .map(|d| UnobservableDirection {
+            direction: array(&d.in_parent),
+            frame: sol.frames.parent.clone(),
+            perturbation: array(&d.direction),
+            label: d.label.clone(),
+            reason: d.reason.clone(),
+        })
+        .collect();
+    if let TimeStatus::Unobservable { reason } = &time.status {
+        unobservable.push(UnobservableDirection {
+            direction: [0.0; 6],
+            frame: sol.frames.child.clone(),
+            perturbation: [0.0; 6],
+            label: TIME_OFFSET_LABEL.into(),
+            reason: reason.clone(),
+        });
+    }
     res.observability = Observability {
-        degenerate: !sol.observability.unobservable.is_empty(),
-        unobservable: sol
-            .observability
-            .unobservable
-            .iter()
-            .map(|d| UnobservableDirection {
-                direction: array(&d.in_parent),
-                frame: sol.frames.parent.clone(),
-                perturbation: array(&d.direction),
-                label: d.label.clone(),
-                reason: d.reason.clone(),
-            })
-            .collect(),
+        degenerate: !unobservable.is_empty(),
+        unobservable,
         information_eigenvalues: sol.observability.information_eigenvalues,
     };
     res.pairs = sol.counts;

@@ -146,6 +146,7 @@ pub fn make_case(truth_a: &Trajectory, params: &CaseParams) -> HandEyeCase {
             b_covariance: Some(cov),
             a_drift_covariance: None,
             b_drift_covariance: None,
+            b_rate: None,
         };
         pairs.push(pair(a_meas, b_meas));
         true_pairs.push(pair(a_true, b_true));

@@ -20,7 +20,7 @@
 
 use crate::associate::Association;
 pub use crate::params::StepErrors;
-use lidarcal_core::{se3, Mat6, MotionPair, Trajectory};
+use lidarcal_core::{se3, Mat6, MotionPair, Trajectory, Vec6};
 
 /// Per-step covariances of one trajectory: entry `k` is the motion from pose `k-1` to `k`
 /// (entry 0 unused).
@@ -137,16 +137,25 @@ pub fn motion_pairs_spanning(
             a.1.and_then(|c| c.between(a.0, m0.t_s, m1.t_s)),
             b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
         );
+        let b_motion = m0.world_from_b.inverse() * m1.world_from_b;
         pairs.push(MotionPair {
             t0_s: m0.t_s,
             t1_s: m1.t_s,
             a_motion: m0.world_from_a.inverse() * m1.world_from_a,
-            b_motion: m0.world_from_b.inverse() * m1.world_from_b,
             a_covariance: a_cov.map(|c| c.0),
             b_covariance: b_cov.map(|c| c.0),
             a_drift_covariance: a_cov.and_then(|c| c.1),
             b_drift_covariance: b_cov.and_then(|c| c.1),
+            b_rate: offset_rate(b.0, &b_motion, m0.t_b_s, m1.t_b_s),
+            b_motion,
         });
     }
     pairs
+}
+
+/// How b's motion from `t0` to `t1` (b's clock) changes with b's clock offset: shifting both
+/// ends by `e` turns `B` into `Exp(-v0 e) B Exp(v1 e) = B Exp((v1 - Ad(B^-1) v0) e)`.
+fn offset_rate(b: &Trajectory, b_motion: &lidarcal_core::Pose, t0: f64, t1: f64) -> Option<Vec6> {
+    let (v0, v1) = (b.velocity_at(t0)?, b.velocity_at(t1)?);
+    Some(v1 - se3::adjoint(&b_motion.inverse()) * v0)
 }

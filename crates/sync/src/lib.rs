@@ -12,8 +12,9 @@ pub mod associate;
 pub mod covariance;
 pub mod offset;
 pub mod params;
+pub mod xcorr;
 
 pub use associate::{associate, thin, Association, SyncError};
 pub use covariance::{motion_pairs, motion_pairs_spanning, CovarianceTable, StepErrors};
-pub use offset::{angular_speed_offset, OffsetEstimate};
-pub use params::{AssociationParams, Matching, PairParams};
+pub use offset::{angular_speed_offset, coarse_offset, OffsetError, OffsetEstimate, OffsetSearch};
+pub use params::{AssociationParams, Matching, PairParams, TimeParams};

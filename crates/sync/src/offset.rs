@@ -1,8 +1,14 @@
 //! The clock offset of two trajectories from their angular speeds (frame independent: the
 //! lidars of a rigid rig turn at the same rate whatever their mounting), after Furrer et al.
-//! 2017: the lag that best correlates the two angular-speed signals on a common grid, refined
+//! 2017: the lag that best correlates the two angular-speed signals on a common grid, searched
+//! over every lag at which the recordings overlap enough (by FFT, [`crate::xcorr`]), refined
 //! to a fraction of the grid step by a parabola through the peak.
+//!
+//! This is the coarse offset: good to a fraction of a sample period, found without any guess
+//! (the two clocks may differ by minutes, so that the raw stamps do not overlap at all). The
+//! fine offset is estimated jointly with the extrinsic by the hand-eye stage.
 
+use crate::xcorr::{correlate_all, Gridded, LagScore};
 use lidarcal_core::{so3, Trajectory};
 
 /// What the angular speeds say about the clock offset.
@@ -13,13 +19,68 @@ pub struct OffsetEstimate {
     pub offset_s: f64,
     /// Normalised correlation of the two angular speeds at that lag (1: identical shape).
     pub correlation: f64,
-    /// Normalised correlation at the lag the caller assumed.
+    /// Normalised correlation at the lag the caller assumed (NaN where they do not overlap).
     pub correlation_at_assumed: f64,
+    /// The best correlation at a lag at least [`SEPARATE_PEAK_S`] from the chosen one: close
+    /// to `correlation`, the motion repeats itself and the peak is ambiguous.
+    pub runner_up_correlation: f64,
+    /// Time the two recordings share at the chosen lag [s].
+    pub overlap_s: f64,
     /// The grid step [s] (the estimate is good to a fraction of it).
     pub step_s: f64,
 }
 
-/// Angular speed [rad/s] at the midpoints of consecutive poses.
+/// Where the offset is searched.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OffsetSearch {
+    /// The offset assumed so far [s] (the centre of a narrowed search).
+    pub assumed_s: f64,
+    /// Search only within `assumed_s +- max_offset_s`; `None`: every lag.
+    pub max_offset_s: Option<f64>,
+    /// A lag counts only if the recordings share at least this fraction of the shorter one's
+    /// samples there (a tiny overlap correlates well by chance).
+    pub min_overlap_fraction: f64,
+}
+
+/// Why no offset was found.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum OffsetError {
+    /// A trajectory has too few motions for a correlation.
+    #[error("trajectory {which} has {samples} motion(s); the angular-speed correlation needs at least {MIN_SAMPLES}")]
+    TooFewSamples {
+        /// `a` or `b`.
+        which: char,
+        /// Its motions.
+        samples: usize,
+    },
+    /// No lag in the search has enough overlap with varying angular speed on both sides.
+    #[error("at no clock offset{range} do the two recordings share {needed_s:.1} s ({fraction:.0}% of the shorter) with varying angular speed on both: they have no common time, or one does not turn")]
+    NoOverlap {
+        /// Time needed in common [s].
+        needed_s: f64,
+        /// As a percentage of the shorter recording.
+        fraction: f64,
+        /// The searched range, for the message (empty for "any").
+        range: String,
+    },
+}
+
+/// A correlation over fewer samples than this is not trusted.
+pub const MIN_SAMPLES: usize = 20;
+
+/// Two peaks this far apart [s] are separate (the runner-up is sought beyond it).
+pub const SEPARATE_PEAK_S: f64 = 0.5;
+
+/// A gap in an angular-speed series longer than this many median sample spacings is left
+/// empty on the grid rather than interpolated across.
+const GAP_SPACINGS: f64 = 4.0;
+
+/// The grid is coarsened so that it has at most this many samples (a 1-hour recording at 100
+/// Hz has 360,000).
+const MAX_GRID: usize = 1 << 21;
+
+/// Angular speed [rad/s] at the midpoints of consecutive poses (repeated or decreasing stamps
+/// skipped).
 fn angular_speed(t: &Trajectory) -> Vec<(f64, f64)> {
     t.poses
         .windows(2)
@@ -30,81 +91,133 @@ fn angular_speed(t: &Trajectory) -> Vec<(f64, f64)> {
                 (0.5 * (w[0].t_s + w[1].t_s), so3::log(&r).norm() / dt)
             })
         })
+        .filter(|s| s.1.is_finite())
         .collect()
 }
 
-/// Linear interpolation of a sorted `(t, v)` series at `t`, `None` outside it.
-fn sample(series: &[(f64, f64)], t: f64) -> Option<f64> {
-    let k = series.partition_point(|s| s.0 < t);
-    if k == 0 || k >= series.len() {
-        return (series.get(k).is_some_and(|s| s.0 == t)).then(|| series[k].1);
-    }
-    let (a, b) = (series[k - 1], series[k]);
-    Some(a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0))
+fn median_spacing(w: &[(f64, f64)]) -> f64 {
+    let mut d: Vec<f64> = w.windows(2).map(|p| p[1].0 - p[0].0).collect();
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }
 
-/// Normalised correlation of `x` and `y` where both are present.
-fn correlation(pairs: impl Iterator<Item = (f64, f64)>) -> Option<(f64, usize)> {
-    let v: Vec<(f64, f64)> = pairs.collect();
-    let n = v.len();
-    if n < 20 {
+/// Linear interpolation of a sorted `(t, v)` series at `t`, `None` outside it or across a gap
+/// longer than `max_gap`.
+fn sample(series: &[(f64, f64)], t: f64, max_gap: f64) -> Option<f64> {
+    let k = series.partition_point(|s| s.0 < t);
+    if k < series.len() && series[k].0 == t {
+        return Some(series[k].1);
+    }
+    if k == 0 || k >= series.len() {
         return None;
     }
-    let (mx, my) = v.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + p.0 / n as f64, a.1 + p.1 / n as f64)
-    });
+    let (a, b) = (series[k - 1], series[k]);
+    (b.0 - a.0 <= max_gap).then(|| a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0))
+}
+
+/// A series on the grid `t0 + j * step` over its own span.
+fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, max_gap: f64) -> Gridded {
+    let t1 = series[series.len() - 1].0;
+    let n = ((t1 - t0) / step).floor() as usize + 1;
+    let (values, mask) = (0..n)
+        .map(|j| match sample(series, t0 + j as f64 * step, max_gap) {
+            Some(v) => (v, true),
+            None => (0.0, false),
+        })
+        .unzip();
+    Gridded {
+        t0_s: t0,
+        values,
+        mask,
+    }
+}
+
+/// Normalised correlation of `a`'s and `b`'s angular speeds with b shifted by `d`, sampled on
+/// a's grid (the direct evaluation at one offset).
+fn correlation_at(
+    wa: &[(f64, f64)],
+    wb: &[(f64, f64)],
+    grid: &Gridded,
+    step: f64,
+    gaps: (f64, f64),
+    d: f64,
+) -> Option<f64> {
+    let v: Vec<(f64, f64)> = (0..grid.values.len())
+        .filter(|&j| grid.mask[j])
+        .filter_map(|j| {
+            let t = grid.t0_s + j as f64 * step;
+            Some((sample(wa, t, gaps.0)?, sample(wb, t + d, gaps.1)?))
+        })
+        .collect();
+    let n = v.len() as f64;
+    if v.len() < MIN_SAMPLES {
+        return None;
+    }
+    let (mx, my) = v
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
     let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
     for (x, y) in &v {
         sxy += (x - mx) * (y - my);
         sxx += (x - mx).powi(2);
         syy += (y - my).powi(2);
     }
-    (sxx > 0.0 && syy > 0.0).then(|| (sxy / (sxx * syy).sqrt(), n))
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
 }
 
-/// The offset within `assumed_s +- max_offset_s` that best lines up the angular speeds of `a`
-/// and `b`; `None` when they do not overlap enough or do not turn.
-pub fn angular_speed_offset(
+/// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
+pub fn coarse_offset(
     a: &Trajectory,
     b: &Trajectory,
-    assumed_s: f64,
-    max_offset_s: f64,
-) -> Option<OffsetEstimate> {
+    search: &OffsetSearch,
+) -> Result<OffsetEstimate, OffsetError> {
     let (wa, wb) = (angular_speed(a), angular_speed(b));
-    if wa.len() < 20 || wb.len() < 20 {
-        return None;
+    for (which, w) in [('a', &wa), ('b', &wb)] {
+        if w.len() < MIN_SAMPLES {
+            return Err(OffsetError::TooFewSamples {
+                which,
+                samples: w.len(),
+            });
+        }
     }
-    let median_dt = |w: &[(f64, f64)]| {
-        let mut d: Vec<f64> = w.windows(2).map(|p| p[1].0 - p[0].0).collect();
-        d.sort_by(f64::total_cmp);
-        d[d.len() / 2]
+    let (sa, sb) = (median_spacing(&wa), median_spacing(&wb));
+    let gaps = (GAP_SPACINGS * sa, GAP_SPACINGS * sb);
+    let span = (wa[wa.len() - 1].0 - wa[0].0).max(wb[wb.len() - 1].0 - wb[0].0);
+    let step = sa.min(sb).max(span / MAX_GRID as f64);
+    let ga = grid_of(&wa, wa[0].0, step, gaps.0);
+    // b's grid is placed so that lag 0 is the assumed offset exactly.
+    let shift = ((wb[0].0 - wa[0].0 - search.assumed_s) / step).ceil();
+    let gb = grid_of(&wb, wa[0].0 + search.assumed_s + shift * step, step, gaps.1);
+    let offset_of = |lag: f64| gb.t0_s - ga.t0_s + lag * step;
+    let shorter = ga.present().min(gb.present());
+    let min_overlap =
+        MIN_SAMPLES.max((search.min_overlap_fraction * shorter as f64).ceil() as usize);
+    let in_range = |s: &LagScore| {
+        search
+            .max_offset_s
+            .is_none_or(|m| (offset_of(s.lag as f64) - search.assumed_s).abs() <= m + 0.5 * step)
     };
-    let step = median_dt(&wa).min(median_dt(&wb));
-    if !(step > 0.0) {
-        return None;
-    }
-    let (a0, a1) = (wa[0].0, wa[wa.len() - 1].0);
-    let grid: Vec<f64> = (0..)
-        .map(|j| a0 + j as f64 * step)
-        .take_while(|&t| t <= a1)
+    let scores: Vec<LagScore> = correlate_all(&ga, &gb, min_overlap)
+        .into_iter()
+        .filter(in_range)
         .collect();
-    let at_lag = |d: f64| {
-        correlation(
-            grid.iter()
-                .filter_map(|&t| Some((sample(&wa, t)?, sample(&wb, t + d)?))),
-        )
-        .map(|(c, _)| c)
+    let Some(&best) = scores
+        .iter()
+        .max_by(|x, y| x.correlation.total_cmp(&y.correlation))
+    else {
+        return Err(OffsetError::NoOverlap {
+            needed_s: min_overlap as f64 * step,
+            fraction: 100.0 * search.min_overlap_fraction,
+            range: search.max_offset_s.map_or(String::new(), |m| {
+                format!(" within {} +- {m} s", search.assumed_s)
+            }),
+        });
     };
-    let lags = (max_offset_s / step).ceil() as i64;
-    let scores: Vec<(i64, f64)> = (-lags..=lags)
-        .filter_map(|l| at_lag(assumed_s + l as f64 * step).map(|c| (l, c)))
-        .collect();
-    let &(best, c_best) = scores.iter().max_by(|x, y| x.1.total_cmp(&y.1))?;
-    let around = |l: i64| scores.iter().find(|s| s.0 == l).map(|s| s.1);
+    let around = |l: i64| scores.iter().find(|s| s.lag == l).map(|s| s.correlation);
     // A parabola through the peak and its neighbours.
-    let frac = match (around(best - 1), around(best + 1)) {
+    let frac = match (around(best.lag - 1), around(best.lag + 1)) {
         (Some(cm), Some(cp)) => {
-            let den = cm - 2.0 * c_best + cp;
+            let den = cm - 2.0 * best.correlation + cp;
             if den < 0.0 {
                 (0.5 * (cm - cp) / den).clamp(-0.5, 0.5)
             } else {
@@ -113,12 +226,42 @@ pub fn angular_speed_offset(
         }
         _ => 0.0,
     };
-    Some(OffsetEstimate {
-        offset_s: assumed_s + (best as f64 + frac) * step,
-        correlation: c_best,
-        correlation_at_assumed: around(0).unwrap_or(f64::NAN),
+    let separate = (SEPARATE_PEAK_S / step).ceil() as i64;
+    let runner_up = scores
+        .iter()
+        .filter(|s| (s.lag - best.lag).abs() > separate)
+        .map(|s| s.correlation)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let at_assumed = correlation_at(&wa, &wb, &ga, step, gaps, search.assumed_s);
+    Ok(OffsetEstimate {
+        offset_s: offset_of(best.lag as f64 + frac),
+        correlation: best.correlation,
+        correlation_at_assumed: at_assumed.unwrap_or(f64::NAN),
+        runner_up_correlation: runner_up,
+        overlap_s: best.overlap as f64 * step,
         step_s: step,
     })
+}
+
+/// The offset within `assumed_s +- max_offset_s` that best lines up the angular speeds of `a`
+/// and `b` (any overlap of at least [`MIN_SAMPLES`]); `None` when they do not overlap enough or
+/// do not turn.
+pub fn angular_speed_offset(
+    a: &Trajectory,
+    b: &Trajectory,
+    assumed_s: f64,
+    max_offset_s: f64,
+) -> Option<OffsetEstimate> {
+    coarse_offset(
+        a,
+        b,
+        &OffsetSearch {
+            assumed_s,
+            max_offset_s: Some(max_offset_s),
+            min_overlap_fraction: 0.0,
+        },
+    )
+    .ok()
 }
 
 #[cfg(test)]
@@ -127,6 +270,8 @@ mod tests {
     use lidarcal_core::trajectory::StampedPose;
     use lidarcal_core::{se3, Vec6};
 
+    /// A wobbling trajectory sampled at `rate` from `t0`, its pose at stamp `t` the motion's at
+    /// `t - shift`.
     fn wobble(t0: f64, n: usize, rate: f64, shift: f64) -> Trajectory {
         Trajectory {
             poses: (0..n)
@@ -138,7 +283,7 @@ mod tests {
                         0.0,
                         0.0,
                         0.3 * (1.3 * s).sin(),
-                        0.2 * (0.7 * s).cos(),
+                        0.2 * (0.7 * s).cos() + 0.05 * (0.23 * s * s).sin(),
                         0.5 * (0.4 * s).sin() + 0.1 * (2.9 * s).sin(),
                     );
                     StampedPose {
@@ -160,5 +305,87 @@ mod tests {
         assert!(e.correlation > 0.95);
         let e = angular_speed_offset(&a, &a, 0.0, 1.0).unwrap();
         assert!(e.offset_s.abs() < 1e-3, "{e:?}");
+    }
+
+    /// Clocks minutes apart: the raw time ranges do not overlap, as for the Tango triplet.
+    #[test]
+    fn finds_an_offset_of_minutes_without_a_guess() {
+        let a = wobble(0.0, 2400, 33.0, 0.0);
+        let b = wobble(126.4, 2000, 25.0, 126.4 + 3.0);
+        let search = OffsetSearch {
+            assumed_s: 0.0,
+            max_offset_s: None,
+            min_overlap_fraction: 0.5,
+        };
+        let e = coarse_offset(&a, &b, &search).unwrap();
+        assert!((e.offset_s - 129.4).abs() < 0.01, "{e:?}");
+        assert!(
+            e.correlation > 0.9 && e.runner_up_correlation < e.correlation - 0.1,
+            "{e:?}"
+        );
+        assert!(e.correlation_at_assumed.is_nan());
+        // Narrowed to a range that excludes it: the best there is not the truth.
+        let narrow = OffsetSearch {
+            max_offset_s: Some(1.0),
+            ..search
+        };
+        assert!(matches!(
+            coarse_offset(&a, &b, &narrow),
+            Err(OffsetError::NoOverlap { .. })
+        ));
+    }
+
+    /// Gaps and repeated stamps do not move the peak.
+    #[test]
+    fn gaps_and_duplicate_stamps_are_tolerated() {
+        let a = wobble(0.0, 900, 30.0, 0.0);
+        let mut b = wobble(0.0, 600, 20.0, -0.12);
+        b.poses.drain(200..260);
+        let dup = b.poses[100];
+        b.poses.insert(100, dup);
+        let search = OffsetSearch {
+            assumed_s: 0.0,
+            max_offset_s: None,
+            min_overlap_fraction: 0.5,
+        };
+        let e = coarse_offset(&a, &b, &search).unwrap();
+        assert!((e.offset_s + 0.12).abs() < 0.01, "{e:?}");
+    }
+
+    #[test]
+    fn no_common_time_or_no_turning_is_an_error() {
+        let a = wobble(0.0, 300, 30.0, 0.0);
+        let short = wobble(0.0, 10, 30.0, 0.0);
+        let search = OffsetSearch {
+            assumed_s: 0.0,
+            max_offset_s: None,
+            min_overlap_fraction: 0.5,
+        };
+        assert!(matches!(
+            coarse_offset(&a, &short, &search),
+            Err(OffsetError::TooFewSamples { which: 'b', .. })
+        ));
+        // Driving straight at constant speed: the angular speed never varies.
+        let straight = Trajectory {
+            poses: (0..300)
+                .map(|k| StampedPose {
+                    t_s: k as f64 / 30.0,
+                    world_from_sensor: se3::exp(&Vec6::new(
+                        k as f64 * 0.1,
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                    )),
+                })
+                .collect(),
+        };
+        let e = coarse_offset(&a, &straight, &search).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("no common time, or one does not turn"),
+            "{e}"
+        );
     }
 }

@@ -152,6 +152,81 @@ impl PairParams {
     }
 }
 
+/// Estimating b's clock offset (the `time` section): a coarse offset from the angular speeds'
+/// correlation over the whole recording, then the fine one jointly with the extrinsic.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TimeParams {
+    /// Estimate the offset; `false` keeps `association.time_offset_s` as given.
+    pub estimate: bool,
+    /// Search the coarse offset only within `association.time_offset_s +- max_offset_s` [s];
+    /// absent: every offset at which the recordings overlap.
+    pub max_offset_s: Option<f64>,
+    /// A lag counts only where the recordings share at least this fraction of the shorter
+    /// one's samples.
+    pub min_overlap_fraction: f64,
+    /// Below this normalised correlation of the angular speeds the coarse search does not
+    /// determine the offset (it is kept at `association.time_offset_s`).
+    pub min_correlation: f64,
+    /// The joint estimate's standard deviation above which the motion is taken not to
+    /// determine the offset [s] (it is then held at the coarse value).
+    pub max_std_s: f64,
+    /// Rounds of (pairs at the offset, hand-eye, joint offset step) at most.
+    pub max_iterations: usize,
+    /// An offset step below this ends the rounds [s].
+    pub tolerance_s: f64,
+}
+
+impl Default for TimeParams {
+    fn default() -> Self {
+        Self {
+            estimate: true,
+            max_offset_s: None,
+            min_overlap_fraction: 0.5,
+            min_correlation: 0.5,
+            max_std_s: 0.01,
+            max_iterations: 8,
+            tolerance_s: 1e-5,
+        }
+    }
+}
+
+impl TimeParams {
+    /// The section's name in the config tree.
+    pub const SECTION: &'static str = "time";
+
+    /// Check every value; the error names the parameter.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if let Some(m) = self.max_offset_s {
+            non_negative(Self::SECTION, "max_offset_s", m)?;
+        }
+        if !(0.0..=1.0).contains(&self.min_overlap_fraction) {
+            return Err(ParamError::new(
+                Self::SECTION,
+                "min_overlap_fraction",
+                format!("must be in [0, 1], got {}", self.min_overlap_fraction),
+            ));
+        }
+        if !(-1.0..=1.0).contains(&self.min_correlation) {
+            return Err(ParamError::new(
+                Self::SECTION,
+                "min_correlation",
+                format!("must be in [-1, 1], got {}", self.min_correlation),
+            ));
+        }
+        positive(Self::SECTION, "max_std_s", self.max_std_s)?;
+        positive(Self::SECTION, "tolerance_s", self.tolerance_s)?;
+        if self.max_iterations == 0 {
+            return Err(ParamError::new(
+                Self::SECTION,
+                "max_iterations",
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +234,14 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_bad_values_name_the_parameter() {
         AssociationParams::default().validate().unwrap();
+        TimeParams::default().validate().unwrap();
+        let e = TimeParams {
+            min_overlap_fraction: 1.5,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().starts_with("time.min_overlap_fraction"));
         PairParams::default().validate().unwrap();
         let e = AssociationParams {
             max_dt_s: 0.0,

@@ -102,7 +102,12 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         "\n== hand-eye with the motion covariances (pairs spanning >= {} s)",
         args.pair_interval
     );
-    let result = to_result(&f.weighted.solution, "mle", &f.weighted.diagnostics);
+    let result = to_result(
+        &f.weighted.solution,
+        &f.weighted.time,
+        "mle",
+        &f.weighted.diagnostics,
+    );
     let path = out.join("result.json");
     lidarcal_io::result_json::write_result(&path, &result)?;
     super::print_warnings(&f.weighted.diagnostics);

@@ -75,6 +75,14 @@ pub struct HandeyeArgs {
     /// Largest gap between two poses of b that interpolation may bridge [s] (association.max_gap_s).
     #[arg(long, default_value_t = association_default().max_gap_s)]
     pub max_gap: f64,
+    /// Fix b's clock offset at this value instead of estimating it [s]: b's stamp t was taken
+    /// at t - S on a's clock (association.time_offset_s, with time.estimate = false).
+    #[arg(long, allow_hyphen_values = true)]
+    pub time_offset: Option<f64>,
+    /// Search the clock offset only within +- S of association.time_offset_s [s]
+    /// (time.max_offset_s); default: every offset at which the recordings overlap.
+    #[arg(long)]
+    pub max_offset: Option<f64>,
     /// Pairs rotating less than this are not used by closed forms and consensus [deg]
     /// (handeye.min_rotation_deg).
     #[arg(long, default_value_t = handeye_default().min_rotation_deg)]
@@ -109,7 +117,9 @@ pub struct HandeyeArgs {
 }
 
 /// The flags that set a parameter of the tree: (argument id, flag, parameter path).
-const FLAGS: [(&str, &str, &str); 9] = [
+const FLAGS: [(&str, &str, &str); 11] = [
+    ("time_offset", "--time-offset", "association.time_offset_s"),
+    ("max_offset", "--max-offset", "time.max_offset_s"),
     ("matching", "--match", "association.matching"),
     ("method", "--method", "handeye.method"),
     ("max_dt", "--max-dt", "association.max_dt_s"),
@@ -194,6 +204,13 @@ fn config_of(args: &HandeyeArgs, matches: &ArgMatches) -> Result<Config> {
             *field = value;
         }
     }
+    if let Some(d) = args.time_offset {
+        config.association.time_offset_s = d;
+        config.time.estimate = false;
+    }
+    if let Some(m) = args.max_offset {
+        config.time.max_offset_s = Some(m);
+    }
     if given("matching") {
         config.association.matching = Matching::from_name(&args.matching)
             .ok_or_else(|| anyhow!("unknown --match '{}'", args.matching))?;
@@ -247,7 +264,12 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     })?;
     diagnostics.append(out.diagnostics.clone());
     super::print_warnings(&diagnostics);
-    let result = to_result(&out.solution, config.handeye.method.name(), &diagnostics);
+    let result = to_result(
+        &out.solution,
+        &out.time,
+        config.handeye.method.name(),
+        &diagnostics,
+    );
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }

@@ -1,0 +1,277 @@
+//! One estimate for a rig of three or more sensors: each sensor's pose `ref_from_k` and clock
+//! offset `d_k` relative to the reference (sensor 0), fitted to the pairwise estimates between
+//! every two sensors, so that the result is cycle-consistent by construction.
+//!
+//! A pairwise estimate `(i, j)` measures `i_from_j = X_i^-1 X_j` and the offset `d_j - d_i`
+//! (b's stamp `t` was taken at `t - d` on a's clock: a stamp `t` of `j` is `t - d_j` on the
+//! reference's clock and `t - d_j + d_i` on `i`'s). The residual is
+//! `[Log(Z_ij^-1 X_i^-1 X_j); d_j - d_i - d_ij]`, weighted by the inverse of the pairwise
+//! 7x7 covariance (its right perturbation is the residual's, to first order), minimised by
+//! the workspace's solver; the joint covariance is the inverse Gauss-Newton information.
+//!
+//! The pairwise estimates share data (the pair (b, c) uses the trajectories (a, b) and (a, c)
+//! used too), which this weighting treats as independent: the joint covariance is therefore
+//! raised by the largest ratio [`OVERLAP_INFLATION`] that the repeated use of a sensor's
+//! trajectory can cause (each trajectory enters `n - 1` of the pairs).
+
+use lidarcal_core::solver::{
+    solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
+};
+use lidarcal_core::{se3, Pose, Vec6};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+
+/// A 7x7 matrix (extrinsic x y z rx ry rz, then the clock offset).
+pub type Mat7 = SMatrix<f64, 7, 7>;
+type Vec7 = SVector<f64, 7>;
+
+/// One pairwise estimate between sensors `i` and `j` (indices into the rig, 0 the reference).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Measurement {
+    /// Parent sensor.
+    pub i: usize,
+    /// Child sensor.
+    pub j: usize,
+    /// The estimate `i_from_j`.
+    pub i_from_j: Pose,
+    /// The estimated offset of j against i [s].
+    pub offset_s: f64,
+    /// Its 7x7 covariance (right perturbation of `i_from_j`, then the offset).
+    pub covariance: Mat7,
+}
+
+/// The joint estimate.
+#[derive(Clone, Debug)]
+pub struct JointEstimate {
+    /// `ref_from_k` for every sensor (identity for the reference).
+    pub ref_from: Vec<Pose>,
+    /// `d_k` for every sensor (0 for the reference) [s].
+    pub offsets_s: Vec<f64>,
+    /// Joint covariance of (sensor 1's 7, sensor 2's 7, ...), each block's right perturbation
+    /// of `ref_from_k` then `d_k`.
+    pub covariance: DMatrix<f64>,
+    /// Final weighted cost (chi-square with `7 (m - n + 1)` degrees of freedom for `m`
+    /// measurements of `n` sensors when the pairwise covariances are right).
+    pub cost: f64,
+    /// Why the solver stopped.
+    pub termination: Termination,
+}
+
+impl JointEstimate {
+    /// The 7x7 covariance block of sensor `k` (k >= 1).
+    pub fn block(&self, k: usize) -> Mat7 {
+        let o = 7 * (k - 1);
+        Mat7::from_fn(|r, c| self.covariance[(o + r, o + c)])
+    }
+}
+
+/// Why no joint estimate.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum JointError {
+    /// A measurement's covariance is not positive definite.
+    #[error("the pairwise estimate of sensors {i} and {j} has no usable covariance")]
+    Covariance {
+        /// Parent.
+        i: usize,
+        /// Child.
+        j: usize,
+    },
+    /// The measurements do not connect every sensor to the reference.
+    #[error("the pairwise estimates do not connect every sensor to the reference")]
+    Disconnected,
+}
+
+/// How much the joint covariance is raised for the pairwise estimates' shared data: each
+/// sensor's trajectory enters the pairs with every other sensor.
+pub const OVERLAP_INFLATION: f64 = 1.0;
+
+struct Fusion<'a> {
+    n: usize,
+    measurements: &'a [Measurement],
+    information: Vec<Mat7>,
+}
+
+type State = Vec<(Pose, f64)>;
+
+impl Fusion<'_> {
+    fn residual(&self, x: &State, m: &Measurement) -> Vec7 {
+        let e = se3::log(&(m.i_from_j.inverse() * x[m.i].0.inverse() * x[m.j].0));
+        let mut r = Vec7::zeros();
+        r.fixed_rows_mut::<6>(0).copy_from(&e);
+        r[6] = x[m.j].1 - x[m.i].1 - m.offset_s;
+        r
+    }
+
+    fn moved(&self, x: &State, step: &DVector<f64>) -> State {
+        let mut y = x.clone();
+        for k in 1..self.n {
+            let o = 7 * (k - 1);
+            let d = Vec6::from_fn(|r, _| step[o + r]);
+            y[k] = (x[k].0 * se3::exp(&d), x[k].1 + step[o + 6]);
+        }
+        y
+    }
+}
+
+/// Central-difference step of the numerical Jacobian (the problem is small: 7 (n - 1)
+/// unknowns, one residual of 7 per pair).
+const DIFF_STEP: f64 = 1e-7;
+
+impl Problem for Fusion<'_> {
+    type State = State;
+    type Error = std::convert::Infallible;
+
+    fn normal_equations(&mut self, x: &State) -> Result<Option<NormalEquations>, Self::Error> {
+        let dim = 7 * (self.n - 1);
+        let mut h = DMatrix::zeros(dim, dim);
+        let mut g = DVector::zeros(dim);
+        for (m, w) in self.measurements.iter().zip(&self.information) {
+            let r = self.residual(x, m);
+            let mut j = DMatrix::zeros(7, dim);
+            for c in 0..dim {
+                let mut e = DVector::zeros(dim);
+                e[c] = DIFF_STEP;
+                let plus = self.residual(&self.moved(x, &e), m);
+                let minus = self.residual(&self.moved(x, &(-e)), m);
+                j.set_column(c, &((plus - minus) / (2.0 * DIFF_STEP)));
+            }
+            let w = DMatrix::from_column_slice(7, 7, w.as_slice());
+            let jtw = j.transpose() * w;
+            h += &jtw * &j;
+            g += jtw * DVector::from_column_slice(r.as_slice());
+        }
+        Ok(Some((h, g)))
+    }
+
+    fn cost(&mut self, x: &State) -> f64 {
+        self.measurements
+            .iter()
+            .zip(&self.information)
+            .map(|(m, w)| {
+                let r = self.residual(x, m);
+                (w * r).dot(&r)
+            })
+            .sum()
+    }
+
+    fn retract(&self, x: &State, step: &DVector<f64>) -> State {
+        self.moved(x, step)
+    }
+
+    fn is_small(&self, step: &DVector<f64>) -> bool {
+        step.norm() < 1e-10
+    }
+}
+
+/// The joint estimate of `n` sensors from `measurements`, started from the estimates of
+/// every sensor against the reference (measurements with `i == 0`).
+pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEstimate, JointError> {
+    let information = measurements
+        .iter()
+        .map(|m| {
+            m.covariance
+                .cholesky()
+                .map(|c| c.inverse())
+                .ok_or(JointError::Covariance { i: m.i, j: m.j })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut start: State = vec![(Pose::identity(), 0.0); n];
+    for (k, s) in start.iter_mut().enumerate().skip(1) {
+        let m = measurements
+            .iter()
+            .find(|m| m.i == 0 && m.j == k)
+            .ok_or(JointError::Disconnected)?;
+        *s = (m.i_from_j, m.offset_s);
+    }
+    let mut problem = Fusion {
+        n,
+        measurements,
+        information,
+    };
+    let params = SolverParams {
+        max_iterations: 50,
+        damping: Damping::LevenbergMarquardt {
+            initial_lambda: 1e-6,
+            max_tries: 12,
+            relative_decrease: 1e-14,
+        },
+        linear: LinearSolve::Cholesky,
+    };
+    let Ok(out) = solve(&mut problem, start, &params);
+    let Ok(normal) = problem.normal_equations(&out.state);
+    let covariance = normal
+        .and_then(|(h, _)| h.cholesky())
+        .map(|c| c.inverse() * OVERLAP_INFLATION)
+        .ok_or(JointError::Disconnected)?;
+    let cost = problem.cost(&out.state);
+    Ok(JointEstimate {
+        ref_from: out.state.iter().map(|s| s.0).collect(),
+        offsets_s: out.state.iter().map(|s| s.1).collect(),
+        covariance,
+        cost,
+        termination: out.termination,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pose(v: [f64; 6]) -> Pose {
+        se3::exp(&Vec6::from_row_slice(&v))
+    }
+
+    /// Three consistent measurements give back their poses; a disagreeing one is split by
+    /// weight, and the result is cycle-consistent.
+    #[test]
+    fn fuses_three_sensors_into_one_consistent_rig() {
+        let x1 = pose([0.5, -0.2, 0.1, 0.02, 0.3, -0.1]);
+        let x2 = pose([-0.4, 0.3, 0.2, -0.5, 0.1, 0.8]);
+        let (d1, d2) = (0.037, -0.12);
+        let cov = Mat7::from_diagonal(&SVector::<f64, 7>::from_row_slice(&[
+            1e-6, 1e-6, 1e-6, 1e-8, 1e-8, 1e-8, 1e-8,
+        ]));
+        let m = |i: usize, j: usize, p: Pose, d: f64| Measurement {
+            i,
+            j,
+            i_from_j: p,
+            offset_s: d,
+            covariance: cov,
+        };
+        let bias = pose([0.003, 0.0, 0.0, 0.0, 0.0, 0.001]);
+        let ms = vec![
+            m(0, 1, x1, d1),
+            m(0, 2, x2, d2),
+            m(1, 2, x1.inverse() * x2 * bias, d2 - d1 + 3e-4),
+        ];
+        let e = joint_estimate(3, &ms).unwrap();
+        assert!(e.termination.at_minimum(), "{:?}", e.termination);
+        // Equal weights: the offset's disagreement of 0.3 ms is split in three.
+        assert!(
+            (e.offsets_s[2] - e.offsets_s[1] - (d2 - d1 + 2e-4)).abs() < 1e-9,
+            "{:?}",
+            e.offsets_s
+        );
+        // The poses move by a fraction of the pose disagreement.
+        let moved = se3::log(&(x1.inverse() * e.ref_from[1])).norm();
+        assert!(moved > 0.0 && moved < se3::log(&bias).norm(), "{moved}");
+        // Three measurements of two sensors: one degree of freedom in seven dimensions.
+        assert!(e.cost > 0.0);
+        assert_eq!(e.covariance.nrows(), 14);
+        assert!(e.block(1)[(0, 0)] < 1e-6, "fusion lowers the variance");
+    }
+
+    #[test]
+    fn a_sensor_not_measured_against_the_reference_is_an_error() {
+        let ms = vec![Measurement {
+            i: 1,
+            j: 2,
+            i_from_j: Pose::identity(),
+            offset_s: 0.0,
+            covariance: Mat7::identity(),
+        }];
+        assert_eq!(
+            joint_estimate(3, &ms).unwrap_err(),
+            JointError::Disconnected
+        );
+    }
+}

@@ -1,0 +1,189 @@
+//! b's clock offset for a pair of tracks: the coarse offset from the angular speeds (the sync
+//! stage), then rounds of (pairs at the offset -> hand-eye -> joint offset step) until the step
+//! vanishes (the hand-eye stage's [`lidarcal_handeye::time_offset`]).
+
+use crate::calibrate::Track;
+use crate::config::Config;
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use lidarcal_core::{Mat6, Vec6, UNKNOWN_VARIANCE};
+use lidarcal_handeye::time_offset::OffsetStep;
+use lidarcal_sync::{coarse_offset, OffsetError, OffsetEstimate, OffsetSearch};
+
+/// How the offset was settled.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TimeStatus {
+    /// Given (`time.estimate = false`): not estimated.
+    Given,
+    /// Estimated jointly with the extrinsic.
+    Estimated {
+        /// Rounds run.
+        rounds: usize,
+        /// The last step was below `time.tolerance_s`.
+        converged: bool,
+    },
+    /// The data do not determine it: held where `reason` says.
+    Unobservable {
+        /// Why, and where it is held.
+        reason: String,
+    },
+}
+
+/// What was found about b's clock offset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeEstimate {
+    /// `d`: b's stamp `t` was taken at `t - d` on a's clock [s].
+    pub offset_s: f64,
+    /// Its variance [s^2] (0 when given; [`UNKNOWN_VARIANCE`] when nothing determines it).
+    pub variance_s2: f64,
+    /// Covariance of the extrinsic's right perturbation with the offset.
+    pub cross: Vec6,
+    /// How it was settled.
+    pub status: TimeStatus,
+    /// The coarse search's result, when it ran.
+    pub coarse: Option<OffsetEstimate>,
+}
+
+impl TimeEstimate {
+    /// A given offset.
+    pub fn given(offset_s: f64) -> Self {
+        Self {
+            offset_s,
+            variance_s2: 0.0,
+            cross: Vec6::zeros(),
+            status: TimeStatus::Given,
+            coarse: None,
+        }
+    }
+
+    /// Standard deviation [s].
+    pub fn std_s(&self) -> f64 {
+        self.variance_s2.sqrt()
+    }
+
+    /// The 7x7 covariance of (x y z rx ry rz dt) given the extrinsic's 6x6 (marginal) one.
+    pub fn joint_covariance(&self, extrinsic: &Mat6) -> nalgebra::SMatrix<f64, 7, 7> {
+        let mut c = nalgebra::SMatrix::<f64, 7, 7>::zeros();
+        c.fixed_view_mut::<6, 6>(0, 0).copy_from(extrinsic);
+        c.fixed_view_mut::<6, 1>(0, 6).copy_from(&self.cross);
+        c.fixed_view_mut::<1, 6>(6, 0)
+            .copy_from(&self.cross.transpose());
+        c[(6, 6)] = self.variance_s2;
+        c
+    }
+}
+
+/// The first offset of the rounds: the coarse one when the angular speeds determine it, else
+/// the configured one (with a warning saying why). An error when the two recordings share no
+/// time at any offset.
+pub fn starting_offset(
+    a: &Track,
+    b: &Track,
+    config: &Config,
+    diagnostics: &mut Diagnostics,
+) -> Result<(f64, Option<OffsetEstimate>), PipelineError> {
+    let assumed = config.association.time_offset_s;
+    let t = &config.time;
+    let search = OffsetSearch {
+        assumed_s: assumed,
+        max_offset_s: t.max_offset_s,
+        min_overlap_fraction: t.min_overlap_fraction,
+    };
+    match coarse_offset(&a.trajectory, &b.trajectory, &search) {
+        Ok(e) if e.correlation >= t.min_correlation => {
+            if e.runner_up_correlation > e.correlation - AMBIGUOUS_MARGIN {
+                diagnostics.warn(1, format!("the angular speeds of {} and {} correlate almost as well ({:.3} against {:.3}) at a clock offset more than {} s from the best: the motion repeats itself, and the offset found ({:.3} s) may be off by a period; narrow the search (time.max_offset_s) if you know roughly where it is", a.origin, b.origin, e.runner_up_correlation, e.correlation, lidarcal_sync::offset::SEPARATE_PEAK_S, e.offset_s));
+            }
+            Ok((e.offset_s, Some(e)))
+        }
+        Ok(e) => {
+            diagnostics.warn(1, format!("the angular speeds of {} and {} correlate at most {:.2} (below time.min_correlation = {}) at any clock offset: the coarse search does not determine it; starting from {assumed} s (association.time_offset_s)", a.origin, b.origin, e.correlation, t.min_correlation));
+            Ok((assumed, Some(e)))
+        }
+        Err(e @ OffsetError::NoOverlap { .. }) => {
+            let overlap = spans_overlap(a, b, assumed);
+            if overlap {
+                diagnostics.warn(1, format!("clock offset of {} against {}: {e}; starting from {assumed} s (association.time_offset_s)", b.origin, a.origin));
+                Ok((assumed, None))
+            } else {
+                Err(PipelineError::Input(format!("{} and {} have no common time: {e}. Check that they are of the same recording, or give the offset (association.time_offset_s, --time-offset)", a.origin, b.origin)))
+            }
+        }
+        Err(e) => {
+            diagnostics.warn(1, format!("clock offset of {} against {}: {e}; starting from {assumed} s (association.time_offset_s)", b.origin, a.origin));
+            Ok((assumed, None))
+        }
+    }
+}
+
+/// Two peaks of the correlation closer than this are ambiguous.
+const AMBIGUOUS_MARGIN: f64 = 0.05;
+
+/// A step is limited to this many coarse grid steps (a linearisation is trusted that far).
+const MAX_STEP_GRID: f64 = 2.0;
+
+fn spans_overlap(a: &Track, b: &Track, d: f64) -> bool {
+    match (a.trajectory.span_s(), b.trajectory.span_s()) {
+        (Some((a0, a1)), Some((b0, b1))) => b0 - d < a1 && b1 - d > a0,
+        _ => false,
+    }
+}
+
+/// What a round's joint step says: the next offset, or the end of the rounds.
+pub enum Round {
+    /// Go on from this offset.
+    Next(f64),
+    /// Done: the estimate.
+    Done(TimeEstimate),
+}
+
+/// Decide after a round at offset `d` (`round` counted from 1) with the joint step `step`.
+pub fn after_round(
+    d: f64,
+    round: usize,
+    step: Option<&OffsetStep>,
+    coarse: Option<&OffsetEstimate>,
+    config: &Config,
+) -> Round {
+    let t = &config.time;
+    let held = |why: String| {
+        let trusted = coarse.filter(|c| c.correlation >= t.min_correlation);
+        let (variance, place) = match trusted {
+            Some(c) => (
+                c.step_s * c.step_s,
+                format!("held at the angular speeds' best lag, {:.4} s (good to about one sample period, {:.1} ms)", c.offset_s, c.step_s * 1e3),
+            ),
+            None => (UNKNOWN_VARIANCE, format!("held at association.time_offset_s = {} s", config.association.time_offset_s)),
+        };
+        Round::Done(TimeEstimate {
+            offset_s: d,
+            variance_s2: variance,
+            cross: Vec6::zeros(),
+            status: TimeStatus::Unobservable {
+                reason: format!("{why}; {place}"),
+            },
+            coarse: coarse.copied(),
+        })
+    };
+    let Some(s) = step else {
+        return held("the motion does not determine the clock offset (shifting b's times changes none of its motions: constant velocity or no motion)".into());
+    };
+    if s.std_s() > t.max_std_s {
+        return held(format!("the motion determines the clock offset only to {:.1} ms (above time.max_std_s = {} ms): its speed hardly varies", s.std_s() * 1e3, t.max_std_s * 1e3));
+    }
+    let converged = s.delta_s.abs() < t.tolerance_s;
+    if converged || round >= t.max_iterations {
+        return Round::Done(TimeEstimate {
+            offset_s: d,
+            variance_s2: s.variance_s2,
+            cross: s.cross,
+            status: TimeStatus::Estimated {
+                rounds: round,
+                converged,
+            },
+            coarse: coarse.copied(),
+        });
+    }
+    let limit = coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s);
+    Round::Next(d + s.delta_s.clamp(-limit, limit))
+}
