@@ -20,6 +20,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Every lidar's extrinsic and clock offset from raw recordings (scan folders or
+    /// trajectories), in one command.
+    Calibrate(Box<commands::calibrate::CalibrateArgs>),
     /// Extrinsic calibration from two trajectories (hand-eye, AX = XB).
     Handeye(Box<commands::handeye::HandeyeArgs>),
     /// Per-lidar odometry over a folder of scans: a TUM trajectory and motion covariances.
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
             .unwrap_or_default()
     };
     let result = match cli.command {
+        Command::Calibrate(args) => commands::calibrate::run(&args),
         Command::Handeye(args) => commands::handeye::run(&args, &sub("handeye")),
         Command::Odometry(args) => commands::odometry::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),

@@ -3,6 +3,7 @@
 use lidarcal_core::{CalibrationResult, Vec3};
 use lidarcal_handeye::noise::NoiseModel;
 use lidarcal_handeye::HandEyeSolution;
+use lidarcal_pipeline::time::{TimeEstimate, TimeStatus};
 use std::path::Path;
 
 fn std_text(var: f64, unit_scale: f64, unit: &str, decimals: usize, undetermined: bool) -> String {
@@ -36,6 +37,7 @@ pub fn print_summary(
     pairs: usize,
     out: Option<&Path>,
     prior_given: bool,
+    time: &TimeEstimate,
 ) {
     let p = &res.pairs;
     println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
@@ -100,6 +102,7 @@ pub fn print_summary(
         "  quaternion xyzw   [{:.6}, {:.6}, {:.6}, {:.6}]",
         q[0], q[1], q[2], q[3]
     );
+    println!("  clock offset      {}", time_text(time));
     match sol.noise {
         NoiseModel::Given {
             variance_factor,
@@ -151,5 +154,23 @@ pub fn print_summary(
     }
     if let Some(path) = out {
         println!("  written           {}", path.display());
+    }
+}
+
+/// The clock offset as the summary states it.
+pub fn time_text(time: &TimeEstimate) -> String {
+    let d = time.offset_s;
+    let value = if d.abs() >= 1.0 {
+        format!("{d:+.4} s")
+    } else {
+        format!("{:+.3} ms", d * 1e3)
+    };
+    match &time.status {
+        TimeStatus::Given => format!("{value} (given, not estimated)"),
+        TimeStatus::Estimated { .. } => format!(
+            "{value} ± {:.3} ms (b's stamp t was taken at t - offset on a's clock; estimated with the extrinsic)",
+            time.std_s() * 1e3
+        ),
+        TimeStatus::Unobservable { reason } => format!("{value}: NOT determined: {reason}"),
     }
 }

@@ -254,12 +254,26 @@ fn bad_inputs_give_clear_errors() {
         "{}",
         text(&o)
     );
-    // No time overlap.
+    // No time overlap with the clock offset fixed at zero ...
     let dir2 = tempfile::tempdir().unwrap();
     let [a2, b2, _, _] = write_case(dir2.path(), MotionProfile::Smooth6Dof, 60, 1000.0);
-    let o = lidarcal(&["handeye", "--a", s(&a2), "--b", s(&b2)]);
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&a2),
+        "--b",
+        s(&b2),
+        "--time-offset",
+        "0",
+    ]);
     assert!(!o.status.success());
     assert!(text(&o).contains("no time overlap"), "{}", text(&o));
+    // ... but estimated (the default), b's clock 1000 s ahead is found.
+    let o = lidarcal(&["handeye", "--a", s(&a2), "--b", s(&b2), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let d = r["time_offset_s"].as_f64().unwrap();
+    assert!((d - 1000.0).abs() < 1e-3, "{d}");
     // Fewer than 3 informative pairs.
     let dir3 = tempfile::tempdir().unwrap();
     let [a3, b3, _, _] = write_case(dir3.path(), MotionProfile::Smooth6Dof, 3, 0.0);
@@ -399,6 +413,8 @@ fn pair_interval_spaces_the_motion_pairs() {
             s(&pb),
             "--pair-interval",
             interval,
+            "--time-offset",
+            "0",
             "--json",
         ]);
         assert!(o.status.success(), "{}", text(&o));
@@ -490,10 +506,11 @@ fn mis_scaled_covariances_are_named_as_the_likely_cause() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert!(
-        json["warnings"][0]
-            .as_str()
+        json["warnings"]
+            .as_array()
             .unwrap()
-            .contains("covariances predict"),
+            .iter()
+            .any(|w| w.as_str().unwrap().contains("covariances predict")),
         "{json}"
     );
     // As given, no such warning.

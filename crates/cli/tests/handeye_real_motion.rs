@@ -345,11 +345,12 @@ fn the_association_tolerance_does_not_change_the_answer() {
     assert_eq!(run("0.001"), run("0.02"));
 }
 
-/// A clock offset the run does not model shows as residuals correlated in time although the
-/// pairs do not overlap: fr2_desk's second sensor 50 ms late (it gave roll 19.7 deg, truth 5,
-/// and no warning before).
+/// A clock offset: fr2_desk's second sensor 50 ms late (it gave roll 19.7 deg, truth 5, and
+/// no warning when the offset was neither modelled nor estimated). Fixed at zero, the run
+/// names the offset as a likely cause; estimated (the default), it is found, with the
+/// extrinsic.
 #[test]
-fn an_unmodelled_clock_offset_is_named_as_a_likely_cause() {
+fn a_clock_offset_is_estimated_or_named_when_fixed() {
     use lidarcal_core::trajectory::StampedPose;
     let Some(dir) = data_dir() else { return };
     let (traj, _) = read_trajectory(
@@ -371,7 +372,7 @@ fn an_unmodelled_clock_offset_is_named_as_a_likely_cause() {
     let tmp = tempfile::tempdir().unwrap();
     let (pa, pb) = (tmp.path().join("a.tum"), tmp.path().join("b.tum"));
     lidarcal_io::write_tum(&pa, &case.a).unwrap();
-    let run = |shift: f64| {
+    let run = |shift: f64, extra: &[&str]| {
         let late = Trajectory {
             poses: case
                 .b
@@ -384,18 +385,35 @@ fn an_unmodelled_clock_offset_is_named_as_a_likely_cause() {
                 .collect(),
         };
         lidarcal_io::write_tum(&pb, &late).unwrap();
-        let o = common::lidarcal(&[
+        let mut args = vec![
             "handeye",
             "--a",
             pa.to_str().unwrap(),
             "--b",
             pb.to_str().unwrap(),
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        let o = common::lidarcal(&args);
         assert!(o.status.success(), "{}", common::text(&o));
-        common::text(&o)
+        o
     };
-    let late = run(0.05);
-    assert!(late.contains("clock offset"), "{late}");
-    let on_time = run(0.0);
-    assert!(!on_time.contains("clock offset"), "{on_time}");
+    let warning = "a clock offset the association does not model";
+    let late = common::text(&run(0.05, &["--time-offset", "0"]));
+    assert!(late.contains(warning), "{late}");
+    let on_time = common::text(&run(0.0, &["--time-offset", "0"]));
+    assert!(!on_time.contains(warning), "{on_time}");
+    let est: serde_json::Value = serde_json::from_slice(&run(0.05, &["--json"]).stdout).unwrap();
+    let d = est["time_offset_s"].as_f64().unwrap();
+    let sd = est["time_offset_std_s"].as_f64().unwrap();
+    assert!((d - 0.05).abs() < 4.0 * sd && sd < 2e-3, "{d} +- {sd}");
+    let truth = CaseParams::default().a_from_b;
+    let q = &est["rotation_xyzw"];
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[3].as_f64().unwrap(),
+        q[0].as_f64().unwrap(),
+        q[1].as_f64().unwrap(),
+        q[2].as_f64().unwrap(),
+    ));
+    // Within about 4 standard deviations (0.13 deg per axis), against 14.7 deg off before.
+    assert!(q.angle_to(&truth.rotation).to_degrees() < 0.5, "{est}");
 }

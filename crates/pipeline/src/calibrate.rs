@@ -4,7 +4,7 @@
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use crate::time::{after_round, starting_offset, Round, TimeEstimate, TimeStatus};
+use crate::time::{after_round, starting_offset, Named, Round, TimeEstimate, TimeStatus};
 use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
 use lidarcal_handeye::time_offset::offset_step;
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
@@ -46,6 +46,16 @@ pub struct Track {
     /// The stamps were made up (a KITTI pose file without its times: 10 Hz from t = 0), not
     /// read: such a track pairs only with another of made-up stamps.
     pub assumed_times: bool,
+}
+
+impl Track {
+    /// Its trajectory with its origin.
+    pub fn named(&self) -> Named<'_> {
+        Named {
+            trajectory: &self.trajectory,
+            origin: &self.origin,
+        }
+    }
 }
 
 /// One sensor's input files.
@@ -189,7 +199,7 @@ pub fn calibrate_pair(
     config.validate_calibration()?;
     let mut diagnostics = Diagnostics::default();
     let (mut d, coarse) = if config.time.estimate {
-        starting_offset(a, b, config, &mut diagnostics)?
+        starting_offset(a.named(), b.named(), config, &mut diagnostics)?
     } else {
         (config.association.time_offset_s, None)
     };
@@ -210,6 +220,16 @@ pub fn calibrate_pair(
         match after_round(d, round, step.as_ref(), coarse.as_ref(), config) {
             Round::Next(next) => d = next,
             Round::Done(time) => break (solution, time, pairs, here),
+            Round::Hold(time) => {
+                let mut here = Diagnostics::default();
+                let association = AssociationParams {
+                    time_offset_s: time.offset_s,
+                    ..config.association.clone()
+                };
+                let pairs = motion_pairs_of(a, b, &association, &config.pairs, &mut here)?;
+                let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
+                break (solution, time, pairs, here);
+            }
         }
     };
     diagnostics.append(round_diagnostics);

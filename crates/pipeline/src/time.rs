@@ -2,11 +2,10 @@
 //! stage), then rounds of (pairs at the offset -> hand-eye -> joint offset step) until the step
 //! vanishes (the hand-eye stage's [`lidarcal_handeye::time_offset`]).
 
-use crate::calibrate::Track;
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use lidarcal_core::{Mat6, Vec6, UNKNOWN_VARIANCE};
+use lidarcal_core::{Mat6, Trajectory, Vec6, UNKNOWN_VARIANCE};
 use lidarcal_handeye::time_offset::OffsetStep;
 use lidarcal_sync::{coarse_offset, OffsetError, OffsetEstimate, OffsetSearch};
 
@@ -73,12 +72,21 @@ impl TimeEstimate {
     }
 }
 
+/// A trajectory and where it came from (for messages).
+#[derive(Clone, Copy)]
+pub struct Named<'a> {
+    /// The trajectory.
+    pub trajectory: &'a Trajectory,
+    /// Its origin ("odometry of lidar_a", a file).
+    pub origin: &'a str,
+}
+
 /// The first offset of the rounds: the coarse one when the angular speeds determine it, else
 /// the configured one (with a warning saying why). An error when the two recordings share no
 /// time at any offset.
 pub fn starting_offset(
-    a: &Track,
-    b: &Track,
+    a: Named<'_>,
+    b: Named<'_>,
     config: &Config,
     diagnostics: &mut Diagnostics,
 ) -> Result<(f64, Option<OffsetEstimate>), PipelineError> {
@@ -89,7 +97,7 @@ pub fn starting_offset(
         max_offset_s: t.max_offset_s,
         min_overlap_fraction: t.min_overlap_fraction,
     };
-    match coarse_offset(&a.trajectory, &b.trajectory, &search) {
+    match coarse_offset(a.trajectory, b.trajectory, &search) {
         Ok(e) if e.correlation >= t.min_correlation => {
             if e.runner_up_correlation > e.correlation - AMBIGUOUS_MARGIN {
                 diagnostics.warn(1, format!("the angular speeds of {} and {} correlate almost as well ({:.3} against {:.3}) at a clock offset more than {} s from the best: the motion repeats itself, and the offset found ({:.3} s) may be off by a period; narrow the search (time.max_offset_s) if you know roughly where it is", a.origin, b.origin, e.runner_up_correlation, e.correlation, lidarcal_sync::offset::SEPARATE_PEAK_S, e.offset_s));
@@ -122,7 +130,7 @@ const AMBIGUOUS_MARGIN: f64 = 0.05;
 /// A step is limited to this many coarse grid steps (a linearisation is trusted that far).
 const MAX_STEP_GRID: f64 = 2.0;
 
-fn spans_overlap(a: &Track, b: &Track, d: f64) -> bool {
+fn spans_overlap(a: Named<'_>, b: Named<'_>, d: f64) -> bool {
     match (a.trajectory.span_s(), b.trajectory.span_s()) {
         (Some((a0, a1)), Some((b0, b1))) => b0 - d < a1 && b1 - d > a0,
         _ => false,
@@ -133,11 +141,18 @@ fn spans_overlap(a: &Track, b: &Track, d: f64) -> bool {
 pub enum Round {
     /// Go on from this offset.
     Next(f64),
-    /// Done: the estimate.
+    /// Done: the estimate (at the offset of this round).
     Done(TimeEstimate),
+    /// The offset is not determined: solve once more at the estimate's offset, and stop.
+    Hold(TimeEstimate),
 }
 
 /// Decide after a round at offset `d` (`round` counted from 1) with the joint step `step`.
+///
+/// The rounds go on until the step is below `time.tolerance_s` whatever the offset's
+/// uncertainty along the way (at a wrong offset the residuals are large and the offset looks
+/// poorly determined); only at the end is it judged: an offset the motion determines worse
+/// than `time.max_std_s` is held at the coarse value (or the configured one).
 pub fn after_round(
     d: f64,
     round: usize,
@@ -148,15 +163,20 @@ pub fn after_round(
     let t = &config.time;
     let held = |why: String| {
         let trusted = coarse.filter(|c| c.correlation >= t.min_correlation);
-        let (variance, place) = match trusted {
+        let (at, variance, place) = match trusted {
             Some(c) => (
+                c.offset_s,
                 c.step_s * c.step_s,
                 format!("held at the angular speeds' best lag, {:.4} s (good to about one sample period, {:.1} ms)", c.offset_s, c.step_s * 1e3),
             ),
-            None => (UNKNOWN_VARIANCE, format!("held at association.time_offset_s = {} s", config.association.time_offset_s)),
+            None => (
+                config.association.time_offset_s,
+                UNKNOWN_VARIANCE,
+                format!("held at association.time_offset_s = {} s", config.association.time_offset_s),
+            ),
         };
-        Round::Done(TimeEstimate {
-            offset_s: d,
+        Round::Hold(TimeEstimate {
+            offset_s: at,
             variance_s2: variance,
             cross: Vec6::zeros(),
             status: TimeStatus::Unobservable {
@@ -168,22 +188,22 @@ pub fn after_round(
     let Some(s) = step else {
         return held("the motion does not determine the clock offset (shifting b's times changes none of its motions: constant velocity or no motion)".into());
     };
+    let converged = s.delta_s.abs() < t.tolerance_s;
+    if !(converged || round >= t.max_iterations) {
+        let limit = coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s);
+        return Round::Next(d + s.delta_s.clamp(-limit, limit));
+    }
     if s.std_s() > t.max_std_s {
         return held(format!("the motion determines the clock offset only to {:.1} ms (above time.max_std_s = {} ms): its speed hardly varies", s.std_s() * 1e3, t.max_std_s * 1e3));
     }
-    let converged = s.delta_s.abs() < t.tolerance_s;
-    if converged || round >= t.max_iterations {
-        return Round::Done(TimeEstimate {
-            offset_s: d,
-            variance_s2: s.variance_s2,
-            cross: s.cross,
-            status: TimeStatus::Estimated {
-                rounds: round,
-                converged,
-            },
-            coarse: coarse.copied(),
-        });
-    }
-    let limit = coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s);
-    Round::Next(d + s.delta_s.clamp(-limit, limit))
+    Round::Done(TimeEstimate {
+        offset_s: d,
+        variance_s2: s.variance_s2,
+        cross: s.cross,
+        status: TimeStatus::Estimated {
+            rounds: round,
+            converged,
+        },
+        coarse: coarse.copied(),
+    })
 }

@@ -22,6 +22,10 @@ use crate::associate::Association;
 pub use crate::params::StepErrors;
 use lidarcal_core::{se3, Mat6, MotionPair, Trajectory, Vec6};
 
+/// A motion spanning more than this many steps (fractions counted) is map-anchored; one of
+/// about a single step keeps its compounded covariance.
+const SEVERAL_STEPS: f64 = 1.5;
+
 /// Per-step covariances of one trajectory: entry `k` is the motion from pose `k-1` to `k`
 /// (entry 0 unused).
 #[derive(Clone, Debug, PartialEq)]
@@ -70,6 +74,7 @@ impl CovarianceTable {
         let times = &self.times;
         let mut cov = Mat6::zeros();
         let (mut first_full, mut last_full, mut count) = (Mat6::zeros(), Mat6::zeros(), 0usize);
+        let mut steps_spanned = 0.0;
         let end = traj.pose_at_clamped(t1);
         let first = times.partition_point(|&t| t <= t0).max(1);
         for k in first..times.len() {
@@ -88,13 +93,16 @@ impl CovarianceTable {
             let ad = se3::adjoint(&after.inverse());
             let full = ad * step * ad.transpose();
             cov += full * frac;
+            steps_spanned += frac;
             if count == 0 {
                 first_full = full;
             }
             last_full = full;
             count += 1;
         }
-        if self.model == StepErrors::MapAnchored && count > 1 {
+        // A motion of about one step (a step's end times shifted by a clock offset touch a
+        // sliver of the next) is that step: map anchoring is for motions over several steps.
+        if self.model == StepErrors::MapAnchored && count > 1 && steps_spanned > SEVERAL_STEPS {
             return Some(((first_full + last_full) * 0.5, Some(cov)));
         }
         Some((cov, None))

@@ -71,9 +71,9 @@ pub const MIN_SAMPLES: usize = 20;
 /// Two peaks this far apart [s] are separate (the runner-up is sought beyond it).
 pub const SEPARATE_PEAK_S: f64 = 0.5;
 
-/// A gap in an angular-speed series longer than this many median sample spacings is left
-/// empty on the grid rather than interpolated across.
-const GAP_SPACINGS: f64 = 4.0;
+/// The moving mean over which each angular-speed series is gridded spans this many of the
+/// coarser series' sample spacings (see `grid_of`).
+const SMOOTHING_SPACINGS: f64 = 3.0;
 
 /// The grid is coarsened so that it has at most this many samples (a 1-hour recording at 100
 /// Hz has 360,000).
@@ -101,28 +101,35 @@ fn median_spacing(w: &[(f64, f64)]) -> f64 {
     d[d.len() / 2]
 }
 
-/// Linear interpolation of a sorted `(t, v)` series at `t`, `None` outside it or across a gap
-/// longer than `max_gap`.
-fn sample(series: &[(f64, f64)], t: f64, max_gap: f64) -> Option<f64> {
-    let k = series.partition_point(|s| s.0 < t);
-    if k < series.len() && series[k].0 == t {
-        return Some(series[k].1);
-    }
-    if k == 0 || k >= series.len() {
-        return None;
-    }
-    let (a, b) = (series[k - 1], series[k]);
-    (b.0 - a.0 <= max_gap).then(|| a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0))
-}
-
-/// A series on the grid `t0 + j * step` over its own span.
-fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, max_gap: f64) -> Gridded {
+/// A series on the grid `t0 + j * step` over its own span, each value the mean of the samples
+/// within `window / 2` of the grid time (present when the window holds at least half the
+/// samples its width should).
+///
+/// Why a moving mean rather than interpolation: interpolating a noisy series halfway between
+/// its samples averages two noises, and at a sample it averages none, so the correlation of two
+/// series of equal rates rises and falls with the lag's phase against the sample period (a comb
+/// of period one sample, deep enough to move the peak by several samples on 10 Hz odometry). A
+/// window of several samples averages about as many at every phase.
+fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, window: f64, spacing: f64) -> Gridded {
     let t1 = series[series.len() - 1].0;
     let n = ((t1 - t0) / step).floor() as usize + 1;
+    let mut prefix = Vec::with_capacity(series.len() + 1);
+    prefix.push(0.0);
+    for s in series {
+        prefix.push(prefix[prefix.len() - 1] + s.1);
+    }
+    let needed = (0.5 * window / spacing).floor().max(1.0) as usize;
     let (values, mask) = (0..n)
-        .map(|j| match sample(series, t0 + j as f64 * step, max_gap) {
-            Some(v) => (v, true),
-            None => (0.0, false),
+        .map(|j| {
+            let t = t0 + j as f64 * step;
+            let lo = series.partition_point(|s| s.0 < t - 0.5 * window);
+            let hi = series.partition_point(|s| s.0 <= t + 0.5 * window);
+            let inside = lo > 0 && hi < series.len();
+            if inside && hi - lo >= needed {
+                ((prefix[hi] - prefix[lo]) / (hi - lo) as f64, true)
+            } else {
+                (0.0, false)
+            }
         })
         .unzip();
     Gridded {
@@ -130,39 +137,6 @@ fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, max_gap: f64) -> Gridded {
         values,
         mask,
     }
-}
-
-/// Normalised correlation of `a`'s and `b`'s angular speeds with b shifted by `d`, sampled on
-/// a's grid (the direct evaluation at one offset).
-fn correlation_at(
-    wa: &[(f64, f64)],
-    wb: &[(f64, f64)],
-    grid: &Gridded,
-    step: f64,
-    gaps: (f64, f64),
-    d: f64,
-) -> Option<f64> {
-    let v: Vec<(f64, f64)> = (0..grid.values.len())
-        .filter(|&j| grid.mask[j])
-        .filter_map(|j| {
-            let t = grid.t0_s + j as f64 * step;
-            Some((sample(wa, t, gaps.0)?, sample(wb, t + d, gaps.1)?))
-        })
-        .collect();
-    let n = v.len() as f64;
-    if v.len() < MIN_SAMPLES {
-        return None;
-    }
-    let (mx, my) = v
-        .iter()
-        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (x, y) in &v {
-        sxy += (x - mx) * (y - my);
-        sxx += (x - mx).powi(2);
-        syy += (y - my).powi(2);
-    }
-    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
 }
 
 /// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
@@ -181,13 +155,19 @@ pub fn coarse_offset(
         }
     }
     let (sa, sb) = (median_spacing(&wa), median_spacing(&wb));
-    let gaps = (GAP_SPACINGS * sa, GAP_SPACINGS * sb);
     let span = (wa[wa.len() - 1].0 - wa[0].0).max(wb[wb.len() - 1].0 - wb[0].0);
     let step = sa.min(sb).max(span / MAX_GRID as f64);
-    let ga = grid_of(&wa, wa[0].0, step, gaps.0);
-    // b's grid is placed so that lag 0 is the assumed offset exactly.
+    let window = SMOOTHING_SPACINGS * sa.max(sb);
+    let ga = grid_of(&wa, wa[0].0, step, window, sa);
+    // b's grid is placed so that lag -shift is the assumed offset exactly.
     let shift = ((wb[0].0 - wa[0].0 - search.assumed_s) / step).ceil();
-    let gb = grid_of(&wb, wa[0].0 + search.assumed_s + shift * step, step, gaps.1);
+    let gb = grid_of(
+        &wb,
+        wa[0].0 + search.assumed_s + shift * step,
+        step,
+        window,
+        sb,
+    );
     let offset_of = |lag: f64| gb.t0_s - ga.t0_s + lag * step;
     let shorter = ga.present().min(gb.present());
     let min_overlap =
@@ -232,7 +212,10 @@ pub fn coarse_offset(
         .filter(|s| (s.lag - best.lag).abs() > separate)
         .map(|s| s.correlation)
         .fold(f64::NEG_INFINITY, f64::max);
-    let at_assumed = correlation_at(&wa, &wb, &ga, step, gaps, search.assumed_s);
+    let at_assumed = scores
+        .iter()
+        .find(|s| s.lag == -(shift as i64))
+        .map(|s| s.correlation);
     Ok(OffsetEstimate {
         offset_s: offset_of(best.lag as f64 + frac),
         correlation: best.correlation,

@@ -117,6 +117,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         f.weighted.pairs,
         Some(&path),
         false,
+        &f.weighted.time,
     );
     let t = f.truth.translation.vector;
     let all_w = f.weighted.solution.observability.unobservable.is_empty();

@@ -282,6 +282,7 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
             out.pairs,
             args.out.as_deref(),
             args.prior.is_some(),
+            &out.time,
         );
     }
     Ok(())

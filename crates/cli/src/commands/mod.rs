@@ -1,5 +1,6 @@
 //! One module per subcommand: parse arguments, call the pipeline, print.
 
+pub mod calibrate;
 pub mod demo;
 pub mod handeye;
 pub mod odometry;

@@ -3,28 +3,47 @@
 use indicatif::{ProgressBar, ProgressStyle};
 use lidarcal_pipeline::Progress;
 
-/// Bars for stages over items (scans), a line when a stage finishes.
+/// On a terminal: a bar per stage over items (scans), a spinner for the others, and a line
+/// when a stage finishes. Otherwise (a log file, a pipe): a plain line when a stage starts and
+/// when it finishes.
 pub struct Bars {
     bar: Option<ProgressBar>,
+    terminal: bool,
 }
 
 impl Bars {
     /// Bars on stderr.
     pub fn new() -> Self {
-        Self { bar: None }
+        use std::io::IsTerminal;
+        Self {
+            bar: None,
+            terminal: std::io::stderr().is_terminal(),
+        }
     }
 }
 
 impl Progress for Bars {
-    fn start(&mut self, _stage: &str, total: usize) {
-        if total == 0 {
+    fn start(&mut self, stage: &str, total: usize) {
+        if !self.terminal {
+            eprintln!("{stage} ...");
             return;
         }
-        let bar = ProgressBar::new(total as u64);
-        bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} scans {per_sec} eta {eta}")
+        let bar = if total == 0 {
+            let s = ProgressBar::new_spinner();
+            s.set_message(stage.to_string());
+            s.enable_steady_tick(std::time::Duration::from_millis(200));
+            s
+        } else {
+            let bar = ProgressBar::new(total as u64);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{msg} {bar:40} {pos}/{len} scans {per_sec} eta {eta}",
+                )
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
+            );
+            bar.set_message(stage.to_string());
+            bar
+        };
         self.bar = Some(bar);
     }
 

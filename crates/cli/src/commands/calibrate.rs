@@ -1,0 +1,171 @@
+//! `lidarcal calibrate --lidar NAME=PATH --lidar NAME=PATH [...] [--cov NAME=PATH]
+//! [--reference NAME] [--config calib.toml] --out DIR`
+//!
+//! PATH is a folder of scans (the odometry runs over it) or a trajectory file (any format
+//! `handeye` reads) whose motion covariances `--cov` gives. The pipeline's
+//! [`calibrate_rig`] does the work; this prints it.
+
+use super::progress::Bars;
+use crate::summary::time_text;
+use anyhow::{anyhow, bail, Result};
+use clap::Args;
+use lidarcal_pipeline::calibrate::TrackFiles;
+use lidarcal_pipeline::export::write_rig;
+use lidarcal_pipeline::rig::{calibrate_rig, LidarInput, LidarSource, RigCalibration};
+use lidarcal_pipeline::{Config, Progress, Silent};
+use std::path::PathBuf;
+
+/// Arguments of `lidarcal calibrate`.
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    /// A lidar: its frame name and its recording, a folder of scans or a trajectory file
+    /// (repeat for every lidar; at least two).
+    #[arg(long = "lidar", value_name = "NAME=PATH")]
+    pub lidars: Vec<String>,
+    /// Motion covariances of a lidar given as a trajectory file (`timestamp c11 ... c66`).
+    #[arg(long = "cov", value_name = "NAME=PATH")]
+    pub covs: Vec<String>,
+    /// The lidar every extrinsic is expressed in (default: the first --lidar).
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// Config tree (TOML, a section per stage; `--print-config` shows every default).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Search the clock offsets only within +- S of association.time_offset_s [s]
+    /// (time.max_offset_s); default: every offset at which the recordings overlap.
+    #[arg(long)]
+    pub max_offset: Option<f64>,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the default config tree and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// No progress on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn split(flag: &str, v: &str) -> Result<(String, PathBuf)> {
+    let (name, path) = v
+        .split_once('=')
+        .ok_or_else(|| anyhow!("{flag} '{v}': expected NAME=PATH (e.g. {flag} lidar_a=scans/a)"))?;
+    if name.is_empty() || path.is_empty() {
+        bail!("{flag} '{v}': expected NAME=PATH with both parts");
+    }
+    Ok((name.to_string(), PathBuf::from(path)))
+}
+
+/// The inputs from the flags: a folder is scans, a file a trajectory.
+fn inputs(args: &CalibrateArgs) -> Result<Vec<LidarInput>> {
+    let covs = args
+        .covs
+        .iter()
+        .map(|c| split("--cov", c))
+        .collect::<Result<Vec<_>>>()?;
+    let lidars = args
+        .lidars
+        .iter()
+        .map(|l| split("--lidar", l))
+        .collect::<Result<Vec<_>>>()?;
+    for (name, _) in &covs {
+        if !lidars.iter().any(|l| &l.0 == name) {
+            bail!("--cov {name}=...: no --lidar is named '{name}'");
+        }
+    }
+    lidars
+        .into_iter()
+        .map(|(name, path)| {
+            let cov = covs.iter().find(|c| c.0 == name).map(|c| c.1.clone());
+            let source = if path.is_dir() {
+                if cov.is_some() {
+                    bail!("--cov {name}=...: lidar '{name}' is a folder of scans, whose covariances the odometry computes; --cov is for a trajectory file");
+                }
+                LidarSource::Scans(path)
+            } else if path.is_file() {
+                LidarSource::Trajectory(TrackFiles {
+                    trajectory: path,
+                    format: None,
+                    times: None,
+                    covariance: cov,
+                })
+            } else {
+                bail!("--lidar {name}={}: no such file or folder", path.display());
+            };
+            Ok(LidarInput { name, source })
+        })
+        .collect()
+}
+
+/// Run the command.
+pub fn run(args: &CalibrateArgs) -> Result<()> {
+    if args.print_config {
+        print!("{}", toml::to_string(&Config::default())?);
+        return Ok(());
+    }
+    let out = args
+        .out
+        .as_ref()
+        .ok_or_else(|| anyhow!("--out DIR is required: the folder the results are written to"))?;
+    let mut config = match &args.config {
+        Some(path) => Config::read(path)?,
+        None => Config::default(),
+    };
+    if let Some(m) = args.max_offset {
+        config.time.max_offset_s = Some(m);
+    }
+    config.validate()?;
+    let inputs = inputs(args)?;
+    let mut bars = Bars::new();
+    let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
+    let rig = calibrate_rig(&inputs, args.reference.as_deref(), &config, progress)?;
+    super::print_warnings(&rig.diagnostics);
+    let files = write_rig(out, &rig, &config)?;
+    print_rig(&rig);
+    println!("\nwrote {} files to {}", files.len(), out.display());
+    Ok(())
+}
+
+fn print_rig(rig: &RigCalibration) {
+    let joint = rig.joint.is_some();
+    println!(
+        "{} lidars against {}{}:",
+        rig.names.len(),
+        rig.names[0],
+        if joint {
+            " (joint estimate over every pair)"
+        } else {
+            ""
+        }
+    );
+    for (r, p) in rig.results.iter().zip(rig.pairwise.iter()) {
+        let t = r.translation_m;
+        let e = r.rotation_rpy_deg;
+        let c = &r.covariance_ros;
+        let sd = |k: usize| c[k][k].max(0.0).sqrt();
+        println!("  {} in {}:", r.child_frame, r.parent_frame);
+        println!(
+            "    translation [m]  {:>9.4} {:>9.4} {:>9.4}   ± {:.4} {:.4} {:.4}",
+            t[0],
+            t[1],
+            t[2],
+            sd(0),
+            sd(1),
+            sd(2)
+        );
+        println!(
+            "    rpy [deg]        {:>9.3} {:>9.3} {:>9.3}   ± {:.3} {:.3} {:.3} (about the parent's axes)",
+            e[0], e[1], e[2], sd(3).to_degrees(), sd(4).to_degrees(), sd(5).to_degrees()
+        );
+        let mut time = p.calibration.time.clone();
+        time.offset_s = r.time_offset_s;
+        time.variance_s2 = r.time_offset_std_s.powi(2);
+        println!("    clock offset     {}", time_text(&time));
+        for d in &r.observability.unobservable {
+            println!("    NOT determined: {}: {}", d.label, d.reason);
+        }
+    }
+    for (stage, seconds) in &rig.timings {
+        println!("  {seconds:7.2} s  {stage}");
+    }
+}

@@ -1,0 +1,304 @@
+//! The files `calibrate` writes: `results.json` (every lidar in the `result.json` schema, the
+//! joint covariance), `result.json` for a pair, each lidar's trajectory and covariances, the
+//! effective config, a log, and files a robot loads: `extrinsics.yaml`, a URDF `<joint>` per
+//! lidar, and the ROS 2 `static_transform_publisher` command line per lidar.
+
+use crate::config::Config;
+use crate::error::{write_error, PipelineError};
+use crate::rig::RigCalibration;
+use lidarcal_core::CalibrationResult;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `results.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RigResults {
+    /// The reference lidar (every result's parent).
+    pub reference: String,
+    /// Every lidar, the reference first.
+    pub lidars: Vec<String>,
+    /// Every lidar but the reference against it.
+    pub results: Vec<CalibrationResult>,
+    /// The joint estimate (three or more lidars).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<JointJson>,
+    /// Every pairwise estimate (each lidar against the reference, then every other pair).
+    pub pairwise: Vec<CalibrationResult>,
+}
+
+/// The joint estimate's covariance in `results.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointJson {
+    /// The row (and column) names: `lidar_b.x`, ... `lidar_b.dt`, `lidar_c.x`, ...
+    pub order: Vec<String>,
+    /// Covariance of every non-reference lidar's right perturbation (x y z rx ry rz, in its own
+    /// axes) and clock offset.
+    pub covariance: Vec<Vec<f64>>,
+    /// Weighted squared disagreement of the pairwise estimates at the joint one.
+    pub cost: f64,
+    /// Its degrees of freedom (7 per pair beyond a spanning tree).
+    pub degrees_of_freedom: usize,
+}
+
+/// `extrinsics.yaml`: what a robot's launch files load.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExtrinsicsYaml {
+    /// The reference lidar.
+    pub reference: String,
+    /// One entry per non-reference lidar.
+    pub extrinsics: Vec<ExtrinsicYaml>,
+}
+
+/// One lidar in `extrinsics.yaml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExtrinsicYaml {
+    /// Parent frame (the reference).
+    pub parent_frame: String,
+    /// Child frame (this lidar).
+    pub child_frame: String,
+    /// Child origin in the parent frame [m]: x, y, z.
+    pub translation: [f64; 3],
+    /// Child orientation in the parent frame: quaternion x, y, z, w.
+    pub rotation_xyzw: [f64; 4],
+    /// The same rotation as roll, pitch, yaw [deg] (R = Rz(yaw) Ry(pitch) Rx(roll)).
+    pub rotation_rpy_deg: [f64; 3],
+    /// Row-major 6x6 covariance as a ROS `PoseWithCovariance` carries it: x y z rot_x rot_y
+    /// rot_z in the parent frame.
+    pub covariance_ros: Vec<f64>,
+    /// b's clock offset [s]: a stamp t of this lidar was taken at t - offset on the
+    /// reference's clock.
+    pub time_offset_s: f64,
+    /// Its standard deviation [s].
+    pub time_offset_std_s: f64,
+    /// Directions the motion did not determine (labels), if any.
+    pub undetermined: Vec<String>,
+}
+
+impl ExtrinsicYaml {
+    fn of(r: &CalibrationResult) -> Self {
+        Self {
+            parent_frame: r.parent_frame.clone(),
+            child_frame: r.child_frame.clone(),
+            translation: r.translation_m,
+            rotation_xyzw: r.rotation_xyzw,
+            rotation_rpy_deg: r.rotation_rpy_deg,
+            covariance_ros: r.covariance_ros.iter().flatten().copied().collect(),
+            time_offset_s: r.time_offset_s,
+            time_offset_std_s: r.time_offset_std_s,
+            undetermined: r
+                .observability
+                .unobservable
+                .iter()
+                .map(|d| d.label.clone())
+                .collect(),
+        }
+    }
+}
+
+/// A URDF fixed `<joint>` placing the child's link in the parent's (rpy in radians, fixed
+/// axes: R = Rz(yaw) Ry(pitch) Rx(roll), URDF's convention).
+pub fn urdf_joint(r: &CalibrationResult) -> String {
+    let [x, y, z] = r.translation_m;
+    let [roll, pitch, yaw] = r.rotation_rpy_deg.map(f64::to_radians);
+    format!(
+        "<!-- lidarcal: {child} in {parent}; clock offset {d} s (a stamp t of {child} was taken at t - offset on {parent}'s clock) -->\n<joint name=\"{parent}_to_{child}\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  <child link=\"{child}\"/>\n  <origin xyz=\"{x} {y} {z}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
+        parent = r.parent_frame,
+        child = r.child_frame,
+        d = r.time_offset_s
+    )
+}
+
+/// The ROS 2 command line that publishes the extrinsic as a static transform.
+pub fn static_transform_command(r: &CalibrationResult) -> String {
+    let [x, y, z] = r.translation_m;
+    let [qx, qy, qz, qw] = r.rotation_xyzw;
+    format!(
+        "ros2 run tf2_ros static_transform_publisher --x {x} --y {y} --z {z} --qx {qx} --qy {qy} --qz {qz} --qw {qw} --frame-id {} --child-frame-id {}",
+        r.parent_frame, r.child_frame
+    )
+}
+
+fn write(path: &Path, text: &str) -> Result<PathBuf, PipelineError> {
+    std::fs::write(path, text).map_err(|e| write_error(path, e))?;
+    Ok(path.to_path_buf())
+}
+
+fn json<T: Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).expect("plain data serialises") + "\n"
+}
+
+/// The results as `results.json` holds them.
+pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
+    let method = config.handeye.method.name();
+    let pairwise = rig
+        .pairwise
+        .iter()
+        .map(|p| {
+            let c = &p.calibration;
+            crate::result::to_result(&c.solution, &c.time, method, &c.diagnostics)
+        })
+        .collect();
+    let joint = rig.joint.as_ref().map(|e| {
+        let order = rig.names[1..]
+            .iter()
+            .flat_map(|n| ["x", "y", "z", "rx", "ry", "rz", "dt"].map(|c| format!("{n}.{c}")))
+            .collect();
+        let c = &e.covariance;
+        let n = rig.names.len();
+        JointJson {
+            order,
+            covariance: (0..c.nrows())
+                .map(|r| (0..c.ncols()).map(|k| c[(r, k)]).collect())
+                .collect(),
+            cost: e.cost,
+            degrees_of_freedom: 7 * (rig.pairwise.len() + 1 - n),
+        }
+    });
+    RigResults {
+        reference: rig.names[0].clone(),
+        lidars: rig.names.clone(),
+        results: rig.results.clone(),
+        joint,
+        pairwise,
+    }
+}
+
+/// Write every output of `calibrate` into `dir` (created if missing); returns the files
+/// written.
+pub fn write_rig(
+    dir: &Path,
+    rig: &RigCalibration,
+    config: &Config,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    let mut files = Vec::new();
+    let results = rig_results(rig, config);
+    files.push(write(&dir.join("results.json"), &json(&results))?);
+    if rig.results.len() == 1 {
+        files.push(write(&dir.join("result.json"), &json(&rig.results[0]))?);
+    }
+    for (name, track) in rig.names.iter().zip(&rig.tracks) {
+        let tum = dir.join(format!("{name}.tum"));
+        lidarcal_io::write_tum(&tum, &track.trajectory)?;
+        files.push(tum);
+        if let Some((_, rows)) = &track.covariances {
+            let cov = dir.join(format!("{name}.cov"));
+            lidarcal_io::covariance::write_covariances(&cov, rows)?;
+            files.push(cov);
+        }
+    }
+    let toml = toml::to_string(config)
+        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
+    files.push(write(&dir.join("config.toml"), &format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}"))?);
+    let yaml = ExtrinsicsYaml {
+        reference: rig.names[0].clone(),
+        extrinsics: rig.results.iter().map(ExtrinsicYaml::of).collect(),
+    };
+    let yaml_text = serde_norway::to_string(&yaml)
+        .map_err(|e| PipelineError::Input(format!("cannot write extrinsics.yaml: {e}")))?;
+    files.push(write(&dir.join("extrinsics.yaml"), &format!("# lidarcal extrinsics: each child_frame in parent_frame (see README, 'Outputs')\n{yaml_text}"))?);
+    let mut commands = String::from("#!/bin/sh\n# ROS 2: publish each lidar's extrinsic as a static transform (one process per line)\n");
+    for r in &rig.results {
+        files.push(write(
+            &dir.join(format!("{}.urdf.xml", r.child_frame)),
+            &urdf_joint(r),
+        )?);
+        commands.push_str(&static_transform_command(r));
+        commands.push_str(" &\n");
+    }
+    commands.push_str("wait\n");
+    files.push(write(&dir.join("static_transforms.sh"), &commands)?);
+    let mut log = String::from("# lidarcal calibrate: stage timings [s] and warnings\n");
+    for (stage, seconds) in &rig.timings {
+        log.push_str(&format!("{seconds:9.3}  {stage}\n"));
+    }
+    for w in rig.diagnostics.iter() {
+        log.push_str(&format!("warning: {}\n", w.message));
+    }
+    files.push(write(&dir.join("log.txt"), &log)?);
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::{se3, Vec6};
+
+    fn result() -> CalibrationResult {
+        let pose = se3::exp(&Vec6::new(0.31, -0.72, 0.05, 0.3, -2.9, 1.1));
+        let mut r = CalibrationResult::new("lidar_a", "lidar_b", &pose, "mle");
+        r.time_offset_s = 0.0371234567;
+        r
+    }
+
+    /// The URDF joint and the static transform command give back the pose to 1e-9.
+    #[test]
+    fn robot_files_parse_back_to_the_result() {
+        let r = result();
+        let pose = r.parent_from_child().unwrap();
+        let urdf = urdf_joint(&r);
+        let xml = format!("<robot>{urdf}</robot>");
+        let doc = roxmltree::Document::parse(&xml).unwrap();
+        let joint = doc.descendants().find(|n| n.has_tag_name("joint")).unwrap();
+        assert_eq!(joint.attribute("type"), Some("fixed"));
+        let child = |tag: &str, attr: &str| {
+            joint
+                .children()
+                .find(|n| n.has_tag_name(tag))
+                .and_then(|n| n.attribute(attr))
+                .unwrap()
+                .to_string()
+        };
+        assert_eq!(child("parent", "link"), "lidar_a");
+        assert_eq!(child("child", "link"), "lidar_b");
+        let nums =
+            |s: String| -> Vec<f64> { s.split_whitespace().map(|v| v.parse().unwrap()).collect() };
+        let xyz = nums(child("origin", "xyz"));
+        let rpy = nums(child("origin", "rpy"));
+        let back = nalgebra::UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+        assert!(back.angle_to(&pose.rotation) < 1e-9);
+        assert!(
+            (nalgebra::Vector3::new(xyz[0], xyz[1], xyz[2]) - pose.translation.vector).norm()
+                < 1e-9
+        );
+        let cmd = static_transform_command(&r);
+        let words: Vec<&str> = cmd.split_whitespace().collect();
+        let arg = |k: &str| words[words.iter().position(|w| *w == k).unwrap() + 1];
+        let f = |k: &str| arg(k).parse::<f64>().unwrap();
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            f("--qw"),
+            f("--qx"),
+            f("--qy"),
+            f("--qz"),
+        ));
+        assert!(q.angle_to(&pose.rotation) < 1e-9);
+        assert!(
+            (nalgebra::Vector3::new(f("--x"), f("--y"), f("--z")) - pose.translation.vector).norm()
+                < 1e-9
+        );
+        assert_eq!(
+            (arg("--frame-id"), arg("--child-frame-id")),
+            ("lidar_a", "lidar_b")
+        );
+    }
+
+    #[test]
+    fn extrinsics_yaml_parses_back() {
+        let r = result();
+        let yaml = ExtrinsicsYaml {
+            reference: "lidar_a".into(),
+            extrinsics: vec![ExtrinsicYaml::of(&r)],
+        };
+        let text = serde_norway::to_string(&yaml).unwrap();
+        let back: ExtrinsicsYaml = serde_norway::from_str(&text).unwrap();
+        let e = &back.extrinsics[0];
+        for k in 0..3 {
+            assert!((e.translation[k] - r.translation_m[k]).abs() < 1e-9);
+        }
+        for k in 0..4 {
+            assert!((e.rotation_xyzw[k] - r.rotation_xyzw[k]).abs() < 1e-9);
+        }
+        assert!((e.time_offset_s - r.time_offset_s).abs() < 1e-12);
+        assert_eq!(e.covariance_ros.len(), 36);
+    }
+}

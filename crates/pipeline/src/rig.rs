@@ -1,0 +1,286 @@
+//! `calibrate`: raw recordings of a rig of lidars to every lidar's extrinsic and clock offset
+//! against the reference. Each lidar's motion comes from its scan folder (the odometry) or a
+//! trajectory file; every lidar is calibrated against the reference ([`calibrate_pair`]: time
+//! alignment and hand-eye); with three or more lidars every other pair is calibrated too and
+//! one joint estimate ([`crate::joint`]) makes the rig cycle-consistent.
+
+use crate::calibrate::{calibrate_pair, PairCalibration, Track, TrackFiles};
+use crate::config::Config;
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use crate::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
+use crate::odometry::odometry_of_folder;
+use crate::progress::Progress;
+use crate::result::to_result;
+use lidarcal_core::{CalibrationResult, FramePair, Mat6, Vec6};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Where a lidar's motion comes from.
+#[derive(Clone, Debug)]
+pub enum LidarSource {
+    /// A folder of scans (the odometry runs over it).
+    Scans(PathBuf),
+    /// A trajectory file with, optionally, its motion covariances.
+    Trajectory(TrackFiles),
+}
+
+/// One lidar of the rig.
+#[derive(Clone, Debug)]
+pub struct LidarInput {
+    /// Its frame name (unique in the rig).
+    pub name: String,
+    /// Its recording.
+    pub source: LidarSource,
+}
+
+/// The calibration of one pair of lidars.
+#[derive(Clone, Debug)]
+pub struct PairOutcome {
+    /// Parent (index into [`RigCalibration::names`]).
+    pub i: usize,
+    /// Child.
+    pub j: usize,
+    /// What the pair gave.
+    pub calibration: PairCalibration,
+}
+
+/// What `calibrate` produced.
+#[derive(Clone, Debug)]
+pub struct RigCalibration {
+    /// Lidar names, the reference first.
+    pub names: Vec<String>,
+    /// Each lidar's motion (same order).
+    pub tracks: Vec<Track>,
+    /// Pairwise calibrations: every lidar against the reference, then (three or more lidars)
+    /// every other pair.
+    pub pairwise: Vec<PairOutcome>,
+    /// The joint estimate (three or more lidars).
+    pub joint: Option<JointEstimate>,
+    /// The result of every lidar but the reference, in the `result.json` schema (the joint
+    /// estimate's pose, offset and covariance when there is one).
+    pub results: Vec<CalibrationResult>,
+    /// Wall time of each stage [s].
+    pub timings: Vec<(String, f64)>,
+    /// What was skipped or fixed, over all stages.
+    pub diagnostics: Diagnostics,
+}
+
+/// A rig needs at least this many lidars.
+pub const MIN_LIDARS: usize = 2;
+
+/// Check the names and order the inputs with the reference first.
+fn ordered<'a>(
+    inputs: &'a [LidarInput],
+    reference: Option<&str>,
+) -> Result<Vec<&'a LidarInput>, PipelineError> {
+    if inputs.len() < MIN_LIDARS {
+        return Err(PipelineError::Input(format!(
+            "calibrate needs at least {MIN_LIDARS} lidars (--lidar NAME=PATH, once per lidar), got {}",
+            inputs.len()
+        )));
+    }
+    for (k, l) in inputs.iter().enumerate() {
+        if l.name.is_empty()
+            || l.name
+                .chars()
+                .any(|c| c.is_whitespace() || c == '"' || c == '<' || c == '>')
+        {
+            return Err(PipelineError::Input(format!("lidar name '{}' is not a frame name: use letters, digits, '_', '-', '/' (no spaces or quotes)", l.name)));
+        }
+        if inputs[..k].iter().any(|o| o.name == l.name) {
+            return Err(PipelineError::Input(format!(
+                "two lidars are named '{}': each --lidar needs its own name",
+                l.name
+            )));
+        }
+    }
+    let r = match reference {
+        None => 0,
+        Some(name) => inputs.iter().position(|l| l.name == name).ok_or_else(|| {
+            PipelineError::Input(format!(
+                "reference '{name}' is not one of the lidars ({})",
+                inputs
+                    .iter()
+                    .map(|l| l.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?,
+    };
+    let mut out = vec![&inputs[r]];
+    out.extend(
+        inputs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != r)
+            .map(|(_, l)| l),
+    );
+    Ok(out)
+}
+
+/// A lidar's motion: its odometry, or its trajectory file.
+fn track_of(
+    lidar: &LidarInput,
+    config: &Config,
+    progress: &mut dyn Progress,
+    diagnostics: &mut Diagnostics,
+) -> Result<Track, PipelineError> {
+    let named = |e: PipelineError| PipelineError::Input(format!("lidar '{}': {e}", lidar.name));
+    match &lidar.source {
+        LidarSource::Scans(dir) => {
+            let odo = odometry_of_folder(dir, None, &config.odometry, progress).map_err(named)?;
+            for w in odo.diagnostics.iter() {
+                diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+            }
+            Ok(Track {
+                origin: format!("odometry of lidar '{}' ({})", lidar.name, dir.display()),
+                trajectory: odo.trajectory,
+                covariances: Some((
+                    format!("motion covariances of lidar '{}'", lidar.name),
+                    odo.covariances,
+                )),
+                assumed_times: false,
+            })
+        }
+        LidarSource::Trajectory(files) => {
+            let mut here = Diagnostics::default();
+            let mut track = files.read(&mut here).map_err(named)?;
+            for w in here.iter() {
+                diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+            }
+            track.origin = format!("lidar '{}' ({})", lidar.name, track.origin);
+            Ok(track)
+        }
+    }
+}
+
+/// A solved offset's variance when it was given (not estimated): tiny, so that the joint
+/// estimate keeps it, but positive, so that the 7x7 covariance can be inverted [s^2].
+const GIVEN_OFFSET_VARIANCE_S2: f64 = 1e-14;
+
+fn measurement(i: usize, j: usize, c: &PairCalibration) -> Measurement {
+    let variance = c.time.variance_s2.max(GIVEN_OFFSET_VARIANCE_S2);
+    let mut t = c.time.clone();
+    t.variance_s2 = variance;
+    Measurement {
+        i,
+        j,
+        i_from_j: c.solution.a_from_b,
+        offset_s: c.time.offset_s,
+        covariance: t.joint_covariance(&c.solution.covariance),
+    }
+}
+
+/// Calibrate every lidar of `inputs` against `reference` (default: the first).
+pub fn calibrate_rig(
+    inputs: &[LidarInput],
+    reference: Option<&str>,
+    config: &Config,
+    progress: &mut dyn Progress,
+) -> Result<RigCalibration, PipelineError> {
+    config.validate()?;
+    let lidars = ordered(inputs, reference)?;
+    let names: Vec<String> = lidars.iter().map(|l| l.name.clone()).collect();
+    let mut diagnostics = Diagnostics::default();
+    let mut timings = Vec::new();
+    let mut tracks = Vec::new();
+    for l in &lidars {
+        let start = Instant::now();
+        tracks.push(track_of(l, config, progress, &mut diagnostics)?);
+        timings.push((
+            format!("motion of {}", l.name),
+            start.elapsed().as_secs_f64(),
+        ));
+    }
+    let n = lidars.len();
+    let mut order: Vec<(usize, usize)> = (1..n).map(|k| (0, k)).collect();
+    if n >= 3 {
+        order.extend((1..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))));
+    }
+    let mut pairwise = Vec::new();
+    for (i, j) in order {
+        let stage = format!(
+            "time alignment and hand-eye of {} against {}",
+            names[j], names[i]
+        );
+        progress.start(&stage, 0);
+        let start = Instant::now();
+        let frames = FramePair::new(&names[i], &names[j]);
+        let calibration =
+            calibrate_pair(&tracks[i], &tracks[j], &frames, None, config).map_err(|e| {
+                PipelineError::Input(format!(
+                    "calibrating lidar '{}' against '{}': {e}",
+                    names[j], names[i]
+                ))
+            })?;
+        let seconds = start.elapsed().as_secs_f64();
+        progress.finish(&stage, seconds);
+        timings.push((stage, seconds));
+        for w in calibration.diagnostics.iter() {
+            diagnostics.warn(
+                w.count,
+                format!("{} against {}: {}", names[j], names[i], w.message),
+            );
+        }
+        pairwise.push(PairOutcome { i, j, calibration });
+    }
+    let joint = if n >= 3 {
+        let start = Instant::now();
+        progress.start("joint estimate", 0);
+        let ms: Vec<Measurement> = pairwise
+            .iter()
+            .map(|p| measurement(p.i, p.j, &p.calibration))
+            .collect();
+        let e = joint_estimate(n, &ms)
+            .map_err(|e| PipelineError::Input(format!("joint estimate: {e}")))?;
+        let seconds = start.elapsed().as_secs_f64();
+        progress.finish("joint estimate", seconds);
+        timings.push(("joint estimate".into(), seconds));
+        Some(e)
+    } else {
+        None
+    };
+    let results = (1..n)
+        .map(|k| result_of(k, &pairwise, joint.as_ref(), config))
+        .collect();
+    Ok(RigCalibration {
+        names,
+        tracks,
+        pairwise,
+        joint,
+        results,
+        timings,
+        diagnostics,
+    })
+}
+
+/// Lidar `k`'s result: the pairwise one against the reference, with the joint estimate's
+/// pose, offset and covariance when there is one.
+fn result_of(
+    k: usize,
+    pairwise: &[PairOutcome],
+    joint: Option<&JointEstimate>,
+    config: &Config,
+) -> CalibrationResult {
+    let p = pairwise
+        .iter()
+        .find(|p| p.i == 0 && p.j == k)
+        .expect("every lidar is calibrated against the reference");
+    let c = &p.calibration;
+    let method = config.handeye.method.name();
+    let Some(e) = joint else {
+        return to_result(&c.solution, &c.time, method, &c.diagnostics);
+    };
+    let block: Mat7 = e.block(k);
+    let mut solution = c.solution.clone();
+    solution.a_from_b = e.ref_from[k];
+    solution.covariance = Mat6::from_fn(|r, s| block[(r, s)]);
+    let mut time = c.time.clone();
+    time.offset_s = e.offsets_s[k];
+    time.variance_s2 = block[(6, 6)];
+    time.cross = Vec6::from_fn(|r, _| block[(r, 6)]);
+    let mut res = to_result(&solution, &time, "joint", &c.diagnostics);
+    res.method = format!("joint ({method} pairwise)");
+    res
+}
