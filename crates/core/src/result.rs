@@ -116,6 +116,10 @@ pub struct CalibrationResult {
     /// Standard deviation of `time_offset_s` [s]: 0 when it was given rather than estimated.
     #[serde(default)]
     pub time_offset_std_s: f64,
+    /// The coarse clock offset, the lag at which the two trajectories' angular speeds
+    /// correlate best [s], when it was searched (the start of the joint estimate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_offset_coarse_s: Option<f64>,
     /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
     /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
@@ -161,6 +165,7 @@ impl CalibrationResult {
             rotation_rpy_deg: [roll.to_degrees(), pitch.to_degrees(), yaw.to_degrees()],
             time_offset_s: 0.0,
             time_offset_std_s: 0.0,
+            time_offset_coarse_s: None,
             covariance: [[0.0; 6]; 6],
             covariance_with_time: [[0.0; 7]; 7],
             covariance_frame: child.to_string(),

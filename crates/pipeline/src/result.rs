@@ -19,6 +19,7 @@ pub fn to_result(
 ) -> CalibrationResult {
     let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
     res.set_time_offset(time.offset_s, time.variance_s2, &time.cross);
+    res.time_offset_coarse_s = time.coarse.map(|c| c.offset_s);
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol
         .observability

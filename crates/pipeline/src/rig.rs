@@ -210,8 +210,8 @@ pub fn calibrate_rig(
         let calibration =
             calibrate_pair(&tracks[i], &tracks[j], &frames, None, config).map_err(|e| {
                 PipelineError::Input(format!(
-                    "calibrating lidar '{}' against '{}': {e}",
-                    names[j], names[i]
+                    "calibrating {} against {}: {e}",
+                    tracks[j].origin, tracks[i].origin
                 ))
             })?;
         let seconds = start.elapsed().as_secs_f64();
