@@ -1,20 +1,21 @@
-//! The demo run: simulate a two-lidar robot (exact truth), run odometry on each lidar, calibrate
-//! the pair by hand-eye with and without the motion covariances, and measure everything against
-//! the truth. `lidarcal demo` prints it; the opt-in seed sweep repeats it. Trajectories pass
-//! between the stages in memory; the odometry's files are written beside the run for the user.
+//! The demo run: simulate a robot with three lidars whose clocks differ (exact truth), run
+//! `calibrate` on their scan folders ([`crate::rig::calibrate_rig`]: odometry per lidar, time
+//! alignment, hand-eye of every pair, the joint estimate), and measure every extrinsic, clock
+//! offset and odometry against the truth. `lidarcal demo` prints it; the opt-in seed sweep
+//! repeats it.
 
-use crate::calibrate::{calibrate_pair, PairCalibration, Track};
+use crate::calibrate::Track;
 use crate::config::Config;
 use crate::error::{write_error, PipelineError};
-use crate::odometry::{odometry_of_folder, OdometryOutput};
+use crate::export::write_rig;
 use crate::progress::Progress;
+use crate::rig::{calibrate_rig, LidarInput, LidarSource, RigCalibration};
 use crate::simulate::{run as run_simulation, SimConfig, SimLidar};
 use lidarcal_core::drift::{drift, Drift};
-use lidarcal_core::{se3, FramePair, Pose};
-use lidarcal_io::covariance::write_covariances;
+use lidarcal_core::{se3, Pose};
 use lidarcal_odometry::OdometryParams;
 use lidarcal_sync::{PairParams, StepErrors};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
@@ -45,8 +46,6 @@ pub struct LidarFigures {
     pub median_translation_std_m: f64,
     /// Median over motions of the rotation standard deviation `sqrt(trace / 3)` [rad].
     pub median_rotation_std_rad: f64,
-    /// Odometry trajectory and covariance files written for the user.
-    pub files: (PathBuf, PathBuf),
     /// Odometry wall time [s].
     pub seconds: f64,
 }
@@ -63,37 +62,52 @@ pub struct ExtrinsicError {
 }
 
 impl ExtrinsicError {
-    /// Error of `output` against `truth` (`a_from_b`).
-    pub fn of(output: &PairCalibration, truth: &Pose) -> Self {
-        let est = output.solution.a_from_b;
-        let e = se3::log(&(truth.inverse() * est));
-        let basis = &output.solution.observability.observable_basis;
+    /// Error of `estimate` against `truth` (`a_from_b`); `basis` spans the directions the
+    /// motion determined (6 x k, right perturbation).
+    pub fn of(estimate: &Pose, truth: &Pose, basis: &nalgebra::DMatrix<f64>) -> Self {
+        let e = se3::log(&(truth.inverse() * estimate));
         let proj = basis * (basis.transpose() * nalgebra::DVector::from_column_slice(e.as_slice()));
         Self {
             rotation_rad: e.fixed_rows::<3>(3).norm(),
-            translation_m: (est.translation.vector - truth.translation.vector).norm(),
+            translation_m: (estimate.translation.vector - truth.translation.vector).norm(),
             determined: (proj.rows(3, 3).norm(), proj.rows(0, 3).norm()),
         }
     }
 }
 
+/// One calibrated lidar of the demo against the truth.
+#[derive(Clone, Debug)]
+pub struct LidarCheck {
+    /// Frame name.
+    pub name: String,
+    /// The true `reference_from_lidar`.
+    pub truth: Pose,
+    /// The true clock offset against the reference [s].
+    pub true_offset_s: f64,
+    /// The estimate's error.
+    pub error: ExtrinsicError,
+    /// Estimated minus true clock offset [s].
+    pub offset_error_s: f64,
+    /// The 7-dimensional NEES of the truth under the stated covariance (x y z rx ry rz dt).
+    pub nees: f64,
+}
+
 /// Everything the demo measured.
 #[derive(Clone, Debug)]
 pub struct DemoFigures {
-    /// Per lidar.
+    /// Odometry per lidar.
     pub lidars: Vec<LidarFigures>,
-    /// Hand-eye with the motion covariances.
-    pub weighted: PairCalibration,
-    /// Hand-eye with noise levels estimated from the residuals instead.
-    pub unweighted: PairCalibration,
-    /// Errors of the two against the truth.
-    pub errors: (ExtrinsicError, ExtrinsicError),
-    /// The true `first_from_second`.
-    pub truth: Pose,
-    /// The pair's frames.
-    pub frames: FramePair,
+    /// The calibration.
+    pub rig: RigCalibration,
+    /// Every lidar but the reference against the truth.
+    pub checks: Vec<LidarCheck>,
+    /// Loop error of the pairwise estimates `X_ab X_bc X_ac^-1` (three or more lidars): rotation
+    /// [rad], translation [m]. The joint estimate's is zero by construction.
+    pub pairwise_loop: Option<(f64, f64)>,
     /// Simulation wall time [s].
     pub simulation_seconds: f64,
+    /// Calibration wall time (odometry and every later stage) [s].
+    pub calibration_seconds: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -133,14 +147,13 @@ pub fn demo_config(pair_interval_s: f64) -> Config {
 /// Drift and median motion uncertainty of one lidar's odometry against its truth.
 fn figures_of(
     lidar: &SimLidar,
-    odo: &OdometryOutput,
-    files: (PathBuf, PathBuf),
+    track: &Track,
     seconds: f64,
 ) -> Result<LidarFigures, PipelineError> {
     // Pair each estimated pose with the true one at its instant (stamps carry the clock
     // offset; odometry stamps a pose at its sweep's middle, between two true scan starts).
     let (mut reference, mut estimate) = (Vec::new(), Vec::new());
-    for p in &odo.trajectory.poses {
+    for p in &track.trajectory.poses {
         if let Some(truth) = lidar.truth.pose_at(p.t_s - lidar.clock_offset_s) {
             reference.push(truth);
             estimate.push(p.world_from_sensor);
@@ -152,10 +165,10 @@ fn figures_of(
             lidar.name
         )));
     };
+    let rows = track.covariances.as_ref().map_or(&[][..], |c| &c.1[..]);
     let stds = |block: usize| {
         median(
-            odo.covariances
-                .iter()
+            rows.iter()
                 .map(|c| (c.covariance.fixed_view::<3, 3>(block, block).trace() / 3.0).sqrt())
                 .collect(),
         )
@@ -166,13 +179,12 @@ fn figures_of(
         drift: d,
         median_translation_std_m: stds(0),
         median_rotation_std_rad: stds(3),
-        files,
         seconds,
     })
 }
 
-/// Simulate `sim` under `out`, run odometry and hand-eye with `config`, and measure against
-/// the truth.
+/// Simulate `sim` under `out` (`out/sim`), calibrate its lidars with `config` (outputs in
+/// `out`), and measure against the truth.
 pub fn run(
     sim: &SimConfig,
     config: &Config,
@@ -182,7 +194,7 @@ pub fn run(
     config.validate()?;
     if sim.lidar.len() < 2 {
         return Err(PipelineError::Input(format!(
-            "the demo needs two lidars, the config has {}",
+            "the demo needs at least two lidars, the config has {}",
             sim.lidar.len()
         )));
     }
@@ -196,49 +208,76 @@ pub fn run(
     let lidars_sim = run_simulation(sim, &sim_dir)?;
     let simulation_seconds = start.elapsed().as_secs_f64();
     progress.finish("simulation", simulation_seconds);
-    let mut lidars = Vec::new();
-    let mut tracks = Vec::new();
-    for l in &lidars_sim[..2] {
-        let start = Instant::now();
-        let odo = odometry_of_folder(&l.scans, None, &config.odometry, progress)?;
-        let seconds = start.elapsed().as_secs_f64();
-        let tum = out.join(format!("odometry_{}.tum", l.name));
-        let cov = out.join(format!("odometry_{}.cov", l.name));
-        lidarcal_io::write_tum(&tum, &odo.trajectory)?;
-        write_covariances(&cov, &odo.covariances)?;
-        lidars.push(figures_of(l, &odo, (tum, cov), seconds)?);
-        tracks.push(Track {
-            origin: format!("odometry of {}", l.name),
-            trajectory: odo.trajectory,
-            covariances: Some((format!("motion covariances of {}", l.name), odo.covariances)),
-            assumed_times: false,
-        });
-    }
-    let frames = FramePair::new(&lidars_sim[0].name, &lidars_sim[1].name);
-    let weighted = calibrate_pair(&tracks[0], &tracks[1], &frames, None, config)?;
-    let without = |t: &Track| Track {
-        covariances: None,
-        ..t.clone()
-    };
-    let unweighted = calibrate_pair(
-        &without(&tracks[0]),
-        &without(&tracks[1]),
-        &frames,
-        None,
-        config,
-    )?;
-    let truth = lidars_sim[1].parent_from_lidar;
-    let errors = (
-        ExtrinsicError::of(&weighted, &truth),
-        ExtrinsicError::of(&unweighted, &truth),
-    );
+    let inputs: Vec<LidarInput> = lidars_sim
+        .iter()
+        .map(|l| LidarInput {
+            name: l.name.clone(),
+            source: LidarSource::Scans(l.scans.clone()),
+        })
+        .collect();
+    let start = Instant::now();
+    let rig = calibrate_rig(&inputs, None, config, progress)?;
+    let calibration_seconds = start.elapsed().as_secs_f64();
+    write_rig(out, &rig, config)?;
+    let lidars = lidars_sim
+        .iter()
+        .zip(&rig.tracks)
+        .zip(&rig.timings)
+        .map(|((l, t), (_, seconds))| figures_of(l, t, *seconds))
+        .collect::<Result<Vec<_>, _>>()?;
+    let checks = (1..lidars_sim.len())
+        .map(|k| check(&lidars_sim[k], &lidars_sim[0], &rig, k))
+        .collect();
+    let pairwise_loop = pairwise_loop(&rig);
     Ok(DemoFigures {
-        frames,
         lidars,
-        weighted,
-        unweighted,
-        errors,
-        truth,
+        rig,
+        checks,
+        pairwise_loop,
         simulation_seconds,
+        calibration_seconds,
     })
+}
+
+/// Lidar `k` of the rig against its truth.
+fn check(lidar: &SimLidar, reference: &SimLidar, rig: &RigCalibration, k: usize) -> LidarCheck {
+    let r = &rig.results[k - 1];
+    let estimate = r.parent_from_child().unwrap_or_else(Pose::identity);
+    let pair = rig
+        .pairwise
+        .iter()
+        .find(|p| p.i == 0 && p.j == k)
+        .map(|p| &p.calibration);
+    let basis = pair.map_or_else(
+        || nalgebra::DMatrix::identity(6, 6),
+        |p| p.solution.observability.observable_basis.clone(),
+    );
+    let truth = lidar.parent_from_lidar;
+    let true_offset_s = lidar.clock_offset_s - reference.clock_offset_s;
+    let e = se3::log(&(truth.inverse() * estimate));
+    let mut v = nalgebra::SVector::<f64, 7>::zeros();
+    v.fixed_rows_mut::<6>(0).copy_from(&e);
+    v[6] = r.time_offset_s - true_offset_s;
+    let c = nalgebra::SMatrix::<f64, 7, 7>::from_fn(|i, j| r.covariance_with_time[i][j]);
+    let nees = c.cholesky().map_or(f64::NAN, |ch| v.dot(&ch.solve(&v)));
+    LidarCheck {
+        name: lidar.name.clone(),
+        truth,
+        true_offset_s,
+        error: ExtrinsicError::of(&estimate, &truth, &basis),
+        offset_error_s: r.time_offset_s - true_offset_s,
+        nees,
+    }
+}
+
+/// Loop error of the pairwise estimates of lidars 0, 1, 2.
+fn pairwise_loop(rig: &RigCalibration) -> Option<(f64, f64)> {
+    let find = |i: usize, j: usize| {
+        rig.pairwise
+            .iter()
+            .find(|p| p.i == i && p.j == j)
+            .map(|p| p.calibration.solution.a_from_b)
+    };
+    let e = find(0, 1)? * find(1, 2)? * find(0, 2)?.inverse();
+    Some((e.rotation.angle(), e.translation.vector.norm()))
 }

@@ -155,6 +155,44 @@ fn track_of(
     }
 }
 
+type Motion = (Result<Track, PipelineError>, f64, Diagnostics);
+
+/// Every lidar's motion. Trajectory files are read in turn; scan folders run their odometry
+/// side by side, one thread each (each odometry's own parallel loops share the rayon pool),
+/// reported as one stage: with one core per lidar or fewer, running them in turn would leave
+/// the cores idle while a reader thread waits on the disk or a serial part of a scan runs.
+/// Each odometry is the same to the last bit run alone or beside the others.
+fn motions(lidars: &[&LidarInput], config: &Config, progress: &mut dyn Progress) -> Vec<Motion> {
+    let timed = |l: &LidarInput, progress: &mut dyn Progress| {
+        let start = Instant::now();
+        let mut found = Diagnostics::default();
+        let track = track_of(l, config, progress, &mut found);
+        (track, start.elapsed().as_secs_f64(), found)
+    };
+    let folders = lidars
+        .iter()
+        .filter(|l| matches!(l.source, LidarSource::Scans(_)))
+        .count();
+    if folders < 2 {
+        return lidars.iter().map(|l| timed(l, progress)).collect();
+    }
+    let stage = format!("odometry of {folders} lidars side by side");
+    progress.start(&stage, 0);
+    let start = Instant::now();
+    let out: Vec<Motion> = std::thread::scope(|scope| {
+        let handles: Vec<_> = lidars
+            .iter()
+            .map(|l| scope.spawn(move || timed(l, &mut crate::progress::Silent)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("an odometry thread panicked"))
+            .collect()
+    });
+    progress.finish(&stage, start.elapsed().as_secs_f64());
+    out
+}
+
 /// A solved offset's variance when it was given (not estimated): tiny, so that the joint
 /// estimate keeps it, but positive, so that the 7x7 covariance can be inverted [s^2].
 const GIVEN_OFFSET_VARIANCE_S2: f64 = 1e-14;
@@ -185,13 +223,10 @@ pub fn calibrate_rig(
     let mut diagnostics = Diagnostics::default();
     let mut timings = Vec::new();
     let mut tracks = Vec::new();
-    for l in &lidars {
-        let start = Instant::now();
-        tracks.push(track_of(l, config, progress, &mut diagnostics)?);
-        timings.push((
-            format!("motion of {}", l.name),
-            start.elapsed().as_secs_f64(),
-        ));
+    for (l, (track, seconds, found)) in lidars.iter().zip(motions(&lidars, config, progress)) {
+        tracks.push(track?);
+        diagnostics.append(found);
+        timings.push((format!("motion of {}", l.name), seconds));
     }
     let n = lidars.len();
     let mut order: Vec<(usize, usize)> = (1..n).map(|k| (0, k)).collect();

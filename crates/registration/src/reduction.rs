@@ -64,21 +64,24 @@ pub fn reduce_serial(n: usize, f: impl Fn(usize, &mut Normal)) -> Normal {
     acc
 }
 
-/// Parallel reduction over `0..n` on the current rayon pool: per-thread accumulators in
-/// place, then summed.
+/// Correspondences per chunk of [`reduce_parallel`]: fixed, so that the sums do not depend on
+/// the number of threads.
+const CHUNK: usize = 512;
+
+/// Parallel reduction over `0..n` on the current rayon pool, the same to the last bit at any
+/// thread count: fixed chunks, each summed serially into a local accumulator (no per-element
+/// copies of the 6x6 sums), then the chunk sums added in chunk order (a rayon `reduce` would
+/// associate them in an order that depends on the scheduling).
 pub fn reduce_parallel(n: usize, f: impl Fn(usize, &mut Normal) + Sync) -> Normal {
-    // Fixed chunks, each summed serially into a local accumulator (no per-element copies of
-    // the 6x6 sums), then the chunk sums are added.
-    let chunks = (rayon::current_num_threads() * 4).max(1);
-    let size = n.div_ceil(chunks).max(256);
-    (0..n.div_ceil(size))
+    let sums: Vec<Normal> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut acc = Normal::default();
-            for i in c * size..((c + 1) * size).min(n) {
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 f(i, &mut acc);
             }
             acc
         })
-        .reduce(Normal::default, |a, b| a + b)
+        .collect();
+    sums.into_iter().fold(Normal::default(), |a, b| a + b)
 }

@@ -1,16 +1,13 @@
 //! `lidarcal demo [--out DIR]`: a legged robot walks 60 s through a simulated mine tunnel with
-//! two lidars (the second partly blocked by the robot's payload); odometry runs on each lidar's
-//! scans, hand-eye calibrates the pair with the motion covariances (and, for comparison,
-//! without), and the result is compared with the simulator's exact truth.
+//! three lidars (two VLP-16s, one partly blocked by the robot's payload, and an OS1-64), whose
+//! clocks run +37 ms and -120 ms against the first; `calibrate` runs on the scan folders
+//! (odometry, time alignment, hand-eye of every pair, the joint estimate), and every extrinsic
+//! and clock offset is compared with the simulator's exact truth.
 
 use super::progress::Bars;
-use crate::summary::print_summary;
 use anyhow::Result;
 use clap::Args;
-use lidarcal_pipeline::demo::{
-    demo_config, run as run_demo, ExtrinsicError, DEFAULT_PAIR_INTERVAL_S,
-};
-use lidarcal_pipeline::result::to_result;
+use lidarcal_pipeline::demo::{demo_config, run as run_demo, DEFAULT_PAIR_INTERVAL_S};
 use lidarcal_pipeline::simulate::SimConfig;
 use lidarcal_pipeline::{Progress, Silent};
 use std::path::PathBuf;
@@ -33,24 +30,6 @@ pub struct DemoArgs {
     pub quiet: bool,
 }
 
-fn describe(e: &ExtrinsicError, all_determined: bool) -> String {
-    if all_determined {
-        format!(
-            "rotation {:.3} deg, translation {:.2} cm",
-            e.rotation_rad.to_degrees(),
-            e.translation_m * 100.0
-        )
-    } else {
-        format!(
-            "in the determined directions rotation {:.3} deg, translation {:.2} cm (full error {:.3} deg, {:.2} cm)",
-            e.determined.0.to_degrees(),
-            e.determined.1 * 100.0,
-            e.rotation_rad.to_degrees(),
-            e.translation_m * 100.0
-        )
-    }
-}
-
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
     if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
@@ -67,18 +46,33 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         seed: args.seed,
         ..Default::default()
     };
+    let models: Vec<String> = config
+        .lidar
+        .iter()
+        .map(|l| {
+            format!(
+                "{} ({}, clock {:+.0} ms)",
+                l.name,
+                l.model,
+                1e3 * l.clock_offset_s
+            )
+        })
+        .collect();
     println!(
-        "lidarcal demo: a legged robot walks {} s through a simulated mine tunnel with two lidars; \
-         each lidar's odometry, then hand-eye calibration, checked against the exact truth (files in {})",
+        "lidarcal demo: a legged robot walks {} s through a simulated mine tunnel with {} lidars, {}; \
+         `calibrate` on their scans (odometry, time alignment, hand-eye, joint estimate), checked against the exact truth (files in {})",
         config.duration_s,
+        config.lidar.len(),
+        models.join(", "),
         out.display()
     );
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
     let f = run_demo(&config, &demo_config(args.pair_interval), &out, progress)?;
+    super::print_warnings(&f.rig.diagnostics);
     println!(
-        "\n== simulation: {:.1} s of scans in {:.1} s",
-        config.duration_s, f.simulation_seconds
+        "\n== simulation: {:.1} s of scans in {:.1} s; calibration in {:.1} s",
+        config.duration_s, f.simulation_seconds, f.calibration_seconds
     );
     println!("\n== odometry against the truth");
     for l in &f.lidars {
@@ -97,49 +91,68 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             l.seconds
         );
     }
-    let (a, b) = (&f.frames.parent, &f.frames.child);
     println!(
-        "\n== hand-eye with the motion covariances (pairs spanning >= {} s)",
-        args.pair_interval
+        "\n== every lidar in {} (pairs spanning >= {} s{}) against the truth",
+        f.rig.names[0],
+        args.pair_interval,
+        if f.rig.joint.is_some() {
+            "; joint estimate over every pair"
+        } else {
+            ""
+        }
     );
-    let result = to_result(
-        &f.weighted.solution,
-        &f.weighted.time,
-        "mle",
-        &f.weighted.diagnostics,
-    );
-    let path = out.join("result.json");
-    lidarcal_io::result_json::write_result(&path, &result)?;
-    super::print_warnings(&f.weighted.diagnostics);
-    print_summary(
-        &result,
-        &f.weighted.solution,
-        f.weighted.pairs,
-        Some(&path),
-        false,
-        &f.weighted.time,
-    );
-    let t = f.truth.translation.vector;
-    let all_w = f.weighted.solution.observability.unobservable.is_empty();
-    let all_u = f.unweighted.solution.observability.unobservable.is_empty();
-    println!(
-        "\n== against the truth (translation [{:.4}, {:.4}, {:.4}] m)",
-        t.x, t.y, t.z
-    );
-    println!(
-        "  weighted by the covariances  {}",
-        describe(&f.errors.0, all_w)
-    );
-    println!(
-        "  unweighted                   {}",
-        describe(&f.errors.1, all_u)
-    );
-    println!(
-        "  median motion std: {b} {:.2} mm / {:.4} deg against {a} {:.2} mm / {:.4} deg",
-        1e3 * f.lidars[1].median_translation_std_m,
-        f.lidars[1].median_rotation_std_rad.to_degrees(),
-        1e3 * f.lidars[0].median_translation_std_m,
-        f.lidars[0].median_rotation_std_rad.to_degrees()
-    );
+    for (c, r) in f.checks.iter().zip(&f.rig.results) {
+        let t = r.translation_m;
+        let e = r.rotation_rpy_deg;
+        println!(
+            "  {:8} translation [{:.4}, {:.4}, {:.4}] m, rpy [{:.3}, {:.3}, {:.3}] deg, clock offset {:+.3} ± {:.3} ms",
+            c.name,
+            t[0],
+            t[1],
+            t[2],
+            e[0],
+            e[1],
+            e[2],
+            1e3 * r.time_offset_s,
+            1e3 * r.time_offset_std_s
+        );
+        let undetermined: Vec<&str> = r
+            .observability
+            .unobservable
+            .iter()
+            .map(|d| d.label.as_str())
+            .collect();
+        let errors = if undetermined.is_empty() {
+            format!(
+                "rotation {:.3} deg, translation {:.2} cm",
+                c.error.rotation_rad.to_degrees(),
+                100.0 * c.error.translation_m
+            )
+        } else {
+            format!(
+                "in the determined directions rotation {:.3} deg, translation {:.2} cm (not determined: {})",
+                c.error.determined.0.to_degrees(),
+                100.0 * c.error.determined.1,
+                undetermined.join(", ")
+            )
+        };
+        println!(
+            "           error {errors}; clock offset {:+.3} ms (truth {:+.1} ms); NEES {:.1} (7 dimensions)",
+            1e3 * c.offset_error_s,
+            1e3 * c.true_offset_s,
+            c.nees
+        );
+    }
+    if let Some((rot, trans)) = f.pairwise_loop {
+        println!(
+            "  loop {} -> {} -> {} of the pairwise estimates: {:.3} deg, {:.2} cm (the joint estimate closes it exactly)",
+            f.rig.names[0],
+            f.rig.names[1],
+            f.rig.names[2],
+            rot.to_degrees(),
+            100.0 * trans
+        );
+    }
+    println!("\n  written: results.json, extrinsics.yaml, *.urdf.xml, static_transforms.sh, trajectories and covariances in {}", out.display());
     Ok(())
 }

@@ -95,16 +95,16 @@ fn default_world() -> String {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        let lidar = |name: &str, t: [f64; 3], q: [f64; 4]| LidarConfig {
+        let lidar = |name: &str, model: &str, t: [f64; 3], q: [f64; 4], clock: f64| LidarConfig {
             name: name.into(),
-            model: "vlp16".into(),
+            model: model.into(),
             rate_hz: 10.0,
             translation_m: t,
             rotation_xyzw: q,
             range_noise_m: 0.01,
             dropout: 0.0,
             max_range_m: 100.0,
-            clock_offset_s: 0.0,
+            clock_offset_s: clock,
             motion_distortion: true,
         };
         Self {
@@ -132,13 +132,30 @@ impl Default for SimConfig {
             ],
             // lidar_b: behind and to the left, at lidar_a's height, turned 90 deg to look left,
             // beside the payload case that blocks its view to the right: the same sensor and
-            // mount as lidar_a but for the occlusion, so that the two can be compared.
+            // mount as lidar_a but for the occlusion, so that the two can be compared; its
+            // clock (stamped by a driver on the host) 37 ms late. lidar_c: an OS1-64 at the
+            // front of the trunk, pitched 8.6 deg down, on its own clock 120 ms early.
             lidar: vec![
-                lidar("lidar_a", [0.2, 0.0, 0.75], [0.0, 0.0, 0.0, 1.0]),
+                lidar(
+                    "lidar_a",
+                    "vlp16",
+                    [0.2, 0.0, 0.75],
+                    [0.0, 0.0, 0.0, 1.0],
+                    0.0,
+                ),
                 lidar(
                     "lidar_b",
+                    "vlp16",
                     [-0.3, 0.32, 0.75],
                     [0.0, 0.0, FRAC_1_SQRT_2, FRAC_1_SQRT_2],
+                    0.037,
+                ),
+                lidar(
+                    "lidar_c",
+                    "os1-64",
+                    [0.5, 0.0, 0.3],
+                    [0.0, 0.074_929_71, 0.0, 0.997_188_8],
+                    -0.12,
                 ),
             ],
         }
