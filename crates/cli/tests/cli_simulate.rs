@@ -48,8 +48,8 @@ fn same_seed_gives_byte_identical_output_and_another_seed_another_world() {
     let (fa, fb, fc) = (files(a.path()), files(b.path()), files(c.path()));
     assert_eq!(
         fa.len(),
-        2 * 5 + 2 + 2 + 1,
-        "5 scans and a timestamps.txt per lidar, 2 trajectories, truth.json"
+        3 * 5 + 3 + 3 + 1,
+        "5 scans and a timestamps.txt per lidar, 3 trajectories, truth.json"
     );
     assert!(fa == fb, "same seed, same bytes");
     // A second run into the same folder would mix its scans with the first's: refused.
@@ -169,7 +169,8 @@ fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
         "map_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n",
     )
     .unwrap();
-    for name in ["lidar_a", "lidar_b"] {
+    // lidar_b's clock runs 37 ms ahead of lidar_a's, on which the truth is stamped.
+    for (name, clock) in [("lidar_a", 0.0), ("lidar_b", 0.037)] {
         let out = dir.path().join(format!("{name}.tum"));
         let o = lidarcal(&[
             "odometry",
@@ -190,13 +191,13 @@ fn odometry_tracks_each_simulated_lidar_within_one_percent_per_100_m() {
         // half of the 0.1 s sweep (its last firing is at 0.0999 s).
         let mid = 0.5 * 0.1 * 1799.0 / 1800.0;
         assert!(
-            (est.poses[0].t_s - mid).abs() < 1e-6,
+            (est.poses[0].t_s - clock - mid).abs() < 1e-6,
             "{}",
             est.poses[0].t_s
         );
         let (mut r, mut e) = (Vec::new(), Vec::new());
         for p in &est.poses {
-            if let Some(q) = truth.pose_at(p.t_s) {
+            if let Some(q) = truth.pose_at(p.t_s - clock) {
                 r.push(q);
                 e.push(p.world_from_sensor);
             }
@@ -307,4 +308,51 @@ fn a_wheeled_robot_in_the_hall_gets_an_honest_answer_about_height() {
     let t = r["translation_m"].as_array().unwrap();
     let (x, y) = (t[0].as_f64().unwrap(), t[1].as_f64().unwrap());
     assert!((x + 0.5).abs() < 0.03 && (y - 0.3).abs() < 0.03, "{t:?}");
+}
+
+/// Any duration fits the default world (the tunnel is fitted to the run); a tunnel length
+/// given explicitly may still refuse; `--world` picks the hall without a config file.
+#[test]
+fn the_default_world_fits_any_duration_and_world_is_a_flag() {
+    use lidarcal_pipeline::simulate::SimConfig;
+    let long = SimConfig {
+        duration_s: 600.0,
+        ..Default::default()
+    };
+    assert!(long.validate().is_ok());
+    assert!(long.tunnel_length() >= 620.0);
+    assert_eq!(
+        SimConfig::default().tunnel_length(),
+        120.0,
+        "the demo's world is unchanged"
+    );
+    let short = SimConfig {
+        tunnel_length_m: Some(50.0),
+        ..Default::default()
+    };
+    let e = short.validate().err().unwrap().to_string();
+    assert!(e.contains("the robot would leave the tunnel"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(dir.path()),
+        "--world",
+        "hall",
+        "--profile",
+        "wheeled",
+        "--duration",
+        "0.3",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("truth.json")).unwrap())
+            .unwrap();
+    assert_eq!(truth["config"]["world"], "hall");
+    let o = lidarcal(&["simulate", "--out", s(dir.path()), "--world", "moon"]);
+    assert!(
+        !o.status.success() && text(&o).contains("moon"),
+        "{}",
+        text(&o)
+    );
 }

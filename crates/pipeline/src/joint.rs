@@ -9,10 +9,13 @@
 //! 7x7 covariance (its right perturbation is the residual's, to first order), minimised by
 //! the workspace's solver; the joint covariance is the inverse Gauss-Newton information.
 //!
-//! The pairwise estimates share data (the pair (b, c) uses the trajectories (a, b) and (a, c)
-//! used too), which this weighting treats as independent: the joint covariance is therefore
-//! raised by the largest ratio [`OVERLAP_INFLATION`] that the repeated use of a sensor's
-//! trajectory can cause (each trajectory enters `n - 1` of the pairs).
+//! The pairwise estimates share data: each sensor's trajectory enters the `n - 1` pairs with
+//! the others, so weighting them as independent would count its noise `n - 1` times (on the
+//! demo's three lidars the joint covariance came out smaller than the pairwise one while the
+//! joint error did not: 7-D NEES 39 and 16 against 20 and 11 pairwise). Each pairwise
+//! covariance is therefore multiplied by `n - 1` before the fusion, which divides every
+//! trajectory's information equally among its uses (covariance intersection with equal
+//! weights): conservative, never overconfident whatever the correlation.
 
 use lidarcal_core::solver::{
     solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
@@ -79,10 +82,6 @@ pub enum JointError {
     #[error("the pairwise estimates do not connect every sensor to the reference")]
     Disconnected,
 }
-
-/// How much the joint covariance is raised for the pairwise estimates' shared data: each
-/// sensor's trajectory enters the pairs with every other sensor.
-pub const OVERLAP_INFLATION: f64 = 1.0;
 
 struct Fusion<'a> {
     n: usize,
@@ -165,10 +164,12 @@ impl Problem for Fusion<'_> {
 /// The joint estimate of `n` sensors from `measurements`, started from the estimates of
 /// every sensor against the reference (measurements with `i == 0`).
 pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEstimate, JointError> {
+    // Each trajectory's information divided among the n - 1 pairs it enters (module docs).
+    let shared = (n.max(2) - 1) as f64;
     let information = measurements
         .iter()
         .map(|m| {
-            m.covariance
+            (m.covariance * shared)
                 .cholesky()
                 .map(|c| c.inverse())
                 .ok_or(JointError::Covariance { i: m.i, j: m.j })
@@ -200,7 +201,7 @@ pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEst
     let Ok(normal) = problem.normal_equations(&out.state);
     let covariance = normal
         .and_then(|(h, _)| h.cholesky())
-        .map(|c| c.inverse() * OVERLAP_INFLATION)
+        .map(|c| c.inverse())
         .ok_or(JointError::Disconnected)?;
     let cost = problem.cost(&out.state);
     Ok(JointEstimate {
@@ -257,7 +258,13 @@ mod tests {
         // Three measurements of two sensors: one degree of freedom in seven dimensions.
         assert!(e.cost > 0.0);
         assert_eq!(e.covariance.nrows(), 14);
-        assert!(e.block(1)[(0, 0)] < 1e-6, "fusion lowers the variance");
+        // Two of the three measurements inform sensor 1 directly or through sensor 2, each
+        // trajectory's information shared between its two pairs.
+        assert!(
+            e.block(1)[(0, 0)] > 1e-6 && e.block(1)[(0, 0)] < 2e-6,
+            "{}",
+            e.block(1)[(0, 0)]
+        );
     }
 
     #[test]

@@ -179,7 +179,7 @@ pub struct LidarRun {
     pub truth: Trajectory,
 }
 
-/// Simulate `duration_s` of every lidar of `rig` (scans in parallel; deterministic for a seed).
+/// Simulate `duration_s` of every lidar of `rig` in memory (see [`simulate_each`]).
 pub fn simulate(
     caster: &Caster,
     motion: &Motion,
@@ -188,16 +188,58 @@ pub fn simulate(
     duration_s: f64,
     seed: u64,
 ) -> Vec<LidarRun> {
+    let mut scans: Vec<Vec<(f64, PointCloud)>> = vec![Vec::new(); rig.len()];
+    let truth = simulate_each(
+        caster,
+        motion,
+        rig,
+        body,
+        duration_s,
+        seed,
+        &mut |l, t0, cloud| {
+            scans[l].push((t0, cloud));
+            Ok::<(), std::convert::Infallible>(())
+        },
+    );
+    let Ok(truth) = truth;
     rig.iter()
-        .enumerate()
-        .map(|(l, lidar)| {
-            let period = 1.0 / lidar.model.rate_hz;
-            let n = (duration_s / period).floor() as usize;
-            let scans: Vec<(f64, PointCloud)> = (0..n)
+        .zip(scans)
+        .zip(truth)
+        .map(|((lidar, scans), truth)| LidarRun {
+            lidar: lidar.clone(),
+            scans,
+            truth,
+        })
+        .collect()
+}
+
+/// Scans cast in parallel at a time by [`simulate_each`]: memory holds this many, whatever
+/// the duration.
+const BATCH: usize = 32;
+
+/// Simulate `duration_s` of every lidar of `rig`, handing each scan to `sink` (lidar index,
+/// scan start [s], cloud) in time order, lidar by lidar, as soon as its batch is cast (scans in
+/// parallel within a batch; deterministic for a seed); returns each lidar's true trajectory.
+/// Memory does not grow with the duration. A `sink` error stops the run.
+pub fn simulate_each<E>(
+    caster: &Caster,
+    motion: &Motion,
+    rig: &[RigLidar],
+    body: &Body,
+    duration_s: f64,
+    seed: u64,
+    sink: &mut dyn FnMut(usize, f64, PointCloud) -> Result<(), E>,
+) -> Result<Vec<Trajectory>, E> {
+    let mut truths = Vec::with_capacity(rig.len());
+    for (l, lidar) in rig.iter().enumerate() {
+        let period = 1.0 / lidar.model.rate_hz;
+        let n = (duration_s / period).floor() as usize;
+        let at = |t: f64| motion.pose(t) * lidar.robot_from_lidar;
+        for start in (0..n).step_by(BATCH) {
+            let batch: Vec<(f64, PointCloud)> = (start..(start + BATCH).min(n))
                 .into_par_iter()
                 .map(|k| {
                     let t0 = k as f64 * period;
-                    let at = |t: f64| motion.pose(t) * lidar.robot_from_lidar;
                     (
                         t0,
                         scan_mounted(
@@ -214,20 +256,21 @@ pub fn simulate(
                     )
                 })
                 .collect();
-            let truth = Trajectory {
-                poses: scans
-                    .iter()
-                    .map(|(t, _)| StampedPose {
-                        t_s: *t,
-                        world_from_sensor: motion.pose(*t) * lidar.robot_from_lidar,
-                    })
-                    .collect(),
-            };
-            LidarRun {
-                lidar: lidar.clone(),
-                scans,
-                truth,
+            for (t0, cloud) in batch {
+                sink(l, t0, cloud)?;
             }
-        })
-        .collect()
+        }
+        truths.push(Trajectory {
+            poses: (0..n)
+                .map(|k| {
+                    let t = k as f64 * period;
+                    StampedPose {
+                        t_s: t,
+                        world_from_sensor: motion.pose(t) * lidar.robot_from_lidar,
+                    }
+                })
+                .collect(),
+        });
+    }
+    Ok(truths)
 }

@@ -1,4 +1,5 @@
-//! `lidarcal simulate --out DIR [--config sim.toml] [--seed N] [--duration S] [--profile P]`
+//! `lidarcal simulate --out DIR [--config sim.toml] [--seed N] [--duration S] [--profile P]
+//! [--world W]`
 
 use anyhow::Result;
 use clap::Args;
@@ -11,7 +12,7 @@ pub struct SimulateArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Simulation config (TOML); defaults: two VLP-16 on a legged robot, 60 s in a 120 m tunnel.
+    /// Simulation config (TOML); defaults: the demo's rig (two VLP-16 and an OS1-64, clocks +37 ms and -120 ms) on a legged robot, 60 s in a tunnel fitted to the run.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Random seed (overrides the config).
@@ -23,6 +24,9 @@ pub struct SimulateArgs {
     /// Motion profile: legged, wheeled, handheld, figure8-ramp (overrides the config).
     #[arg(long)]
     pub profile: Option<String>,
+    /// World: tunnel (a mine drift) or hall (a flat-floored hall) (overrides the config).
+    #[arg(long, value_parser = ["tunnel", "hall"])]
+    pub world: Option<String>,
 }
 
 /// Run the command.
@@ -39,6 +43,9 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     }
     if let Some(p) = &args.profile {
         config.profile = p.clone();
+    }
+    if let Some(w) = &args.world {
+        config.world = w.clone();
     }
     run_pipeline(&config, &args.out)?;
     eprintln!(

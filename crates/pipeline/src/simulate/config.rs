@@ -80,8 +80,10 @@ pub struct SimConfig {
     pub world: String,
     /// Mean forward speed [m/s].
     pub speed_mps: f64,
-    /// Tunnel length [m] (the hall is as long as the run needs).
-    pub tunnel_length_m: f64,
+    /// Tunnel length [m]; absent: fitted to the run (see [`SimConfig::tunnel_length`]; the
+    /// hall is always as long as the run needs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tunnel_length_m: Option<f64>,
     /// The robot's body (none when absent).
     #[serde(default)]
     pub body: Vec<BodyBox>,
@@ -113,7 +115,7 @@ impl Default for SimConfig {
             profile: "legged".into(),
             world: default_world(),
             speed_mps: 1.0,
-            tunnel_length_m: 120.0,
+            tunnel_length_m: None,
             // A legged robot's trunk, and a payload case beside lidar_b that blocks part of
             // its view (lidar_a sits on a mast above it all).
             body: vec![
@@ -162,7 +164,21 @@ impl Default for SimConfig {
     }
 }
 
+/// The robot must end this far from the tunnel's end [m].
+const TUNNEL_SPARE_M: f64 = 7.0;
+/// A tunnel fitted to the run is at least this long [m] (the demo's world).
+const MIN_TUNNEL_M: f64 = 120.0;
+/// ... and this much longer than the path [m].
+const FITTED_SPARE_M: f64 = 20.0;
+
 impl SimConfig {
+    /// The tunnel's length: as given, or fitted to the run (at least 120 m, and 20 m longer
+    /// than `speed_mps x duration_s`).
+    pub fn tunnel_length(&self) -> f64 {
+        self.tunnel_length_m
+            .unwrap_or_else(|| MIN_TUNNEL_M.max(self.speed_mps * self.duration_s + FITTED_SPARE_M))
+    }
+
     /// Read a TOML file.
     pub fn read(path: &Path) -> Result<Self, PipelineError> {
         let text = std::fs::read_to_string(path).map_err(|source| lidarcal_io::IoError::Open {
@@ -215,14 +231,16 @@ impl SimConfig {
                 self.speed_mps
             )));
         }
-        if !(self.tunnel_length_m >= 10.0 && self.tunnel_length_m.is_finite()) {
-            return Err(PipelineError::Input(format!(
-                "tunnel_length_m must be at least 10 m (an empty world cannot be scanned), got {}",
-                self.tunnel_length_m
-            )));
-        }
-        if self.world == "tunnel" && self.speed_mps * self.duration_s + 7.0 > self.tunnel_length_m {
-            return Err(PipelineError::Input(format!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {} (keep 7 m spare)", self.speed_mps * self.duration_s, self.tunnel_length_m)));
+        if let Some(length) = self.tunnel_length_m {
+            if !(length >= 10.0 && length.is_finite()) {
+                return Err(PipelineError::Input(format!(
+                    "tunnel_length_m must be at least 10 m (an empty world cannot be scanned), got {length}"
+                )));
+            }
+            if self.world == "tunnel" && self.speed_mps * self.duration_s + TUNNEL_SPARE_M > length
+            {
+                return Err(PipelineError::Input(format!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {length} (keep {TUNNEL_SPARE_M} m spare; leave tunnel_length_m out to fit the tunnel to the run)", self.speed_mps * self.duration_s)));
+            }
         }
         if self.lidar.is_empty() {
             return Err(PipelineError::Input(

@@ -13,7 +13,7 @@ use lidarcal_core::{CalibrationResult, Pose, Trajectory};
 use lidarcal_io::pointcloud::pcd_write::write_pcd;
 use lidarcal_sim::lidar::Mount;
 use lidarcal_sim::raycast::Caster;
-use lidarcal_sim::rig::{simulate, Ground, HallGround, Motion};
+use lidarcal_sim::rig::{simulate_each, Ground, HallGround, Motion};
 use lidarcal_sim::world::{TunnelParams, World};
 use std::path::{Path, PathBuf};
 use truth::{Truth, TruthLidar};
@@ -58,7 +58,7 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
         &hall
     } else {
         let params = TunnelParams {
-            length_m: config.tunnel_length_m,
+            length_m: config.tunnel_length(),
             ..Default::default()
         };
         let (w, shape) = World::tunnel(&params, config.seed);
@@ -73,29 +73,42 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
         profile,
         base_height_m: 0.6,
     };
-    let runs = simulate(
+    std::fs::create_dir_all(out).map_err(|e| write_error(out, e))?;
+    let dirs: Vec<PathBuf> = rig.iter().map(|l| out.join(&l.name)).collect();
+    for dir in &dirs {
+        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    }
+    // Each scan goes to disk as soon as it is cast: memory does not grow with the duration.
+    let mut stamps = vec![String::new(); rig.len()];
+    let mut counts = vec![0usize; rig.len()];
+    let truths = simulate_each(
         &caster,
         &motion,
         &rig,
         &body,
         config.duration_s,
         config.seed,
-    );
-    std::fs::create_dir_all(out).map_err(|e| write_error(out, e))?;
+        &mut |l, t, cloud| {
+            let path = dirs[l].join(format!("{:06}.pcd", counts[l]));
+            counts[l] += 1;
+            std::fs::write(&path, write_pcd(&cloud)).map_err(|e| write_error(&path, e))?;
+            stamps[l].push_str(&format!("{:.9}\n", t + config.lidar[l].clock_offset_s));
+            Ok::<(), PipelineError>(())
+        },
+    )?;
     let parent = rig[0].robot_from_lidar;
     let mut lidars = Vec::new();
     let mut written = Vec::new();
-    for (run, cfg) in runs.into_iter().zip(&config.lidar) {
-        let dir = out.join(&run.lidar.name);
-        std::fs::create_dir_all(&dir).map_err(|e| write_error(&dir, e))?;
-        let mut stamps = String::new();
-        for (k, (t, cloud)) in run.scans.iter().enumerate() {
-            let path = dir.join(format!("{k:06}.pcd"));
-            std::fs::write(&path, write_pcd(cloud)).map_err(|e| write_error(&path, e))?;
-            stamps.push_str(&format!("{:.9}\n", t + cfg.clock_offset_s));
-        }
+    for (l, (truth, lidar)) in truths.into_iter().zip(&rig).enumerate() {
+        let cfg = &config.lidar[l];
+        let dir = dirs[l].clone();
         let stamps_path = dir.join("timestamps.txt");
-        std::fs::write(&stamps_path, stamps).map_err(|e| write_error(&stamps_path, e))?;
+        std::fs::write(&stamps_path, &stamps[l]).map_err(|e| write_error(&stamps_path, e))?;
+        let run = lidarcal_sim::rig::LidarRun {
+            lidar: lidar.clone(),
+            scans: Vec::new(),
+            truth,
+        };
         let traj = format!("truth_{}.tum", run.lidar.name);
         lidarcal_io::write_tum(&out.join(&traj), &run.truth)?;
         let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
