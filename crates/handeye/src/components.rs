@@ -13,6 +13,27 @@ const N: usize = 4;
 /// A pair's residual and its covariance per unit of each variance component.
 type Part = (Vec6, [Mat6; N]);
 
+/// A scoring step is halved at most this many times to keep the likelihood from falling.
+const STEP_HALVINGS: usize = 20;
+
+/// Gaussian log-likelihood of the residuals under the components `theta` (up to a constant):
+/// `-1/2 sum (log det C_i + r_i^T C_i^-1 r_i)`; minus infinity where a covariance is singular.
+fn log_likelihood(parts: &[Part], theta: &[f64; N]) -> f64 {
+    parts
+        .iter()
+        .map(|(r, v)| {
+            let cov: Mat6 = (0..N).map(|k| v[k] * theta[k]).sum();
+            match cov.cholesky() {
+                Some(c) => {
+                    let log_det: f64 = 2.0 * c.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+                    -0.5 * (log_det + r.dot(&c.solve(r)))
+                }
+                None => f64::NEG_INFINITY,
+            }
+        })
+        .sum()
+}
+
 /// Iterations of Fisher scoring for the variance components.
 const SCORING_ITERATIONS: usize = 30;
 /// The variance components are estimated on at most this many pairs (evenly spread): four
@@ -104,16 +125,32 @@ pub fn estimate_given_components(
             break;
         };
         let old = theta;
-        for (a, &k) in idx.iter().enumerate() {
-            let next = theta[k] + step[a];
-            if next > 0.0 || k == 0 {
-                theta[k] = next;
-            } else {
-                theta[k] = 0.0;
-                active[k] = false;
+        // A scoring step is a Newton step on the likelihood with the expected Hessian: far
+        // from the optimum it can overshoot into a region where it never comes back (seen: a
+        // variance factor of 0 and 2.8 deg of "unmodelled" noise on residuals of 0.23 deg).
+        // Halve it until the likelihood does not fall.
+        let before = log_likelihood(&parts, &old);
+        let mut scale = 1.0;
+        for _ in 0..STEP_HALVINGS {
+            let mut trial = old;
+            let mut trial_active = active;
+            for (a, &k) in idx.iter().enumerate() {
+                let next = old[k] + scale * step[a];
+                if next > 0.0 || k == 0 {
+                    trial[k] = next;
+                } else {
+                    trial[k] = 0.0;
+                    trial_active[k] = false;
+                }
             }
+            trial[0] = trial[0].max(1e-12);
+            if log_likelihood(&parts, &trial) >= before - 1e-9 * before.abs() {
+                theta = trial;
+                active = trial_active;
+                break;
+            }
+            scale *= 0.5;
         }
-        theta[0] = theta[0].max(1e-12);
         // Converged when no component moves the residual variance by a millionth.
         let change = (0..N)
             .map(|k| (theta[k] - old[k]).abs() * trace_scale[k] / residual_scale)
