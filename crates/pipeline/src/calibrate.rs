@@ -204,6 +204,7 @@ pub fn calibrate_pair(
         (config.association.time_offset_s, None)
     };
     let mut round = 0;
+    let mut previous = None;
     let (solution, time, pairs, round_diagnostics) = loop {
         round += 1;
         let mut here = Diagnostics::default();
@@ -217,8 +218,11 @@ pub fn calibrate_pair(
             break (solution, TimeEstimate::given(d), pairs, here);
         }
         let step = offset_step(&pairs, &solution, &config.handeye);
-        match after_round(d, round, step.as_ref(), coarse.as_ref(), config) {
-            Round::Next(next) => d = next,
+        match after_round(d, round, step.as_ref(), previous, coarse.as_ref(), config) {
+            Round::Next(next) => {
+                previous = step.as_ref().map(|s| (d, s.delta_s));
+                d = next;
+            }
             Round::Done(time) => break (solution, time, pairs, here),
             Round::Hold(time) => {
                 let mut here = Diagnostics::default();

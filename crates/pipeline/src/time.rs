@@ -100,7 +100,7 @@ pub fn starting_offset(
     match coarse_offset(a.trajectory, b.trajectory, &search) {
         Ok(e) if e.correlation >= t.min_correlation => {
             if e.runner_up_correlation > e.correlation - AMBIGUOUS_MARGIN {
-                diagnostics.warn(1, format!("the angular speeds of {} and {} correlate almost as well ({:.3} against {:.3}) at a clock offset more than {} s from the best: the motion repeats itself, and the offset found ({:.3} s) may be off by a period; narrow the search (time.max_offset_s) if you know roughly where it is", a.origin, b.origin, e.runner_up_correlation, e.correlation, lidarcal_sync::offset::SEPARATE_PEAK_S, e.offset_s));
+                diagnostics.warn(1, format!("the angular speeds of {} and {} correlate almost as well ({:.3} against {:.3}) at another peak, more than {} s from the best: the motion repeats itself, and the offset found ({:.3} s) may be off by a period; narrow the search (time.max_offset_s) if you know roughly where it is", a.origin, b.origin, e.runner_up_correlation, e.correlation, lidarcal_sync::offset::SEPARATE_PEAK_S, e.offset_s));
             }
             Ok((e.offset_s, Some(e)))
         }
@@ -147,7 +147,29 @@ pub enum Round {
     Hold(TimeEstimate),
 }
 
-/// Decide after a round at offset `d` (`round` counted from 1) with the joint step `step`.
+/// The largest multiple of a Gauss-Newton step the secant may take.
+const MAX_SECANT_GAIN: f64 = 10.0;
+
+/// How far to go along the step `delta` at `d`, given the previous round's `(d, delta)`: the
+/// secant through the two steps (the step as a function of the offset crosses zero at the
+/// estimate). Gauss-Newton alone takes the whole step, which on short pairs of noisy poses
+/// undershoots: the residuals respond to a shift of interpolated poses more weakly than the
+/// smoothed velocities predict (seen: 8 rounds from 0 to 34.8 ms towards 37 ms on consecutive
+/// pairs at 10 Hz). Between 1 and [`MAX_SECANT_GAIN`].
+fn secant_gain(d: f64, delta: f64, previous: Option<(f64, f64)>) -> f64 {
+    let Some((d0, delta0)) = previous else {
+        return 1.0;
+    };
+    let gain = (d - d0) / (delta0 - delta);
+    if gain.is_finite() && gain > 1.0 {
+        gain.min(MAX_SECANT_GAIN)
+    } else {
+        1.0
+    }
+}
+
+/// Decide after a round at offset `d` (`round` counted from 1) with the joint step `step` (and
+/// the previous round's offset and step).
 ///
 /// The rounds go on until the step is below `time.tolerance_s` whatever the offset's
 /// uncertainty along the way (at a wrong offset the residuals are large and the offset looks
@@ -157,6 +179,7 @@ pub fn after_round(
     d: f64,
     round: usize,
     step: Option<&OffsetStep>,
+    previous: Option<(f64, f64)>,
     coarse: Option<&OffsetEstimate>,
     config: &Config,
 ) -> Round {
@@ -191,7 +214,9 @@ pub fn after_round(
     let converged = s.delta_s.abs() < t.tolerance_s;
     if !(converged || round >= t.max_iterations) {
         let limit = coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s);
-        return Round::Next(d + s.delta_s.clamp(-limit, limit));
+        return Round::Next(
+            d + (secant_gain(d, s.delta_s, previous) * s.delta_s).clamp(-limit, limit),
+        );
     }
     if s.std_s() > t.max_std_s {
         return held(format!("the motion determines the clock offset only to {:.1} ms (above time.max_std_s = {} ms): its speed hardly varies", s.std_s() * 1e3, t.max_std_s * 1e3));

@@ -21,8 +21,9 @@ pub struct OffsetEstimate {
     pub correlation: f64,
     /// Normalised correlation at the lag the caller assumed (NaN where they do not overlap).
     pub correlation_at_assumed: f64,
-    /// The best correlation at a lag at least [`SEPARATE_PEAK_S`] from the chosen one: close
-    /// to `correlation`, the motion repeats itself and the peak is ambiguous.
+    /// The highest other peak of the correlation (a local maximum beyond the chosen peak's hill
+    /// and at least [`SEPARATE_PEAK_S`] from it): close to `correlation`, the motion repeats
+    /// itself and the peak is ambiguous.
     pub runner_up_correlation: f64,
     /// Time the two recordings share at the chosen lag [s].
     pub overlap_s: f64,
@@ -139,6 +140,33 @@ fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, window: f64, spacing: f64)
     }
 }
 
+/// The highest other peak: the best correlation outside the main peak's hill (the lags around
+/// `best` down to the first rise on either side, and at least `separate` lags) at a lag that
+/// is a local maximum. A broad single peak (slow motion) has none: `-inf`.
+fn runner_up(scores: &[LagScore], best: i64, separate: i64) -> f64 {
+    let at = |l: i64| scores.iter().find(|s| s.lag == l).map(|s| s.correlation);
+    let edge = |dir: i64| {
+        let mut l = best;
+        while let (Some(c), Some(n)) = (at(l), at(l + dir)) {
+            if n > c {
+                break;
+            }
+            l += dir;
+        }
+        l
+    };
+    let (lo, hi) = (edge(-1).min(best - separate), edge(1).max(best + separate));
+    scores
+        .iter()
+        .filter(|s| s.lag < lo || s.lag > hi)
+        .filter(|s| {
+            at(s.lag - 1).is_none_or(|c| c <= s.correlation)
+                && at(s.lag + 1).is_none_or(|c| c <= s.correlation)
+        })
+        .map(|s| s.correlation)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 /// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
 pub fn coarse_offset(
     a: &Trajectory,
@@ -206,12 +234,7 @@ pub fn coarse_offset(
         }
         _ => 0.0,
     };
-    let separate = (SEPARATE_PEAK_S / step).ceil() as i64;
-    let runner_up = scores
-        .iter()
-        .filter(|s| (s.lag - best.lag).abs() > separate)
-        .map(|s| s.correlation)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let runner_up = runner_up(&scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
     let at_assumed = scores
         .iter()
         .find(|s| s.lag == -(shift as i64))
