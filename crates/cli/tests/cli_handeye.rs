@@ -598,6 +598,17 @@ fn driving_straight_is_not_a_confident_answer() {
                 "seed {seed}, interval {interval}: only {n} directions flagged: {}",
                 json["observability"]
             );
+            // Constant velocity: shifting b's clock changes none of its motions.
+            let labels: Vec<&str> = json["observability"]["unobservable"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|d| d["label"].as_str().unwrap())
+                .collect();
+            assert!(
+                labels.contains(&"time offset"),
+                "seed {seed}, interval {interval}: {labels:?}"
+            );
         }
     }
     assert!(

@@ -44,6 +44,7 @@ fn strip(pairs: &[MotionPair]) -> Vec<MotionPair> {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
             ..p.clone()
         })
         .collect()

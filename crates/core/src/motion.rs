@@ -33,6 +33,11 @@ pub struct MotionPair {
     /// minus that at its start carried through B: zero when b moves at constant velocity,
     /// which is why such motion cannot tell the offset. `None` when not computed.
     pub b_rate: Option<Vec6>,
+    /// How noisy `b_rate` is: its covariance per unit of the covariance of one of b's motions
+    /// [1/s^2]. The rate is a difference of velocities, each a motion over a short span
+    /// divided by the span, so its noise is b's motion noise times `1/span0^2 + 1/span1^2`.
+    /// Without it, pose noise alone would pass for information about the clock offset.
+    pub b_rate_noise_gain: Option<f64>,
 }
 
 /// A sequence of consecutive motion pairs.

@@ -93,6 +93,11 @@ impl Trajectory {
     /// (a one-sided difference at the ends); `None` outside the span or with fewer than two
     /// poses.
     pub fn velocity_at(&self, t: f64) -> Option<Vec6> {
+        self.velocity_and_span_at(t).map(|v| v.0)
+    }
+
+    /// [`Trajectory::velocity_at`] and the span of the difference it was taken over [s].
+    pub fn velocity_and_span_at(&self, t: f64) -> Option<(Vec6, f64)> {
         let (i, j, _) = self.bracket(t)?;
         let n = self.poses.len();
         if n < 2 {
@@ -111,7 +116,7 @@ impl Trajectory {
             return None;
         }
         let (p0, p1) = (self.pose_at(t0)?, self.pose_at(t1)?);
-        Some(se3::log(&(p0.inverse() * p1)) / (t1 - t0))
+        Some((se3::log(&(p0.inverse() * p1)) / (t1 - t0), t1 - t0))
     }
 
     /// [`Trajectory::pose_at`], held at the first or last pose outside the span.

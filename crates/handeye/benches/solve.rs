@@ -26,6 +26,7 @@ fn bench(c: &mut Criterion) {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
             ..p.clone()
         })
         .collect();

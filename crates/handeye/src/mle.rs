@@ -240,6 +240,7 @@ mod tests {
                     a_drift_covariance: None,
                     b_drift_covariance: None,
                     b_rate: None,
+                    b_rate_noise_gain: None,
                 })
             })
             .collect();

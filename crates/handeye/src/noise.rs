@@ -86,6 +86,31 @@ impl NoiseModel {
         }
     }
 
+    /// The jitter of each sensor's motion over pair `p` (the model's covariance without the
+    /// drift over the pair): `(a, b)`.
+    pub fn motion_jitter(&self, p: &PairData) -> (Mat6, Mat6) {
+        match *self {
+            Self::Given {
+                variance_factor,
+                extra_rot_std_rad,
+                extra_trans_std_m,
+                ..
+            } => {
+                let extra = Self::isotropic(extra_rot_std_rad, extra_trans_std_m);
+                let part =
+                    |c: Option<Mat6>| c.unwrap_or_else(Mat6::zeros) * variance_factor + extra;
+                (part(p.cov_a), part(p.cov_b))
+            }
+            Self::Isotropic {
+                rot_std_rad,
+                trans_std_m,
+            } => {
+                let s = Self::isotropic(rot_std_rad, trans_std_m);
+                (s, s)
+            }
+        }
+    }
+
     /// Covariance of the residual of pair `p` at `x`.
     pub fn residual_covariance(&self, p: &PairData, x: &XData, r: &Vec6) -> Mat6 {
         let (ja, jb) = noise_jacobians(p, x, r);
@@ -288,6 +313,7 @@ mod tests {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
         });
         let xd = XData::new(&x);
         let r = residual(&p, &xd);

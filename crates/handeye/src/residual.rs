@@ -46,6 +46,8 @@ pub struct PairData {
     pub drift_b: Option<Mat6>,
     /// How B changes with b's clock offset (see [`MotionPair::b_rate`]), if computed.
     pub rate_b: Option<Vec6>,
+    /// The rate's noise per unit of b's motion noise (see [`MotionPair::b_rate_noise_gain`]).
+    pub rate_noise_gain_b: Option<f64>,
     /// Start of the pair's motion [s].
     pub t0_s: f64,
     /// End of the pair's motion [s].
@@ -65,6 +67,7 @@ impl PairData {
             drift_a: pair.a_drift_covariance,
             drift_b: pair.b_drift_covariance,
             rate_b: pair.b_rate,
+            rate_noise_gain_b: pair.b_rate_noise_gain,
             t0_s: pair.t0_s,
             t1_s: pair.t1_s,
         }
@@ -165,6 +168,7 @@ mod tests {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
         })
     }
 

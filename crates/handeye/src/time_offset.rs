@@ -21,6 +21,11 @@ use crate::solve::HandEyeSolution;
 use lidarcal_core::{Mat6, MotionPair, Vec6};
 use nalgebra::{DMatrix, DVector};
 
+/// The offset counts as undetermined when more than this fraction of its information is what
+/// the rates' noise alone would give (the same rule as the extrinsic's translation,
+/// [`crate::noise_information`]).
+pub const NOISE_DOMINATED: f64 = crate::noise_information::NOISE_DOMINATED;
+
 /// The joint linearisation at a hand-eye solution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OffsetStep {
@@ -49,7 +54,9 @@ impl OffsetStep {
 
 /// The offset step and joint covariance at `solution`, the hand-eye estimate from `pairs` with
 /// `params`; `None` when no inlier pair carries an offset rate or the offset is not determined
-/// (the joint information is singular along it: constant velocity, say).
+/// (the joint information is singular along it, or mostly what the rates' noise gives:
+/// constant velocity, say). The information about the offset is counted beyond that noise's
+/// expected share.
 pub fn offset_step(
     pairs: &[MotionPair],
     solution: &HandEyeSolution,
@@ -74,6 +81,10 @@ pub fn offset_step(
         Method::ClosedForm(_) => Kernel::None,
     };
     let (mut h_xx, mut h_xd, mut h_dd) = (Mat6::zeros(), Vec6::zeros(), 0.0);
+    // What the rates' own noise (pose noise differenced over short spans) puts into h_dd: a
+    // noisy rate is never zero, so without this a robot at constant velocity would seem to
+    // determine the offset.
+    let mut h_noise = 0.0;
     let (mut g_x, mut g_d) = (Vec6::zeros(), 0.0);
     for (p, w) in used.iter().zip(&w) {
         let (r, jx) = residual_and_jacobian(p, &xd);
@@ -84,9 +95,20 @@ pub fn offset_step(
         h_xx += jx.transpose() * wjx;
         h_xd += jx.transpose() * wjd;
         h_dd += jd.dot(&wjd);
+        if let Some(gain) = p.rate_noise_gain_b {
+            let rate_cov = model.motion_jitter(p).1 * gain;
+            h_noise += (jb.transpose() * w * jb * k).component_mul(&rate_cov).sum();
+        }
         g_x += jx.transpose() * wr;
         g_d += jd.dot(&wr);
     }
+    // The information the motion shows about d beyond what noise alone would give; mostly
+    // noise: the motion does not determine the offset.
+    let signal = h_dd - h_noise;
+    if !(signal > (1.0 - NOISE_DOMINATED) * h_dd) {
+        return None;
+    }
+    let h_dd = signal;
     // The joint system on the observable directions P and d.
     let basis = &solution.observability.observable_basis;
     let k = basis.ncols();

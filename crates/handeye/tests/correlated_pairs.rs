@@ -71,6 +71,7 @@ fn case(
             a_drift_covariance: drift_given.then(|| compounded(&a, i, span, &q)),
             b_drift_covariance: drift_given.then(|| compounded(&b, i, span, &q)),
             b_rate: None,
+            b_rate_noise_gain: None,
         })
         .collect()
 }

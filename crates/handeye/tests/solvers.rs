@@ -38,6 +38,7 @@ fn without_covariance(pairs: &[MotionPair]) -> Vec<MotionPair> {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
             ..p.clone()
         })
         .collect()

@@ -209,7 +209,7 @@ pub fn after_round(
         })
     };
     let Some(s) = step else {
-        return held("the motion does not determine the clock offset (shifting b's times changes none of its motions: constant velocity or no motion)".into());
+        return held("the motion does not determine the clock offset: b's velocity changes over a motion pair no more than its noise does (constant velocity, no motion, or pairs too short to see it change: a longer pairs.interval_s, --pair-interval, may help)".into());
     };
     let converged = s.delta_s.abs() < t.tolerance_s;
     if !(converged || round >= t.max_iterations) {

@@ -147,6 +147,7 @@ pub fn make_case(truth_a: &Trajectory, params: &CaseParams) -> HandEyeCase {
             a_drift_covariance: None,
             b_drift_covariance: None,
             b_rate: None,
+            b_rate_noise_gain: None,
         };
         pairs.push(pair(a_meas, b_meas));
         true_pairs.push(pair(a_true, b_true));

@@ -146,6 +146,7 @@ pub fn motion_pairs_spanning(
             b.1.and_then(|c| c.between(b.0, m0.t_b_s, m1.t_b_s)),
         );
         let b_motion = m0.world_from_b.inverse() * m1.world_from_b;
+        let rate = offset_rate(b.0, &b_motion, m0.t_b_s, m1.t_b_s);
         pairs.push(MotionPair {
             t0_s: m0.t_s,
             t1_s: m1.t_s,
@@ -154,7 +155,8 @@ pub fn motion_pairs_spanning(
             b_covariance: b_cov.map(|c| c.0),
             a_drift_covariance: a_cov.and_then(|c| c.1),
             b_drift_covariance: b_cov.and_then(|c| c.1),
-            b_rate: offset_rate(b.0, &b_motion, m0.t_b_s, m1.t_b_s),
+            b_rate: rate.map(|r| r.0),
+            b_rate_noise_gain: rate.map(|r| r.1),
             b_motion,
         });
     }
@@ -162,8 +164,17 @@ pub fn motion_pairs_spanning(
 }
 
 /// How b's motion from `t0` to `t1` (b's clock) changes with b's clock offset: shifting both
-/// ends by `e` turns `B` into `Exp(-v0 e) B Exp(v1 e) = B Exp((v1 - Ad(B^-1) v0) e)`.
-fn offset_rate(b: &Trajectory, b_motion: &lidarcal_core::Pose, t0: f64, t1: f64) -> Option<Vec6> {
-    let (v0, v1) = (b.velocity_at(t0)?, b.velocity_at(t1)?);
-    Some(v1 - se3::adjoint(&b_motion.inverse()) * v0)
+/// ends by `e` turns `B` into `Exp(-v0 e) B Exp(v1 e) = B Exp((v1 - Ad(B^-1) v0) e)`; with
+/// the rate's noise gain (see [`MotionPair::b_rate_noise_gain`]).
+fn offset_rate(
+    b: &Trajectory,
+    b_motion: &lidarcal_core::Pose,
+    t0: f64,
+    t1: f64,
+) -> Option<(Vec6, f64)> {
+    let ((v0, s0), (v1, s1)) = (b.velocity_and_span_at(t0)?, b.velocity_and_span_at(t1)?);
+    Some((
+        v1 - se3::adjoint(&b_motion.inverse()) * v0,
+        1.0 / (s0 * s0) + 1.0 / (s1 * s1),
+    ))
 }
