@@ -106,7 +106,10 @@ def run(seed, args):
         t = truth[r["child_frame"]]
         p = pairwise[(ref, r["child_frame"])]
         e, dt = error(r, t)
+        cov = r["covariance_with_time"]
+        z = [v / math.sqrt(cov[k][k]) for k, v in enumerate(e + [dt])]
         rows.append({
+            "z": z,
             "lidar": r["child_frame"],
             "rot_deg": math.degrees(math.sqrt(sum(x * x for x in e[3:]))),
             "cm": 100 * math.sqrt(sum(x * x for x in e[:3])),
@@ -129,13 +132,14 @@ def main():
     a, b = (int(x) for x in args.seeds.split("-"))
     what = "demo (60 s legged)" if args.profile is None else f"{args.profile}, {args.duration} s, {args.world}"
     print(f"# {what}; seeds {a}-{b}")
-    print("seed lidar     rot deg    cm   offset err ms (std)   NEES7 joint / pairwise   undetermined")
+    print("seed lidar     rot deg    cm   offset err ms (std)   NEES7 joint / pairwise   z x y z rx ry rz dt   undetermined")
     allrows = []
     for seed in range(a, b + 1):
         for r in run(seed, args):
             allrows.append(r)
             print(f"{seed:4d} {r['lidar']:8} {r['rot_deg']:8.3f} {r['cm']:6.2f}   {r['dt_ms']:+7.2f} ({r['std_ms']:.2f})"
-                  f"          {r['nees']:6.1f} / {r['nees_pair']:6.1f}      {','.join(r['undetermined'])}",
+                  f"          {r['nees']:6.1f} / {r['nees_pair']:6.1f}   {' '.join(f'{v:+.1f}' for v in r['z'])}"
+                  f"   {','.join(r['undetermined'])}",
                   flush=True)
     n = len(allrows)
     rms = lambda k: math.sqrt(sum(r[k] ** 2 for r in allrows) / n)
@@ -145,6 +149,10 @@ def main():
     print(f"RMS rotation {rms('rot_deg'):.3f} deg, translation {rms('cm'):.2f} cm, offset {rms('dt_ms'):.2f} ms; "
           f"worst {max(r['rot_deg'] for r in allrows):.3f} deg / {max(r['cm'] for r in allrows):.2f} cm / "
           f"{max(abs(r['dt_ms']) for r in allrows):.2f} ms")
+    for k, name in enumerate(["x", "y", "z", "rx", "ry", "rz", "dt"]):
+        zs = [r["z"][k] for r in allrows]
+        print(f"  z {name:2}: mean {sum(zs) / n:+.2f}, rms {math.sqrt(sum(v * v for v in zs) / n):.2f}, "
+              f"positive on {sum(v > 0 for v in zs)} of {n}")
     print(f"NEES7 joint: median {med('nees'):.1f}, mean {mean('nees'):.1f}, inside 3 sigma {inside('nees')}/{n}; "
           f"pairwise: median {med('nees_pair'):.1f}, mean {mean('nees_pair'):.1f}, inside {inside('nees_pair')}/{n}")
 
