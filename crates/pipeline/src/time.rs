@@ -232,3 +232,83 @@ pub fn after_round(
         coarse: coarse.copied(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn step(delta_s: f64, std_s: f64) -> OffsetStep {
+        OffsetStep {
+            delta_s,
+            variance_s2: std_s * std_s,
+            cross: Vec6::zeros(),
+            pairs_with_rate: 10,
+        }
+    }
+
+    #[test]
+    fn the_secant_takes_the_whole_way_when_steps_undershoot() {
+        // Steps that close a third of the gap each time: the secant through two of them
+        // lands on the root.
+        let (target, d0, d1) = (0.037, 0.0, 0.037 / 3.0);
+        let (s0, s1) = ((target - d0) / 3.0, (target - d1) / 3.0);
+        let gain = secant_gain(d1, s1, Some((d0, s0)));
+        assert!((d1 + gain * s1 - target).abs() < 1e-12, "{gain}");
+        // No history, or a step that overshot: the plain step.
+        assert_eq!(secant_gain(d1, s1, None), 1.0);
+        assert_eq!(secant_gain(0.01, -0.005, Some((0.0, 0.01))), 1.0);
+    }
+
+    #[test]
+    fn an_undetermined_offset_is_held_and_says_why() {
+        let config = Config::default();
+        let coarse = OffsetEstimate {
+            offset_s: 0.04,
+            correlation: 0.9,
+            correlation_at_assumed: 0.5,
+            runner_up_correlation: 0.2,
+            overlap_s: 50.0,
+            step_s: 0.1,
+        };
+        // No information: held at the coarse value, its variance a grid step squared.
+        let Round::Hold(t) = after_round(0.04, 1, None, None, Some(&coarse), &config) else {
+            panic!("held")
+        };
+        assert_eq!(t.offset_s, 0.04);
+        assert!((t.variance_s2 - 0.01).abs() < 1e-15);
+        assert!(matches!(t.status, TimeStatus::Unobservable { .. }));
+        // Converged but too uncertain: held too; without a trusted coarse value, at the
+        // configured offset with the "unknown" variance.
+        let Round::Hold(t) = after_round(0.5, 3, Some(&step(0.0, 0.05)), None, None, &config)
+        else {
+            panic!("held")
+        };
+        assert_eq!((t.offset_s, t.variance_s2), (0.0, UNKNOWN_VARIANCE));
+        // Converged and certain: done at this round's offset.
+        let Round::Done(t) = after_round(
+            0.037,
+            2,
+            Some(&step(1e-7, 1e-4)),
+            None,
+            Some(&coarse),
+            &config,
+        ) else {
+            panic!("done")
+        };
+        assert_eq!(t.offset_s, 0.037);
+        assert!(matches!(
+            t.status,
+            TimeStatus::Estimated {
+                converged: true,
+                ..
+            }
+        ));
+        // A large step is limited to two grid steps.
+        let Round::Next(d) =
+            after_round(0.0, 1, Some(&step(1.0, 1e-3)), None, Some(&coarse), &config)
+        else {
+            panic!("next")
+        };
+        assert!((d - 0.2).abs() < 1e-12, "{d}");
+    }
+}
