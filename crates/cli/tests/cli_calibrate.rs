@@ -114,6 +114,13 @@ fn three_lidars_write_files_a_robot_loads() {
     let results: Vec<CalibrationResult> = serde_json::from_value(all["results"].clone()).unwrap();
     assert_eq!(results.len(), 2);
     assert_eq!(all["joint"]["covariance"].as_array().unwrap().len(), 14);
+    // The pairwise estimates' loop, which the joint estimate closes, is written beside it.
+    let l = &all["joint"]["pairwise_loops"][0];
+    assert_eq!(l["lidars"][0], "mars");
+    assert!(
+        l["rotation_deg"].as_f64().unwrap() < 0.3 && l["translation_m"].as_f64().unwrap() < 0.01,
+        "{l}"
+    );
     assert!(
         !out.join("result.json").exists(),
         "result.json is for a pair"

@@ -272,12 +272,6 @@ fn check(lidar: &SimLidar, reference: &SimLidar, rig: &RigCalibration, k: usize)
 
 /// Loop error of the pairwise estimates of lidars 0, 1, 2.
 fn pairwise_loop(rig: &RigCalibration) -> Option<(f64, f64)> {
-    let find = |i: usize, j: usize| {
-        rig.pairwise
-            .iter()
-            .find(|p| p.i == i && p.j == j)
-            .map(|p| p.calibration.solution.a_from_b)
-    };
-    let e = find(0, 1)? * find(1, 2)? * find(0, 2)?.inverse();
-    Some((e.rotation.angle(), e.translation.vector.norm()))
+    let l = crate::export::pairwise_loops(rig).into_iter().next()?;
+    Some((l.rotation_deg.to_radians(), l.translation_m))
 }

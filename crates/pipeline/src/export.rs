@@ -38,6 +38,50 @@ pub struct JointJson {
     pub cost: f64,
     /// Its degrees of freedom (7 per pair beyond a spanning tree).
     pub degrees_of_freedom: usize,
+    /// How far the pairwise estimates are from closing each loop reference -> i -> j (the joint
+    /// estimate closes every loop exactly).
+    pub pairwise_loops: Vec<LoopJson>,
+}
+
+/// The loop error `X_0i X_ij X_0j^-1` of three pairwise estimates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoopJson {
+    /// The three lidars, the reference first.
+    pub lidars: [String; 3],
+    /// Rotation of the loop [deg].
+    pub rotation_deg: f64,
+    /// Translation of the loop [m].
+    pub translation_m: f64,
+    /// Clock offsets around the loop, `d_0i + d_ij - d_0j` [s].
+    pub time_offset_s: f64,
+}
+
+/// Every loop reference -> i -> j of the pairwise estimates.
+pub fn pairwise_loops(rig: &RigCalibration) -> Vec<LoopJson> {
+    let find = |i: usize, j: usize| {
+        rig.pairwise
+            .iter()
+            .find(|p| p.i == i && p.j == j)
+            .map(|p| (p.calibration.solution.a_from_b, p.calibration.time.offset_s))
+    };
+    let n = rig.names.len();
+    (1..n)
+        .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+        .filter_map(|(i, j)| {
+            let ((x0i, d0i), (xij, dij), (x0j, d0j)) = (find(0, i)?, find(i, j)?, find(0, j)?);
+            let e = x0i * xij * x0j.inverse();
+            Some(LoopJson {
+                lidars: [
+                    rig.names[0].clone(),
+                    rig.names[i].clone(),
+                    rig.names[j].clone(),
+                ],
+                rotation_deg: e.rotation.angle().to_degrees(),
+                translation_m: e.translation.vector.norm(),
+                time_offset_s: d0i + dij - d0j,
+            })
+        })
+        .collect()
 }
 
 /// `extrinsics.yaml`: what a robot's launch files load.
@@ -152,6 +196,7 @@ pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
                 .collect(),
             cost: e.cost,
             degrees_of_freedom: 7 * (rig.pairwise.len() + 1 - n),
+            pairwise_loops: pairwise_loops(rig),
         }
     });
     RigResults {

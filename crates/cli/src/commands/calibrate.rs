@@ -165,6 +165,17 @@ fn print_rig(rig: &RigCalibration) {
             println!("    NOT determined: {}: {}", d.label, d.reason);
         }
     }
+    for l in lidarcal_pipeline::export::pairwise_loops(rig) {
+        println!(
+            "  loop {} -> {} -> {} of the pairwise estimates: {:.3} deg, {:.2} cm, {:+.3} ms (the joint estimate closes it)",
+            l.lidars[0],
+            l.lidars[1],
+            l.lidars[2],
+            l.rotation_deg,
+            100.0 * l.translation_m,
+            1e3 * l.time_offset_s
+        );
+    }
     for (stage, seconds) in &rig.timings {
         println!("  {seconds:7.2} s  {stage}");
     }
