@@ -203,6 +203,9 @@ pub fn calibrate_pair(
     } else {
         (config.association.time_offset_s, None)
     };
+    if let Some(c) = coarse.filter(TimeEstimate::ambiguous) {
+        d = best_fitting_peak(a, b, frames, prior, config, &c, &mut diagnostics);
+    }
     let mut round = 0;
     let mut previous = None;
     let (solution, time, pairs, round_diagnostics) = loop {
@@ -254,6 +257,53 @@ pub fn calibrate_pair(
         pairs: pairs.len(),
         diagnostics,
     })
+}
+
+/// Among competing correlation peaks (and the configured offset), the one whose motion pairs
+/// the hand-eye fits best (smallest rotation residual): at a wrong peak of a repeating motion
+/// the pairs are misassociated and do not fit (the simulated wheeled slalom in a hall picked a
+/// peak 15.6 s off by correlation alone).
+fn best_fitting_peak(
+    a: &Track,
+    b: &Track,
+    frames: &FramePair,
+    prior: Option<&Prior>,
+    config: &Config,
+    coarse: &lidarcal_sync::OffsetEstimate,
+    diagnostics: &mut Diagnostics,
+) -> f64 {
+    let mut candidates = vec![coarse.offset_s];
+    if coarse.runner_up_offset_s.is_finite() {
+        candidates.push(coarse.runner_up_offset_s);
+    }
+    candidates.push(config.association.time_offset_s);
+    let fit = |d: f64| {
+        let association = AssociationParams {
+            time_offset_s: d,
+            ..config.association.clone()
+        };
+        let pairs = motion_pairs_of(
+            a,
+            b,
+            &association,
+            &config.pairs,
+            &mut Diagnostics::default(),
+        )
+        .ok()?;
+        let sol = calibrate(&pairs, frames, prior, &config.handeye).ok()?;
+        Some(sol.loop_final.rmse_rot_rad)
+    };
+    let scored: Vec<(f64, f64)> = candidates
+        .iter()
+        .filter_map(|&d| fit(d).map(|r| (d, r)))
+        .collect();
+    let Some(&(best, rmse)) = scored.iter().min_by(|x, y| x.1.total_cmp(&y.1)) else {
+        return coarse.offset_s;
+    };
+    if best != coarse.offset_s {
+        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {best:.4} s best (rotation residual {:.3} deg), not the correlation's first choice", scored.iter().map(|(d, r)| format!("{d:.4} s ({:.3} deg)", r.to_degrees())).collect::<Vec<_>>().join(", "), rmse.to_degrees()));
+    }
+    best
 }
 
 /// The warnings a finished pair calibration earns.

@@ -125,7 +125,14 @@ pub fn starting_offset(
 }
 
 /// Two peaks of the correlation closer than this are ambiguous.
-const AMBIGUOUS_MARGIN: f64 = 0.05;
+pub const AMBIGUOUS_MARGIN: f64 = 0.05;
+
+impl TimeEstimate {
+    /// Whether the coarse search's best peak had a rival nearly as good.
+    pub fn ambiguous(coarse: &OffsetEstimate) -> bool {
+        coarse.runner_up_correlation > coarse.correlation - AMBIGUOUS_MARGIN
+    }
+}
 
 /// A step is limited to this many coarse grid steps (a linearisation is trusted that far).
 const MAX_STEP_GRID: f64 = 2.0;
@@ -185,7 +192,9 @@ pub fn after_round(
 ) -> Round {
     let t = &config.time;
     let held = |why: String| {
-        let trusted = coarse.filter(|c| c.correlation >= t.min_correlation);
+        // An ambiguous peak is not "good to a sample period": it may be a period off.
+        let trusted =
+            coarse.filter(|c| c.correlation >= t.min_correlation && !TimeEstimate::ambiguous(c));
         let (at, variance, place) = match trusted {
             Some(c) => (
                 c.offset_s,
@@ -267,6 +276,7 @@ mod tests {
             correlation: 0.9,
             correlation_at_assumed: 0.5,
             runner_up_correlation: 0.2,
+            runner_up_offset_s: 3.0,
             overlap_s: 50.0,
             step_s: 0.1,
         };

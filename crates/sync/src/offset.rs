@@ -25,6 +25,8 @@ pub struct OffsetEstimate {
     /// and at least [`SEPARATE_PEAK_S`] from it): close to `correlation`, the motion repeats
     /// itself and the peak is ambiguous.
     pub runner_up_correlation: f64,
+    /// The offset of that other peak [s] (NaN when there is none).
+    pub runner_up_offset_s: f64,
     /// Time the two recordings share at the chosen lag [s].
     pub overlap_s: f64,
     /// The grid step [s] (the estimate is good to a fraction of it).
@@ -142,8 +144,9 @@ fn grid_of(series: &[(f64, f64)], t0: f64, step: f64, window: f64, spacing: f64)
 
 /// The highest other peak: the best correlation outside the main peak's hill (the lags around
 /// `best` down to the first rise on either side, and at least `separate` lags) at a lag that
-/// is a local maximum. A broad single peak (slow motion) has none: `-inf`.
-fn runner_up(scores: &[LagScore], best: i64, separate: i64) -> f64 {
+/// is a local maximum, and its lag. A broad single peak (slow motion) has none: `-inf` (at the
+/// best lag).
+fn runner_up(scores: &[LagScore], best: i64, separate: i64) -> (f64, i64) {
     let at = |l: i64| scores.iter().find(|s| s.lag == l).map(|s| s.correlation);
     let edge = |dir: i64| {
         let mut l = best;
@@ -163,8 +166,11 @@ fn runner_up(scores: &[LagScore], best: i64, separate: i64) -> f64 {
             at(s.lag - 1).is_none_or(|c| c <= s.correlation)
                 && at(s.lag + 1).is_none_or(|c| c <= s.correlation)
         })
-        .map(|s| s.correlation)
-        .fold(f64::NEG_INFINITY, f64::max)
+        .map(|s| (s.correlation, s.lag))
+        .fold(
+            (f64::NEG_INFINITY, best),
+            |m, c| if c.0 > m.0 { c } else { m },
+        )
 }
 
 /// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
@@ -234,7 +240,8 @@ pub fn coarse_offset(
         }
         _ => 0.0,
     };
-    let runner_up = runner_up(&scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
+    let (runner_up, runner_up_lag) =
+        runner_up(&scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
     let at_assumed = scores
         .iter()
         .find(|s| s.lag == -(shift as i64))
@@ -244,6 +251,11 @@ pub fn coarse_offset(
         correlation: best.correlation,
         correlation_at_assumed: at_assumed.unwrap_or(f64::NAN),
         runner_up_correlation: runner_up,
+        runner_up_offset_s: if runner_up.is_finite() {
+            offset_of(runner_up_lag as f64)
+        } else {
+            f64::NAN
+        },
         overlap_s: best.overlap as f64 * step,
         step_s: step,
     })
