@@ -1,0 +1,208 @@
+//! Bags written by lidarcal read back exactly, in every container; damage is reported with
+//! the messages before it kept.
+
+use lidarcal_bag::decode::{pointcloud2, MsgReader};
+use lidarcal_bag::write::{encode, schema, McapWriter, Ros1Writer};
+use lidarcal_bag::{Bag, BagError, Encoding};
+use lidarcal_core::{PointCloud, Vec3};
+use std::path::Path;
+
+fn cloud(k: usize) -> PointCloud {
+    let n = 2000 + k;
+    PointCloud {
+        points: (0..n)
+            .map(|i| {
+                Vec3::new(
+                    (i as f32 * 0.37 + k as f32) as f64,
+                    -(i as f32 * 1.1) as f64,
+                    (i as f32 / 7.0) as f64,
+                )
+            })
+            .collect(),
+        intensity: Some((0..n).map(|i| i as f32).collect()),
+        time_s: Some((0..n).map(|i| (i as f32 * 1e-4) as f64).collect()),
+        ring: Some((0..n).map(|i| (i % 16) as u16).collect()),
+    }
+}
+
+const N: usize = 40;
+
+fn write_ros1(path: &Path) {
+    let mut w = Ros1Writer::create(path).unwrap();
+    let c = w.add_topic("/points", schema::POINTCLOUD2);
+    let tf = w.add_topic("/tf_static", schema::TF_MESSAGE);
+    w.write(
+        tf,
+        1_000_000_000,
+        &encode::tf_message(
+            Encoding::Ros1,
+            1_000_000_000,
+            &[("a".into(), "b".into(), Default::default())],
+        ),
+    )
+    .unwrap();
+    for k in 0..N {
+        let t = 1_000_000_000 + k as i64 * 100_000_000;
+        w.write(
+            c,
+            t,
+            &encode::pointcloud2(Encoding::Ros1, t, "lidar", &cloud(k)),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn write_mcap(path: &Path) {
+    let mut w = McapWriter::create(path).unwrap();
+    let c = w.add_topic("/points", schema::POINTCLOUD2).unwrap();
+    for k in 0..N {
+        let t = 1_000_000_000 + k as i64 * 100_000_000;
+        w.write(
+            c,
+            t,
+            &encode::pointcloud2(Encoding::Cdr, t, "lidar", &cloud(k)),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn read_points(bag: &Bag) -> (Vec<PointCloud>, Option<BagError>) {
+    let mut out = Vec::new();
+    let topics = vec!["/points".to_string()];
+    let stream = match bag.messages(Some(&topics)) {
+        Ok(s) => s,
+        Err(e) => return (out, Some(e)),
+    };
+    for m in stream {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => return (out, Some(e)),
+        };
+        let mut r = MsgReader::new(&m.data, m.topic.encoding).unwrap();
+        let msg = pointcloud2::parse(&mut r).unwrap();
+        assert_eq!(msg.header.stamp_ns, m.log_time_ns);
+        out.push(msg.to_cloud().unwrap().0);
+    }
+    (out, None)
+}
+
+#[test]
+fn ros1_and_mcap_read_back_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, write) in [("a.bag", write_ros1 as fn(&Path)), ("a.mcap", write_mcap)] {
+        let path = dir.path().join(name);
+        write(&path);
+        let bag = Bag::open(&path).unwrap();
+        let topics = bag.topics().unwrap();
+        assert!(
+            topics.iter().any(|t| t.name == "/points"),
+            "{name}: {topics:?}"
+        );
+        let (clouds, err) = read_points(&bag);
+        assert!(err.is_none(), "{name}: {err:?}");
+        assert_eq!(clouds.len(), N, "{name}");
+        for (k, c) in clouds.iter().enumerate() {
+            assert_eq!(*c, cloud(k), "{name} message {k}");
+        }
+        let info = lidarcal_bag::info(&bag).unwrap();
+        let p = info.topics.iter().find(|t| t.name == "/points").unwrap();
+        assert_eq!(p.count, N);
+        assert!((p.rate_hz().unwrap() - 10.0).abs() < 1e-9);
+        assert!(p.usable_as.is_some());
+    }
+}
+
+#[test]
+fn a_truncated_bag_keeps_the_messages_before_the_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, write) in [("a.bag", write_ros1 as fn(&Path)), ("a.mcap", write_mcap)] {
+        let path = dir.path().join(name);
+        write(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        for cut in [bytes.len() * 3 / 4, bytes.len() / 2, 5000, 100, 20] {
+            let cut_path = dir.path().join(format!("cut_{cut}_{name}"));
+            std::fs::write(&cut_path, &bytes[..cut]).unwrap();
+            let bag = match Bag::open(&cut_path) {
+                Ok(b) => b,
+                Err(e) => {
+                    assert!(e.to_string().contains("cut_"), "{e}");
+                    continue;
+                }
+            };
+            let (clouds, err) = read_points(&bag);
+            let err = err.unwrap_or_else(|| panic!("{name} cut at {cut}: no error"));
+            let text = err.to_string();
+            assert!(text.contains(&format!("cut_{cut}")), "{text}");
+            assert!(
+                text.contains("messages read before") || text.contains("truncated"),
+                "{text}"
+            );
+            for (k, c) in clouds.iter().enumerate() {
+                assert_eq!(*c, cloud(k));
+            }
+            if cut == bytes.len() * 3 / 4 {
+                assert!(clouds.len() > N / 3, "{name}: {} of {N} kept", clouds.len());
+            }
+        }
+    }
+}
+
+#[test]
+fn an_unindexed_ros1_bag_reads_in_full() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.bag");
+    write_ros1(&path);
+    let mut bytes = std::fs::read(&path).unwrap();
+    // A recording that was interrupted: header index_pos 0, no index section.
+    let f = b"index_pos=";
+    let at = bytes.windows(f.len()).position(|w| w == f).unwrap() + f.len();
+    let index_pos = u64::from_le_bytes(bytes[at..at + 8].try_into().unwrap()) as usize;
+    bytes[at..at + 8].copy_from_slice(&0u64.to_le_bytes());
+    bytes.truncate(index_pos);
+    std::fs::write(&path, &bytes).unwrap();
+    let bag = Bag::open(&path).unwrap();
+    assert_eq!(bag.topics().unwrap().len(), 2);
+    let (clouds, err) = read_points(&bag);
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(clouds.len(), N);
+}
+
+#[test]
+fn a_missing_topic_names_the_ones_there_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.bag");
+    write_ros1(&path);
+    let e = Bag::open(&path)
+        .unwrap()
+        .require_topic("/nope")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/nope") && e.contains("/points (sensor_msgs/PointCloud2)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn not_a_bag_is_said_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.bag");
+    std::fs::write(&path, "1 2 3\n").unwrap();
+    let e = Bag::open(&path).unwrap_err().to_string();
+    assert!(e.contains("not a ROS1 bag"), "{e}");
+}
+
+#[test]
+fn a_point_step_that_disagrees_with_the_fields_is_an_error() {
+    let mut data = encode::pointcloud2(Encoding::Ros1, 5, "f", &cloud(0));
+    // point_step (22 bytes: x y z intensity t ring) is the first u32 of that value.
+    let step = 22u32.to_le_bytes();
+    let first = data.windows(4).position(|w| w == step).unwrap();
+    data[first..first + 4].copy_from_slice(&8u32.to_le_bytes());
+    let mut r = MsgReader::new(&data, Encoding::Ros1).unwrap();
+    let msg = pointcloud2::parse(&mut r).unwrap();
+    let e = msg.to_cloud().unwrap_err().to_string();
+    assert!(e.contains("point_step"), "{e}");
+}
