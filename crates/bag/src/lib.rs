@@ -8,7 +8,7 @@
 
 pub mod decode;
 mod error;
-mod info;
+pub mod info;
 mod mcap_file;
 mod ros1;
 mod ros2;
@@ -223,11 +223,12 @@ pub fn normalise_type(msg_type: &str) -> String {
     msg_type.replacen("/msg/", "/", 1)
 }
 
-/// Split `run.bag:/os_front/points` into the recording and the topic, when the part before
-/// the last `:/` is a file or folder that exists.
+/// Split `run.bag:/os_front/points` (or `run.bag:groundtruth`, a ROS1 topic without its
+/// slash) into the recording and the topic, when the part before the last `:` is a file or
+/// folder that exists.
 pub fn split_source(spec: &str) -> Option<(PathBuf, String)> {
-    let k = spec.rfind(":/")?;
+    let k = spec.rfind(':')?;
     let (path, topic) = (&spec[..k], &spec[k + 1..]);
     let p = PathBuf::from(path);
-    (!path.is_empty() && p.exists()).then(|| (p, topic.to_string()))
+    (!path.is_empty() && !topic.is_empty() && p.exists()).then(|| (p, topic.to_string()))
 }

@@ -29,6 +29,9 @@ enum Command {
     Odometry(Box<commands::odometry::OdometryArgs>),
     /// Simulate a robot with several lidars in a procedural tunnel, with exact truth.
     Simulate(Box<commands::simulate::SimulateArgs>),
+    /// What a recording (ROS1 bag, MCAP, ROS2 db3 or bag folder) holds, and which topics
+    /// lidarcal can use.
+    Info(commands::info::InfoArgs),
     /// Run the whole calibration on a built-in simulated rig and compare with the truth.
     Demo(commands::demo::DemoArgs),
 }
@@ -75,6 +78,7 @@ fn main() -> ExitCode {
         Command::Odometry(args) => commands::odometry::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
+        Command::Info(args) => commands::info::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

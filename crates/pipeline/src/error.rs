@@ -32,6 +32,9 @@ pub enum PipelineError {
         #[source]
         source: lidarcal_sync::SyncError,
     },
+    /// A recording (bag, MCAP, db3) could not be read (the error names the file and place).
+    #[error(transparent)]
+    Bag(#[from] lidarcal_bag::BagError),
     /// The hand-eye stage found no estimate.
     #[error(transparent)]
     HandEye(#[from] lidarcal_handeye::HandEyeError),

@@ -20,6 +20,7 @@ pub mod export;
 pub mod joint;
 pub mod odometry;
 pub mod progress;
+pub mod recording;
 pub mod result;
 pub mod rig;
 pub mod simulate;
@@ -27,6 +28,7 @@ pub mod source;
 pub mod time;
 
 pub use config::Config;
+pub use lidarcal_bag as bag;
 pub use diagnostics::{Diagnostics, Warning};
 pub use error::PipelineError;
 pub use progress::{Progress, Silent};

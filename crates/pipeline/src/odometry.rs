@@ -49,6 +49,24 @@ pub fn odometry_of_folder(
     odometry_of(&source, &dir.display().to_string(), params, progress)
 }
 
+/// Odometry over a topic of point clouds in a recording (see [`crate::recording::BagScans`]);
+/// what opening the topic found comes first in the warnings.
+pub fn odometry_of_recording(
+    path: &Path,
+    topic: &str,
+    stamps: crate::recording::StampSource,
+    params: &OdometryParams,
+    progress: &mut dyn Progress,
+) -> Result<OdometryOutput, PipelineError> {
+    params.validate()?;
+    let source = crate::recording::BagScans::open(path, topic, stamps)?;
+    let mut out = odometry_of(&source, &format!("{}:{topic}", path.display()), params, progress)?;
+    let mut all = source.diagnostics.clone();
+    all.warnings.append(&mut out.diagnostics.warnings);
+    out.diagnostics = all;
+    Ok(out)
+}
+
 /// Odometry over `source` (named `origin` in messages): one pass, or, when scans carry
 /// per-point times and `params.deskew_passes` is 2, a second pass deskewed with the first
 /// pass's velocities.

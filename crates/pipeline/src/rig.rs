@@ -9,7 +9,8 @@ use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
 use crate::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
-use crate::odometry::odometry_of_folder;
+use crate::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
+use crate::recording::{bag_trajectory, StampSource};
 use crate::progress::Progress;
 use crate::result::to_result;
 use lidarcal_core::{CalibrationResult, FramePair, Mat6, Vec6};
@@ -23,6 +24,30 @@ pub enum LidarSource {
     Scans(PathBuf),
     /// A trajectory file with, optionally, its motion covariances.
     Trajectory(TrackFiles),
+    /// A topic of a recording (ROS1 bag, MCAP, db3, ROS2 bag folder): point clouds (the
+    /// odometry runs over them) or poses (a trajectory).
+    Recording {
+        /// The recording.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Which stamps.
+        stamps: StampSource,
+    },
+}
+
+impl LidarSource {
+    /// True when the odometry runs over it.
+    pub fn is_scans(&self) -> bool {
+        match self {
+            LidarSource::Scans(_) => true,
+            LidarSource::Trajectory(_) => false,
+            LidarSource::Recording { path, topic, .. } => lidarcal_bag::Bag::open(path)
+                .and_then(|b| b.require_topic(topic))
+                .map(|t| lidarcal_bag::info::usable_as(&t.msg_type).is_some_and(|u| u.starts_with("scans")))
+                .unwrap_or(false),
+        }
+    }
 }
 
 /// One lidar of the rig.
@@ -127,21 +152,53 @@ fn track_of(
     diagnostics: &mut Diagnostics,
 ) -> Result<Track, PipelineError> {
     let named = |e: PipelineError| PipelineError::Input(format!("lidar '{}': {e}", lidar.name));
+    let from_odometry = |odo: OdometryOutput, origin: String, diagnostics: &mut Diagnostics| {
+        for w in odo.diagnostics.iter() {
+            diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+        }
+        Track {
+            origin,
+            trajectory: odo.trajectory,
+            covariances: Some((
+                format!("motion covariances of lidar '{}'", lidar.name),
+                odo.covariances,
+            )),
+            assumed_times: false,
+        }
+    };
     match &lidar.source {
         LidarSource::Scans(dir) => {
             let odo = odometry_of_folder(dir, None, &config.odometry, progress).map_err(named)?;
-            for w in odo.diagnostics.iter() {
-                diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+            let origin = format!("odometry of lidar '{}' ({})", lidar.name, dir.display());
+            Ok(from_odometry(odo, origin, diagnostics))
+        }
+        LidarSource::Recording {
+            path,
+            topic,
+            stamps,
+        } => {
+            if lidar.source.is_scans() {
+                let odo = odometry_of_recording(path, topic, *stamps, &config.odometry, progress)
+                    .map_err(named)?;
+                let origin = format!(
+                    "odometry of lidar '{}' ({}:{topic})",
+                    lidar.name,
+                    path.display()
+                );
+                Ok(from_odometry(odo, origin, diagnostics))
+            } else {
+                let mut here = Diagnostics::default();
+                let trajectory = bag_trajectory(path, topic, *stamps, &mut here).map_err(named)?;
+                for w in here.iter() {
+                    diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+                }
+                Ok(Track {
+                    origin: format!("lidar '{}' ({}:{topic})", lidar.name, path.display()),
+                    trajectory,
+                    covariances: None,
+                    assumed_times: false,
+                })
             }
-            Ok(Track {
-                origin: format!("odometry of lidar '{}' ({})", lidar.name, dir.display()),
-                trajectory: odo.trajectory,
-                covariances: Some((
-                    format!("motion covariances of lidar '{}'", lidar.name),
-                    odo.covariances,
-                )),
-                assumed_times: false,
-            })
         }
         LidarSource::Trajectory(files) => {
             let mut here = Diagnostics::default();
@@ -171,7 +228,7 @@ fn motions(lidars: &[&LidarInput], config: &Config, progress: &mut dyn Progress)
     };
     let folders = lidars
         .iter()
-        .filter(|l| matches!(l.source, LidarSource::Scans(_)))
+        .filter(|l| l.source.is_scans())
         .count();
     if folders < 2 {
         return lidars.iter().map(|l| timed(l, progress)).collect();

@@ -22,6 +22,10 @@ pub struct CalibrateArgs {
     /// (repeat for every lidar; at least two).
     #[arg(long = "lidar", value_name = "NAME=PATH")]
     pub lidars: Vec<String>,
+    /// Which stamp a bag message carries (a lidar given as BAG:/topic): its header's or when
+    /// it was recorded.
+    #[arg(long, value_enum, default_value_t = super::odometry::Stamp::Header)]
+    pub stamp: super::odometry::Stamp,
     /// Motion covariances of a lidar given as a trajectory file (`timestamp c11 ... c66`).
     #[arg(long = "cov", value_name = "NAME=PATH")]
     pub covs: Vec<String>,
@@ -77,11 +81,25 @@ fn inputs(args: &CalibrateArgs) -> Result<Vec<LidarInput>> {
         .into_iter()
         .map(|(name, path)| {
             let cov = covs.iter().find(|c| c.0 == name).map(|c| c.1.clone());
-            let source = if path.is_dir() {
+            let recording = lidarcal_pipeline::recording::split_source(&path.to_string_lossy());
+            let source = if let Some((bag, topic)) = recording {
+                if cov.is_some() {
+                    bail!("--cov {name}=...: lidar '{name}' is a bag topic; --cov is for a trajectory file");
+                }
+                LidarSource::Recording {
+                    path: bag,
+                    topic,
+                    stamps: args.stamp.into(),
+                }
+            } else if path.is_dir() && lidarcal_pipeline::bag::Bag::open(&path).is_ok() && !has_scans(&path) {
+                bail!("--lidar {name}={}: a ROS2 bag folder; name the topic: {name}={}:/TOPIC (`lidarcal info {}` lists them)", path.display(), path.display(), path.display());
+            } else if path.is_dir() {
                 if cov.is_some() {
                     bail!("--cov {name}=...: lidar '{name}' is a folder of scans, whose covariances the odometry computes; --cov is for a trajectory file");
                 }
                 LidarSource::Scans(path)
+            } else if path.is_file() && lidarcal_pipeline::bag::sniff(&path).is_ok() {
+                bail!("--lidar {name}={}: a recording; name the topic: {name}={}:/TOPIC (`lidarcal info {}` lists them)", path.display(), path.display(), path.display());
             } else if path.is_file() {
                 LidarSource::Trajectory(TrackFiles {
                     trajectory: path,
@@ -95,6 +113,18 @@ fn inputs(args: &CalibrateArgs) -> Result<Vec<LidarInput>> {
             Ok(LidarInput { name, source })
         })
         .collect()
+}
+
+/// A folder holding scan files (a ROS2 bag folder holds none).
+fn has_scans(dir: &std::path::Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            matches!(
+                e.path().extension().and_then(|x| x.to_str()),
+                Some("pcd") | Some("ply") | Some("bin")
+            )
+        })
+    })
 }
 
 /// Run the command.

@@ -3,6 +3,7 @@
 pub mod calibrate;
 pub mod demo;
 pub mod handeye;
+pub mod info;
 pub mod odometry;
 pub mod progress;
 pub mod simulate;

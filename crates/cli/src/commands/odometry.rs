@@ -4,16 +4,22 @@ use super::progress::Bars;
 use anyhow::Result;
 use clap::Args;
 use lidarcal_odometry::OdometryParams;
-use lidarcal_pipeline::odometry::odometry_of_folder;
+use lidarcal_pipeline::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
+use lidarcal_pipeline::recording::StampSource;
 use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal odometry`.
 #[derive(Args, Debug)]
 pub struct OdometryArgs {
-    /// Folder of scans (.pcd, .ply or KITTI .bin), stamped by timestamps.txt, numeric names or --rate.
+    /// Folder of scans (.pcd, .ply or KITTI .bin), stamped by timestamps.txt, numeric names or
+    /// --rate; or a topic of point clouds in a recording, BAG:/topic (ROS1 .bag, .mcap, .db3
+    /// or a ROS2 bag folder).
     #[arg(long)]
     pub scans: PathBuf,
+    /// Which stamp a bag message carries: its header's (the driver's) or when it was recorded.
+    #[arg(long, value_enum, default_value_t = Stamp::Header)]
+    pub stamp: Stamp,
     /// Output trajectory (TUM).
     #[arg(long)]
     pub out: PathBuf,
@@ -44,6 +50,11 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
     };
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
+    let spec = args.scans.to_string_lossy();
+    if let Some((bag, topic)) = lidarcal_pipeline::recording::split_source(&spec) {
+        let out = odometry_of_recording(&bag, &topic, args.stamp.into(), &params, progress)?;
+        return finish(args, out);
+    }
     // The library speaks of the scan rate; here it is a flag.
     let out = odometry_of_folder(&args.scans, args.rate, &params, progress).map_err(|e| {
         let text = e.to_string();
@@ -53,6 +64,10 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
             e.into()
         }
     })?;
+    finish(args, out)
+}
+
+fn finish(args: &OdometryArgs, out: OdometryOutput) -> Result<()> {
     super::print_warnings(&out.diagnostics);
     lidarcal_io::write_tum(&args.out, &out.trajectory)?;
     if let Some(c) = &args.cov_out {
@@ -65,4 +80,22 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// Which stamp a recorded message is taken at.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stamp {
+    /// The message's header.stamp.
+    Header,
+    /// The time the recorder received it.
+    Receive,
+}
+
+impl From<Stamp> for StampSource {
+    fn from(s: Stamp) -> Self {
+        match s {
+            Stamp::Header => StampSource::Header,
+            Stamp::Receive => StampSource::Receive,
+        }
+    }
 }

@@ -1,0 +1,282 @@
+//! Recordings as sources: a bag topic of point clouds as a [`ScanSource`] for the odometry
+//! ([`BagScans`]), and a bag topic of poses as a trajectory ([`bag_trajectory`]).
+//!
+//! The scans are streamed: opening reads the topic once for its stamps (each message's
+//! header, or its record time with [`StampSource::Receive`]); reading scan k continues the
+//! stream from where the last read stopped (the odometry reads in order, twice with the
+//! second deskewing pass), so memory holds one message and a small window of messages whose
+//! stamps came out of file order.
+
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use lidarcal_bag::decode::{geometry, livox, pointcloud2, seconds, MsgReader};
+use lidarcal_bag::{normalise_type, Bag, Message, Messages, Topic};
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::Trajectory;
+use lidarcal_odometry::{ReadScan, ScanReadError, ScanSource};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Which time stamps a message.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum StampSource {
+    /// The message's `header.stamp` (the driver's time of the data).
+    #[default]
+    Header,
+    /// When the recorder received it (the bag's record time, MCAP's log time).
+    Receive,
+}
+
+/// The kinds of scan message read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ScanKind {
+    PointCloud2,
+    Livox,
+}
+
+fn scan_kind(t: &Topic) -> Option<ScanKind> {
+    match normalise_type(&t.msg_type).as_str() {
+        "sensor_msgs/PointCloud2" => Some(ScanKind::PointCloud2),
+        "livox_ros_driver2/CustomMsg" | "livox_ros_driver/CustomMsg" => Some(ScanKind::Livox),
+        _ => None,
+    }
+}
+
+/// The stream position reached and the messages read ahead of their turn.
+struct Cursor {
+    stream: Option<Messages>,
+    /// Index (among the topic's messages in file order) of the next message the stream gives.
+    next: usize,
+    ahead: BTreeMap<usize, Message>,
+}
+
+/// Messages kept that were read before their turn (stamps out of file order); beyond this
+/// the stream is restarted for them instead.
+const AHEAD_LIMIT: usize = 32;
+
+/// A topic of point clouds (`sensor_msgs/PointCloud2`, Livox `CustomMsg`) of one recording.
+pub struct BagScans {
+    bag: Bag,
+    topic: Topic,
+    kind: ScanKind,
+    /// Stamps in time order [s].
+    stamps_s: Vec<f64>,
+    /// For scan k, its message's index in file order.
+    order: Vec<usize>,
+    cursor: Mutex<Cursor>,
+    /// What opening found (duplicates, unreadable headers, damage).
+    pub diagnostics: Diagnostics,
+}
+
+impl BagScans {
+    /// Open `topic` of the recording at `path`.
+    pub fn open(path: &Path, topic: &str, stamps: StampSource) -> Result<Self, PipelineError> {
+        let bag = Bag::open(path)?;
+        let t = bag.require_topic(topic)?;
+        let kind = scan_kind(&t).ok_or_else(|| {
+            PipelineError::Input(format!(
+                "{}: topic '{topic}' is {}, not point clouds (sensor_msgs/PointCloud2 or livox_ros_driver2/CustomMsg): `lidarcal info {}` lists the topics",
+                path.display(),
+                t.msg_type,
+                path.display()
+            ))
+        })?;
+        let mut diagnostics = Diagnostics::default();
+        let mut found: Vec<(i64, usize)> = Vec::new();
+        let mut bad_header = 0usize;
+        let mut first_bad = None;
+        for (k, m) in bag.messages(Some(&[topic.to_string()]))?.enumerate() {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    diagnostics.warn(1, format!("{e}: using the {} messages before it", found.len()));
+                    break;
+                }
+            };
+            let stamp = match stamps {
+                StampSource::Receive => Ok(m.log_time_ns),
+                StampSource::Header => MsgReader::new(&m.data, m.topic.encoding)
+                    .and_then(|mut r| r.header())
+                    .map(|h| h.stamp_ns),
+            };
+            match stamp {
+                Ok(s) => found.push((s, k)),
+                Err(e) => {
+                    bad_header += 1;
+                    first_bad.get_or_insert(format!("message {k}: {e}"));
+                }
+            }
+        }
+        if let Some(first) = first_bad {
+            diagnostics.warn(bad_header, format!("{}:{topic}: {bad_header} messages without a readable header skipped (first: {first})", path.display()));
+        }
+        let sorted = found.windows(2).all(|w| w[0].0 <= w[1].0);
+        if !sorted {
+            diagnostics.warn(1, format!("{}:{topic}: header stamps are not in file order; scans are taken in stamp order", path.display()));
+        }
+        found.sort_by_key(|&(s, k)| (s, k));
+        let before = found.len();
+        found.dedup_by_key(|(s, _)| *s);
+        let dups = before - found.len();
+        if dups > 0 {
+            diagnostics.warn(dups, format!("{}:{topic}: {dups} messages repeat the stamp of the one before and were skipped", path.display()));
+        }
+        Ok(Self {
+            bag,
+            topic: t,
+            kind,
+            stamps_s: found.iter().map(|&(s, _)| seconds(s)).collect(),
+            order: found.iter().map(|&(_, k)| k).collect(),
+            cursor: Mutex::new(Cursor {
+                stream: None,
+                next: 0,
+                ahead: BTreeMap::new(),
+            }),
+            diagnostics,
+        })
+    }
+
+    /// The recording's path.
+    pub fn path(&self) -> &Path {
+        self.bag.path()
+    }
+
+    fn message(&self, target: usize) -> Result<Message, ScanReadError> {
+        let mut c = self.cursor.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(m) = c.ahead.remove(&target) {
+            return Ok(m);
+        }
+        if c.stream.is_none() || c.next > target {
+            c.stream = Some(self.bag.messages(Some(&[self.topic.name.clone()]))?);
+            c.next = 0;
+            c.ahead.clear();
+        }
+        loop {
+            let k = c.next;
+            let m = c
+                .stream
+                .as_mut()
+                .and_then(|s| s.next())
+                .ok_or_else(|| format!("{}: the stream ended before message {target} of '{}'", self.path().display(), self.topic.name))??;
+            c.next += 1;
+            if k == target {
+                return Ok(m);
+            }
+            // A message passed on the way comes later in stamp order: keep a few for their
+            // turn (beyond that, their turn restarts the stream).
+            if c.ahead.len() < AHEAD_LIMIT {
+                c.ahead.insert(k, m);
+            }
+        }
+    }
+}
+
+impl ScanSource for BagScans {
+    fn len(&self) -> usize {
+        self.order.len()
+    }
+
+    fn stamp_s(&self, k: usize) -> f64 {
+        self.stamps_s[k]
+    }
+
+    fn name(&self, k: usize) -> String {
+        format!("{}:{} message {}", self.path().display(), self.topic.name, self.order[k])
+    }
+
+    fn read(&self, k: usize) -> Result<ReadScan, ScanReadError> {
+        let m = self.message(self.order[k])?;
+        let named = |e: lidarcal_bag::DecodeError| -> ScanReadError {
+            format!("{}: {e}", self.name(k)).into()
+        };
+        let mut r = MsgReader::new(&m.data, m.topic.encoding).map_err(named)?;
+        match self.kind {
+            ScanKind::PointCloud2 => {
+                let msg = pointcloud2::parse(&mut r).map_err(named)?;
+                let (cloud, report) = msg.to_cloud().map_err(named)?;
+                Ok(ReadScan {
+                    cloud,
+                    non_finite_dropped: report.non_finite_dropped,
+                })
+            }
+            ScanKind::Livox => {
+                let msg = livox::parse(&mut r).map_err(named)?;
+                Ok(ReadScan {
+                    cloud: msg.cloud,
+                    non_finite_dropped: msg.non_finite_dropped,
+                })
+            }
+        }
+    }
+}
+
+/// The trajectory on a topic of poses (`nav_msgs/Odometry`, `geometry_msgs/PoseStamped`,
+/// `PoseWithCovarianceStamped`), stamped by `stamps`; unreadable messages are skipped with
+/// a count, unsorted stamps sorted, repeated ones dropped.
+pub fn bag_trajectory(
+    path: &Path,
+    topic: &str,
+    stamps: StampSource,
+    diagnostics: &mut Diagnostics,
+) -> Result<Trajectory, PipelineError> {
+    let bag = Bag::open(path)?;
+    let t = bag.require_topic(topic)?;
+    let ty = normalise_type(&t.msg_type);
+    if !geometry::POSE_TYPES[..3].contains(&ty.as_str()) {
+        return Err(PipelineError::Input(format!(
+            "{}: topic '{topic}' is {}; a trajectory topic is nav_msgs/Odometry, geometry_msgs/PoseStamped or PoseWithCovarianceStamped (`lidarcal info {}` lists the topics)",
+            path.display(),
+            t.msg_type,
+            path.display()
+        )));
+    }
+    let mut poses = Vec::new();
+    let (mut bad, mut first_bad) = (0usize, None);
+    for (k, m) in bag.messages(Some(&[topic.to_string()]))?.enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                diagnostics.warn(1, format!("{e}: using the {} poses before it", poses.len()));
+                break;
+            }
+        };
+        let decoded = MsgReader::new(&m.data, m.topic.encoding)
+            .and_then(|mut r| geometry::poses(&mut r, &m.topic.msg_type).unwrap_or_else(|| unreachable!()));
+        match decoded {
+            Ok(ps) => {
+                for p in ps {
+                    let stamp_ns = match stamps {
+                        StampSource::Header => p.header.stamp_ns,
+                        StampSource::Receive => m.log_time_ns,
+                    };
+                    poses.push(StampedPose {
+                        t_s: seconds(stamp_ns),
+                        world_from_sensor: p.pose,
+                    });
+                }
+            }
+            Err(e) => {
+                bad += 1;
+                first_bad.get_or_insert(format!("message {k}: {e}"));
+            }
+        }
+    }
+    if let Some(first) = first_bad {
+        diagnostics.warn(bad, format!("{}:{topic}: {bad} messages could not be decoded and were skipped (first: {first})", path.display()));
+    }
+    let (traj, report) = Trajectory::from_unsorted(poses);
+    if report.was_unsorted {
+        diagnostics.warn(1, format!("{}:{topic}: stamps not in time order; sorted", path.display()));
+    }
+    if report.duplicates_dropped > 0 {
+        let n = report.duplicates_dropped;
+        diagnostics.warn(n, format!("{}:{topic}: {n} poses repeat an earlier stamp and were dropped", path.display()));
+    }
+    Ok(traj)
+}
+
+/// A `PATH:/topic` source, when PATH exists and is a recording.
+pub fn split_source(spec: &str) -> Option<(PathBuf, String)> {
+    lidarcal_bag::split_source(spec)
+}
