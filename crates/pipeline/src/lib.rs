@@ -28,7 +28,7 @@ pub mod source;
 pub mod time;
 
 pub use config::Config;
-pub use lidarcal_bag as bag;
 pub use diagnostics::{Diagnostics, Warning};
 pub use error::PipelineError;
+pub use lidarcal_bag as bag;
 pub use progress::{Progress, Silent};

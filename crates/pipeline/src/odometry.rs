@@ -60,7 +60,12 @@ pub fn odometry_of_recording(
 ) -> Result<OdometryOutput, PipelineError> {
     params.validate()?;
     let source = crate::recording::BagScans::open(path, topic, stamps)?;
-    let mut out = odometry_of(&source, &format!("{}:{topic}", path.display()), params, progress)?;
+    let mut out = odometry_of(
+        &source,
+        &format!("{}:{topic}", path.display()),
+        params,
+        progress,
+    )?;
     let mut all = source.diagnostics.clone();
     all.warnings.append(&mut out.diagnostics.warnings);
     out.diagnostics = all;

@@ -90,7 +90,10 @@ impl BagScans {
             let m = match m {
                 Ok(m) => m,
                 Err(e) => {
-                    diagnostics.warn(1, format!("{e}: using the {} messages before it", found.len()));
+                    diagnostics.warn(
+                        1,
+                        format!("{e}: using the {} messages before it", found.len()),
+                    );
                     break;
                 }
             };
@@ -154,11 +157,13 @@ impl BagScans {
         }
         loop {
             let k = c.next;
-            let m = c
-                .stream
-                .as_mut()
-                .and_then(|s| s.next())
-                .ok_or_else(|| format!("{}: the stream ended before message {target} of '{}'", self.path().display(), self.topic.name))??;
+            let m = c.stream.as_mut().and_then(|s| s.next()).ok_or_else(|| {
+                format!(
+                    "{}: the stream ended before message {target} of '{}'",
+                    self.path().display(),
+                    self.topic.name
+                )
+            })??;
             c.next += 1;
             if k == target {
                 return Ok(m);
@@ -182,7 +187,12 @@ impl ScanSource for BagScans {
     }
 
     fn name(&self, k: usize) -> String {
-        format!("{}:{} message {}", self.path().display(), self.topic.name, self.order[k])
+        format!(
+            "{}:{} message {}",
+            self.path().display(),
+            self.topic.name,
+            self.order[k]
+        )
     }
 
     fn read(&self, k: usize) -> Result<ReadScan, ScanReadError> {
@@ -241,8 +251,9 @@ pub fn bag_trajectory(
                 break;
             }
         };
-        let decoded = MsgReader::new(&m.data, m.topic.encoding)
-            .and_then(|mut r| geometry::poses(&mut r, &m.topic.msg_type).unwrap_or_else(|| unreachable!()));
+        let decoded = MsgReader::new(&m.data, m.topic.encoding).and_then(|mut r| {
+            geometry::poses(&mut r, &m.topic.msg_type).unwrap_or_else(|| unreachable!())
+        });
         match decoded {
             Ok(ps) => {
                 for p in ps {
@@ -263,15 +274,33 @@ pub fn bag_trajectory(
         }
     }
     if let Some(first) = first_bad {
-        diagnostics.warn(bad, format!("{}:{topic}: {bad} messages could not be decoded and were skipped (first: {first})", path.display()));
+        diagnostics.warn(
+            bad,
+            format!(
+                "{}:{topic}: {bad} messages could not be decoded and were skipped (first: {first})",
+                path.display()
+            ),
+        );
     }
     let (traj, report) = Trajectory::from_unsorted(poses);
     if report.was_unsorted {
-        diagnostics.warn(1, format!("{}:{topic}: stamps not in time order; sorted", path.display()));
+        diagnostics.warn(
+            1,
+            format!(
+                "{}:{topic}: stamps not in time order; sorted",
+                path.display()
+            ),
+        );
     }
     if report.duplicates_dropped > 0 {
         let n = report.duplicates_dropped;
-        diagnostics.warn(n, format!("{}:{topic}: {n} poses repeat an earlier stamp and were dropped", path.display()));
+        diagnostics.warn(
+            n,
+            format!(
+                "{}:{topic}: {n} poses repeat an earlier stamp and were dropped",
+                path.display()
+            ),
+        );
     }
     Ok(traj)
 }

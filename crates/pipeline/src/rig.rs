@@ -10,8 +10,8 @@ use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
 use crate::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
 use crate::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
-use crate::recording::{bag_trajectory, StampSource};
 use crate::progress::Progress;
+use crate::recording::{bag_trajectory, StampSource};
 use crate::result::to_result;
 use lidarcal_core::{CalibrationResult, FramePair, Mat6, Vec6};
 use std::path::PathBuf;
@@ -44,7 +44,10 @@ impl LidarSource {
             LidarSource::Trajectory(_) => false,
             LidarSource::Recording { path, topic, .. } => lidarcal_bag::Bag::open(path)
                 .and_then(|b| b.require_topic(topic))
-                .map(|t| lidarcal_bag::info::usable_as(&t.msg_type).is_some_and(|u| u.starts_with("scans")))
+                .map(|t| {
+                    lidarcal_bag::info::usable_as(&t.msg_type)
+                        .is_some_and(|u| u.starts_with("scans"))
+                })
                 .unwrap_or(false),
         }
     }
@@ -226,10 +229,7 @@ fn motions(lidars: &[&LidarInput], config: &Config, progress: &mut dyn Progress)
         let track = track_of(l, config, progress, &mut found);
         (track, start.elapsed().as_secs_f64(), found)
     };
-    let folders = lidars
-        .iter()
-        .filter(|l| l.source.is_scans())
-        .count();
+    let folders = lidars.iter().filter(|l| l.source.is_scans()).count();
     if folders < 2 {
         return lidars.iter().map(|l| timed(l, progress)).collect();
     }

@@ -45,7 +45,12 @@ pub fn run(args: &InfoArgs) -> Result<()> {
     println!("messages:  {total}");
     println!("topics:");
     let w = facts.topics.iter().map(|t| t.name.len()).max().unwrap_or(0);
-    let wt = facts.topics.iter().map(|t| t.msg_type.len()).max().unwrap_or(0);
+    let wt = facts
+        .topics
+        .iter()
+        .map(|t| t.msg_type.len())
+        .max()
+        .unwrap_or(0);
     for t in &facts.topics {
         let rate = t
             .rate_hz()

@@ -1,9 +1,9 @@
 //! `lidarcal simulate --out DIR [--config sim.toml] [--seed N] [--duration S] [--profile P]
-//! [--world W]`
+//! [--world W] [--bag FILE] [--mcap FILE]`
 
 use anyhow::Result;
 use clap::Args;
-use lidarcal_pipeline::simulate::{run as run_pipeline, SimConfig};
+use lidarcal_pipeline::simulate::{run_with, Recordings, SimConfig};
 use std::path::PathBuf;
 
 /// Arguments of `lidarcal simulate`.
@@ -27,6 +27,13 @@ pub struct SimulateArgs {
     /// World: tunnel (a mine drift) or hall (a flat-floored hall) (overrides the config).
     #[arg(long, value_parser = ["tunnel", "hall"])]
     pub world: Option<String>,
+    /// Also write the run as a ROS1 bag: /NAME/points (sensor_msgs/PointCloud2) per lidar
+    /// and /tf_static with the true extrinsics.
+    #[arg(long, value_name = "FILE")]
+    pub bag: Option<PathBuf>,
+    /// Also write the run as MCAP (ROS2 CDR), the same topics.
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Run the command.
@@ -47,7 +54,16 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     if let Some(w) = &args.world {
         config.world = w.clone();
     }
-    run_pipeline(&config, &args.out)?;
+    for (flag, p) in [("--bag", &args.bag), ("--mcap", &args.mcap)] {
+        if let Some(p) = p {
+            super::check_output(flag, p)?;
+        }
+    }
+    let recordings = Recordings {
+        ros1: args.bag.clone(),
+        mcap: args.mcap.clone(),
+    };
+    run_with(&config, &args.out, &recordings)?;
     eprintln!(
         "simulated {} s of {} lidars into {}",
         config.duration_s,

@@ -9,6 +9,8 @@ mod truth;
 pub use config::{BodyBox, LidarConfig, SimConfig};
 
 use crate::error::{write_error, PipelineError};
+use lidarcal_bag::write::{encode, schema, McapWriter, Ros1Writer};
+use lidarcal_bag::Encoding;
 use lidarcal_core::{CalibrationResult, Pose, Trajectory};
 use lidarcal_io::pointcloud::pcd_write::write_pcd;
 use lidarcal_sim::lidar::Mount;
@@ -34,8 +36,51 @@ pub struct SimLidar {
     pub blocked_fraction: f64,
 }
 
+/// Recordings of the run besides the scan folders.
+#[derive(Clone, Debug, Default)]
+pub struct Recordings {
+    /// A ROS1 bag: `/NAME/points` (PointCloud2, header stamps on each lidar's clock) and
+    /// `/tf_static` (the true extrinsics from the first lidar).
+    pub ros1: Option<PathBuf>,
+    /// The same as MCAP with ROS2 CDR messages.
+    pub mcap: Option<PathBuf>,
+}
+
+impl Recordings {
+    fn any(&self) -> bool {
+        self.ros1.is_some() || self.mcap.is_some()
+    }
+}
+
 /// Run the simulation and write everything under `out`.
 pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineError> {
+    run_with(config, out, &Recordings::default())
+}
+
+/// Nanoseconds of a stamp as the scan folder writes it (`{:.9}`), so that the bag's stamp
+/// and the folder's are the same number.
+fn stamp_ns(text: &str) -> i64 {
+    let (int, frac) = text.split_once('.').unwrap_or((text, "0"));
+    let negative = int.starts_with('-');
+    let i: i64 = int.trim_start_matches('-').parse().unwrap_or(0);
+    let f: i64 = format!("{frac:0<9}")[..9].parse().unwrap_or(0);
+    let ns = i * 1_000_000_000 + f;
+    if negative {
+        -ns
+    } else {
+        ns
+    }
+}
+
+/// Run the simulation and write everything under `out`, and the recordings asked for. With
+/// recordings every clock starts late enough that no stamp is negative (ROS1 time is
+/// unsigned): the clock offsets between lidars are unchanged, `truth.json` says each
+/// lidar's clock against the robot's.
+pub fn run_with(
+    config: &SimConfig,
+    out: &Path,
+    recordings: &Recordings,
+) -> Result<Vec<SimLidar>, PipelineError> {
     let (profile, rig, body) = config.validate()?;
     // Scans left by an earlier run would mix with these (and outnumber the new stamps).
     for l in &config.lidar {
@@ -81,6 +126,16 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
     // Each scan goes to disk as soon as it is cast: memory does not grow with the duration.
     let mut stamps = vec![String::new(); rig.len()];
     let mut counts = vec![0usize; rig.len()];
+    let clock_start_s = if recordings.any() {
+        config
+            .lidar
+            .iter()
+            .map(|l| -l.clock_offset_s)
+            .fold(0.0f64, f64::max)
+    } else {
+        0.0
+    };
+    let mut writers = recorders(recordings, &rig, clock_start_s)?;
     let truths = simulate_each(
         &caster,
         &motion,
@@ -92,10 +147,14 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
             let path = dirs[l].join(format!("{:06}.pcd", counts[l]));
             counts[l] += 1;
             std::fs::write(&path, write_pcd(&cloud)).map_err(|e| write_error(&path, e))?;
-            stamps[l].push_str(&format!("{:.9}\n", t + config.lidar[l].clock_offset_s));
+            let stamp = format!("{:.9}", t + config.lidar[l].clock_offset_s + clock_start_s);
+            writers.scan(l, stamp_ns(&stamp), &rig[l].name, &cloud)?;
+            stamps[l].push_str(&stamp);
+            stamps[l].push('\n');
             Ok::<(), PipelineError>(())
         },
     )?;
+    writers.finish()?;
     let parent = rig[0].robot_from_lidar;
     let mut lidars = Vec::new();
     let mut written = Vec::new();
@@ -122,7 +181,7 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
         .blocked_fraction(&run.lidar.model);
         lidars.push(TruthLidar {
             name: run.lidar.name.clone(),
-            clock_offset_s: cfg.clock_offset_s,
+            clock_offset_s: cfg.clock_offset_s + clock_start_s,
             blocked_fraction,
             trajectory: traj,
             scans: run.lidar.name.clone(),
@@ -133,7 +192,7 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
             scans: dir,
             truth: run.truth,
             parent_from_lidar,
-            clock_offset_s: cfg.clock_offset_s,
+            clock_offset_s: cfg.clock_offset_s + clock_start_s,
             blocked_fraction,
         });
     }
@@ -147,4 +206,98 @@ pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineErro
         .map_err(|e| PipelineError::Input(format!("truth.json: {e}")))?;
     std::fs::write(&path, text + "\n").map_err(|e| write_error(&path, e))?;
     Ok(written)
+}
+
+/// The bag writers of a run.
+struct Recorders {
+    ros1: Option<(Ros1Writer, Vec<u32>)>,
+    mcap: Option<(McapWriter, Vec<u16>)>,
+}
+
+fn recorders(
+    r: &Recordings,
+    rig: &[lidarcal_sim::rig::RigLidar],
+    clock_start_s: f64,
+) -> Result<Recorders, PipelineError> {
+    let parent = rig[0].robot_from_lidar;
+    let transforms: Vec<(String, String, Pose)> = rig[1..]
+        .iter()
+        .map(|l| {
+            (
+                rig[0].name.clone(),
+                l.name.clone(),
+                parent.inverse() * l.robot_from_lidar,
+            )
+        })
+        .collect();
+    let tf_ns = stamp_ns(&format!("{clock_start_s:.9}"));
+    let mut out = Recorders {
+        ros1: None,
+        mcap: None,
+    };
+    if let Some(path) = &r.ros1 {
+        let mut w = Ros1Writer::create(path)?;
+        let tf = w.add_topic("/tf_static", schema::TF_MESSAGE);
+        let ids = rig
+            .iter()
+            .map(|l| w.add_topic(&format!("/{}/points", l.name), schema::POINTCLOUD2))
+            .collect();
+        w.write(
+            tf,
+            tf_ns,
+            &encode::tf_message(Encoding::Ros1, tf_ns, &transforms),
+        )?;
+        out.ros1 = Some((w, ids));
+    }
+    if let Some(path) = &r.mcap {
+        let mut w = McapWriter::create(path)?;
+        let tf = w.add_topic("/tf_static", schema::TF_MESSAGE)?;
+        let ids = rig
+            .iter()
+            .map(|l| w.add_topic(&format!("/{}/points", l.name), schema::POINTCLOUD2))
+            .collect::<Result<Vec<_>, _>>()?;
+        w.write(
+            tf,
+            tf_ns,
+            &encode::tf_message(Encoding::Cdr, tf_ns, &transforms),
+        )?;
+        out.mcap = Some((w, ids));
+    }
+    Ok(out)
+}
+
+impl Recorders {
+    fn scan(
+        &mut self,
+        l: usize,
+        stamp_ns: i64,
+        frame: &str,
+        cloud: &lidarcal_core::PointCloud,
+    ) -> Result<(), PipelineError> {
+        if let Some((w, ids)) = &mut self.ros1 {
+            w.write(
+                ids[l],
+                stamp_ns,
+                &encode::pointcloud2(Encoding::Ros1, stamp_ns, frame, cloud),
+            )?;
+        }
+        if let Some((w, ids)) = &mut self.mcap {
+            w.write(
+                ids[l],
+                stamp_ns,
+                &encode::pointcloud2(Encoding::Cdr, stamp_ns, frame, cloud),
+            )?;
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> Result<(), PipelineError> {
+        if let Some((w, _)) = self.ros1 {
+            w.finish()?;
+        }
+        if let Some((w, _)) = self.mcap {
+            w.finish()?;
+        }
+        Ok(())
+    }
 }
