@@ -4,6 +4,7 @@ lidarcal reads, with the points each message should decode to, for lidarcal's in
 (crates/bag/tests/interop.rs) to read back bit for bit.
 
   bag_interop.py OUT_DIR [--real DATA_DIR]
+  bag_interop.py --fuzz-seeds FUZZ_CORPUS_DIR     (small seeds for fuzz/: bag_file, bag_message)
 
 OUT_DIR gets one recording per case and manifest.json: per case the recording, its topic, its
 container, and per message the header stamp [ns] and the expected points as float64 rows
@@ -215,11 +216,45 @@ def real_counts(data):
     return out
 
 
+def fuzz_seeds(corpus):
+    """Tiny recordings and messages (2 messages of 8 points) as fuzzing seeds."""
+    global MESSAGES, POINTS
+    MESSAGES, POINTS = 2, 8
+    import tempfile
+    files, msgs = Path(corpus) / "bag_file", Path(corpus) / "bag_message"
+    files.mkdir(parents=True, exist_ok=True)
+    msgs.mkdir(parents=True, exist_ok=True)
+    magic = {"ros1": (0, b"#ROSBAG V2.0\n"), "mcap": (1, b"\x89MCAP0\r\n"), "db3": (2, b"SQLite format 3\0")}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for container in ("ros1", "mcap", "db3"):
+            for layout in ("velodyne", "livox"):
+                case = write_case(tmp, f"{container}_{layout}", container, layout)
+                rec = Path(case["recording"])
+                if rec.is_dir():
+                    rec = next(p for p in rec.iterdir() if p.suffix in (".db3", ".mcap"))
+                pick, m = magic[container]
+                data = rec.read_bytes()
+                assert data.startswith(m)
+                (files / f"{container}_{layout}").write_bytes(bytes([pick]) + data[len(m):])
+        rng = np.random.default_rng(1)
+        for layout in LAYOUTS:
+            for ros1, ts in ((True, TS1), (False, TS2)):
+                _, msg, _ = cloud_message(ts, layout, 0, rng, ros1)
+                raw = ts.serialize_ros1(msg, PC2) if ros1 else ts.serialize_cdr(msg, PC2)
+                (msgs / f"{layout}_{'ros1' if ros1 else 'cdr'}").write_bytes(bytes(raw))
+    print(f"seeds written to {files} and {msgs}")
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("out")
+    ap.add_argument("out", nargs="?")
     ap.add_argument("--real")
+    ap.add_argument("--fuzz-seeds")
     a = ap.parse_args()
+    if a.fuzz_seeds:
+        fuzz_seeds(a.fuzz_seeds)
+        return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = []
