@@ -5,6 +5,13 @@ mod commands;
 mod summary;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+
+/// mimalloc keeps freed memory mapped and reuses it: each scan's and each bag message's
+/// buffers (megabytes, allocated and freed at the scan rate) cost page faults with the
+/// system allocator, which returns large blocks to the kernel on every free (measured: half
+/// of the time of decoding a bag went to page faults).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use std::process::ExitCode;
 
 #[derive(Parser)]

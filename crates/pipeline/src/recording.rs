@@ -151,7 +151,10 @@ impl BagScans {
             return Ok(m);
         }
         if c.stream.is_none() || c.next > target {
-            c.stream = Some(self.bag.messages(Some(&[self.topic.name.clone()]))?);
+            c.stream = Some(
+                self.bag
+                    .messages(Some(std::slice::from_ref(&self.topic.name)))?,
+            );
             c.next = 0;
             c.ahead.clear();
         }
@@ -308,4 +311,72 @@ pub fn bag_trajectory(
 /// A `PATH:/topic` source, when PATH exists and is a recording.
 pub fn split_source(spec: &str) -> Option<(PathBuf, String)> {
     lidarcal_bag::split_source(spec)
+}
+
+/// What decoding a whole topic of point clouds gave ([`decode_all`]).
+#[derive(Clone, Debug, Default)]
+pub struct DecodeStats {
+    /// Messages decoded.
+    pub messages: usize,
+    /// Points kept.
+    pub points: usize,
+    /// Points with a non-finite coordinate dropped.
+    pub non_finite: usize,
+    /// Bytes of the messages.
+    pub bytes: usize,
+    /// Where the recording was damaged, if it was.
+    pub damage: Option<String>,
+}
+
+/// Decode every message of a topic of point clouds, streamed, one at a time (the path the
+/// odometry's reads take); a message that does not decode is an error naming it.
+pub fn decode_all(bag: &Bag, topic: &Topic) -> Result<DecodeStats, PipelineError> {
+    let kind = scan_kind(topic).ok_or_else(|| {
+        PipelineError::Input(format!(
+            "{}: topic '{}' is {}, not point clouds",
+            bag.path().display(),
+            topic.name,
+            topic.msg_type
+        ))
+    })?;
+    let mut stats = DecodeStats::default();
+    for (k, m) in bag
+        .messages(Some(std::slice::from_ref(&topic.name)))?
+        .enumerate()
+    {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                stats.damage = Some(e.to_string());
+                break;
+            }
+        };
+        let named = |e: lidarcal_bag::DecodeError| {
+            PipelineError::Bag(lidarcal_bag::BagError::Decode {
+                path: bag.path().to_path_buf(),
+                topic: topic.name.clone(),
+                index: k,
+                msg_type: topic.msg_type.clone(),
+                source: e,
+            })
+        };
+        let mut r = MsgReader::new(&m.data, m.topic.encoding).map_err(named)?;
+        let (n, bad) = match kind {
+            ScanKind::PointCloud2 => {
+                let (cloud, report) = pointcloud2::parse(&mut r)
+                    .and_then(|msg| msg.to_cloud())
+                    .map_err(named)?;
+                (cloud.len(), report.non_finite_dropped)
+            }
+            ScanKind::Livox => {
+                let msg = livox::parse(&mut r).map_err(named)?;
+                (msg.cloud.len(), msg.non_finite_dropped)
+            }
+        };
+        stats.messages += 1;
+        stats.points += n;
+        stats.non_finite += bad;
+        stats.bytes += m.data.len();
+    }
+    Ok(stats)
 }

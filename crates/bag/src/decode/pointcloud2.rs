@@ -249,65 +249,148 @@ impl PointCloud2<'_> {
             ));
         }
         let be = self.is_bigendian;
-        let mut cloud = PointCloud {
-            points: Vec::with_capacity(h * w),
-            intensity: intensity.map(|_| Vec::with_capacity(h * w)),
-            time_s: time.map(|_| Vec::with_capacity(h * w)),
-            ring: ring.map(|_| Vec::with_capacity(h * w)),
-        };
-        let mut report = CloudReport::default();
-        let stamp_s = seconds(self.header.stamp_ns);
-        let mut absolute = None;
-        for r in 0..h {
-            let row_bytes = &self.data[r * row..r * row + w * step];
-            for p in row_bytes.chunks_exact(step) {
-                let v = Vec3::new(
-                    value(p, x.0, x.1, be),
-                    value(p, y.0, y.1, be),
-                    value(p, z.0, z.1, be),
-                );
-                if !(v.x.is_finite() && v.y.is_finite() && v.z.is_finite()) {
-                    report.non_finite_dropped += 1;
-                    continue;
-                }
-                cloud.points.push(v);
-                if let (Some(out), Some((o, t))) = (&mut cloud.intensity, intensity) {
-                    out.push(value(p, o, t, be) as f32);
-                }
-                if let (Some(out), Some(tf)) = (&mut cloud.time_s, time) {
-                    let raw = value(p, tf.offset, tf.datatype, be) * tf.scale;
-                    let is_abs = *absolute.get_or_insert(raw.abs() > ABSOLUTE_TIME_S);
-                    out.push(if is_abs { raw - stamp_s } else { raw });
-                }
-                if let (Some(out), Some((o, t))) = (&mut cloud.ring, ring) {
-                    out.push(value(p, o, t, be).clamp(0.0, u16::MAX as f64) as u16);
-                }
+        let (points, finite) = self.xyz(x, y, z, be);
+        let dropped = finite
+            .as_ref()
+            .map_or(0, |f| f.iter().filter(|k| !**k).count());
+        let keep = |v: Vec<f64>| -> Vec<f64> {
+            match &finite {
+                None => v,
+                Some(f) => v
+                    .into_iter()
+                    .zip(f)
+                    .filter(|(_, k)| **k)
+                    .map(|(x, _)| x)
+                    .collect(),
             }
-        }
-        Ok((cloud, report))
+        };
+        let intensity = intensity.map(|(o, t)| {
+            keep(self.column(o, t, be))
+                .into_iter()
+                .map(|v| v as f32)
+                .collect()
+        });
+        let time_s = time.map(|tf| {
+            let mut v = keep(self.column(tf.offset, tf.datatype, be));
+            if tf.scale != 1.0 {
+                v.iter_mut().for_each(|x| *x *= tf.scale);
+            }
+            if v.first().is_some_and(|t| t.abs() > ABSOLUTE_TIME_S) {
+                let stamp_s = seconds(self.header.stamp_ns);
+                v.iter_mut().for_each(|x| *x -= stamp_s);
+            }
+            v
+        });
+        let ring = ring.map(|(o, t)| {
+            keep(self.column(o, t, be))
+                .into_iter()
+                .map(|v| v.clamp(0.0, u16::MAX as f64) as u16)
+                .collect()
+        });
+        Ok((
+            PointCloud {
+                points,
+                intensity,
+                time_s,
+                ring,
+            },
+            CloudReport {
+                non_finite_dropped: dropped,
+            },
+        ))
     }
-}
 
-/// One element of type `datatype` at `offset` of a point, as f64 (exact for every type but
-/// 64-bit integers, which PointField does not have).
-fn value(p: &[u8], offset: usize, datatype: u8, big_endian: bool) -> f64 {
-    use datatype::*;
-    fn take<const N: usize>(p: &[u8], o: usize, be: bool) -> [u8; N] {
-        let mut a = [0u8; N];
-        a.copy_from_slice(&p[o..o + N]);
-        if be {
-            a.reverse();
+    /// The points with finite coordinates and, when some were not, which were kept. The
+    /// common layout (little-endian float32 x y z) in one pass over the data.
+    fn xyz(
+        &self,
+        x: (usize, u8),
+        y: (usize, u8),
+        z: (usize, u8),
+        be: bool,
+    ) -> (Vec<Vec3>, Option<Vec<bool>>) {
+        use datatype::*;
+        let all: Vec<Vec3> = if !be && x.1 == FLOAT32 && y.1 == FLOAT32 && z.1 == FLOAT32 {
+            let (h, w, step, row) = (
+                self.height as usize,
+                self.width as usize,
+                self.point_step as usize,
+                self.row_step as usize,
+            );
+            let f = |p: &[u8], o: usize| {
+                let mut a = [0u8; 4];
+                a.copy_from_slice(&p[o..o + 4]);
+                f32::from_le_bytes(a) as f64
+            };
+            let mut out = Vec::with_capacity(h * w);
+            for r in 0..h {
+                let bytes = &self.data[r * row..r * row + w * step];
+                out.extend(
+                    bytes
+                        .chunks_exact(step)
+                        .map(|p| Vec3::new(f(p, x.0), f(p, y.0), f(p, z.0))),
+                );
+            }
+            out
+        } else {
+            let (xs, ys, zs) = (
+                self.column(x.0, x.1, be),
+                self.column(y.0, y.1, be),
+                self.column(z.0, z.1, be),
+            );
+            (0..xs.len())
+                .map(|i| Vec3::new(xs[i], ys[i], zs[i]))
+                .collect()
+        };
+        let finite = |p: &Vec3| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+        if all.iter().all(finite) {
+            return (all, None);
         }
-        a
+        let mask: Vec<bool> = all.iter().map(finite).collect();
+        (all.into_iter().filter(finite).collect(), Some(mask))
     }
-    match datatype {
-        INT8 => p[offset] as i8 as f64,
-        UINT8 => p[offset] as f64,
-        INT16 => i16::from_le_bytes(take(p, offset, big_endian)) as f64,
-        UINT16 => u16::from_le_bytes(take(p, offset, big_endian)) as f64,
-        INT32 => i32::from_le_bytes(take(p, offset, big_endian)) as f64,
-        UINT32 => u32::from_le_bytes(take(p, offset, big_endian)) as f64,
-        FLOAT32 => f32::from_le_bytes(take(p, offset, big_endian)) as f64,
-        _ => f64::from_le_bytes(take(p, offset, big_endian)),
+
+    /// One field of every point, in row order, as f64 (exact for every PointField type).
+    /// One loop per type and byte order, so the inner loop is a plain load.
+    fn column(&self, offset: usize, datatype: u8, big_endian: bool) -> Vec<f64> {
+        use datatype::*;
+        let (h, w, step, row) = (
+            self.height as usize,
+            self.width as usize,
+            self.point_step as usize,
+            self.row_step as usize,
+        );
+        let mut out = Vec::with_capacity(h * w);
+        macro_rules! col {
+            ($t:ty, $n:expr) => {{
+                for r in 0..h {
+                    let bytes = &self.data[r * row..r * row + w * step];
+                    if big_endian {
+                        out.extend(bytes.chunks_exact(step).map(|p| {
+                            let mut a = [0u8; $n];
+                            a.copy_from_slice(&p[offset..offset + $n]);
+                            <$t>::from_be_bytes(a) as f64
+                        }));
+                    } else {
+                        out.extend(bytes.chunks_exact(step).map(|p| {
+                            let mut a = [0u8; $n];
+                            a.copy_from_slice(&p[offset..offset + $n]);
+                            <$t>::from_le_bytes(a) as f64
+                        }));
+                    }
+                }
+            }};
+        }
+        match datatype {
+            INT8 => col!(i8, 1),
+            UINT8 => col!(u8, 1),
+            INT16 => col!(i16, 2),
+            UINT16 => col!(u16, 2),
+            INT32 => col!(i32, 4),
+            UINT32 => col!(u32, 4),
+            FLOAT32 => col!(f32, 4),
+            _ => col!(f64, 8),
+        }
+        out
     }
 }

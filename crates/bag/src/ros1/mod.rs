@@ -120,6 +120,8 @@ struct Ros1Stream {
     conns: HashMap<u32, Arc<Topic>>,
     filter: Option<Arc<Vec<String>>>,
     chunk: Option<OpenChunk>,
+    /// Inside an uncompressed chunk read straight from the file: where it ends.
+    inline_end: Option<u64>,
     read: usize,
     done: bool,
 }
@@ -139,6 +141,7 @@ impl Ros1Stream {
             conns: HashMap::new(),
             filter,
             chunk: None,
+            inline_end: None,
             read: 0,
             done: false,
         })
@@ -238,11 +241,41 @@ impl Ros1Stream {
                 }
                 continue;
             }
+            if let Some(end) = self.inline_end {
+                if self.reader.position() < end {
+                    match self.inline_record()? {
+                        Some(m) => return Ok(Some(m)),
+                        None => continue,
+                    }
+                }
+                self.inline_end = None;
+                continue;
+            }
             if self.reader.position() >= self.end {
                 return Ok(None);
             }
-            let Some(rec) = self.reader.next_record()? else {
+            let Some(records::RecordHeader {
+                at,
+                header,
+                data_len: n,
+                truncated,
+            }) = self.reader.next_header()?
+            else {
                 return Ok(None);
+            };
+            let f = fields(&header).map_err(|m| BagError::format(&self.path, Some(at), m))?;
+            let is_chunk = field(&f, "op").and_then(|v| v.first().copied()) == Some(op::CHUNK);
+            if is_chunk && field(&f, "compression") == Some(b"none") && !truncated {
+                // Its records are in the file as they are: read them one by one, skipping
+                // the data of messages not asked for.
+                self.inline_end = Some(self.reader.position() + n);
+                continue;
+            }
+            let rec = records::RawRecord {
+                at,
+                data: self.reader.read_data(n, at)?,
+                header,
+                truncated,
             };
             let f =
                 fields(&rec.header).map_err(|m| BagError::format(&self.path, Some(rec.at), m))?;
@@ -271,6 +304,44 @@ impl Ros1Stream {
                 return Ok(Some(m));
             }
         }
+    }
+
+    /// The next record of an uncompressed chunk, read from the file; a message's data is
+    /// read only when its topic is asked for.
+    fn inline_record(&mut self) -> Result<Option<Message>, BagError> {
+        let Some(records::RecordHeader {
+            at,
+            header,
+            data_len: n,
+            truncated,
+        }) = self.reader.next_header()?
+        else {
+            return Ok(None);
+        };
+        if truncated {
+            return Err(BagError::format(
+                &self.path,
+                Some(at),
+                "the bag ends inside this record: truncated",
+            ));
+        }
+        let f = fields(&header).map_err(|m| BagError::format(&self.path, Some(at), m))?;
+        let is_message = field(&f, "op").and_then(|v| v.first().copied()) == Some(op::MESSAGE_DATA);
+        if is_message {
+            let wanted = match (
+                &self.filter,
+                field_u32(&f, "conn").and_then(|c| self.conns.get(&c)),
+            ) {
+                (Some(want), Some(t)) => want.iter().any(|w| *w == t.name),
+                _ => true,
+            };
+            if !wanted {
+                self.reader.skip_data(n)?;
+                return Ok(None);
+            }
+        }
+        let data = self.reader.read_data(n, at)?;
+        self.record(at, &header, &data)
     }
 
     /// Every connection record, read to the end (for the topics of an unindexed bag);

@@ -34,6 +34,18 @@ pub struct RawRecord {
     pub truncated: bool,
 }
 
+/// A record's header as read from the file, its data not yet read.
+pub struct RecordHeader {
+    /// The record's byte offset.
+    pub at: u64,
+    /// Its header bytes.
+    pub header: Vec<u8>,
+    /// Bytes of data that follow (clipped to the end of the file).
+    pub data_len: u64,
+    /// The file ends before the data does.
+    pub truncated: bool,
+}
+
 /// A record inside a decompressed chunk.
 pub struct InRecord {
     /// Header bytes.
@@ -112,22 +124,36 @@ impl RecordReader {
         if n > self.len - self.pos.min(self.len) {
             return Err(self.truncated(at, what));
         }
-        let mut buf = vec![0u8; n as usize];
-        self.file
-            .read_exact(&mut buf)
+        // Filled by the read itself (no zeroing pass over a message of megabytes).
+        let mut buf = Vec::with_capacity(n as usize);
+        let got = (&mut self.file)
+            .take(n)
+            .read_to_end(&mut buf)
             .map_err(|_| self.truncated(at, what))?;
+        if got as u64 != n {
+            return Err(self.truncated(at, what));
+        }
         self.pos += n;
         Ok(buf)
     }
 
     fn read_len(&mut self, at: u64, what: &str) -> Result<u64, BagError> {
-        let b = self.read_exact(4, at, what)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64)
+        let mut b = [0u8; 4];
+        if self.len - self.pos.min(self.len) < 4 {
+            return Err(self.truncated(at, what));
+        }
+        self.file
+            .read_exact(&mut b)
+            .map_err(|_| self.truncated(at, what))?;
+        self.pos += 4;
+        Ok(u32::from_le_bytes(b) as u64)
     }
 
-    /// The next record, `None` at the end of the file. Zero bytes of padding at the end (a
-    /// bag whose writer pre-allocated) are the end too.
-    pub fn next_record(&mut self) -> Result<Option<RawRecord>, BagError> {
+    /// The next record's header, `None` at the end of the file (zero bytes of padding at
+    /// the end, a bag whose writer pre-allocated, are the end too): its offset, its header
+    /// and its data length (clipped to the file, with `true` when clipped). Its data follows:
+    /// [`RecordReader::read_data`] or [`RecordReader::skip_data`].
+    pub fn next_header(&mut self) -> Result<Option<RecordHeader>, BagError> {
         let at = self.pos;
         if at >= self.len {
             return Ok(None);
@@ -146,22 +172,48 @@ impl RecordReader {
         let header = self.read_exact(header_len, at, "a record header")?;
         let data_len = self.read_len(at, "a data length")?;
         let left = self.len - self.pos.min(self.len);
-        if data_len > left {
-            // Keep what there is: a chunk cut short still holds whole messages.
-            let data = self.read_exact(left, at, "a record's data")?;
-            return Ok(Some(RawRecord {
-                at,
-                header,
-                data,
-                truncated: true,
-            }));
-        }
-        let data = self.read_exact(data_len, at, "a record's data")?;
+        Ok(Some(RecordHeader {
+            at,
+            header,
+            data_len: data_len.min(left),
+            truncated: data_len > left,
+        }))
+    }
+
+    /// Read `n` bytes of data.
+    pub fn read_data(&mut self, n: u64, at: u64) -> Result<Vec<u8>, BagError> {
+        self.read_exact(n, at, "a record's data")
+    }
+
+    /// Skip `n` bytes of data without reading them.
+    pub fn skip_data(&mut self, n: u64) -> Result<(), BagError> {
+        let n = i64::try_from(n).map_err(|_| self.truncated(self.pos, "a record's data"))?;
+        self.file.seek_relative(n).map_err(|e| BagError::Open {
+            path: self.path.clone(),
+            source: e,
+        })?;
+        self.pos += n as u64;
+        Ok(())
+    }
+
+    /// The next record, `None` at the end of the file; a record cut short by the end of
+    /// the file holds what there was (`truncated`).
+    pub fn next_record(&mut self) -> Result<Option<RawRecord>, BagError> {
+        let Some(RecordHeader {
+            at,
+            header,
+            data_len: n,
+            truncated,
+        }) = self.next_header()?
+        else {
+            return Ok(None);
+        };
+        let data = self.read_data(n, at)?;
         Ok(Some(RawRecord {
             at,
             header,
             data,
-            truncated: false,
+            truncated,
         }))
     }
 }

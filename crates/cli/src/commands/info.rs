@@ -11,6 +11,10 @@ use std::path::PathBuf;
 pub struct InfoArgs {
     /// A ROS1 bag (.bag), an MCAP (.mcap), a ROS2 .db3, or a ROS2 bag folder.
     pub bag: PathBuf,
+    /// Also decode every message of this topic of point clouds as the odometry would, and
+    /// say how many points it gave and how fast.
+    #[arg(long, value_name = "TOPIC")]
+    pub decode: Option<String>,
 }
 
 fn format_name(f: Format) -> &'static str {
@@ -21,9 +25,33 @@ fn format_name(f: Format) -> &'static str {
     }
 }
 
+/// Decode every message of `topic` to points: messages, points, NaN points, bytes, seconds.
+fn decode(bag: &Bag, topic: &str) -> Result<()> {
+    let t = bag.require_topic(topic)?;
+    let start = std::time::Instant::now();
+    let stats = lidarcal_pipeline::recording::decode_all(bag, &t)?;
+    let s = start.elapsed().as_secs_f64();
+    println!(
+        "decoded:   {topic}: {} messages, {} points ({} non-finite dropped), {:.1} MB in {:.3} s ({:.0} MB/s)",
+        stats.messages,
+        stats.points,
+        stats.non_finite,
+        stats.bytes as f64 / 1e6,
+        s,
+        stats.bytes as f64 / 1e6 / s.max(1e-9)
+    );
+    if let Some(e) = stats.damage {
+        eprintln!("warning: {e}");
+    }
+    Ok(())
+}
+
 /// Run the command.
 pub fn run(args: &InfoArgs) -> Result<()> {
     let bag = Bag::open(&args.bag)?;
+    if let Some(topic) = &args.decode {
+        return decode(&bag, topic);
+    }
     let facts = info(&bag)?;
     println!("path:      {}", args.bag.display());
     for (file, format) in bag.files() {
