@@ -33,10 +33,21 @@ fn open(path: &Path) -> Result<(std::fs::File, u64), BagError> {
 
 fn reader_options(len: u64) -> mcap::sans_io::LinearReaderOptions {
     mcap::sans_io::LinearReaderOptions::default()
-        .with_validate_chunk_crcs(true)
+        // A chunk is checked whole before any of its messages is given out: a flipped byte in
+        // an uncompressed chunk would otherwise reach the caller before its CRC is compared.
+        .with_prevalidate_chunk_crcs(true)
         .with_validate_data_section_crc(true)
-        // No record is longer than the file: a damaged length cannot make it allocate more.
-        .with_record_length_limit(usize::try_from(len).unwrap_or(usize::MAX))
+        // A damaged length cannot make it allocate without bound: no record (a chunk once
+        // decompressed included) is taken to be longer than 64 times the file, within
+        // [16 MB, 1 GB] (point clouds compress 1.5-3x).
+        .with_record_length_limit(record_limit(len))
+}
+
+/// The longest record accepted from a file of `len` bytes.
+fn record_limit(len: u64) -> usize {
+    const MIN: u64 = 16 << 20;
+    const MAX: u64 = 1 << 30;
+    usize::try_from(len.saturating_mul(64).clamp(MIN, MAX)).unwrap_or(usize::MAX)
 }
 
 /// Stream the messages (of `filter`'s topics when given).

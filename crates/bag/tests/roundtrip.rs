@@ -206,3 +206,102 @@ fn a_point_step_that_disagrees_with_the_fields_is_an_error() {
     let e = msg.to_cloud().unwrap_err().to_string();
     assert!(e.contains("point_step"), "{e}");
 }
+
+/// An MCAP written by the `mcap` crate directly: uncompressed chunks, with or without the
+/// summary section.
+fn write_plain_mcap(path: &Path, summary: bool) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .compression(None)
+        .chunk_size(Some(64 * 1024))
+        .emit_summary_records(summary)
+        .emit_summary_offsets(summary)
+        .emit_statistics(summary)
+        .emit_chunk_indexes(summary)
+        .emit_message_indexes(summary)
+        .create(file)
+        .unwrap();
+    let s = schema::POINTCLOUD2;
+    let sid = w
+        .add_schema(s.ros2_name, "ros2msg", s.ros2_definition.as_bytes())
+        .unwrap();
+    let c = w
+        .add_channel(sid, "/points", "cdr", &Default::default())
+        .unwrap();
+    for k in 0..N {
+        let t = 1_000_000_000 + k as i64 * 100_000_000;
+        let header = mcap::records::MessageHeader {
+            channel_id: c,
+            sequence: k as u32,
+            log_time: t as u64,
+            publish_time: t as u64,
+        };
+        w.write_to_known_channel(
+            &header,
+            &encode::pointcloud2(Encoding::Cdr, t, "lidar", &cloud(k)),
+        )
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn an_mcap_without_summary_reads_and_one_with_a_bad_crc_is_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let bare = dir.path().join("bare.mcap");
+    write_plain_mcap(&bare, false);
+    let bag = Bag::open(&bare).unwrap();
+    assert_eq!(bag.topics().unwrap().len(), 1, "topics from the messages");
+    let (clouds, err) = read_points(&bag);
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(clouds.len(), N);
+
+    let full = dir.path().join("full.mcap");
+    write_plain_mcap(&full, true);
+    let mut bytes = std::fs::read(&full).unwrap();
+    // Flip one byte of a point in the middle of the file (inside an uncompressed chunk: only
+    // its CRC can tell).
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x5a;
+    let bad = dir.path().join("bad_crc.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let (clouds, err) = read_points(&Bag::open(&bad).unwrap());
+    let e = err.expect("a damaged chunk is reported").to_string();
+    assert!(
+        e.contains("bad_crc.mcap") && e.contains("messages read before"),
+        "{e}"
+    );
+    assert!(clouds.len() < N, "{} messages", clouds.len());
+    for (k, c) in clouds.iter().enumerate() {
+        assert!(*c == cloud(k), "message {k} before the damage differs");
+    }
+}
+
+/// Cuts at pseudo-random bytes of each container: never a panic, always the file named, the
+/// messages before the cut intact.
+#[test]
+fn cuts_at_random_bytes_are_errors_with_the_good_messages_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    for (name, write) in [("r.bag", write_ros1 as fn(&Path)), ("r.mcap", write_mcap)] {
+        let path = dir.path().join(name);
+        write(&path);
+        let bytes = std::fs::read(&path).unwrap();
+        for _ in 0..12 {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let cut = (state >> 33) as usize % bytes.len();
+            let p = dir.path().join(format!("cut_{name}"));
+            std::fs::write(&p, &bytes[..cut]).unwrap();
+            let Ok(bag) = Bag::open(&p) else { continue };
+            let (clouds, err) = read_points(&bag);
+            if let Some(e) = err {
+                assert!(e.to_string().contains("cut_"), "{e}");
+            }
+            for (k, c) in clouds.iter().enumerate() {
+                assert!(*c == cloud(k), "{name} cut at {cut}: message {k} differs");
+            }
+        }
+    }
+}
