@@ -276,3 +276,66 @@ fn damaged_bags_and_wrong_topics_are_explained() {
     let t = text(&o);
     assert!(!o.status.success() && t.contains("name the topic"), "{t}");
 }
+
+/// A wheeled robot in the hall cannot show the lidars' heights: pairwise and jointly they
+/// are held (at zero, reported), and with `--tf-static` at the recording's static transforms.
+#[test]
+fn tf_static_holds_what_planar_motion_cannot_show() {
+    let dir = tempfile::tempdir().unwrap();
+    let (sim, bag) = (dir.path().join("sim"), dir.path().join("run.bag"));
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&sim),
+        "--duration",
+        "12",
+        "--profile",
+        "wheeled",
+        "--world",
+        "hall",
+        "--bag",
+        s(&bag),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cfg = dir.path().join("calib.toml");
+    std::fs::write(
+        &cfg,
+        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 3.0\nstep_errors = \"map\"\n",
+    )
+    .unwrap();
+    let z_of = |tag: &str, extra: &[&str]| -> Vec<f64> {
+        let out = dir.path().join(tag);
+        let mut args = vec!["calibrate".to_string()];
+        for n in ["lidar_a", "lidar_b", "lidar_c"] {
+            args.push("--lidar".into());
+            args.push(format!("{n}={}:/{n}/points", s(&bag)));
+        }
+        args.extend(["--config", s(&cfg), "--out", s(&out), "--quiet"].map(String::from));
+        args.extend(extra.iter().map(|e| e.to_string()));
+        let args: Vec<&str> = args.iter().map(|a| a.as_str()).collect();
+        let o = lidarcal(&args);
+        let t = text(&o);
+        assert!(o.status.success(), "{tag}: {t}");
+        assert!(t.contains("NOT determined"), "{tag}: {t}");
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap())
+                .unwrap();
+        r["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x["translation_m"][2].as_f64().unwrap())
+            .collect()
+    };
+    // Truth: lidar_b at height 0, lidar_c 0.45 m below lidar_a.
+    let held = z_of("plain", &[]);
+    assert!(
+        held.iter().all(|z| z.abs() < 0.02),
+        "held at zero jointly too: {held:?}"
+    );
+    let tf = z_of("tf", &["--tf-static"]);
+    assert!(
+        (tf[0] - 0.0).abs() < 0.005 && (tf[1] + 0.45).abs() < 0.005,
+        "{tf:?}"
+    );
+}

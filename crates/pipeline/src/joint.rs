@@ -16,6 +16,12 @@
 //! covariance is therefore multiplied by `n - 1` before the fusion, which divides every
 //! trajectory's information equally among its uses (covariance intersection with equal
 //! weights): conservative, never overconfident whatever the correlation.
+//!
+//! What a sensor's pair with the reference does not determine (`held`: planar motion's
+//! height, an undetermined clock offset) stays where that pair held it (its prior, or zero):
+//! the joint fit moves only the other directions. Left free, a held direction's tiny
+//! information let the fit slide it by metres to absorb millimetres of the other pairs'
+//! residuals (a wheeled rig in the hall: height 0 held pairwise came out -2.4 m jointly).
 
 use lidarcal_core::solver::{
     solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
@@ -40,6 +46,9 @@ pub struct Measurement {
     pub offset_s: f64,
     /// Its 7x7 covariance (right perturbation of `i_from_j`, then the offset).
     pub covariance: Mat7,
+    /// Orthonormal directions (in the same 7 coordinates) the pair did not determine and
+    /// held; for a pair with the reference they are held in the joint estimate too.
+    pub held: Vec<SVector<f64, 7>>,
 }
 
 /// The joint estimate.
@@ -87,6 +96,8 @@ struct Fusion<'a> {
     n: usize,
     measurements: &'a [Measurement],
     information: Vec<Mat7>,
+    /// Per sensor k >= 1, the projector onto the directions the fit may move.
+    free: Vec<Mat7>,
 }
 
 type State = Vec<(Pose, f64)>;
@@ -104,10 +115,21 @@ impl Fusion<'_> {
         let mut y = x.clone();
         for k in 1..self.n {
             let o = 7 * (k - 1);
-            let d = Vec6::from_fn(|r, _| step[o + r]);
-            y[k] = (x[k].0 * se3::exp(&d), x[k].1 + step[o + 6]);
+            let d = self.free[k - 1] * Vec7::from_fn(|r, _| step[o + r]);
+            let d6 = Vec6::from_fn(|r, _| d[r]);
+            y[k] = (x[k].0 * se3::exp(&d6), x[k].1 + d[6]);
         }
         y
+    }
+
+    /// The block-diagonal projector onto the free directions.
+    fn projector(&self) -> DMatrix<f64> {
+        let dim = 7 * (self.n - 1);
+        let mut p = DMatrix::zeros(dim, dim);
+        for (k, f) in self.free.iter().enumerate() {
+            p.view_mut((7 * k, 7 * k), (7, 7)).copy_from(f);
+        }
+        p
     }
 }
 
@@ -138,7 +160,11 @@ impl Problem for Fusion<'_> {
             h += &jtw * &j;
             g += jtw * DVector::from_column_slice(r.as_slice());
         }
-        Ok(Some((h, g)))
+        // The Jacobian's columns along held directions are zero (moved() projects), so the
+        // information there is zero: an identity keeps the system solvable, the step there 0.
+        let p = self.projector();
+        let held = DMatrix::identity(dim, dim) - &p;
+        Ok(Some((&p * h * &p + held, &p * g)))
     }
 
     fn cost(&mut self, x: &State) -> f64 {
@@ -183,10 +209,30 @@ pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEst
             .ok_or(JointError::Disconnected)?;
         *s = (m.i_from_j, m.offset_s);
     }
+    let mut free = Vec::with_capacity(n - 1);
+    let mut held_covariance = DMatrix::zeros(7 * (n - 1), 7 * (n - 1));
+    for k in 1..n {
+        let m = measurements
+            .iter()
+            .find(|m| m.i == 0 && m.j == k)
+            .ok_or(JointError::Disconnected)?;
+        let mut f = Mat7::identity();
+        for h in &m.held {
+            f -= h * h.transpose();
+        }
+        let h = Mat7::identity() - f;
+        // Along the held directions the reference pair's covariance (its prior's, or the
+        // unknown variance) is the joint one.
+        held_covariance
+            .view_mut((7 * (k - 1), 7 * (k - 1)), (7, 7))
+            .copy_from(&(h * m.covariance * h));
+        free.push(f);
+    }
     let mut problem = Fusion {
         n,
         measurements,
         information,
+        free,
     };
     let params = SolverParams {
         max_iterations: 50,
@@ -199,9 +245,10 @@ pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEst
     };
     let Ok(out) = solve(&mut problem, start, &params);
     let Ok(normal) = problem.normal_equations(&out.state);
+    let p = problem.projector();
     let covariance = normal
         .and_then(|(h, _)| h.cholesky())
-        .map(|c| c.inverse())
+        .map(|c| &p * c.inverse() * &p + held_covariance)
         .ok_or(JointError::Disconnected)?;
     let cost = problem.cost(&out.state);
     Ok(JointEstimate {
@@ -232,6 +279,7 @@ mod tests {
             1e-6, 1e-6, 1e-6, 1e-8, 1e-8, 1e-8, 1e-8,
         ]));
         let m = |i: usize, j: usize, p: Pose, d: f64| Measurement {
+            held: Vec::new(),
             i,
             j,
             i_from_j: p,
@@ -267,9 +315,67 @@ mod tests {
         );
     }
 
+    /// A direction the reference pairs held (height, with the unknown variance there) stays
+    /// where they held it, however the other pairs disagree elsewhere; its covariance is the
+    /// pair's.
+    #[test]
+    fn held_directions_stay_where_the_reference_pairs_held_them() {
+        let x1 = pose([0.5, -0.2, 0.0, 0.001, 0.002, 1.5]);
+        let x2 = pose([-0.4, 0.3, -0.45, -0.002, 0.15, 0.0]);
+        let big = lidarcal_core::UNKNOWN_VARIANCE;
+        let cov = Mat7::from_diagonal(&SVector::<f64, 7>::from_row_slice(&[
+            1e-4, 1e-4, big, 1e-6, 1e-6, 1e-6, 1e-8,
+        ]));
+        // The parent's vertical in the child's axes (right perturbations), as the hand-eye
+        // states it for planar motion.
+        let up = |p: &Pose| {
+            let v = p.rotation.inverse() * lidarcal_core::Vec3::z();
+            SVector::<f64, 7>::from_fn(|r, _| if r < 3 { v[r] } else { 0.0 })
+        };
+        let m = |i: usize, j: usize, p: Pose, held: Vec<SVector<f64, 7>>| Measurement {
+            held,
+            i,
+            j,
+            i_from_j: p,
+            offset_s: 0.0,
+            covariance: cov,
+        };
+        // The pair 1-2 disagrees by millimetres in x and y and a few millidegrees.
+        let bias = pose([0.004, -0.003, 0.0, 0.0002, -0.0003, 0.0001]);
+        let with_held = |p: Pose| {
+            let h = up(&p);
+            let mut m = m(0, 0, p, vec![h]);
+            m.covariance += h * h.transpose() * big;
+            m
+        };
+        let (mut m1, mut m2) = (with_held(x1), with_held(x2));
+        (m1.j, m2.j) = (1, 2);
+        let x12 = x1.inverse() * x2 * bias;
+        let mut m12 = with_held(x12);
+        (m12.i, m12.j) = (1, 2);
+        let (c1, c2) = (m1.covariance, m2.covariance);
+        let ms_cov = |k: usize| if k == 1 { c1 } else { c2 };
+        let e = joint_estimate(3, &[m1, m2, m12]).unwrap();
+        for (k, x) in [(1, x1), (2, x2)] {
+            let (got, want) = (e.ref_from[k].translation.vector.z, x.translation.vector.z);
+            assert!(
+                (got - want).abs() < 1e-5,
+                "sensor {k}: z {got}, held at {want}"
+            );
+            let h = up(&e.ref_from[k]);
+            let var = (h.transpose() * e.block(k) * h)[(0, 0)];
+            let start = (up(&x).transpose() * ms_cov(k) * up(&x))[(0, 0)];
+            assert!(
+                var > big && (var / start - 1.0).abs() < 1e-3,
+                "the held variance: {var} (pair: {start})"
+            );
+        }
+    }
+
     #[test]
     fn a_sensor_not_measured_against_the_reference_is_an_error() {
         let ms = vec![Measurement {
+            held: Vec::new(),
             i: 1,
             j: 2,
             i_from_j: Pose::identity(),

@@ -380,3 +380,98 @@ pub fn decode_all(bag: &Bag, topic: &Topic) -> Result<DecodeStats, PipelineError
     }
     Ok(stats)
 }
+
+/// The static transforms of a recording (`/tf_static`), as a tree of frames.
+#[derive(Clone, Debug, Default)]
+pub struct StaticTransforms {
+    /// Where they came from.
+    pub origin: String,
+    /// `(parent, child, parent_from_child)`.
+    pub edges: Vec<(String, String, lidarcal_core::Pose)>,
+}
+
+impl StaticTransforms {
+    /// `parent_from_child` through the tree (up and down any chain), `None` when the two
+    /// frames are not connected.
+    pub fn lookup(&self, parent: &str, child: &str) -> Option<lidarcal_core::Pose> {
+        let strip = |f: &str| f.trim_start_matches('/').to_string();
+        let (parent, child) = (strip(parent), strip(child));
+        // Breadth first from `parent`, carrying parent_from_frame.
+        let mut seen: Vec<(String, lidarcal_core::Pose)> =
+            vec![(parent.clone(), lidarcal_core::Pose::identity())];
+        let mut k = 0;
+        while k < seen.len() {
+            let (frame, p_from_f) = seen[k].clone();
+            if frame == child {
+                return Some(p_from_f);
+            }
+            for (a, b, a_from_b) in &self.edges {
+                let (a, b) = (strip(a), strip(b));
+                let next = if a == frame {
+                    Some((b, p_from_f * a_from_b))
+                } else if b == frame {
+                    Some((a, p_from_f * a_from_b.inverse()))
+                } else {
+                    None
+                };
+                if let Some((f, pose)) = next {
+                    if !seen.iter().any(|(s, _)| *s == f) {
+                        seen.push((f, pose));
+                    }
+                }
+            }
+            k += 1;
+        }
+        None
+    }
+}
+
+/// The `/tf_static` transforms of the recording at `path` (every message of every
+/// `tf2_msgs/TFMessage` topic named `tf_static`), `None` when it has none.
+pub fn static_transforms(path: &Path) -> Result<Option<StaticTransforms>, PipelineError> {
+    let bag = Bag::open(path)?;
+    let topics: Vec<String> = bag
+        .topics()?
+        .into_iter()
+        .filter(|t| {
+            t.name.trim_start_matches('/') == "tf_static"
+                && normalise_type(&t.msg_type) == "tf2_msgs/TFMessage"
+        })
+        .map(|t| t.name)
+        .collect();
+    if topics.is_empty() {
+        return Ok(None);
+    }
+    let mut out = StaticTransforms {
+        origin: format!("{}:{}", path.display(), topics[0]),
+        edges: Vec::new(),
+    };
+    for m in bag.messages(Some(&topics))? {
+        let m = m?;
+        let mut r = MsgReader::new(&m.data, m.topic.encoding).map_err(|e| {
+            PipelineError::Input(format!("{}: a tf_static message: {e}", path.display()))
+        })?;
+        let poses = geometry::tf_message(&mut r).map_err(|e| {
+            PipelineError::Input(format!("{}: a tf_static message: {e}", path.display()))
+        })?;
+        for p in poses {
+            out.edges
+                .push((p.header.frame_id, p.child_frame_id, p.pose));
+        }
+    }
+    Ok(Some(out))
+}
+
+/// The `header.frame_id` of the first message of a topic, if it has one.
+pub fn frame_of(path: &Path, topic: &str) -> Result<Option<String>, PipelineError> {
+    let bag = Bag::open(path)?;
+    let Some(m) = bag.messages(Some(&[topic.to_string()]))?.next() else {
+        return Ok(None);
+    };
+    let m = m?;
+    Ok(MsgReader::new(&m.data, m.topic.encoding)
+        .and_then(|mut r| r.header())
+        .ok()
+        .map(|h| h.frame_id)
+        .filter(|f| !f.is_empty()))
+}

@@ -11,9 +11,10 @@ use crate::error::PipelineError;
 use crate::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
 use crate::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
 use crate::progress::Progress;
-use crate::recording::{bag_trajectory, StampSource};
+use crate::recording::{bag_trajectory, frame_of, static_transforms, StampSource};
 use crate::result::to_result;
 use lidarcal_core::{CalibrationResult, FramePair, Mat6, Vec6};
+use lidarcal_handeye::Prior;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -264,13 +265,109 @@ fn measurement(i: usize, j: usize, c: &PairCalibration) -> Measurement {
         i_from_j: c.solution.a_from_b,
         offset_s: c.time.offset_s,
         covariance: t.joint_covariance(&c.solution.covariance),
+        held: held_directions(c),
     }
+}
+
+/// The directions a pair held: the complement of the hand-eye's observable basis, and the
+/// clock offset when it was not determined.
+fn held_directions(c: &PairCalibration) -> Vec<nalgebra::SVector<f64, 7>> {
+    let basis = &c.solution.observability.observable_basis;
+    let mut out = Vec::new();
+    let observed = if basis.ncols() == 0 {
+        nalgebra::Matrix6::zeros()
+    } else {
+        let b = nalgebra::DMatrix::from(basis.clone());
+        let p = &b * b.transpose();
+        nalgebra::Matrix6::from_fn(|r, k| p[(r, k)])
+    };
+    let eig = nalgebra::SymmetricEigen::new(nalgebra::Matrix6::identity() - observed);
+    for (k, v) in eig.eigenvalues.iter().enumerate() {
+        if *v > 0.5 {
+            let d = eig.eigenvectors.column(k);
+            out.push(nalgebra::SVector::<f64, 7>::from_fn(|r, _| {
+                if r < 6 {
+                    d[r]
+                } else {
+                    0.0
+                }
+            }));
+        }
+    }
+    if matches!(c.time.status, crate::time::TimeStatus::Unobservable { .. }) {
+        out.push(nalgebra::SVector::<f64, 7>::from_fn(|r, _| {
+            if r == 6 {
+                1.0
+            } else {
+                0.0
+            }
+        }));
+    }
+    out
 }
 
 /// Calibrate every lidar of `inputs` against `reference` (default: the first).
 pub fn calibrate_rig(
     inputs: &[LidarInput],
     reference: Option<&str>,
+    config: &Config,
+    progress: &mut dyn Progress,
+) -> Result<RigCalibration, PipelineError> {
+    calibrate_rig_with(inputs, reference, false, config, progress)
+}
+
+/// The priors of every pair from the recordings' `/tf_static`: for lidars given as bag
+/// topics, the transform between their messages' frames, when a recording's static
+/// transforms connect them. They hold what the motion cannot determine (and nothing else).
+fn tf_priors(
+    lidars: &[&LidarInput],
+    diagnostics: &mut Diagnostics,
+) -> Result<Vec<Vec<Option<Prior>>>, PipelineError> {
+    let n = lidars.len();
+    let mut frames: Vec<Option<String>> = vec![None; n];
+    let mut trees = Vec::new();
+    for (k, l) in lidars.iter().enumerate() {
+        if let LidarSource::Recording { path, topic, .. } = &l.source {
+            frames[k] = frame_of(path, topic)?;
+            if !trees.iter().any(|(p, _): &(PathBuf, _)| p == path) {
+                if let Some(t) = static_transforms(path)? {
+                    trees.push((path.clone(), t));
+                }
+            }
+        }
+    }
+    let mut out = vec![vec![None; n]; n];
+    for i in 0..n {
+        for j in 0..n {
+            let (Some(fi), Some(fj)) = (&frames[i], &frames[j]) else {
+                continue;
+            };
+            if i == j {
+                continue;
+            }
+            if let Some((origin, pose)) = trees
+                .iter()
+                .find_map(|(_, t)| t.lookup(fi, fj).map(|p| (t.origin.clone(), p)))
+            {
+                if i < j {
+                    diagnostics.warn(1, format!("{} in {}: the static transform {fi} <- {fj} of {origin} holds the directions the motion cannot determine", lidars[j].name, lidars[i].name));
+                }
+                out[i][j] = Some(Prior {
+                    a_from_b: pose,
+                    covariance: None,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// [`calibrate_rig`], and with `tf_static` the recordings' static transforms as priors (see
+/// [`tf_priors`]).
+pub fn calibrate_rig_with(
+    inputs: &[LidarInput],
+    reference: Option<&str>,
+    tf_static: bool,
     config: &Config,
     progress: &mut dyn Progress,
 ) -> Result<RigCalibration, PipelineError> {
@@ -286,6 +383,11 @@ pub fn calibrate_rig(
         timings.push((format!("motion of {}", l.name), seconds));
     }
     let n = lidars.len();
+    let priors = if tf_static {
+        tf_priors(&lidars, &mut diagnostics)?
+    } else {
+        vec![vec![None; n]; n]
+    };
     let mut order: Vec<(usize, usize)> = (1..n).map(|k| (0, k)).collect();
     if n >= 3 {
         order.extend((1..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))));
@@ -299,13 +401,19 @@ pub fn calibrate_rig(
         progress.start(&stage, 0);
         let start = Instant::now();
         let frames = FramePair::new(&names[i], &names[j]);
-        let calibration =
-            calibrate_pair(&tracks[i], &tracks[j], &frames, None, config).map_err(|e| {
-                PipelineError::Input(format!(
-                    "calibrating {} against {}: {e}",
-                    tracks[j].origin, tracks[i].origin
-                ))
-            })?;
+        let calibration = calibrate_pair(
+            &tracks[i],
+            &tracks[j],
+            &frames,
+            priors[i][j].as_ref(),
+            config,
+        )
+        .map_err(|e| {
+            PipelineError::Input(format!(
+                "calibrating {} against {}: {e}",
+                tracks[j].origin, tracks[i].origin
+            ))
+        })?;
         let seconds = start.elapsed().as_secs_f64();
         progress.finish(&stage, seconds);
         timings.push((stage, seconds));

@@ -11,7 +11,7 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use lidarcal_pipeline::calibrate::TrackFiles;
 use lidarcal_pipeline::export::write_rig;
-use lidarcal_pipeline::rig::{calibrate_rig, LidarInput, LidarSource, RigCalibration};
+use lidarcal_pipeline::rig::{calibrate_rig_with, LidarInput, LidarSource, RigCalibration};
 use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
 
@@ -26,6 +26,11 @@ pub struct CalibrateArgs {
     /// it was recorded.
     #[arg(long, value_enum, default_value_t = super::odometry::Stamp::Header)]
     pub stamp: super::odometry::Stamp,
+    /// Hold what the motion cannot determine (planar motion's height, say) at the static
+    /// transforms between the lidars' frames in the recordings' /tf_static (lidars given as
+    /// BAG:/topic); without it such directions are held at zero and reported.
+    #[arg(long)]
+    pub tf_static: bool,
     /// Motion covariances of a lidar given as a trajectory file (`timestamp c11 ... c66`).
     #[arg(long = "cov", value_name = "NAME=PATH")]
     pub covs: Vec<String>,
@@ -148,7 +153,13 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     let inputs = inputs(args)?;
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let rig = calibrate_rig(&inputs, args.reference.as_deref(), &config, progress)?;
+    let rig = calibrate_rig_with(
+        &inputs,
+        args.reference.as_deref(),
+        args.tf_static,
+        &config,
+        progress,
+    )?;
     super::print_warnings(&rig.diagnostics);
     let files = write_rig(out, &rig, &config)?;
     print_rig(&rig);
