@@ -35,7 +35,16 @@ pub fn parse(r: &mut MsgReader<'_>) -> Result<LivoxCloud, DecodeError> {
         ring: Some(Vec::with_capacity(n)),
     };
     // Time of each point relative to the header stamp: timebase and offsets are absolute ns.
-    let base_s = seconds(timebase as i64 - header.stamp_ns);
+    let base_ns = i64::try_from(timebase as i128 - header.stamp_ns as i128).map_err(|_| {
+        DecodeError::new(
+            0,
+            format!(
+                "timebase {timebase} ns is not within 292 years of the header stamp {} ns",
+                header.stamp_ns
+            ),
+        )
+    })?;
+    let base_s = seconds(base_ns);
     let mut dropped = 0;
     for _ in 0..n {
         let offset = r.u32("points[].offset_time")?;
@@ -65,4 +74,27 @@ pub fn parse(r: &mut MsgReader<'_>) -> Result<LivoxCloud, DecodeError> {
         cloud,
         non_finite_dropped: dropped,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::decode::Encoding;
+
+    /// Found by fuzzing: a timebase far from the stamp is an error, not an overflow.
+    #[test]
+    fn a_timebase_centuries_from_the_stamp_is_an_error() {
+        let mut b = Vec::new();
+        b.extend_from_slice(&0u32.to_le_bytes()); // seq
+        b.extend_from_slice(&0u32.to_le_bytes()); // sec
+        b.extend_from_slice(&0u32.to_le_bytes()); // nsec
+        b.extend_from_slice(&0u32.to_le_bytes()); // frame_id ""
+        b.extend_from_slice(&u64::MAX.to_le_bytes()); // timebase
+        b.extend_from_slice(&0u32.to_le_bytes()); // point_num
+        b.extend_from_slice(&[0, 0, 0, 0]); // lidar_id, rsvd
+        b.extend_from_slice(&0u32.to_le_bytes()); // no points
+        let mut r = MsgReader::new(&b, Encoding::Ros1).unwrap();
+        let e = parse(&mut r).unwrap_err();
+        assert!(e.message.contains("timebase"), "{e}");
+    }
 }
