@@ -89,6 +89,15 @@ fn pose_topics_are_trajectories() {
     for v in tr {
         assert!(v.as_f64().unwrap().abs() < 1e-6, "{r}");
     }
+    // handeye reads bag topics too.
+    let he = out.path().join("he.json");
+    let o = lidarcal(&["handeye", "--a", &spec, "--b", &spec, "--out", s(&he)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&he).unwrap()).unwrap();
+    for v in r["translation_m"].as_array().unwrap() {
+        assert!(v.as_f64().unwrap().abs() < 1e-6, "{r}");
+    }
     // A trajectory topic is read; one that is not a pose type is refused by name.
     let o = lidarcal(&[
         "calibrate",

@@ -74,6 +74,29 @@ pub struct TrackFiles {
 impl TrackFiles {
     /// Read the files (the reader's fixes go to `diagnostics`).
     pub fn read(&self, diagnostics: &mut Diagnostics) -> Result<Track, PipelineError> {
+        // `run.bag:/odom`: a pose topic of a recording.
+        if !self.trajectory.exists() {
+            if let Some((bag, topic)) =
+                crate::recording::split_source(&self.trajectory.to_string_lossy())
+            {
+                let trajectory = crate::recording::bag_trajectory(
+                    &bag,
+                    &topic,
+                    crate::recording::StampSource::Header,
+                    diagnostics,
+                )?;
+                let covariances = match &self.covariance {
+                    None => None,
+                    Some(path) => Some((path.display().to_string(), read_covariances(path)?)),
+                };
+                return Ok(Track {
+                    origin: self.trajectory.display().to_string(),
+                    trajectory,
+                    covariances,
+                    assumed_times: false,
+                });
+            }
+        }
         let (trajectory, report) =
             read_trajectory(&self.trajectory, self.format, self.times.as_deref())?;
         diagnostics.extend_messages(report.warnings(&self.trajectory));

@@ -30,7 +30,8 @@ fn pairs_default() -> PairParams {
 /// Arguments of `lidarcal handeye`.
 #[derive(Args, Debug)]
 pub struct HandeyeArgs {
-    /// Trajectory of lidar a (the parent frame): TUM, KITTI, EuRoC CSV or t,x,y,z,qx,qy,qz,qw CSV.
+    /// Trajectory of lidar a (the parent frame): TUM, KITTI, EuRoC CSV or t,x,y,z,qx,qy,qz,qw CSV,
+    /// or a pose topic of a recording, BAG:/topic (Odometry, PoseStamped, PoseWithCovarianceStamped).
     #[arg(long)]
     pub a: PathBuf,
     /// Trajectory of lidar b (the child frame).
