@@ -66,7 +66,19 @@ pub fn messages(path: &Path, filter: Option<Arc<Vec<String>>>) -> Result<Message
         if done {
             return None;
         }
-        let m = match reader.next() {
+        // The `mcap` crate's reader can panic on damaged input (an overflow in its chunk
+        // bookkeeping, found by fuzzing; release builds wrap instead): a damaged file is an
+        // error here, never a crash.
+        let next = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.next()));
+        let Ok(next) = next else {
+            done = true;
+            return Some(Err(BagError::format(
+                &path,
+                None,
+                format!("the MCAP reader failed on damaged data ({read} messages read before it)"),
+            )));
+        };
+        let m = match next {
             None => {
                 done = true;
                 return None;

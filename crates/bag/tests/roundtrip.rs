@@ -305,3 +305,26 @@ fn cuts_at_random_bytes_are_errors_with_the_good_messages_kept() {
         }
     }
 }
+
+/// Inputs the fuzzer found that trip the `mcap` crate (an overflow in its chunk bookkeeping;
+/// a Schema string claiming 3.8 GB): errors naming the file, never a crash.
+#[test]
+fn fuzz_found_mcap_inputs_are_errors() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    for name in [
+        "fuzz_mcap_chunk_overflow.mcap",
+        "fuzz_mcap_schema_length.mcap",
+    ] {
+        let path = dir.join(name);
+        let bag = Bag::open(&path).unwrap();
+        let _ = bag.topics();
+        let mut last = None;
+        for m in bag.messages(None).unwrap() {
+            if let Err(e) = m {
+                last = Some(e.to_string());
+            }
+        }
+        let e = last.unwrap_or_else(|| panic!("{name}: no error"));
+        assert!(e.contains(name), "{e}");
+    }
+}
