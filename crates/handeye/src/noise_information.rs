@@ -10,11 +10,26 @@
 //! for `n` the noise of `t_B`, is computed per pair from the noise model; a direction whose
 //! information is mostly that ([`NOISE_DOMINATED`]) is given none, and the others only their
 //! signal share. (Rotations within their noise are already set to none, see `solve`.)
+//!
+//! The noise enters `J` in other ways too: a robot that circles at a constant rate makes every
+//! motion pair the same, and only the noise's scatter of the rotation axes and translations
+//! "informs" the rotation about the axis and the lever arm across it. Those terms are not
+//! worked out one by one: [`simulated_noise_information`] measures them, as the information's
+//! growth when each pair's motions are perturbed once more by the noise model (second order
+//! in the noise, so one more dose adds what the first one put in). With fixed seeds it is
+//! deterministic.
 
+use crate::mle::normal_equations;
 use crate::noise::NoiseModel;
 use crate::residual::{PairData, XData};
-use lidarcal_core::{so3, Mat3, Mat6, Vec3};
+use lidarcal_core::{se3, so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Perturbed copies averaged by [`simulated_noise_information`].
+pub const NOISE_DRAWS: u64 = 4;
 
 /// A direction whose information is less than this fraction signal (the rest expected from
 /// noise alone) counts as undetermined.
@@ -65,6 +80,86 @@ pub fn noise_information(
     let mut out = Mat6::zeros();
     out.fixed_view_mut::<3, 3>(3, 3).copy_from(&n);
     out
+}
+
+/// Each sensor's noise over pair `p` under `model` (jitter and drift), `(a, b)`.
+fn motion_noise(p: &PairData, model: &NoiseModel) -> (Mat6, Mat6) {
+    let (mut ca, mut cb) = model.motion_jitter(p);
+    if let NoiseModel::Given { drift_factor, .. } = *model {
+        ca += p.drift_a.unwrap_or_else(Mat6::zeros) * drift_factor;
+        cb += p.drift_b.unwrap_or_else(Mat6::zeros) * drift_factor;
+    }
+    (ca, cb)
+}
+
+/// A draw of `N(0, c)` (zero where `c` is not positive definite).
+fn draw(rng: &mut ChaCha8Rng, c: &Mat6) -> Vec6 {
+    let z = Vec6::from_fn(|_, _| StandardNormal.sample(rng));
+    c.cholesky().map_or_else(Vec6::zeros, |l| l.l() * z)
+}
+
+/// `m Exp(e)` as a rotation matrix and translation.
+fn perturbed(r: &Mat3, t: &Vec3, e: &Vec6, keep_rotation: bool) -> (Mat3, Vec3) {
+    let mut e = *e;
+    if keep_rotation {
+        e.fixed_rows_mut::<3>(3).fill(0.0);
+    }
+    let m = Pose::from_parts(
+        nalgebra::Translation3::from(*t),
+        nalgebra::UnitQuaternion::from_matrix(r),
+    ) * se3::exp(&e);
+    (
+        m.rotation.to_rotation_matrix().into_inner(),
+        m.translation.vector,
+    )
+}
+
+/// The information that the noise alone puts into `sum J^T W J` at `x`, measured: the mean
+/// growth of the information over [`NOISE_DRAWS`] copies of `pairs` whose motions are perturbed
+/// once more by `model` (see the module). A pair whose rotations were set to none (within
+/// their noise) keeps them so.
+pub fn simulated_noise_information(
+    pairs: &[&PairData],
+    weights: &[Mat6],
+    x: &Pose,
+    model: &NoiseModel,
+) -> Mat6 {
+    let h0 = normal_equations(pairs, weights, x, Kernel::None).0;
+    let mut sum = Mat6::zeros();
+    for k in 0..NOISE_DRAWS {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0000 + k);
+        let copies: Vec<PairData> = pairs
+            .iter()
+            .map(|p| {
+                let still = p.ra == Mat3::identity() && p.rb == Mat3::identity();
+                let (ca, cb) = motion_noise(p, model);
+                let (ra, ta) = perturbed(&p.ra, &p.ta, &draw(&mut rng, &ca), still);
+                let (rb, tb) = perturbed(&p.rb, &p.tb, &draw(&mut rng, &cb), still);
+                PairData {
+                    ra,
+                    ta,
+                    rb,
+                    tb,
+                    ..(*p).clone()
+                }
+            })
+            .collect();
+        let refs: Vec<&PairData> = copies.iter().collect();
+        sum += normal_equations(&refs, weights, x, Kernel::None).0;
+    }
+    let grown = sum / NOISE_DRAWS as f64 - h0;
+    // Symmetric and positive semi-definite (a draw can shrink a direction by chance).
+    let eig = (0.5 * (grown + grown.transpose())).symmetric_eigen();
+    let d = eig.eigenvalues.map(|v| v.max(0.0));
+    eig.eigenvectors * Mat6::from_diagonal(&d) * eig.eigenvectors.transpose()
+}
+
+/// A matrix at least as large as both `a` and `b` (positive semi-definite): `a` plus the
+/// positive part of `b - a`.
+pub fn larger(a: &Mat6, b: &Mat6) -> Mat6 {
+    let eig = (0.5 * ((b - a) + (b - a).transpose())).symmetric_eigen();
+    let d = eig.eigenvalues.map(|v| v.max(0.0));
+    a + eig.eigenvectors * Mat6::from_diagonal(&d) * eig.eigenvectors.transpose()
 }
 
 /// `h` without what `noise` explains: in the generalised eigenbasis of `(h - noise, h)`, each

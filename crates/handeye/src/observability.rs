@@ -104,7 +104,7 @@ pub fn analyse(
             } else {
                 f64::INFINITY
             };
-            unobservable.push(describe(&dir, std, axis, a_from_b, frames, params));
+            unobservable.push(describe(&dir, std, axis, a_from_b, frames, params, false));
         }
     }
     // Information test on the complement of what is already flagged.
@@ -134,7 +134,10 @@ pub fn analyse(
                 a_from_b,
                 params,
             );
-            let desc = describe(&dir, std, axis, a_from_b, frames, params);
+            // Information the noise alone explains was removed before (see
+            // `noise_information`): what is left of such a direction is rounding.
+            let from_noise = lambda < NOISE_ONLY * lmax;
+            let desc = describe(&dir, std, axis, a_from_b, frames, params, from_noise);
             dirs.push(desc.direction);
             unobservable.push(desc);
         }
@@ -189,8 +192,10 @@ fn orthonormal(vectors: &[Vec6]) -> DMatrix<f64> {
     DMatrix::from_fn(6, cols.len(), |r, c| cols[c][r])
 }
 
-/// Clean an eigen-direction: when it is almost pure translation (or pure rotation), drop the
-/// other block; when it is translation and the rotation axes are parallel, use the common axis
+/// Clean an eigen-direction: when it is pure translation (or pure rotation) but for rounding,
+/// drop the other block (a direction that couples the two, such as the rotation about a
+/// constant turn's axis with the lever arm across it, keeps both: dropping its smaller block
+/// would hold the wrong direction and state the dropped part as determined); when it is translation and the rotation axes are parallel, use the common axis
 /// itself (the exact unobservable direction of planar motion), mapped into frame b.
 fn snap(
     dir: &Vec6,
@@ -200,7 +205,8 @@ fn snap(
 ) -> Vec6 {
     let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
     const DOMINANT: f64 = 0.98;
-    if t.norm() >= DOMINANT {
+    const PURE: f64 = 0.9998;
+    if t.norm() >= PURE {
         let mut v = t.normalize();
         if let Some((k, spread)) = axis {
             let k_b = a_from_b.rotation.inverse() * k;
@@ -210,12 +216,20 @@ fn snap(
         }
         return Vec6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0);
     }
-    if r.norm() >= DOMINANT {
+    if r.norm() >= PURE {
         let v = r.normalize();
         return Vec6::new(0.0, 0.0, 0.0, v.x, v.y, v.z);
     }
     *dir
 }
+
+/// A direction whose smaller block is more than this fraction of its larger is named as
+/// coupled.
+const COUPLED: f64 = 0.05;
+
+/// An eigenvalue below this fraction of the largest is what is left of a direction whose
+/// information was all noise.
+const NOISE_ONLY: f64 = 1e-9;
 
 fn describe(
     dir: &Vec6,
@@ -224,23 +238,38 @@ fn describe(
     a_from_b: &Pose,
     frames: &FramePair,
     params: &ObservabilityParams,
+    from_noise: bool,
 ) -> Direction {
     let (t, r): (Vec3, Vec3) = (dir.fixed_rows::<3>(0).into(), dir.fixed_rows::<3>(3).into());
     // The perturbation is in frame b; name it in frame a, where translation_m lives.
     let in_a = |v: &Vec3| (a_from_b.rotation * v).normalize();
     let is_translation = t.norm() >= r.norm() * params.length_scale_m;
-    let label = if is_translation {
-        format!(
+    // A coupled direction names its smaller block too (scaled units, as judged).
+    let (ts, rs) = (t.norm(), r.norm() * params.length_scale_m);
+    let coupled = ts.min(rs) > COUPLED * ts.max(rs);
+    let label = match (is_translation, coupled) {
+        (true, false) => format!(
             "translation along {} of {}",
             axis_name(&in_a(&t)),
             frames.parent
-        )
-    } else {
-        format!(
+        ),
+        (true, true) => format!(
+            "translation along {} of {} with rotation about {}",
+            axis_name(&in_a(&t)),
+            frames.parent,
+            axis_name(&in_a(&r)),
+        ),
+        (false, false) => format!(
             "rotation about {} of {}",
             axis_name(&in_a(&r)),
             frames.parent
-        )
+        ),
+        (false, true) => format!(
+            "rotation about {} of {} with translation along {}",
+            axis_name(&in_a(&r)),
+            frames.parent,
+            axis_name(&in_a(&t)),
+        ),
     };
     let std_text = if std.is_finite() {
         format!("{std:.3}")
@@ -248,6 +277,7 @@ fn describe(
         "infinite".to_string()
     };
     let reason = match axis {
+        _ if from_noise => "the motion pairs differ in this direction no more than their noise makes them: a constant turn, a constant velocity or one repeated motion makes every pair alike, and what information there is comes from the noise; turns of different rates and radii, about more than one axis, would determine it".to_string(),
         Some((k, spread)) if spread < params.parallel_axes_deg.to_radians() => {
             let motion = if is_translation { "planar motion or a single rotation axis" } else { "a single rotation axis with too little translation across it" };
             format!(

@@ -7,7 +7,9 @@ use crate::loop_consistency::{loop_stats, pair_variances};
 use crate::mle::{mahalanobis_sq, normal_equations, refine};
 use crate::noise::{weights, NoiseModel};
 use crate::noise_estimate::{estimate_noise, NoiseEstimate};
-use crate::noise_information::{noise_information, without_noise};
+use crate::noise_information::{
+    larger, noise_information, simulated_noise_information, without_noise,
+};
 use crate::observability::{analyse, ObservabilityReport};
 use crate::params::{HandEyeParams, Kernel, Method};
 use crate::residual::{residual, PairData, XData};
@@ -215,8 +217,11 @@ fn judge(
         .map(|(p, w)| w * estimate.kernel.weight(mahalanobis_sq(&residual(p, &xd), w)))
         .collect();
     let measured = normal_equations(&signal_refs, &kernel_weighted, x, Kernel::None).0;
-    let noise = noise_information(&signal_refs, &kernel_weighted, &xd, &reporting);
-    let information = without_noise(&measured, &noise);
+    // The noise's share: b's lateral translation noise exactly, every other way by
+    // simulation; the larger of the two in each direction.
+    let exact = noise_information(&signal_refs, &kernel_weighted, &xd, &reporting);
+    let simulated = simulated_noise_information(&signal_refs, &kernel_weighted, x, &reporting);
+    let information = without_noise(&measured, &larger(&exact, &simulated));
     let meat = crate::serial::hac_meat(used, &w, x, estimate.kernel);
     let report = analyse(&information, &signal_refs, x, frames, &params.observability);
     if report.observable_basis.ncols() == 0 {

@@ -175,44 +175,70 @@ fn secant_gain(d: f64, delta: f64, previous: Option<(f64, f64)>) -> f64 {
     }
 }
 
+/// Where an offset the motion does not determine is held, and how well that place is known.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Anchor {
+    /// The offset [s].
+    pub offset_s: f64,
+    /// Its variance [s^2] ([`UNKNOWN_VARIANCE`] when nothing places it).
+    pub variance_s2: f64,
+    /// Where that is, in words ("held at ...").
+    pub place: String,
+}
+
+impl Anchor {
+    /// The configured offset, nothing known about it.
+    pub fn configured(config: &Config) -> Self {
+        Self {
+            offset_s: config.association.time_offset_s,
+            variance_s2: UNKNOWN_VARIANCE,
+            place: format!(
+                "held at association.time_offset_s = {} s",
+                config.association.time_offset_s
+            ),
+        }
+    }
+
+    /// The coarse search's lag when it is trusted (correlates well, no rival nearly as good),
+    /// good to a grid step; else the configured offset.
+    pub fn of_coarse(coarse: Option<&OffsetEstimate>, config: &Config) -> Self {
+        match coarse
+            .filter(|c| c.correlation >= config.time.min_correlation && !TimeEstimate::ambiguous(c))
+        {
+            Some(c) => Self {
+                offset_s: c.offset_s,
+                variance_s2: c.step_s * c.step_s,
+                place: format!("held at the angular speeds' best lag, {:.4} s (good to about one sample period, {:.1} ms)", c.offset_s, c.step_s * 1e3),
+            },
+            None => Self::configured(config),
+        }
+    }
+}
+
 /// Decide after a round at offset `d` (`round` counted from 1) with the joint step `step` (and
-/// the previous round's offset and step).
+/// the previous round's offset and step); a step is limited to `step_limit_s`.
 ///
 /// The rounds go on until the step is below `time.tolerance_s` whatever the offset's
 /// uncertainty along the way (at a wrong offset the residuals are large and the offset looks
 /// poorly determined); only at the end is it judged: an offset the motion determines worse
-/// than `time.max_std_s` is held at the coarse value (or the configured one).
+/// than `time.max_std_s` is held at `anchor`.
 pub fn after_round(
     d: f64,
     round: usize,
     step: Option<&OffsetStep>,
     previous: Option<(f64, f64)>,
+    (anchor, step_limit_s): (&Anchor, f64),
     coarse: Option<&OffsetEstimate>,
     config: &Config,
 ) -> Round {
     let t = &config.time;
     let held = |why: String| {
-        // An ambiguous peak is not "good to a sample period": it may be a period off.
-        let trusted =
-            coarse.filter(|c| c.correlation >= t.min_correlation && !TimeEstimate::ambiguous(c));
-        let (at, variance, place) = match trusted {
-            Some(c) => (
-                c.offset_s,
-                c.step_s * c.step_s,
-                format!("held at the angular speeds' best lag, {:.4} s (good to about one sample period, {:.1} ms)", c.offset_s, c.step_s * 1e3),
-            ),
-            None => (
-                config.association.time_offset_s,
-                UNKNOWN_VARIANCE,
-                format!("held at association.time_offset_s = {} s", config.association.time_offset_s),
-            ),
-        };
         Round::Hold(TimeEstimate {
-            offset_s: at,
-            variance_s2: variance,
+            offset_s: anchor.offset_s,
+            variance_s2: anchor.variance_s2,
             cross: Vec6::zeros(),
             status: TimeStatus::Unobservable {
-                reason: format!("{why}; {place}"),
+                reason: format!("{why}; {}", anchor.place),
             },
             coarse: coarse.copied(),
         })
@@ -222,9 +248,9 @@ pub fn after_round(
     };
     let converged = s.delta_s.abs() < t.tolerance_s;
     if !(converged || round >= t.max_iterations) {
-        let limit = coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s);
         return Round::Next(
-            d + (secant_gain(d, s.delta_s, previous) * s.delta_s).clamp(-limit, limit),
+            d + (secant_gain(d, s.delta_s, previous) * s.delta_s)
+                .clamp(-step_limit_s, step_limit_s),
         );
     }
     if s.std_s() > t.max_std_s {
@@ -240,6 +266,12 @@ pub fn after_round(
         },
         coarse: coarse.copied(),
     })
+}
+
+/// The step limit of the rounds: two grid steps of the coarse search (a linearisation is
+/// trusted that far), 50 ms without one.
+pub fn step_limit(coarse: Option<&OffsetEstimate>) -> f64 {
+    coarse.map_or(0.05, |c| MAX_STEP_GRID * c.step_s)
 }
 
 #[cfg(test)]
@@ -277,11 +309,14 @@ mod tests {
             correlation_at_assumed: 0.5,
             runner_up_correlation: 0.2,
             runner_up_offset_s: 3.0,
+            rivals: [(f64::NAN, f64::NAN); lidarcal_sync::offset::MAX_RIVALS],
             overlap_s: 50.0,
             step_s: 0.1,
         };
         // No information: held at the coarse value, its variance a grid step squared.
-        let Round::Hold(t) = after_round(0.04, 1, None, None, Some(&coarse), &config) else {
+        let anchor = Anchor::of_coarse(Some(&coarse), &config);
+        let lim = (&anchor, step_limit(Some(&coarse)));
+        let Round::Hold(t) = after_round(0.04, 1, None, None, lim, Some(&coarse), &config) else {
             panic!("held")
         };
         assert_eq!(t.offset_s, 0.04);
@@ -289,8 +324,16 @@ mod tests {
         assert!(matches!(t.status, TimeStatus::Unobservable { .. }));
         // Converged but too uncertain: held too; without a trusted coarse value, at the
         // configured offset with the "unknown" variance.
-        let Round::Hold(t) = after_round(0.5, 3, Some(&step(0.0, 0.05)), None, None, &config)
-        else {
+        let unknown = Anchor::of_coarse(None, &config);
+        let Round::Hold(t) = after_round(
+            0.5,
+            3,
+            Some(&step(0.0, 0.05)),
+            None,
+            (&unknown, step_limit(None)),
+            None,
+            &config,
+        ) else {
             panic!("held")
         };
         assert_eq!((t.offset_s, t.variance_s2), (0.0, UNKNOWN_VARIANCE));
@@ -300,6 +343,7 @@ mod tests {
             2,
             Some(&step(1e-7, 1e-4)),
             None,
+            lim,
             Some(&coarse),
             &config,
         ) else {
@@ -314,9 +358,15 @@ mod tests {
             }
         ));
         // A large step is limited to two grid steps.
-        let Round::Next(d) =
-            after_round(0.0, 1, Some(&step(1.0, 1e-3)), None, Some(&coarse), &config)
-        else {
+        let Round::Next(d) = after_round(
+            0.0,
+            1,
+            Some(&step(1.0, 1e-3)),
+            None,
+            lim,
+            Some(&coarse),
+            &config,
+        ) else {
             panic!("next")
         };
         assert!((d - 0.2).abs() < 1e-12, "{d}");

@@ -27,6 +27,10 @@ pub struct OffsetEstimate {
     pub runner_up_correlation: f64,
     /// The offset of that other peak [s] (NaN when there is none).
     pub runner_up_offset_s: f64,
+    /// Every other peak within [`RIVAL_MARGIN`] of the best correlation, best first, at least
+    /// [`SEPARATE_PEAK_S`] from the best and from each other: `(offset [s], correlation)`,
+    /// NaN-padded. A repeating motion (a slalom, a periodic test pattern) has several.
+    pub rivals: [(f64, f64); MAX_RIVALS],
     /// Time the two recordings share at the chosen lag [s].
     pub overlap_s: f64,
     /// The grid step [s] (the estimate is good to a fraction of it).
@@ -73,6 +77,12 @@ pub const MIN_SAMPLES: usize = 20;
 
 /// Two peaks this far apart [s] are separate (the runner-up is sought beyond it).
 pub const SEPARATE_PEAK_S: f64 = 0.5;
+
+/// How many rival peaks [`OffsetEstimate::rivals`] keeps.
+pub const MAX_RIVALS: usize = 6;
+
+/// A peak whose correlation is within this of the best is a rival.
+pub const RIVAL_MARGIN: f64 = 0.15;
 
 /// The moving mean over which each angular-speed series is gridded spans this many of the
 /// coarser series' sample spacings (see `grid_of`).
@@ -173,6 +183,33 @@ fn runner_up(scores: &[LagScore], best: i64, separate: i64) -> (f64, i64) {
         )
 }
 
+/// Local maxima outside the best peak's hill within [`RIVAL_MARGIN`] of `best_correlation`,
+/// best first, each at least `separate` lags from the best and from each other.
+fn rival_lags(scores: &[LagScore], best: &LagScore, separate: i64) -> Vec<(i64, f64)> {
+    let at = |l: i64| scores.iter().find(|s| s.lag == l).map(|s| s.correlation);
+    let mut maxima: Vec<(i64, f64)> = scores
+        .iter()
+        .filter(|s| s.correlation >= best.correlation - RIVAL_MARGIN)
+        .filter(|s| {
+            at(s.lag - 1).is_none_or(|c| c <= s.correlation)
+                && at(s.lag + 1).is_none_or(|c| c <= s.correlation)
+        })
+        .map(|s| (s.lag, s.correlation))
+        .collect();
+    maxima.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    let mut kept: Vec<(i64, f64)> = Vec::new();
+    for m in maxima {
+        let apart = |l: i64| (m.0 - l).abs() >= separate;
+        if apart(best.lag) && kept.iter().all(|k| apart(k.0)) {
+            kept.push(m);
+        }
+        if kept.len() == MAX_RIVALS {
+            break;
+        }
+    }
+    kept
+}
+
 /// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
 pub fn coarse_offset(
     a: &Trajectory,
@@ -242,6 +279,14 @@ pub fn coarse_offset(
     };
     let (runner_up, runner_up_lag) =
         runner_up(&scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
+    let mut rivals = [(f64::NAN, f64::NAN); MAX_RIVALS];
+    for (slot, (lag, c)) in rivals.iter_mut().zip(rival_lags(
+        &scores,
+        &best,
+        (SEPARATE_PEAK_S / step).ceil() as i64,
+    )) {
+        *slot = (offset_of(lag as f64), c);
+    }
     let at_assumed = scores
         .iter()
         .find(|s| s.lag == -(shift as i64))
@@ -256,6 +301,7 @@ pub fn coarse_offset(
         } else {
             f64::NAN
         },
+        rivals,
         overlap_s: best.overlap as f64 * step,
         step_s: step,
     })

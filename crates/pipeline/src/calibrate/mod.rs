@@ -1,19 +1,22 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+mod rivals;
+mod rounds;
+
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use crate::time::{after_round, starting_offset, Named, Round, TimeEstimate, TimeStatus};
+use crate::time::{starting_offset, Anchor, Named, TimeEstimate, TimeStatus};
 use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
-use lidarcal_handeye::time_offset::offset_step;
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
 use lidarcal_io::covariance::{read_covariances, StampedCovariance};
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
 use lidarcal_sync::{
     angular_speed_offset, associate, motion_pairs_spanning, AssociationParams, CovarianceTable,
-    PairParams,
+    OffsetEstimate, PairParams,
 };
+use rounds::{pairs_at, Rounds, RoundsOutcome};
 use std::path::{Path, PathBuf};
 
 /// Stamps of a covariance row and of the pose ending its motion agree within this [s]: the
@@ -221,49 +224,34 @@ pub fn calibrate_pair(
 ) -> Result<PairCalibration, PipelineError> {
     config.validate_calibration()?;
     let mut diagnostics = Diagnostics::default();
-    let (mut d, coarse) = if config.time.estimate {
-        starting_offset(a.named(), b.named(), config, &mut diagnostics)?
-    } else {
-        (config.association.time_offset_s, None)
-    };
-    if let Some(c) = coarse.filter(TimeEstimate::ambiguous) {
-        d = best_fitting_peak(a, b, frames, prior, config, &c, &mut diagnostics);
-    }
-    let mut round = 0;
-    let mut previous = None;
-    let (solution, time, pairs, round_diagnostics) = loop {
-        round += 1;
-        let mut here = Diagnostics::default();
-        let association = AssociationParams {
-            time_offset_s: d,
-            ..config.association.clone()
+    let run = if config.time.estimate {
+        let (d, coarse) = starting_offset(a.named(), b.named(), config, &mut diagnostics)?;
+        let ctx = Rounds {
+            a,
+            b,
+            frames,
+            prior,
+            config,
+            coarse: coarse.as_ref(),
         };
-        let pairs = motion_pairs_of(a, b, &association, &config.pairs, &mut here)?;
-        let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
-        if !config.time.estimate {
-            break (solution, TimeEstimate::given(d), pairs, here);
+        match coarse.as_ref().filter(|c| has_rivals(c, config)) {
+            Some(c) => rivals::choose_among_peaks(&ctx, c, &mut diagnostics)?,
+            None => ctx.run(d, &Anchor::of_coarse(coarse.as_ref(), config))?,
         }
-        let step = offset_step(&pairs, &solution, &config.handeye);
-        match after_round(d, round, step.as_ref(), previous, coarse.as_ref(), config) {
-            Round::Next(next) => {
-                previous = step.as_ref().map(|s| (d, s.delta_s));
-                d = next;
-            }
-            Round::Done(time) => break (solution, time, pairs, here),
-            Round::Hold(time) => {
-                let mut here = Diagnostics::default();
-                let association = AssociationParams {
-                    time_offset_s: time.offset_s,
-                    ..config.association.clone()
-                };
-                let pairs = motion_pairs_of(a, b, &association, &config.pairs, &mut here)?;
-                let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
-                break (solution, time, pairs, here);
-            }
+    } else {
+        let d = config.association.time_offset_s;
+        let mut here = Diagnostics::default();
+        let pairs = pairs_at(a, b, d, config, &mut here)?;
+        let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
+        RoundsOutcome {
+            solution,
+            time: TimeEstimate::given(d),
+            pairs,
+            diagnostics: here,
         }
     };
-    diagnostics.append(round_diagnostics);
-    let mut solution = solution;
+    diagnostics.append(run.diagnostics);
+    let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
     let increase = Mat6::from_fn(|r, c| {
         if time.variance_s2 > 0.0 {
             time.cross[r] * time.cross[c] / time.variance_s2
@@ -282,51 +270,10 @@ pub fn calibrate_pair(
     })
 }
 
-/// Among competing correlation peaks (and the configured offset), the one whose motion pairs
-/// the hand-eye fits best (smallest rotation residual): at a wrong peak of a repeating motion
-/// the pairs are misassociated and do not fit (the simulated wheeled slalom in a hall picked a
-/// peak 15.6 s off by correlation alone).
-fn best_fitting_peak(
-    a: &Track,
-    b: &Track,
-    frames: &FramePair,
-    prior: Option<&Prior>,
-    config: &Config,
-    coarse: &lidarcal_sync::OffsetEstimate,
-    diagnostics: &mut Diagnostics,
-) -> f64 {
-    let mut candidates = vec![coarse.offset_s];
-    if coarse.runner_up_offset_s.is_finite() {
-        candidates.push(coarse.runner_up_offset_s);
-    }
-    candidates.push(config.association.time_offset_s);
-    let fit = |d: f64| {
-        let association = AssociationParams {
-            time_offset_s: d,
-            ..config.association.clone()
-        };
-        let pairs = motion_pairs_of(
-            a,
-            b,
-            &association,
-            &config.pairs,
-            &mut Diagnostics::default(),
-        )
-        .ok()?;
-        let sol = calibrate(&pairs, frames, prior, &config.handeye).ok()?;
-        Some(sol.loop_final.rmse_rot_rad)
-    };
-    let scored: Vec<(f64, f64)> = candidates
-        .iter()
-        .filter_map(|&d| fit(d).map(|r| (d, r)))
-        .collect();
-    let Some(&(best, rmse)) = scored.iter().min_by(|x, y| x.1.total_cmp(&y.1)) else {
-        return coarse.offset_s;
-    };
-    if best != coarse.offset_s {
-        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {best:.4} s best (rotation residual {:.3} deg), not the correlation's first choice", scored.iter().map(|(d, r)| format!("{d:.4} s ({:.3} deg)", r.to_degrees())).collect::<Vec<_>>().join(", "), rmse.to_degrees()));
-    }
-    best
+/// Whether the coarse search found other peaks that correlate nearly as well (a repeating
+/// motion): then the hand-eye fit decides among them.
+fn has_rivals(c: &OffsetEstimate, config: &Config) -> bool {
+    c.correlation >= config.time.min_correlation && c.rivals.iter().any(|r| r.0.is_finite())
 }
 
 /// The warnings a finished pair calibration earns.

@@ -1,0 +1,478 @@
+//! Trap motions for `lidarcal handeye`, through the binary, with the default flags and with an
+//! explicit pair interval: no component of the answer may be confidently wrong. Each of x, y,
+//! z, the rotation about each of the parent's axes, and the clock offset is either flagged as
+//! not determined, or within 4 stated standard deviations of the truth, or the run refuses
+//! with a message (#11).
+//!
+//! The families are motions a calibration tool meets or is tricked by: straight lines, circles,
+//! screws, planar and single-axis rotation, pure rotation and pure translation, motion at the
+//! noise level, fast spins and half turns, periodic slaloms, clock offsets from milliseconds to
+//! minutes, stop-and-go, and broken models (b's poses inverted, b in millimetres, a mount that
+//! moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
+//! `LIDARCAL_TRAP_FAMILY=name`. The table of every run is printed (`--nocapture`).
+
+mod common;
+
+use common::{lidarcal, s};
+use lidarcal_core::result::CalibrationResult;
+use lidarcal_core::trajectory::StampedPose;
+use lidarcal_core::{so3, Pose, Trajectory, Vec3};
+use lidarcal_io::write_tum;
+use lidarcal_sim::motion::pose_at;
+use lidarcal_sim::MotionProfile;
+use nalgebra::{Translation3, UnitQuaternion};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use std::f64::consts::{PI, TAU};
+
+/// One trap: a's true motion, the true extrinsic over time, noise, and how b's file is made.
+struct Family {
+    name: &'static str,
+    /// `world_from_a` at time t [s] from the start.
+    motion: fn(f64) -> Pose,
+    /// Duration [s] and rate of both trajectories [Hz].
+    duration_s: f64,
+    rate_hz: f64,
+    /// Per-step noise: rotation [deg], translation [m].
+    rot_deg: f64,
+    trans_m: f64,
+    /// b's clock offset: b's stamp t was taken at t - d on a's clock [s].
+    offset_s: f64,
+    /// What else is wrong with b's file.
+    damage: Damage,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Damage {
+    None,
+    /// b's poses written as `b_from_world` (the inverse).
+    Inverted,
+    /// b's translations in millimetres.
+    Millimetres,
+    /// The mount turned by 3 degrees and moved 5 cm halfway through.
+    MountMoved,
+    /// One b step in ten carries an extra 5 deg / 20 cm.
+    Outliers,
+}
+
+fn truth() -> Pose {
+    Pose::from_parts(
+        Translation3::new(0.42, -0.27, 0.18),
+        so3::exp(&Vec3::new(
+            4f64.to_radians(),
+            -7f64.to_radians(),
+            25f64.to_radians(),
+        )),
+    )
+}
+
+fn pose(x: f64, y: f64, z: f64, phi: Vec3) -> Pose {
+    Pose::from_parts(Translation3::new(x, y, z), so3::exp(&phi))
+}
+
+fn yaw(a: f64) -> Vec3 {
+    Vec3::new(0.0, 0.0, a)
+}
+
+fn straight(t: f64) -> Pose {
+    pose(1.2 * t, 0.0, 0.0, Vec3::zeros())
+}
+fn straight_tilted(t: f64) -> Pose {
+    // Along a sloped ramp, heading fixed, at constant speed.
+    Pose::from_parts(
+        Translation3::new(0.9 * t, 0.4 * t, 0.15 * t),
+        so3::exp(&Vec3::new(0.05, -0.1, 0.6)),
+    )
+}
+fn circle(t: f64) -> Pose {
+    let w = 0.25;
+    pose(
+        6.0 * (w * t).sin(),
+        6.0 * (1.0 - (w * t).cos()),
+        0.0,
+        yaw(w * t),
+    )
+}
+fn screw(t: f64) -> Pose {
+    let w = 0.3;
+    pose(
+        4.0 * (w * t).sin(),
+        4.0 * (1.0 - (w * t).cos()),
+        0.2 * t,
+        yaw(w * t),
+    )
+}
+fn planar(t: f64) -> Pose {
+    pose_at(MotionProfile::Planar, t)
+}
+fn slalom(t: f64) -> Pose {
+    // Periodic: one frequency of heading, driving forward.
+    let h = 0.5 * (TAU * 0.1 * t).sin();
+    let x = t * 1.0;
+    let y = 1.6 * (TAU * 0.1 * t - PI / 2.0).sin();
+    pose(x, y, 0.0, yaw(h))
+}
+fn single_axis(t: f64) -> Pose {
+    // Rotation about one fixed tilted axis, translation in 3-D.
+    let axis = Vec3::new(0.3, -0.5, 0.81).normalize();
+    let p = pose_at(MotionProfile::Smooth6Dof, t).translation;
+    let angle = 1.2 * (TAU * 0.07 * t).sin() + 0.4 * (TAU * 0.19 * t).sin();
+    Pose::from_parts(p, so3::exp(&(axis * angle)))
+}
+fn pure_rotation(t: f64) -> Pose {
+    Pose::from_parts(
+        Translation3::identity(),
+        pose_at(MotionProfile::Smooth6Dof, t).rotation,
+    )
+}
+fn pure_translation(t: f64) -> Pose {
+    Pose::from_parts(
+        pose_at(MotionProfile::Smooth6Dof, t).translation,
+        UnitQuaternion::identity(),
+    )
+}
+fn tiny(t: f64) -> Pose {
+    // Trembling in place: 2 mm and 0.05 deg.
+    let p = pose_at(MotionProfile::Smooth6Dof, t);
+    let phi = so3::log(&p.rotation) * 0.0006;
+    pose(
+        p.translation.x * 0.0007,
+        p.translation.y * 0.0007,
+        p.translation.z * 0.0007,
+        phi,
+    )
+}
+fn smooth(t: f64) -> Pose {
+    pose_at(MotionProfile::Smooth6Dof, t)
+}
+fn fast_spin(t: f64) -> Pose {
+    // 140 deg/s about z with a small wobble, driving a circle.
+    let w = 140f64.to_radians();
+    pose(
+        2.0 * (0.2 * t).sin(),
+        2.0 * (0.2 * t).cos(),
+        0.1 * (0.3 * t).sin(),
+        Vec3::new(0.05 * (0.7 * t).sin(), 0.05 * (0.5 * t).cos(), w * t),
+    )
+}
+fn half_turns(t: f64) -> Pose {
+    // Turning at 90 deg/s about a slowly tumbling axis: 3 s pairs rotate about 270 deg.
+    let w = 90f64.to_radians();
+    let tilt = Vec3::new(0.6 * (0.05 * t).sin(), 0.6 * (0.04 * t).cos(), 0.0);
+    Pose::from_parts(
+        Translation3::new((0.1 * t).sin(), (0.13 * t).cos(), 0.3 * (0.2 * t).sin()),
+        so3::exp(&tilt) * so3::exp(&yaw(w * t)),
+    )
+}
+fn stop_and_go(t: f64) -> Pose {
+    // Stands still for 8 s of every 10, then moves in 6-DoF.
+    let k = (t / 10.0).floor();
+    let u = t - 10.0 * k;
+    let moving = ((u - 8.0).max(0.0) / 2.0).min(1.0);
+    smooth(10.0 * k + 10.0 * moving)
+}
+
+fn families() -> Vec<Family> {
+    let base = Family {
+        name: "",
+        motion: smooth,
+        duration_s: 100.0,
+        rate_hz: 10.0,
+        rot_deg: 0.05,
+        trans_m: 0.005,
+        offset_s: 0.0,
+        damage: Damage::None,
+    };
+    let f = |name, motion: fn(f64) -> Pose| Family {
+        name,
+        motion,
+        ..base
+    };
+    vec![
+        f("smooth", smooth),
+        Family {
+            rot_deg: 0.03,
+            trans_m: 0.01,
+            ..f("straight", straight)
+        },
+        Family {
+            rot_deg: 0.1,
+            ..f("straight-noisy", straight)
+        },
+        f("straight-tilted", straight_tilted),
+        f("circle", circle),
+        f("screw", screw),
+        f("planar", planar),
+        Family {
+            offset_s: 0.3,
+            ..f("slalom-offset", slalom)
+        },
+        f("single-axis", single_axis),
+        f("pure-rotation", pure_rotation),
+        f("pure-translation", pure_translation),
+        f("tiny", tiny),
+        Family {
+            rate_hz: 5.0,
+            ..f("fast-spin", fast_spin)
+        },
+        f("half-turns", half_turns),
+        f("stop-and-go", stop_and_go),
+        Family {
+            offset_s: 0.05,
+            ..f("offset-50ms", smooth)
+        },
+        Family {
+            offset_s: -0.5,
+            ..f("offset-500ms", smooth)
+        },
+        Family {
+            offset_s: 130.0,
+            duration_s: 200.0,
+            ..f("offset-130s", smooth)
+        },
+        Family {
+            offset_s: 0.05,
+            ..f("planar-offset", planar)
+        },
+        Family {
+            damage: Damage::Inverted,
+            ..f("inverted-b", smooth)
+        },
+        Family {
+            damage: Damage::Millimetres,
+            ..f("millimetres-b", smooth)
+        },
+        Family {
+            damage: Damage::MountMoved,
+            ..f("mount-moved", smooth)
+        },
+        Family {
+            damage: Damage::Outliers,
+            ..f("outliers", smooth)
+        },
+    ]
+}
+
+fn gauss3(rng: &mut ChaCha8Rng, std: f64) -> Vec3 {
+    Vec3::new(
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+        StandardNormal.sample(rng),
+    ) * std
+}
+
+fn noisy(step: &Pose, rng: &mut ChaCha8Rng, rot: f64, trans: f64) -> Pose {
+    Pose::from_parts(
+        Translation3::from(step.translation.vector + gauss3(rng, trans)),
+        step.rotation * so3::exp(&gauss3(rng, rot)),
+    )
+}
+
+/// The measured trajectories of a and b (b's file as written), the truth extrinsic.
+fn make(fam: &Family, seed: u64) -> (Trajectory, Trajectory) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + fam.name.len() as u64);
+    let n = (fam.duration_s * fam.rate_hz) as usize;
+    let t0 = 1000.0;
+    let x = truth();
+    let moved = Pose::from_parts(
+        Translation3::new(0.03, -0.04, 0.0),
+        so3::exp(&Vec3::new(0.0, 3f64.to_radians(), 0.0)),
+    );
+    let x_at = |k: usize| {
+        if fam.damage == Damage::MountMoved && k >= n / 2 {
+            x * moved
+        } else {
+            x
+        }
+    };
+    // b is sampled at true times t_k - d (its stamps t_k on its own clock).
+    let true_a = |k: usize| (fam.motion)(k as f64 / fam.rate_hz);
+    let true_b = |k: usize| (fam.motion)(k as f64 / fam.rate_hz - fam.offset_s) * x_at(k);
+    let (rot, trans) = (fam.rot_deg.to_radians(), fam.trans_m);
+    let mut a = Vec::with_capacity(n);
+    let mut b = Vec::with_capacity(n);
+    let (mut ma, mut mb) = (true_a(0), true_b(0));
+    for k in 0..n {
+        if k > 0 {
+            let sa = true_a(k - 1).inverse() * true_a(k);
+            let mut sb = true_b(k - 1).inverse() * true_b(k);
+            if fam.damage == Damage::Outliers && k % 10 == 3 {
+                sb *= pose(0.2, 0.0, 0.0, Vec3::new(0.0, 0.0, 5f64.to_radians()));
+            }
+            ma *= noisy(&sa, &mut rng, rot, trans);
+            mb *= noisy(&sb, &mut rng, rot, trans);
+        }
+        let t = t0 + k as f64 / fam.rate_hz;
+        a.push(StampedPose {
+            t_s: t,
+            world_from_sensor: ma,
+        });
+        let mut written = mb;
+        match fam.damage {
+            Damage::Inverted => written = mb.inverse(),
+            Damage::Millimetres => written.translation.vector *= 1000.0,
+            _ => {}
+        }
+        b.push(StampedPose {
+            t_s: t,
+            world_from_sensor: written,
+        });
+    }
+    (Trajectory { poses: a }, Trajectory { poses: b })
+}
+
+/// Outcome of one run.
+enum Verdict {
+    Refused(String),
+    Fine(String),
+    /// Confidently wrong: the components and their errors in sigmas.
+    Wrong(String),
+}
+
+fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
+    let x = truth();
+    let t = Vec3::from(r.translation_m);
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        r.rotation_xyzw[3],
+        r.rotation_xyzw[0],
+        r.rotation_xyzw[1],
+        r.rotation_xyzw[2],
+    ));
+    // Errors in the parent's axes, as covariance_ros states them.
+    let dt = t - x.translation.vector;
+    let dr = so3::log(&(q * x.rotation.inverse()));
+    let names = ["x", "y", "z", "rx", "ry", "rz"];
+    let flagged = |k: usize| {
+        r.observability
+            .unobservable
+            .iter()
+            .any(|u| u.frame == r.parent_frame && u.direction[k].abs() > 0.3)
+    };
+    let mut bad = Vec::new();
+    let mut worst = 0.0f64;
+    for k in 0..6 {
+        let err = if k < 3 { dt[k] } else { dr[k - 3] };
+        let sd = r.covariance_ros[k][k].max(0.0).sqrt();
+        let z = err.abs() / sd.max(1e-300);
+        let shown = if k < 3 {
+            format!("{}{:+.1}cm/{:.1}s", names[k], err * 100.0, z)
+        } else {
+            format!("{}{:+.2}deg/{:.1}s", names[k], err.to_degrees(), z)
+        };
+        if z > 4.0 && !flagged(k) {
+            bad.push(shown);
+        } else if !flagged(k) {
+            worst = worst.max(z);
+        }
+    }
+    let time_flagged = r
+        .observability
+        .unobservable
+        .iter()
+        .any(|u| u.label == "time offset");
+    if r.time_offset_std_s > 0.0 && !time_flagged {
+        let err = r.time_offset_s - fam.offset_s;
+        let z = err.abs() / r.time_offset_std_s;
+        if z > 4.0 {
+            bad.push(format!("dt{:+.1}ms/{:.1}s", err * 1e3, z));
+        } else {
+            worst = worst.max(z);
+        }
+    }
+    let flags = r.observability.unobservable.len();
+    if bad.is_empty() {
+        Verdict::Fine(format!(
+            "worst {worst:.1} sigma, {flags} flagged, {} warnings",
+            r.warnings.len()
+        ))
+    } else {
+        Verdict::Wrong(format!(
+            "{} ({flags} flagged, {} warnings)",
+            bad.join(" "),
+            r.warnings.len()
+        ))
+    }
+}
+
+fn seeds() -> std::ops::RangeInclusive<u64> {
+    let spec = std::env::var("LIDARCAL_TRAP_SEEDS").unwrap_or_else(|_| "1-2".into());
+    let (a, b) = spec.split_once('-').unwrap_or((&spec, &spec));
+    a.trim().parse().unwrap()..=b.trim().parse().unwrap()
+}
+
+#[test]
+fn trap_motions_are_never_confidently_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let only = std::env::var("LIDARCAL_TRAP_FAMILY").ok();
+    let mut wrong = Vec::new();
+    let mut runs = 0;
+    for fam in families() {
+        if only.as_deref().is_some_and(|o| o != fam.name) {
+            continue;
+        }
+        for seed in seeds() {
+            let (a, b) = make(&fam, seed);
+            let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+            write_tum(&pa, &a).unwrap();
+            write_tum(&pb, &b).unwrap();
+            for interval in [None, Some("3")] {
+                let mut args = vec!["handeye", "--a", s(&pa), "--b", s(&pb), "--json"];
+                if let Some(i) = interval {
+                    args.extend(["--pair-interval", i]);
+                }
+                let o = lidarcal(&args);
+                runs += 1;
+                let verdict = if o.status.success() {
+                    match serde_json::from_slice::<CalibrationResult>(&o.stdout) {
+                        Ok(r) => judge(&fam, &r),
+                        Err(e) => Verdict::Wrong(format!("unreadable result.json: {e}")),
+                    }
+                } else {
+                    let msg = String::from_utf8_lossy(&o.stderr);
+                    let first = msg.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+                    if first.is_empty() {
+                        Verdict::Wrong("refused without a message".into())
+                    } else {
+                        Verdict::Refused(first.chars().take(110).collect())
+                    }
+                };
+                let case = format!(
+                    "{:<17} seed {seed:<3} interval {:<7}",
+                    fam.name,
+                    interval.unwrap_or("default")
+                );
+                match verdict {
+                    Verdict::Fine(m) => println!("{case} ok       {m}"),
+                    Verdict::Refused(m) => println!("{case} refused  {m}"),
+                    Verdict::Wrong(m) => {
+                        println!("{case} WRONG    {m}");
+                        wrong.push(format!("{case}: {m}"));
+                    }
+                }
+            }
+        }
+    }
+    assert!(runs > 0, "no family named {only:?}");
+    assert!(
+        wrong.is_empty(),
+        "{} of {runs} runs confidently wrong:\n{}",
+        wrong.len(),
+        wrong.join("\n")
+    );
+}
+
+/// Write one family's files for a look by hand: `LIDARCAL_TRAP_WRITE=DIR`.
+#[test]
+fn write_a_trap_for_a_look() {
+    let (Ok(out), Ok(name)) = (
+        std::env::var("LIDARCAL_TRAP_WRITE"),
+        std::env::var("LIDARCAL_TRAP_FAMILY"),
+    ) else {
+        return;
+    };
+    let fam = families().into_iter().find(|f| f.name == name).unwrap();
+    let (a, b) = make(&fam, seeds().next().unwrap());
+    write_tum(&std::path::Path::new(&out).join("a.tum"), &a).unwrap();
+    write_tum(&std::path::Path::new(&out).join("b.tum"), &b).unwrap();
+}

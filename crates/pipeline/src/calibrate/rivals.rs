@@ -1,0 +1,165 @@
+//! A repeating motion: when the angular speeds correlate nearly as well at several clock
+//! offsets, the hand-eye fit decides among them.
+//!
+//! The correlation of angular-speed magnitudes sees only the rotation rate: a slalom, a
+//! periodic test pattern or a motion of commensurate frequencies correlates as well one period
+//! off, where the motion pairs are misassociated. Each candidate (every rival peak and the
+//! configured offset) is refined by the rounds of the joint estimate and scored by its final
+//! residuals, rotation and translation both (a motion whose rotation repeats need not repeat
+//! its translation). When two candidates fit alike, the data cannot tell them apart: if they
+//! give the same extrinsic, the extrinsic is reported and the offset is not determined; if they
+//! do not, the run refuses and says what to give.
+
+use super::rounds::{Rounds, RoundsOutcome};
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use crate::time::{Anchor, TimeStatus};
+use lidarcal_core::{se3, UNKNOWN_VARIANCE};
+use lidarcal_sync::OffsetEstimate;
+
+/// Two candidates fit alike when both residuals of one are within this factor of the other's:
+/// a wrong association leaves residuals many times the noise, while two halves of the same
+/// recording differ by a few tens of percent at most.
+const ALIKE: f64 = 1.3;
+
+/// A candidate with fewer than this fraction of the best's pairs is not counted as a rival
+/// fit: a small overlap fits well by chance.
+const MIN_PAIR_SHARE: f64 = 0.25;
+
+/// Two extrinsics agree when their Mahalanobis distance (the two covariances summed) is within
+/// the chi-square(6) 99.9% quantile.
+const AGREE_CHI2: f64 = 22.46;
+
+/// One candidate offset, refined and scored.
+struct Fit {
+    start_s: f64,
+    outcome: RoundsOutcome,
+    rot: f64,
+    trans: f64,
+}
+
+/// Refine every candidate peak and keep the one the hand-eye fits best (see the module).
+pub(crate) fn choose_among_peaks(
+    ctx: &Rounds<'_>,
+    coarse: &OffsetEstimate,
+    diagnostics: &mut Diagnostics,
+) -> Result<RoundsOutcome, PipelineError> {
+    let mut starts = vec![coarse.offset_s];
+    for &(d, _) in coarse.rivals.iter().filter(|r| r.0.is_finite()) {
+        starts.push(d);
+    }
+    let configured = ctx.config.association.time_offset_s;
+    if starts
+        .iter()
+        .all(|s| (s - configured).abs() > coarse.step_s)
+    {
+        starts.push(configured);
+    }
+    let list = starts
+        .iter()
+        .map(|d| format!("{d:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut fits = Vec::new();
+    let mut last_error = None;
+    for &d in &starts {
+        let anchor = Anchor {
+            offset_s: d,
+            variance_s2: coarse.step_s * coarse.step_s,
+            place: format!("held at {d:.4} s, of the correlation's peaks ({list} s) the one the hand-eye fits best (good to about one sample period, {:.1} ms)", coarse.step_s * 1e3),
+        };
+        match ctx.run(d, &anchor) {
+            Ok(outcome) => {
+                let l = &outcome.solution.loop_final;
+                let (rot, trans) = (l.rmse_rot_rad, l.rmse_trans_m);
+                fits.push(Fit {
+                    start_s: d,
+                    outcome,
+                    rot,
+                    trans,
+                });
+            }
+            Err(e) => last_error = Some(e),
+        }
+    }
+    let (min_rot, min_trans) = fits.iter().fold((f64::INFINITY, f64::INFINITY), |m, f| {
+        (m.0.min(f.rot), m.1.min(f.trans))
+    });
+    let score = |f: &Fit| f.rot / min_rot.max(1e-12) + f.trans / min_trans.max(1e-12);
+    let Some(best) = (0..fits.len()).min_by(|&i, &j| score(&fits[i]).total_cmp(&score(&fits[j])))
+    else {
+        return Err(last_error.unwrap_or_else(|| {
+            PipelineError::Input("no candidate clock offset gave a hand-eye estimate".into())
+        }));
+    };
+    let best_fit = &fits[best];
+    let described = |f: &Fit| {
+        format!(
+            "{:.4} s ({:.3} deg, {:.1} mm)",
+            f.outcome.time.offset_s,
+            f.rot.to_degrees(),
+            f.trans * 1e3
+        )
+    };
+    if (best_fit.start_s - coarse.offset_s).abs() > 0.5 * coarse.step_s {
+        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {:.4} s best, not the correlation's first choice ({:.4} s)", fits.iter().map(described).collect::<Vec<_>>().join(", "), best_fit.outcome.time.offset_s, coarse.offset_s));
+    }
+    let npairs = best_fit.outcome.pairs.len() as f64;
+    let alike: Vec<&Fit> = fits
+        .iter()
+        .enumerate()
+        .filter(|&(i, f)| {
+            i != best
+                && f.rot <= ALIKE * best_fit.rot.max(1e-12)
+                && f.trans <= ALIKE * best_fit.trans.max(1e-12)
+                && f.outcome.pairs.len() as f64 >= MIN_PAIR_SHARE * npairs
+                && (f.outcome.time.offset_s - best_fit.outcome.time.offset_s).abs()
+                    > 2.0 * coarse.step_s
+        })
+        .map(|(_, f)| f)
+        .collect();
+    if alike.is_empty() {
+        return Ok(fits.swap_remove(best).outcome);
+    }
+    let x = best_fit.outcome.solution.a_from_b;
+    let cov = best_fit.outcome.solution.covariance;
+    let disagree: Vec<&&Fit> = alike
+        .iter()
+        .filter(|f| {
+            let s = &f.outcome.solution;
+            let diff = se3::log(&(x.inverse() * s.a_from_b));
+            let c = cov + s.covariance;
+            c.cholesky()
+                .is_none_or(|ch| diff.dot(&ch.solve(&diff)) > AGREE_CHI2)
+        })
+        .collect();
+    let offsets = std::iter::once(best_fit)
+        .chain(alike.iter().copied())
+        .map(described)
+        .collect::<Vec<_>>()
+        .join(", ");
+    if !disagree.is_empty() {
+        let apart = disagree
+            .iter()
+            .map(|f| {
+                let d = x.inverse() * f.outcome.solution.a_from_b;
+                format!(
+                    "{:.2} deg / {:.1} cm apart at {:.4} s",
+                    d.rotation.angle().to_degrees(),
+                    d.translation.vector.norm() * 100.0,
+                    f.outcome.time.offset_s
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ");
+        return Err(PipelineError::Input(format!("the motion repeats itself: the clock offsets {offsets} (offset, rotation and translation residual) fit the motion pairs alike, and the extrinsics they give are {apart}: these data cannot tell which is right. Give the offset if you know it (--time-offset S, association.time_offset_s with time.estimate = false) or narrow the search around it (--max-offset S, time.max_offset_s); a recording whose motion does not repeat (turns of different rates and lengths) avoids it")));
+    }
+    let mut chosen = fits.swap_remove(best);
+    let d = chosen.outcome.time.offset_s;
+    chosen.outcome.time.variance_s2 = UNKNOWN_VARIANCE;
+    chosen.outcome.time.cross = lidarcal_core::Vec6::zeros();
+    chosen.outcome.time.status = TimeStatus::Unobservable {
+        reason: format!("the motion repeats itself: the clock offsets {offsets} (offset, rotation and translation residual) fit the motion pairs alike, and give the same extrinsic: the data do not tell which is b's offset; held at {d:.4} s, the best fit; give --time-offset S if you know it"),
+    };
+    Ok(chosen.outcome)
+}
