@@ -28,6 +28,7 @@ mod robust;
 pub mod select;
 pub mod serial;
 pub mod solve;
+pub mod split;
 pub mod time_offset;
 
 pub use error::HandEyeError;

@@ -15,6 +15,7 @@ use crate::params::{HandEyeParams, Kernel, Method};
 use crate::residual::{residual, PairData, XData};
 use crate::robust::Refined;
 use crate::select::{select_pairs, Selection};
+use crate::split::{split_check, SplitCheck};
 use lidarcal_core::result::{LoopStats, PairCounts};
 use lidarcal_core::{Extrinsic, FramePair, Mat6, MotionPair, Pose};
 use nalgebra::DMatrix;
@@ -63,6 +64,9 @@ pub struct HandEyeSolution {
     pub converged: bool,
     /// The frames: `a_from_b` is `frames.child` in `frames.parent`.
     pub frames: FramePair,
+    /// The model check of the two halves of the recording (maximum likelihood only); when
+    /// they disagree, `covariance` includes their difference.
+    pub split: Option<SplitCheck>,
 }
 
 impl HandEyeSolution {
@@ -108,8 +112,23 @@ pub fn calibrate(
         Method::Mle => hold_unobservable(&used, &estimate, &judged.report, prior, params),
         Method::ClosedForm(_) => (estimate.refined.a_from_b, estimate.initial, true),
     };
-    let (covariance, observable_covariance, correlation_inflation) =
+    let (mut covariance, mut observable_covariance, correlation_inflation) =
         covariance_of(&judged.information, &judged.meat, &judged.report, prior);
+    let split = match params.method {
+        Method::Mle => split_check(
+            &used,
+            &a_from_b,
+            &estimate.refined.model.not_below_given(),
+            &judged.report.observable_basis,
+            params.kernel,
+            &params.lm,
+        ),
+        Method::ClosedForm(_) => None,
+    };
+    if let Some(s) = split.as_ref().filter(|s| s.disagree()) {
+        covariance = s.widened(&covariance);
+        observable_covariance = s.widened(&observable_covariance);
+    }
     let refined = estimate.refined;
     let variances = pair_variances(&used, &a_from_b, &refined.model);
     let counts = PairCounts {
@@ -132,6 +151,7 @@ pub fn calibrate(
         inliers: refined.inliers,
         converged,
         frames: frames.clone(),
+        split,
     })
 }
 
@@ -373,13 +393,20 @@ fn covariance_of(
 /// component along each unobservable translation direction (in frame a) removed, so that the
 /// held value is a stated default rather than noise.
 fn zero_unobservable_translation(initial: &Pose, report: &ObservabilityReport) -> Pose {
-    let mut t = initial.translation.vector;
+    let mut pose = *initial;
     for d in &report.unobservable {
-        let u: lidarcal_core::Vec3 = d.direction.fixed_rows::<3>(0).into();
-        if u.norm() > 0.5 {
-            let n_a = (initial.rotation * u).normalize();
-            t -= n_a * n_a.dot(&t);
+        let u = d.direction;
+        let ut: lidarcal_core::Vec3 = u.fixed_rows::<3>(0).into();
+        let n = ut.norm();
+        if n > 0.5 {
+            // Move along the whole direction (a coupled one turns as it moves), by the amount
+            // that zeroes the translation along its translation part, in frame a.
+            for _ in 0..2 {
+                let n_a = (pose.rotation * ut) / n;
+                let s = -n_a.dot(&pose.translation.vector) / n;
+                pose *= lidarcal_core::se3::exp(&(u * s));
+            }
         }
     }
-    Pose::from_parts(nalgebra::Translation3::from(t), initial.rotation)
+    pose
 }

@@ -1,6 +1,7 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+mod misfit;
 mod rivals;
 mod rounds;
 
@@ -252,6 +253,8 @@ pub fn calibrate_pair(
     };
     diagnostics.append(run.diagnostics);
     let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
+    misfit::check_explained(&pairs, &solution.a_from_b)?;
+    misfit::check_long_pairs(a, b, time.offset_s, &pairs, &solution.a_from_b, config)?;
     let increase = Mat6::from_fn(|r, c| {
         if time.variance_s2 > 0.0 {
             time.cross[r] * time.cross[c] / time.variance_s2
@@ -301,6 +304,12 @@ fn warn_about(
         if !(VARIANCE_FACTOR_PLAUSIBLE.0..=VARIANCE_FACTOR_PLAUSIBLE.1).contains(&variance_factor) {
             diagnostics.warn(1, format!("the residuals are {variance_factor:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
         }
+    }
+    if let Some(split) = solution.split.as_ref().filter(|s| s.disagree()) {
+        let d = &split.difference;
+        let rot = d.fixed_rows::<3>(3).norm().to_degrees();
+        let trans = d.fixed_rows::<3>(0).norm() * 100.0;
+        diagnostics.warn(1, format!("the model does not fit: the pairs before and after {:.1} s give extrinsics {rot:.2} deg / {trans:.1} cm apart, {:.1} times what their noise allows (Mahalanobis distance squared {:.0}, limit {:.1}); likely causes: a mount that moved during the recording, clocks that drift apart, one sensor's odometry drifting, or a trajectory in other frames than assumed (poses of sensor_from_world instead of world_from_sensor, other units). The stated uncertainty includes the difference", split.split_s, (split.mahalanobis_sq / split.threshold).sqrt(), split.mahalanobis_sq, split.threshold));
     }
     if matches!(time.status, TimeStatus::Given) {
         warn_if_offset_unmodelled(a, b, config, diagnostics);

@@ -1,0 +1,122 @@
+//! A model check for pairs that span several steps: their residuals against what the
+//! consecutive motions' noise could add up to.
+//!
+//! With one rigid extrinsic and the two trajectories in the frames assumed, a pair spanning `n`
+//! steps errs by at most about `sqrt(n)` times a step's error (a random walk; scan-to-map
+//! odometry errs less). Residuals many times that say that the two trajectories do not differ
+//! by a fixed extrinsic at all: one drifts against the other (its rotation grows relative to the
+//! other's), they are in other frames than assumed (`sensor_from_world` poses instead of
+//! `world_from_sensor`), or in other units. Consecutive pairs hide it (a step's drift is
+//! within its noise); long pairs accumulate it into a confident wrong answer. Such a run is
+//! refused with the causes.
+//!
+//! And for any pairs: when the extrinsic leaves a large part of the pairs' rotation
+//! unexplained (the residual a quarter of the rotation or more, on pairs that turn by several
+//! degrees), no extrinsic fits, and the estimate is noise.
+
+use super::rounds::pairs_at;
+use super::Track;
+use crate::config::Config;
+use crate::diagnostics::Diagnostics;
+use crate::error::PipelineError;
+use lidarcal_core::{MotionPair, Pose};
+use lidarcal_handeye::residual::{residual, PairData, XData};
+use lidarcal_sync::PairParams;
+
+/// Residuals of long pairs beyond this many times the random-walk bound of the consecutive
+/// pairs' residuals refuse the run.
+const MAX_RATIO: f64 = 5.0;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Pairs turning by at least this much are judged for the unexplained share [rad] (5 deg).
+const TURNING_RAD: f64 = 0.087;
+/// So many of them at least.
+const MIN_TURNING: usize = 10;
+/// The median share of a turning pair's rotation the extrinsic leaves unexplained, beyond
+/// which the run is refused.
+const MAX_UNEXPLAINED: f64 = 0.25;
+
+/// Refuse when the extrinsic `x` leaves much of the turning pairs' rotation unexplained.
+pub(crate) fn check_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), PipelineError> {
+    let xd = XData::new(x);
+    let shares: Vec<f64> = pairs
+        .iter()
+        .map(PairData::new)
+        .filter(|p| p.angle_a().min(p.angle_b()) >= TURNING_RAD)
+        .map(|p| residual(&p, &xd).fixed_rows::<3>(3).norm() / p.angle_a())
+        .collect();
+    if shares.len() < MIN_TURNING {
+        return Ok(());
+    }
+    let n = shares.len();
+    let share = median(shares);
+    if share > MAX_UNEXPLAINED {
+        return Err(PipelineError::Input(format!("the model does not fit: the extrinsic found leaves {:.0}% of the rotation of the {n} pairs that turn by more than {:.0} deg unexplained (median): no fixed extrinsic relates these two trajectories. Likely causes: one trajectory is in other frames than assumed (sensor_from_world poses instead of world_from_sensor), the files are of different runs or sensors, a clock offset beyond the search (time.max_offset_s), or one sensor's odometry failed", share * 100.0, TURNING_RAD.to_degrees())));
+    }
+    Ok(())
+}
+
+/// Median rotation [rad] and translation [m] residual norms and median span [s] of `pairs` at
+/// `x`.
+fn scale(pairs: &[MotionPair], x: &Pose) -> (f64, f64, f64) {
+    let xd = XData::new(x);
+    let r: Vec<_> = pairs
+        .iter()
+        .map(|p| residual(&PairData::new(p), &xd))
+        .collect();
+    (
+        median(r.iter().map(|r| r.fixed_rows::<3>(3).norm()).collect()),
+        median(r.iter().map(|r| r.fixed_rows::<3>(0).norm()).collect()),
+        median(pairs.iter().map(|p| p.t1_s - p.t0_s).collect()),
+    )
+}
+
+/// Refuse the run when the pairs' residuals at `x` exceed what the consecutive motions' noise
+/// could add up to (see the module); nothing to check for consecutive pairs.
+pub(crate) fn check_long_pairs(
+    a: &Track,
+    b: &Track,
+    offset_s: f64,
+    pairs: &[MotionPair],
+    x: &Pose,
+    config: &Config,
+) -> Result<(), PipelineError> {
+    if config.pairs.interval_s <= 0.0 || pairs.is_empty() {
+        return Ok(());
+    }
+    let consecutive_config = Config {
+        pairs: PairParams {
+            interval_s: 0.0,
+            ..config.pairs.clone()
+        },
+        ..config.clone()
+    };
+    let Ok(steps) = pairs_at(
+        a,
+        b,
+        offset_s,
+        &consecutive_config,
+        &mut Diagnostics::default(),
+    ) else {
+        return Ok(());
+    };
+    if steps.len() < 10 {
+        return Ok(());
+    }
+    let (rot1, trans1, span1) = scale(&steps, x);
+    let (rot, trans, span) = scale(pairs, x);
+    let n = (span / span1.max(1e-9)).max(1.0);
+    let bound = |step: f64| MAX_RATIO * n.sqrt() * step.max(1e-12);
+    let (over_rot, over_trans) = (rot / bound(rot1), trans / bound(trans1));
+    if over_rot > 1.0 || over_trans > 1.0 {
+        return Err(PipelineError::Input(format!("the model does not fit: pairs spanning {span:.2} s leave residuals of {:.3} deg / {:.1} mm (medians), {:.0} times what the consecutive motions' residuals ({:.4} deg / {:.2} mm) could add up to over {n:.0} steps; the trajectories do not differ by one fixed extrinsic: one drifts against the other, or one is in other frames than assumed (sensor_from_world poses instead of world_from_sensor) or other units, or the mount moved. Check the two files; --pair-interval 0 (consecutive motions) sees less of the drift but cannot remove it", rot.to_degrees(), trans * 1e3, (over_rot.max(over_trans)) * MAX_RATIO, rot1.to_degrees(), trans1 * 1e3)));
+    }
+    Ok(())
+}
