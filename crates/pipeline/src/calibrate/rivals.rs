@@ -5,7 +5,7 @@
 //! periodic test pattern or a motion of commensurate frequencies correlates as well one period
 //! off, where the motion pairs are misassociated. Each candidate (every rival peak and the
 //! configured offset) is refined by the rounds of the joint estimate and scored by its final
-//! residuals, rotation and translation both (a motion whose rotation repeats need not repeat
+//! residuals over every pair, rotation and translation both (a motion whose rotation repeats need not repeat
 //! its translation). When two candidates fit alike, the data cannot tell them apart: if they
 //! give the same extrinsic, the extrinsic is reported and the offset is not determined; if they
 //! do not, the run refuses and says what to give.
@@ -15,6 +15,7 @@ use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
 use crate::time::{Anchor, TimeStatus};
 use lidarcal_core::{se3, UNKNOWN_VARIANCE};
+use lidarcal_handeye::residual::{residual, PairData, XData};
 use lidarcal_sync::OffsetEstimate;
 
 /// Two candidates fit alike when both residuals of one are within this factor of the other's:
@@ -36,6 +37,22 @@ struct Fit {
     outcome: RoundsOutcome,
     rot: f64,
     trans: f64,
+}
+
+/// Root-mean-square rotation [rad] and translation [m] residuals of every pair at the
+/// candidate's estimate, the rejected ones included: at a misassociating offset the robust
+/// solve may reject the pairs that move and fit the still ones, which any extrinsic fits.
+fn rms_of_all(outcome: &RoundsOutcome) -> (f64, f64) {
+    let x = XData::new(&outcome.solution.a_from_b);
+    let n = outcome.pairs.len().max(1) as f64;
+    let (r2, t2) = outcome.pairs.iter().fold((0.0, 0.0), |(r2, t2), p| {
+        let r = residual(&PairData::new(p), &x);
+        (
+            r2 + r.fixed_rows::<3>(3).norm_squared(),
+            t2 + r.fixed_rows::<3>(0).norm_squared(),
+        )
+    });
+    ((r2 / n).sqrt(), (t2 / n).sqrt())
 }
 
 /// Refine every candidate peak and keep the one the hand-eye fits best (see the module).
@@ -70,8 +87,7 @@ pub(crate) fn choose_among_peaks(
         };
         match ctx.run(d, &anchor) {
             Ok(outcome) => {
-                let l = &outcome.solution.loop_final;
-                let (rot, trans) = (l.rmse_rot_rad, l.rmse_trans_m);
+                let (rot, trans) = rms_of_all(&outcome);
                 fits.push(Fit {
                     start_s: d,
                     outcome,
