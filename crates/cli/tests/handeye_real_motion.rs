@@ -396,6 +396,10 @@ fn a_clock_offset_is_estimated_or_named_when_fixed() {
         args.extend_from_slice(extra);
         let o = common::lidarcal(&args);
         assert!(o.status.success(), "{}", common::text(&o));
+        if let Ok(keep) = std::env::var("LIDARCAL_KEEP_OFFSET_CASE") {
+            std::fs::copy(&pa, format!("{keep}/a.tum")).unwrap();
+            std::fs::copy(&pb, format!("{keep}/b.tum")).unwrap();
+        }
         o
     };
     let warning = "a clock offset the association does not model";

@@ -146,6 +146,10 @@ pub struct CalibrationResult {
     /// The initial guess (where unobservable directions are held when no prior is given).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_guess: Option<PoseJson>,
+    /// The shortest span of the motion pairs [s] (0: consecutive poses), as given or chosen
+    /// from the data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair_interval_s: Option<f64>,
     /// What the run skipped, fixed or doubted (the summary's warnings), for a reader of the file.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
@@ -175,6 +179,7 @@ impl CalibrationResult {
             pairs: PairCounts::default(),
             loop_consistency: LoopConsistency::default(),
             initial_guess: None,
+            pair_interval_s: None,
             warnings: Vec::new(),
         }
     }

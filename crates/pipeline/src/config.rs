@@ -128,7 +128,10 @@ mod tests {
             "[pairs]\ninterval_s = 3.0\n[handeye.consensus]\nseed = 2\n",
         )
         .unwrap();
-        assert_eq!(c.pairs.interval_s, 3.0);
+        assert_eq!(
+            c.pairs.interval_s,
+            lidarcal_sync::PairInterval::Seconds(3.0)
+        );
         assert_eq!(c.handeye.consensus.seed, 2);
         assert_eq!(c.odometry, OdometryParams::default());
     }

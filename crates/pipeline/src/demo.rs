@@ -137,7 +137,7 @@ pub fn demo_config(pair_interval_s: f64) -> Config {
     Config {
         odometry: underground_odometry(),
         pairs: PairParams {
-            interval_s: pair_interval_s,
+            interval_s: lidarcal_sync::PairInterval::Seconds(pair_interval_s),
             step_errors: StepErrors::MapAnchored,
         },
         ..Default::default()

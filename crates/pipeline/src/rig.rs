@@ -470,7 +470,9 @@ fn result_of(
     let c = &p.calibration;
     let method = config.handeye.method.name();
     let Some(e) = joint else {
-        return to_result(&c.solution, &c.time, method, &c.diagnostics);
+        let mut res = to_result(&c.solution, &c.time, method, &c.diagnostics);
+        res.pair_interval_s = Some(c.pair_interval.seconds);
+        return res;
     };
     let block: Mat7 = e.block(k);
     let mut solution = c.solution.clone();
@@ -482,5 +484,6 @@ fn result_of(
     time.cross = Vec6::from_fn(|r, _| block[(r, 6)]);
     let mut res = to_result(&solution, &time, "joint", &c.diagnostics);
     res.method = format!("joint ({method} pairwise)");
+    res.pair_interval_s = Some(c.pair_interval.seconds);
     res
 }

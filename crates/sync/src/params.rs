@@ -121,14 +121,85 @@ impl AssociationParams {
     }
 }
 
+/// The shortest time a motion pair spans: chosen from the data, or given.
+///
+/// In a config file `interval_s = "auto"` or a number of seconds (`0`: consecutive poses).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum PairInterval {
+    /// Chosen from the reference's motion (see `lidarcal_pipeline::calibrate`).
+    #[default]
+    Auto,
+    /// This many seconds.
+    Seconds(f64),
+}
+
+impl PairInterval {
+    /// The given seconds, or `auto` when chosen from the data.
+    pub fn seconds(&self) -> Option<f64> {
+        match *self {
+            Self::Auto => None,
+            Self::Seconds(s) => Some(s),
+        }
+    }
+
+    /// From a command-line value: `auto` or a number of seconds.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        if text.trim() == "auto" {
+            return Ok(Self::Auto);
+        }
+        text.trim()
+            .parse::<f64>()
+            .map(Self::Seconds)
+            .map_err(|_| format!("expected `auto` or a number of seconds, got `{text}`"))
+    }
+}
+
+impl std::fmt::Display for PairInterval {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Auto => write!(f, "auto"),
+            Self::Seconds(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl Serialize for PairInterval {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match *self {
+            Self::Auto => s.serialize_str("auto"),
+            Self::Seconds(v) => s.serialize_f64(v),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for PairInterval {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Integer(i64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(v) => Ok(Self::Seconds(v)),
+            Raw::Integer(v) => Ok(Self::Seconds(v as f64)),
+            Raw::Text(t) if t == "auto" => Ok(Self::Auto),
+            Raw::Text(t) => Err(serde::de::Error::custom(format!(
+                "expected \"auto\" or a number of seconds, got \"{t}\""
+            ))),
+        }
+    }
+}
+
 /// How motion pairs are formed from two associated trajectories (the `pairs` section).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PairParams {
     /// Shortest time a pair spans [s]: one pair starts at every associated pose and ends at
     /// the first one this long after it (see [`crate::motion_pairs_spanning`]); 0 uses
-    /// consecutive poses.
-    pub interval_s: f64,
+    /// consecutive poses; `auto` (the default) chooses it from the motion.
+    pub interval_s: PairInterval,
     /// How the given step covariances relate over a pair spanning several steps.
     pub step_errors: StepErrors,
 }
@@ -136,7 +207,7 @@ pub struct PairParams {
 impl Default for PairParams {
     fn default() -> Self {
         Self {
-            interval_s: 0.0,
+            interval_s: PairInterval::Auto,
             step_errors: StepErrors::MapAnchored,
         }
     }
@@ -148,7 +219,10 @@ impl PairParams {
 
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
-        non_negative(Self::SECTION, "interval_s", self.interval_s)
+        match self.interval_s {
+            PairInterval::Auto => Ok(()),
+            PairInterval::Seconds(s) => non_negative(Self::SECTION, "interval_s", s),
+        }
     }
 }
 
@@ -253,7 +327,7 @@ mod tests {
             .to_string()
             .starts_with("association.max_dt_s: must be a positive"));
         let e = PairParams {
-            interval_s: -1.0,
+            interval_s: PairInterval::Seconds(-1.0),
             ..Default::default()
         }
         .validate()

@@ -202,6 +202,13 @@ fn print_rig(rig: &RigCalibration) {
         time.offset_s = r.time_offset_s;
         time.variance_s2 = r.time_offset_std_s.powi(2);
         println!("    clock offset     {}", time_text(&time));
+        match &p.calibration.pair_interval.reason {
+            Some(why) => println!("    pair interval    {why}"),
+            None => println!(
+                "    pair interval    {} s (given)",
+                p.calibration.pair_interval.seconds
+            ),
+        }
         for d in &r.observability.unobservable {
             println!("    NOT determined: {}: {}", d.label, d.reason);
         }

@@ -14,7 +14,7 @@ use lidarcal_io::TrajectoryFormat;
 use lidarcal_pipeline::calibrate::{calibrate_pair, read_prior, TrackFiles};
 use lidarcal_pipeline::result::to_result;
 use lidarcal_pipeline::{Config, Diagnostics, PipelineError};
-use lidarcal_sync::{AssociationParams, Matching, PairParams, StepErrors};
+use lidarcal_sync::{AssociationParams, Matching, PairInterval, PairParams, StepErrors};
 use std::path::PathBuf;
 
 fn handeye_default() -> HandEyeParams {
@@ -98,9 +98,11 @@ pub struct HandeyeArgs {
     pub max_rotation_std_deg: f64,
     /// Shortest time a motion pair spans [s]: with high-rate odometry, consecutive motions
     /// rotate too little to inform the extrinsic. One pair starts at every pose and ends at
-    /// the first pose this long after it; 0 uses consecutive poses (pairs.interval_s).
-    #[arg(long, default_value_t = pairs_default().interval_s)]
-    pub pair_interval: f64,
+    /// the first pose this long after it; 0 uses consecutive poses; `auto` (the default)
+    /// chooses the shortest span over which a turns by a median 20 deg, at most 5 s and a 20th
+    /// of the recording, and prints it (pairs.interval_s).
+    #[arg(long, default_value_t = pairs_default().interval_s, value_parser = PairInterval::parse)]
+    pub pair_interval: PairInterval,
     /// How the odometry's step errors relate when a pair spans several steps: `map`
     /// (scan-to-map odometry such as `lidarcal odometry` or KISS-ICP: errors do not add up
     /// over short spans) or `steps` (scan-to-scan: covariances compound) (pairs.step_errors).
@@ -195,15 +197,13 @@ fn config_of(args: &HandeyeArgs, matches: &ArgMatches) -> Result<Config> {
         ),
         ("max_dt", &mut config.association.max_dt_s, args.max_dt),
         ("max_gap", &mut config.association.max_gap_s, args.max_gap),
-        (
-            "pair_interval",
-            &mut config.pairs.interval_s,
-            args.pair_interval,
-        ),
     ] {
         if given(id) {
             *field = value;
         }
+    }
+    if given("pair_interval") {
+        config.pairs.interval_s = args.pair_interval;
     }
     if let Some(d) = args.time_offset {
         config.association.time_offset_s = d;
@@ -265,12 +265,13 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     })?;
     diagnostics.append(out.diagnostics.clone());
     super::print_warnings(&diagnostics);
-    let result = to_result(
+    let mut result = to_result(
         &out.solution,
         &out.time,
         config.handeye.method.name(),
         &diagnostics,
     );
+    result.pair_interval_s = Some(out.pair_interval.seconds);
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }
@@ -285,6 +286,9 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
             args.prior.is_some(),
             &out.time,
         );
+        if let Some(why) = &out.pair_interval.reason {
+            println!("  pair interval     {why}");
+        }
     }
     Ok(())
 }

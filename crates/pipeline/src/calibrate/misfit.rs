@@ -88,12 +88,12 @@ pub(crate) fn check_long_pairs(
     x: &Pose,
     config: &Config,
 ) -> Result<(), PipelineError> {
-    if config.pairs.interval_s <= 0.0 || pairs.is_empty() {
+    if config.pairs.interval_s.seconds().unwrap_or(0.0) <= 0.0 || pairs.is_empty() {
         return Ok(());
     }
     let consecutive_config = Config {
         pairs: PairParams {
-            interval_s: 0.0,
+            interval_s: lidarcal_sync::PairInterval::Seconds(0.0),
             ..config.pairs.clone()
         },
         ..config.clone()

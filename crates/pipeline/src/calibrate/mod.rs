@@ -1,6 +1,7 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+pub mod interval;
 mod misfit;
 mod rivals;
 mod rounds;
@@ -15,7 +16,7 @@ use lidarcal_io::covariance::{read_covariances, StampedCovariance};
 use lidarcal_io::{read_trajectory, TrajectoryFormat};
 use lidarcal_sync::{
     angular_speed_offset, associate, motion_pairs_spanning, AssociationParams, CovarianceTable,
-    OffsetEstimate, PairParams,
+    OffsetEstimate, PairInterval, PairParams,
 };
 use rounds::{pairs_at, Rounds, RoundsOutcome};
 use std::path::{Path, PathBuf};
@@ -146,7 +147,8 @@ fn steps_of(
     Ok(Some(table))
 }
 
-/// Motion pairs of two tracks: associated in time, spanning at least `pairs.interval_s`.
+/// Motion pairs of two tracks: associated in time, spanning at least `pairs.interval_s`
+/// (`auto` is resolved by [`calibrate_pair`]; here it means consecutive poses).
 pub fn motion_pairs_of(
     a: &Track,
     b: &Track,
@@ -190,7 +192,7 @@ pub fn motion_pairs_of(
         &assoc,
         (ta, cov_a.as_ref()),
         (tb, cov_b.as_ref()),
-        pairs.interval_s,
+        pairs.interval_s.seconds().unwrap_or(0.0),
     ))
 }
 
@@ -204,6 +206,8 @@ pub struct PairCalibration {
     pub time: TimeEstimate,
     /// Motion pairs built (in the last round).
     pub pairs: usize,
+    /// The span of the pairs, and how it was chosen.
+    pub pair_interval: interval::ChosenInterval,
     /// What was skipped or fixed on the way.
     pub diagnostics: Diagnostics,
 }
@@ -225,32 +229,46 @@ pub fn calibrate_pair(
 ) -> Result<PairCalibration, PipelineError> {
     config.validate_calibration()?;
     let mut diagnostics = Diagnostics::default();
-    let run = if config.time.estimate {
-        let (d, coarse) = starting_offset(a.named(), b.named(), config, &mut diagnostics)?;
-        let ctx = Rounds {
-            a,
-            b,
-            frames,
-            prior,
-            config,
-            coarse: coarse.as_ref(),
-        };
-        match coarse.as_ref().filter(|c| has_rivals(c, config)) {
-            Some(c) => rivals::choose_among_peaks(&ctx, c, &mut diagnostics)?,
-            None => ctx.run(d, &Anchor::of_coarse(coarse.as_ref(), config))?,
+    let (d, coarse) = if config.time.estimate {
+        starting_offset(a.named(), b.named(), config, &mut diagnostics)?
+    } else {
+        (config.association.time_offset_s, None)
+    };
+    // Each candidate span (one unless `pairs.interval_s = "auto"`) runs the whole estimate;
+    // the most certain wins (see `interval`): judged at the converged offset, since at the
+    // coarse one the shortest pairs suffer most from the offset's error.
+    let spans = interval::candidates(&a.trajectory, config.pairs.interval_s);
+    let mut tried = Vec::new();
+    let mut runs = Vec::new();
+    let mut first_error = None;
+    for &(t, median) in &spans {
+        let c = with_interval(config, t);
+        let mut here = Diagnostics::default();
+        match run_at(a, b, frames, prior, &c, d, coarse.as_ref(), &mut here) {
+            Ok(mut run) => {
+                tried.push((t, median, interval::score(&run.solution.covariance)));
+                here.append(std::mem::take(&mut run.diagnostics));
+                run.diagnostics = here;
+                runs.push((c, run));
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    let Some(best) = (0..tried.len()).min_by(|&i, &j| tried[i].2.total_cmp(&tried[j].2)) else {
+        return Err(first_error.expect("a span was tried"));
+    };
+    let pair_interval = if spans.len() == 1 {
+        interval::ChosenInterval {
+            seconds: spans[0].0,
+            reason: spans[0].1.is_finite().then(|| format!("pairs span consecutive poses (median turn {:.1} deg), chosen from the data: they turn by enough already", spans[0].1.to_degrees())),
         }
     } else {
-        let d = config.association.time_offset_s;
-        let mut here = Diagnostics::default();
-        let pairs = pairs_at(a, b, d, config, &mut here)?;
-        let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
-        RoundsOutcome {
-            solution,
-            time: TimeEstimate::given(d),
-            pairs,
-            diagnostics: here,
-        }
+        interval::chosen(&tried, best)
     };
+    let (resolved, run) = runs.swap_remove(best);
+    let config = &resolved;
     diagnostics.append(run.diagnostics);
     let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
     misfit::check_explained(&pairs, &solution.a_from_b)?;
@@ -269,8 +287,58 @@ pub fn calibrate_pair(
         solution,
         time,
         pairs: pairs.len(),
+        pair_interval,
         diagnostics,
     })
+}
+
+/// `config` with the pairs spanning `seconds`.
+fn with_interval(config: &Config, seconds: f64) -> Config {
+    Config {
+        pairs: PairParams {
+            interval_s: PairInterval::Seconds(seconds),
+            ..config.pairs.clone()
+        },
+        ..config.clone()
+    }
+}
+
+/// The estimate with `config`'s pair span from the starting offset `d`: the rounds (among
+/// rival peaks when the coarse search found them), or one solve at a given offset.
+#[allow(clippy::too_many_arguments)]
+fn run_at(
+    a: &Track,
+    b: &Track,
+    frames: &FramePair,
+    prior: Option<&Prior>,
+    config: &Config,
+    d: f64,
+    coarse: Option<&OffsetEstimate>,
+    diagnostics: &mut Diagnostics,
+) -> Result<RoundsOutcome, PipelineError> {
+    if !config.time.estimate {
+        let mut here = Diagnostics::default();
+        let pairs = pairs_at(a, b, d, config, &mut here)?;
+        let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
+        return Ok(RoundsOutcome {
+            solution,
+            time: TimeEstimate::given(d),
+            pairs,
+            diagnostics: here,
+        });
+    }
+    let ctx = Rounds {
+        a,
+        b,
+        frames,
+        prior,
+        config,
+        coarse,
+    };
+    match coarse.filter(|c| has_rivals(c, config)) {
+        Some(c) => rivals::choose_among_peaks(&ctx, c, diagnostics),
+        None => ctx.run(d, &Anchor::of_coarse(coarse, config)),
+    }
 }
 
 /// Whether the coarse search found other peaks that correlate nearly as well (a repeating
