@@ -9,7 +9,8 @@
 //! noise level, fast spins and half turns, periodic slaloms, clock offsets from milliseconds to
 //! minutes, stop-and-go, and broken models (b's poses inverted, b in millimetres, a mount that
 //! moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
-//! `LIDARCAL_TRAP_FAMILY=name`. The table of every run is printed (`--nocapture`).
+//! `LIDARCAL_TRAP_FAMILY=name`. The table of every run is printed (`--nocapture`);
+//! `LIDARCAL_TRAP_Z=1` also prints each run's z-scores (x y z rx ry rz in the parent frame).
 
 mod common;
 
@@ -381,6 +382,15 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
         }
     }
     let flags = r.observability.unobservable.len();
+    if std::env::var("LIDARCAL_TRAP_Z").is_ok() {
+        let z: Vec<String> = (0..6)
+            .map(|k| {
+                let err = if k < 3 { dt[k] } else { dr[k - 3] };
+                format!("{:+.2}", err / r.covariance_ros[k][k].max(1e-300).sqrt())
+            })
+            .collect();
+        println!("Z {} {}", fam.name, z.join(" "));
+    }
     if bad.is_empty() {
         Verdict::Fine(format!(
             "worst {worst:.1} sigma, {flags} flagged, {} warnings",
