@@ -95,7 +95,11 @@ def run(seed, args):
             cmd = [BIN, "calibrate", "--config", cfg, "--out", os.path.join(out, "res"), "--quiet"]
             for l in truth["lidars"]:
                 cmd += ["--lidar", f"{l['name']}={os.path.join(sim, l['scans'])}"]
-            subprocess.run(cmd, check=True, capture_output=True, text=True)
+            done = subprocess.run(cmd, capture_output=True, text=True)
+            if done.returncode != 0:
+                # A refusal is a result too: say what it said, and go on with the next seed.
+                print(f"  {seed} calibrate refused (exit {done.returncode}): {done.stderr.strip()[-1500:]}", flush=True)
+                return []
             res = os.path.join(out, "res")
         truth = {l["name"]: l["extrinsic"] for l in json.load(open(os.path.join(sim, "truth.json")))["lidars"]}
         all_ = json.load(open(os.path.join(res, "results.json")))

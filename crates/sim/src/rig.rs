@@ -108,7 +108,14 @@ impl Motion<'_> {
         let v = self.speed_mps;
         match self.profile {
             Profile::Legged => (2.0 + v * t, (0.8f64).min(free) * (0.25 * t).sin()),
-            Profile::Wheeled => (2.0 + v * t, (1.0f64).min(free) * (0.2 * t).sin()),
+            // Two incommensurate weaves, as a driver steers: one sinusoid would repeat every
+            // 31 s and mirror itself every half period, which a lidar turned by 180 deg fits
+            // as well (the calibration rightly refuses such a recording, see
+            // `lidarcal_pipeline::calibrate` on repeating motion).
+            Profile::Wheeled => (
+                2.0 + v * t,
+                (1.0f64).min(free) * (0.65 * (0.2 * t).sin() + 0.35 * (0.53 * t + 1.1).sin()),
+            ),
             Profile::Handheld => (2.0 + v * t, (0.5f64).min(free) * (0.3 * t).sin()),
             Profile::Figure8Ramp => {
                 // A lemniscate riding on the forward motion; the forward speed stays positive.
