@@ -146,6 +146,9 @@ def main():
                   f"   {','.join(r['undetermined'])}",
                   flush=True)
     n = len(allrows)
+    if n == 0:
+        print("no seed gave a result")
+        return
     rms = lambda k: math.sqrt(sum(r[k] ** 2 for r in allrows) / n)
     med = lambda k: sorted(r[k] for r in allrows)[n // 2]
     mean = lambda k: sum(r[k] for r in allrows) / n
