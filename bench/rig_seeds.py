@@ -4,12 +4,17 @@ extrinsic's error against the truth, the clock offset's error, and the 7-dimensi
 truth under the stated covariance (x y z rx ry rz dt), for the joint estimate and for the pairwise
 one against the reference; plus the loop error of the pairwise estimates.
 
-  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W]
+  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--keep DIR]
+  bench/rig_seeds.py --seeds A-B --from DIR
+
 
 Without --profile it runs `lidarcal demo --seed N` (60 s, legged, the demo's rig). With it,
 `lidarcal simulate` then `lidarcal calibrate` on the scan folders with the demo's config
 (underground odometry voxels, 3 s pairs). LIDARCAL_BIN picks the binary (default
-target/release/lidarcal; copy it elsewhere if you rebuild meanwhile).
+target/release/lidarcal; copy it elsewhere if you rebuild meanwhile). --keep DIR keeps each
+seed's output in DIR/seed_N; --from DIR calibrates again from the trajectories and covariance
+files kept there with the config kept there (seconds per seed instead of the odometry's
+minutes: for changes after odometry).
 """
 import argparse
 import json
@@ -77,9 +82,35 @@ def nees(r, t):
     return sum(a * b for a, b in zip(v, solve(r["covariance_with_time"], v)))
 
 
+def recalibrate(seed, kept, out):
+    """`lidarcal calibrate` on the trajectories kept in kept/seed_N; returns the results dir."""
+    src = os.path.join(kept, f"seed_{seed}")
+    truth = json.load(open(os.path.join(src, "sim", "truth.json")))
+    if os.path.isdir(os.path.join(src, "res")):  # a --profile run keeps calibrate's DIR there
+        src = os.path.join(src, "res")
+    cmd = [BIN, "calibrate", "--config", os.path.join(src, "config.toml"), "--out",
+           os.path.join(out, "res"), "--quiet"]
+    for l in truth["lidars"]:
+        name = l["name"]
+        cmd += ["--lidar", f"{name}={os.path.join(src, name + '.tum')}",
+                "--cov", f"{name}={os.path.join(src, name + '.cov')}"]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        print(f"  {seed} calibrate refused (exit {done.returncode}): {done.stderr.strip()[-1500:]}", flush=True)
+        return None
+    return os.path.join(out, "res")
+
+
 def run(seed, args):
-    with tempfile.TemporaryDirectory() as out:
-        if args.profile is None:
+    with tempfile.TemporaryDirectory() as scratch:
+        out = os.path.join(args.keep, f"seed_{seed}") if args.keep else scratch
+        os.makedirs(out, exist_ok=True)
+        if args.from_:
+            sim = os.path.join(args.from_, f"seed_{seed}", "sim")
+            res = recalibrate(seed, args.from_, scratch)
+            if res is None:
+                return []
+        elif args.profile is None:
             subprocess.run([BIN, "demo", "--seed", str(seed), "--out", out, "--quiet"],
                            check=True, capture_output=True, text=True)
             sim = os.path.join(out, "sim")
@@ -132,9 +163,13 @@ def main():
     ap.add_argument("--profile")
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--world", default="tunnel")
+    ap.add_argument("--keep", help="keep each seed's output in KEEP/seed_N")
+    ap.add_argument("--from", dest="from_", help="calibrate again from what --keep kept there")
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split("-"))
     what = "demo (60 s legged)" if args.profile is None else f"{args.profile}, {args.duration} s, {args.world}"
+    if args.from_:
+        what = f"calibrated again from {args.from_}"
     print(f"# {what}; seeds {a}-{b}")
     print("seed lidar     rot deg    cm   offset err ms (std)   NEES7 joint / pairwise   z x y z rx ry rz dt   undetermined")
     allrows = []

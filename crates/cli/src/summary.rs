@@ -146,8 +146,10 @@ pub fn print_summary(
                 let held = n_a.dot(&sol.a_from_b.translation.vector);
                 if prior_given {
                     println!("      held at {held:.4} m along it, the prior's value");
-                } else {
+                } else if u.direction.fixed_rows::<3>(3).norm() < 0.05 {
                     println!("      held at {held:.4} m along it (no prior: zero); give --prior result.json with a measured value");
+                } else {
+                    println!("      held at {held:.4} m along it (no prior: the initial estimate's value, meaningless; it turns with the rotation it is coupled to); give --prior result.json with a measured value");
                 }
             }
         }

@@ -190,7 +190,7 @@ fn a_simulated_run_calibrates_from_its_bag_exactly_as_from_its_folders() {
     let cfg = dir.path().join("calib.toml");
     std::fs::write(
         &cfg,
-        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 2.0\nstep_errors = \"map\"\n",
+        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.3\nstep_errors = \"map\"\n",
     )
     .unwrap();
     let names = ["lidar_a", "lidar_b", "lidar_c"];
@@ -309,7 +309,7 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
     let cfg = dir.path().join("calib.toml");
     std::fs::write(
         &cfg,
-        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 3.0\nstep_errors = \"map\"\n",
+        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.75\nstep_errors = \"map\"\n",
     )
     .unwrap();
     let z_of = |tag: &str, extra: &[&str]| -> Vec<f64> {

@@ -295,7 +295,7 @@ fn a_wheeled_robot_in_the_hall_gets_an_honest_answer_about_height() {
         "--cov-b",
         s(&p("lidar_b.cov")),
         "--pair-interval",
-        "4",
+        "1.5",
         "--json",
     ]);
     assert!(o.status.success(), "{}", text(&o));

@@ -7,8 +7,9 @@
 //! The families are motions a calibration tool meets or is tricked by: straight lines, circles,
 //! screws, planar and single-axis rotation, pure rotation and pure translation, motion at the
 //! noise level, fast spins and half turns, periodic slaloms, clock offsets from milliseconds to
-//! minutes, stop-and-go, and broken models (b's poses inverted, b in millimetres, a mount that
-//! moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
+//! minutes, stop-and-go, pitch and yaw only, a short recording, b noisier than a or slower,
+//! noise about each pose instead of a random walk (as from a motion capture), and broken models
+//! (b's poses inverted, b in millimetres, a mount that moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
 //! `LIDARCAL_TRAP_FAMILY=name`. The table of every run is printed (`--nocapture`);
 //! `LIDARCAL_TRAP_Z=1` also prints each run's z-scores (x y z rx ry rz in the parent frame).
 
@@ -38,10 +39,24 @@ struct Family {
     /// Per-step noise: rotation [deg], translation [m].
     rot_deg: f64,
     trans_m: f64,
+    /// How the noise enters: a random walk of the steps (odometry) or about each pose.
+    noise: Noise,
+    /// b's noise over a's (1: alike).
+    b_noise: f64,
+    /// b's own rate [Hz] (None: a's).
+    b_rate_hz: Option<f64>,
     /// b's clock offset: b's stamp t was taken at t - d on a's clock [s].
     offset_s: f64,
     /// What else is wrong with b's file.
     damage: Damage,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Noise {
+    /// Each step's error independent: poses drift as a random walk (an odometry).
+    Walk,
+    /// Each pose's error independent about the truth (a motion capture, a localisation).
+    PerPose,
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -121,6 +136,16 @@ fn single_axis(t: f64) -> Pose {
     let angle = 1.2 * (TAU * 0.07 * t).sin() + 0.4 * (TAU * 0.19 * t).sin();
     Pose::from_parts(p, so3::exp(&(axis * angle)))
 }
+fn two_axis(t: f64) -> Pose {
+    // Pitch and yaw only (a pan-tilt head on a moving base), translation in 3-D.
+    let p = pose_at(MotionProfile::Smooth6Dof, t).translation;
+    let pitch = 0.5 * (TAU * 0.09 * t).sin();
+    let yaw_angle = 1.0 * (TAU * 0.05 * t).sin() + 0.3 * (TAU * 0.17 * t).cos();
+    Pose::from_parts(
+        p,
+        so3::exp(&yaw(yaw_angle)) * so3::exp(&Vec3::new(0.0, pitch, 0.0)),
+    )
+}
 fn pure_rotation(t: f64) -> Pose {
     Pose::from_parts(
         Translation3::identity(),
@@ -184,6 +209,9 @@ fn families() -> Vec<Family> {
         trans_m: 0.005,
         offset_s: 0.0,
         damage: Damage::None,
+        noise: Noise::Walk,
+        b_noise: 1.0,
+        b_rate_hz: None,
     };
     let f = |name, motion: fn(f64) -> Pose| Family {
         name,
@@ -252,6 +280,31 @@ fn families() -> Vec<Family> {
             damage: Damage::Outliers,
             ..f("outliers", smooth)
         },
+        Family {
+            noise: Noise::PerPose,
+            rot_deg: 0.03,
+            trans_m: 0.01,
+            ..f("per-pose", smooth)
+        },
+        Family {
+            noise: Noise::PerPose,
+            rot_deg: 0.03,
+            trans_m: 0.01,
+            ..f("straight-per-pose", straight)
+        },
+        Family {
+            b_noise: 4.0,
+            ..f("noisy-b", smooth)
+        },
+        Family {
+            b_rate_hz: Some(4.0),
+            ..f("slow-b", smooth)
+        },
+        Family {
+            duration_s: 20.0,
+            ..f("short", smooth)
+        },
+        f("two-axis", two_axis),
     ]
 }
 
@@ -280,45 +333,66 @@ fn make(fam: &Family, seed: u64) -> (Trajectory, Trajectory) {
         Translation3::new(0.03, -0.04, 0.0),
         so3::exp(&Vec3::new(0.0, 3f64.to_radians(), 0.0)),
     );
-    let x_at = |k: usize| {
-        if fam.damage == Damage::MountMoved && k >= n / 2 {
+    let half = fam.duration_s / 2.0;
+    let x_at = |t: f64| {
+        if fam.damage == Damage::MountMoved && t >= half - 1e-9 {
             x * moved
         } else {
             x
         }
     };
+    let b_rate = fam.b_rate_hz.unwrap_or(fam.rate_hz);
+    let nb = (fam.duration_s * b_rate) as usize;
     // b is sampled at true times t_k - d (its stamps t_k on its own clock).
     let true_a = |k: usize| (fam.motion)(k as f64 / fam.rate_hz);
-    let true_b = |k: usize| (fam.motion)(k as f64 / fam.rate_hz - fam.offset_s) * x_at(k);
+    let true_b = |k: usize| {
+        let t = k as f64 / b_rate;
+        (fam.motion)(t - fam.offset_s) * x_at(t)
+    };
     let (rot, trans) = (fam.rot_deg.to_radians(), fam.trans_m);
+    let (rot_b, trans_b) = (rot * fam.b_noise, trans * fam.b_noise);
     let mut a = Vec::with_capacity(n);
-    let mut b = Vec::with_capacity(n);
+    let mut b = Vec::with_capacity(nb);
     let (mut ma, mut mb) = (true_a(0), true_b(0));
-    for k in 0..n {
-        if k > 0 {
-            let sa = true_a(k - 1).inverse() * true_a(k);
-            let mut sb = true_b(k - 1).inverse() * true_b(k);
-            if fam.damage == Damage::Outliers && k % 10 == 3 {
-                sb *= pose(0.2, 0.0, 0.0, Vec3::new(0.0, 0.0, 5f64.to_radians()));
+    // a's draws, then b's, at every index: the order of the draws does not depend on rates.
+    for k in 0..n.max(nb) {
+        if k < n {
+            match fam.noise {
+                Noise::Walk if k > 0 => {
+                    let sa = true_a(k - 1).inverse() * true_a(k);
+                    ma *= noisy(&sa, &mut rng, rot, trans);
+                }
+                Noise::Walk => {}
+                Noise::PerPose => ma = noisy(&true_a(k), &mut rng, rot, trans),
             }
-            ma *= noisy(&sa, &mut rng, rot, trans);
-            mb *= noisy(&sb, &mut rng, rot, trans);
+            a.push(StampedPose {
+                t_s: t0 + k as f64 / fam.rate_hz,
+                world_from_sensor: ma,
+            });
         }
-        let t = t0 + k as f64 / fam.rate_hz;
-        a.push(StampedPose {
-            t_s: t,
-            world_from_sensor: ma,
-        });
-        let mut written = mb;
-        match fam.damage {
-            Damage::Inverted => written = mb.inverse(),
-            Damage::Millimetres => written.translation.vector *= 1000.0,
-            _ => {}
+        if k < nb {
+            match fam.noise {
+                Noise::Walk if k > 0 => {
+                    let mut sb = true_b(k - 1).inverse() * true_b(k);
+                    if fam.damage == Damage::Outliers && k % 10 == 3 {
+                        sb *= pose(0.2, 0.0, 0.0, Vec3::new(0.0, 0.0, 5f64.to_radians()));
+                    }
+                    mb *= noisy(&sb, &mut rng, rot_b, trans_b);
+                }
+                Noise::Walk => {}
+                Noise::PerPose => mb = noisy(&true_b(k), &mut rng, rot_b, trans_b),
+            }
+            let mut written = mb;
+            match fam.damage {
+                Damage::Inverted => written = mb.inverse(),
+                Damage::Millimetres => written.translation.vector *= 1000.0,
+                _ => {}
+            }
+            b.push(StampedPose {
+                t_s: t0 + k as f64 / b_rate,
+                world_from_sensor: written,
+            });
         }
-        b.push(StampedPose {
-            t_s: t,
-            world_from_sensor: written,
-        });
     }
     (Trajectory { poses: a }, Trajectory { poses: b })
 }

@@ -17,7 +17,7 @@ use crate::robust::Refined;
 use crate::select::{select_pairs, Selection};
 use crate::split::{split_check, SplitCheck};
 use lidarcal_core::result::{LoopStats, PairCounts};
-use lidarcal_core::{Extrinsic, FramePair, Mat6, MotionPair, Pose};
+use lidarcal_core::{Extrinsic, FramePair, Mat6, MotionPair, Pose, Vec6};
 use nalgebra::DMatrix;
 
 /// Variance given to a direction the data do not determine (and no prior covers) [m^2 or
@@ -208,7 +208,7 @@ fn closed_form(
 /// directions they determine.
 struct Judged {
     information: Mat6,
-    meat: Mat6,
+    meat: crate::serial::Meat,
     report: ObservabilityReport,
 }
 
@@ -361,7 +361,7 @@ fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refin
 /// unobservable directions. Also returns the largest std ratio of sandwich to model.
 fn covariance_of(
     information: &Mat6,
-    meat: &Mat6,
+    meat: &crate::serial::Meat,
     report: &ObservabilityReport,
     prior: Option<&Prior>,
 ) -> (Mat6, Mat6, f64) {
@@ -375,9 +375,9 @@ fn covariance_of(
         .unwrap_or_else(|| DMatrix::zeros(p.ncols(), p.ncols()));
     let to_mat6 = |m: DMatrix<f64>| Mat6::from_fn(|r, c| m[(r, c)]);
     let cov = to_mat6(p * &inv * p.transpose());
-    let m = DMatrix::from_column_slice(6, 6, meat.as_slice());
+    let m = DMatrix::from_column_slice(6, 6, meat.m.as_slice());
     let sandwich = to_mat6(p * &inv * (p.transpose() * m * p) * &inv * p.transpose());
-    let (mut cov, inflation) = crate::serial::at_least(&cov, &sandwich);
+    let (mut cov, inflation) = crate::serial::at_least(&cov, &sandwich, meat.alike);
     let observable = cov;
     for d in &report.unobservable {
         let u = d.direction;
@@ -392,21 +392,41 @@ fn covariance_of(
 /// Without a prior, an unobservable translation is held at zero: the initial guess has its
 /// component along each unobservable translation direction (in frame a) removed, so that the
 /// held value is a stated default rather than noise.
+/// A direction whose rotation part is larger than this (per unit length) is a coupled one.
+const COUPLED_ROTATION: f64 = 0.05;
+
 fn zero_unobservable_translation(initial: &Pose, report: &ObservabilityReport) -> Pose {
+    // The translation directions: moving along one changes the translation along the others
+    // (they need not be orthogonal), so the amounts are solved jointly. A coupled direction
+    // (a rotation with its lever arm) is left where it is: zeroing a translation of metres
+    // along it would turn the extrinsic by radians.
+    let dirs: Vec<(Vec6, lidarcal_core::Vec3)> = report
+        .unobservable
+        .iter()
+        .map(|d| (d.direction, d.direction.fixed_rows::<3>(0).into_owned()))
+        .filter(|(u, ut)| ut.norm() > 0.5 && u.fixed_rows::<3>(3).norm() < COUPLED_ROTATION)
+        .collect();
     let mut pose = *initial;
-    for d in &report.unobservable {
-        let u = d.direction;
-        let ut: lidarcal_core::Vec3 = u.fixed_rows::<3>(0).into();
-        let n = ut.norm();
-        if n > 0.5 {
-            // Move along the whole direction (a coupled one turns as it moves), by the amount
-            // that zeroes the translation along its translation part, in frame a.
-            for _ in 0..2 {
-                let n_a = (pose.rotation * ut) / n;
-                let s = -n_a.dot(&pose.translation.vector) / n;
-                pose *= lidarcal_core::se3::exp(&(u * s));
-            }
-        }
+    if dirs.is_empty() {
+        return pose;
+    }
+    for _ in 0..3 {
+        // Translation along each direction's translation part (in frame a), and how a move
+        // along each direction changes it (right perturbation: t += R u_t s).
+        let r = pose.rotation;
+        let normals: Vec<lidarcal_core::Vec3> =
+            dirs.iter().map(|(_, ut)| (r * ut) / ut.norm()).collect();
+        let b = DMatrix::from_fn(dirs.len(), 1, |k, _| {
+            -normals[k].dot(&pose.translation.vector)
+        });
+        let j = DMatrix::from_fn(dirs.len(), dirs.len(), |k, m| {
+            normals[k].dot(&(r * dirs[m].1))
+        });
+        let Ok(s) = j.svd(true, true).solve(&b, 1e-9) else {
+            break;
+        };
+        let step: Vec6 = dirs.iter().zip(s.iter()).map(|((u, _), s)| u * *s).sum();
+        pose *= lidarcal_core::se3::exp(&step);
     }
     pose
 }

@@ -143,8 +143,9 @@ fn half(
     let inv = (basis.transpose() * info * basis).cholesky()?.inverse();
     let full = basis * &inv * basis.transpose();
     let cov = Mat6::from_fn(|r, c| full[(r, c)]);
-    let meat = DMatrix::from_column_slice(6, 6, hac_meat(pairs, &w, &xh, kernel).as_slice());
-    let sandwich = basis * &inv * (basis.transpose() * meat * basis) * &inv * basis.transpose();
-    let (cov, _) = at_least(&cov, &Mat6::from_fn(|r, c| sandwich[(r, c)]));
+    let meat = hac_meat(pairs, &w, &xh, kernel);
+    let m = DMatrix::from_column_slice(6, 6, meat.m.as_slice());
+    let sandwich = basis * &inv * (basis.transpose() * m * basis) * &inv * basis.transpose();
+    let (cov, _) = at_least(&cov, &Mat6::from_fn(|r, c| sandwich[(r, c)]), meat.alike);
     Some((xh, cov))
 }

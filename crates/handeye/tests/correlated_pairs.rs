@@ -127,7 +127,7 @@ fn a_given_drift_is_sized_from_the_residuals_and_improves_the_estimate() {
         Vec6::new(0.008, 0.003, 0.005, 0.001, 0.003, 0.002),
         Vec6::new(0.001, 0.003, 0.002, 0.0008, 0.0003, 0.0005),
     );
-    let trials = 10;
+    let trials = 30;
     let (mut sq_err, mut sq_err_without, mut std_sum) =
         (Vec6::zeros(), Vec6::zeros(), Vec6::zeros());
     let mut factors = Vec::new();

@@ -6,12 +6,11 @@ use lidarcal_core::{se3, Pose, Trajectory};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// Run the `lidarcal` binary.
+/// Run the `lidarcal` binary (`LIDARCAL_BIN` names another, for a long sweep beside a rebuild).
 pub fn lidarcal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lidarcal"))
-        .args(args)
-        .output()
-        .expect("run lidarcal")
+    let bin =
+        std::env::var("LIDARCAL_BIN").unwrap_or_else(|_| env!("CARGO_BIN_EXE_lidarcal").into());
+    Command::new(bin).args(args).output().expect("run lidarcal")
 }
 
 /// Stdout and stderr of a run.

@@ -25,6 +25,11 @@ pub const TARGET_ROTATION_DEG: f64 = 20.0;
 pub const MAX_INTERVAL_S: f64 = 5.0;
 /// The recording holds at least this many intervals.
 pub const MIN_SPANS: f64 = 20.0;
+/// A given interval must fit this many times into the recording: overlapping pairs' covariance
+/// (the HAC sandwich) rests on about a third of the recording's length over the span in
+/// independent stretches, and with fewer than a handful it understates the error at random
+/// (measured: 3 s pairs over 20 s, one seed in 20 at 4.7 sigma).
+pub const MIN_GIVEN_SPANS: f64 = 15.0;
 /// The spans tried [s] (0: consecutive poses).
 const CANDIDATES_S: [f64; 12] = [0.0, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0];
 /// Starting poses sampled per span.
@@ -64,6 +69,27 @@ fn median_rotation(traj: &Trajectory, span_s: f64) -> Option<f64> {
     }
     angles.sort_by(f64::total_cmp);
     Some(angles[angles.len() / 2])
+}
+
+/// Refuse a given interval too long for the recording `a` (see [`MIN_GIVEN_SPANS`]), naming
+/// the longest that fits.
+pub fn check_given(a: &Trajectory, configured: PairInterval) -> Result<(), String> {
+    let (Some(s), Some(first), Some(last)) =
+        (configured.seconds(), a.poses.first(), a.poses.last())
+    else {
+        return Ok(());
+    };
+    let length = last.t_s - first.t_s;
+    if s > 0.0 && length < MIN_GIVEN_SPANS * s {
+        return Err(format!(
+            "pairs.interval_s (--pair-interval) = {s} s over a recording of {length:.1} s: \
+             overlapping pairs that long leave too few independent stretches to state the \
+             covariance honestly (it needs at least {MIN_GIVEN_SPANS} intervals in the \
+             recording); use at most {:.2} s, or auto (the default)",
+            length / MIN_GIVEN_SPANS
+        ));
+    }
+    Ok(())
 }
 
 /// The spans to try for `configured` (one when given), shortest first, with the reference's

@@ -237,6 +237,7 @@ pub fn calibrate_pair(
     // Each candidate span (one unless `pairs.interval_s = "auto"`) runs the whole estimate;
     // the most certain wins (see `interval`): judged at the converged offset, since at the
     // coarse one the shortest pairs suffer most from the offset's error.
+    interval::check_given(&a.trajectory, config.pairs.interval_s).map_err(PipelineError::Input)?;
     let spans = interval::candidates(&a.trajectory, config.pairs.interval_s);
     let mut tried = Vec::new();
     let mut runs = Vec::new();
