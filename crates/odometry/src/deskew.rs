@@ -30,15 +30,44 @@ pub fn deskew_to(points: &[Vec3], time_s: &[f64], sweep_motion: &Vec6, at: f64) 
     if !(span > 0.0) {
         return points.to_vec();
     }
+    if points.len() <= 2 * DESKEW_BINS {
+        return points
+            .iter()
+            .zip(time_s)
+            .map(|(p, t)| {
+                let s = (t - t0) / span - at;
+                (se3::exp(&(sweep_motion * s)) * Point3::from(*p)).coords
+            })
+            .collect();
+    }
+    // The motion at each bin's middle, once: an exponential per point was a fifth of the
+    // odometry's time on VLP-16 sweeps (30,000 points, three deskews per scan).
+    let table: Vec<(nalgebra::Matrix3<f64>, Vec3)> = (0..DESKEW_BINS)
+        .map(|k| {
+            let s = (k as f64 + 0.5) / DESKEW_BINS as f64 - at;
+            let m = se3::exp(&(sweep_motion * s));
+            (
+                m.rotation.to_rotation_matrix().into_inner(),
+                m.translation.vector,
+            )
+        })
+        .collect();
     points
         .iter()
         .zip(time_s)
         .map(|(p, t)| {
-            let s = (t - t0) / span - at;
-            (se3::exp(&(sweep_motion * s)) * Point3::from(*p)).coords
+            let k = (((t - t0) / span) * DESKEW_BINS as f64) as usize;
+            let (r, tr) = &table[k.min(DESKEW_BINS - 1)];
+            r * p + tr
         })
         .collect()
 }
+
+/// Bins of a sweep's time that share one motion when a sweep has many points: a point is moved
+/// by the motion at its bin's middle, at most half a bin (1/4096 of the sweep: 24 us at 10 Hz)
+/// from its own time, which moves it by at most 1/4096 of the sweep's motion (0.25 mm of a
+/// metre, 1.5 mm at 20 m of a 0.3 rad turn).
+const DESKEW_BINS: usize = 2048;
 
 #[cfg(test)]
 mod tests {
@@ -94,6 +123,32 @@ mod tests {
             .map(|(r, p)| ((half * Point3::from(*r)).coords - p).norm())
             .fold(0.0, f64::max);
         assert!(err < 1e-9, "{err}");
+        // Many points: the binned motion is within 1/4096 of the sweep's of the exact one.
+        let many: Vec<Vec3> = (0..20_000)
+            .map(|i| {
+                let a = i as f64 * 0.013;
+                Vec3::new(20.0 * a.cos(), 20.0 * a.sin(), (i % 16) as f64 - 8.0)
+            })
+            .collect();
+        let times: Vec<f64> = (0..20_000)
+            .map(|i| 5.0 + i as f64 * 0.1 / 19_999.0)
+            .collect();
+        let exact: Vec<Vec3> = many
+            .iter()
+            .zip(&times)
+            .map(|(p, t)| {
+                let s = (t - 5.0) / 0.1 - 0.5;
+                (se3::exp(&(xi * s)) * Point3::from(*p)).coords
+            })
+            .collect();
+        let binned = deskew_to(&many, &times, &xi, 0.5);
+        let err = binned
+            .iter()
+            .zip(&exact)
+            .map(|(b, e)| (b - e).norm())
+            .fold(0.0, f64::max);
+        // xi: 1 m and 0.3 rad per sweep, points 20-22 m away.
+        assert!(err < (1.0 + 0.3 * 22.0) / 4096.0, "{err}");
         // Without time spread nothing moves.
         assert_eq!(deskew(&measured, &vec![1.0; 200], &xi), measured);
     }
