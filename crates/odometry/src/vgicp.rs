@@ -97,6 +97,8 @@ struct ScanToMap<'a> {
     points: &'a [Vec3],
     covs: &'a [Mat3],
     params: &'a VgicpParams,
+    /// The last normal equations formed (see [`register_to_map`]).
+    last: Option<Normal>,
 }
 
 /// Fewest correspondences a step rests on (six unknowns).
@@ -108,6 +110,7 @@ impl Problem for ScanToMap<'_> {
 
     fn normal_equations(&mut self, t: &Pose) -> Result<Option<NormalEquations>, Self::Error> {
         let n = linearize(self.map, self.points, self.covs, t, self.params);
+        self.last = Some(n);
         Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
             (
                 DMatrix::from_column_slice(6, 6, n.h.as_slice()),
@@ -151,6 +154,7 @@ pub fn register_to_map(
         points,
         covs,
         params: p,
+        last: None,
     };
     let Ok(out) = solve(&mut problem, *initial, &solver);
     let t = out.state;
@@ -159,7 +163,13 @@ pub fn register_to_map(
     } else {
         Vec6::zeros()
     };
-    let n = linearize(map, points, covs, &t, p);
+    // Converged: the last step was below `step_tol` (0.1 mm / 0.006 deg), so the normal
+    // equations formed before it stand for the estimate's (one linearisation of the seven or
+    // so of a registration saved); otherwise they are formed at the estimate.
+    let n = match (out.termination, problem.last.take()) {
+        (Termination::Converged, Some(n)) => n,
+        _ => linearize(map, points, covs, &t, p),
+    };
     MapMatch {
         world_from_sensor: t,
         information: n.h,
