@@ -79,13 +79,22 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
         path: dir.to_path_buf(),
         source,
     })?;
-    let mut files: Vec<PathBuf> = entries
+    let (mut files, not_files): (Vec<PathBuf>, Vec<PathBuf>) = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && ScanFormat::from_path(p).is_some())
-        .collect();
+        .filter(|p| ScanFormat::from_path(p).is_some())
+        .partition(|p| p.is_file());
     files.sort();
     if files.is_empty() {
-        return Err(invalid(dir, "no .pcd, .ply or .bin scans in this folder"));
+        let why = match not_files.iter().min() {
+            Some(first) => format!(
+                "no readable .pcd, .ply or .bin scans in this folder: {} entries named like scans \
+                 are broken links or not files (first: {})",
+                not_files.len(),
+                first.display()
+            ),
+            None => "no .pcd, .ply or .bin scans in this folder".to_string(),
+        };
+        return Err(invalid(dir, why));
     }
     // timestamps.txt beside the scans, or one level up (the KITTI raw layout).
     let ts = [
@@ -188,7 +197,25 @@ fn checked(dir: &Path, f: ScanFolder) -> Result<ScanFolder, IoError> {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_stamp;
+    use super::{open_scan_folder, parse_stamp};
+
+    #[cfg(unix)]
+    #[test]
+    fn a_folder_of_broken_links_says_so() {
+        let dir = tempfile::tempdir().unwrap();
+        std::os::unix::fs::symlink(dir.path().join("gone.pcd"), dir.path().join("000000.pcd"))
+            .unwrap();
+        let e = open_scan_folder(dir.path(), None).unwrap_err().to_string();
+        assert!(
+            e.contains("broken links") && e.contains("000000.pcd"),
+            "{e}"
+        );
+        let empty = tempfile::tempdir().unwrap();
+        let e = open_scan_folder(empty.path(), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no .pcd, .ply or .bin scans"), "{e}");
+    }
 
     #[test]
     fn kitti_stamps() {
