@@ -4,7 +4,7 @@ extrinsic's error against the truth, the clock offset's error, and the 7-dimensi
 truth under the stated covariance (x y z rx ry rz dt), for the joint estimate and for the pairwise
 one against the reference; plus the loop error of the pairwise estimates.
 
-  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--keep DIR]
+  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--keep DIR [--keep-scans]]
   bench/rig_seeds.py --seeds A-B --from DIR
 
 
@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import tempfile
 
@@ -132,6 +133,10 @@ def run(seed, args):
                 print(f"  {seed} calibrate refused (exit {done.returncode}): {done.stderr.strip()[-1500:]}", flush=True)
                 return []
             res = os.path.join(out, "res")
+            if args.keep and not args.keep_scans:
+                # The scans are 1 GB per lidar-minute: keep the truth and the results only.
+                for l in truth["lidars"]:
+                    shutil.rmtree(os.path.join(sim, l["scans"]), ignore_errors=True)
         truth = {l["name"]: l["extrinsic"] for l in json.load(open(os.path.join(sim, "truth.json")))["lidars"]}
         all_ = json.load(open(os.path.join(res, "results.json")))
     rows = []
@@ -164,6 +169,8 @@ def main():
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--world", default="tunnel")
     ap.add_argument("--keep", help="keep each seed's output in KEEP/seed_N")
+    ap.add_argument("--keep-scans", action="store_true",
+                    help="with --keep and --profile, keep the simulated scans too (1 GB per lidar-minute)")
     ap.add_argument("--from", dest="from_", help="calibrate again from what --keep kept there")
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split("-"))

@@ -14,6 +14,10 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use std::process::ExitCode;
 
+/// `mi_option_purge_delay` in mimalloc's `mi_option_t` (v2 and v3 alike: index 15); the
+/// bindings name only some of the options.
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
 #[derive(Parser)]
 #[command(
     name = "lidarcal",
@@ -67,6 +71,14 @@ fn main() -> ExitCode {
     // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    // Freed memory stays with the process (its peak is unchanged): by default mimalloc
+    // returns it to the kernel 10 ms after a free, and the odometry, which frees a scan's
+    // megabyte buffers at the scan rate, then spent 15% of its time in the kernel clearing the
+    // pages it got back (`perf`: clear_page under mimalloc's fresh-page allocation).
+    // SAFETY: sets an option of the allocator, which reads it when it next purges.
+    unsafe {
+        libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1);
     }
     let matches = Cli::command().get_matches();
     let cli = match Cli::from_arg_matches(&matches) {

@@ -26,11 +26,23 @@ pub fn deskew_to(points: &[Vec3], time_s: &[f64], sweep_motion: &Vec6, at: f64) 
         t0 = t0.min(*t);
         t1 = t1.max(*t);
     }
-    let span = t1 - t0;
+    deskew_over(points, time_s, (t0, t1 - t0), sweep_motion, at)
+}
+
+/// [`deskew_to`] for a sweep that started at `t0_s` and lasted `span_s` (the points may be a
+/// part of it, or centroids of it with their mean times: see
+/// [`lidarcal_registration::voxel::voxel_downsample_timed`]).
+pub fn deskew_over(
+    points: &[Vec3],
+    time_s: &[f64],
+    (t0, span): (f64, f64),
+    sweep_motion: &Vec6,
+    at: f64,
+) -> Vec<Vec3> {
     if !(span > 0.0) {
         return points.to_vec();
     }
-    if points.len() <= 2 * DESKEW_BINS {
+    if points.len() <= DESKEW_BINS {
         return points
             .iter()
             .zip(time_s)
@@ -40,8 +52,6 @@ pub fn deskew_to(points: &[Vec3], time_s: &[f64], sweep_motion: &Vec6, at: f64) 
             })
             .collect();
     }
-    // The motion at each bin's middle, once: an exponential per point was a fifth of the
-    // odometry's time on VLP-16 sweeps (30,000 points, three deskews per scan).
     let table: Vec<(nalgebra::Matrix3<f64>, Vec3)> = (0..DESKEW_BINS)
         .map(|k| {
             let s = (k as f64 + 0.5) / DESKEW_BINS as f64 - at;
@@ -56,7 +66,7 @@ pub fn deskew_to(points: &[Vec3], time_s: &[f64], sweep_motion: &Vec6, at: f64) 
         .iter()
         .zip(time_s)
         .map(|(p, t)| {
-            let k = (((t - t0) / span) * DESKEW_BINS as f64) as usize;
+            let k = ((((t - t0) / span) * DESKEW_BINS as f64).max(0.0)) as usize;
             let (r, tr) = &table[k.min(DESKEW_BINS - 1)];
             r * p + tr
         })

@@ -1,15 +1,19 @@
 //! The odometry of a whole recording: the one entry point a caller needs.
 //!
 //! [`run_sequence`] reads the scans of a [`ScanSource`] in order on a reader thread (which also
-//! prepares the scans that need no deskewing), registers each with an [`Odometry`], stamps each
-//! pose at the instant it refers to, and, when the scans carry per-point times and
-//! [`OdometryParams::deskew_passes`] is 2, runs the sequence a second time with each sweep
-//! deskewed by the velocity fitted to the first pass's poses on both sides of it
-//! ([`crate::velocity::body_velocities`]). It never prints; progress goes to a callback.
+//! range-filters and downsamples them: a sweep with per-point times before deskewing, see
+//! [`crate::odometry::TimedScan`]), registers each with an [`Odometry`] on a second thread,
+//! stamps each pose at the instant it refers to, and, when the scans carry per-point times and
+//! [`OdometryParams::deskew_passes`] is 2, registers them again on the calling thread, a few
+//! scans behind the first pass, with each sweep deskewed by the velocity fitted to the first
+//! pass's poses on both sides of it ([`crate::velocity::body_velocity`]). Every scan is read
+//! once. It never prints; progress goes to a callback.
 
-use crate::odometry::{Odometry, OdometryError, OdometryParams, PreparedScan};
-use crate::velocity::body_velocities;
-use lidarcal_core::{Mat6, PointCloud, Pose, Vec6};
+use crate::odometry::{
+    FrameResult, Odometry, OdometryError, OdometryParams, PreparedScan, TimedScan,
+};
+use crate::velocity::body_velocity;
+use lidarcal_core::{Mat6, PointCloud, Pose};
 
 /// Poses within this many of a sweep on each side fit its velocity in the second pass (five
 /// poses: see [`crate::velocity`] for why a symmetric window).
@@ -39,8 +43,8 @@ pub struct ReadScan {
 /// The error a [`ScanSource`] gives for a scan it cannot read (it names the scan).
 pub type ScanReadError = Box<dyn std::error::Error + Send + Sync>;
 
-/// The scans of one lidar, in time order, readable by index and more than once (the second
-/// deskewing pass reads them again).
+/// The scans of one lidar, in time order, readable by index ([`run_sequence`] reads each once,
+/// in order).
 pub trait ScanSource: Sync {
     /// Number of scans.
     fn len(&self) -> usize;
@@ -132,38 +136,93 @@ pub enum SequenceError {
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize);
 
 /// Run the odometry over every scan of `source` (see the module doc).
+///
+/// The two passes run side by side: the second follows the first [`VELOCITY_HALF_WINDOW`]
+/// registered scans behind (the velocity at a sweep needs the first pass's poses on both sides
+/// of it), on the first pass's downsampled sweeps, so every scan is read and downsampled once
+/// and memory does not grow with the recording. Each pass is sequential and the second reads
+/// only the first's output, so the result does not depend on the threads' timing. Two passes
+/// run when the first readable scan has per-point times (and deskewing is on, with
+/// [`OdometryParams::deskew_passes`] 2).
 pub fn run_sequence(
     source: &dyn ScanSource,
     params: &OdometryParams,
     progress: Progress,
 ) -> Result<OdometryRun, SequenceError> {
     let n = source.len();
-    let mut total = n;
-    let mut first = pass(source, params, None, &mut |done| progress(done, total))?;
-    first.passes = 1;
-    if params.deskew && params.deskew_passes >= 2 && first.deskewed > 0 {
-        let (stamps, poses): (Vec<f64>, Vec<Pose>) = first
-            .frames
-            .iter()
-            .map(|f| (f.t_s, f.world_from_sensor))
-            .unzip();
-        let mut velocities: Vec<Option<Vec6>> = vec![None; n];
-        for (f, v) in
-            first
-                .frames
-                .iter()
-                .zip(body_velocities(&stamps, &poses, VELOCITY_HALF_WINDOW))
-        {
-            velocities[f.index] = v;
+    let wants_two = params.deskew && params.deskew_passes >= 2;
+    std::thread::scope(|scope| {
+        let (read_tx, read_rx) = std::sync::mpsc::sync_channel::<Result<Read, String>>(READ_AHEAD);
+        scope.spawn(move || read_all(source, params, read_tx));
+        let (tx, rx) = std::sync::mpsc::sync_channel::<FirstPassed>(READ_AHEAD);
+        scope.spawn(move || first_pass(source, params, wants_two, read_rx, tx));
+        let mut first = OdometryRun::default();
+        let mut second = SecondPass::new(params);
+        let mut two: Option<bool> = None;
+        for k in 0..n {
+            let msg = rx.recv().map_err(|_| SequenceError::ReaderStopped(k))?;
+            first.non_finite_points += msg.non_finite;
+            if let Some(message) = msg.unreadable {
+                first.unreadable.push(k);
+                first.first_unreadable.get_or_insert(message);
+            } else {
+                two.get_or_insert(wants_two && msg.timed);
+            }
+            first.deskewed += usize::from(msg.timed);
+            first.unrelated_times += usize::from(msg.unrelated);
+            let position = match msg.outcome {
+                Some(Ok(r)) => {
+                    first.frames.push(frame(k, msg.stamp_s, &r));
+                    second.stamps.push(msg.stamp_s);
+                    second.poses.push(r.world_from_sensor);
+                    Some(first.frames.len() - 1)
+                }
+                Some(Err(OdometryError::TooFewPoints(_))) => {
+                    first.too_few_points.push(k);
+                    None
+                }
+                Some(Err(OdometryError::LostTrack(_))) => {
+                    first.lost_track.push(k);
+                    None
+                }
+                None => None,
+            };
+            if two == Some(true) {
+                if let Some(item) = msg.item {
+                    second.pending.push_back(Pending {
+                        k,
+                        item,
+                        stamp_s: msg.stamp_s,
+                        position,
+                    });
+                }
+                second.drain(false);
+            }
+            let total = if two == Some(true) { 2 * n } else { n };
+            progress(k + 1 + second.done, total);
         }
-        total = 2 * n;
-        let mut second = pass(source, params, Some(&velocities), &mut |done| {
-            progress(n + done, total)
-        })?;
-        second.passes = 2;
-        return Ok(second);
-    }
-    Ok(first)
+        if first.unreadable.len() as f64 > MAX_UNREADABLE_FRACTION * n as f64 {
+            return Err(SequenceError::Unreadable {
+                unreadable: first.unreadable.len(),
+                total: n,
+                first: first.first_unreadable.clone().unwrap_or_default(),
+            });
+        }
+        if two != Some(true) {
+            first.passes = 1;
+            return Ok(first);
+        }
+        second.drain(true);
+        progress(2 * n, 2 * n);
+        let out = second.run;
+        Ok(OdometryRun {
+            frames: out.frames,
+            passes: 2,
+            too_few_points: out.too_few_points,
+            lost_track: out.lost_track,
+            ..first
+        })
+    })
 }
 
 /// The instant a deskewed scan's pose refers to: its sweep's middle, on the stamp's clock.
@@ -180,95 +239,200 @@ fn sweep_stamp(stamp_s: f64, sweep_middle_s: f64) -> Option<f64> {
 
 /// A scan as the reader thread hands it over.
 enum Item {
-    /// Needs no deskewing: prepared on the reader thread.
+    /// Without per-point times (or deskewing off): prepared on the reader thread.
     Ready(Box<PreparedScan>),
-    /// Deskewed with the odometry's state, so prepared on this thread.
-    Raw(Box<PointCloud>),
+    /// A sweep with per-point times, downsampled on the reader thread and deskewed by the
+    /// odometry with its motion.
+    Timed(Box<TimedScan>),
 }
 
-/// One pass over the source; `velocities` (per scan) deskew each sweep with a known velocity
-/// instead of the online guess.
-fn pass(
+/// A scan read, and the NaN/inf points its reader dropped.
+struct Read {
+    item: Item,
+    non_finite: usize,
+}
+
+/// Read every scan in order and prepare what needs no odometry state.
+fn read_all(
     source: &dyn ScanSource,
     params: &OdometryParams,
-    velocities: Option<&[Option<Vec6>]>,
-    progress: &mut dyn FnMut(usize),
-) -> Result<OdometryRun, SequenceError> {
-    let n = source.len();
-    std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(Item, usize), String>>(READ_AHEAD);
-        scope.spawn(move || {
-            for k in 0..n {
-                let item = source.read(k).map_err(|e| e.to_string()).map(|scan| {
-                    let item = if Odometry::needs_deskew(params, &scan.cloud) {
-                        Item::Raw(Box::new(scan.cloud))
-                    } else {
-                        Item::Ready(Box::new(Odometry::prepare(params, &scan.cloud)))
-                    };
-                    (item, scan.non_finite_dropped)
-                });
-                if tx.send(item).is_err() {
-                    return;
-                }
+    tx: std::sync::mpsc::SyncSender<Result<Read, String>>,
+) {
+    for k in 0..source.len() {
+        let read = source.read(k).map_err(|e| e.to_string()).map(|scan| {
+            let item = match Odometry::timed(params, &scan.cloud) {
+                Some(timed) => Item::Timed(Box::new(timed)),
+                None => Item::Ready(Box::new(Odometry::prepare(params, &scan.cloud))),
+            };
+            Read {
+                item,
+                non_finite: scan.non_finite_dropped,
             }
         });
-        let mut odo = Odometry::new(params.clone());
-        let mut out = OdometryRun {
-            frames: Vec::with_capacity(n),
-            ..Default::default()
-        };
-        for k in 0..n {
-            progress(k + 1);
-            let (item, dropped) = match rx.recv().map_err(|_| SequenceError::ReaderStopped(k))? {
-                Ok(read) => read,
-                Err(message) => {
-                    out.unreadable.push(k);
-                    out.first_unreadable.get_or_insert(message);
-                    continue;
-                }
-            };
-            out.non_finite_points += dropped;
-            let mut stamp = source.stamp_s(k);
-            let result = match item {
-                Item::Ready(scan) => odo.process_prepared(*scan),
-                Item::Raw(cloud) => {
-                    out.deskewed += 1;
-                    if let Some(mid) = Odometry::sweep_middle_s(odo.params(), &cloud) {
-                        match sweep_stamp(stamp, mid) {
-                            Some(t) => stamp = t,
-                            None => out.unrelated_times += 1,
+        if tx.send(read).is_err() {
+            return;
+        }
+    }
+}
+
+/// One scan as the first pass leaves it, in order.
+struct FirstPassed {
+    /// The scan for the second pass (a timed sweep with the covariances of its first
+    /// deskewing); `None` when unreadable or when no second pass runs.
+    item: Option<Item>,
+    /// The reader's message when the scan could not be read.
+    unreadable: Option<String>,
+    non_finite: usize,
+    /// Deskewed with per-point times.
+    timed: bool,
+    /// Per-point times unrelated to the stamp (see [`sweep_stamp`]).
+    unrelated: bool,
+    /// The instant the pose refers to.
+    stamp_s: f64,
+    /// The first pass's registration (`None`: unreadable).
+    outcome: Option<Result<FrameResult, OdometryError>>,
+}
+
+/// The first pass: register every scan online, and hand each on.
+fn first_pass(
+    source: &dyn ScanSource,
+    params: &OdometryParams,
+    wants_two: bool,
+    rx: std::sync::mpsc::Receiver<Result<Read, String>>,
+    tx: std::sync::mpsc::SyncSender<FirstPassed>,
+) {
+    let mut odo = Odometry::new(params.clone());
+    // Decided at the first readable scan, as `run_sequence` decides it.
+    let mut two: Option<bool> = None;
+    for k in 0..source.len() {
+        let Ok(read) = rx.recv() else { return };
+        let passed = match read {
+            Err(message) => FirstPassed {
+                item: None,
+                unreadable: Some(message),
+                non_finite: 0,
+                timed: false,
+                unrelated: false,
+                stamp_s: source.stamp_s(k),
+                outcome: None,
+            },
+            Ok(Read { item, non_finite }) => {
+                let timed = matches!(item, Item::Timed(_));
+                let two = *two.get_or_insert(wants_two && timed);
+                let mut stamp_s = source.stamp_s(k);
+                let mut unrelated = false;
+                let (outcome, item) = match item {
+                    Item::Ready(scan) => {
+                        let keep = two.then(|| scan.clone());
+                        (odo.process_prepared(*scan), keep.map(Item::Ready))
+                    }
+                    Item::Timed(mut scan) => {
+                        if let Some(mid) = scan.sweep_middle_s() {
+                            match sweep_stamp(stamp_s, mid) {
+                                Some(t) => stamp_s = t,
+                                None => unrelated = true,
+                            }
                         }
+                        let r = odo.process_timed(&mut scan);
+                        (r, two.then_some(Item::Timed(scan)))
                     }
-                    let known = velocities
-                        .and_then(|v| v.get(k).copied().flatten())
-                        .zip(Odometry::sweep_span_s(&cloud));
-                    match known {
-                        Some((v, span)) => odo.process_with_sweep_motion(&cloud, &(v * span)),
-                        None => odo.process(&cloud),
-                    }
+                };
+                FirstPassed {
+                    item,
+                    unreadable: None,
+                    non_finite,
+                    timed,
+                    unrelated,
+                    stamp_s,
+                    outcome: Some(outcome),
                 }
+            }
+        };
+        if tx.send(passed).is_err() {
+            return;
+        }
+    }
+}
+
+/// A scan waiting for the first pass's poses after it.
+struct Pending {
+    k: usize,
+    item: Item,
+    stamp_s: f64,
+    /// Its frame in the first pass (`None`: the first pass could not register it).
+    position: Option<usize>,
+}
+
+/// The second pass: each sweep deskewed with the velocity fitted to the first pass's poses on
+/// both sides of it ([`body_velocity`]).
+struct SecondPass {
+    odo: Odometry,
+    /// The first pass's frames' instants and poses.
+    stamps: Vec<f64>,
+    poses: Vec<Pose>,
+    pending: std::collections::VecDeque<Pending>,
+    run: OdometryRun,
+    done: usize,
+}
+
+impl SecondPass {
+    fn new(params: &OdometryParams) -> Self {
+        Self {
+            odo: Odometry::new(params.clone()),
+            stamps: Vec::new(),
+            poses: Vec::new(),
+            pending: Default::default(),
+            run: OdometryRun::default(),
+            done: 0,
+        }
+    }
+
+    /// Register the waiting scans whose velocity window is complete (every one at the `end`).
+    fn drain(&mut self, end: bool) {
+        while let Some(front) = self.pending.front() {
+            let ready = match front.position {
+                Some(i) => end || self.poses.len() > i + VELOCITY_HALF_WINDOW,
+                None => true,
             };
+            if !ready {
+                return;
+            }
+            let Some(Pending {
+                k,
+                item,
+                stamp_s,
+                position,
+            }) = self.pending.pop_front()
+            else {
+                return;
+            };
+            let velocity = position
+                .and_then(|i| body_velocity(&self.stamps, &self.poses, i, VELOCITY_HALF_WINDOW));
+            let result = match item {
+                Item::Ready(scan) => self.odo.process_prepared(*scan),
+                Item::Timed(mut scan) => match velocity.zip(scan.sweep_span_s()) {
+                    Some((v, span)) => self.odo.process_with_sweep_motion(&mut scan, &(v * span)),
+                    None => self.odo.process_timed(&mut scan),
+                },
+            };
+            self.done += 1;
             match result {
-                Ok(r) => out.frames.push(SequenceFrame {
-                    index: k,
-                    t_s: stamp,
-                    world_from_sensor: r.world_from_sensor,
-                    covariance: r.covariance,
-                    in_map: r.in_map,
-                }),
-                Err(OdometryError::TooFewPoints(_)) => out.too_few_points.push(k),
-                Err(OdometryError::LostTrack(_)) => out.lost_track.push(k),
+                Ok(r) => self.run.frames.push(frame(k, stamp_s, &r)),
+                Err(OdometryError::TooFewPoints(_)) => self.run.too_few_points.push(k),
+                Err(OdometryError::LostTrack(_)) => self.run.lost_track.push(k),
             }
         }
-        if out.unreadable.len() as f64 > MAX_UNREADABLE_FRACTION * n as f64 {
-            return Err(SequenceError::Unreadable {
-                unreadable: out.unreadable.len(),
-                total: n,
-                first: out.first_unreadable.clone().unwrap_or_default(),
-            });
-        }
-        Ok(out)
-    })
+    }
+}
+
+fn frame(index: usize, t_s: f64, r: &FrameResult) -> SequenceFrame {
+    SequenceFrame {
+        index,
+        t_s,
+        world_from_sensor: r.world_from_sensor,
+        covariance: r.covariance,
+        in_map: r.in_map,
+    }
 }
 
 #[cfg(test)]

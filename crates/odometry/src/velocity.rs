@@ -19,27 +19,38 @@ use lidarcal_core::{se3, Pose, Vec6};
 pub fn body_velocities(times_s: &[f64], poses: &[Pose], half_window: usize) -> Vec<Option<Vec6>> {
     let n = times_s.len().min(poses.len());
     (0..n)
-        .map(|k| {
-            let lo = k.saturating_sub(half_window);
-            let hi = (k + half_window + 1).min(n);
-            let inv = poses[k].inverse();
-            let samples: Vec<(f64, Vec6)> = (lo..hi)
-                .map(|j| (times_s[j] - times_s[k], se3::log(&(inv * poses[j]))))
-                .collect();
-            let m = samples.len() as f64;
-            let mean_t = samples.iter().map(|s| s.0).sum::<f64>() / m;
-            let mean_x = samples.iter().map(|s| s.1).sum::<Vec6>() / m;
-            let stt: f64 = samples.iter().map(|s| (s.0 - mean_t).powi(2)).sum();
-            if !(stt > 1e-12) {
-                return None;
-            }
-            let stx: Vec6 = samples
-                .iter()
-                .map(|s| (s.1 - mean_x) * (s.0 - mean_t))
-                .sum();
-            Some(stx / stt)
-        })
+        .map(|k| body_velocity(times_s, poses, k, half_window))
         .collect()
+}
+
+/// The velocity of [`body_velocities`] at pose `k` alone: it needs the poses up to
+/// `k + half_window` (fewer at the end of the sequence), so a second pass can follow the first
+/// a few poses behind.
+pub fn body_velocity(
+    times_s: &[f64],
+    poses: &[Pose],
+    k: usize,
+    half_window: usize,
+) -> Option<Vec6> {
+    let n = times_s.len().min(poses.len());
+    let lo = k.saturating_sub(half_window);
+    let hi = (k + half_window + 1).min(n);
+    let inv = poses[k].inverse();
+    let samples: Vec<(f64, Vec6)> = (lo..hi)
+        .map(|j| (times_s[j] - times_s[k], se3::log(&(inv * poses[j]))))
+        .collect();
+    let m = samples.len() as f64;
+    let mean_t = samples.iter().map(|s| s.0).sum::<f64>() / m;
+    let mean_x = samples.iter().map(|s| s.1).sum::<Vec6>() / m;
+    let stt: f64 = samples.iter().map(|s| (s.0 - mean_t).powi(2)).sum();
+    if !(stt > 1e-12) {
+        return None;
+    }
+    let stx: Vec6 = samples
+        .iter()
+        .map(|s| (s.1 - mean_x) * (s.0 - mean_t))
+        .sum();
+    Some(stx / stt)
 }
 
 #[cfg(test)]

@@ -99,6 +99,28 @@ struct ScanToMap<'a> {
     params: &'a VgicpParams,
     /// The last normal equations formed (see [`register_to_map`]).
     last: Option<Normal>,
+    /// Each point's voxel at the last search, and the pose of that search.
+    kept: Vec<Option<[i32; 3]>>,
+    searched_at: Option<Pose>,
+    /// The farthest point's range [m].
+    reach_m: f64,
+}
+
+/// The points keep the voxels of the last search while no point has moved more than this
+/// fraction of a voxel since (the search, eight hash lookups a point, is most of a
+/// linearisation's cost; the steps after the first two or three are below a millimetre).
+const KEEP_VOXELS_WITHIN: f64 = 0.02;
+
+impl ScanToMap<'_> {
+    /// Whether the pose `t` is far enough from the last search to search again.
+    fn must_search(&self, t: &Pose) -> bool {
+        let Some(at) = &self.searched_at else {
+            return true;
+        };
+        let d = se3::log(&(at.inverse() * t));
+        let moved = d.fixed_rows::<3>(0).norm() + d.fixed_rows::<3>(3).norm() * self.reach_m;
+        moved > KEEP_VOXELS_WITHIN * self.map.voxel_m()
+    }
 }
 
 /// Fewest correspondences a step rests on (six unknowns).
@@ -109,7 +131,19 @@ impl Problem for ScanToMap<'_> {
     type Error = std::convert::Infallible;
 
     fn normal_equations(&mut self, t: &Pose) -> Result<Option<NormalEquations>, Self::Error> {
-        let n = linearize(self.map, self.points, self.covs, t, self.params);
+        let search = self.must_search(t);
+        if search {
+            self.searched_at = Some(*t);
+        }
+        let n = lidarcal_registration::target::linearize_kept(
+            self.map,
+            self.points,
+            self.covs,
+            t,
+            &self.params.linearization(),
+            &mut self.kept,
+            search,
+        );
         self.last = Some(n);
         Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
             (
@@ -155,6 +189,9 @@ pub fn register_to_map(
         covs,
         params: p,
         last: None,
+        kept: Vec::new(),
+        searched_at: None,
+        reach_m: points.iter().map(|q| q.norm()).fold(0.0, f64::max),
     };
     let Ok(out) = solve(&mut problem, *initial, &solver);
     let t = out.state;

@@ -66,7 +66,7 @@ pub fn reduce_serial(n: usize, f: impl Fn(usize, &mut Normal)) -> Normal {
 
 /// Correspondences per chunk of [`reduce_parallel`]: fixed, so that the sums do not depend on
 /// the number of threads.
-const CHUNK: usize = 512;
+pub(crate) const CHUNK: usize = 512;
 
 /// Parallel reduction over `0..n` on the current rayon pool, the same to the last bit at any
 /// thread count: fixed chunks, each summed serially into a local accumulator (no per-element

@@ -34,6 +34,11 @@ pub trait Target: Sync {
     type Key: Copy + Eq + std::hash::Hash + Send;
     /// The element the point `q` (target frame) corresponds to, if any.
     fn correspond(&self, q: &Vec3) -> Option<Element<'_, Self::Key>>;
+    /// The element `key` names, looked up directly (for correspondences kept across
+    /// iterations: [`linearize_kept`]); `None` when the target cannot.
+    fn element(&self, _key: &Self::Key) -> Option<Element<'_, Self::Key>> {
+        None
+    }
 }
 
 /// What the robust kernel is applied to.
@@ -73,6 +78,18 @@ fn correspondence<T: Target>(
 ) -> Option<(T::Key, Vec3, f64, Mat3, f64)> {
     let q = r * p + tr;
     let el = target.correspond(&q)?;
+    residual(lin, r, &q, c_p, &el)
+}
+
+/// The residual of `q` (`r p + tr`) against the element `el`, as [`correspondence`] gives it.
+#[inline]
+fn residual<K: Copy>(
+    lin: &Linearization,
+    r: &Mat3,
+    q: &Vec3,
+    c_p: &Mat3,
+    el: &Element<'_, K>,
+) -> Option<(K, Vec3, f64, Mat3, f64)> {
     let e = q - el.mean;
     let d2 = e.norm_squared();
     if d2 > lin.max_correspondence_m * lin.max_correspondence_m {
@@ -93,6 +110,44 @@ fn correspondence<T: Target>(
     Some((el.key, e, d2, w, k))
 }
 
+/// Add one correspondence of source point `p` (residual `e`, squared length `d2`, weight `w`,
+/// kernel weight `k`) at rotation `r` into `acc`.
+#[inline]
+fn accumulate(acc: &mut Normal, r: &Mat3, p: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64)) {
+    // de/d[rho; phi] = [A, B] = [R, -R [p]x], accumulated by blocks.
+    let a = *r;
+    let b = -r * so3::hat(p);
+    let wk = w * k;
+    let wa = wk * a;
+    let wb = wk * b;
+    let haa = a.transpose() * wa;
+    let hab = a.transpose() * wb;
+    let hbb = b.transpose() * wb;
+    {
+        let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
+        h += haa;
+    }
+    {
+        let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
+        h += hab;
+    }
+    {
+        let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
+        h += hab.transpose();
+    }
+    {
+        let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
+        h += hbb;
+    }
+    let we = w * e;
+    let wke = we * k;
+    let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
+    acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
+    acc.chi2 += e.dot(&we);
+    acc.sq += d2;
+    acc.count += 1;
+}
+
 /// Normal equations of the source `points` (with covariances) against `target` at `t`
 /// (`target_from_source`).
 pub fn linearize<T: Target>(
@@ -105,48 +160,64 @@ pub fn linearize<T: Target>(
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     let one = |i: usize, acc: &mut Normal| {
-        let Some((_, e, d2, w, k)) = correspondence(target, lin, &r, &tr, &points[i], &covs[i])
-        else {
-            return;
-        };
-        // de/d[rho; phi] = [A, B] = [R, -R [p]x], accumulated by blocks.
-        let a = r;
-        let b = -r * so3::hat(&points[i]);
-        let wk = w * k;
-        let wa = wk * a;
-        let wb = wk * b;
-        let haa = a.transpose() * wa;
-        let hab = a.transpose() * wb;
-        let hbb = b.transpose() * wb;
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
-            h += haa;
+        if let Some((_, e, d2, w, k)) = correspondence(target, lin, &r, &tr, &points[i], &covs[i]) {
+            accumulate(acc, &r, &points[i], (e, d2, w, k));
         }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
-            h += hab;
-        }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
-            h += hab.transpose();
-        }
-        {
-            let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
-            h += hbb;
-        }
-        let we = w * e;
-        let wke = we * k;
-        let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
-        acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
-        acc.chi2 += e.dot(&we);
-        acc.sq += d2;
-        acc.count += 1;
     };
     if lin.parallel {
         reduce_parallel(points.len(), one)
     } else {
         reduce_serial(points.len(), one)
     }
+}
+
+/// [`linearize`] that keeps each point's element in `kept` (`search`), or takes it from there
+/// instead of searching (`!search`, for a target whose [`Target::element`] looks keys up): once
+/// a registration's steps are far below the target's resolution, the points keep their
+/// elements, and the search is most of a linearisation's cost. Sums in the same fixed chunks
+/// as [`reduce_parallel`], so the result does not depend on the thread count.
+pub fn linearize_kept<T: Target>(
+    target: &T,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    lin: &Linearization,
+    kept: &mut Vec<Option<T::Key>>,
+    search: bool,
+) -> Normal {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    kept.resize(points.len(), None);
+    let chunk = |c: usize, slots: &mut [Option<T::Key>]| {
+        let mut acc = Normal::default();
+        for (j, slot) in slots.iter_mut().enumerate() {
+            let i = c * crate::reduction::CHUNK + j;
+            let q = r * points[i] + tr;
+            let el = if search {
+                let el = target.correspond(&q);
+                *slot = el.map(|el| el.key);
+                el
+            } else {
+                slot.and_then(|key| target.element(&key))
+            };
+            if let Some((_, e, d2, w, k)) = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el)) {
+                accumulate(&mut acc, &r, &points[i], (e, d2, w, k));
+            }
+        }
+        acc
+    };
+    let sums: Vec<Normal> = if lin.parallel {
+        kept.par_chunks_mut(crate::reduction::CHUNK)
+            .enumerate()
+            .map(|(c, slots)| chunk(c, slots))
+            .collect()
+    } else {
+        kept.chunks_mut(crate::reduction::CHUNK)
+            .enumerate()
+            .map(|(c, slots)| chunk(c, slots))
+            .collect()
+    };
+    sums.into_iter().fold(Normal::default(), |a, b| a + b)
 }
 
 /// Covariance of a registration at `t` that clusters the residuals by target element: the

@@ -76,9 +76,100 @@ pub fn voxel_downsample_centroid_filtered(
     sums.into_iter().map(|(s, n)| s / n as f64).collect()
 }
 
+/// A sweep downsampled before deskewing: per voxel of `size_m` and slice of the sweep's time,
+/// the centroid of the points and their mean time, so that deskewing each centroid at its
+/// time stands for deskewing its points (the deskew transform is smooth in time, and a voxel's
+/// points are scanned within a millisecond or two except at the sweep's seam, which the time
+/// slices split). Deskewing a few thousand centroids instead of the whole sweep lets a sweep
+/// be downsampled once and deskewed again cheaply with a better motion.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TimedCentroids {
+    /// Centroids (sensor frame, not deskewed) [m].
+    pub points: Vec<Vec3>,
+    /// Mean per-point time of each centroid [s].
+    pub times_s: Vec<f64>,
+    /// Points skipped because their time was not finite.
+    pub untimed: usize,
+}
+
+/// Time slices of a sweep in [`voxel_downsample_timed`]: a voxel's points more than 1/16 of
+/// the sweep apart (the seam, where the sweep's first and last points meet) are not mixed.
+pub const TIME_SLICES: u32 = 16;
+
+/// [`TimedCentroids`] of the points for which `keep` holds, their times from `t0_s` over a
+/// sweep of `span_s`.
+pub fn voxel_downsample_timed(
+    points: &[Vec3],
+    times_s: &[f64],
+    size_m: f64,
+    (t0_s, span_s): (f64, f64),
+    keep: impl Fn(&Vec3) -> bool,
+) -> TimedCentroids {
+    let inv = 1.0 / size_m;
+    let slice_of = |t: f64| {
+        if span_s > 0.0 {
+            (((t - t0_s) / span_s * TIME_SLICES as f64) as i64).clamp(0, TIME_SLICES as i64 - 1)
+                as u64
+        } else {
+            0
+        }
+    };
+    let mut slot: FxHashMap<(u64, u64), u32> = FxHashMap::default();
+    slot.reserve(points.len() / 4);
+    let mut sums: Vec<(Vec3, f64, u32)> = Vec::with_capacity(points.len() / 4);
+    let mut untimed = 0;
+    for (p, &t) in points.iter().zip(times_s) {
+        if !keep(p) {
+            continue;
+        }
+        if !t.is_finite() {
+            untimed += 1;
+            continue;
+        }
+        let next = sums.len() as u32;
+        let s = *slot
+            .entry((packed_key(p, inv), slice_of(t)))
+            .or_insert(next);
+        if s == next {
+            sums.push((Vec3::zeros(), 0.0, 0));
+        }
+        let e = &mut sums[s as usize];
+        e.0 += p;
+        e.1 += t;
+        e.2 += 1;
+    }
+    let (points, times_s) = sums
+        .into_iter()
+        .map(|(s, t, n)| (s / n as f64, t / n as f64))
+        .unzip();
+    TimedCentroids {
+        points,
+        times_s,
+        untimed,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timed_centroids_keep_the_seam_apart_and_average_times() {
+        // Two points of one voxel at nearly the same time, and one at the sweep's far end.
+        let p = [
+            Vec3::new(0.1, 0.1, 0.1),
+            Vec3::new(0.2, 0.1, 0.1),
+            Vec3::new(0.15, 0.2, 0.1),
+            Vec3::new(5.0, 0.0, 0.0),
+        ];
+        let t = [0.001, 0.003, 0.099, f64::NAN];
+        let out = voxel_downsample_timed(&p, &t, 1.0, (0.0, 0.1), |_| true);
+        assert_eq!(out.points.len(), 2);
+        assert_eq!(out.untimed, 1);
+        assert!((out.points[0] - Vec3::new(0.15, 0.1, 0.1)).norm() < 1e-12);
+        assert!((out.times_s[0] - 0.002).abs() < 1e-12);
+        assert!((out.times_s[1] - 0.099).abs() < 1e-12);
+    }
 
     #[test]
     fn fast_floor_matches_floor() {

@@ -13,10 +13,9 @@ mod matching;
 mod prepare;
 
 use crate::adaptive_threshold::AdaptiveThreshold;
-use crate::deskew::deskew_to;
 use crate::gaussian_map::GaussianMap;
 pub use crate::params::OdometryParams;
-use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3};
+use lidarcal_core::{se3, Mat6, PointCloud, Pose, Vec3, Vec6};
 
 /// What one scan gave.
 #[derive(Clone, Debug)]
@@ -60,6 +59,34 @@ pub struct PreparedScan {
     pub covs: Vec<lidarcal_core::Mat3>,
 }
 
+/// A sweep with per-point times, range-filtered and downsampled before deskewing
+/// ([`lidarcal_registration::voxel::voxel_downsample_timed`]): the odometry deskews its few
+/// thousand centroids, not the sweep's tens of thousands of points, each time it has a better
+/// motion (twice in the first pass, once in the second), and the sweep is read and downsampled
+/// once for both passes.
+#[derive(Clone, Debug, Default)]
+pub struct TimedScan {
+    /// Centroids (sensor frame, not deskewed) with their mean times.
+    pub centroids: lidarcal_registration::voxel::TimedCentroids,
+    /// The sweep's first per-point time and its span [s] (`None`: no finite time).
+    pub sweep: Option<(f64, f64)>,
+    /// Point covariances of the first deskewing, kept for the later ones.
+    covs: Option<Vec<lidarcal_core::Mat3>>,
+}
+
+impl TimedScan {
+    /// The instant the deskewed scan's pose refers to, on the per-point times' clock: the
+    /// sweep's middle (see [`crate::deskew`]).
+    pub fn sweep_middle_s(&self) -> Option<f64> {
+        self.sweep.map(|(t0, span)| t0 + 0.5 * span)
+    }
+
+    /// The time the sweep spans [s], when it spans any.
+    pub fn sweep_span_s(&self) -> Option<f64> {
+        self.sweep.map(|s| s.1).filter(|s| *s > 0.0)
+    }
+}
+
 /// A registration and what its Hessian cannot see.
 pub(crate) struct Matched {
     pub(crate) m: crate::vgicp::MapMatch,
@@ -88,7 +115,7 @@ pub struct Odometry {
     last_pose: Option<Pose>,
     last_motion: Pose,
     /// Smoothed sweep motion used for deskewing (tangent, right perturbation).
-    deskew_xi: lidarcal_core::Vec6,
+    deskew_xi: Vec6,
 }
 
 impl Odometry {
@@ -111,7 +138,7 @@ impl Odometry {
             threshold,
             last_pose: None,
             last_motion: Pose::identity(),
-            deskew_xi: lidarcal_core::Vec6::zeros(),
+            deskew_xi: Vec6::zeros(),
         }
     }
 
@@ -120,21 +147,34 @@ impl Odometry {
         &self.params
     }
 
-    /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences).
-    ///
-    /// A scan with per-point times is deskewed twice: first with the smoothed velocity of the
-    /// earlier scans, then, once registered, with the motion just estimated for this scan
-    /// (the velocity one scan period later than KISS-ICP's constant-velocity guess), and
-    /// registered again from there.
+    /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences); a scan with
+    /// per-point times is deskewed (see [`Odometry::process_timed`]).
     pub fn process(&mut self, cloud: &PointCloud) -> Result<FrameResult, OdometryError> {
-        let scan = self.deskew_and_prepare(cloud, &self.deskew_xi);
-        let (Some(last), Some(_), true) = (self.last_pose, &cloud.time_s, self.params.deskew)
-        else {
-            return self.process_prepared(scan);
+        match Self::timed(&self.params, cloud) {
+            Some(mut scan) => self.process_timed(&mut scan),
+            None => self.process_prepared(Self::prepare(&self.params, cloud)),
+        }
+    }
+
+    /// Register a sweep with per-point times. It is deskewed twice: first with the smoothed
+    /// velocity of the earlier scans, then, once registered, with the motion just estimated
+    /// for this scan (the velocity one scan period later than KISS-ICP's constant-velocity
+    /// guess), and registered again from there. The scan keeps the point covariances of its
+    /// first deskewing for a later pass.
+    pub(crate) fn process_timed(
+        &mut self,
+        scan: &mut TimedScan,
+    ) -> Result<FrameResult, OdometryError> {
+        let Some(last) = self.last_pose else {
+            // The first sweep: no motion to deskew with (and its covariances not kept, so
+            // that a second pass computes them from a deskewed sweep).
+            let prepared = Self::deskew_timed(&self.params, scan, &Vec6::zeros(), false);
+            return self.first_scan(prepared);
         };
-        let first = self.match_scan(&scan, &last)?;
+        let prepared = Self::deskew_timed(&self.params, scan, &self.deskew_xi, true);
+        let first = self.match_scan(&prepared, &last)?;
         let xi = se3::log(&(last.inverse() * first.m.world_from_sensor));
-        let again = self.deskew_and_prepare(cloud, &xi);
+        let again = Self::deskew_timed(&self.params, scan, &xi, true);
         let sigma = self.threshold.sigma_m();
         let second = self.fine(
             &again.points,
@@ -150,26 +190,20 @@ impl Odometry {
             };
             self.accept(again, second, &last)
         } else {
-            self.accept(scan, first, &last)
+            self.accept(prepared, first, &last)
         }
     }
 
-    /// Register a scan deskewed with a known motion over its sweep (`Log` of start-to-end,
-    /// right perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass:
-    /// one registration, no constant-velocity guess.
+    /// Register a sweep deskewed with a known motion over it (`Log` of start-to-end, right
+    /// perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass: one
+    /// registration, no constant-velocity guess.
     pub(crate) fn process_with_sweep_motion(
         &mut self,
-        cloud: &PointCloud,
-        sweep_motion: &lidarcal_core::Vec6,
+        scan: &mut TimedScan,
+        sweep_motion: &Vec6,
     ) -> Result<FrameResult, OdometryError> {
-        let scan = match &cloud.time_s {
-            Some(t) if self.params.deskew => Self::prepare_points(
-                &self.params,
-                &deskew_to(&cloud.points, t, sweep_motion, 0.5),
-            ),
-            _ => Self::prepare(&self.params, cloud),
-        };
-        self.process_prepared(scan)
+        let prepared = Self::deskew_timed(&self.params, scan, sweep_motion, true);
+        self.process_prepared(prepared)
     }
 
     /// Register a scan prepared by [`Odometry::prepare`].

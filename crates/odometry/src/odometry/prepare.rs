@@ -1,34 +1,13 @@
-//! Preparing a scan: range filter, downsampling, point covariances, deskewing; and the
-//! instants a scan's pose refers to.
+//! Preparing a scan: range filter, downsampling, point covariances, deskewing.
 
-use super::{Odometry, OdometryParams, PreparedScan};
-use crate::deskew::deskew_to;
-use lidarcal_core::{PointCloud, Vec3};
+use super::{Odometry, OdometryParams, PreparedScan, TimedScan};
+use crate::deskew::deskew_over;
+use lidarcal_core::{Mat3, PointCloud, Vec3, Vec6};
 use lidarcal_registration::covariances;
 use lidarcal_registration::index::KdIndex;
-use lidarcal_registration::voxel::voxel_downsample_centroid_filtered;
+use lidarcal_registration::voxel::{voxel_downsample_centroid_filtered, voxel_downsample_timed};
 
 impl Odometry {
-    /// The instant a scan's pose refers to, relative to the scan's per-point time origin: the
-    /// sweep's middle when the scan is deskewed (see [`crate::deskew`]), else `None` (the
-    /// stamp).
-    pub(crate) fn sweep_middle_s(params: &OdometryParams, cloud: &PointCloud) -> Option<f64> {
-        let t = cloud.time_s.as_ref().filter(|_| params.deskew)?;
-        let (lo, hi) = t
-            .iter()
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(*v), b.max(*v))
-            });
-        (hi >= lo).then_some(0.5 * (lo + hi))
-    }
-
-    /// Whether this scan must be deskewed with the current motion (so it cannot be prepared
-    /// ahead of time).
-    pub(crate) fn needs_deskew(params: &OdometryParams, cloud: &PointCloud) -> bool {
-        params.deskew && cloud.time_s.is_some()
-    }
-
     /// Range filter, downsampling and point covariances of a scan that needs no deskewing:
     /// independent of the odometry state, so it can run ahead on another thread.
     pub(crate) fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
@@ -40,38 +19,64 @@ impl Odometry {
         let points = voxel_downsample_centroid_filtered(raw, params.scan_voxel_m, |p| {
             (lo..=hi).contains(&p.norm_squared())
         });
-        let (covs, _) = if params.k_neighbors == 0 {
-            covariances::estimate_voxel_neighbourhood(&points, params.scan_voxel_m)
-        } else {
-            covariances::estimate(&points, &KdIndex::new(&points), params.k_neighbors)
-        };
+        let covs = Self::point_covariances(params, &points);
         PreparedScan { points, covs }
     }
 
-    /// Deskew (constant velocity, KISS-ICP sec. III-A) and prepare a scan with per-point time.
-    pub(super) fn deskew_and_prepare(
-        &self,
-        cloud: &PointCloud,
-        xi: &lidarcal_core::Vec6,
-    ) -> PreparedScan {
-        match (&cloud.time_s, self.last_pose.is_some()) {
-            (Some(t), true) if self.params.deskew => {
-                let points = deskew_to(&cloud.points, t, xi, 0.5);
-                Self::prepare_points(&self.params, &points)
-            }
-            _ => Self::prepare(&self.params, cloud),
+    fn point_covariances(params: &OdometryParams, points: &[Vec3]) -> Vec<Mat3> {
+        if params.k_neighbors == 0 {
+            covariances::estimate_voxel_neighbourhood(points, params.scan_voxel_m).0
+        } else {
+            covariances::estimate(points, &KdIndex::new(points), params.k_neighbors).0
         }
     }
 
-    /// The time a scan's sweep spans (first to last finite per-point time) [s], if it has times.
-    pub(crate) fn sweep_span_s(cloud: &PointCloud) -> Option<f64> {
-        let t = cloud.time_s.as_ref()?;
-        let (lo, hi) = t
+    /// Range filter and downsampling of a sweep with per-point times, before deskewing (see
+    /// [`TimedScan`]): independent of the odometry state, so it can run ahead on another
+    /// thread. `None` when the scan has no per-point times or deskewing is off.
+    pub(crate) fn timed(params: &OdometryParams, cloud: &PointCloud) -> Option<TimedScan> {
+        let times = cloud.time_s.as_ref().filter(|_| params.deskew)?;
+        let (t0, t1) = times
             .iter()
             .filter(|v| v.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(*v), b.max(*v))
             });
-        (hi > lo).then_some(hi - lo)
+        let sweep = (t1 >= t0).then_some((t0, t1 - t0));
+        let (t0, span) = sweep.unwrap_or((0.0, 0.0));
+        let (lo, hi) = (params.min_range_m.powi(2), params.max_range_m.powi(2));
+        let centroids =
+            voxel_downsample_timed(&cloud.points, times, params.scan_voxel_m, (t0, span), |p| {
+                (lo..=hi).contains(&p.norm_squared())
+            });
+        Some(TimedScan {
+            centroids,
+            sweep,
+            covs: None,
+        })
+    }
+
+    /// A timed sweep deskewed to its middle with the sweep's motion `xi` (`Log` of start to
+    /// end, right perturbation), with its point covariances: those of its first deskewing when
+    /// `keep` (and kept for the next), since a better motion moves the points by millimetres
+    /// and their neighbourhoods' shape far less.
+    pub(super) fn deskew_timed(
+        params: &OdometryParams,
+        scan: &mut TimedScan,
+        xi: &Vec6,
+        keep: bool,
+    ) -> PreparedScan {
+        let c = &scan.centroids;
+        let sweep = scan.sweep.unwrap_or((0.0, 0.0));
+        let points = deskew_over(&c.points, &c.times_s, sweep, xi, 0.5);
+        let covs = match (&scan.covs, keep) {
+            (Some(covs), _) => covs.clone(),
+            (None, true) => scan
+                .covs
+                .insert(Self::point_covariances(params, &points))
+                .clone(),
+            (None, false) => Self::point_covariances(params, &points),
+        };
+        PreparedScan { points, covs }
     }
 }
