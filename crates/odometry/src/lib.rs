@@ -18,7 +18,7 @@ pub mod sequence;
 pub mod velocity;
 pub mod vgicp;
 
-pub use odometry::{FrameResult, Odometry, OdometryError, PreparedScan};
+pub use odometry::{FrameResult, Odometry, OdometryError, PreparedScan, TimedScan};
 pub use params::{OdometryParams, ParamsError};
 pub use sequence::{
     run_sequence, OdometryRun, ReadScan, ScanReadError, ScanSource, SequenceError, SequenceFrame,

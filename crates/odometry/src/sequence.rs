@@ -227,7 +227,7 @@ pub fn run_sequence(
 
 /// The instant a deskewed scan's pose refers to: its sweep's middle, on the stamp's clock.
 /// `None` when the per-point times are unrelated to the stamp.
-fn sweep_stamp(stamp_s: f64, sweep_middle_s: f64) -> Option<f64> {
+pub fn sweep_stamp(stamp_s: f64, sweep_middle_s: f64) -> Option<f64> {
     if sweep_middle_s.abs() < RELATIVE_TIME_LIMIT_S {
         Some(stamp_s + sweep_middle_s)
     } else if (sweep_middle_s - stamp_s).abs() < ABSOLUTE_TIME_AGREEMENT_S {

@@ -16,11 +16,14 @@
 //! method = "mle"
 //! [handeye.consensus]
 //! seed = 7
+//! [refine]
+//! keyframe_interval_s = 1.0
 //! ```
 
 use crate::error::PipelineError;
 use lidarcal_handeye::HandEyeParams;
 use lidarcal_odometry::OdometryParams;
+use lidarcal_refine::RefineParams;
 use lidarcal_sync::{AssociationParams, PairParams, TimeParams};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -39,10 +42,19 @@ pub struct Config {
     pub pairs: PairParams,
     /// Hand-eye calibration.
     pub handeye: HandEyeParams,
+    /// Map-based refinement of the extrinsics (`calibrate`, scans of both lidars).
+    pub refine: RefineParams,
 }
 
 /// The section names of [`Config`].
-pub const SECTIONS: [&str; 5] = ["odometry", "association", "time", "pairs", "handeye"];
+pub const SECTIONS: [&str; 6] = [
+    "odometry",
+    "association",
+    "time",
+    "pairs",
+    "handeye",
+    "refine",
+];
 
 impl Config {
     /// Check every section.
@@ -52,6 +64,7 @@ impl Config {
         self.time.validate()?;
         self.pairs.validate()?;
         self.handeye.validate()?;
+        self.refine.validate()?;
         Ok(())
     }
 

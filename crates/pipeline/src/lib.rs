@@ -18,6 +18,7 @@ pub mod diagnostics;
 pub mod error;
 pub mod export;
 pub mod joint;
+mod map_refine;
 pub mod odometry;
 pub mod progress;
 pub mod recording;

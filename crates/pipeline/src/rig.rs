@@ -9,6 +9,7 @@ use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
 use crate::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
+use crate::map_refine::{refine_lidar, LidarScans, RigState};
 use crate::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
 use crate::progress::Progress;
 use crate::recording::{bag_trajectory, frame_of, static_transforms, StampSource};
@@ -89,6 +90,8 @@ pub struct RigCalibration {
     /// The result of every lidar but the reference, in the `result.json` schema (the joint
     /// estimate's pose, offset and covariance when there is one).
     pub results: Vec<CalibrationResult>,
+    /// Each lidar's map refinement (`None` for the reference, and where it did not run).
+    pub refinements: Vec<Option<MapRefinement>>,
     /// Wall time of each stage [s].
     pub timings: Vec<(String, f64)>,
     /// What was skipped or fixed, over all stages.
@@ -441,8 +444,36 @@ pub fn calibrate_rig_with(
     } else {
         None
     };
+    let mut joint = joint;
+    let refinements = if config.refine.enabled {
+        let start = Instant::now();
+        progress.start("map refinement", 0);
+        let r = refine_rig(
+            &lidars,
+            &tracks,
+            &mut pairwise,
+            joint.as_mut(),
+            config,
+            &mut diagnostics,
+        )?;
+        let seconds = start.elapsed().as_secs_f64();
+        progress.finish("map refinement", seconds);
+        timings.push(("map refinement".into(), seconds));
+        r
+    } else {
+        vec![None; n]
+    };
     let results = (1..n)
-        .map(|k| result_of(k, &pairwise, joint.as_ref(), config))
+        .map(|k| {
+            let mut res = result_of(k, &pairwise, joint.as_ref(), config);
+            if let Some(m) = &refinements[k] {
+                res.method = format!(
+                    "{} + map ({} of {} keyframes)",
+                    res.method, m.used, m.keyframes
+                );
+            }
+            res
+        })
         .collect();
     Ok(RigCalibration {
         names,
@@ -450,9 +481,185 @@ pub fn calibrate_rig_with(
         pairwise,
         joint,
         results,
+        refinements,
         timings,
         diagnostics,
     })
+}
+
+/// What the map refinement of one lidar did.
+#[derive(Clone, Debug)]
+pub struct MapRefinement {
+    /// Keyframes tried.
+    pub keyframes: usize,
+    /// Keyframes in the estimate.
+    pub used: usize,
+    /// Keyframes down-weighted as outliers.
+    pub outliers: usize,
+    /// How far the fusion moved the extrinsic (right perturbation, x y z rx ry rz).
+    pub correction: Vec6,
+    /// The map estimate's own standard deviations (same axes).
+    pub map_std: Vec6,
+}
+
+/// Translations (rotations) the motion could not determine count as determined by the map
+/// when the fused standard deviation along them falls below this [m] ([rad]).
+const MAP_DETERMINES_M: f64 = 0.01;
+/// See [`MAP_DETERMINES_M`] (0.2 deg).
+const MAP_DETERMINES_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
+
+/// The map refinement of every lidar against the reference, fused into the joint estimate
+/// (three or more lidars) or the pair's (see [`crate::map_refine`]).
+fn refine_rig(
+    lidars: &[&LidarInput],
+    tracks: &[Track],
+    pairwise: &mut [PairOutcome],
+    joint: Option<&mut JointEstimate>,
+    config: &Config,
+    diagnostics: &mut Diagnostics,
+) -> Result<Vec<Option<MapRefinement>>, PipelineError> {
+    let n = lidars.len();
+    let trajectories: Vec<&lidarcal_core::Trajectory> =
+        tracks.iter().map(|t| &t.trajectory).collect();
+    let mut state = match &joint {
+        Some(e) => RigState {
+            ref_from: e.ref_from[1..].to_vec(),
+            offsets_s: e.offsets_s[1..].to_vec(),
+            covariance: e.covariance.clone(),
+        },
+        None => {
+            let c = &pairwise[0].calibration;
+            let mut p = nalgebra::DMatrix::<f64>::zeros(7, 7);
+            for r in 0..6 {
+                for s in 0..6 {
+                    p[(r, s)] = c.solution.covariance[(r, s)];
+                }
+                p[(r, 6)] = c.time.cross[r];
+                p[(6, r)] = c.time.cross[r];
+            }
+            p[(6, 6)] = c.time.variance_s2.max(GIVEN_OFFSET_VARIANCE_S2);
+            RigState {
+                ref_from: vec![c.solution.a_from_b],
+                offsets_s: vec![c.time.offset_s],
+                covariance: p,
+            }
+        }
+    };
+    let mut out = vec![None; n];
+    let Some(reference) = scans_of(lidars[0])? else {
+        return Ok(out);
+    };
+    let scans = |l: &LidarInput| matches!(l.source, LidarSource::Scans(_));
+    let reference = LidarScans {
+        name: &lidars[0].name,
+        source: reference.as_ref(),
+        random_access: scans(lidars[0]),
+        trajectory: trajectories[0],
+    };
+    for k in 1..n {
+        let Some(other) = scans_of(lidars[k])? else {
+            continue;
+        };
+        let other = LidarScans {
+            name: &lidars[k].name,
+            source: other.as_ref(),
+            random_access: scans(lidars[k]),
+            trajectory: trajectories[k],
+        };
+        let current = (state.ref_from[k - 1], state.offsets_s[k - 1]);
+        let Some(r) = refine_lidar(
+            &reference,
+            &other,
+            (&current.0, current.1),
+            config,
+            diagnostics,
+        ) else {
+            continue;
+        };
+        let Some(correction) = state.fuse(k, &r) else {
+            diagnostics.warn(1, format!("map refinement of {} against {}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone", lidars[k].name, lidars[0].name));
+            continue;
+        };
+        out[k] = Some(MapRefinement {
+            keyframes: r.keyframes,
+            used: r.used,
+            outliers: r.outliers,
+            correction,
+            map_std: Vec6::from_fn(|i, _| r.covariance[(i, i)].max(0.0).sqrt()),
+        });
+    }
+    // The fused state back where the results come from.
+    match joint {
+        Some(e) => {
+            e.ref_from[1..].copy_from_slice(&state.ref_from);
+            e.offsets_s[1..].copy_from_slice(&state.offsets_s);
+            e.covariance = state.covariance.clone();
+        }
+        None => {
+            let c = &mut pairwise[0].calibration;
+            let p = &state.covariance;
+            c.solution.a_from_b = state.ref_from[0];
+            c.solution.covariance = Mat6::from_fn(|r, s| p[(r, s)]);
+            if c.time.variance_s2 > 0.0 {
+                c.time.offset_s = state.offsets_s[0];
+                c.time.variance_s2 = p[(6, 6)];
+                c.time.cross = Vec6::from_fn(|r, _| p[(r, 6)]);
+            }
+        }
+    }
+    // Directions the motion could not determine that the map did.
+    for k in 1..n {
+        if out[k].is_none() {
+            continue;
+        }
+        let o = 7 * (k - 1);
+        let block = Mat6::from_fn(|r, s| state.covariance[(o + r, o + s)]);
+        let Some(p) = pairwise.iter_mut().find(|p| p.i == 0 && p.j == k) else {
+            continue;
+        };
+        let obs = &mut p.calibration.solution.observability;
+        let mut kept = Vec::new();
+        for d in obs.unobservable.drain(..) {
+            let std = d.direction.dot(&(block * d.direction)).max(0.0).sqrt();
+            let rotation = d.direction.fixed_rows::<3>(3).norm() > 0.5;
+            let bound = if rotation {
+                MAP_DETERMINES_RAD
+            } else {
+                MAP_DETERMINES_M
+            };
+            if std < bound {
+                let shown = if rotation {
+                    format!("{:.3} deg", std.to_degrees())
+                } else {
+                    format!("{:.1} mm", 1e3 * std)
+                };
+                diagnostics.warn(1, format!("{} against {}: {} not determined by the motion, determined by the map (std {shown})", lidars[k].name, lidars[0].name, d.label));
+            } else {
+                kept.push(d);
+            }
+        }
+        obs.unobservable = kept;
+    }
+    Ok(out)
+}
+
+/// The scans of a lidar, when it has scans (not a trajectory file or a topic of poses).
+fn scans_of(
+    lidar: &LidarInput,
+) -> Result<Option<Box<dyn lidarcal_odometry::ScanSource>>, PipelineError> {
+    match &lidar.source {
+        LidarSource::Scans(dir) => Ok(Some(Box::new(crate::source::FolderSource::open(
+            dir, None,
+        )?))),
+        LidarSource::Recording {
+            path,
+            topic,
+            stamps,
+        } if lidar.source.is_scans() => Ok(Some(Box::new(crate::recording::BagScans::open(
+            path, topic, *stamps,
+        )?))),
+        _ => Ok(None),
+    }
 }
 
 /// Lidar `k`'s result: the pairwise one against the reference, with the joint estimate's

@@ -10,7 +10,7 @@ use lidarcal_registration::voxel::{voxel_downsample_centroid_filtered, voxel_dow
 impl Odometry {
     /// Range filter, downsampling and point covariances of a scan that needs no deskewing:
     /// independent of the odometry state, so it can run ahead on another thread.
-    pub(crate) fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
+    pub fn prepare(params: &OdometryParams, cloud: &PointCloud) -> PreparedScan {
         Self::prepare_points(params, &cloud.points)
     }
 
@@ -34,7 +34,7 @@ impl Odometry {
     /// Range filter and downsampling of a sweep with per-point times, before deskewing (see
     /// [`TimedScan`]): independent of the odometry state, so it can run ahead on another
     /// thread. `None` when the scan has no per-point times or deskewing is off.
-    pub(crate) fn timed(params: &OdometryParams, cloud: &PointCloud) -> Option<TimedScan> {
+    pub fn timed(params: &OdometryParams, cloud: &PointCloud) -> Option<TimedScan> {
         let times = cloud.time_s.as_ref().filter(|_| params.deskew)?;
         let (t0, t1) = times
             .iter()
@@ -60,7 +60,7 @@ impl Odometry {
     /// end, right perturbation), with its point covariances: those of its first deskewing when
     /// `keep` (and kept for the next), since a better motion moves the points by millimetres
     /// and their neighbourhoods' shape far less.
-    pub(super) fn deskew_timed(
+    pub fn deskew_timed(
         params: &OdometryParams,
         scan: &mut TimedScan,
         xi: &Vec6,

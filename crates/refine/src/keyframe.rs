@@ -1,0 +1,156 @@
+//! One keyframe: the other lidar's scan registered into the reference lidar's local map at
+//! that instant, giving one direct measurement of the extrinsic.
+
+use crate::params::RefineParams;
+use lidarcal_core::{Mat6, Pose, Trajectory};
+use lidarcal_odometry::gaussian_map::GaussianMap;
+use lidarcal_odometry::sequence::sweep_stamp;
+use lidarcal_odometry::vgicp::{clustered_covariance, register_to_map, VgicpParams};
+use lidarcal_odometry::{Odometry, OdometryParams, PreparedScan, ScanSource};
+
+/// A lidar's scans and the trajectory its odometry gave them (`world_from_sensor` stamped at
+/// each sweep's middle, as [`lidarcal_odometry::run_sequence`] stamps it).
+#[derive(Clone, Copy)]
+pub struct Scans<'a> {
+    /// The scans.
+    pub source: &'a dyn ScanSource,
+    /// Their trajectory.
+    pub trajectory: &'a Trajectory,
+}
+
+/// A scan ready to register, and the instant its deskewed points refer to (its clock).
+pub(crate) struct Placed {
+    pub(crate) scan: PreparedScan,
+    pub(crate) t_s: f64,
+}
+
+/// Read scan `k` and deskew it with its trajectory's velocity at its sweep's middle (as the
+/// odometry's second pass does); `Ok(None)` when the trajectory does not cover it.
+pub(crate) fn placed(
+    scans: &Scans,
+    k: usize,
+    odometry: &OdometryParams,
+) -> Result<Option<Placed>, String> {
+    let read = scans.source.read(k).map_err(|e| e.to_string())?;
+    let stamp = scans.source.stamp_s(k);
+    let Some(mut timed) = Odometry::timed(odometry, &read.cloud) else {
+        return Ok(Some(Placed {
+            scan: Odometry::prepare(odometry, &read.cloud),
+            t_s: stamp,
+        }));
+    };
+    let t_s = timed
+        .sweep_middle_s()
+        .and_then(|m| sweep_stamp(stamp, m))
+        .unwrap_or(stamp);
+    let Some(velocity) = scans.trajectory.velocity_at(t_s) else {
+        return Ok(None);
+    };
+    let motion = velocity * timed.sweep_span_s().unwrap_or(0.0);
+    Ok(Some(Placed {
+        scan: Odometry::deskew_timed(odometry, &mut timed, &motion, false),
+        t_s,
+    }))
+}
+
+/// What one keyframe gave.
+#[derive(Clone, Debug)]
+pub(crate) enum Outcome {
+    /// `a_from_b` measured, with its covariance (right perturbation).
+    Fit(Box<(Pose, Mat6)>),
+    /// The trajectories do not cover the instant.
+    Uncovered,
+    /// The scan did not register to the map (too little overlap, no convergence).
+    NoMatch,
+    /// A scan could not be read (the reader's message).
+    Unreadable(String),
+}
+
+/// Fewest correspondences, and fraction of the scan's points, a keyframe's match rests on.
+const MIN_CORRESPONDENCES: usize = 100;
+/// See [`MIN_CORRESPONDENCES`].
+const MIN_MATCHED_FRACTION: f64 = 0.3;
+/// Fewest reference scans in a local map.
+const MIN_MAP_SCANS: usize = 3;
+
+/// The reference's scans whose stamps fall in `[lo, hi]`.
+fn in_window(stamps: &[f64], lo: f64, hi: f64) -> std::ops::Range<usize> {
+    stamps.partition_point(|s| *s < lo)..stamps.partition_point(|s| *s <= hi)
+}
+
+/// Register the other lidar's scan `k` into the reference's local map at its instant.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn keyframe(
+    reference: &Scans,
+    reference_stamps: &[f64],
+    other: &Scans,
+    k: usize,
+    a_from_b: &Pose,
+    offset_s: f64,
+    odometry: &OdometryParams,
+    params: &RefineParams,
+) -> Outcome {
+    let b = match placed(other, k, odometry) {
+        Ok(Some(b)) => b,
+        Ok(None) => return Outcome::Uncovered,
+        Err(e) => return Outcome::Unreadable(e),
+    };
+    // b's stamp t was taken at t - d on a's clock.
+    let t_a = b.t_s - offset_s;
+    let Some(world_from_a) = reference.trajectory.pose_at(t_a) else {
+        return Outcome::Uncovered;
+    };
+    let mut map = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel);
+    let mut scans = 0;
+    // A sweep's stamp is its start: a sweep that started up to one period before the window
+    // still has points in it.
+    let period = 0.2;
+    for j in in_window(
+        reference_stamps,
+        t_a - params.window_s - period,
+        t_a + params.window_s,
+    ) {
+        let a = match placed(reference, j, odometry) {
+            Ok(Some(a)) => a,
+            Ok(None) => continue,
+            Err(e) => return Outcome::Unreadable(e),
+        };
+        let Some(pose) = reference.trajectory.pose_at(a.t_s) else {
+            continue;
+        };
+        map.insert(&a.scan.points, &a.scan.covs, &pose);
+        scans += 1;
+    }
+    if scans < MIN_MAP_SCANS {
+        return Outcome::Uncovered;
+    }
+    let c = params.max_correspondence_m;
+    let stage = |m: f64| VgicpParams {
+        max_correspondence_m: m,
+        kernel_scale_m2: (m / 3.0).powi(2),
+        max_iterations: 30,
+        step_tol: 1e-5,
+    };
+    let (points, covs) = (&b.scan.points, &b.scan.covs);
+    let start = world_from_a * a_from_b;
+    let coarse = register_to_map(&map, points, covs, &start, &stage(2.0 * c));
+    let fine = register_to_map(&map, points, covs, &coarse.world_from_sensor, &stage(c));
+    if !fine.converged
+        || fine.count < MIN_CORRESPONDENCES
+        || (fine.count as f64) < MIN_MATCHED_FRACTION * points.len() as f64
+    {
+        return Outcome::NoMatch;
+    }
+    let Some(covariance) =
+        clustered_covariance(&map, points, covs, &fine.world_from_sensor, &stage(c))
+    else {
+        return Outcome::NoMatch;
+    };
+    if !covariance.iter().all(|v| v.is_finite()) {
+        return Outcome::NoMatch;
+    }
+    Outcome::Fit(Box::new((
+        world_from_a.inverse() * fine.world_from_sensor,
+        covariance,
+    )))
+}

@@ -1,0 +1,194 @@
+//! Map-based refinement of an extrinsic, after the hand-eye calibration.
+//!
+//! Hand-eye calibration sees the lidars only through their motions, and an odometry's
+//! systematic errors reach the extrinsic: a motion error that grows with the rotation acts
+//! like a lever arm and moves the translation by millimetres to a centimetre (measured on the
+//! simulated tunnel's occluded lidar: 1.3 cm with the other lidar's true motion, with a stated
+//! std of 2 mm); and planar motion cannot determine the height at all. Here the extrinsic is
+//! measured directly instead: at keyframes along the recording the other lidar's scan, deskewed
+//! with its trajectory, is registered (VGICP) into the reference lidar's local map, built from
+//! the reference's scans within a window of that instant at the reference's odometry poses; each
+//! keyframe gives `a_from_b = world_from_a(t - d)^-1 world_from_b` with the match's covariance,
+//! and the keyframes are combined ([`combine`]) into one estimate whose covariance comes from
+//! their scatter. The clock offset `d` is the hand-eye's (an error of 0.3 ms moves a keyframe by
+//! 0.3 mm at 1 m/s).
+//!
+//! It needs both lidars' scans and the lidars to see common surfaces within the window (the
+//! keyframes whose match fails are counted); it reads each keyframe's scan and the reference's
+//! scans around it, a few per keyframe, and never prints.
+
+mod combine;
+mod keyframe;
+pub mod params;
+
+pub use keyframe::Scans;
+pub use params::RefineParams;
+
+use keyframe::{keyframe, Outcome};
+use lidarcal_core::{Mat6, Pose};
+use lidarcal_odometry::OdometryParams;
+use rayon::prelude::*;
+
+/// What the refinement gave.
+#[derive(Clone, Debug)]
+pub struct Refined {
+    /// The refined `a_from_b`.
+    pub a_from_b: Pose,
+    /// Its covariance (x y z rx ry rz, right perturbation).
+    pub covariance: Mat6,
+    /// Keyframes tried.
+    pub keyframes: usize,
+    /// Keyframes that registered and entered the estimate.
+    pub used: usize,
+    /// Keyframes whose scan did not register to the reference's map.
+    pub no_match: usize,
+    /// Keyframes outside the trajectories' common span.
+    pub uncovered: usize,
+    /// Keyframes down-weighted as outliers.
+    pub outliers: usize,
+    /// Scans that could not be read, and the first reader's message.
+    pub unreadable: (usize, Option<String>),
+}
+
+/// Why there is no refined estimate.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    /// Too few keyframes registered.
+    #[error("only {used} of {tried} keyframes registered to the reference's map (need {need}: {no_match} did not match, {uncovered} fell outside the trajectories): the lidars may not see common surfaces within refine.window_s = {window_s} s")]
+    TooFewKeyframes {
+        /// Keyframes that registered.
+        used: usize,
+        /// Keyframes tried.
+        tried: usize,
+        /// Fewest needed.
+        need: usize,
+        /// That did not match.
+        no_match: usize,
+        /// Outside the trajectories.
+        uncovered: usize,
+        /// The window.
+        window_s: f64,
+    },
+}
+
+/// Keyframe scans of `other`: one per `interval` of its stamps, at most `max` (evenly spread).
+fn keyframes(stamps: &[f64], interval: f64, max: usize) -> Vec<usize> {
+    let mut picks = Vec::new();
+    let mut next = f64::NEG_INFINITY;
+    for (k, s) in stamps.iter().enumerate() {
+        if *s >= next {
+            picks.push(k);
+            next = s + interval;
+        }
+    }
+    if picks.len() > max {
+        let n = picks.len();
+        picks = (0..max).map(|i| picks[i * n / max]).collect();
+    }
+    picks
+}
+
+/// Refine `a_from_b` (the other lidar in the reference's frame; the other's stamp `t` was
+/// taken at `t - offset_s` on the reference's clock) against the reference's maps; the
+/// keyframes run on the rayon pool when `parallel` (the result is the same).
+pub fn refine(
+    reference: &Scans,
+    other: &Scans,
+    (a_from_b, offset_s): (&Pose, f64),
+    odometry: &OdometryParams,
+    params: &RefineParams,
+    parallel: bool,
+) -> Result<Refined, RefineError> {
+    let reference_stamps: Vec<f64> = (0..reference.source.len())
+        .map(|k| reference.source.stamp_s(k))
+        .collect();
+    let other_stamps: Vec<f64> = (0..other.source.len())
+        .map(|k| other.source.stamp_s(k))
+        .collect();
+    let picks = keyframes(
+        &other_stamps,
+        params.keyframe_interval_s,
+        params.max_keyframes,
+    );
+    let mut out = Refined {
+        a_from_b: *a_from_b,
+        covariance: Mat6::zeros(),
+        keyframes: picks.len(),
+        used: 0,
+        no_match: 0,
+        uncovered: 0,
+        outliers: 0,
+        unreadable: (0, None),
+    };
+    let one = |k: &usize| {
+        keyframe(
+            reference,
+            &reference_stamps,
+            other,
+            *k,
+            a_from_b,
+            offset_s,
+            odometry,
+            params,
+        )
+    };
+    // Keyframes are independent: side by side where the sources read any scan cheaply (a
+    // recording is read as a stream, so in order), collected in order either way.
+    let outcomes: Vec<Outcome> = if parallel {
+        picks.par_iter().map(one).collect()
+    } else {
+        picks.iter().map(one).collect()
+    };
+    let mut measured = Vec::new();
+    for outcome in outcomes {
+        match outcome {
+            Outcome::Fit(fit) => measured.push(combine::Measured {
+                a_from_b: fit.0,
+                covariance: fit.1,
+            }),
+            Outcome::Uncovered => out.uncovered += 1,
+            Outcome::NoMatch => out.no_match += 1,
+            Outcome::Unreadable(e) => {
+                out.unreadable.0 += 1;
+                out.unreadable.1.get_or_insert(e);
+            }
+        }
+    }
+    let too_few = |used: usize| RefineError::TooFewKeyframes {
+        used,
+        tried: out.keyframes,
+        need: params.min_keyframes,
+        no_match: out.no_match,
+        uncovered: out.uncovered,
+        window_s: params.window_s,
+    };
+    if measured.len() < params.min_keyframes {
+        return Err(too_few(measured.len()));
+    }
+    let combined = combine::combine(a_from_b, &measured).ok_or_else(|| too_few(measured.len()))?;
+    out.used = measured.len();
+    out.a_from_b = combined.a_from_b;
+    let (t2, r2) = (
+        params.systematic_translation_m.powi(2),
+        params.systematic_rotation_deg.to_radians().powi(2),
+    );
+    out.covariance = combined.covariance
+        + Mat6::from_diagonal(&lidarcal_core::Vec6::new(t2, t2, t2, r2, r2, r2));
+    out.outliers = combined.outliers;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keyframes_are_spread_over_the_stamps() {
+        let stamps: Vec<f64> = (0..100).map(|k| k as f64 * 0.1).collect();
+        assert_eq!(
+            keyframes(&stamps, 1.0, 100),
+            (0..10).map(|k| 10 * k).collect::<Vec<_>>()
+        );
+        assert_eq!(keyframes(&stamps, 1.0, 5), vec![0, 20, 40, 60, 80]);
+    }
+}

@@ -1,0 +1,91 @@
+//! Parameters of the map-based refinement.
+
+use lidarcal_core::params::{positive, ParamError};
+use serde::{Deserialize, Serialize};
+
+/// Parameters of [`crate::refine`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefineParams {
+    /// Refine the extrinsics against the reference's map when both lidars' scans are at hand.
+    pub enabled: bool,
+    /// One keyframe of the other lidar per this much of the recording [s].
+    pub keyframe_interval_s: f64,
+    /// At most this many keyframes (spread evenly over the recording).
+    pub max_keyframes: usize,
+    /// The reference's local map at a keyframe: its scans within this of the keyframe [s]
+    /// (under half the keyframe interval: neighbouring keyframes' maps share few scans, so
+    /// their errors are nearly independent, as the covariance assumes).
+    pub window_s: f64,
+    /// Fewest keyframes that must register for a refined estimate.
+    pub min_keyframes: usize,
+    /// The registration's correspondence distance in its final stage [m] (the first stage
+    /// uses twice it).
+    pub max_correspondence_m: f64,
+    /// Standard deviation of the map match's own systematic error, per translation axis,
+    /// added to the keyframes' scatter [m]: two lidars sample a curved wall differently and
+    /// the match of one's points to the other's voxel Gaussians keeps a bias that no number of
+    /// keyframes averages away (measured on the simulated tunnel's occluded lidar: 1.4-1.9 mm
+    /// laterally, one sign, on three 120 s runs whose scatter said 0.3-0.4 mm).
+    pub systematic_translation_m: f64,
+    /// The same for each rotation axis [deg].
+    pub systematic_rotation_deg: f64,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            keyframe_interval_s: 1.0,
+            max_keyframes: 100,
+            window_s: 0.5,
+            min_keyframes: 10,
+            max_correspondence_m: 0.15,
+            systematic_translation_m: 0.0015,
+            systematic_rotation_deg: 0.005,
+        }
+    }
+}
+
+impl RefineParams {
+    /// Check every value.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive(SECTION, "keyframe_interval_s", self.keyframe_interval_s)?;
+        positive(SECTION, "window_s", self.window_s)?;
+        positive(SECTION, "max_correspondence_m", self.max_correspondence_m)?;
+        lidarcal_core::params::non_negative(
+            SECTION,
+            "systematic_translation_m",
+            self.systematic_translation_m,
+        )?;
+        lidarcal_core::params::non_negative(
+            SECTION,
+            "systematic_rotation_deg",
+            self.systematic_rotation_deg,
+        )?;
+        if self.min_keyframes < 7 {
+            return Err(ParamError::new(
+                SECTION,
+                "min_keyframes",
+                format!(
+                    "must be at least 7 (six unknowns and their spread), got {}",
+                    self.min_keyframes
+                ),
+            ));
+        }
+        if self.max_keyframes < self.min_keyframes {
+            return Err(ParamError::new(
+                SECTION,
+                "max_keyframes",
+                format!(
+                    "must be at least min_keyframes ({}), got {}",
+                    self.min_keyframes, self.max_keyframes
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The section's name in the config tree.
+const SECTION: &str = "refine";
