@@ -309,7 +309,9 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
     let cfg = dir.path().join("calib.toml");
     std::fs::write(
         &cfg,
-        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.75\nstep_errors = \"map\"\n",
+        // Motion alone (the map refinement, which recovers the height from the scans, is off:
+        // this is what a prior from /tf_static does where there are no common surfaces).
+        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.75\nstep_errors = \"map\"\n[refine]\nenabled = false\n",
     )
     .unwrap();
     let z_of = |tag: &str, extra: &[&str]| -> Vec<f64> {

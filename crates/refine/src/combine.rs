@@ -30,8 +30,7 @@ const HUBER_CHI2: f64 = 12.59;
 /// The weights are each keyframe's information (its match's clustered covariance inverted),
 /// which says which directions a keyframe determines (a tunnel's axis barely); the covariance
 /// is the sandwich of the weighted scores' scatter, so it rests on how much the keyframes
-/// really disagree, not on the scale of their stated covariances (the odometry's are 10x
-/// inflated, and the map's own errors are in neither).
+/// really disagree, but never below what the matches' covariances give.
 pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
     let infos: Vec<(Mat6, &Measured)> = measured
         .iter()
@@ -108,9 +107,20 @@ pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
     for g in &scores {
         m += g * g.transpose();
     }
-    let a_inv = a.try_inverse()?;
+    // Never tighter than the matches' own covariances say (in the whitened coordinates of
+    // A, the scatter's ratio to the model raised to at least 1 along every direction): when
+    // no keyframe can move the estimate along a direction (a height 25 cm off, beyond the
+    // voxels' reach, with floor points that find no voxel), they all stay at the start, their
+    // scatter along it is nil, and only the model says how little they know.
+    let chol = a.cholesky()?;
+    let l_inv = chol.l().try_inverse()?;
     let small_sample = k as f64 / (k as f64 - 6.0);
-    let mut covariance = a_inv * m * a_inv * small_sample;
+    let ratio = l_inv * m * l_inv.transpose() * small_sample;
+    let eig = ((ratio + ratio.transpose()) * 0.5).symmetric_eigen();
+    let floored = eig.eigenvectors
+        * Mat6::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
+        * eig.eigenvectors.transpose();
+    let mut covariance = l_inv.transpose() * floored * l_inv;
     covariance = (covariance + covariance.transpose()) * 0.5;
     Some(Combined {
         a_from_b: centre,
@@ -141,13 +151,14 @@ mod tests {
             let measured: Vec<Measured> = (0..60)
                 .map(|i| {
                     // A tunnel-like keyframe: x barely determined (std 5 cm), the rest 2 mm /
-                    // 0.02 deg; the stated covariance 10x the true one.
+                    // 0.02 deg; the stated covariance a quarter of the true one (the scatter
+                    // says more).
                     let std = Vec6::new(0.05, 0.002, 0.002, 3e-4, 3e-4, 3e-4);
                     let mut e = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
                     if i % 20 == 3 {
                         e[1] += 0.1; // an outlier: 10 cm off
                     }
-                    let covariance = Mat6::from_diagonal(&std.map(|s| 10.0 * s * s));
+                    let covariance = Mat6::from_diagonal(&std.map(|s| 0.25 * s * s));
                     Measured {
                         a_from_b: truth * se3::exp(&e),
                         covariance,
@@ -163,5 +174,31 @@ mod tests {
         let mean = nees / trials as f64;
         eprintln!("mean NEES {mean:.2} (6 expected)");
         assert!((4.8..8.4).contains(&mean), "mean NEES {mean}");
+    }
+
+    /// Keyframes that all stayed at the start along a direction their matches barely see
+    /// (std 1 m stated): the scatter along it is nil, and the covariance keeps the model's.
+    #[test]
+    fn a_direction_no_keyframe_could_move_keeps_its_uncertainty() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let start = se3::exp(&Vec6::new(-0.5, 0.3, 0.0, 0.0, 0.0, 1.57));
+        let measured: Vec<Measured> = (0..40)
+            .map(|_| {
+                let std = Vec6::new(0.002, 0.002, 0.0, 3e-4, 3e-4, 3e-4);
+                let e = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
+                let stated = Vec6::new(4e-6, 4e-6, 1.0, 1e-7, 1e-7, 1e-7);
+                Measured {
+                    a_from_b: start * se3::exp(&e),
+                    covariance: Mat6::from_diagonal(&stated),
+                }
+            })
+            .collect();
+        let c = combine(&start, &measured).expect("enough keyframes");
+        let z_std = c.covariance[(2, 2)].sqrt();
+        assert!(
+            z_std > 0.1,
+            "z std {z_std}: the keyframes' agreement is not knowledge"
+        );
     }
 }

@@ -70,6 +70,13 @@ pub(crate) enum Outcome {
 const MIN_CORRESPONDENCES: usize = 100;
 /// See [`MIN_CORRESPONDENCES`].
 const MIN_MATCHED_FRACTION: f64 = 0.3;
+/// The fine stages stop when a step is below this (norm of the right perturbation, metres and
+/// radians alike: 0.1 mm / 0.006 deg), the odometry's tolerance.
+const FINE_STEP_TOL: f64 = 1e-4;
+/// The coarse map's voxels, in fine voxels (0.2 m -> 1 m).
+const COARSE_VOXELS: f64 = 5.0;
+/// The coarse stage registers every this-many-th point.
+const COARSE_POINT_STRIDE: usize = 4;
 /// Fewest reference scans in a local map.
 const MIN_MAP_SCANS: usize = 3;
 
@@ -101,6 +108,8 @@ pub(crate) fn keyframe(
         return Outcome::Uncovered;
     };
     let mut map = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel);
+    let coarse_voxel = COARSE_VOXELS * odometry.map_voxel_m;
+    let mut coarse = GaussianMap::new(coarse_voxel, odometry.max_points_per_voxel * 9);
     let mut scans = 0;
     // A sweep's stamp is its start: a sweep that started up to one period before the window
     // still has points in it.
@@ -119,6 +128,7 @@ pub(crate) fn keyframe(
             continue;
         };
         map.insert(&a.scan.points, &a.scan.covs, &pose);
+        coarse.insert(&a.scan.points, &a.scan.covs, &pose);
         scans += 1;
     }
     if scans < MIN_MAP_SCANS {
@@ -128,13 +138,40 @@ pub(crate) fn keyframe(
     let stage = |m: f64| VgicpParams {
         max_correspondence_m: m,
         kernel_scale_m2: (m / 3.0).powi(2),
-        max_iterations: 30,
-        step_tol: 1e-5,
+        max_iterations: 50,
+        step_tol: FINE_STEP_TOL,
     };
     let (points, covs) = (&b.scan.points, &b.scan.covs);
     let start = world_from_a * a_from_b;
-    let coarse = register_to_map(&map, points, covs, &start, &stage(2.0 * c));
-    let fine = register_to_map(&map, points, covs, &coarse.world_from_sensor, &stage(c));
+    // Coarse first: a direction the motion could not determine (a planar rig's height) starts
+    // at a default that may be decimetres off, beyond the fine voxels' reach (a point finds
+    // only the voxels around it), where the floor's points would match nothing and the height
+    // would stay where it started.
+    let (sub_points, sub_covs): (Vec<_>, Vec<_>) = points
+        .iter()
+        .zip(covs)
+        .step_by(COARSE_POINT_STRIDE)
+        .map(|(p, c)| (*p, *c))
+        .unzip();
+    let coarse_match = register_to_map(
+        &coarse,
+        &sub_points,
+        &sub_covs,
+        &start,
+        &VgicpParams {
+            max_correspondence_m: coarse_voxel,
+            kernel_scale_m2: (coarse_voxel / 3.0).powi(2),
+            max_iterations: 20,
+            step_tol: 1e-4,
+        },
+    );
+    let from = if coarse_match.count >= MIN_CORRESPONDENCES / COARSE_POINT_STRIDE {
+        coarse_match.world_from_sensor
+    } else {
+        start
+    };
+    let middle = register_to_map(&map, points, covs, &from, &stage(2.0 * c));
+    let fine = register_to_map(&map, points, covs, &middle.world_from_sensor, &stage(c));
     if !fine.converged
         || fine.count < MIN_CORRESPONDENCES
         || (fine.count as f64) < MIN_MATCHED_FRACTION * points.len() as f64

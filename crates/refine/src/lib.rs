@@ -105,6 +105,12 @@ pub fn refine(
     let other_stamps: Vec<f64> = (0..other.source.len())
         .map(|k| other.source.stamp_s(k))
         .collect();
+    // The odometry's range filter, deskewing and point covariances, at the refinement's voxels.
+    let odometry = &OdometryParams {
+        scan_voxel_m: params.scan_voxel_m,
+        map_voxel_m: params.map_voxel_m,
+        ..odometry.clone()
+    };
     let picks = keyframes(
         &other_stamps,
         params.keyframe_interval_s,

@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct RefineParams {
     /// Refine the extrinsics against the reference's map when both lidars' scans are at hand.
+    /// Off by default: measured better in the simulated tunnel (the handheld runs: the
+    /// occluded lidar's translation 3-6 mm -> 1-2 mm), but in the simulated hall, from a
+    /// height the motion could not determine, it came out 11 cm off at 6.5 sigma: not yet a
+    /// default.
     pub enabled: bool,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
@@ -22,11 +26,18 @@ pub struct RefineParams {
     /// The registration's correspondence distance in its final stage [m] (the first stage
     /// uses twice it).
     pub max_correspondence_m: f64,
-    /// Standard deviation of the map match's own systematic error, per translation axis,
-    /// added to the keyframes' scatter [m]: two lidars sample a curved wall differently and
-    /// the match of one's points to the other's voxel Gaussians keeps a bias that no number of
-    /// keyframes averages away (measured on the simulated tunnel's occluded lidar: 1.4-1.9 mm
-    /// laterally, one sign, on three 120 s runs whose scatter said 0.3-0.4 mm).
+    /// The keyframe scans' downsampling voxel [m], finer than the odometry's: a centroid
+    /// of points on a curved wall lies off the wall by about a sixth of the voxel's squared
+    /// half-width over the radius, and two lidars' centroids lie off it differently.
+    pub scan_voxel_m: f64,
+    /// The reference's local map's voxel [m] (the same argument for its Gaussians' means).
+    pub map_voxel_m: f64,
+    /// Standard deviation of a systematic error of the map match, per translation axis,
+    /// added to the keyframes' scatter [m]: for lidars known to disagree in a way no number of
+    /// keyframes averages away (a range bias, say). 0 by default: with the odometry's coarser
+    /// voxels (0.3 / 0.5 m) the simulated occluded lidar kept a lateral bias of 1.4-1.9 mm,
+    /// which the finer voxels below remove (0.4-0.7 mm, within the scatter's 0.3-0.5 mm); a
+    /// floor then only pulls the estimate back towards the motion's.
     pub systematic_translation_m: f64,
     /// The same for each rotation axis [deg].
     pub systematic_rotation_deg: f64,
@@ -35,14 +46,16 @@ pub struct RefineParams {
 impl Default for RefineParams {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             keyframe_interval_s: 1.0,
             max_keyframes: 100,
             window_s: 0.5,
             min_keyframes: 10,
             max_correspondence_m: 0.15,
-            systematic_translation_m: 0.0015,
-            systematic_rotation_deg: 0.005,
+            scan_voxel_m: 0.1,
+            map_voxel_m: 0.2,
+            systematic_translation_m: 0.0,
+            systematic_rotation_deg: 0.0,
         }
     }
 }
@@ -53,6 +66,8 @@ impl RefineParams {
         positive(SECTION, "keyframe_interval_s", self.keyframe_interval_s)?;
         positive(SECTION, "window_s", self.window_s)?;
         positive(SECTION, "max_correspondence_m", self.max_correspondence_m)?;
+        positive(SECTION, "scan_voxel_m", self.scan_voxel_m)?;
+        positive(SECTION, "map_voxel_m", self.map_voxel_m)?;
         lidarcal_core::params::non_negative(
             SECTION,
             "systematic_translation_m",
