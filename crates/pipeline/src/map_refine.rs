@@ -1,10 +1,12 @@
 //! `calibrate`'s map-based refinement: every lidar whose scans are at hand, with the
 //! reference's, is registered into the reference's local maps along the recording
 //! ([`lidarcal_refine`]), and that direct measurement of its extrinsic is fused with the motion
-//! estimate (the joint one for three or more lidars) as an observation of the extrinsic's six
-//! components: in information form, so that directions the motion could not determine (the
-//! height of a planar rig, held at [`lidarcal_core::UNKNOWN_VARIANCE`]) take the map's value
-//! and its variance, and the clock offsets move by their correlation with the extrinsics.
+//! estimate (the joint one for three or more lidars) as an observation of the extrinsic's
+//! components, in information form, the clock offsets moving by their correlation with the
+//! extrinsics. Directions the motion could not determine (the height of a planar rig) are left
+//! where the motion held them: from a start that far off the map's keyframes did not find the
+//! truth (the simulated hall: 25 cm off in height at a stated 2.4 mm), so the map does not
+//! speak for them yet.
 
 use crate::diagnostics::Diagnostics;
 use lidarcal_core::{se3, Mat6, Pose, Trajectory, Vec6};
@@ -77,13 +79,19 @@ pub(crate) struct RigState {
 }
 
 impl RigState {
-    /// Fuse lidar `k`'s (k >= 1) map measurement `refined` (see the module doc). Returns the
-    /// correction applied to lidar `k` (tangent, right perturbation).
-    pub(crate) fn fuse(&mut self, k: usize, refined: &Refined) -> Option<Vec6> {
+    /// Fuse lidar `k`'s (k >= 1) map measurement `refined` (see the module doc), leaving the
+    /// directions `held` (unit vectors of the right perturbation: those the motion could not
+    /// determine) to the motion's hold. Returns the correction applied to lidar `k`.
+    pub(crate) fn fuse(&mut self, k: usize, refined: &Refined, held: &[Vec6]) -> Option<Vec6> {
         let dim = self.covariance.nrows();
         let o = 7 * (k - 1);
         let delta = se3::log(&(self.ref_from[k - 1].inverse() * refined.a_from_b));
-        let c_inv = sym(&refined.covariance).try_inverse()?;
+        let mut keep = Mat6::identity();
+        for u in held {
+            let u = u.normalize();
+            keep -= u * u.transpose();
+        }
+        let c_inv = keep * sym(&refined.covariance).try_inverse()? * keep;
         let info = sym_d(&self.covariance).try_inverse()?;
         let mut updated = info.clone();
         let mut rhs = DVector::zeros(dim);
@@ -124,10 +132,10 @@ fn sym_d(m: &DMatrix<f64>) -> DMatrix<f64> {
 mod tests {
     use super::*;
 
-    /// A direction the motion held (variance 1e2) takes the map's value; a well-determined
-    /// one moves by the information-weighted mean; the offset follows its correlation.
+    /// A direction the motion held (variance 1e2) stays held; a well-determined one moves by
+    /// the information-weighted mean; the offset follows its correlation.
     #[test]
-    fn fusion_takes_the_map_where_the_motion_knew_nothing() {
+    fn fusion_moves_the_determined_directions_and_leaves_the_held_one() {
         let start = se3::exp(&Vec6::new(-0.5, 0.32, 0.0, 0.0, 0.0, 1.0));
         let mut p = DMatrix::<f64>::zeros(7, 7);
         for r in 0..6 {
@@ -153,11 +161,13 @@ mod tests {
             outliers: 0,
             unreadable: (0, None),
         };
-        let step = state.fuse(1, &refined).expect("well-posed");
-        assert!((step[2] - 0.3).abs() < 1e-6, "z takes the map's value");
+        let step = state
+            .fuse(1, &refined, &[Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0)])
+            .expect("well-posed");
+        assert!(step[2].abs() < 1e-9, "the held z is left to the motion");
         assert!((step[0] - 0.001).abs() < 1e-6, "x halfway");
         assert!((state.offsets_s[0] - 0.037 - 0.0005).abs() < 1e-6);
-        assert!((state.covariance[(2, 2)] - 1e-6).abs() < 1e-9);
+        assert!((state.covariance[(2, 2)] - 1e2).abs() < 1e-6);
         assert!((state.covariance[(0, 0)] - 0.5e-6).abs() < 1e-9);
     }
 }

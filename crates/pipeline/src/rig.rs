@@ -502,12 +502,6 @@ pub struct MapRefinement {
     pub map_std: Vec6,
 }
 
-/// Translations (rotations) the motion could not determine count as determined by the map
-/// when the fused standard deviation along them falls below this [m] ([rad]).
-const MAP_DETERMINES_M: f64 = 0.01;
-/// See [`MAP_DETERMINES_M`] (0.2 deg).
-const MAP_DETERMINES_RAD: f64 = 0.2 * std::f64::consts::PI / 180.0;
-
 /// The map refinement of every lidar against the reference, fused into the joint estimate
 /// (three or more lidars) or the pair's (see [`crate::map_refine`]).
 fn refine_rig(
@@ -576,7 +570,20 @@ fn refine_rig(
         ) else {
             continue;
         };
-        let Some(correction) = state.fuse(k, &r) else {
+        let held: Vec<Vec6> = pairwise
+            .iter()
+            .find(|p| p.i == 0 && p.j == k)
+            .map(|p| {
+                p.calibration
+                    .solution
+                    .observability
+                    .unobservable
+                    .iter()
+                    .map(|d| d.direction)
+                    .collect()
+            })
+            .unwrap_or_default();
+        let Some(correction) = state.fuse(k, &r, &held) else {
             diagnostics.warn(1, format!("map refinement of {} against {}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone", lidars[k].name, lidars[0].name));
             continue;
         };
@@ -606,39 +613,6 @@ fn refine_rig(
                 c.time.cross = Vec6::from_fn(|r, _| p[(r, 6)]);
             }
         }
-    }
-    // Directions the motion could not determine that the map did.
-    for k in 1..n {
-        if out[k].is_none() {
-            continue;
-        }
-        let o = 7 * (k - 1);
-        let block = Mat6::from_fn(|r, s| state.covariance[(o + r, o + s)]);
-        let Some(p) = pairwise.iter_mut().find(|p| p.i == 0 && p.j == k) else {
-            continue;
-        };
-        let obs = &mut p.calibration.solution.observability;
-        let mut kept = Vec::new();
-        for d in obs.unobservable.drain(..) {
-            let std = d.direction.dot(&(block * d.direction)).max(0.0).sqrt();
-            let rotation = d.direction.fixed_rows::<3>(3).norm() > 0.5;
-            let bound = if rotation {
-                MAP_DETERMINES_RAD
-            } else {
-                MAP_DETERMINES_M
-            };
-            if std < bound {
-                let shown = if rotation {
-                    format!("{:.3} deg", std.to_degrees())
-                } else {
-                    format!("{:.1} mm", 1e3 * std)
-                };
-                diagnostics.warn(1, format!("{} against {}: {} not determined by the motion, determined by the map (std {shown})", lidars[k].name, lidars[0].name, d.label));
-            } else {
-                kept.push(d);
-            }
-        }
-        obs.unobservable = kept;
     }
     Ok(out)
 }

@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 pub struct RefineParams {
     /// Refine the extrinsics against the reference's map when both lidars' scans are at hand.
     /// Off by default: measured better in the simulated tunnel (the handheld runs: the
-    /// occluded lidar's translation 3-6 mm -> 1-2 mm), but in the simulated hall, from a
-    /// height the motion could not determine, it came out 11 cm off at 6.5 sigma: not yet a
-    /// default.
+    /// occluded lidar's translation 3-6 mm -> 1-2 mm, but its covariance 2x too small), and
+    /// in the simulated hall, with a height the motion could not determine held 25 cm off,
+    /// the keyframes' matches tilted the rotation by 0.39 deg: not yet a default.
     pub enabled: bool,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
