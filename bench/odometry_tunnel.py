@@ -14,8 +14,9 @@ which also reports its registration time alone: `register_frame` per scan, readi
 Drift: for every start frame and segment length L in 10, 20, 30 m of travelled path (the
 tunnel's scale; KITTI's metric uses 100-800 m), the translation error of the estimated
 relative pose against the truth's over L, in percent of L, averaged; and the end-point error
-over the whole run in percent of its length. Each pose is stamped at its sweep's middle and the
-truth interpolated there.
+over the whole run in percent of its length. Each pose is stamped at its sweep's middle on its lidar's clock,
+and the simulator's dense truth (ten samples a scan) interpolated at that instant on the
+simulation's clock (the stamp less the lidar's clock offset from truth.json).
 """
 import argparse
 import json
@@ -128,10 +129,21 @@ def load_tum(path):
     return d[:, 0], d[:, 1:4], Rotation.from_quat(d[:, 4:8])
 
 
-def drift(truth_path, est_path):
+def truth_of(sim, lidar):
+    """The lidar's true trajectory file (the dense one when the simulator wrote it) and its
+    clock offset: a pose stamped t on the lidar's clock is the truth's at t - offset."""
+    dense = os.path.join(sim, f"truth_{lidar}_dense.tum")
+    path = dense if os.path.exists(dense) else os.path.join(sim, f"truth_{lidar}.tum")
+    lidars = json.load(open(os.path.join(sim, "truth.json")))["lidars"]
+    offset = next(entry["clock_offset_s"] for entry in lidars if entry["name"] == lidar)
+    return path, offset
+
+
+def drift(truth_path, est_path, clock_offset_s=0.0):
     """Mean segment drift over 10/20/30 m [%] and end drift [% of the path]."""
     tt, pt, rt = load_tum(truth_path)
     te, pe, re = load_tum(est_path)
+    te = te - clock_offset_s
     ok = (te >= tt[0]) & (te <= tt[-1])
     te, pe, re = te[ok], pe[ok], re[ok]
     rt2 = Slerp(tt, rt)(te)
@@ -187,15 +199,15 @@ def main():
             timed([BIN, "simulate", "--config", cfg, "--out", sim])
             for lidar in ("lidar_a", "lidar_b"):
                 folder = os.path.join(sim, lidar)
-                truth = os.path.join(sim, f"truth_{lidar}.tum")
+                truth, offset = truth_of(sim, lidar)
                 ours = os.path.join(tmp, f"{lidar}.tum")
                 t_ours = timed([BIN, "odometry", "--scans", folder, "--out", ours, "--quiet"])
                 kiss = os.path.join(tmp, f"{lidar}_kiss.tum")
                 t_kiss = timed([sys.executable, os.path.abspath(__file__), "--kiss", folder,
                                 "--out", kiss], env={**os.environ, "OMP_NUM_THREADS": "2"})
                 k = json.load(open(kiss + ".json"))
-                seg_o, end_o, _ = drift(truth, ours)
-                seg_k, end_k, _ = drift(truth, kiss)
+                seg_o, end_o, _ = drift(truth, ours, offset)
+                seg_k, end_k, _ = drift(truth, kiss, offset)
                 n = k["frames"]
                 ratio = t_ours / k["registration_s"]
                 ratios.append(ratio)

@@ -301,9 +301,9 @@ fn first_pass(
     rx: std::sync::mpsc::Receiver<Result<Read, String>>,
     tx: std::sync::mpsc::SyncSender<FirstPassed>,
 ) {
-    let mut odo = Odometry::new(params.clone());
     // Decided at the first readable scan, as `run_sequence` decides it.
     let mut two: Option<bool> = None;
+    let mut odo = Odometry::new(params.clone());
     for k in 0..source.len() {
         let Ok(read) = rx.recv() else { return };
         let passed = match read {
@@ -318,7 +318,12 @@ fn first_pass(
             },
             Ok(Read { item, non_finite }) => {
                 let timed = matches!(item, Item::Timed(_));
-                let two = *two.get_or_insert(wants_two && timed);
+                let two = *two.get_or_insert_with(|| {
+                    if wants_two && timed {
+                        odo = Odometry::motion_only(params.clone());
+                    }
+                    wants_two && timed
+                });
                 let mut stamp_s = source.stamp_s(k);
                 let mut unrelated = false;
                 let (outcome, item) = match item {

@@ -32,11 +32,16 @@ impl Odometry {
             .update(&(prediction.inverse() * pose), &motion);
         // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
         // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
-        let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
-            .unwrap_or_else(|| {
-                let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-                lidarcal_core::covariance_from_information(&m.information) * sigma2
-            });
+        let base = if self.motion_only {
+            Mat6::zeros()
+        } else {
+            clustered_covariance(&self.map, &points, &covs, &pose, &fine_params).unwrap_or_else(
+                || {
+                    let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
+                    lidarcal_core::covariance_from_information(&m.information) * sigma2
+                },
+            )
+        };
         // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
         // the iteration limit stopped a match that still moved, its last step (an oscillating
         // match is uncertain by about that much).

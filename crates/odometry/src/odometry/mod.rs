@@ -116,6 +116,8 @@ pub struct Odometry {
     last_motion: Pose,
     /// Smoothed sweep motion used for deskewing (tangent, right perturbation).
     deskew_xi: Vec6,
+    /// A pass whose poses only deskew a later pass (see [`Odometry::motion_only`]).
+    motion_only: bool,
 }
 
 impl Odometry {
@@ -139,6 +141,18 @@ impl Odometry {
             last_pose: None,
             last_motion: Pose::identity(),
             deskew_xi: Vec6::zeros(),
+            motion_only: false,
+        }
+    }
+
+    /// An odometry whose poses only serve to deskew a later pass (the first of
+    /// [`crate::run_sequence`]'s two): no motion covariances (reported as zero) and one
+    /// registration per sweep, not a second after re-deskewing with the motion just found
+    /// (the later pass deskews with the velocity around the sweep instead).
+    pub fn motion_only(params: OdometryParams) -> Self {
+        Self {
+            motion_only: true,
+            ..Self::new(params)
         }
     }
 
@@ -173,6 +187,9 @@ impl Odometry {
         };
         let prepared = Self::deskew_timed(&self.params, scan, &self.deskew_xi, true);
         let first = self.match_scan(&prepared, &last)?;
+        if self.motion_only {
+            return self.accept(prepared, first, &last);
+        }
         let xi = se3::log(&(last.inverse() * first.m.world_from_sensor));
         let again = Self::deskew_timed(&self.params, scan, &xi, true);
         let sigma = self.threshold.sigma_m();

@@ -170,6 +170,12 @@ pub fn run_with(
         };
         let traj = format!("truth_{}.tum", run.lidar.name);
         lidarcal_io::write_tum(&out.join(&traj), &run.truth)?;
+        // The same truth ten times a scan period, for poses at other instants than the scan
+        // starts (an odometry's sweep middles): interpolating the per-scan truth there errs by
+        // a fifth of a legged gait's 2 Hz bounce.
+        let dense = dense_truth(&motion, lidar, config.duration_s);
+        let dense_path = out.join(format!("truth_{}_dense.tum", run.lidar.name));
+        lidarcal_io::write_tum(&dense_path, &dense)?;
         let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
         let mut extrinsic =
             CalibrationResult::new(&rig[0].name, &run.lidar.name, &parent_from_lidar, "truth");
@@ -299,5 +305,29 @@ impl Recorders {
             w.finish()?;
         }
         Ok(())
+    }
+}
+
+/// Samples of the true trajectory per scan period in `truth_<name>_dense.tum`.
+const DENSE_TRUTH_PER_SCAN: usize = 10;
+
+/// The lidar's true trajectory at [`DENSE_TRUTH_PER_SCAN`] samples a scan period.
+fn dense_truth(
+    motion: &Motion,
+    lidar: &lidarcal_sim::rig::RigLidar,
+    duration_s: f64,
+) -> lidarcal_core::Trajectory {
+    let dt = 1.0 / (lidar.model.rate_hz * DENSE_TRUTH_PER_SCAN as f64);
+    let n = (duration_s / dt).floor() as usize + 1;
+    lidarcal_core::Trajectory {
+        poses: (0..n)
+            .map(|k| {
+                let t = k as f64 * dt;
+                lidarcal_core::StampedPose {
+                    t_s: t,
+                    world_from_sensor: motion.pose(t) * lidar.robot_from_lidar,
+                }
+            })
+            .collect(),
     }
 }

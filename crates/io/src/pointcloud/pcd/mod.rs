@@ -15,26 +15,6 @@ use header::{parse_header, Data, Field, Header, Kind};
 use lidarcal_core::{PointCloud, Vec3};
 use std::path::Path;
 
-fn read_value(b: &[u8], kind: Kind) -> f64 {
-    match (kind, b.len()) {
-        (Kind::Float, 4) => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-        (Kind::Float, 8) => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
-        (Kind::Signed, 1) => b[0] as i8 as f64,
-        (Kind::Signed, 2) => i16::from_le_bytes([b[0], b[1]]) as f64,
-        (Kind::Signed, 4) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-        (Kind::Signed, 8) => {
-            i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
-        }
-        (Kind::Unsigned, 1) => b[0] as f64,
-        (Kind::Unsigned, 2) => u16::from_le_bytes([b[0], b[1]]) as f64,
-        (Kind::Unsigned, 4) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
-        (Kind::Unsigned, 8) => {
-            u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f64
-        }
-        _ => f64::NAN,
-    }
-}
-
 /// Column-major values of the first element of each wanted field.
 struct Columns {
     x: Vec<f64>,
@@ -76,40 +56,95 @@ fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
     ])
 }
 
-fn columns_binary(
+/// The decoder of one field's value, chosen once per field rather than per value.
+fn decoder(kind: Kind, size: usize) -> fn(&[u8]) -> f64 {
+    fn bytes<const N: usize>(b: &[u8]) -> [u8; N] {
+        let mut a = [0u8; N];
+        a.copy_from_slice(&b[..N]);
+        a
+    }
+    match (kind, size) {
+        (Kind::Float, 4) => |b| f32::from_le_bytes(bytes(b)) as f64,
+        (Kind::Float, 8) => |b| f64::from_le_bytes(bytes(b)),
+        (Kind::Signed, 1) => |b| b[0] as i8 as f64,
+        (Kind::Signed, 2) => |b| i16::from_le_bytes(bytes(b)) as f64,
+        (Kind::Signed, 4) => |b| i32::from_le_bytes(bytes(b)) as f64,
+        (Kind::Signed, 8) => |b| i64::from_le_bytes(bytes(b)) as f64,
+        (Kind::Unsigned, 1) => |b| b[0] as f64,
+        (Kind::Unsigned, 2) => |b| u16::from_le_bytes(bytes(b)) as f64,
+        (Kind::Unsigned, 4) => |b| u32::from_le_bytes(bytes(b)) as f64,
+        (Kind::Unsigned, 8) => |b| u64::from_le_bytes(bytes(b)) as f64,
+        _ => |_| f64::NAN,
+    }
+}
+
+/// Where a field's values lie in a binary body: point i's at `base + i * stride`, decoded by
+/// `decode`.
+struct Located {
+    base: usize,
+    stride: usize,
+    decode: fn(&[u8]) -> f64,
+}
+
+/// The cloud of a binary body (row-major records, or the column-major layout that a
+/// `binary_compressed` body decompresses to), decoded straight into its fields: no column of
+/// `f64` per field in between (half of a VLP-16 scan's reading time went to those).
+fn cloud_binary(
     h: &Header,
     body: &[u8],
     w: &[Option<Field>; 6],
     points: usize,
     column_major: bool,
-) -> Columns {
-    let col = |f: &Option<Field>| -> Option<Vec<f64>> {
-        let f = f.as_ref()?;
-        Some(
-            (0..points)
-                .map(|i| {
-                    let at = if column_major {
-                        f.offset * points + i * f.size * f.count
-                    } else {
-                        i * h.record + f.offset
-                    };
-                    read_value(&body[at..at + f.size], f.kind)
-                })
-                .collect(),
-        )
+) -> PointCloud {
+    let locate = |f: &Field| {
+        let (base, stride) = if column_major {
+            (f.offset * points, f.size * f.count)
+        } else {
+            (f.offset, h.record)
+        };
+        Located {
+            base,
+            stride,
+            decode: decoder(f.kind, f.size),
+        }
     };
-    Columns {
-        x: col(&w[0]).unwrap_or_default(),
-        y: col(&w[1]).unwrap_or_default(),
-        z: col(&w[2]).unwrap_or_default(),
-        intensity: col(&w[3]),
-        time: col(&w[4]).map(|v| {
-            (
-                v,
-                time_scale(w[4].as_ref().unwrap_or_else(|| unreachable!())),
-            )
-        }),
-        ring: col(&w[5]),
+    let value = |loc: &Located, i: usize| (loc.decode)(&body[loc.base + i * loc.stride..]);
+    let column = |f: &Option<Field>| -> Option<Vec<f64>> {
+        let loc = locate(f.as_ref()?);
+        Some((0..points).map(|i| value(&loc, i)).collect())
+    };
+    let xyz: Vec<Vec3> = match (&w[0], &w[1], &w[2]) {
+        (Some(fx), Some(fy), Some(fz)) => {
+            let (lx, ly, lz) = (locate(fx), locate(fy), locate(fz));
+            (0..points)
+                .map(|i| Vec3::new(value(&lx, i), value(&ly, i), value(&lz, i)))
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    let intensity = w[3].as_ref().map(|f| {
+        let loc = locate(f);
+        (0..points).map(|i| value(&loc, i) as f32).collect()
+    });
+    let time_s = w[4].as_ref().map(|f| {
+        let (loc, scale) = (locate(f), time_scale(f));
+        (0..points).map(|i| value(&loc, i) * scale).collect()
+    });
+    let ring = column(&w[5]).map(|v| v.into_iter().map(ring_of).collect());
+    PointCloud {
+        points: xyz,
+        intensity,
+        time_s,
+        ring,
+    }
+}
+
+/// A ring number from a decoded value (0 when negative or not a number).
+fn ring_of(x: f64) -> u16 {
+    if x.is_finite() && x >= 0.0 {
+        x.min(65535.0) as u16
+    } else {
+        0
     }
 }
 
@@ -189,13 +224,13 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), Io
     let w = wanted(&h, path)?;
     let body = &bytes[h.body..];
     let mut notes = PcdNotes::default();
-    let cols = match h.data {
+    let cloud = match h.data {
         Data::Ascii => {
             let (c, rows) = columns_ascii(path, &h, body, &w)?;
             if rows != h.points {
                 notes.declared_points = Some(h.points);
             }
-            c
+            to_cloud(c)
         }
         Data::Binary => {
             let need = h
@@ -205,7 +240,7 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), Io
             if body.len() < need {
                 return Err(invalid(path, format!("truncated: the header promises {} points of {} bytes ({need} bytes) but only {} bytes follow; the file is cut short or the header's POINTS is wrong", h.points, h.record, body.len())));
             }
-            columns_binary(&h, body, &w, h.points, false)
+            cloud_binary(&h, body, &w, h.points, false)
         }
         Data::Compressed => {
             let word = |k: usize| {
@@ -240,10 +275,10 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), Io
                     "corrupt binary_compressed data (LZF stream does not decode)",
                 )
             })?;
-            columns_binary(&h, &plain, &w, h.points, true)
+            cloud_binary(&h, &plain, &w, h.points, true)
         }
     };
-    Ok((to_cloud(cols), notes))
+    Ok((cloud, notes))
 }
 
 fn to_cloud(c: Columns) -> PointCloud {
@@ -259,16 +294,6 @@ fn to_cloud(c: Columns) -> PointCloud {
             .intensity
             .map(|v| v.into_iter().map(|x| x as f32).collect()),
         time_s: c.time.map(|(v, s)| v.into_iter().map(|x| x * s).collect()),
-        ring: c.ring.map(|v| {
-            v.into_iter()
-                .map(|x| {
-                    if x.is_finite() && x >= 0.0 {
-                        x.min(65535.0) as u16
-                    } else {
-                        0
-                    }
-                })
-                .collect()
-        }),
+        ring: c.ring.map(|v| v.into_iter().map(ring_of).collect()),
     }
 }
