@@ -95,10 +95,11 @@ def main():
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--profile", default="legged")
     ap.add_argument("--keep", help="write each seed's step errors under this folder")
+    ap.add_argument("--config", help="an odometry config for `lidarcal odometry` (default: none)")
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split("-"))
     print(f"# {args.profile}, {args.duration} s, tunnel, two VLP-16 at 10 Hz; seeds {a}-{b}; "
-          f"lidarcal {BIN} odometry (no config)")
+          f"lidarcal {BIN} odometry, config {args.config or 'none'}")
     print("seed lidar    steps  meanN   medN  >q999 | z^2 mean x y z rx ry rz | seg drift %")
     pooled = {"lidar_a": [], "lidar_b": []}
     drifts = {"lidar_a": [], "lidar_b": []}
@@ -113,8 +114,10 @@ def main():
                 truth, offset = truth_of(sim, lidar)
                 ours = os.path.join(tmp, f"{lidar}.tum")
                 cov = os.path.join(tmp, f"{lidar}.cov")
+                extra = ["--config", args.config] if args.config else []
                 subprocess.run([BIN, "odometry", "--scans", os.path.join(sim, lidar), "--out", ours,
-                                "--cov-out", cov, "--quiet"], check=True, capture_output=True)
+                                "--cov-out", cov, "--quiet", *extra], check=True,
+                               capture_output=True)
                 rows = step_errors(truth, ours, cov, offset)
                 seg, _, _ = drift(truth, ours, offset)
                 pooled[lidar] += rows

@@ -48,8 +48,8 @@ fn same_seed_gives_byte_identical_output_and_another_seed_another_world() {
     let (fa, fb, fc) = (files(a.path()), files(b.path()), files(c.path()));
     assert_eq!(
         fa.len(),
-        3 * 5 + 3 + 3 + 1,
-        "5 scans and a timestamps.txt per lidar, 3 trajectories, truth.json"
+        3 * 5 + 3 + 3 + 3 + 1,
+        "5 scans and a timestamps.txt per lidar, 3 trajectories and their dense versions, truth.json"
     );
     assert!(fa == fb, "same seed, same bytes");
     // A second run into the same folder would mix its scans with the first's: refused.

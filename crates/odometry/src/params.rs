@@ -39,20 +39,29 @@ pub struct OdometryParams {
     /// Registration iteration limit.
     pub max_iterations: usize,
     /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
-    /// shared across voxels: a wall's reconstruction in the map, the map's own pose error);
-    /// 10 is calibrated on synthetic scans with known noise (tests/synthetic_nees.rs: mean
-    /// NEES 6.9; it was 7 until each point searched the voxels around it, which brought the
-    /// NEES at 7 to 9.9; the unclustered Hessian needed 2.5, but it was also inflated by the
-    /// robust kernel's down-weighting, which the sandwich does not double-count). On the
-    /// demo's simulated tunnel the per-step NEES against the truth then has a median of 5.1
-    /// (lidar_a) and 7.0 (the occluded lidar_b), where a chi-square with 6 degrees of freedom
-    /// has 5.3; their means, 14 and 38, say that the errors have heavy tails.
+    /// shared across voxels: a wall's reconstruction in the map, the map's own pose error, the
+    /// deskewing). 7.5 is calibrated on the per-step errors of the simulated tunnel against
+    /// its truth (`bench/odometry_nees.py`, seeds 1-20, both VLP-16s: mean NEES 0.63x of 6,
+    /// 0.8-0.9% of steps beyond the chi-square 99.9% quantile; checked on seeds 21-40, see
+    /// BENCHMARK.md); the errors have heavier tails than a Gaussian, so a scale that brought the
+    /// mean to 6 would leave 2-3% of the steps beyond that quantile. On the synthetic hall of
+    /// tests/synthetic_nees.rs (2 cm noise, no motion distortion) the same scale gives a mean
+    /// near 10 (it was 10 when calibrated there, session 4).
     pub covariance_inflation: f64,
     /// A scan whose match is doubtful by more than this rotation (the standard deviation that
     /// rival matches and an unfinished iteration add to its covariance) [deg] is not added to
     /// the map, nor to the deskewing velocity: its pose and covariance are still reported, but
     /// a wrong pose does not corrupt the map the next scans register to. 0 adds every scan.
     pub doubtful_match_deg: f64,
+    /// Largest standard deviation of the change of a scan's motion from the last one's, per
+    /// translation axis [m] (the constant-velocity prediction's error beyond the last motion's
+    /// own, estimated from the recent scans, starts here). A direction in which a match is
+    /// less certain than the prediction (a tunnel along its axis, a round tunnel about it) is
+    /// held to the prediction and reported with about its uncertainty (see `odometry::weak`).
+    /// 0 (with `prediction_sigma_deg`) never holds.
+    pub prediction_sigma_m: f64,
+    /// The same per rotation axis [deg].
+    pub prediction_sigma_deg: f64,
     /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
     pub coarse_voxel_m: f64,
@@ -72,9 +81,11 @@ impl Default for OdometryParams {
             deskew: true,
             deskew_passes: 2,
             max_iterations: 30,
-            covariance_inflation: 10.0,
+            covariance_inflation: 7.5,
             doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
+            prediction_sigma_m: 0.05,
+            prediction_sigma_deg: 1.0,
         }
     }
 }
@@ -116,6 +127,25 @@ impl OdometryParams {
                     "must be 0 (off) or a positive number of degrees, got {}",
                     self.doubtful_match_deg
                 ),
+            ));
+        }
+        for (name, v) in [
+            ("prediction_sigma_m", self.prediction_sigma_m),
+            ("prediction_sigma_deg", self.prediction_sigma_deg),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(ParamError::new(
+                    SECTION,
+                    name,
+                    format!("must be 0 (never hold) or a positive number, got {v}"),
+                ));
+            }
+        }
+        if (self.prediction_sigma_m > 0.0) != (self.prediction_sigma_deg > 0.0) {
+            return Err(ParamError::new(
+                SECTION,
+                "prediction_sigma_m",
+                "prediction_sigma_m and prediction_sigma_deg are both 0 (never hold) or both positive",
             ));
         }
         if !(self.coarse_voxel_m >= 0.0 && self.coarse_voxel_m.is_finite()) {

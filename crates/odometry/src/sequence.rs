@@ -75,6 +75,9 @@ pub struct SequenceFrame {
     pub covariance: Mat6,
     /// The scan was added to the map (see [`OdometryParams::doubtful_match_deg`]).
     pub in_map: bool,
+    /// Directions of the match weaker than the motion prediction, held to it (see
+    /// [`OdometryParams::prediction_sigma_m`]).
+    pub held_directions: usize,
 }
 
 /// What a whole sequence gave, and what it skipped.
@@ -111,6 +114,11 @@ impl OdometryRun {
     /// Frames whose match was doubtful and so were kept out of the map.
     pub fn kept_out_of_map(&self) -> usize {
         self.frames.iter().filter(|f| !f.in_map).count()
+    }
+
+    /// Frames with a direction the scan could not fix, held to the motion prediction.
+    pub fn held_to_prediction(&self) -> usize {
+        self.frames.iter().filter(|f| f.held_directions > 0).count()
     }
 }
 
@@ -437,6 +445,7 @@ fn frame(index: usize, t_s: f64, r: &FrameResult) -> SequenceFrame {
         world_from_sensor: r.world_from_sensor,
         covariance: r.covariance,
         in_map: r.in_map,
+        held_directions: r.held_directions,
     }
 }
 

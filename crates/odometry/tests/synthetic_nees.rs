@@ -1,9 +1,10 @@
 //! Odometry on synthetic scans of a corridor of planes with known Gaussian point noise: the
-//! motions are recovered, and their covariances are honest (mean NEES near 6; acceptance
-//! [0.5, 2] x 6) with the default `covariance_inflation`, which was calibrated here: the
-//! voxel-clustered sandwich alone ignores errors shared across voxels and is about 3x too
-//! optimistic here.
-//! The simulator issue replaces this with ray-cast scans.
+//! motions are recovered, and their covariances are within a factor 2 of honest (mean NEES in
+//! [0.5, 2] x 6) with the default `covariance_inflation`. The inflation was calibrated here
+//! until session 10 (10: mean 7.6); it is now calibrated on the simulated tunnel's ray-cast
+//! scans against their truth (`bench/odometry_nees.py`: 7.5), which gives about 10 here: the
+//! two scenes' errors differ in shape (2 cm Gaussian noise on planes here; 1 cm range noise,
+//! motion distortion and occlusion there), and the tunnel is the closer to real data.
 
 use lidarcal_core::{se3, PointCloud, Pose, Vec3, Vec6};
 use lidarcal_odometry::{Odometry, OdometryParams};

@@ -1,6 +1,7 @@
 //! Taking a match: the motion's covariance (clustered residuals, inflation, rival matches, an
 //! unfinished iteration), whether the scan enters the map, and the motion models' update.
 
+use super::weak::hold_weak_directions;
 use super::{FrameResult, Matched, Odometry, OdometryError, PreparedScan};
 use crate::vgicp::clustered_covariance;
 use lidarcal_core::{se3, Mat6, Pose};
@@ -26,22 +27,20 @@ impl Odometry {
         // last pose) amplifies a quaternion's rounding error by 1 + sqrt(2) per frame.
         let mut pose = m.world_from_sensor;
         pose.rotation.renormalize();
-        let mut motion = last.inverse() * pose;
-        motion.rotation.renormalize();
+        let measured_motion = {
+            let mut m = last.inverse() * pose;
+            m.rotation.renormalize();
+            m
+        };
         self.threshold
-            .update(&(prediction.inverse() * pose), &motion);
+            .update(&(prediction.inverse() * pose), &measured_motion);
         // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
         // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
-        let base = if self.motion_only {
-            Mat6::zeros()
-        } else {
-            clustered_covariance(&self.map, &points, &covs, &pose, &fine_params).unwrap_or_else(
-                || {
-                    let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-                    lidarcal_core::covariance_from_information(&m.information) * sigma2
-                },
-            )
-        };
+        let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
+            .unwrap_or_else(|| {
+                let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
+                lidarcal_core::covariance_from_information(&m.information) * sigma2
+            });
         // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
         // the iteration limit stopped a match that still moved, its last step (an oscillating
         // match is uncertain by about that much).
@@ -50,7 +49,27 @@ impl Odometry {
         } else {
             m.last_step * m.last_step.transpose()
         };
-        let covariance = base * self.params.covariance_inflation + spread + unconverged;
+        let stated = base * self.params.covariance_inflation + spread + unconverged;
+        // Where the match is weaker than the motion prediction, the prediction holds.
+        // (Not at the first motion: no velocity to predict it with.) The prediction repeats
+        // the last motion, so it is as uncertain as that motion, and by a change of velocity.
+        let cap = (
+            self.params.prediction_sigma_m,
+            self.params.prediction_sigma_deg.to_radians(),
+        );
+        let prior = self
+            .last_covariance
+            .map(|c| c + self.change.covariance(cap.0, cap.1))
+            .filter(|_| cap.0 > 0.0);
+        let held = hold_weak_directions(&pose, &stated, &prediction, prior.as_ref());
+        if self.last_covariance.is_some() && m.converged {
+            self.change
+                .update(&se3::log(&(prediction.inverse() * pose)));
+        }
+        let (covariance, mut pose) = (held.covariance, held.pose);
+        pose.rotation.renormalize();
+        let mut motion = last.inverse() * pose;
+        motion.rotation.renormalize();
         // A doubtful match (rivals that ended elsewhere, an iteration that still moved) is
         // kept out of the map: a pose a few degrees off would otherwise put a tilted copy of
         // the walls into the map, and the next scans would match it (on the simulated tunnel
@@ -73,6 +92,7 @@ impl Odometry {
             }
         }
         self.last_motion = motion;
+        self.last_covariance = Some(covariance);
         // Deskew with a smoothed velocity, updated only by converged matches that are in the
         // map, so that one poor estimate does not distort the next sweep and feed on itself.
         if m.converged && in_map {
@@ -89,6 +109,7 @@ impl Odometry {
             converged: m.converged,
             iterations: m.iterations,
             in_map,
+            held_directions: held.directions,
         })
     }
 }

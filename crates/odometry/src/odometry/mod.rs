@@ -11,6 +11,7 @@
 mod admission;
 mod matching;
 mod prepare;
+mod weak;
 
 use crate::adaptive_threshold::AdaptiveThreshold;
 use crate::gaussian_map::GaussianMap;
@@ -37,6 +38,9 @@ pub struct FrameResult {
     /// The scan was added to the map (false when its match was doubtful, see
     /// [`OdometryParams::doubtful_match_deg`]).
     pub in_map: bool,
+    /// Directions of the match weaker than the motion prediction, held to it (see
+    /// [`OdometryParams::prediction_sigma_m`]).
+    pub held_directions: usize,
 }
 
 /// Why a scan could not be registered.
@@ -116,6 +120,10 @@ pub struct Odometry {
     last_motion: Pose,
     /// Smoothed sweep motion used for deskewing (tangent, right perturbation).
     deskew_xi: Vec6,
+    /// Covariance of `last_motion` (`None` before the first motion).
+    last_covariance: Option<Mat6>,
+    /// How much the motion changes from scan to scan (the prediction's error).
+    change: weak::ChangeModel,
     /// A pass whose poses only deskew a later pass (see [`Odometry::motion_only`]).
     motion_only: bool,
 }
@@ -142,13 +150,15 @@ impl Odometry {
             last_motion: Pose::identity(),
             deskew_xi: Vec6::zeros(),
             motion_only: false,
+            last_covariance: None,
+            change: Default::default(),
         }
     }
 
     /// An odometry whose poses only serve to deskew a later pass (the first of
-    /// [`crate::run_sequence`]'s two): no motion covariances (reported as zero) and one
-    /// registration per sweep, not a second after re-deskewing with the motion just found
-    /// (the later pass deskews with the velocity around the sweep instead).
+    /// [`crate::run_sequence`]'s two): one registration per sweep, not a second after
+    /// re-deskewing with the motion just found (the later pass deskews with the velocity
+    /// around the sweep instead).
     pub fn motion_only(params: OdometryParams) -> Self {
         Self {
             motion_only: true,
@@ -252,6 +262,7 @@ impl Odometry {
             iterations: 0,
             converged: true,
             in_map: true,
+            held_directions: 0,
         })
     }
 }

@@ -1,0 +1,194 @@
+//! Weak directions of a match: where the scan cannot tell where it is (a tunnel along its
+//! axis, a corridor, a floor and one wall), the registration's estimate is noise and its
+//! Hessian-based covariance is no guide either (on the simulated tunnel the steps along the
+//! axis erred by 4-8 cm where 1.5-2 cm was stated). There the motion prediction is better than
+//! the measurement: the step is held to it and reported with the prediction's uncertainty.
+//!
+//! Weak is measured against the prediction, in its own units. The constant-velocity prediction
+//! repeats the last motion, so its covariance `P` is the last motion's plus the change of
+//! velocity over one scan (`Q`, from the recent innovations, see [`ChangeModel`]): a filter on
+//! the velocity along the weak directions, whose variance grows by `Q` a scan while the scans
+//! say nothing there. With `C` the match's stated
+//! covariance and `P = L L^T`, the directions in which `L^-1 C L^-T` has an eigenvalue above 1
+//! are those where the measurement is less certain than the prediction. Only those are changed: along each, the measurement and the prediction are
+//! fused in information form, so the estimate moves towards the prediction and its variance
+//! falls to about the prediction's; the other directions keep the measurement untouched, so a
+//! well-constrained match is never pulled by the motion model.
+
+use lidarcal_core::{se3, Mat6, Pose, Vec6};
+
+/// Smallest standard deviation of the change of motion per scan, translation [m]: a floor that
+/// keeps a smooth stretch from making the prediction overconfident.
+const MIN_CHANGE_M: f64 = 0.002;
+/// The same for rotation [rad] (0.03 deg).
+const MIN_CHANGE_RAD: f64 = 0.03 * std::f64::consts::PI / 180.0;
+/// Weight of the newest innovation in the running mean (about the last 20 scans).
+const CHANGE_SMOOTHING: f64 = 0.05;
+
+/// How much a scan's motion differs from the last one's: the running mean of the squared
+/// innovations (measured motion against the constant-velocity prediction) per axis. Per group
+/// (translation, rotation) the median of the three axes is taken for all three: a weak axis's
+/// innovations are the measurement's noise, not the motion's change, and at most one axis of a
+/// group is weak in a corridor or a round tunnel. The result lies between a floor and the
+/// configured cap ([`crate::OdometryParams::prediction_sigma_m`], `prediction_sigma_deg`),
+/// which also stands until the first innovations arrive.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ChangeModel {
+    mean_square: Vec6,
+    samples: usize,
+}
+
+impl ChangeModel {
+    /// Add the innovation of a registered scan (`Log(prediction^-1 * measured)`).
+    pub(crate) fn update(&mut self, innovation: &Vec6) {
+        if !innovation.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        self.samples += 1;
+        // The plain mean over the first scans, then the running mean.
+        let w = (1.0 / self.samples as f64).max(CHANGE_SMOOTHING);
+        self.mean_square = self.mean_square * (1.0 - w) + innovation.component_mul(innovation) * w;
+    }
+
+    /// Covariance of the change of motion over one scan (x y z rx ry rz), each group at most
+    /// `cap_m` / `cap_rad` in standard deviation.
+    pub(crate) fn covariance(&self, cap_m: f64, cap_rad: f64) -> Mat6 {
+        let median = |a: f64, b: f64, c: f64| a.max(b).min(a.min(b).max(c));
+        let ms = &self.mean_square;
+        let (t, r) = if self.samples == 0 {
+            (cap_m * cap_m, cap_rad * cap_rad)
+        } else {
+            (
+                median(ms[0], ms[1], ms[2]).clamp(
+                    MIN_CHANGE_M.powi(2),
+                    cap_m.powi(2).max(MIN_CHANGE_M.powi(2)),
+                ),
+                median(ms[3], ms[4], ms[5]).clamp(
+                    MIN_CHANGE_RAD.powi(2),
+                    cap_rad.powi(2).max(MIN_CHANGE_RAD.powi(2)),
+                ),
+            )
+        };
+        Mat6::from_diagonal(&Vec6::new(t, t, t, r, r, r))
+    }
+}
+
+/// The match after its weak directions were held to the prediction.
+pub(crate) struct Held {
+    pub(crate) pose: Pose,
+    pub(crate) covariance: Mat6,
+    /// Directions held (0: the match was well constrained in all six).
+    pub(crate) directions: usize,
+}
+
+/// Hold the weak directions of the match `measured` (right-perturbation covariance
+/// `covariance`) to `predicted`, whose covariance (in the same tangent) is `prior`; `None`
+/// (no prediction to hold to) or a prior that is not positive definite leaves the match as
+/// it is.
+pub(crate) fn hold_weak_directions(
+    measured: &Pose,
+    covariance: &Mat6,
+    predicted: &Pose,
+    prior: Option<&Mat6>,
+) -> Held {
+    let unchanged = Held {
+        pose: *measured,
+        covariance: *covariance,
+        directions: 0,
+    };
+    let Some(prior) = prior else {
+        return unchanged;
+    };
+    if !covariance.iter().chain(prior.iter()).all(|v| v.is_finite()) {
+        return unchanged;
+    }
+    let Some(chol) = ((prior + prior.transpose()) * 0.5).cholesky() else {
+        return unchanged;
+    };
+    // Whitened by the prior (P = L L^T, w = L^-1 xi): the prior is N(w_p, I), the
+    // measurement N(0, M).
+    let w_inv = chol.l();
+    let Some(w) = w_inv.try_inverse() else {
+        return unchanged;
+    };
+    let m = w * covariance * w.transpose();
+    let m = (m + m.transpose()) * 0.5;
+    let eig = m.symmetric_eigen();
+    if eig.eigenvalues.iter().all(|l| *l <= 1.0) {
+        return unchanged;
+    }
+    let prior = eig.eigenvectors.transpose() * (w * se3::log(&(measured.inverse() * predicted)));
+    let mut shift = Vec6::zeros();
+    let mut variances = eig.eigenvalues;
+    let mut directions = 0;
+    for i in 0..6 {
+        let l = eig.eigenvalues[i];
+        if l > 1.0 {
+            // Measurement 0 with variance l, prior `prior[i]` with variance 1.
+            shift[i] = prior[i] * l / (1.0 + l);
+            variances[i] = l / (1.0 + l);
+            directions += 1;
+        }
+    }
+    let v = &eig.eigenvectors;
+    let xi = w_inv * (v * shift);
+    let c = w_inv * v * Mat6::from_diagonal(&variances) * v.transpose() * w_inv.transpose();
+    Held {
+        pose: measured * se3::exp(&xi),
+        covariance: (c + c.transpose()) * 0.5,
+        directions,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_change_model_takes_each_groups_median_axis_within_its_bounds() {
+        let mut m = ChangeModel::default();
+        let cap = (0.05, 0.01);
+        // Before any innovation: the cap.
+        assert!((m.covariance(cap.0, cap.1)[(0, 0)] - 0.0025).abs() < 1e-15);
+        // One weak axis (x, 10 cm of noise) does not move the translation's median (5 mm).
+        for _ in 0..50 {
+            m.update(&Vec6::new(0.1, 0.005, 0.004, 1e-3, 2e-3, 3e-3));
+        }
+        let q = m.covariance(cap.0, cap.1);
+        assert!((q[(0, 0)].sqrt() - 0.005).abs() < 1e-9, "{q}");
+        assert!((q[(3, 3)].sqrt() - 2e-3).abs() < 1e-9, "{q}");
+        // Tiny innovations: the floors; huge ones: the caps.
+        let mut small = ChangeModel::default();
+        small.update(&Vec6::zeros());
+        assert!((small.covariance(cap.0, cap.1)[(1, 1)].sqrt() - MIN_CHANGE_M).abs() < 1e-12);
+        let mut big = ChangeModel::default();
+        big.update(&Vec6::repeat(1.0));
+        assert!((big.covariance(cap.0, cap.1)[(5, 5)].sqrt() - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_strong_match_is_untouched_and_a_weak_axis_goes_to_the_prediction() {
+        let measured = Pose::identity();
+        let predicted = se3::exp(&Vec6::new(0.05, 0.002, 0.0, 0.0, 0.0, 0.001));
+        let sigma = Vec6::new(0.01, 0.01, 0.01, 0.004, 0.004, 0.004);
+        let prior = Mat6::from_diagonal(&sigma.component_mul(&sigma));
+        let sigma = Some(&prior);
+        // Every direction better than the prior: nothing changes.
+        let strong = Mat6::identity() * 1e-6;
+        let h = hold_weak_directions(&measured, &strong, &predicted, sigma);
+        assert_eq!(h.directions, 0);
+        assert_eq!(h.pose, measured);
+        assert_eq!(h.covariance, strong);
+        // x at 10 cm std (weak), the rest at 1 mm / 1 mrad.
+        let mut weak = Mat6::identity() * 1e-6;
+        weak[(0, 0)] = 0.01;
+        let h = hold_weak_directions(&measured, &weak, &predicted, sigma);
+        assert_eq!(h.directions, 1);
+        let xi = se3::log(&h.pose);
+        // x fused: 0.05 * 100 / 101; the others untouched.
+        assert!((xi[0] - 0.05 * 100.0 / 101.0).abs() < 1e-9, "{xi}");
+        assert!(xi.rows(1, 5).norm() < 1e-12, "{xi}");
+        assert!((h.covariance[(0, 0)] - 1e-4 * 100.0 / 101.0).abs() < 1e-12);
+        assert!((h.covariance[(1, 1)] - 1e-6).abs() < 1e-15);
+    }
+}
