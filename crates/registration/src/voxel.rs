@@ -114,7 +114,10 @@ pub fn voxel_downsample_timed(
             0
         }
     };
-    let mut slot: FxHashMap<(u64, u64), u32> = FxHashMap::default();
+    // One integer key: the time slice (4 bits) xor'ed into the top of the packed voxel's z
+    // field, which it could only confuse with a voxel 2^17 voxels away (tens of kilometres).
+    const _: () = assert!(TIME_SLICES <= 16);
+    let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
     slot.reserve(points.len() / 4);
     let mut sums: Vec<(Vec3, f64, u32)> = Vec::with_capacity(points.len() / 4);
     let mut untimed = 0;
@@ -128,7 +131,7 @@ pub fn voxel_downsample_timed(
         }
         let next = sums.len() as u32;
         let s = *slot
-            .entry((packed_key(p, inv), slice_of(t)))
+            .entry(packed_key(p, inv) ^ (slice_of(t) << 59))
             .or_insert(next);
         if s == next {
             sums.push((Vec3::zeros(), 0.0, 0));
