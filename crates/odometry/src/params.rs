@@ -41,10 +41,10 @@ pub struct OdometryParams {
     /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
     /// shared across voxels: a wall's reconstruction in the map, the map's own pose error, the
     /// deskewing). 7.5 is calibrated on the per-step errors of the simulated tunnel against
-    /// its truth (`bench/odometry_nees.py`, seeds 1-20, both VLP-16s: mean NEES 0.63x of 6,
-    /// 0.8-0.9% of steps beyond the chi-square 99.9% quantile; checked on seeds 21-40, see
-    /// BENCHMARK.md); the errors have heavier tails than a Gaussian, so a scale that brought the
-    /// mean to 6 would leave 2-3% of the steps beyond that quantile. On the synthetic hall of
+    /// its truth (`bench/odometry_nees.py`, seeds 1-20, both VLP-16s: mean NEES 0.65-0.67x
+    /// of 6, 0.8-1.0% of steps beyond the chi-square 99.9% quantile; held-out seeds 21-40:
+    /// 0.68x, 0.9-1.0%); the errors have heavier tails than a Gaussian, so a scale that
+    /// brought the mean to 6 would leave 2-3% of the steps beyond that quantile. On the synthetic hall of
     /// tests/synthetic_nees.rs (2 cm noise, no motion distortion) the same scale gives a mean
     /// near 10 (it was 10 when calibrated there, session 4).
     pub covariance_inflation: f64,
