@@ -7,9 +7,12 @@
 //! A known defect, ignored until fixed (#13 item 1; run it with `cargo test --release -p
 //! lidarcal-odometry --test weak_directions -- --ignored --nocapture`). Measured at session 11:
 //! the featureless corridor is held on 0 of 22 scans, its axis stated at 3.1 mm a step while
-//! each step misses the 0.2 m it moved (69 sigma): something in the voxel model makes the
-//! Hessian see the axis (not understood yet: the points' in-plane variance, regularised to
-//! 1 m^2, should leave centimetres of uncertainty, not millimetres). With the boxes 21 of 22 scans hold a direction and the worst step
+//! each step misses the 0.2 m it moved (69 sigma). Why: the points' in-plane terms give the
+//! Hessian 0.44 m^-2 a correspondence along the axis (about 4,400 m^-2 in all: 1.5 cm of std),
+//! and the voxel-clustered sandwich then shrinks that to 1.2 mm, because the in-plane residuals
+//! (a point against its voxel's mean) scatter far less than the regularised 1 m^2 in-plane
+//! variance says: sampling, not information, which the sandwich takes for precision. With the
+//! boxes 21 of 22 scans hold a direction and the worst step
 //! is 14.5 sigma off along the axis. Detecting weak directions from the point-to-plane
 //! information alone (the normals' components) is the next step.
 
