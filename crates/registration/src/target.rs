@@ -31,7 +31,7 @@ pub struct Element<'a, K> {
 /// A registration target.
 pub trait Target: Sync {
     /// The key of an element.
-    type Key: Copy + Eq + std::hash::Hash + Send;
+    type Key: Copy + Eq + std::hash::Hash + Send + Sync;
     /// The element the point `q` (target frame) corresponds to, if any.
     fn correspond(&self, q: &Vec3) -> Option<Element<'_, Self::Key>>;
     /// The element `key` names, looked up directly (for correspondences kept across
@@ -65,23 +65,9 @@ pub struct Linearization {
     pub parallel: bool,
 }
 
-/// One correspondence at `(r, tr)`: the residual, its squared length, its weight matrix and
-/// kernel weight; `None` when it has none (too far, no element, a singular weight).
-#[inline]
-fn correspondence<T: Target>(
-    target: &T,
-    lin: &Linearization,
-    r: &Mat3,
-    tr: &Vec3,
-    p: &Vec3,
-    c_p: &Mat3,
-) -> Option<(T::Key, Vec3, f64, Mat3, f64)> {
-    let q = r * p + tr;
-    let el = target.correspond(&q)?;
-    residual(lin, r, &q, c_p, &el)
-}
-
-/// The residual of `q` (`r p + tr`) against the element `el`, as [`correspondence`] gives it.
+/// The residual of `q` (`r p + tr`) against the element `el`: the residual, its squared
+/// length, its weight matrix and kernel weight; `None` when it has none (too far, a singular
+/// weight).
 #[inline]
 fn residual<K: Copy>(
     lin: &Linearization,
@@ -110,30 +96,37 @@ fn residual<K: Copy>(
     Some((el.key, e, d2, w, k))
 }
 
-/// Add one correspondence of source point `p` (residual `e`, squared length `d2`, weight `w`,
-/// kernel weight `k`) at rotation `r` into `acc`.
+/// Add one correspondence (residual `e`, squared length `d2`, weight `w`, kernel weight `k`)
+/// of a point at `q` (target frame) into `acc`, in the **left** perturbation
+/// `Exp(delta) T`: `de/d[rho; phi] = [I, -[q]x]`. That needs no rotation per point (a third
+/// of the multiplications of the right form); [`to_right`] turns the sum into the right
+/// perturbation the solvers use, once per linearisation.
 #[inline]
-fn accumulate(acc: &mut Normal, r: &Mat3, p: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64)) {
-    // de/d[rho; phi] = [A, B] = [R, -R [p]x], accumulated by blocks.
-    let a = *r;
-    let b = -r * so3::hat(p);
+fn accumulate(acc: &mut Normal, q: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64)) {
     let wk = w * k;
-    let wa = wk * a;
-    let wb = wk * b;
-    let haa = a.transpose() * wa;
-    let hab = a.transpose() * wb;
-    let hbb = b.transpose() * wb;
+    // P = W [q]x, column by column: [q]x e_j = q x e_j.
+    let p = Mat3::from_columns(&[
+        wk.column(1) * q.z - wk.column(2) * q.y,
+        wk.column(2) * q.x - wk.column(0) * q.z,
+        wk.column(0) * q.y - wk.column(1) * q.x,
+    ]);
+    // [q]x^T P = -[q]x P, whose column j is P_j x q.
+    let hbb = Mat3::from_columns(&[
+        p.column(0).cross(q),
+        p.column(1).cross(q),
+        p.column(2).cross(q),
+    ]);
     {
         let mut h = acc.h.fixed_view_mut::<3, 3>(0, 0);
-        h += haa;
+        h += wk;
     }
     {
         let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
-        h += hab;
+        h -= p;
     }
     {
         let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
-        h += hab.transpose();
+        h -= p.transpose();
     }
     {
         let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
@@ -141,11 +134,31 @@ fn accumulate(acc: &mut Normal, r: &Mat3, p: &Vec3, (e, d2, w, k): (Vec3, f64, M
     }
     let we = w * e;
     let wke = we * k;
-    let (ga, gb) = (a.transpose() * wke, b.transpose() * wke);
-    acc.g += Vec6::new(ga.x, ga.y, ga.z, gb.x, gb.y, gb.z);
+    // -[q]x^T v = [q]x v = q x v.
+    let gb = q.cross(&wke);
+    acc.g += Vec6::new(wke.x, wke.y, wke.z, gb.x, gb.y, gb.z);
     acc.chi2 += e.dot(&we);
     acc.sq += d2;
     acc.count += 1;
+}
+
+/// Normal equations summed in the left perturbation at `(r, tr)` turned into the right one:
+/// `T Exp(xi) = Exp(Ad_T xi) T`, so `J_right = J_left Ad_T`, `H -> Ad^T H Ad`, `g -> Ad^T g`.
+fn to_right(mut n: Normal, r: &Mat3, tr: &Vec3) -> Normal {
+    let ad = adjoint(r, tr);
+    n.h = ad.transpose() * n.h * ad;
+    n.g = ad.transpose() * n.g;
+    n
+}
+
+/// `Ad_T = [[R, [t]x R], [0, R]]` of `T = (r, tr)`.
+fn adjoint(r: &Mat3, tr: &Vec3) -> Mat6 {
+    let mut ad = Mat6::zeros();
+    ad.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+    ad.fixed_view_mut::<3, 3>(3, 3).copy_from(r);
+    ad.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(so3::hat(tr) * r));
+    ad
 }
 
 /// Normal equations of the source `points` (with covariances) against `target` at `t`
@@ -160,15 +173,18 @@ pub fn linearize<T: Target>(
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     let one = |i: usize, acc: &mut Normal| {
-        if let Some((_, e, d2, w, k)) = correspondence(target, lin, &r, &tr, &points[i], &covs[i]) {
-            accumulate(acc, &r, &points[i], (e, d2, w, k));
+        let q = r * points[i] + tr;
+        let el = target.correspond(&q);
+        if let Some((_, e, d2, w, k)) = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el)) {
+            accumulate(acc, &q, (e, d2, w, k));
         }
     };
-    if lin.parallel {
+    let left = if lin.parallel {
         reduce_parallel(points.len(), one)
     } else {
         reduce_serial(points.len(), one)
-    }
+    };
+    to_right(left, &r, &tr)
 }
 
 /// [`linearize`] that keeps each point's element in `kept` (`search`), or takes it from there
@@ -201,7 +217,7 @@ pub fn linearize_kept<T: Target>(
                 slot.and_then(|key| target.element(&key))
             };
             if let Some((_, e, d2, w, k)) = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el)) {
-                accumulate(&mut acc, &r, &points[i], (e, d2, w, k));
+                accumulate(&mut acc, &q, (e, d2, w, k));
             }
         }
         acc
@@ -217,7 +233,8 @@ pub fn linearize_kept<T: Target>(
             .map(|(c, slots)| chunk(c, slots))
             .collect()
     };
-    sums.into_iter().fold(Normal::default(), |a, b| a + b)
+    let left = sums.into_iter().fold(Normal::default(), |a, b| a + b);
+    to_right(left, &r, &tr)
 }
 
 /// Covariance of a registration at `t` that clusters the residuals by target element: the
@@ -238,30 +255,61 @@ pub fn clustered_covariance<T: Target>(
     t: &Pose,
     lin: &Linearization,
 ) -> Option<Mat6> {
+    clustered(points, covs, t, lin, |_, q| target.correspond(q))
+}
+
+/// [`clustered_covariance`] with each point's element taken from `kept` (as
+/// [`linearize_kept`] left it at the registration's last search) instead of searched again:
+/// at a converged registration they are the same elements, and the search is most of the cost.
+pub fn clustered_covariance_kept<T: Target>(
+    target: &T,
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    lin: &Linearization,
+    kept: &[Option<T::Key>],
+) -> Option<Mat6> {
+    if kept.len() != points.len() {
+        return clustered_covariance(target, points, covs, t, lin);
+    }
+    clustered(points, covs, t, lin, |i, _| {
+        kept[i].and_then(|key| target.element(&key))
+    })
+}
+
+fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
+    points: &[Vec3],
+    covs: &[Mat3],
+    t: &Pose,
+    lin: &Linearization,
+    element: impl Fn(usize, &Vec3) -> Option<Element<'t, K>> + Sync,
+) -> Option<Mat6> {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     type Scores<K> = rustc_hash::FxHashMap<K, Vec6>;
     // Fixed chunks, summed in order: the result does not depend on the thread schedule.
+    // Hessian and scores in the left perturbation (see `accumulate`), turned to the right
+    // one at the end.
     const CHUNK: usize = 1024;
-    let parts: Vec<(Mat6, Scores<T::Key>)> = points
+    let parts: Vec<(Mat6, Scores<K>)> = points
         .par_chunks(CHUNK)
         .zip(covs.par_chunks(CHUNK))
-        .map(|(pts, cs)| {
-            let mut h = Mat6::zeros();
+        .enumerate()
+        .map(|(c, (pts, cs))| {
+            let mut acc = Normal::default();
             let mut scores = Scores::default();
-            for (pt, c) in pts.iter().zip(cs) {
-                let Some((key, e, _, w, k)) = correspondence(target, lin, &r, &tr, pt, c) else {
+            for (j, (pt, cp)) in pts.iter().zip(cs).enumerate() {
+                let q = r * pt + tr;
+                let Some((key, e, d2, w, k)) =
+                    element(c * CHUNK + j, &q).and_then(|el| residual(lin, &r, &q, cp, &el))
+                else {
                     continue;
                 };
-                let mut j = nalgebra::Matrix3x6::<f64>::zeros();
-                j.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                j.fixed_view_mut::<3, 3>(0, 3)
-                    .copy_from(&(-r * so3::hat(pt)));
-                let jtw = j.transpose() * w * k;
-                h += jtw * j;
-                *scores.entry(key).or_insert_with(Vec6::zeros) += jtw * e;
+                let g = acc.g;
+                accumulate(&mut acc, &q, (e, d2, w, k));
+                *scores.entry(key).or_insert_with(Vec6::zeros) += acc.g - g;
             }
-            (h, scores)
+            (acc.h, scores)
         })
         .collect();
     let mut h = Mat6::zeros();
@@ -273,6 +321,9 @@ pub fn clustered_covariance<T: Target>(
         }
     }
     let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
+    let ad = adjoint(&r, &tr);
+    let h = ad.transpose() * h * ad;
+    let meat = ad.transpose() * meat * ad;
     let hinv = h.try_inverse()?;
     Some(hinv * meat * hinv)
 }
