@@ -54,6 +54,9 @@ pub struct MapMatch {
     /// The last Gauss-Newton step (right perturbation): its size is how far the estimate
     /// still moves when the iteration limit stops a match that has not converged.
     pub last_step: Vec6,
+    /// Each point's voxel at the registration's last search (`None`: unmatched), for
+    /// [`clustered_covariance_kept`].
+    pub voxels: Vec<Option<[i32; 3]>>,
 }
 
 impl VgicpParams {
@@ -89,6 +92,25 @@ pub fn clustered_covariance(
     p: &VgicpParams,
 ) -> Option<Mat6> {
     lidarcal_registration::target::clustered_covariance(map, points, covs, t, &p.linearization())
+}
+
+/// [`clustered_covariance`] at the match `m`'s pose with the voxels its registration last
+/// searched (no search again: at convergence they are the same).
+pub fn clustered_covariance_kept(
+    map: &GaussianMap,
+    points: &[Vec3],
+    covs: &[Mat3],
+    m: &MapMatch,
+    p: &VgicpParams,
+) -> Option<Mat6> {
+    lidarcal_registration::target::clustered_covariance_kept(
+        map,
+        points,
+        covs,
+        &m.world_from_sensor,
+        &p.linearization(),
+        &m.voxels,
+    )
 }
 
 /// The scan-to-map match as a least-squares problem for the workspace's solver.
@@ -215,6 +237,7 @@ pub fn register_to_map(
         iterations: out.iterations,
         converged: out.termination == Termination::Converged,
         last_step,
+        voxels: problem.kept,
     }
 }
 

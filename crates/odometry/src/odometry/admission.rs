@@ -3,7 +3,7 @@
 
 use super::weak::hold_weak_directions;
 use super::{FrameResult, Matched, Odometry, OdometryError, PreparedScan};
-use crate::vgicp::clustered_covariance;
+use crate::vgicp::clustered_covariance_kept;
 use lidarcal_core::{se3, Mat6, Pose};
 
 /// Weight of the newest motion in the smoothed deskew velocity.
@@ -36,7 +36,7 @@ impl Odometry {
             .update(&(prediction.inverse() * pose), &measured_motion);
         // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
         // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
-        let base = clustered_covariance(&self.map, &points, &covs, &pose, &fine_params)
+        let base = clustered_covariance_kept(&self.map, &points, &covs, &m, &fine_params)
             .unwrap_or_else(|| {
                 let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
                 lidarcal_core::covariance_from_information(&m.information) * sigma2
