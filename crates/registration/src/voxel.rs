@@ -121,6 +121,7 @@ pub fn voxel_downsample_timed(
     slot.reserve(points.len() / 4);
     let mut sums: Vec<(Vec3, f64, u32)> = Vec::with_capacity(points.len() / 4);
     let mut untimed = 0;
+    let mut last = (0u64, 0u32);
     for (p, &t) in points.iter().zip(times_s) {
         if !keep(p) {
             continue;
@@ -129,13 +130,20 @@ pub fn voxel_downsample_timed(
             untimed += 1;
             continue;
         }
-        let next = sums.len() as u32;
-        let s = *slot
-            .entry(packed_key(p, inv) ^ (slice_of(t) << 59))
-            .or_insert(next);
-        if s == next {
-            sums.push((Vec3::zeros(), 0.0, 0));
-        }
+        // A sweep's consecutive points (one firing's beams, one beam's neighbours) mostly
+        // share a voxel: the last key's slot saves most of the hash lookups.
+        let key = packed_key(p, inv) ^ (slice_of(t) << 59);
+        let s = if last.0 == key && !sums.is_empty() {
+            last.1
+        } else {
+            let next = sums.len() as u32;
+            let s = *slot.entry(key).or_insert(next);
+            if s == next {
+                sums.push((Vec3::zeros(), 0.0, 0));
+            }
+            last = (key, s);
+            s
+        };
         let e = &mut sums[s as usize];
         e.0 += p;
         e.1 += t;
