@@ -386,6 +386,8 @@ struct SecondPass {
     pending: std::collections::VecDeque<Pending>,
     run: OdometryRun,
     done: usize,
+    /// The first pass's frame of the scan this pass registered last.
+    last_position: Option<usize>,
 }
 
 impl SecondPass {
@@ -397,6 +399,7 @@ impl SecondPass {
             pending: Default::default(),
             run: OdometryRun::default(),
             done: 0,
+            last_position: None,
         }
     }
 
@@ -421,16 +424,30 @@ impl SecondPass {
             };
             let velocity = position
                 .and_then(|i| body_velocity(&self.stamps, &self.poses, i, VELOCITY_HALF_WINDOW));
+            // The first pass's motion from the scan registered last to this one: a start
+            // nearer the answer than the constant-velocity guess (fewer iterations).
+            let start_motion = self
+                .last_position
+                .zip(position)
+                .filter(|(j, i)| j < i)
+                .map(|(j, i)| self.poses[j].inverse() * self.poses[i]);
             let result = match item {
                 Item::Ready(scan) => self.odo.process_prepared(*scan),
                 Item::Timed(mut scan) => match velocity.zip(scan.sweep_span_s()) {
-                    Some((v, span)) => self.odo.process_with_sweep_motion(&mut scan, &(v * span)),
+                    Some((v, span)) => self.odo.process_with_sweep_motion(
+                        &mut scan,
+                        &(v * span),
+                        start_motion.as_ref(),
+                    ),
                     None => self.odo.process_timed(&mut scan),
                 },
             };
             self.done += 1;
             match result {
-                Ok(r) => self.run.frames.push(frame(k, stamp_s, &r)),
+                Ok(r) => {
+                    self.last_position = position;
+                    self.run.frames.push(frame(k, stamp_s, &r))
+                }
                 Err(OdometryError::TooFewPoints(_)) => self.run.too_few_points.push(k),
                 Err(OdometryError::LostTrack(_)) => self.run.lost_track.push(k),
             }

@@ -9,6 +9,9 @@ use lidarcal_core::{se3, Mat6, Pose, Vec3};
 /// The fine stage stops when its step (norm of the right perturbation, metres and radians
 /// alike) is below this: 0.1 mm / 0.006 deg, far below a step's noise.
 const FINE_STEP_TOL: f64 = 1e-4;
+/// A pass whose poses only deskew a later one ([`Odometry::motion_only`]) stops at 1 mm /
+/// 0.06 deg: over a 0.1 s sweep that moves a deskewed point by far less than its noise.
+const MOTION_ONLY_STEP_TOL: f64 = 1e-3;
 /// The coarse stage only has to bring the match into the fine stage's basin: a few
 /// iterations, a loose tolerance (1 mm / 0.06 deg) and a quarter of the points suffice.
 const COARSE_MAX_ITERATIONS: usize = 10;
@@ -32,7 +35,11 @@ impl Odometry {
             max_correspondence_m: 3.0 * sigma,
             kernel_scale_m2: (sigma / 3.0).powi(2),
             max_iterations: self.params.max_iterations,
-            step_tol: FINE_STEP_TOL,
+            step_tol: if self.motion_only {
+                MOTION_ONLY_STEP_TOL
+            } else {
+                FINE_STEP_TOL
+            },
         }
     }
 
@@ -77,11 +84,14 @@ impl Odometry {
         self.fine(points, covs, &start, sigma)
     }
 
-    /// Match a scan against the map, from the constant-velocity prediction (KISS-ICP).
+    /// Match a scan against the map, from the constant-velocity prediction (KISS-ICP), or
+    /// from `last * start_motion` when an earlier pass has measured this scan's motion (the
+    /// prediction still judges the match and the adaptive threshold: see `accept`).
     pub(super) fn match_scan(
         &self,
         scan: &PreparedScan,
         last: &Pose,
+        start_motion: Option<&Pose>,
     ) -> Result<Matched, OdometryError> {
         let (points, covs) = (&scan.points, &scan.covs);
         if points.len() < MIN_POINTS {
@@ -95,7 +105,8 @@ impl Odometry {
         // coarse to fine, from the prediction and from the last pose, and keep the best match.
         // The coarse map's wide voxels catch a poor start but blur a narrow space (in a 6 m
         // tunnel 3 m voxels mix floor and walls), so it is a fallback, not the first try.
-        let fine = self.fine(points, covs, &prediction, sigma);
+        let start = start_motion.map_or(prediction, |m| last * m);
+        let fine = self.fine(points, covs, &start, sigma);
         let poor = |m: &crate::vgicp::MapMatch| {
             self.threshold
                 .model_error(&(prediction.inverse() * m.world_from_sensor))

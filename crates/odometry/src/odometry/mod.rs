@@ -208,10 +208,10 @@ impl Odometry {
                 .map(|i| (prepared.points[i], prepared.covs[i]))
                 .unzip();
             let thin = PreparedScan { points, covs };
-            let first = self.match_scan(&thin, &last)?;
+            let first = self.match_scan(&thin, &last, None)?;
             return self.accept(thin, first, &last);
         }
-        let first = self.match_scan(&prepared, &last)?;
+        let first = self.match_scan(&prepared, &last, None)?;
         let xi = se3::log(&(last.inverse() * first.m.world_from_sensor));
         let again = Self::deskew_timed(&self.params, scan, &xi, true);
         let sigma = self.threshold.sigma_m();
@@ -235,14 +235,20 @@ impl Odometry {
 
     /// Register a sweep deskewed with a known motion over it (`Log` of start-to-end, right
     /// perturbation), e.g. from [`crate::velocity::body_velocities`] of a first pass: one
-    /// registration, no constant-velocity guess.
+    /// registration, started from `start_motion` (the first pass's motion from the last
+    /// registered scan to this one) when given, else from the constant-velocity guess.
     pub(crate) fn process_with_sweep_motion(
         &mut self,
         scan: &mut TimedScan,
         sweep_motion: &Vec6,
+        start_motion: Option<&Pose>,
     ) -> Result<FrameResult, OdometryError> {
         let prepared = Self::deskew_timed(&self.params, scan, sweep_motion, true);
-        self.process_prepared(prepared)
+        let Some(last) = self.last_pose else {
+            return self.first_scan(prepared);
+        };
+        let m = self.match_scan(&prepared, &last, start_motion)?;
+        self.accept(prepared, m, &last)
     }
 
     /// Register a scan prepared by [`Odometry::prepare`].
@@ -253,7 +259,7 @@ impl Odometry {
         let Some(last) = self.last_pose else {
             return self.first_scan(scan);
         };
-        let m = self.match_scan(&scan, &last)?;
+        let m = self.match_scan(&scan, &last, None)?;
         self.accept(scan, m, &last)
     }
 
