@@ -143,17 +143,6 @@ impl Target for GaussianMap {
             normal: None,
         })
     }
-
-    #[inline]
-    fn element(&self, key: &[i32; 3]) -> Option<Element<'_, [i32; 3]>> {
-        let v = self.cells.get(key)?;
-        Some(Element {
-            key: *key,
-            mean: &v.mean,
-            cov: &v.cov,
-            normal: None,
-        })
-    }
 }
 
 #[cfg(test)]

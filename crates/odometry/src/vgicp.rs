@@ -12,7 +12,7 @@ use lidarcal_core::solver::{
 use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::Normal;
 use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
-use lidarcal_registration::target::{KernelOn, Linearization};
+use lidarcal_registration::target::{KernelOn, Kept, Linearization};
 use lidarcal_registration::Factor;
 use nalgebra::{DMatrix, DVector};
 
@@ -56,7 +56,7 @@ pub struct MapMatch {
     pub last_step: Vec6,
     /// Each point's voxel at the registration's last search (`None`: unmatched), for
     /// [`clustered_covariance_kept`].
-    pub voxels: Vec<Option<[i32; 3]>>,
+    pub voxels: Vec<Option<Kept<[i32; 3]>>>,
 }
 
 impl VgicpParams {
@@ -122,7 +122,7 @@ struct ScanToMap<'a> {
     /// The last normal equations formed (see [`register_to_map`]).
     last: Option<Normal>,
     /// Each point's voxel at the last search, and the pose of that search.
-    kept: Vec<Option<[i32; 3]>>,
+    kept: Vec<Option<Kept<[i32; 3]>>>,
     searched_at: Option<Pose>,
     /// The farthest point's range [m].
     reach_m: f64,

@@ -14,6 +14,41 @@ use crate::reduction::{reduce_parallel, reduce_serial, Normal};
 use lidarcal_core::{so3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use rayon::prelude::*;
 
+/// An element as a registration keeps it across iterations ([`linearize_kept`]): its key
+/// and a copy of what the residual needs (the target does not change during a registration,
+/// so the copy is exact and spares the search and the lookup).
+#[derive(Clone, Copy, Debug)]
+pub struct Kept<K> {
+    /// The element's key.
+    pub key: K,
+    /// Its position [m].
+    pub mean: Vec3,
+    /// Its covariance.
+    pub cov: Mat3,
+    /// Its unit normal, when it has one.
+    pub normal: Option<Vec3>,
+}
+
+impl<K: Copy> Kept<K> {
+    fn of(el: &Element<'_, K>) -> Self {
+        Self {
+            key: el.key,
+            mean: *el.mean,
+            cov: *el.cov,
+            normal: el.normal.copied(),
+        }
+    }
+
+    fn element(&self) -> Element<'_, K> {
+        Element {
+            key: self.key,
+            mean: &self.mean,
+            cov: &self.cov,
+            normal: self.normal.as_ref(),
+        }
+    }
+}
+
 /// What a source point corresponds to.
 #[derive(Clone, Copy, Debug)]
 pub struct Element<'a, K> {
@@ -34,11 +69,6 @@ pub trait Target: Sync {
     type Key: Copy + Eq + std::hash::Hash + Send + Sync;
     /// The element the point `q` (target frame) corresponds to, if any.
     fn correspond(&self, q: &Vec3) -> Option<Element<'_, Self::Key>>;
-    /// The element `key` names, looked up directly (for correspondences kept across
-    /// iterations: [`linearize_kept`]); `None` when the target cannot.
-    fn element(&self, _key: &Self::Key) -> Option<Element<'_, Self::Key>> {
-        None
-    }
 }
 
 /// What the robust kernel is applied to.
@@ -188,9 +218,9 @@ pub fn linearize<T: Target>(
 }
 
 /// [`linearize`] that keeps each point's element in `kept` (`search`), or takes it from there
-/// instead of searching (`!search`, for a target whose [`Target::element`] looks keys up): once
-/// a registration's steps are far below the target's resolution, the points keep their
-/// elements, and the search is most of a linearisation's cost. Sums in the same fixed chunks
+/// instead of searching (`!search`): once a registration's steps are far below the target's
+/// resolution, the points keep their elements, and the search is most of a linearisation's
+/// cost. Sums in the same fixed chunks
 /// as [`reduce_parallel`], so the result does not depend on the thread count.
 pub fn linearize_kept<T: Target>(
     target: &T,
@@ -198,23 +228,23 @@ pub fn linearize_kept<T: Target>(
     covs: &[Mat3],
     t: &Pose,
     lin: &Linearization,
-    kept: &mut Vec<Option<T::Key>>,
+    kept: &mut Vec<Option<Kept<T::Key>>>,
     search: bool,
 ) -> Normal {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     kept.resize(points.len(), None);
-    let chunk = |c: usize, slots: &mut [Option<T::Key>]| {
+    let chunk = |c: usize, slots: &mut [Option<Kept<T::Key>>]| {
         let mut acc = Normal::default();
         for (j, slot) in slots.iter_mut().enumerate() {
             let i = c * crate::reduction::CHUNK + j;
             let q = r * points[i] + tr;
             let el = if search {
                 let el = target.correspond(&q);
-                *slot = el.map(|el| el.key);
+                *slot = el.as_ref().map(Kept::of);
                 el
             } else {
-                slot.and_then(|key| target.element(&key))
+                slot.as_ref().map(Kept::element)
             };
             if let Some((_, e, d2, w, k)) = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el)) {
                 accumulate(&mut acc, &q, (e, d2, w, k));
@@ -267,14 +297,12 @@ pub fn clustered_covariance_kept<T: Target>(
     covs: &[Mat3],
     t: &Pose,
     lin: &Linearization,
-    kept: &[Option<T::Key>],
+    kept: &[Option<Kept<T::Key>>],
 ) -> Option<Mat6> {
     if kept.len() != points.len() {
         return clustered_covariance(target, points, covs, t, lin);
     }
-    clustered(points, covs, t, lin, |i, _| {
-        kept[i].and_then(|key| target.element(&key))
-    })
+    clustered(points, covs, t, lin, |i, _| kept[i].as_ref().map(Kept::element))
 }
 
 fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
