@@ -71,7 +71,7 @@ const MIN_CORRESPONDENCES: usize = 100;
 /// See [`MIN_CORRESPONDENCES`].
 const MIN_MATCHED_FRACTION: f64 = 0.3;
 /// The fine stages stop when a step is below this (norm of the right perturbation, metres and
-/// radians alike: 0.1 mm / 0.006 deg), the odometry's tolerance.
+/// radians alike: 0.1 mm / 0.006 deg), finer than the odometry's (a refinement is the last word).
 const FINE_STEP_TOL: f64 = 1e-4;
 /// The coarse map's voxels, in fine voxels (0.2 m -> 1 m).
 const COARSE_VOXELS: f64 = 5.0;

@@ -7,8 +7,9 @@ use crate::vgicp::{register_to_map, VgicpParams};
 use lidarcal_core::{se3, Mat6, Pose, Vec3};
 
 /// The fine stage stops when its step (norm of the right perturbation, metres and radians
-/// alike) is below this: 0.1 mm / 0.006 deg, far below a step's noise.
-const FINE_STEP_TOL: f64 = 1e-4;
+/// alike) is below this: 0.3 mm / 0.017 deg, far below a step's noise (1-5 mm, 0.02-0.3
+/// deg on the simulated tunnel); 0.1 mm cost 3% more CPU for no better steps.
+const FINE_STEP_TOL: f64 = 3e-4;
 /// A pass whose poses only deskew a later one ([`Odometry::motion_only`]) stops at 1 mm /
 /// 0.06 deg: over a 0.1 s sweep that moves a deskewed point by far less than its noise.
 const MOTION_ONLY_STEP_TOL: f64 = 1e-3;

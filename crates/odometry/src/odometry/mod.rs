@@ -106,10 +106,11 @@ pub(crate) struct Matched {
 pub const MIN_POINTS: usize = 50;
 
 /// A pass whose poses only deskew a later pass ([`Odometry::motion_only`]) registers and maps
-/// every `MOTION_ONLY_POINT_STRIDE`-th point of each sweep: 14% less CPU for the whole
-/// odometry, and the later pass's steps as accurate (the simulated tunnel, seeds 1-10: segment
-/// drift and per-step NEES the same within the seeds' spread).
-const MOTION_ONLY_POINT_STRIDE: usize = 2;
+/// every `MOTION_ONLY_POINT_STRIDE`-th point of each sweep: every other point cut the whole
+/// odometry's CPU by 14%, every third by about 5% more, and the later pass's steps stay as
+/// accurate (the simulated tunnel, seeds 1-20: segment drift and per-step NEES the same
+/// within the seeds' spread).
+const MOTION_ONLY_POINT_STRIDE: usize = 3;
 
 /// The re-deskewed registration replaces the first when it converged on at least this
 /// fraction of the first's correspondences (fewer: the new deskew moved points off the map).
@@ -164,7 +165,7 @@ impl Odometry {
     /// An odometry whose poses only serve to deskew a later pass (the first of
     /// [`crate::run_sequence`]'s two): one registration per sweep, not a second after
     /// re-deskewing with the motion just found (the later pass deskews with the velocity
-    /// around the sweep instead), on every other point.
+    /// around the sweep instead), on every third point.
     pub fn motion_only(params: OdometryParams) -> Self {
         Self {
             motion_only: true,
