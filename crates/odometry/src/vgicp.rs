@@ -102,7 +102,7 @@ pub fn clustered_covariance_kept(
     covs: &[Mat3],
     m: &MapMatch,
     p: &VgicpParams,
-) -> Option<Mat6> {
+) -> Option<lidarcal_registration::target::Clustered> {
     lidarcal_registration::target::clustered_covariance_kept(
         map,
         points,
@@ -333,6 +333,53 @@ mod tests {
             );
             if shared {
                 assert!(hessian < 0.2 * spread, "the Hessian misses shared errors");
+            }
+        }
+    }
+
+    /// The normals' information sees what the surfaces fix: in a box all six directions, in
+    /// a corridor (the box without its two end walls) nothing along the axis, while the full
+    /// clustered covariance, with the in-plane pull, still states the axis at millimetres.
+    #[test]
+    fn the_normals_information_is_blind_along_a_corridor() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let params = VgicpParams {
+            max_correspondence_m: 1.0,
+            kernel_scale_m2: 1.0,
+            max_iterations: 10,
+            step_tol: 1e-10,
+        };
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        for corridor in [false, true] {
+            // Faces 2 and 3 are the planes x = -4.6 and x = 4.6.
+            let keep = |i: usize, n: usize| !corridor || !(2 * n..4 * n).contains(&i);
+            let reference = box_points(&mut rng, 20_000);
+            let (pts, covs): (Vec<Vec3>, Vec<Mat3>) = reference
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| keep(*i, 20_000))
+                .map(|(_, (p, n))| (*p, plane_cov(n)))
+                .unzip();
+            let mut map = GaussianMap::new(1.0, 1000);
+            map.insert(&pts, &covs, &Pose::identity());
+            let scan: Vec<(Vec3, Vec3)> = box_points(&mut rng, 1500)
+                .into_iter()
+                .enumerate()
+                .filter(|(i, _)| keep(*i, 1500))
+                .map(|(_, (p, n))| (p + n * noise.sample(&mut rng), n))
+                .collect();
+            let (points, covs): (Vec<Vec3>, Vec<Mat3>) =
+                scan.iter().map(|(p, n)| (*p, plane_cov(n))).unzip();
+            let m = register_to_map(&map, &points, &covs, &Pose::identity(), &params);
+            let c = clustered_covariance_kept(&map, &points, &covs, &m, &params).expect("regular");
+            let info = c.normal_information;
+            let along = info[(0, 0)] / info[(1, 1)].max(info[(2, 2)]);
+            eprintln!("corridor {corridor}: normals' x information / best {along:.2e}, stated x std {:.2} mm", c.covariance[(0, 0)].sqrt() * 1e3);
+            if corridor {
+                assert!(along < 1e-3, "{along}");
+                assert!(c.covariance[(0, 0)].sqrt() < 0.01, "the full covariance is fooled");
+            } else {
+                assert!(along > 0.1, "{along}");
             }
         }
     }

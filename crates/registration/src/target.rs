@@ -285,12 +285,13 @@ pub fn clustered_covariance<T: Target>(
     t: &Pose,
     lin: &Linearization,
 ) -> Option<Mat6> {
-    clustered(points, covs, t, lin, |_, q| target.correspond(q))
+    clustered(points, covs, t, lin, |_, q| target.correspond(q)).map(|c| c.covariance)
 }
 
 /// [`clustered_covariance`] with each point's element taken from `kept` (as
 /// [`linearize_kept`] left it at the registration's last search) instead of searched again:
 /// at a converged registration they are the same elements, and the search is most of the cost.
+/// Also the information along the elements' normals ([`Clustered`]).
 pub fn clustered_covariance_kept<T: Target>(
     target: &T,
     points: &[Vec3],
@@ -298,11 +299,26 @@ pub fn clustered_covariance_kept<T: Target>(
     t: &Pose,
     lin: &Linearization,
     kept: &[Option<Kept<T::Key>>],
-) -> Option<Mat6> {
+) -> Option<Clustered> {
     if kept.len() != points.len() {
-        return clustered_covariance(target, points, covs, t, lin);
+        return clustered(points, covs, t, lin, |_, q| target.correspond(q));
     }
     clustered(points, covs, t, lin, |i, _| kept[i].as_ref().map(Kept::element))
+}
+
+/// What [`clustered_covariance_kept`] measures of a converged registration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Clustered {
+    /// The clustered sandwich covariance (right perturbation).
+    pub covariance: Mat6,
+    /// The information the residuals' components along their elements' normals carry
+    /// (point-to-plane: `sum w_n a a^T` with `a = J^T n`, `w_n = 1 / n^T (C_mu + R C_p R^T) n`,
+    /// over the normals' residual variance per degree of freedom; right perturbation). The
+    /// full GICP residual also has in-plane components, pulling a point towards its voxel's
+    /// mean: they carry the sampling of the surface, not its position, and along a direction
+    /// no normal sees (a corridor's axis) they alone make the Hessian regular and the sandwich
+    /// small. This one is zero there.
+    pub normal_information: Mat6,
 }
 
 fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
@@ -311,40 +327,72 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
     t: &Pose,
     lin: &Linearization,
     element: impl Fn(usize, &Vec3) -> Option<Element<'t, K>> + Sync,
-) -> Option<Mat6> {
+) -> Option<Clustered> {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     type Scores<K> = rustc_hash::FxHashMap<K, Vec6>;
+    struct Part<K> {
+        h: Mat6,
+        scores: Scores<K>,
+        hn: Mat6,
+        chi2n: f64,
+        n: usize,
+    }
     // Fixed chunks, summed in order: the result does not depend on the thread schedule.
     // Hessian and scores in the left perturbation (see `accumulate`), turned to the right
     // one at the end.
     const CHUNK: usize = 1024;
-    let parts: Vec<(Mat6, Scores<K>)> = points
+    let parts: Vec<Part<K>> = points
         .par_chunks(CHUNK)
         .zip(covs.par_chunks(CHUNK))
         .enumerate()
         .map(|(c, (pts, cs))| {
             let mut acc = Normal::default();
-            let mut scores = Scores::default();
+            let mut part = Part {
+                h: Mat6::zeros(),
+                scores: Scores::default(),
+                hn: Mat6::zeros(),
+                chi2n: 0.0,
+                n: 0,
+            };
             for (j, (pt, cp)) in pts.iter().zip(cs).enumerate() {
                 let q = r * pt + tr;
-                let Some((key, e, d2, w, k)) =
-                    element(c * CHUNK + j, &q).and_then(|el| residual(lin, &r, &q, cp, &el))
-                else {
+                let Some(el) = element(c * CHUNK + j, &q) else {
+                    continue;
+                };
+                let Some((key, e, d2, w, k)) = residual(lin, &r, &q, cp, &el) else {
                     continue;
                 };
                 let g = acc.g;
                 accumulate(&mut acc, &q, (e, d2, w, k));
-                *scores.entry(key).or_insert_with(Vec6::zeros) += acc.g - g;
+                *part.scores.entry(key).or_insert_with(Vec6::zeros) += acc.g - g;
+                // Along the element's normal only: a = J_left^T n = [n; q x n].
+                let n = el
+                    .normal
+                    .copied()
+                    .unwrap_or_else(|| crate::covariances::smallest_eigenvector(el.cov));
+                let var_n = n.dot(&((el.cov + r * cp * r.transpose()) * n));
+                if var_n > 0.0 && var_n.is_finite() {
+                    let qn = q.cross(&n);
+                    let a = Vec6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
+                    let wn = k / var_n;
+                    part.hn += a * a.transpose() * wn;
+                    part.chi2n += wn * n.dot(&e).powi(2);
+                    part.n += 1;
+                }
             }
-            (acc.h, scores)
+            part.h = acc.h;
+            part
         })
         .collect();
-    let mut h = Mat6::zeros();
+    let (mut h, mut hn, mut chi2n, mut count_n) = (Mat6::zeros(), Mat6::zeros(), 0.0, 0);
     let mut scores = Scores::default();
-    for (hp, sp) in parts {
-        h += hp;
-        for (key, g) in sp {
+    for p in parts {
+        h += p.h;
+        hn += p.hn;
+        chi2n += p.chi2n;
+        count_n += p.n;
+        for (key, g) in p.scores {
             *scores.entry(key).or_insert_with(Vec6::zeros) += g;
         }
     }
@@ -353,7 +401,11 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
     let h = ad.transpose() * h * ad;
     let meat = ad.transpose() * meat * ad;
     let hinv = h.try_inverse()?;
-    Some(hinv * meat * hinv)
+    let s2 = (chi2n / (count_n as f64 - 6.0).max(1.0)).max(f64::MIN_POSITIVE);
+    Some(Clustered {
+        covariance: hinv * meat * hinv,
+        normal_information: ad.transpose() * hn * ad / s2,
+    })
 }
 
 #[cfg(test)]

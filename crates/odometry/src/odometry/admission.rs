@@ -1,7 +1,7 @@
 //! Taking a match: the motion's covariance (clustered residuals, inflation, rival matches, an
 //! unfinished iteration), whether the scan enters the map, and the motion models' update.
 
-use super::weak::hold_weak_directions;
+use super::weak::{hold_weak_directions, weaken_to_normals};
 use super::{FrameResult, Matched, Odometry, OdometryError, PreparedScan};
 use crate::vgicp::clustered_covariance_kept;
 use lidarcal_core::{se3, Mat6, Pose};
@@ -36,11 +36,11 @@ impl Odometry {
             .update(&(prediction.inverse() * pose), &measured_motion);
         // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
         // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
-        let base = clustered_covariance_kept(&self.map, &points, &covs, &m, &fine_params)
-            .unwrap_or_else(|| {
-                let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
-                lidarcal_core::covariance_from_information(&m.information) * sigma2
-            });
+        let clustered = clustered_covariance_kept(&self.map, &points, &covs, &m, &fine_params);
+        let base = clustered.map(|c| c.covariance).unwrap_or_else(|| {
+            let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
+            lidarcal_core::covariance_from_information(&m.information) * sigma2
+        });
         // What the Hessian cannot see is added: rival matches that ended elsewhere, and, when
         // the iteration limit stopped a match that still moved, its last step (an oscillating
         // match is uncertain by about that much).
@@ -50,6 +50,12 @@ impl Odometry {
             m.last_step * m.last_step.transpose()
         };
         let stated = base * self.params.covariance_inflation + spread + unconverged;
+        // Where the surfaces' normals say less than that (a corridor's axis, a round tunnel's
+        // roll), the statement is raised to what they say: the match is weak there.
+        let (stated, _) = match &clustered {
+            Some(c) => weaken_to_normals(&stated, &c.normal_information),
+            None => (stated, 0),
+        };
         // Where the match is weaker than the motion prediction, the prediction holds.
         // (Not at the first motion: no velocity to predict it with.) The prediction repeats
         // the last motion, so it is as uncertain as that motion, and by a change of velocity.

@@ -73,6 +73,80 @@ impl ChangeModel {
     }
 }
 
+/// Largest factor by which [`weaken_to_normals`] raises the stated variance along a
+/// direction (a std 1,000 times the stated: "unknown", yet finite for what reads it).
+const MAX_WEAKENING: f64 = 1e6;
+
+/// The stated covariance of a match, raised along the directions where the information its
+/// residuals carry along the surfaces' normals (`normal_information`, see
+/// [`lidarcal_registration::target::Clustered`]) is below what the statement claims. In the
+/// metric of the statement (`C = L L^T`), the normals' information is `A = L^T N L`; along each
+/// eigenvector of `A` with eigenvalue `mu < 1` the variance is raised by `1 / mu` (at most
+/// [`MAX_WEAKENING`]). Returns the covariance and the number of directions raised. Along a
+/// corridor's axis no normal sees the motion: the statement there came from the points'
+/// pull towards their voxels' means, which follows the sampling, not the walls.
+pub(crate) fn weaken_to_normals(stated: &Mat6, normal_information: &Mat6) -> (Mat6, usize) {
+    let sym = (stated + stated.transpose()) * 0.5;
+    if !normal_information.iter().all(|v| v.is_finite()) {
+        return (*stated, 0);
+    }
+    let normal_information = &without_degenerate(normal_information);
+    let Some(chol) = sym.cholesky() else {
+        return (*stated, 0);
+    };
+    let l = chol.l();
+    let a = l.transpose() * normal_information * l;
+    let eig = ((a + a.transpose()) * 0.5).symmetric_eigen();
+    let mut raised = 0;
+    let f = eig.eigenvalues.map(|mu| {
+        if mu < 1.0 {
+            raised += 1;
+            (1.0 / mu.max(1.0 / MAX_WEAKENING)).min(MAX_WEAKENING)
+        } else {
+            1.0
+        }
+    });
+    if raised == 0 {
+        return (*stated, 0);
+    }
+    let v = &eig.eigenvectors;
+    let inner = v * Mat6::from_diagonal(&f) * v.transpose();
+    let out = l * inner * l.transpose();
+    ((out + out.transpose()) * 0.5, raised)
+}
+
+/// A translation (rotation) direction whose normals' information is below this fraction of the
+/// best-seen translation's (rotation's) is degenerate: its standard deviation more than 30
+/// times the best's. Noise tilts every estimated normal a little, so even a featureless
+/// corridor's axis gets some information from them (its std 6-15 mm a step where the walls'
+/// own is 0.1 mm, in the test's corridor), but three orders of magnitude less than a real
+/// surface gives; on the simulated tunnel the weakest translation's std is at most about 4
+/// times the best's.
+const DEGENERATE_INFORMATION_RATIO: f64 = 1e-3;
+
+/// `information` with the degenerate translation and rotation directions (see
+/// [`DEGENERATE_INFORMATION_RATIO`]) projected out.
+fn without_degenerate(information: &Mat6) -> Mat6 {
+    let mut keep = Mat6::identity();
+    for block in [0, 3] {
+        let b = information.fixed_view::<3, 3>(block, block).into_owned();
+        let eig = ((b + b.transpose()) * 0.5).symmetric_eigen();
+        let top = eig.eigenvalues.max();
+        if top <= 0.0 {
+            continue;
+        }
+        for (j, &lambda) in eig.eigenvalues.iter().enumerate() {
+            if lambda < DEGENERATE_INFORMATION_RATIO * top {
+                let mut u = Vec6::zeros();
+                u.fixed_rows_mut::<3>(block)
+                    .copy_from(&eig.eigenvectors.column(j));
+                keep -= u * u.transpose();
+            }
+        }
+    }
+    keep * information * keep
+}
+
 /// The match after its weak directions were held to the prediction.
 pub(crate) struct Held {
     pub(crate) pose: Pose,
@@ -143,6 +217,37 @@ pub(crate) fn hold_weak_directions(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_statement_is_raised_where_the_normals_say_less() {
+        let stated = Mat6::identity() * 1e-4;
+        // The normals see everything far better than stated: unchanged.
+        let strong = Mat6::identity() * 1e5;
+        assert_eq!(weaken_to_normals(&stated, &strong), (stated, 0));
+        // Along y they carry a quarter of the stated information: y's variance x4.
+        let mut partial = strong;
+        partial[(1, 1)] = 0.25e4;
+        let (c, raised) = weaken_to_normals(&stated, &partial);
+        assert_eq!(raised, 1);
+        assert!((c[(1, 1)] / 4e-4 - 1.0).abs() < 1e-9, "{}", c[(1, 1)]);
+        assert!((c[(0, 0)] / 1e-4 - 1.0).abs() < 1e-9);
+        // A corridor's axis: its tilted-normal information, 1e-4 of the walls', is degenerate
+        // (projected out), so the axis is unknown (the largest raise), the rest untouched.
+        let mut corridor = strong;
+        corridor[(0, 0)] = 10.0;
+        let (c, raised) = weaken_to_normals(&stated, &corridor);
+        assert_eq!(raised, 1);
+        assert!((c[(0, 0)] / (1e-4 * MAX_WEAKENING) - 1.0).abs() < 1e-6, "{}", c[(0, 0)]);
+        assert!((c[(2, 2)] / 1e-4 - 1.0).abs() < 1e-9);
+        // A rotation about the axis of a round tunnel alike, in its own block.
+        let mut round = strong;
+        round[(3, 3)] = 10.0;
+        let (c, raised) = weaken_to_normals(&stated, &round);
+        assert_eq!(raised, 1);
+        assert!(c[(3, 3)] > 1e-4 * MAX_WEAKENING * 0.99);
+        // Not finite: left alone.
+        assert_eq!(weaken_to_normals(&stated, &(strong * f64::NAN)), (stated, 0));
+    }
 
     #[test]
     fn the_change_model_takes_each_groups_median_axis_within_its_bounds() {
