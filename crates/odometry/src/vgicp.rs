@@ -131,8 +131,10 @@ struct ScanToMap<'a> {
 /// The points keep the voxels of the last search while no point has moved more than this
 /// fraction of a voxel since (the search, eight hash lookups a point, is most of a
 /// linearisation's cost; the steps after the first two or three are below a millimetre). 5%
-/// (5 cm of a 1 m voxel) searched 7% less CPU than 2% for the same steps' accuracy.
-const KEEP_VOXELS_WITHIN: f64 = 0.05;
+/// (5 cm of a 1 m voxel) cost 7% less CPU, but a registration then stops on voxels that old
+/// (the first motion of the HDL-64E scans moved by 1.1 cm), and searching once more before
+/// stopping cost as much as 2%.
+const KEEP_VOXELS_WITHIN: f64 = 0.02;
 
 impl ScanToMap<'_> {
     /// Whether the pose `t` is far enough from the last search to search again.
