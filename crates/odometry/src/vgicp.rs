@@ -95,13 +95,15 @@ pub fn clustered_covariance(
 }
 
 /// [`clustered_covariance`] at the match `m`'s pose with the voxels its registration last
-/// searched (no search again: at convergence they are the same).
+/// searched (no search again: at convergence they are the same), and, with `normals`, the
+/// information along the voxels' normals.
 pub fn clustered_covariance_kept(
     map: &GaussianMap,
     points: &[Vec3],
     covs: &[Mat3],
     m: &MapMatch,
     p: &VgicpParams,
+    normals: bool,
 ) -> Option<lidarcal_registration::target::Clustered> {
     lidarcal_registration::target::clustered_covariance_kept(
         map,
@@ -110,6 +112,7 @@ pub fn clustered_covariance_kept(
         &m.world_from_sensor,
         &p.linearization(),
         &m.voxels,
+        normals,
     )
 }
 
@@ -373,8 +376,8 @@ mod tests {
             let (points, covs): (Vec<Vec3>, Vec<Mat3>) =
                 scan.iter().map(|(p, n)| (*p, plane_cov(n))).unzip();
             let m = register_to_map(&map, &points, &covs, &Pose::identity(), &params);
-            let c = clustered_covariance_kept(&map, &points, &covs, &m, &params).expect("regular");
-            let info = c.normal_information;
+            let c = clustered_covariance_kept(&map, &points, &covs, &m, &params, true).expect("regular");
+            let info = c.normal_information.expect("asked for");
             let along = info[(0, 0)] / info[(1, 1)].max(info[(2, 2)]);
             eprintln!("corridor {corridor}: normals' x information / best {along:.2e}, stated x std {:.2} mm", c.covariance[(0, 0)].sqrt() * 1e3);
             if corridor {

@@ -285,13 +285,13 @@ pub fn clustered_covariance<T: Target>(
     t: &Pose,
     lin: &Linearization,
 ) -> Option<Mat6> {
-    clustered(points, covs, t, lin, |_, q| target.correspond(q)).map(|c| c.covariance)
+    clustered(points, covs, t, lin, false, |_, q| target.correspond(q)).map(|c| c.covariance)
 }
 
 /// [`clustered_covariance`] with each point's element taken from `kept` (as
 /// [`linearize_kept`] left it at the registration's last search) instead of searched again:
 /// at a converged registration they are the same elements, and the search is most of the cost.
-/// Also the information along the elements' normals ([`Clustered`]).
+/// With `normals`, also the information along the elements' normals ([`Clustered`]).
 pub fn clustered_covariance_kept<T: Target>(
     target: &T,
     points: &[Vec3],
@@ -299,11 +299,14 @@ pub fn clustered_covariance_kept<T: Target>(
     t: &Pose,
     lin: &Linearization,
     kept: &[Option<Kept<T::Key>>],
+    normals: bool,
 ) -> Option<Clustered> {
     if kept.len() != points.len() {
-        return clustered(points, covs, t, lin, |_, q| target.correspond(q));
+        return clustered(points, covs, t, lin, normals, |_, q| target.correspond(q));
     }
-    clustered(points, covs, t, lin, |i, _| kept[i].as_ref().map(Kept::element))
+    clustered(points, covs, t, lin, normals, |i, _| {
+        kept[i].as_ref().map(Kept::element)
+    })
 }
 
 /// What [`clustered_covariance_kept`] measures of a converged registration.
@@ -318,7 +321,8 @@ pub struct Clustered {
     /// mean: they carry the sampling of the surface, not its position, and along a direction
     /// no normal sees (a corridor's axis) they alone make the Hessian regular and the sandwich
     /// small. This one is zero there.
-    pub normal_information: Mat6,
+    /// `None` when not asked for.
+    pub normal_information: Option<Mat6>,
 }
 
 fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
@@ -326,6 +330,7 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
     covs: &[Mat3],
     t: &Pose,
     lin: &Linearization,
+    normals: bool,
     element: impl Fn(usize, &Vec3) -> Option<Element<'t, K>> + Sync,
 ) -> Option<Clustered> {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
@@ -366,12 +371,16 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
                 let g = acc.g;
                 accumulate(&mut acc, &q, (e, d2, w, k));
                 *part.scores.entry(key).or_insert_with(Vec6::zeros) += acc.g - g;
+                if !normals {
+                    continue;
+                }
                 // Along the element's normal only: a = J_left^T n = [n; q x n].
                 let n = el
                     .normal
                     .copied()
                     .unwrap_or_else(|| crate::covariances::smallest_eigenvector(el.cov));
-                let var_n = n.dot(&((el.cov + r * cp * r.transpose()) * n));
+                let np = r.transpose() * n;
+                let var_n = n.dot(&(el.cov * n)) + np.dot(&(cp * np));
                 if var_n > 0.0 && var_n.is_finite() {
                     let qn = q.cross(&n);
                     let a = Vec6::new(n.x, n.y, n.z, qn.x, qn.y, qn.z);
@@ -404,7 +413,7 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
     let s2 = (chi2n / (count_n as f64 - 6.0).max(1.0)).max(f64::MIN_POSITIVE);
     Some(Clustered {
         covariance: hinv * meat * hinv,
-        normal_information: ad.transpose() * hn * ad / s2,
+        normal_information: normals.then(|| ad.transpose() * hn * ad / s2),
     })
 }
 

@@ -36,7 +36,15 @@ impl Odometry {
             .update(&(prediction.inverse() * pose), &measured_motion);
         // Covariance of the motion: the scan-to-map residuals clustered by map voxel (see
         // `clustered_covariance`), or, if that fails, the Hessian scaled by the residual noise.
-        let clustered = clustered_covariance_kept(&self.map, &points, &covs, &m, &fine_params);
+        // (A pass whose poses only deskew a later one does without the normals' check.)
+        let clustered = clustered_covariance_kept(
+            &self.map,
+            &points,
+            &covs,
+            &m,
+            &fine_params,
+            !self.motion_only,
+        );
         let base = clustered.map(|c| c.covariance).unwrap_or_else(|| {
             let sigma2 = m.chi2 / (m.count as f64 - 6.0).max(1.0);
             lidarcal_core::covariance_from_information(&m.information) * sigma2
@@ -52,8 +60,8 @@ impl Odometry {
         let stated = base * self.params.covariance_inflation + spread + unconverged;
         // Where the surfaces' normals say less than that (a corridor's axis, a round tunnel's
         // roll), the statement is raised to what they say: the match is weak there.
-        let (stated, _) = match &clustered {
-            Some(c) => weaken_to_normals(&stated, &c.normal_information),
+        let (stated, _) = match clustered.and_then(|c| c.normal_information) {
+            Some(normal_information) => weaken_to_normals(&stated, &normal_information),
             None => (stated, 0),
         };
         // Where the match is weaker than the motion prediction, the prediction holds.
