@@ -27,6 +27,8 @@ pub struct VgicpParams {
     pub max_iterations: usize,
     /// Converged when the step norm is below this.
     pub step_tol: f64,
+    /// Sum the correspondences on the rayon pool (the same sums either way).
+    pub parallel: bool,
 }
 
 impl VgicpParams {
@@ -67,7 +69,7 @@ impl VgicpParams {
             kernel: self.kernel(),
             kernel_on: KernelOn::Euclidean,
             max_correspondence_m: self.max_correspondence_m,
-            parallel: true,
+            parallel: self.parallel,
         }
     }
 }
@@ -297,6 +299,7 @@ mod tests {
             kernel_scale_m2: 1.0,
             max_iterations: 10,
             step_tol: 1e-10,
+            parallel: true,
         };
         let noise = Normal::new(0.0, 0.01).unwrap();
         let scan = box_points(&mut rng, 1500);
@@ -353,6 +356,7 @@ mod tests {
             kernel_scale_m2: 1.0,
             max_iterations: 10,
             step_tol: 1e-10,
+            parallel: true,
         };
         let noise = Normal::new(0.0, 0.01).unwrap();
         for corridor in [false, true] {

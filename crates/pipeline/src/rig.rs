@@ -222,7 +222,7 @@ fn track_of(
 type Motion = (Result<Track, PipelineError>, f64, Diagnostics);
 
 /// Every lidar's motion. Trajectory files are read in turn; scan folders run their odometry
-/// side by side, one thread each (each odometry's own parallel loops share the rayon pool),
+/// side by side, one thread each (with fewer cores than lidars, each scan's sums serial),
 /// reported as one stage: with one core per lidar or fewer, running them in turn would leave
 /// the cores idle while a reader thread waits on the disk or a serial part of a scan runs.
 /// Each odometry is the same to the last bit run alone or beside the others.
@@ -240,10 +240,21 @@ fn motions(lidars: &[&LidarInput], config: &Config, progress: &mut dyn Progress)
     let stage = format!("odometry of {folders} lidars side by side");
     progress.start(&stage, 0);
     let start = Instant::now();
+    // A core per lidar or less: each odometry's threads (reading, two passes) fill the cores;
+    // splitting a scan's sums across them as well only adds waits (see
+    // `OdometryParams::parallel`; the result is the same to the bit).
+    let mut side_by_side = config.clone();
+    side_by_side.odometry.parallel = folders < rayon::current_num_threads();
+    let timed = |l: &LidarInput, progress: &mut dyn Progress| {
+        let start = Instant::now();
+        let mut found = Diagnostics::default();
+        let track = track_of(l, &side_by_side, progress, &mut found);
+        (track, start.elapsed().as_secs_f64(), found)
+    };
     let out: Vec<Motion> = std::thread::scope(|scope| {
         let handles: Vec<_> = lidars
             .iter()
-            .map(|l| scope.spawn(move || timed(l, &mut crate::progress::Silent)))
+            .map(|l| scope.spawn(|| timed(l, &mut crate::progress::Silent)))
             .collect();
         handles
             .into_iter()

@@ -140,6 +140,7 @@ pub(crate) fn keyframe(
         kernel_scale_m2: (m / 3.0).powi(2),
         max_iterations: 50,
         step_tol: FINE_STEP_TOL,
+        parallel: true,
     };
     let (points, covs) = (&b.scan.points, &b.scan.covs);
     let start = world_from_a * a_from_b;
@@ -163,6 +164,7 @@ pub(crate) fn keyframe(
             kernel_scale_m2: (coarse_voxel / 3.0).powi(2),
             max_iterations: 20,
             step_tol: 1e-4,
+            parallel: true,
         },
     );
     let from = if coarse_match.count >= MIN_CORRESPONDENCES / COARSE_POINT_STRIDE {

@@ -41,6 +41,7 @@ impl Odometry {
             } else {
                 FINE_STEP_TOL
             },
+            parallel: self.params.parallel,
         }
     }
 
@@ -68,6 +69,7 @@ impl Odometry {
                 kernel_scale_m2: (cv / 3.0).powi(2),
                 max_iterations: COARSE_MAX_ITERATIONS,
                 step_tol: COARSE_STEP_TOL,
+                parallel: self.params.parallel,
             };
             let (sp, sc): (Vec<Vec3>, Vec<lidarcal_core::Mat3>) = (0..points.len())
                 .step_by(COARSE_POINT_STRIDE)
