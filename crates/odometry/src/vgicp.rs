@@ -12,7 +12,7 @@ use lidarcal_core::solver::{
 use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::Normal;
 use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
-use lidarcal_registration::target::{KernelOn, Kept, Linearization};
+use lidarcal_registration::target::{Kept, KernelOn, Linearization};
 use lidarcal_registration::Factor;
 use nalgebra::{DMatrix, DVector};
 
@@ -380,13 +380,17 @@ mod tests {
             let (points, covs): (Vec<Vec3>, Vec<Mat3>) =
                 scan.iter().map(|(p, n)| (*p, plane_cov(n))).unzip();
             let m = register_to_map(&map, &points, &covs, &Pose::identity(), &params);
-            let c = clustered_covariance_kept(&map, &points, &covs, &m, &params, true).expect("regular");
+            let c = clustered_covariance_kept(&map, &points, &covs, &m, &params, true)
+                .expect("regular");
             let info = c.normal_information.expect("asked for");
             let along = info[(0, 0)] / info[(1, 1)].max(info[(2, 2)]);
             eprintln!("corridor {corridor}: normals' x information / best {along:.2e}, stated x std {:.2} mm", c.covariance[(0, 0)].sqrt() * 1e3);
             if corridor {
                 assert!(along < 1e-3, "{along}");
-                assert!(c.covariance[(0, 0)].sqrt() < 0.01, "the full covariance is fooled");
+                assert!(
+                    c.covariance[(0, 0)].sqrt() < 0.01,
+                    "the full covariance is fooled"
+                );
             } else {
                 assert!(along > 0.1, "{along}");
             }

@@ -237,7 +237,11 @@ mod tests {
         corridor[(0, 0)] = 10.0;
         let (c, raised) = weaken_to_normals(&stated, &corridor);
         assert_eq!(raised, 1);
-        assert!((c[(0, 0)] / (1e-4 * MAX_WEAKENING) - 1.0).abs() < 1e-6, "{}", c[(0, 0)]);
+        assert!(
+            (c[(0, 0)] / (1e-4 * MAX_WEAKENING) - 1.0).abs() < 1e-6,
+            "{}",
+            c[(0, 0)]
+        );
         assert!((c[(2, 2)] / 1e-4 - 1.0).abs() < 1e-9);
         // A rotation about the axis of a round tunnel alike, in its own block.
         let mut round = strong;
@@ -246,7 +250,10 @@ mod tests {
         assert_eq!(raised, 1);
         assert!(c[(3, 3)] > 1e-4 * MAX_WEAKENING * 0.99);
         // Not finite: left alone.
-        assert_eq!(weaken_to_normals(&stated, &(strong * f64::NAN)), (stated, 0));
+        assert_eq!(
+            weaken_to_normals(&stated, &(strong * f64::NAN)),
+            (stated, 0)
+        );
     }
 
     #[test]
