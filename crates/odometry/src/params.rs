@@ -65,6 +65,12 @@ pub struct OdometryParams {
     /// Voxel size of the coarse map (3-4 map voxels) used first, for a wide basin (jerky hand-held motion);
     /// 0 disables the coarse stage [m].
     pub coarse_voxel_m: f64,
+    /// Register the first motion again by GICP between the first two sweeps' points at a
+    /// tenth of the map voxel (see the odometry's `startup` module), for dense lidars. Off by
+    /// default: it brings the small_gicp pair to 2 mm / 0.013 deg of its reference (the voxel
+    /// map: 2.5 cm / 0.30 deg), but on the simulated VLP-16s in motion it put the first motion
+    /// 0.65-0.95 deg off the truth (the voxel map: 0.15-0.5 deg).
+    pub startup_refine: bool,
     /// How to run, not what to compute (not in the config file): whether a scan's
     /// correspondences are summed on the rayon pool. Off when lidars run side by side, one
     /// thread each or more per core: the splitting then only adds waits (13% of the wall time
@@ -94,6 +100,7 @@ impl Default for OdometryParams {
             covariance_inflation: 7.5,
             doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
+            startup_refine: false,
             parallel: true,
             prediction_sigma_m: 0.05,
             prediction_sigma_deg: 1.0,

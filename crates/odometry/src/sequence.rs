@@ -268,9 +268,21 @@ fn read_all(
 ) {
     for k in 0..source.len() {
         let read = source.read(k).map_err(|e| e.to_string()).map(|scan| {
+            let startup = Odometry::startup_scan(params, k);
             let item = match Odometry::timed(params, &scan.cloud) {
-                Some(timed) => Item::Timed(Box::new(timed)),
-                None => Item::Ready(Box::new(Odometry::prepare(params, &scan.cloud))),
+                Some(mut timed) => {
+                    if startup {
+                        timed.add_startup_points(params, &scan.cloud);
+                    }
+                    Item::Timed(Box::new(timed))
+                }
+                None => {
+                    let mut ready = Odometry::prepare(params, &scan.cloud);
+                    if startup {
+                        ready.add_startup_points(params, &scan.cloud);
+                    }
+                    Item::Ready(Box::new(ready))
+                }
             };
             Read {
                 item,

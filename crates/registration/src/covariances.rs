@@ -12,23 +12,39 @@ pub const PLANE_EPSILON: f64 = 1e-3;
 /// Covariance and normal of each point from its `k` neighbours in `index` (built over
 /// `points`). Points with fewer than 5 neighbours get an isotropic covariance and a zero normal.
 pub fn estimate(points: &[Vec3], index: &KdIndex, k: usize) -> (Vec<Mat3>, Vec<Vec3>) {
-    points
-        .par_iter()
-        .map(|p| {
-            let nn = index.knn(p, k);
-            if nn.len() < 5 {
-                return (Mat3::identity(), Vec3::zeros());
-            }
-            let mean: Vec3 = nn.iter().map(|&i| points[i]).sum::<Vec3>() / nn.len() as f64;
-            let mut c = Mat3::zeros();
-            for &i in &nn {
-                let d = points[i] - mean;
-                c += d * d.transpose();
-            }
-            c /= nn.len() as f64;
-            regularise(&c)
+    estimate_at(points, points, index, k)
+}
+
+/// [`estimate`] at the points `at` from their `k` neighbours among `points` (indexed by
+/// `index`): the shape of a dense cloud's surfaces at a sparser cloud's points, for the cost of
+/// the sparse cloud's searches.
+pub fn estimate_at(
+    at: &[Vec3],
+    points: &[Vec3],
+    index: &KdIndex,
+    k: usize,
+) -> (Vec<Mat3>, Vec<Vec3>) {
+    at.par_iter()
+        .map(|p| match sample_covariance(p, points, index, k) {
+            Some(c) => regularise(&c),
+            None => (Mat3::identity(), Vec3::zeros()),
         })
         .unzip()
+}
+
+/// The sample covariance of the `k` neighbours of `p` among `points`; `None` below 5.
+fn sample_covariance(p: &Vec3, points: &[Vec3], index: &KdIndex, k: usize) -> Option<Mat3> {
+    let nn = index.knn(p, k);
+    if nn.len() < 5 {
+        return None;
+    }
+    let mean: Vec3 = nn.iter().map(|&i| points[i]).sum::<Vec3>() / nn.len() as f64;
+    let mut c = Mat3::zeros();
+    for &i in &nn {
+        let d = points[i] - mean;
+        c += d * d.transpose();
+    }
+    Some(c / nn.len() as f64)
 }
 
 /// `(eps, 1, 1)`-regularised covariance and unit normal of a sample covariance.
@@ -132,6 +148,29 @@ mod tests {
             let lmin = eig.eigenvalues.min();
             assert!((n.norm() - 1.0).abs() < 1e-9);
             assert!((c * n - n * lmin).norm() < 1e-6 * c.norm(), "{c}");
+        }
+    }
+
+    #[test]
+    fn covariances_at_a_sparse_subset_see_the_dense_surface() {
+        // A tilted plane sampled on a 5 cm grid; every 7th point's covariance from the grid's
+        // neighbours has the plane's normal, as the grid's own estimate does.
+        let normal = Vec3::new(0.0, 0.3, 1.0).normalize();
+        let points: Vec<Vec3> = (0..40)
+            .flat_map(|i| (0..40).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                let (x, y) = (i as f64 * 0.05, j as f64 * 0.05);
+                Vec3::new(x, y, -0.3 * y)
+            })
+            .collect();
+        let index = KdIndex::new(&points);
+        let at: Vec<Vec3> = points.iter().step_by(7).copied().collect();
+        let (covs, normals) = estimate_at(&at, &points, &index, 10);
+        let (all_covs, _) = estimate(&points, &index, 10);
+        assert_eq!(covs.len(), at.len());
+        for (k, n) in normals.iter().enumerate() {
+            assert!(n.dot(&normal).abs() > 1.0 - 1e-9, "{n}");
+            assert!((covs[k] - all_covs[7 * k]).norm() < 1e-12);
         }
     }
 }

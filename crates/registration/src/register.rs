@@ -43,6 +43,21 @@ impl PreparedCloud {
             index,
         }
     }
+
+    /// Every `stride`-th of `points`, with covariances from `k_neighbors` neighbours among all
+    /// of them (see [`covariances::estimate_at`]): a dense cloud's surface shapes at a sparse
+    /// cloud's cost of registration.
+    pub fn thinned(points: &[Vec3], stride: usize, k_neighbors: usize) -> Self {
+        let all = KdIndex::new(points);
+        let kept: Vec<Vec3> = points.iter().step_by(stride.max(1)).copied().collect();
+        let (covs, normals) = covariances::estimate_at(&kept, points, &all, k_neighbors);
+        Self {
+            index: KdIndex::new(&kept),
+            points: kept,
+            covs,
+            normals,
+        }
+    }
 }
 
 /// Parameters of [`register`].

@@ -17,8 +17,9 @@ impl Odometry {
         matched: Matched,
         last: &Pose,
     ) -> Result<FrameResult, OdometryError> {
-        let PreparedScan { points, covs } = scan;
+        let PreparedScan { points, covs, fine } = scan;
         let Matched { m, spread } = matched;
+        let m = self.refine_at_startup(&fine, m);
         // The registration's parameters, before this match updates the threshold.
         let fine_params = self.fine_params(self.threshold.sigma_m());
         let last = *last;
@@ -96,6 +97,7 @@ impl Odometry {
         let in_map = !(self.params.doubtful_match_deg > 0.0
             && doubt_rad > self.params.doubtful_match_deg.to_radians());
         if in_map {
+            self.startup.add(&fine, &pose);
             self.map.insert(&points, &covs, &pose);
             self.map
                 .prune(&pose.translation.vector, self.params.max_range_m);

@@ -11,6 +11,7 @@
 mod admission;
 mod matching;
 mod prepare;
+mod startup;
 mod weak;
 
 use crate::adaptive_threshold::AdaptiveThreshold;
@@ -61,6 +62,9 @@ pub struct PreparedScan {
     pub points: Vec<Vec3>,
     /// Regularised point covariances.
     pub covs: Vec<lidarcal_core::Mat3>,
+    /// The scan's points at the start-up's fine resolution (sensor frame), for the first
+    /// scans only (see [`Odometry::wants_startup_points`]); empty otherwise.
+    pub fine: Vec<Vec3>,
 }
 
 /// A sweep with per-point times, range-filtered and downsampled before deskewing
@@ -76,6 +80,8 @@ pub struct TimedScan {
     pub sweep: Option<(f64, f64)>,
     /// Point covariances of the first deskewing, kept for the later ones.
     covs: Option<Vec<lidarcal_core::Mat3>>,
+    /// The sweep at the start-up's fine resolution, not deskewed (see [`PreparedScan::fine`]).
+    fine: Option<lidarcal_registration::voxel::TimedCentroids>,
 }
 
 impl TimedScan {
@@ -133,6 +139,8 @@ pub struct Odometry {
     change: weak::ChangeModel,
     /// A pass whose poses only deskew a later pass (see [`Odometry::motion_only`]).
     motion_only: bool,
+    /// The first scans' fine points (see [`startup`]).
+    startup: startup::Startup,
 }
 
 impl Odometry {
@@ -159,6 +167,7 @@ impl Odometry {
             motion_only: false,
             last_covariance: None,
             change: Default::default(),
+            startup: Default::default(),
         }
     }
 
@@ -181,10 +190,36 @@ impl Odometry {
     /// Register one scan (KISS-ICP, Algorithm 1, with VGICP correspondences); a scan with
     /// per-point times is deskewed (see [`Odometry::process_timed`]).
     pub fn process(&mut self, cloud: &PointCloud) -> Result<FrameResult, OdometryError> {
+        let startup = self.wants_startup_points();
         match Self::timed(&self.params, cloud) {
-            Some(mut scan) => self.process_timed(&mut scan),
-            None => self.process_prepared(Self::prepare(&self.params, cloud)),
+            Some(mut scan) => {
+                if startup {
+                    scan.add_startup_points(&self.params, cloud);
+                }
+                self.process_timed(&mut scan)
+            }
+            None => {
+                let mut scan = Self::prepare(&self.params, cloud);
+                if startup {
+                    scan.add_startup_points(&self.params, cloud);
+                }
+                self.process_prepared(scan)
+            }
         }
+    }
+
+    /// Whether the next scan should carry its fine points ([`PreparedScan::fine`],
+    /// [`TimedScan::add_startup_points`]): the first few scans of a recording, while the map
+    /// is young. [`crate::run_sequence`] decides by the scan's index instead
+    /// ([`Odometry::startup_scan`]), on its reader thread.
+    pub fn wants_startup_points(&self) -> bool {
+        self.params.startup_refine && self.startup.wants_points()
+    }
+
+    /// Whether scan `k` of a recording carries fine points (see
+    /// [`Odometry::wants_startup_points`]).
+    pub fn startup_scan(params: &OdometryParams, k: usize) -> bool {
+        params.startup_refine && k <= startup::STARTUP_SCANS
     }
 
     /// Register a sweep with per-point times. It is deskewed twice: first with the smoothed
@@ -208,7 +243,11 @@ impl Odometry {
                 .step_by(MOTION_ONLY_POINT_STRIDE)
                 .map(|i| (prepared.points[i], prepared.covs[i]))
                 .unzip();
-            let thin = PreparedScan { points, covs };
+            let thin = PreparedScan {
+                points,
+                covs,
+                fine: Vec::new(),
+            };
             let first = self.match_scan(&thin, &last, None)?;
             return self.accept(thin, first, &last);
         }
@@ -265,10 +304,11 @@ impl Odometry {
     }
 
     fn first_scan(&mut self, scan: PreparedScan) -> Result<FrameResult, OdometryError> {
-        let PreparedScan { points, covs } = scan;
+        let PreparedScan { points, covs, fine } = scan;
         if points.len() < MIN_POINTS {
             return Err(OdometryError::TooFewPoints(points.len()));
         }
+        self.startup.add(&fine, &Pose::identity());
         self.map.insert(&points, &covs, &Pose::identity());
         self.coarse.insert(&points, &covs, &Pose::identity());
         self.last_pose = Some(Pose::identity());

@@ -1,5 +1,6 @@
 //! Preparing a scan: range filter, downsampling, point covariances, deskewing.
 
+use super::startup::startup_voxel_m;
 use super::{Odometry, OdometryParams, PreparedScan, TimedScan};
 use crate::deskew::deskew_over;
 use lidarcal_core::{Mat3, PointCloud, Vec3, Vec6};
@@ -20,7 +21,11 @@ impl Odometry {
             (lo..=hi).contains(&p.norm_squared())
         });
         let covs = Self::point_covariances(params, &points);
-        PreparedScan { points, covs }
+        PreparedScan {
+            points,
+            covs,
+            fine: Vec::new(),
+        }
     }
 
     fn point_covariances(params: &OdometryParams, points: &[Vec3]) -> Vec<Mat3> {
@@ -53,6 +58,7 @@ impl Odometry {
             centroids,
             sweep,
             covs: None,
+            fine: None,
         })
     }
 
@@ -69,6 +75,9 @@ impl Odometry {
         let c = &scan.centroids;
         let sweep = scan.sweep.unwrap_or((0.0, 0.0));
         let points = deskew_over(&c.points, &c.times_s, sweep, xi, 0.5);
+        let fine = scan.fine.as_ref().map_or_else(Vec::new, |f| {
+            deskew_over(&f.points, &f.times_s, sweep, xi, 0.5)
+        });
         let covs = match (&scan.covs, keep) {
             (Some(covs), _) => covs.clone(),
             (None, true) => scan
@@ -77,6 +86,39 @@ impl Odometry {
                 .clone(),
             (None, false) => Self::point_covariances(params, &points),
         };
-        PreparedScan { points, covs }
+        PreparedScan { points, covs, fine }
+    }
+}
+
+fn in_range(params: &OdometryParams) -> impl Fn(&Vec3) -> bool {
+    let (lo, hi) = (params.min_range_m.powi(2), params.max_range_m.powi(2));
+    move |p: &Vec3| (lo..=hi).contains(&p.norm_squared())
+}
+
+impl PreparedScan {
+    /// Add the scan's points at the start-up's fine resolution (see [`PreparedScan::fine`]).
+    pub fn add_startup_points(&mut self, params: &OdometryParams, cloud: &PointCloud) {
+        self.fine = voxel_downsample_centroid_filtered(
+            &cloud.points,
+            startup_voxel_m(params),
+            in_range(params),
+        );
+    }
+}
+
+impl TimedScan {
+    /// Add the sweep's points at the start-up's fine resolution, deskewed with the rest
+    /// (see [`PreparedScan::fine`]).
+    pub fn add_startup_points(&mut self, params: &OdometryParams, cloud: &PointCloud) {
+        let (Some(times), Some(sweep)) = (cloud.time_s.as_ref(), self.sweep) else {
+            return;
+        };
+        self.fine = Some(voxel_downsample_timed(
+            &cloud.points,
+            times,
+            startup_voxel_m(params),
+            sweep,
+            in_range(params),
+        ));
     }
 }
