@@ -4,7 +4,8 @@ extrinsic's error against the truth, the clock offset's error, and the 7-dimensi
 truth under the stated covariance (x y z rx ry rz dt), for the joint estimate and for the pairwise
 one against the reference; plus the loop error of the pairwise estimates.
 
-  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--refine] [--keep DIR [--keep-scans]]
+  bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--refine]
+                     [--config-extra TOML] [--keep DIR [--keep-scans]]
   bench/rig_seeds.py --seeds A-B --from DIR
 
 
@@ -122,7 +123,8 @@ def run(seed, args):
                             args.profile, "--duration", str(args.duration), "--world", args.world],
                            check=True, capture_output=True, text=True)
             cfg = os.path.join(out, "calib.toml")
-            open(cfg, "w").write(CONFIG + ("[refine]\nenabled = true\n" if args.refine else ""))
+            extra = args.config_extra.replace("\\n", "\n")
+            open(cfg, "w").write(CONFIG + ("[refine]\nenabled = true\n" if args.refine else "") + extra)
             truth = json.load(open(os.path.join(sim, "truth.json")))
             cmd = [BIN, "calibrate", "--config", cfg, "--out", os.path.join(out, "res"), "--quiet"]
             for l in truth["lidars"]:
@@ -171,6 +173,8 @@ def main():
     ap.add_argument("--keep", help="keep each seed's output in KEEP/seed_N")
     ap.add_argument("--refine", action="store_true",
                     help="with --profile, turn calibrate's map refinement on ([refine] enabled)")
+    ap.add_argument("--config-extra", default="",
+                    help="TOML appended to the calibrate config (sections after the ones above)")
     ap.add_argument("--keep-scans", action="store_true",
                     help="with --keep and --profile, keep the simulated scans too (1 GB per lidar-minute)")
     ap.add_argument("--from", dest="from_", help="calibrate again from what --keep kept there")

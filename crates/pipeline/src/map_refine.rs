@@ -3,10 +3,12 @@
 //! ([`lidarcal_refine`]), and that direct measurement of its extrinsic is fused with the motion
 //! estimate (the joint one for three or more lidars) as an observation of the extrinsic's
 //! components, in information form, the clock offsets moving by their correlation with the
-//! extrinsics. Directions the motion could not determine (the height of a planar rig) are left
-//! where the motion held them: from a start that far off the map's keyframes did not find the
-//! truth (the simulated hall: 25 cm off in height at a stated 2.4 mm), so the map does not
-//! speak for them yet.
+//! extrinsics. Directions the motion could not determine (the height of a planar rig) are
+//! searched by each keyframe before it registers (`lidarcal_refine`'s held search: from the
+//! motion's held value, 25 cm off in the simulated hall, the registration alone ended 10 cm
+//! off), so the map speaks for the held translations: they are fused like the rest, and the
+//! result no longer reports them unobservable but says the map determined them. Held
+//! rotations stay where the motion held them.
 
 use crate::diagnostics::Diagnostics;
 use lidarcal_core::{se3, Mat6, Pose, Trajectory, Vec6};
@@ -31,7 +33,7 @@ pub(crate) struct LidarScans<'a> {
 pub(crate) fn refine_lidar(
     reference: &LidarScans,
     other: &LidarScans,
-    (ref_from_k, offset_s): (&Pose, f64),
+    (ref_from_k, offset_s, held): (&Pose, f64, &[Vec6]),
     config: &crate::config::Config,
     diagnostics: &mut Diagnostics,
 ) -> Option<Refined> {
@@ -44,7 +46,7 @@ pub(crate) fn refine_lidar(
             source: other.source,
             trajectory: other.trajectory,
         },
-        (ref_from_k, offset_s),
+        (ref_from_k, offset_s, held),
         &config.odometry,
         &config.refine,
         reference.random_access && other.random_access,

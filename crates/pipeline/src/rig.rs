@@ -482,6 +482,7 @@ pub fn calibrate_rig_with(
                     "{} + map ({} of {} keyframes)",
                     res.method, m.used, m.keyframes
                 );
+                recovered_by_map(&mut res, m);
             }
             res
         })
@@ -511,6 +512,32 @@ pub struct MapRefinement {
     pub correction: Vec6,
     /// The map estimate's own standard deviations (same axes).
     pub map_std: Vec6,
+    /// Directions the motion could not determine that the map did (translations: a planar
+    /// rig's height), right perturbation, with the fused standard deviation along each.
+    pub recovered: Vec<(Vec6, f64)>,
+}
+
+/// The directions of `res` the motion could not determine and the map refinement `m` did:
+/// no longer reported unobservable, and a warning says so, with the map's uncertainty.
+fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
+    let mut notes = Vec::new();
+    res.observability.unobservable.retain(|d| {
+        let p = Vec6::from_column_slice(&d.perturbation);
+        match m.recovered.iter().find(|(u, _)| p.dot(u).abs() > 0.99) {
+            Some((_, std)) => {
+                notes.push(format!(
+                    "{}: the motion could not determine it ({}); the map refinement did, to {:.1} mm (1 sigma)",
+                    d.label,
+                    d.reason,
+                    std * 1e3
+                ));
+                false
+            }
+            None => true,
+        }
+    });
+    res.observability.degenerate = !res.observability.unobservable.is_empty();
+    res.warnings.extend(notes);
 }
 
 /// The map refinement of every lidar against the reference, fused into the joint estimate
@@ -571,16 +598,6 @@ fn refine_rig(
             random_access: scans(lidars[k]),
             trajectory: trajectories[k],
         };
-        let current = (state.ref_from[k - 1], state.offsets_s[k - 1]);
-        let Some(r) = refine_lidar(
-            &reference,
-            &other,
-            (&current.0, current.1),
-            config,
-            diagnostics,
-        ) else {
-            continue;
-        };
         let held: Vec<Vec6> = pairwise
             .iter()
             .find(|p| p.i == 0 && p.j == k)
@@ -594,7 +611,24 @@ fn refine_rig(
                     .collect()
             })
             .unwrap_or_default();
-        let Some(correction) = state.fuse(k, &r, &held) else {
+        let current = (state.ref_from[k - 1], state.offsets_s[k - 1]);
+        let Some(r) = refine_lidar(
+            &reference,
+            &other,
+            (&current.0, current.1, &held),
+            config,
+            diagnostics,
+        ) else {
+            continue;
+        };
+        // The keyframes searched the held translations (a planar rig's height): the map
+        // speaks for them. Held rotations stay held.
+        let still_held: Vec<Vec6> = held
+            .iter()
+            .filter(|u| u.fixed_rows::<3>(3).norm() > 1e-6 * u.fixed_rows::<3>(0).norm())
+            .copied()
+            .collect();
+        let Some(correction) = state.fuse(k, &r, &still_held) else {
             diagnostics.warn(1, format!("map refinement of {} against {}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone", lidars[k].name, lidars[0].name));
             continue;
         };
@@ -604,6 +638,16 @@ fn refine_rig(
             outliers: r.outliers,
             correction,
             map_std: Vec6::from_fn(|i, _| r.covariance[(i, i)].max(0.0).sqrt()),
+            recovered: held
+                .iter()
+                .filter(|u| !still_held.contains(u))
+                .map(|u| {
+                    let u = u.normalize();
+                    let o = 7 * (k - 1);
+                    let block = Mat6::from_fn(|r, c| state.covariance[(o + r, o + c)]);
+                    (u, (u.transpose() * block * u)[(0, 0)].max(0.0).sqrt())
+                })
+                .collect(),
         });
     }
     // The fused state back where the results come from.

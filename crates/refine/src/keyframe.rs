@@ -2,7 +2,7 @@
 //! that instant, giving one direct measurement of the extrinsic.
 
 use crate::params::RefineParams;
-use lidarcal_core::{Mat6, Pose, Trajectory};
+use lidarcal_core::{se3, Mat6, Pose, Trajectory, Vec3, Vec6};
 use lidarcal_odometry::gaussian_map::GaussianMap;
 use lidarcal_odometry::sequence::sweep_stamp;
 use lidarcal_odometry::vgicp::{clustered_covariance, register_to_map, VgicpParams};
@@ -79,6 +79,14 @@ const COARSE_VOXELS: f64 = 5.0;
 const COARSE_POINT_STRIDE: usize = 4;
 /// Fewest reference scans in a local map.
 const MIN_MAP_SCANS: usize = 3;
+/// A translation the motion could not determine (a planar rig's height) is searched this far
+/// on each side of where the motion held it [m] ...
+const HELD_SEARCH_M: f64 = 1.0;
+/// ... in steps of this [m] (a tenth of the 0.2 m map voxel: the score below falls by half
+/// 3-4 cm off a floor).
+const HELD_SEARCH_STEP_M: f64 = 0.02;
+/// The search scores every this-many-th point of the scan.
+const HELD_SEARCH_POINT_STRIDE: usize = 4;
 
 /// The reference's scans whose stamps fall in `[lo, hi]`.
 fn in_window(stamps: &[f64], lo: f64, hi: f64) -> std::ops::Range<usize> {
@@ -92,7 +100,7 @@ pub(crate) fn keyframe(
     reference_stamps: &[f64],
     other: &Scans,
     k: usize,
-    a_from_b: &Pose,
+    (a_from_b, held): (&Pose, &[Vec6]),
     offset_s: f64,
     odometry: &OdometryParams,
     params: &RefineParams,
@@ -143,6 +151,7 @@ pub(crate) fn keyframe(
         parallel: true,
     };
     let (points, covs) = (&b.scan.points, &b.scan.covs);
+    let a_from_b = &search_held(&map, points, &world_from_a, a_from_b, held);
     let start = world_from_a * a_from_b;
     // Coarse first: a direction the motion could not determine (a planar rig's height) starts
     // at a default that may be decimetres off, beyond the fine voxels' reach (a point finds
@@ -192,4 +201,102 @@ pub(crate) fn keyframe(
         world_from_a.inverse() * fine.world_from_sensor,
         covariance,
     )))
+}
+
+/// `a_from_b` moved along each `held` direction that is a translation (right perturbation;
+/// rotations are left) to where the scan's points lie best on the map's surfaces, searched
+/// over [`HELD_SEARCH_M`] on each side. The motion held such a direction at its prior (a planar
+/// rig's height at 0, say), which may be decimetres off: from there neither the coarse map nor
+/// the fine one reaches the floor (the simulated hall: 25 cm off, the keyframes ended 10 cm
+/// off with a tilted rotation). The score is each point's Gaussian likelihood under its
+/// nearest voxel, `exp(-d^2 / 2)` with `d^2` the voxel's Mahalanobis distance (its
+/// plane-like covariance makes that the distance to its surface); the best of the grid, the
+/// nearest to the start on a tie.
+pub(crate) fn search_held(
+    map: &GaussianMap,
+    points: &[Vec3],
+    world_from_a: &Pose,
+    a_from_b: &Pose,
+    held: &[Vec6],
+) -> Pose {
+    let mut best_pose = *a_from_b;
+    let sub: Vec<Vec3> = points
+        .iter()
+        .step_by(HELD_SEARCH_POINT_STRIDE)
+        .copied()
+        .collect();
+    let score = |a_from_b: &Pose| -> f64 {
+        let world_from_b = world_from_a * a_from_b;
+        sub.iter()
+            .map(|p| {
+                let q = (world_from_b * nalgebra::Point3::from(*p)).coords;
+                map.nearest_keyed(&q).map_or(0.0, |(_, v)| {
+                    let e = q - v.mean;
+                    (-0.5 * e.dot(&(v.info * e))).exp()
+                })
+            })
+            .sum()
+    };
+    let steps = (HELD_SEARCH_M / HELD_SEARCH_STEP_M).round() as i64;
+    for u in held {
+        let (t, r) = (u.fixed_rows::<3>(0), u.fixed_rows::<3>(3));
+        if t.norm() < 1e-9 || r.norm() > 1e-6 * t.norm() {
+            continue;
+        }
+        let dir = t.normalize();
+        let from = best_pose;
+        let mut best = (score(&from), from);
+        // Outward from the start, so that on a tie the nearest wins.
+        for k in (1..=steps).flat_map(|k| [k, -k]) {
+            let s = k as f64 * HELD_SEARCH_STEP_M;
+            let shift = Vec6::new(dir.x * s, dir.y * s, dir.z * s, 0.0, 0.0, 0.0);
+            let candidate = from * se3::exp(&shift);
+            let v = score(&candidate);
+            if v > best.0 {
+                best = (v, candidate);
+            }
+        }
+        best_pose = best.1;
+    }
+    best_pose
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::Mat3;
+
+    /// A floor in the reference's map at z = 0 and the other lidar's floor points 0.25 m
+    /// below its origin: held at height 0, the search finds +0.25 m, to a step.
+    #[test]
+    fn the_search_finds_a_held_height_from_the_floor() {
+        let mut map = GaussianMap::new(0.2, 20);
+        let floor_cov = Mat3::from_diagonal(&Vec3::new(1.0, 1.0, 1e-3));
+        let grid = |z: f64| -> Vec<Vec3> {
+            (0..60)
+                .flat_map(|i| (0..60).map(move |j| (i, j)))
+                .map(|(i, j)| Vec3::new(-3.0 + 0.1 * i as f64, -3.0 + 0.1 * j as f64, z))
+                .collect()
+        };
+        let floor = grid(0.0);
+        map.insert(&floor, &vec![floor_cov; floor.len()], &Pose::identity());
+        let scan: Vec<Vec3> = grid(-0.25)
+            .iter()
+            .map(|p| p + Vec3::new(0.03, 0.05, 0.0))
+            .collect();
+        let z = Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0);
+        let found = search_held(&map, &scan, &Pose::identity(), &Pose::identity(), &[z]);
+        assert!(
+            (found.translation.vector.z - 0.25).abs() <= HELD_SEARCH_STEP_M / 2.0 + 1e-9,
+            "{}",
+            found.translation.vector
+        );
+        assert!(found.translation.vector.xy().norm() < 1e-12);
+        // No held direction, or a held rotation: nothing moves.
+        let yaw = Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        for held in [&[][..], &[yaw][..]] {
+            let same = search_held(&map, &scan, &Pose::identity(), &Pose::identity(), held);
+            assert_eq!(same, Pose::identity());
+        }
+    }
 }

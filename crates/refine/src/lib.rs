@@ -25,7 +25,7 @@ pub use keyframe::Scans;
 pub use params::RefineParams;
 
 use keyframe::{keyframe, Outcome};
-use lidarcal_core::{Mat6, Pose};
+use lidarcal_core::{Mat6, Pose, Vec6};
 use lidarcal_odometry::OdometryParams;
 use rayon::prelude::*;
 
@@ -90,11 +90,13 @@ fn keyframes(stamps: &[f64], interval: f64, max: usize) -> Vec<usize> {
 
 /// Refine `a_from_b` (the other lidar in the reference's frame; the other's stamp `t` was
 /// taken at `t - offset_s` on the reference's clock) against the reference's maps; the
-/// keyframes run on the rayon pool when `parallel` (the result is the same).
+/// keyframes run on the rayon pool when `parallel` (the result is the same). `held`: the
+/// directions of `a_from_b` (right perturbation) the motion could not determine; each keyframe
+/// searches the translations among them before registering (see `keyframe::search_held`).
 pub fn refine(
     reference: &Scans,
     other: &Scans,
-    (a_from_b, offset_s): (&Pose, f64),
+    (a_from_b, offset_s, held): (&Pose, f64, &[Vec6]),
     odometry: &OdometryParams,
     params: &RefineParams,
     parallel: bool,
@@ -132,7 +134,7 @@ pub fn refine(
             &reference_stamps,
             other,
             *k,
-            a_from_b,
+            (a_from_b, held),
             offset_s,
             odometry,
             params,
