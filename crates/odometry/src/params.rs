@@ -69,7 +69,7 @@ pub struct OdometryParams {
     /// tenth of the map voxel (see the odometry's `startup` module), for dense lidars. Off by
     /// default: it brings the small_gicp pair to 2 mm / 0.013 deg of its reference (the voxel
     /// map: 2.5 cm / 0.30 deg), but on the simulated VLP-16s in motion it put the first motion
-    /// 0.65-0.95 deg off the truth (the voxel map: 0.15-0.5 deg).
+    /// 0.65-1.2 deg off the truth (the voxel map: 0.1-0.6 deg).
     pub startup_refine: bool,
     /// How to run, not what to compute (not in the config file): whether a scan's
     /// correspondences are summed on the rayon pool. Off when lidars run side by side, one

@@ -8,10 +8,11 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct RefineParams {
     /// Refine the extrinsics against the reference's map when both lidars' scans are at hand.
-    /// Off by default: measured better in the simulated tunnel (the handheld runs: the
-    /// occluded lidar's translation 3-6 mm -> 1-2 mm, but its covariance 2x too small), and
-    /// in the simulated hall, with a height the motion could not determine held 25 cm off,
-    /// the keyframes' matches tilted the rotation by 0.39 deg: not yet a default.
+    /// On by default: on the simulated 120 s runs (three lidars, seeds never tuned on) the
+    /// occluded lidar's lever-arm-like translation error of 3-9 mm (the motion alone) falls
+    /// to 0.4-2.4 mm, rotations to 0.02 deg, with 7-D NEES inside 3 sigma; in the simulated
+    /// hall it determines the height planar motion cannot, and rotations 0.10-0.15 deg off
+    /// (the motion alone) come to 0.02-0.05 deg. See the systematic floors below.
     pub enabled: bool,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
@@ -33,20 +34,21 @@ pub struct RefineParams {
     /// The reference's local map's voxel [m] (the same argument for its Gaussians' means).
     pub map_voxel_m: f64,
     /// Standard deviation of a systematic error of the map match, per translation axis,
-    /// added to the keyframes' scatter [m]: for lidars known to disagree in a way no number of
-    /// keyframes averages away (a range bias, say). 0 by default: with the odometry's coarser
-    /// voxels (0.3 / 0.5 m) the simulated occluded lidar kept a lateral bias of 1.4-1.9 mm,
-    /// which the finer voxels below remove (0.4-0.7 mm, within the scatter's 0.3-0.5 mm); a
-    /// floor then only pulls the estimate back towards the motion's.
+    /// added to the keyframes' scatter [m]: what no number of keyframes averages away. 1 mm:
+    /// in the simulated hall the occluded lidar's map estimate erred by 5 mm (one axis) and
+    /// 0.045 deg (a tilt), the same on every seed (601-603), where the keyframes' scatter said
+    /// 0.8 mm and 0.003 deg (7-D NEES 275-356); with these floors, 22 (seed 602), while on the
+    /// tunnel (legged 403) the translation went 1.1 -> 2.4 mm (the fusion leans more on the
+    /// motion's lever-arm-biased value). The tilt's cause is not found yet.
     pub systematic_translation_m: f64,
-    /// The same for each rotation axis [deg].
+    /// The same for each rotation axis [deg]: 0.02 (see `systematic_translation_m`).
     pub systematic_rotation_deg: f64,
 }
 
 impl Default for RefineParams {
     fn default() -> Self {
         Self {
-            enabled: false,
+            enabled: true,
             keyframe_interval_s: 1.0,
             max_keyframes: 100,
             window_s: 0.5,
@@ -54,8 +56,8 @@ impl Default for RefineParams {
             max_correspondence_m: 0.15,
             scan_voxel_m: 0.1,
             map_voxel_m: 0.2,
-            systematic_translation_m: 0.0,
-            systematic_rotation_deg: 0.0,
+            systematic_translation_m: 0.001,
+            systematic_rotation_deg: 0.02,
         }
     }
 }

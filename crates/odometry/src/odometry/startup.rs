@@ -14,7 +14,7 @@
 //! Off by default ([`OdometryParams::startup_refine`]), because the point GICP it trusts is
 //! itself biased on a sparse lidar: on the simulated VLP-16s in motion (legged or hand-held,
 //! seeds 1-4, with or without motion distortion and deskewing) it put the first motion
-//! 0.65-0.95 deg and 2-5 cm off the truth where the voxel map erred 0.15-0.5 deg, the same way
+//! 0.65-1.2 deg and 2-5 cm off the truth where the voxel map erred 0.15-0.5 deg, the same way
 //! on every seed (wheeled at 1 m/s and still sweeps: better than the voxel map). Registered
 //! from the truth itself, two undistorted simulated VLP-16 sweeps at 0.1 m move 0.59 / 0.54
 //! deg (roll / pitch) and 2 cm away (point-to-plane and point-to-point alike; at 0.3 m: 0.03
