@@ -723,3 +723,61 @@ fn result_of(
     res.pair_interval_s = Some(c.pair_interval.seconds);
     res
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::result::UnobservableDirection;
+
+    /// A height the map determined leaves the unobservable list, with a warning that says so;
+    /// a direction it did not stays.
+    #[test]
+    fn a_height_the_map_recovered_is_no_longer_reported_unobservable() {
+        let mut res = CalibrationResult::new(
+            "lidar_a",
+            "lidar_b",
+            &lidarcal_core::Pose::identity(),
+            "mle",
+        );
+        let direction = |u: [f64; 6], label: &str| UnobservableDirection {
+            direction: u,
+            frame: "lidar_a".into(),
+            perturbation: u,
+            label: label.into(),
+            reason: "planar motion".into(),
+        };
+        res.observability.unobservable = vec![
+            direction(
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                "translation along z of lidar_a",
+            ),
+            direction(
+                [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+                "rotation about x of lidar_b",
+            ),
+        ];
+        res.observability.degenerate = true;
+        let m = MapRefinement {
+            keyframes: 60,
+            used: 59,
+            outliers: 0,
+            correction: Vec6::zeros(),
+            map_std: Vec6::zeros(),
+            recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
+        };
+        recovered_by_map(&mut res, &m);
+        assert_eq!(res.observability.unobservable.len(), 1);
+        assert_eq!(
+            res.observability.unobservable[0].label,
+            "rotation about x of lidar_b"
+        );
+        assert!(res.observability.degenerate);
+        assert_eq!(res.warnings.len(), 1);
+        assert!(
+            res.warnings[0].starts_with("translation along z of lidar_a: the motion could not")
+                && res.warnings[0].contains("2.1 mm"),
+            "{}",
+            res.warnings[0]
+        );
+    }
+}
