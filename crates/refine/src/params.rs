@@ -16,7 +16,11 @@ pub struct RefineParams {
     pub enabled: bool,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
-    /// At most this many keyframes (spread evenly over the recording).
+    /// At most this many keyframes (spread evenly over the recording). 50: on the 10-minute
+    /// two-lidar run 100 took about 10 s on 2 cores (every stage after the odometry together
+    /// must stay under 15 s), and with the systematic floors below the fused estimate hardly
+    /// depends on the count (the keyframes' scatter over 50 is 0.4-0.7 mm, under the 1 mm
+    /// floor).
     pub max_keyframes: usize,
     /// The reference's local map at a keyframe: its scans within this of the keyframe [s]
     /// (under half the keyframe interval: neighbouring keyframes' maps share few scans, so
@@ -50,7 +54,7 @@ impl Default for RefineParams {
         Self {
             enabled: true,
             keyframe_interval_s: 1.0,
-            max_keyframes: 100,
+            max_keyframes: 50,
             window_s: 0.5,
             min_keyframes: 10,
             max_correspondence_m: 0.15,
