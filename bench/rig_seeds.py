@@ -7,6 +7,7 @@ one against the reference; plus the loop error of the pairwise estimates.
   bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--refine]
                      [--config-extra TOML] [--keep DIR [--keep-scans]]
   bench/rig_seeds.py --seeds A-B --from DIR
+  bench/rig_seeds.py --seeds A-B --profile P --sim-from DIR [--config-extra TOML]
 
 
 Without --profile it runs `lidarcal demo --seed N` (60 s, legged, the demo's rig). With it,
@@ -15,7 +16,8 @@ Without --profile it runs `lidarcal demo --seed N` (60 s, legged, the demo's rig
 target/release/lidarcal; copy it elsewhere if you rebuild meanwhile). --keep DIR keeps each
 seed's output in DIR/seed_N; --from DIR calibrates again from the trajectories and covariance
 files kept there with the config kept there (seconds per seed instead of the odometry's
-minutes: for changes after odometry).
+minutes: for changes after odometry); --sim-from DIR calibrates the scans a --keep-scans run kept
+there, with the config given now (the same scans under two configs).
 """
 import argparse
 import json
@@ -118,10 +120,13 @@ def run(seed, args):
             sim = os.path.join(out, "sim")
             res = out
         else:
-            sim = os.path.join(out, "sim")
-            subprocess.run([BIN, "simulate", "--out", sim, "--seed", str(seed), "--profile",
-                            args.profile, "--duration", str(args.duration), "--world", args.world],
-                           check=True, capture_output=True, text=True)
+            if args.sim_from:
+                sim = os.path.join(args.sim_from, f"seed_{seed}", "sim")
+            else:
+                sim = os.path.join(out, "sim")
+                subprocess.run([BIN, "simulate", "--out", sim, "--seed", str(seed), "--profile",
+                                args.profile, "--duration", str(args.duration), "--world",
+                                args.world], check=True, capture_output=True, text=True)
             cfg = os.path.join(out, "calib.toml")
             extra = args.config_extra.replace("\\n", "\n")
             open(cfg, "w").write(CONFIG + ("[refine]\nenabled = true\n" if args.refine else "") + extra)
@@ -135,7 +140,7 @@ def run(seed, args):
                 print(f"  {seed} calibrate refused (exit {done.returncode}): {done.stderr.strip()[-1500:]}", flush=True)
                 return []
             res = os.path.join(out, "res")
-            if args.keep and not args.keep_scans:
+            if args.keep and not args.keep_scans and not args.sim_from:
                 # The scans are 1 GB per lidar-minute: keep the truth and the results only.
                 for l in truth["lidars"]:
                     shutil.rmtree(os.path.join(sim, l["scans"]), ignore_errors=True)
@@ -177,6 +182,8 @@ def main():
                     help="TOML appended to the calibrate config (sections after the ones above)")
     ap.add_argument("--keep-scans", action="store_true",
                     help="with --keep and --profile, keep the simulated scans too (1 GB per lidar-minute)")
+    ap.add_argument("--sim-from", help="with --profile, calibrate the scans a --keep-scans run "
+                    "kept there (SIM_FROM/seed_N/sim) instead of simulating")
     ap.add_argument("--from", dest="from_", help="calibrate again from what --keep kept there")
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split("-"))

@@ -1,6 +1,7 @@
 //! The local map: a hash of voxels, each the Gaussian of the points it received (their mean
 //! and their averaged covariance, VGICP's "multi-distribution" voxel), capped at a number of
-//! points per voxel, and pruned beyond a distance from the sensor.
+//! points per voxel (a full voxel still takes a much nearer view, optionally), and pruned
+//! beyond a distance from the sensor.
 
 use lidarcal_core::{Mat3, Pose, Vec3};
 use lidarcal_registration::target::{Element, Target};
@@ -11,6 +12,8 @@ use rustc_hash::FxHashMap;
 #[derive(Clone, Debug)]
 pub struct Voxel {
     n: u32,
+    /// Sum of the points' ranges from the sensor that saw them [m].
+    range_sum: f64,
     sum: Vec3,
     cov_sum: Mat3,
     /// Cached mean.
@@ -26,6 +29,7 @@ pub struct Voxel {
 pub struct GaussianMap {
     voxel_m: f64,
     max_points: u32,
+    closer_view_fraction: f64,
     cells: FxHashMap<[i32; 3], Voxel>,
 }
 
@@ -35,8 +39,17 @@ impl GaussianMap {
         Self {
             voxel_m,
             max_points,
+            closer_view_fraction: 0.0,
             cells: FxHashMap::default(),
         }
+    }
+
+    /// A full voxel still takes a point seen from nearer than `fraction` of the mean range
+    /// its points were seen from (0: a full voxel takes nothing; see
+    /// [`crate::OdometryParams::closer_view_fraction`]).
+    pub fn with_closer_view(mut self, fraction: f64) -> Self {
+        self.closer_view_fraction = fraction;
+        self
     }
 
     /// Voxel size [m].
@@ -102,16 +115,21 @@ impl GaussianMap {
                 .entry(voxel_of(&q, self.voxel_m))
                 .or_insert_with(|| Voxel {
                     n: 0,
+                    range_sum: 0.0,
                     sum: Vec3::zeros(),
                     cov_sum: Mat3::zeros(),
                     mean: q,
                     cov: Mat3::identity(),
                     info: Mat3::identity(),
                 });
-            if v.n >= self.max_points {
+            let range = p.norm();
+            if v.n >= self.max_points
+                && range >= self.closer_view_fraction * v.range_sum / v.n as f64
+            {
                 continue;
             }
             v.n += 1;
+            v.range_sum += range;
             v.sum += q;
             v.cov_sum += r * c * r.transpose();
             v.mean = v.sum / v.n as f64;

@@ -25,6 +25,10 @@ pub struct OdometryParams {
     pub k_neighbors: usize,
     /// Points per map voxel.
     pub max_points_per_voxel: u32,
+    /// A full map voxel still takes the points of a view from nearer than this fraction of
+    /// the mean range its points were seen from; 0: a full voxel takes nothing (KISS-ICP's
+    /// rule). See the odometry crate's `gaussian_map`.
+    pub closer_view_fraction: f64,
     /// KISS-ICP's initial threshold [m].
     pub initial_threshold_m: f64,
     /// KISS-ICP's minimum motion for a threshold update [m].
@@ -92,6 +96,7 @@ impl Default for OdometryParams {
             scan_voxel_m: 0.6,
             k_neighbors: 0,
             max_points_per_voxel: 20,
+            closer_view_fraction: 0.0,
             initial_threshold_m: 2.0,
             min_motion_m: 0.1,
             deskew: true,
@@ -164,6 +169,16 @@ impl OdometryParams {
                 SECTION,
                 "prediction_sigma_m",
                 "prediction_sigma_m and prediction_sigma_deg are both 0 (never hold) or both positive",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.closer_view_fraction) {
+            return Err(ParamError::new(
+                SECTION,
+                "closer_view_fraction",
+                format!(
+                    "must be 0 (a full voxel takes nothing) or a fraction below 1, got {}",
+                    self.closer_view_fraction
+                ),
             ));
         }
         if !(self.coarse_voxel_m >= 0.0 && self.coarse_voxel_m.is_finite()) {

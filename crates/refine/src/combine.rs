@@ -1,20 +1,41 @@
-//! The keyframes' measurements of the extrinsic combined: a robust information-weighted mean
-//! on the tangent space, and its covariance from the keyframes' own scatter.
+//! The keyframes' measurements of the extrinsic combined: a robust information-weighted fit
+//! on the tangent space of the extrinsic and the clock offset, and its covariance from the
+//! keyframes' own scatter.
+//!
+//! The clock offset: keyframe `k` placed the reference at `t - d` on its clock. Were the
+//! offset `d + delta`, its measurement would be `X Exp(-delta Ad(X^-1) v_k)` with `X` the
+//! extrinsic and `v_k` the reference's body velocity there (right perturbation:
+//! `A(t - d - delta) = A(t - d) Exp(-delta v_k)`). A constant error of the offset is then a
+//! keyframe-to-keyframe pattern that follows the velocity, which an error of the extrinsic
+//! (the same for all) is not: where the velocity varies (turning one way, then the other)
+//! the keyframes determine the offset; at constant velocity it mixes with the extrinsic and
+//! the fit leaves it where it was (a weak prior), with its variance to say so.
 
 use lidarcal_core::{se3, Mat6, Pose, Vec6};
+use nalgebra::{SMatrix, SVector};
 
-/// One keyframe's measurement (the extrinsic, its covariance, right perturbation).
+/// 7x7 (x y z rx ry rz dt).
+pub type Mat7 = SMatrix<f64, 7, 7>;
+/// 7-vector (x y z rx ry rz dt).
+pub type Vec7 = SVector<f64, 7>;
+
+/// One keyframe's measurement (the extrinsic, its covariance, right perturbation), and the
+/// reference's body velocity where it was placed.
 #[derive(Clone, Debug)]
 pub(crate) struct Measured {
     pub(crate) a_from_b: Pose,
     pub(crate) covariance: Mat6,
+    pub(crate) velocity: Vec6,
 }
 
 /// The combined estimate.
 #[derive(Clone, Debug)]
 pub(crate) struct Combined {
     pub(crate) a_from_b: Pose,
-    pub(crate) covariance: Mat6,
+    /// The clock offset's correction [s] (to add to the offset the keyframes were placed with).
+    pub(crate) offset_correction_s: f64,
+    /// Covariance of the extrinsic (right perturbation) and the offset.
+    pub(crate) covariance: Mat7,
     /// Keyframes down-weighted as outliers (Huber weight below 1/2).
     pub(crate) outliers: usize,
 }
@@ -24,8 +45,21 @@ pub(crate) struct Combined {
 const CHI2_6_MEDIAN: f64 = 5.348;
 /// Huber's threshold on the scale-normalised squared residual (chi-square(6) 95%).
 const HUBER_CHI2: f64 = 12.59;
+/// The offset's prior information [1/s^2] (a std of 10 s: nothing, but a fit that the
+/// keyframes cannot move along the offset stays solvable and keeps it where it was).
+const OFFSET_PRIOR_INFORMATION: f64 = 0.01;
 
-/// Combine the measurements about `start` (the hand-eye estimate).
+/// `[I | J]`: how keyframe `m`'s measurement about `centre` moves with the extrinsic's right
+/// perturbation and the offset.
+fn design(centre: &Pose, m: &Measured) -> SMatrix<f64, 6, 7> {
+    let j = -(se3::adjoint(&centre.inverse()) * m.velocity);
+    let mut h = SMatrix::<f64, 6, 7>::zeros();
+    h.fixed_view_mut::<6, 6>(0, 0).copy_from(&Mat6::identity());
+    h.fixed_view_mut::<6, 1>(0, 6).copy_from(&j);
+    h
+}
+
+/// Combine the measurements about `start` (the hand-eye estimate, its offset unchanged).
 ///
 /// The weights are each keyframe's information (its match's clustered covariance inverted),
 /// which says which directions a keyframe determines (a tunnel's axis barely); the covariance
@@ -42,32 +76,45 @@ pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
         })
         .collect();
     let k = infos.len();
-    if k < 7 {
+    if k < 8 {
         return None;
     }
+    let prior = {
+        let mut p = Mat7::zeros();
+        p[(6, 6)] = OFFSET_PRIOR_INFORMATION;
+        p
+    };
     let mut centre = *start;
+    let mut offset = 0.0;
     let mut weights = vec![1.0; k];
-    let mut step = Vec6::zeros();
     let mut residuals = vec![Vec6::zeros(); k];
+    let mut designs = Vec::new();
     for _round in 0..3 {
+        designs = infos.iter().map(|(_, m)| design(&centre, m)).collect();
         let xi: Vec<Vec6> = infos
             .iter()
-            .map(|(_, m)| se3::log(&(centre.inverse() * m.a_from_b)))
+            .zip(&designs)
+            .map(|((_, m), h)| {
+                se3::log(&(centre.inverse() * m.a_from_b)) - h.fixed_view::<6, 1>(0, 6) * offset
+            })
             .collect();
+        let mut step = Vec7::zeros();
         for _irls in 0..10 {
-            let (mut a, mut b) = (Mat6::zeros(), Vec6::zeros());
-            for ((w, _), (x, h)) in infos.iter().zip(xi.iter().zip(&weights)) {
-                a += w * *h;
-                b += w * x * *h;
+            let (mut a, mut b) = (prior, Vec7::zeros());
+            for (((w, _), h), (x, wt)) in infos.iter().zip(&designs).zip(xi.iter().zip(&weights)) {
+                let hw = h.transpose() * w * *wt;
+                a += hw * h;
+                b += hw * x;
             }
+            b[6] -= OFFSET_PRIOR_INFORMATION * offset;
             step = a.try_inverse()? * b;
+            for (r, (x, h)) in residuals.iter_mut().zip(xi.iter().zip(&designs)) {
+                *r = x - h * step;
+            }
             let d2: Vec<f64> = infos
                 .iter()
-                .zip(&xi)
-                .map(|((w, _), x)| {
-                    let r = x - step;
-                    r.dot(&(w * r))
-                })
+                .zip(&residuals)
+                .map(|((w, _), r)| r.dot(&(w * r)))
                 .collect();
             let mut sorted = d2.clone();
             sorted.sort_by(f64::total_cmp);
@@ -83,28 +130,25 @@ pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
                     }
                 })
                 .collect();
-            for (r, x) in residuals.iter_mut().zip(&xi) {
-                *r = x - step;
-            }
         }
-        centre *= se3::exp(&step);
+        centre *= se3::exp(&step.fixed_rows::<6>(0).into_owned());
+        offset += step[6];
     }
     // The sandwich A^-1 M A^-1 at the estimate. The keyframes are taken as independent: their
     // local maps share few reference scans (see `RefineParams::window_s`), and the dominant
     // error of each is its own scan's match. (Products of neighbouring keyframes' scores as
     // well, a HAC estimate, made the covariance so noisy that the NEES of independent keyframes
     // rose from 6.3 to 11.)
-    let mut a = Mat6::zeros();
-    let scores: Vec<Vec6> = infos
+    let mut a = prior;
+    let mut m = Mat7::zeros();
+    for (((w, _), h), (r, wt)) in infos
         .iter()
+        .zip(&designs)
         .zip(residuals.iter().zip(&weights))
-        .map(|((w, _), (r, h))| {
-            a += w * *h;
-            w * r * *h
-        })
-        .collect();
-    let mut m = Mat6::zeros();
-    for g in &scores {
+    {
+        let hw = h.transpose() * w * *wt;
+        a += hw * h;
+        let g = hw * r;
         m += g * g.transpose();
     }
     // Never tighter than the matches' own covariances say (in the whitened coordinates of
@@ -114,16 +158,17 @@ pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
     // scatter along it is nil, and only the model says how little they know.
     let chol = a.cholesky()?;
     let l_inv = chol.l().try_inverse()?;
-    let small_sample = k as f64 / (k as f64 - 6.0);
+    let small_sample = k as f64 / (k as f64 - 7.0);
     let ratio = l_inv * m * l_inv.transpose() * small_sample;
     let eig = ((ratio + ratio.transpose()) * 0.5).symmetric_eigen();
     let floored = eig.eigenvectors
-        * Mat6::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
+        * Mat7::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
         * eig.eigenvectors.transpose();
     let mut covariance = l_inv.transpose() * floored * l_inv;
     covariance = (covariance + covariance.transpose()) * 0.5;
     Some(Combined {
         a_from_b: centre,
+        offset_correction_s: offset,
         covariance,
         outliers: weights.iter().filter(|w| **w < 0.5).count(),
     })
@@ -162,6 +207,7 @@ mod tests {
                     Measured {
                         a_from_b: truth * se3::exp(&e),
                         covariance,
+                        velocity: Vec6::zeros(),
                     }
                 })
                 .collect();
@@ -169,7 +215,9 @@ mod tests {
             let e = se3::log(&(truth.inverse() * c.a_from_b));
             assert!(e[1].abs() < 0.003, "outliers pulled y by {} m", e[1]);
             assert!(c.outliers >= 3);
-            nees += e.dot(&(c.covariance.try_inverse().unwrap() * e));
+            let c6: Mat6 = c.covariance.fixed_view::<6, 6>(0, 0).into_owned();
+            nees += e.dot(&(c6.try_inverse().unwrap() * e));
+            assert_eq!(c.offset_correction_s, 0.0, "no velocity: the offset stays");
         }
         let mean = nees / trials as f64;
         eprintln!("mean NEES {mean:.2} (6 expected)");
@@ -191,6 +239,7 @@ mod tests {
                 Measured {
                     a_from_b: start * se3::exp(&e),
                     covariance: Mat6::from_diagonal(&stated),
+                    velocity: Vec6::zeros(),
                 }
             })
             .collect();
@@ -199,6 +248,66 @@ mod tests {
         assert!(
             z_std > 0.1,
             "z std {z_std}: the keyframes' agreement is not knowledge"
+        );
+    }
+
+    /// Keyframes placed with an offset 3 ms off, on a reference that turns one way and then the
+    /// other at up to 0.5 rad/s and moves at 1 m/s: the fit finds the offset, and over many
+    /// trials the 7-D NEES of the extrinsic and the offset is near 7; the same keyframes at
+    /// constant velocity leave the offset where it was, with a std that says so.
+    #[test]
+    fn the_offset_follows_the_velocity_and_is_left_where_the_velocity_does_not_vary() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let truth = se3::exp(&Vec6::new(-0.5, 0.32, 0.1, 0.02, -0.01, 1.57));
+        let delta = 0.003;
+        let std = Vec6::new(0.003, 0.002, 0.002, 1e-4, 1e-4, 1e-4);
+        let keyframes = |rng: &mut ChaCha8Rng, turning: bool| -> Vec<Measured> {
+            (0..50)
+                .map(|i| {
+                    let t = i as f64 * 0.4;
+                    let velocity = if turning {
+                        Vec6::new(
+                            1.0,
+                            0.0,
+                            0.0,
+                            0.1 * (1.3 * t).cos(),
+                            0.0,
+                            0.5 * (0.7 * t).sin(),
+                        )
+                    } else {
+                        Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.1)
+                    };
+                    // Placed at t - d where the truth is t - d - delta.
+                    let placed = se3::exp(&(-velocity * delta)) * truth;
+                    let e = Vec6::from_fn(|r, _| std[r] * unit.sample(rng));
+                    Measured {
+                        a_from_b: placed * se3::exp(&e),
+                        covariance: Mat6::from_diagonal(&std.map(|s| s * s)),
+                        velocity,
+                    }
+                })
+                .collect()
+        };
+        let trials = 200;
+        let mut nees = 0.0;
+        for _ in 0..trials {
+            let c = combine(&truth, &keyframes(&mut rng, true)).expect("enough keyframes");
+            let e = se3::log(&(truth.inverse() * c.a_from_b));
+            let d = c.offset_correction_s - delta;
+            let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { d });
+            nees += x.dot(&(c.covariance.try_inverse().unwrap() * x));
+            assert!(d.abs() < 0.001, "offset {} s off", d);
+        }
+        let mean = nees / trials as f64;
+        eprintln!("mean 7-D NEES {mean:.2} (7 expected)");
+        assert!((5.6..9.8).contains(&mean), "mean NEES {mean}");
+        let c = combine(&truth, &keyframes(&mut rng, false)).expect("enough keyframes");
+        let offset_std = c.covariance[(6, 6)].sqrt();
+        let z = (c.offset_correction_s - delta) / offset_std;
+        assert!(
+            offset_std > 0.003 && z.abs() < 3.0,
+            "std {offset_std} s, z {z}"
         );
     }
 }

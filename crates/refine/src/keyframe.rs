@@ -56,8 +56,9 @@ pub(crate) fn placed(
 /// What one keyframe gave.
 #[derive(Clone, Debug)]
 pub(crate) enum Outcome {
-    /// `a_from_b` measured, with its covariance (right perturbation).
-    Fit(Box<(Pose, Mat6)>),
+    /// `a_from_b` measured, with its covariance (right perturbation), and the reference's
+    /// body velocity at the instant it was placed at (see [`crate::combine::Measured`]).
+    Fit(Box<(Pose, Mat6, Vec6)>),
     /// The trajectories do not cover the instant.
     Uncovered,
     /// The scan did not register to the map (too little overlap, no convergence).
@@ -115,9 +116,11 @@ pub(crate) fn keyframe(
     let Some(world_from_a) = reference.trajectory.pose_at(t_a) else {
         return Outcome::Uncovered;
     };
-    let mut map = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel);
+    let mut map = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel)
+        .with_closer_view(odometry.closer_view_fraction);
     let coarse_voxel = COARSE_VOXELS * odometry.map_voxel_m;
-    let mut coarse = GaussianMap::new(coarse_voxel, odometry.max_points_per_voxel * 9);
+    let mut coarse = GaussianMap::new(coarse_voxel, odometry.max_points_per_voxel * 9)
+        .with_closer_view(odometry.closer_view_fraction);
     let mut scans = 0;
     // A sweep's stamp is its start: a sweep that started up to one period before the window
     // still has points in it.
@@ -197,9 +200,18 @@ pub(crate) fn keyframe(
     if !covariance.iter().all(|v| v.is_finite()) {
         return Outcome::NoMatch;
     }
+    let velocity = if params.estimate_offset {
+        reference
+            .trajectory
+            .velocity_at(t_a)
+            .unwrap_or_else(Vec6::zeros)
+    } else {
+        Vec6::zeros()
+    };
     Outcome::Fit(Box::new((
         world_from_a.inverse() * fine.world_from_sensor,
         covariance,
+        velocity,
     )))
 }
 

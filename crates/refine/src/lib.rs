@@ -10,8 +10,12 @@
 //! the reference's scans within a window of that instant at the reference's odometry poses; each
 //! keyframe gives `a_from_b = world_from_a(t - d)^-1 world_from_b` with the match's covariance,
 //! and the keyframes are combined ([`combine`]) into one estimate whose covariance comes from
-//! their scatter. The clock offset `d` is the hand-eye's (an error of 0.3 ms moves a keyframe by
-//! 0.3 mm at 1 m/s).
+//! their scatter. The keyframes are placed with the hand-eye's clock offset `d`, and measure it
+//! as well: an error of `d` moves each keyframe along the reference's velocity there (0.3 ms:
+//! 0.3 mm at 1 m/s, and 0.003 deg at 10 deg/s), so where the motion turns one way and then the
+//! other the keyframes determine it, better than the motion pairs do when the rotation rate
+//! varies little (a wheeled rig weaving through a hall: std 4-5 ms from the motion, about 0.3
+//! ms from the map).
 //!
 //! It needs both lidars' scans and the lidars to see common surfaces within the window (the
 //! keyframes whose match fails are counted); it reads each keyframe's scan and the reference's
@@ -21,6 +25,7 @@ mod combine;
 mod keyframe;
 pub mod params;
 
+pub use combine::{Mat7, Vec7};
 pub use keyframe::Scans;
 pub use params::RefineParams;
 
@@ -36,6 +41,14 @@ pub struct Refined {
     pub a_from_b: Pose,
     /// Its covariance (x y z rx ry rz, right perturbation).
     pub covariance: Mat6,
+    /// The clock offset the keyframes determine [s] (the other's stamp `t` was taken at
+    /// `t - offset_s` on the reference's clock): the given offset moved by where the
+    /// keyframes' pattern along the reference's velocity puts it (see [`combine`]); where the
+    /// velocity hardly varies, the given offset with a large variance.
+    pub offset_s: f64,
+    /// Covariance of the extrinsic and the offset (x y z rx ry rz dt); its top-left block is
+    /// [`Refined::covariance`].
+    pub covariance_with_time: Mat7,
     /// Keyframes tried.
     pub keyframes: usize,
     /// Keyframes that registered and entered the estimate.
@@ -121,6 +134,8 @@ pub fn refine(
     let mut out = Refined {
         a_from_b: *a_from_b,
         covariance: Mat6::zeros(),
+        offset_s,
+        covariance_with_time: Mat7::zeros(),
         keyframes: picks.len(),
         used: 0,
         no_match: 0,
@@ -153,6 +168,7 @@ pub fn refine(
             Outcome::Fit(fit) => measured.push(combine::Measured {
                 a_from_b: fit.0,
                 covariance: fit.1,
+                velocity: fit.2,
             }),
             Outcome::Uncovered => out.uncovered += 1,
             Outcome::NoMatch => out.no_match += 1,
@@ -180,8 +196,24 @@ pub fn refine(
         params.systematic_translation_m.powi(2),
         params.systematic_rotation_deg.to_radians().powi(2),
     );
-    out.covariance = combined.covariance
-        + Mat6::from_diagonal(&lidarcal_core::Vec6::new(t2, t2, t2, r2, r2, r2));
+    let mut covariance = combined.covariance;
+    for (i, floor) in [
+        t2,
+        t2,
+        t2,
+        r2,
+        r2,
+        r2,
+        params.systematic_offset_ms.powi(2) * 1e-6,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        covariance[(i, i)] += floor;
+    }
+    out.covariance = covariance.fixed_view::<6, 6>(0, 0).into_owned();
+    out.covariance_with_time = covariance;
+    out.offset_s = offset_s + combined.offset_correction_s;
     out.outliers = combined.outliers;
     Ok(out)
 }

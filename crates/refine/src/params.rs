@@ -47,6 +47,11 @@ pub struct RefineParams {
     pub systematic_translation_m: f64,
     /// The same for each rotation axis [deg]: 0.02 (see `systematic_translation_m`).
     pub systematic_rotation_deg: f64,
+    /// The keyframes determine the clock offset as well, from how their measurements follow
+    /// the reference's velocity (see `combine`); off: the offset stays the motion's.
+    pub estimate_offset: bool,
+    /// The same floor for the offset [ms].
+    pub systematic_offset_ms: f64,
 }
 
 impl Default for RefineParams {
@@ -62,6 +67,8 @@ impl Default for RefineParams {
             map_voxel_m: 0.2,
             systematic_translation_m: 0.001,
             systematic_rotation_deg: 0.02,
+            estimate_offset: true,
+            systematic_offset_ms: 0.0,
         }
     }
 }
@@ -84,12 +91,17 @@ impl RefineParams {
             "systematic_rotation_deg",
             self.systematic_rotation_deg,
         )?;
-        if self.min_keyframes < 7 {
+        lidarcal_core::params::non_negative(
+            SECTION,
+            "systematic_offset_ms",
+            self.systematic_offset_ms,
+        )?;
+        if self.min_keyframes < 8 {
             return Err(ParamError::new(
                 SECTION,
                 "min_keyframes",
                 format!(
-                    "must be at least 7 (six unknowns and their spread), got {}",
+                    "must be at least 8 (seven unknowns and their spread), got {}",
                     self.min_keyframes
                 ),
             ));

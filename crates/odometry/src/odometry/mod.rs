@@ -146,11 +146,13 @@ pub struct Odometry {
 impl Odometry {
     /// A fresh odometry.
     pub fn new(params: OdometryParams) -> Self {
-        let map = GaussianMap::new(params.map_voxel_m, params.max_points_per_voxel);
+        let map = GaussianMap::new(params.map_voxel_m, params.max_points_per_voxel)
+            .with_closer_view(params.closer_view_fraction);
         let coarse = GaussianMap::new(
             params.coarse_voxel_m.max(params.map_voxel_m),
             params.max_points_per_voxel * 9,
-        );
+        )
+        .with_closer_view(params.closer_view_fraction);
         let threshold = AdaptiveThreshold::new(
             params.initial_threshold_m,
             params.min_motion_m,
