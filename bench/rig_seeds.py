@@ -129,7 +129,9 @@ def run(seed, args):
                                 args.world], check=True, capture_output=True, text=True)
             cfg = os.path.join(out, "calib.toml")
             extra = args.config_extra.replace("\\n", "\n")
-            open(cfg, "w").write(CONFIG + ("[refine]\nenabled = true\n" if args.refine else "") + extra)
+            odometry_extra = args.odometry_extra.replace("\\n", "\n")
+            config = CONFIG.replace("[pairs]", odometry_extra + "\n[pairs]") if odometry_extra else CONFIG
+            open(cfg, "w").write(config + ("[refine]\nenabled = true\n" if args.refine else "") + extra)
             truth = json.load(open(os.path.join(sim, "truth.json")))
             cmd = [BIN, "calibrate", "--config", cfg, "--out", os.path.join(out, "res"), "--quiet"]
             for l in truth["lidars"]:
@@ -180,6 +182,8 @@ def main():
                     help="with --profile, turn calibrate's map refinement on ([refine] enabled)")
     ap.add_argument("--config-extra", default="",
                     help="TOML appended to the calibrate config (sections after the ones above)")
+    ap.add_argument("--odometry-extra", default="",
+                    help="TOML keys added to the config's [odometry] section")
     ap.add_argument("--keep-scans", action="store_true",
                     help="with --keep and --profile, keep the simulated scans too (1 GB per lidar-minute)")
     ap.add_argument("--sim-from", help="with --profile, calibrate the scans a --keep-scans run "

@@ -153,6 +153,33 @@ pub struct CalibrationResult {
     /// What the run skipped, fixed or doubted (the summary's warnings), for a reader of the file.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// The map refinement's own estimate, before it was fused with the motion's (`calibrate`
+    /// with both lidars' scans): where the two disagree by more than their uncertainties,
+    /// one of them is biased.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_refinement: Option<MapEstimateJson>,
+}
+
+/// The map refinement's own estimate of an extrinsic and clock offset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MapEstimateJson {
+    /// Keyframes tried.
+    pub keyframes: usize,
+    /// Keyframes in the estimate.
+    pub used: usize,
+    /// Keyframes down-weighted as outliers.
+    pub outliers: usize,
+    /// Child origin in the parent frame [m].
+    pub translation_m: [f64; 3],
+    /// Child orientation in the parent frame, quaternion x y z w.
+    pub rotation_xyzw: [f64; 4],
+    /// Standard deviations, x y z [m] and rx ry rz [rad] (right perturbation), systematic
+    /// floors included.
+    pub std: [f64; 6],
+    /// The clock offset the keyframes determine [s] (the result's convention).
+    pub time_offset_s: f64,
+    /// Its standard deviation [s] (large where the reference's velocity hardly varies).
+    pub time_offset_std_s: f64,
 }
 
 impl CalibrationResult {
@@ -181,6 +208,7 @@ impl CalibrationResult {
             initial_guess: None,
             pair_interval_s: None,
             warnings: Vec::new(),
+            map_refinement: None,
         }
     }
 

@@ -208,4 +208,38 @@ mod tests {
         // Nothing in reach.
         assert!(map.nearest_keyed(&Vec3::new(5.5, 5.5, 5.5)).is_none());
     }
+
+    /// A full voxel takes no more points from as far, but a view from less than the fraction
+    /// of the range its points were seen from still enters; off (0), nothing does.
+    #[test]
+    fn a_full_voxel_takes_a_much_nearer_view_only_when_asked() {
+        let cov = Mat3::identity() * 1e-4;
+        // Five points at 20 m (sensor frame), then five at 5 m, all in the voxel at (20, 0, 0)
+        // of the world: the far view from the origin, the near one from 15 m along x.
+        let far: Vec<Vec3> = (0..5)
+            .map(|k| Vec3::new(20.1, 0.1 * k as f64, 0.5))
+            .collect();
+        let near: Vec<Vec3> = (0..5)
+            .map(|k| Vec3::new(5.1, 0.1 * k as f64 + 0.05, 0.5))
+            .collect();
+        let near_pose = Pose::from_parts(
+            nalgebra::Translation3::new(15.0, 0.0, 0.0),
+            nalgebra::UnitQuaternion::identity(),
+        );
+        let covs = vec![cov; 5];
+        let count = |fraction: f64| {
+            let mut map = GaussianMap::new(1.0, 5).with_closer_view(fraction);
+            map.insert(&far, &covs, &Pose::identity());
+            map.insert(&far, &covs, &Pose::identity());
+            map.insert(&near, &covs, &near_pose);
+            let v = map.get(&Vec3::new(20.5, 0.2, 0.5)).expect("the voxel");
+            (v.n, v.mean.y)
+        };
+        // Off: full after the first five; the second far copy and the near view stay out.
+        assert_eq!(count(0.0).0, 5);
+        // 0.5: the near view (5 m against a mean of 20 m) enters, the second far copy does not.
+        let (n, mean_y) = count(0.5);
+        assert_eq!(n, 10);
+        assert!((mean_y - 0.225).abs() < 1e-9, "{mean_y}");
+    }
 }

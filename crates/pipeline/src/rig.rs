@@ -483,6 +483,19 @@ pub fn calibrate_rig_with(
                     res.method, m.used, m.keyframes
                 );
                 recovered_by_map(&mut res, m);
+                let (pose, offset_s, offset_std_s) = m.map_estimate;
+                let q = pose.rotation;
+                let t = pose.translation.vector;
+                res.map_refinement = Some(lidarcal_core::result::MapEstimateJson {
+                    keyframes: m.keyframes,
+                    used: m.used,
+                    outliers: m.outliers,
+                    translation_m: [t.x, t.y, t.z],
+                    rotation_xyzw: [q.i, q.j, q.k, q.w],
+                    std: m.map_std.into(),
+                    time_offset_s: offset_s,
+                    time_offset_std_s: offset_std_s,
+                });
             }
             res
         })
@@ -512,6 +525,8 @@ pub struct MapRefinement {
     pub correction: Vec6,
     /// The map estimate's own standard deviations (same axes).
     pub map_std: Vec6,
+    /// The map estimate itself (`ref_from_k`), its clock offset and that offset's std [s].
+    pub map_estimate: (lidarcal_core::Pose, f64, f64),
     /// Directions the motion could not determine that the map did (translations: a planar
     /// rig's height), right perturbation, with the fused standard deviation along each.
     pub recovered: Vec<(Vec6, f64)>,
@@ -638,6 +653,11 @@ fn refine_rig(
             outliers: r.outliers,
             correction,
             map_std: Vec6::from_fn(|i, _| r.covariance[(i, i)].max(0.0).sqrt()),
+            map_estimate: (
+                r.a_from_b,
+                r.offset_s,
+                r.covariance_with_time[(6, 6)].max(0.0).sqrt(),
+            ),
             recovered: held
                 .iter()
                 .filter(|u| !still_held.contains(u))
@@ -763,6 +783,7 @@ mod tests {
             outliers: 0,
             correction: Vec6::zeros(),
             map_std: Vec6::zeros(),
+            map_estimate: (lidarcal_core::Pose::identity(), 0.0, 1.0),
             recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
         };
         recovered_by_map(&mut res, &m);
