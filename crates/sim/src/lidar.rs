@@ -1,4 +1,4 @@
-//! Lidar models and their scans: spinning multi-beam lidars (VLP-16, OS1-64, OS1-128) and a
+//! Lidar models and their scans: spinning multi-beam lidars (VLP-16, HDL-32E, OS1-64, OS1-128) and a
 //! Livox-like non-repetitive rosette; per-point time within the sweep (motion distortion), range
 //! noise, dropout, maximum range and self-occlusion by the robot's body.
 
@@ -70,6 +70,12 @@ impl LidarModel {
         spinning(16, -15.0, 15.0, 1800, 100.0)
     }
 
+    /// Velodyne HDL-32E: 32 beams from -30.67 to +10.67 deg (1.33 deg apart), 2170 azimuths
+    /// (about 69k points a sweep, as in the small_gicp pair), 10 Hz, 100 m.
+    pub fn hdl32() -> Self {
+        spinning(32, -30.67, 10.67, 2170, 100.0)
+    }
+
     /// Ouster OS1-64: 64 beams over +-22.5 deg, 1024 azimuths, 10 Hz, 120 m.
     pub fn os1_64() -> Self {
         spinning(64, -22.5, 22.5, 1024, 120.0)
@@ -95,10 +101,11 @@ impl LidarModel {
         }
     }
 
-    /// A model by its command-line name (`vlp16`, `os1-64`, `os1-128`, `livox`).
+    /// A model by its command-line name (`vlp16`, `hdl32`, `os1-64`, `os1-128`, `livox`).
     pub fn from_name(name: &str) -> Option<Self> {
         Some(match name {
             "vlp16" => Self::vlp16(),
+            "hdl32" => Self::hdl32(),
             "os1-64" => Self::os1_64(),
             "os1-128" => Self::os1_128(),
             "livox" => Self::livox(),

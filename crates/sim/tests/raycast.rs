@@ -256,9 +256,10 @@ fn a_livox_rosette_never_repeats_and_stays_in_its_cone() {
 #[test]
 fn the_models_fire_as_their_data_sheets_say() {
     assert_eq!(LidarModel::vlp16().rays(), 16 * 1800);
+    assert_eq!(LidarModel::hdl32().rays(), 32 * 2170);
     assert_eq!(LidarModel::os1_64().rays(), 64 * 1024);
     assert_eq!(LidarModel::os1_128().rays(), 128 * 1024);
-    for name in ["vlp16", "os1-64", "os1-128", "livox"] {
+    for name in ["vlp16", "hdl32", "os1-64", "os1-128", "livox"] {
         assert!(LidarModel::from_name(name).is_some(), "{name}");
     }
     assert!(LidarModel::from_name("hdl-64").is_none());

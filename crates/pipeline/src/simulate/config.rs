@@ -16,7 +16,7 @@ use std::path::Path;
 pub struct LidarConfig {
     /// Frame name.
     pub name: String,
-    /// `vlp16`, `os1-64`, `os1-128` or `livox`.
+    /// `vlp16`, `hdl32`, `os1-64`, `os1-128` or `livox`.
     pub model: String,
     /// Revolutions per second [Hz].
     #[serde(default = "default_rate")]
@@ -252,7 +252,7 @@ impl SimConfig {
             let at = format!("lidar[{i}] ({})", l.name);
             let Some(mut model) = LidarModel::from_name(&l.model) else {
                 return Err(PipelineError::Input(format!(
-                    "{at}.model: unknown '{}', expected vlp16, os1-64, os1-128 or livox",
+                    "{at}.model: unknown '{}', expected vlp16, hdl32, os1-64, os1-128 or livox",
                     l.model
                 )));
             };
