@@ -23,6 +23,10 @@ pub struct OdometryParams {
     /// Neighbours (kd-tree) for the scan's point covariances; 0 uses the 3x3x3 block of
     /// scan voxels instead (27 hash lookups: about 3x faster, slightly noisier).
     pub k_neighbors: usize,
+    /// When positive, the scan's point covariances come from every point in the 3x3x3 block
+    /// of cells of this size around each instead ([`lidarcal_registration::covariances::estimate_cell_moments`]) [m];
+    /// 0: as `k_neighbors` says.
+    pub covariance_cell_m: f64,
     /// Points per map voxel.
     pub max_points_per_voxel: u32,
     /// A full map voxel still takes the points of a view from nearer than this fraction of
@@ -95,6 +99,7 @@ impl Default for OdometryParams {
             map_voxel_m: 1.0,
             scan_voxel_m: 0.6,
             k_neighbors: 0,
+            covariance_cell_m: 0.0,
             max_points_per_voxel: 20,
             closer_view_fraction: 0.0,
             initial_threshold_m: 2.0,
@@ -133,6 +138,16 @@ impl OdometryParams {
                 SECTION,
                 "min_range_m",
                 format!("must be in [0, max_range_m), got {}", self.min_range_m),
+            ));
+        }
+        if !(self.covariance_cell_m >= 0.0 && self.covariance_cell_m.is_finite()) {
+            return Err(ParamError::new(
+                SECTION,
+                "covariance_cell_m",
+                format!(
+                    "must be 0 (off) or a positive number of metres, got {}",
+                    self.covariance_cell_m
+                ),
             ));
         }
         if !(self.min_motion_m >= 0.0 && self.min_motion_m.is_finite()) {

@@ -120,10 +120,11 @@ pub fn refine(
     let other_stamps: Vec<f64> = (0..other.source.len())
         .map(|k| other.source.stamp_s(k))
         .collect();
-    // The odometry's range filter, deskewing and point covariances, at the refinement's voxels.
+    // The odometry's range filter and deskewing, at the refinement's voxels and neighbourhoods.
     let odometry = &OdometryParams {
         scan_voxel_m: params.scan_voxel_m,
         map_voxel_m: params.map_voxel_m,
+        covariance_cell_m: params.covariance_cell_m,
         ..odometry.clone()
     };
     let picks = keyframes(

@@ -37,6 +37,16 @@ pub struct RefineParams {
     pub scan_voxel_m: f64,
     /// The reference's local map's voxel [m] (the same argument for its Gaussians' means).
     pub map_voxel_m: f64,
+    /// Both lidars' point covariances (the surface discs GICP matches) come from every point
+    /// in the 3x3x3 block of cells of this size around each [m], wider than the odometry's
+    /// (the block of scan voxels). A narrow neighbourhood of a sparse spinning lidar's point
+    /// holds one ring, a line whose second direction is the range noise along the rays, so
+    /// its disc tilts toward the lidar: on a floor seen on one side (the simulated hall's
+    /// occluded lidar_b) the matches then erred by +4.2 mm in height and -35 mdeg in tilt,
+    /// the same on every keyframe and seed, with the true trajectories. With 0.8 m cells:
+    /// 0.4 mm and 3.6 mdeg at most (seeds 601-603, lidar_b and lidar_c), at no extra cost
+    /// (a kd-tree's 30 neighbours did as well at 3.3x the time).
+    pub covariance_cell_m: f64,
     /// Standard deviation of a systematic error of the map match, per translation axis,
     /// added to the keyframes' scatter [m]: what no number of keyframes averages away. 1 mm:
     /// in the simulated hall the occluded lidar's map estimate erred by 5 mm (one axis) and
@@ -65,6 +75,7 @@ impl Default for RefineParams {
             max_correspondence_m: 0.15,
             scan_voxel_m: 0.1,
             map_voxel_m: 0.2,
+            covariance_cell_m: 0.8,
             systematic_translation_m: 0.001,
             systematic_rotation_deg: 0.02,
             estimate_offset: true,
@@ -81,6 +92,7 @@ impl RefineParams {
         positive(SECTION, "max_correspondence_m", self.max_correspondence_m)?;
         positive(SECTION, "scan_voxel_m", self.scan_voxel_m)?;
         positive(SECTION, "map_voxel_m", self.map_voxel_m)?;
+        positive(SECTION, "covariance_cell_m", self.covariance_cell_m)?;
         lidarcal_core::params::non_negative(
             SECTION,
             "systematic_translation_m",

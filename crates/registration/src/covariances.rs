@@ -130,6 +130,55 @@ pub fn estimate_voxel_neighbourhood(points: &[Vec3], voxel_m: f64) -> (Vec<Mat3>
         .unzip()
 }
 
+/// Covariances and normals of `points` from every point in the 3x3x3 block of cells of
+/// `cell_m` around each (points of any density; `cell_m` can be several times their spacing):
+/// the cells' moments (count, sum, sum of outer products) are summed once, so a point costs
+/// 27 hash lookups whatever its neighbourhood holds. Why a neighbourhood wider than the
+/// downsampling: on a sparse spinning lidar a small one holds a single ring, a line whose
+/// second direction is the range noise along the rays, and its disc is tilted toward the
+/// lidar by about the beam's elevation (on a floor seen on one side, a tilt and a height
+/// error of the match: see `lidarcal_refine`'s `covariance_cell_m`). Points with fewer than 5
+/// neighbours get an isotropic covariance and a zero normal.
+pub fn estimate_cell_moments(points: &[Vec3], cell_m: f64) -> (Vec<Mat3>, Vec<Vec3>) {
+    use crate::voxel::packed_key;
+    let inv = 1.0 / cell_m;
+    let mut cells: rustc_hash::FxHashMap<u64, (u32, Vec3, Mat3)> = rustc_hash::FxHashMap::default();
+    cells.reserve(points.len() / 4 + 1);
+    for p in points {
+        let m = cells
+            .entry(packed_key(p, inv))
+            .or_insert((0, Vec3::zeros(), Mat3::zeros()));
+        m.0 += 1;
+        m.1 += p;
+        m.2 += p * p.transpose();
+    }
+    points
+        .par_iter()
+        .with_min_len(512)
+        .map(|p| {
+            let (mut n, mut sum, mut outer) = (0u32, Vec3::zeros(), Mat3::zeros());
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let q = p + Vec3::new(dx as f64, dy as f64, dz as f64) * cell_m;
+                        if let Some((k, s, o)) = cells.get(&packed_key(&q, inv)) {
+                            n += k;
+                            sum += s;
+                            outer += o;
+                        }
+                    }
+                }
+            }
+            if n < 5 {
+                return (Mat3::identity(), Vec3::zeros());
+            }
+            let mean = sum / n as f64;
+            let c = outer / n as f64 - mean * mean.transpose();
+            regularise(&c)
+        })
+        .unzip()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -149,6 +198,73 @@ mod tests {
             assert!((n.norm() - 1.0).abs() < 1e-9);
             assert!((c * n - n * lmin).norm() < 1e-6 * c.norm(), "{c}");
         }
+    }
+
+    /// A VLP-16's floor half seen on one side: rings every 2 deg of elevation from a lidar
+    /// 1.35 m up, 0.2 deg of azimuth, 1 cm of range noise along the rays, downsampled to 0.1
+    /// m. The block of 0.1 m voxels around a point holds one ring, and its disc tilts toward
+    /// the lidar; 0.8 m cells span the ring's curvature and neighbouring rings and keep the
+    /// floor level (measured: 11.8 deg on 403 points with a normal, 0.16 deg on all 1,059).
+    #[test]
+    fn wide_cells_keep_a_ring_sampled_floor_level() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let height = 1.35;
+        let mut raw = Vec::new();
+        for beam in 0..4 {
+            let elevation = (-15.0f64 + 2.0 * beam as f64).to_radians();
+            for k in 0..900 {
+                // Azimuths -90..+90 deg: the floor on one side only.
+                let azimuth = (-90.0 + 0.2 * k as f64).to_radians();
+                let ray = Vec3::new(
+                    elevation.cos() * azimuth.cos(),
+                    elevation.cos() * azimuth.sin(),
+                    elevation.sin(),
+                );
+                let range = height / -elevation.sin() + noise.sample(&mut rng);
+                raw.push(ray * range);
+            }
+        }
+        let points = crate::voxel::voxel_downsample_centroid(&raw, 0.1);
+        let mean_tilt_deg = |normals: &[Vec3]| {
+            let tilts: Vec<f64> = normals
+                .iter()
+                .filter(|n| n.norm() > 0.5)
+                .map(|n| n.z.abs().min(1.0).acos().to_degrees())
+                .collect();
+            (tilts.iter().sum::<f64>() / tilts.len() as f64, tilts.len())
+        };
+        let (narrow, n_narrow) = mean_tilt_deg(&estimate_voxel_neighbourhood(&points, 0.1).1);
+        let (wide, n_wide) = mean_tilt_deg(&estimate_cell_moments(&points, 0.8).1);
+        assert!(
+            n_wide > points.len() * 9 / 10,
+            "{n_wide} of {}",
+            points.len()
+        );
+        assert!(wide < 0.5, "0.8 m cells: mean tilt {wide} deg");
+        assert!(
+            narrow > 8.0,
+            "0.1 m block: mean tilt {narrow} deg over {n_narrow}"
+        );
+    }
+
+    #[test]
+    fn cell_moments_give_a_dense_plane_its_normal() {
+        let normal = Vec3::new(0.0, 0.3, 1.0).normalize();
+        let points: Vec<Vec3> = (0..40)
+            .flat_map(|i| (0..40).map(move |j| (i, j)))
+            .map(|(i, j)| Vec3::new(i as f64 * 0.05, j as f64 * 0.05, -0.3 * j as f64 * 0.05))
+            .collect();
+        let (_, normals) = estimate_cell_moments(&points, 0.3);
+        for n in &normals {
+            assert!(n.dot(&normal).abs() > 1.0 - 1e-9, "{n}");
+        }
+        // Too few points around: isotropic, no normal.
+        let (covs, normals) = estimate_cell_moments(&points[..3], 0.3);
+        assert_eq!(covs[0], Mat3::identity());
+        assert_eq!(normals[0], Vec3::zeros());
     }
 
     #[test]

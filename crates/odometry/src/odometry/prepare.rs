@@ -29,7 +29,9 @@ impl Odometry {
     }
 
     fn point_covariances(params: &OdometryParams, points: &[Vec3]) -> Vec<Mat3> {
-        if params.k_neighbors == 0 {
+        if params.covariance_cell_m > 0.0 {
+            covariances::estimate_cell_moments(points, params.covariance_cell_m).0
+        } else if params.k_neighbors == 0 {
             covariances::estimate_voxel_neighbourhood(points, params.scan_voxel_m).0
         } else {
             covariances::estimate(points, &KdIndex::new(points), params.k_neighbors).0
