@@ -85,7 +85,7 @@ impl RigState {
     /// Fuse lidar `k`'s (k >= 1) map measurement `refined` (see the module doc), leaving the
     /// directions `held` (unit vectors of the right perturbation: those the motion could not
     /// determine) to the motion's hold. Returns the correction applied to lidar `k`.
-    pub(crate) fn fuse(&mut self, k: usize, refined: &Refined, held: &[Vec6]) -> Option<Vec6> {
+    pub(crate) fn fuse(&mut self, k: usize, refined: &Refined, held: &[Vec6]) -> Option<Fused> {
         let dim = self.covariance.nrows();
         let o = 7 * (k - 1);
         let pose = se3::log(&(self.ref_from[k - 1].inverse() * refined.a_from_b));
@@ -103,7 +103,32 @@ impl RigState {
             keep -= u * u.transpose();
         }
         let measured = refined.covariance_with_time;
-        let c_inv = keep * ((measured + measured.transpose()) * 0.5).try_inverse()? * keep;
+        let measured = (measured + measured.transpose()) * 0.5;
+        // The motion's and the map's estimates of lidar k, compared before they are fused.
+        let motion = Mat7::from_fn(|r, c| self.covariance[(o + r, o + c)]);
+        let disagreement = mahalanobis_kept(&delta, &(motion + measured), &keep)?;
+        let dof = disagreement.1;
+        let scale = if dof > 0 && disagreement.0 > CHI2_99[dof - 1] {
+            disagreement.0 / dof as f64
+        } else {
+            1.0
+        };
+        if scale > 1.0 {
+            // Lidar k's rows and columns of the motion's covariance scaled by sqrt(scale):
+            // its own block by `scale`, its correlations with the others' kept.
+            let f = scale.sqrt();
+            for r in 0..dim {
+                for c in 0..7 {
+                    self.covariance[(r, o + c)] *= f;
+                }
+            }
+            for r in 0..7 {
+                for c in 0..dim {
+                    self.covariance[(o + r, c)] *= f;
+                }
+            }
+        }
+        let c_inv = keep * measured.try_inverse()? * keep;
         let info = sym_d(&self.covariance).try_inverse()?;
         let mut updated = info.clone();
         let mut rhs = DVector::zeros(dim);
@@ -128,8 +153,62 @@ impl RigState {
             self.offsets_s[m] += x[b + 6];
         }
         self.covariance = sym_d(&covariance);
-        Some(Vec6::from_fn(|r, _| x[o + r]))
+        Some(Fused {
+            correction: Vec6::from_fn(|r, _| x[o + r]),
+            disagreement: disagreement.0,
+            dof,
+            motion_scale: scale,
+        })
     }
+}
+
+/// What [`RigState::fuse`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Fused {
+    /// The correction applied to the lidar's extrinsic (right perturbation).
+    pub(crate) correction: Vec6,
+    /// The squared Mahalanobis distance between the motion's and the map's estimates (the
+    /// directions both determine), under the sum of their covariances ...
+    pub(crate) disagreement: f64,
+    /// ... over this many directions (chi-square with as many degrees of freedom when both
+    /// are honest).
+    pub(crate) dof: usize,
+    /// The factor the motion's covariance of this lidar was scaled by before fusing (1: the
+    /// two agree within [`CHI2_99`]).
+    pub(crate) motion_scale: f64,
+}
+
+/// Chi-square 99% quantiles for 1..7 degrees of freedom. When the motion's and the map's
+/// estimates of a lidar disagree beyond it, the motion's covariance of that lidar is scaled
+/// until the disagreement is its expected value (the number of directions), and then fused:
+/// the map is a direct measurement of the extrinsic whose systematic errors its floors bound
+/// (measured against the simulator's truth: at most 16 mdeg and 1.4 mm with the odometry's
+/// trajectories, hall and tunnel), while the motion sees the extrinsic through two
+/// odometries whose systematic errors no step covariance holds (the simulated hall's
+/// occluded lidar: its tilt 0.10-0.18 deg off at a stated 0.04 deg). So an inconsistency is
+/// charged to the motion, and the fused covariance is about the map's.
+pub(crate) const CHI2_99: [f64; 7] = [6.635, 9.210, 11.345, 13.277, 15.086, 16.812, 18.475];
+
+/// `delta^T (K S K)^+ delta` over the range of the projector `keep` (K), and that rank.
+fn mahalanobis_kept(delta: &Vec7, s: &Mat7, keep: &Mat7) -> Option<(f64, usize)> {
+    let d = keep * delta;
+    let m = keep * ((s + s.transpose()) * 0.5) * keep;
+    let eig = m.symmetric_eigen();
+    let top = eig.eigenvalues.max();
+    if !(top > 0.0) || !top.is_finite() {
+        return None;
+    }
+    let mut sum = 0.0;
+    let mut rank = 0;
+    for i in 0..7 {
+        let l = eig.eigenvalues[i];
+        if l > 1e-12 * top {
+            let v = eig.eigenvectors.column(i);
+            sum += v.dot(&d).powi(2) / l;
+            rank += 1;
+        }
+    }
+    Some((sum, rank))
 }
 
 fn sym_d(m: &DMatrix<f64>) -> DMatrix<f64> {
@@ -175,14 +254,64 @@ mod tests {
             outliers: 0,
             unreadable: (0, None),
         };
-        let step = state
+        let fused = state
             .fuse(1, &refined, &[Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0)])
             .expect("well-posed");
+        assert_eq!(fused.motion_scale, 1.0, "{fused:?}");
+        let step = fused.correction;
         assert!(step[2].abs() < 1e-9, "the held z is left to the motion");
         assert!((step[0] - 0.001).abs() < 1e-6, "x halfway");
         assert!((state.offsets_s[0] - 0.037 - 0.0005).abs() < 1e-6);
         assert!((state.covariance[(2, 2)] - 1e2).abs() < 1e-6);
         assert!((state.covariance[(0, 0)] - 0.5e-6).abs() < 1e-9);
+    }
+
+    /// A map 10 mm from the motion in x, both stating 1 mm: the disagreement (50 over 7
+    /// directions) is beyond the 99% quantile, so the motion's covariance is scaled by 50/7
+    /// and the fused x lands 7.14/8.14 of the way to the map, with about the map's variance.
+    #[test]
+    fn an_inconsistent_motion_yields_to_the_map() {
+        let start = se3::exp(&Vec6::new(-0.5, 0.32, 0.0, 0.0, 0.0, 1.0));
+        let p = DMatrix::<f64>::identity(7, 7) * 1e-6;
+        let mut state = RigState {
+            ref_from: vec![start],
+            offsets_s: vec![0.037],
+            covariance: p,
+        };
+        let refined = Refined {
+            a_from_b: start * se3::exp(&Vec6::new(0.01, 0.0, 0.0, 0.0, 0.0, 0.0)),
+            covariance: Mat6::identity() * 1e-6,
+            offset_s: 0.037,
+            covariance_with_time: Mat7::identity() * 1e-6,
+            keyframes: 60,
+            used: 60,
+            no_match: 0,
+            uncovered: 0,
+            outliers: 0,
+            unreadable: (0, None),
+        };
+        let fused = state.fuse(1, &refined, &[]).expect("well-posed");
+        assert_eq!(fused.dof, 7);
+        assert!((fused.disagreement - 50.0).abs() < 1e-6, "{fused:?}");
+        let scale = 50.0 / 7.0;
+        assert!((fused.motion_scale - scale).abs() < 1e-9);
+        let expected = 0.01 * scale / (scale + 1.0);
+        assert!((fused.correction[0] - expected).abs() < 1e-9, "{fused:?}");
+        let variance = 1e-6 * scale / (scale + 1.0);
+        assert!((state.covariance[(0, 0)] - variance).abs() < 1e-15);
+        // Within the quantile (5 mm: 12.5 over 7), nothing is scaled.
+        let mut state = RigState {
+            ref_from: vec![start],
+            offsets_s: vec![0.037],
+            covariance: DMatrix::<f64>::identity(7, 7) * 1e-6,
+        };
+        let agreeing = Refined {
+            a_from_b: start * se3::exp(&Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0)),
+            ..refined
+        };
+        let fused = state.fuse(1, &agreeing, &[]).expect("well-posed");
+        assert_eq!(fused.motion_scale, 1.0);
+        assert!((fused.correction[0] - 0.0025).abs() < 1e-9);
     }
 
     /// Keyframes that determine the offset (std 0.1 ms against the motion's 1 ms) move it

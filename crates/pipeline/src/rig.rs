@@ -643,10 +643,14 @@ fn refine_rig(
             .filter(|u| u.fixed_rows::<3>(3).norm() > 1e-6 * u.fixed_rows::<3>(0).norm())
             .copied()
             .collect();
-        let Some(correction) = state.fuse(k, &r, &still_held) else {
+        let Some(fused) = state.fuse(k, &r, &still_held) else {
             diagnostics.warn(1, format!("map refinement of {} against {}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone", lidars[k].name, lidars[0].name));
             continue;
         };
+        if fused.motion_scale > 1.0 {
+            diagnostics.warn(1, format!("map refinement of {} against {}: the motion's estimate and the map's disagree (squared Mahalanobis distance {:.1} over {} directions, beyond the chi-square 99% quantile {:.1}); the motion's covariance was scaled by {:.2} before fusing, so the result leans on the map (a direct measurement; the motion's systematic errors come from the odometries)", lidars[k].name, lidars[0].name, fused.disagreement, fused.dof, crate::map_refine::CHI2_99[fused.dof - 1], fused.motion_scale));
+        }
+        let correction = fused.correction;
         out[k] = Some(MapRefinement {
             keyframes: r.keyframes,
             used: r.used,
