@@ -51,9 +51,10 @@ pub struct RefineParams {
     /// added to the keyframes' scatter [m]: what no number of keyframes averages away. 1 mm:
     /// in the simulated hall the occluded lidar's map estimate erred by 5 mm (one axis) and
     /// 0.045 deg (a tilt), the same on every seed (601-603), where the keyframes' scatter said
-    /// 0.8 mm and 0.003 deg (7-D NEES 275-356); with these floors, 22 (seed 602), while on the
-    /// tunnel (legged 403) the translation went 1.1 -> 2.4 mm (the fusion leans more on the
-    /// motion's lever-arm-biased value). The tilt's cause is not found yet.
+    /// 0.8 mm and 0.003 deg (7-D NEES 275-356). That bias was the point covariances' (see
+    /// `covariance_cell_m`); with them from wider cells the map's estimate with the
+    /// odometry's trajectories errs by at most 1.4 mm and 16 mdeg (hall 601-604 and legged
+    /// 405-406, the occluded and the third lidar), which these floors still cover.
     pub systematic_translation_m: f64,
     /// The same for each rotation axis [deg]: 0.02 (see `systematic_translation_m`).
     pub systematic_rotation_deg: f64,
