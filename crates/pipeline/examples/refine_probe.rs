@@ -8,7 +8,7 @@
 //!
 //! SIM is a `lidarcal simulate --out` folder (scans and truth.json); OTHER the lidar to refine
 //! against `lidar_a`; RES, when given, a `calibrate --out` folder whose trajectories replace the
-//! truth's; KEY=VALUE set `[refine]` keys (`map_voxel_m=0.3`) or, prefixed `odometry.`, the
+//! truth's (`PROBE_KEEP_TRUTH=reference` or `other` keeps that one's truth); KEY=VALUE set `[refine]` keys (`map_voxel_m=0.3`) or, prefixed `odometry.`, the
 //! odometry's.
 
 use lidarcal_core::{Pose, StampedPose, Trajectory, Vec6};
@@ -78,8 +78,14 @@ fn main() {
     let (mut other_traj, a_from_b, offset) = truth(sim, other);
     if let Some(res) = res {
         let read = |n: &str| read_trajectory(&Path::new(res).join(format!("{n}.tum")), None, None);
-        ref_traj = read("lidar_a").expect("reference trajectory").0;
-        other_traj = read(other).expect("other trajectory").0;
+        // PROBE_KEEP_TRUTH=reference|other keeps that one's true trajectory.
+        let keep = std::env::var("PROBE_KEEP_TRUTH").unwrap_or_default();
+        if keep != "reference" {
+            ref_traj = read("lidar_a").expect("reference trajectory").0;
+        }
+        if keep != "other" {
+            other_traj = read(other).expect("other trajectory").0;
+        }
     }
     let a = FolderSource::open(&sim.join("lidar_a"), None).expect("lidar_a scans");
     let b = FolderSource::open(&sim.join(other), None).expect("other scans");
@@ -103,7 +109,7 @@ fn main() {
         .map(|i| out.covariance_with_time[(i, i)].sqrt())
         .collect();
     println!(
-        "{other} {} : mm {:+6.2} {:+6.2} {:+6.2} | mdeg {:+6.1} {:+6.1} {:+6.1} | dt ms {:+5.2} | used {} of {} | std mm {:.2} {:.2} {:.2} mdeg {:.1} {:.1} {:.1}",
+        "{other} {} : mm {:+6.2} {:+6.2} {:+6.2} | mdeg {:+6.1} {:+6.1} {:+6.1} | dt ms {:+5.2} | used {} of {} (no match {}, uncovered {}) | std mm {:.2} {:.2} {:.2} mdeg {:.1} {:.1} {:.1}",
         if res.is_some() { "odometry" } else { "truth" },
         1e3 * e[0],
         1e3 * e[1],
@@ -114,6 +120,8 @@ fn main() {
         1e3 * (out.offset_s - offset),
         out.used,
         out.keyframes,
+        out.no_match,
+        out.uncovered,
         1e3 * std[0],
         1e3 * std[1],
         1e3 * std[2],

@@ -23,6 +23,13 @@
 //! same method at the same resolution on a denser lidar, so agreeing with it shows
 //! consistency, not truth. (Dropping the neighbourhoods that are lines, one ring, did not help
 //! the simulated sweeps and moved the pair 0.57 deg.)
+//!
+//! The pair is a Velodyne HDL-32E (32 rings 1.33 deg apart). On a simulated HDL-32E
+//! (`bench/first_motion.py`, seeds 1-2, the first motion against the exact truth) the stage
+//! is as biased as on the VLP-16: legged in the tunnel 0.30-0.63 deg (the voxel map
+//! 0.05-0.11), legged in the hall 0.48-0.50 deg (the voxel map 0.00); only on a 64-ring
+//! OS1-64 does it help (legged and hand-held in the tunnel: 0.02-0.08 deg and 0.1-0.4 cm,
+//! the voxel map 0.03-0.29 deg and 1.5-2.9 cm). So it stays off for every lidar.
 
 use super::{Odometry, OdometryParams};
 use crate::vgicp::MapMatch;
