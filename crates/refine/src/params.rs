@@ -44,7 +44,7 @@ pub struct RefineParams {
     /// its disc tilts toward the lidar: on a floor seen on one side (the simulated hall's
     /// occluded lidar_b) the matches then erred by +4.2 mm in height and -35 mdeg in tilt,
     /// the same on every keyframe and seed, with the true trajectories. With 0.8 m cells:
-    /// 0.4 mm and 3.6 mdeg at most (seeds 601-603, lidar_b and lidar_c), at no extra cost
+    /// 0.9 mm and 3.6 mdeg at most (seeds 601-603, lidar_b and lidar_c), at no extra cost
     /// (a kd-tree's 30 neighbours did as well at 3.3x the time).
     pub covariance_cell_m: f64,
     /// Standard deviation of a systematic error of the map match, per translation axis,
