@@ -180,6 +180,22 @@ pub struct MapEstimateJson {
     pub time_offset_s: f64,
     /// Its standard deviation [s] (large where the reference's velocity hardly varies).
     pub time_offset_std_s: f64,
+    /// The squared Mahalanobis distance between the motion's estimate and this one, under
+    /// the sum of their covariances, over `directions` (chi-square with as many degrees of
+    /// freedom when both are honest).
+    #[serde(default)]
+    pub disagreement: f64,
+    /// The directions both determine.
+    #[serde(default)]
+    pub directions: usize,
+    /// The factor the motion's covariance was scaled by before the fusion: `disagreement /
+    /// directions` when that exceeds 1 (Birge's ratio), else 1.
+    #[serde(default = "one")]
+    pub motion_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl CalibrationResult {

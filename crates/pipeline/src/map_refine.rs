@@ -108,7 +108,13 @@ impl RigState {
         let motion = Mat7::from_fn(|r, c| self.covariance[(o + r, o + c)]);
         let disagreement = mahalanobis_kept(&delta, &(motion + measured), &keep)?;
         let dof = disagreement.1;
-        let scale = if dof > 0 && disagreement.0 > CHI2_99[dof - 1] {
+        // Birge's ratio (the Particle Data Group's scale factor S^2 = chi^2 / dof): when the
+        // two disagree by more than they expect on average, the motion's covariance is
+        // scaled until they do not. Scaling only beyond the 99% quantile left a motion that
+        // was overconfident by 2-3x (its own NEES 14-19 on the tunnel profiles) in charge
+        // whenever its bias happened to fall inside the wide 99% region: measured on the
+        // simulated handheld rig, the final yaw 12-19 mdeg off with the map's 7.
+        let scale = if dof > 0 && disagreement.0 > dof as f64 {
             disagreement.0 / dof as f64
         } else {
             1.0
@@ -174,13 +180,14 @@ pub(crate) struct Fused {
     /// are honest).
     pub(crate) dof: usize,
     /// The factor the motion's covariance of this lidar was scaled by before fusing (1: the
-    /// two agree within [`CHI2_99`]).
+    /// disagreement is at most its expectation, `dof`).
     pub(crate) motion_scale: f64,
 }
 
-/// Chi-square 99% quantiles for 1..7 degrees of freedom. When the motion's and the map's
-/// estimates of a lidar disagree beyond it, the motion's covariance of that lidar is scaled
-/// until the disagreement is its expected value (the number of directions), and then fused:
+/// Chi-square 99% quantiles for 1..7 degrees of freedom: a disagreement beyond it is warned
+/// about. Whenever the motion's and the map's estimates of a lidar disagree beyond the
+/// disagreement's expected value (the number of directions), the motion's covariance of that
+/// lidar is scaled until the disagreement is that value, and then fused:
 /// the map is a direct measurement of the extrinsic whose systematic errors its floors bound
 /// (measured against the simulator's truth: at most 16 mdeg and 1.4 mm with the odometry's
 /// trajectories, hall and tunnel), while the motion sees the extrinsic through two
@@ -299,19 +306,33 @@ mod tests {
         assert!((fused.correction[0] - expected).abs() < 1e-9, "{fused:?}");
         let variance = 1e-6 * scale / (scale + 1.0);
         assert!((state.covariance[(0, 0)] - variance).abs() < 1e-15);
-        // Within the quantile (5 mm: 12.5 over 7), nothing is scaled.
+        // Within the expectation (3 mm: 4.5 over 7), nothing is scaled.
         let mut state = RigState {
             ref_from: vec![start],
             offsets_s: vec![0.037],
             covariance: DMatrix::<f64>::identity(7, 7) * 1e-6,
         };
         let agreeing = Refined {
-            a_from_b: start * se3::exp(&Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0)),
-            ..refined
+            a_from_b: start * se3::exp(&Vec6::new(0.003, 0.0, 0.0, 0.0, 0.0, 0.0)),
+            ..refined.clone()
         };
         let fused = state.fuse(1, &agreeing, &[]).expect("well-posed");
         assert_eq!(fused.motion_scale, 1.0);
-        assert!((fused.correction[0] - 0.0025).abs() < 1e-9);
+        assert!((fused.correction[0] - 0.0015).abs() < 1e-9);
+        // Above it but inside the 99% quantile (5 mm: 12.5 over 7), scaled by 12.5 / 7.
+        let mut state = RigState {
+            ref_from: vec![start],
+            offsets_s: vec![0.037],
+            covariance: DMatrix::<f64>::identity(7, 7) * 1e-6,
+        };
+        let mild = Refined {
+            a_from_b: start * se3::exp(&Vec6::new(0.005, 0.0, 0.0, 0.0, 0.0, 0.0)),
+            ..refined
+        };
+        let fused = state.fuse(1, &mild, &[]).expect("well-posed");
+        let scale = 12.5 / 7.0;
+        assert!((fused.motion_scale - scale).abs() < 1e-9, "{fused:?}");
+        assert!((fused.correction[0] - 0.005 * scale / (scale + 1.0)).abs() < 1e-9);
     }
 
     /// Keyframes that determine the offset (std 0.1 ms against the motion's 1 ms) move it

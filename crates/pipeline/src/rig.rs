@@ -495,6 +495,9 @@ pub fn calibrate_rig_with(
                     std: m.map_std.into(),
                     time_offset_s: offset_s,
                     time_offset_std_s: offset_std_s,
+                    disagreement: m.disagreement,
+                    directions: m.directions,
+                    motion_scale: m.motion_scale,
                 });
             }
             res
@@ -530,6 +533,12 @@ pub struct MapRefinement {
     /// Directions the motion could not determine that the map did (translations: a planar
     /// rig's height), right perturbation, with the fused standard deviation along each.
     pub recovered: Vec<(Vec6, f64)>,
+    /// The motion's and the map's disagreement (squared Mahalanobis distance) ...
+    pub disagreement: f64,
+    /// ... over this many directions, and the factor the motion's covariance was scaled by.
+    pub directions: usize,
+    /// See [`lidarcal_core::result::MapEstimateJson::motion_scale`].
+    pub motion_scale: f64,
 }
 
 /// The directions of `res` the motion could not determine and the map refinement `m` did:
@@ -647,7 +656,9 @@ fn refine_rig(
             diagnostics.warn(1, format!("map refinement of {} against {}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone", lidars[k].name, lidars[0].name));
             continue;
         };
-        if fused.motion_scale > 1.0 {
+        if fused.motion_scale > 1.0
+            && fused.disagreement > crate::map_refine::CHI2_99[fused.dof - 1]
+        {
             diagnostics.warn(1, format!("map refinement of {} against {}: the motion's estimate and the map's disagree (squared Mahalanobis distance {:.1} over {} directions, beyond the chi-square 99% quantile {:.1}); the motion's covariance was scaled by {:.2} before fusing, so the result leans on the map (a direct measurement; the motion's systematic errors come from the odometries)", lidars[k].name, lidars[0].name, fused.disagreement, fused.dof, crate::map_refine::CHI2_99[fused.dof - 1], fused.motion_scale));
         }
         let correction = fused.correction;
@@ -672,6 +683,9 @@ fn refine_rig(
                     (u, (u.transpose() * block * u)[(0, 0)].max(0.0).sqrt())
                 })
                 .collect(),
+            disagreement: fused.disagreement,
+            directions: fused.dof,
+            motion_scale: fused.motion_scale,
         });
     }
     // The fused state back where the results come from.
@@ -789,6 +803,9 @@ mod tests {
             map_std: Vec6::zeros(),
             map_estimate: (lidarcal_core::Pose::identity(), 0.0, 1.0),
             recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
+            disagreement: 3.0,
+            directions: 6,
+            motion_scale: 1.0,
         };
         recovered_by_map(&mut res, &m);
         assert_eq!(res.observability.unobservable.len(), 1);
