@@ -3,7 +3,7 @@
 the start-up stage (`odometry.startup_refine`), per lidar model and motion profile.
 
   python3 bench/first_motion.py [--models vlp16,hdl32,os1-64] [--profiles legged,handheld]
-                                [--seeds 1-3] [--steps 5]
+                                [--seeds 1-3] [--steps 5] [--modes false,true,true+key=value,kiss]
 
 Each case: `lidarcal simulate` writes the two-lidar rig of `odometry_tunnel.py` (both lidars of
 the given model) for 2 s; `lidarcal odometry --scans DIR` runs with no config and with
@@ -47,7 +47,8 @@ def main():
     ap.add_argument("--seeds", default="1-3")
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--world", default="tunnel")
-    ap.add_argument("--modes", default="false,true", help="values of startup_refine to run; kiss: KISS-ICP (with its deskewing)")
+    ap.add_argument("--modes", default="false,true", help="values of startup_refine to run, each optionally followed by +key=value "
+                    "odometry keys (true+startup_cell_m=0.8); kiss: KISS-ICP (with its deskewing)")
     args = ap.parse_args()
     a, b = (int(x) for x in args.seeds.split("-"))
     modes = args.modes.split(",")
@@ -74,9 +75,11 @@ def main():
                                 worst = max(x[0] for x in e), max(x[1] for x in e)
                                 cells.append(f"{e[0][0]:5.2f} {e[0][1]:5.2f} / {worst[0]:5.2f} {worst[1]:5.2f}")
                                 continue
-                            ocfg = os.path.join(tmp, f"odo_{mode}.toml")
-                            value = f'"{mode}"' if mode not in ("true", "false") else mode
-                            open(ocfg, "w").write(f"startup_refine = {value}\n")
+                            ocfg = os.path.join(tmp, f"odo_{len(cells)}.toml")
+                            first, *extra = mode.split("+")
+                            value = f'"{first}"' if first not in ("true", "false") else first
+                            open(ocfg, "w").write(f"startup_refine = {value}\n"
+                                                  + "".join(f"{kv}\n" for kv in extra))
                             ours = os.path.join(tmp, f"{lidar}_{mode}.tum")
                             subprocess.run([BIN, "odometry", "--scans", os.path.join(sim, lidar),
                                             "--out", ours, "--quiet", "--config", ocfg],

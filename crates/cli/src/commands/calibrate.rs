@@ -209,6 +209,20 @@ fn print_rig(rig: &RigCalibration) {
                 p.calibration.pair_interval.seconds
             ),
         }
+        if let Some(m) = &r.map_refinement {
+            let verdict = if m.motion_scale > 1.0 {
+                format!(
+                    "the motion's covariance x {:.2} before the fusion",
+                    m.motion_scale
+                )
+            } else {
+                "within their expectation".into()
+            };
+            println!(
+                "    map refinement   {} of {} keyframes; motion and map differ by {:.1} (squared Mahalanobis) over {} directions: {verdict}",
+                m.used, m.keyframes, m.disagreement, m.directions
+            );
+        }
         for d in &r.observability.unobservable {
             println!("    NOT determined: {}: {}", d.label, d.reason);
         }
