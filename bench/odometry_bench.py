@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """lidarcal odometry against KISS-ICP, small_gicp and Open3D on the same scan folders, 2 threads.
 
-Run:  bench/run_odometry_bench.sh
+Run:  bench/run_odometry_bench.sh [--config ODOMETRY.toml]
+(--config: `lidarcal odometry --config` for lidarcal's runs; default: no config.)
 Per-frame time: lidarcal = whole process (start, file loading, odometry, writing) / frames,
 median of 5 runs; peers = median of their per-frame registration call (files preloaded).
 Agreement: per frame, the difference of lidarcal's relative motion from KISS-ICP's and from
@@ -23,7 +24,8 @@ import odometry_peers as peers
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DATA = os.path.join(ROOT, "..", "shared", "data")
-BIN = os.path.join(ROOT, "target", "release", "lidarcal")
+BIN = os.environ.get("LIDARCAL_BIN", os.path.join(ROOT, "target", "release", "lidarcal"))
+CONFIG = []
 
 
 def read_tum(path):
@@ -67,7 +69,7 @@ def run_case(name, folder, pattern, rate, loader):
         runs = []
         for _ in range(5):
             t0 = time.perf_counter()
-            subprocess.run([BIN, "odometry", "--scans", folder, "--rate", str(rate), "--out", out, "--quiet"], check=True, capture_output=True)
+            subprocess.run([BIN, "odometry", "--scans", folder, "--rate", str(rate), "--out", out, "--quiet"] + CONFIG, check=True, capture_output=True)
             runs.append((time.perf_counter() - t0) / len(files))
         ours = read_tum(out)
     m = peers.motions
@@ -93,6 +95,9 @@ def main():
         print(f"SKIPPED: {DATA} not found")
         return
     os.environ.setdefault("OMP_NUM_THREADS", "2")
+    if "--config" in sys.argv:
+        CONFIG.extend(["--config", os.path.abspath(sys.argv[sys.argv.index("--config") + 1])])
+        print(f"lidarcal odometry {' '.join(CONFIG)}")
     run_case("mulls_kitti_like (HDL-64E)", os.path.join(DATA, "mulls_kitti_like", "bin_xyzi"), "*.bin", 10, peers.load_bin)
     run_case("balm_realworld (hand-held, 3-30 deg/frame)", os.path.join(DATA, "balm_realworld", "bin_xyzi"), "*.bin", 2, peers.load_bin)
     run_case("ouster_sdk_tests OS-0 8-beam", os.path.join(DATA, "ouster_sdk_tests", "pcd", "osf_fw32_10scans"), "*.pcd", 10, load_pcd_xyz)
