@@ -48,15 +48,19 @@ pub struct RefineParams {
     /// (a kd-tree's 30 neighbours did as well at 3.3x the time).
     pub covariance_cell_m: f64,
     /// Standard deviation of a systematic error of the map match, per translation axis,
-    /// added to the keyframes' scatter [m]: what no number of keyframes averages away. 1 mm:
-    /// in the simulated hall the occluded lidar's map estimate erred by 5 mm (one axis) and
+    /// added to the keyframes' scatter [m]: what no number of keyframes averages away. In
+    /// the simulated hall the occluded lidar's map estimate once erred by 5 mm (one axis) and
     /// 0.045 deg (a tilt), the same on every seed (601-603), where the keyframes' scatter said
     /// 0.8 mm and 0.003 deg (7-D NEES 275-356). That bias was the point covariances' (see
-    /// `covariance_cell_m`); with them from wider cells the map's estimate with the
-    /// odometry's trajectories errs by at most 1.4 mm and 16 mdeg (hall 601-604 and legged
-    /// 405-406, the occluded and the third lidar), which these floors still cover.
+    /// `covariance_cell_m`); with them from wider cells, the map's own estimate with the
+    /// odometry's trajectories (session 16: 76 extrinsics, seeds 421-430, 331-340, 521-530,
+    /// 601-604, 611-614) errs by 0.4-0.7 mm rms per translation axis (at most 1.8 mm) and
+    /// 1.4-9.4 mdeg rms per rotation axis (at most 24 mdeg), about a third of what the
+    /// earlier floors of 1 mm and 0.02 deg stated, so the fusion kept the motion's biases
+    /// (its yaw: z-score positive on 50 of 60 tunnel extrinsics, the map's on 35). The floors
+    /// are those rms errors with a margin: 0.7 mm and 0.008 deg.
     pub systematic_translation_m: f64,
-    /// The same for each rotation axis [deg]: 0.02 (see `systematic_translation_m`).
+    /// The same for each rotation axis [deg]: 0.008 (see `systematic_translation_m`).
     pub systematic_rotation_deg: f64,
     /// The keyframes determine the clock offset as well, from how their measurements follow
     /// the reference's velocity (see `combine`); off: the offset stays the motion's.
@@ -77,8 +81,8 @@ impl Default for RefineParams {
             scan_voxel_m: 0.1,
             map_voxel_m: 0.2,
             covariance_cell_m: 0.8,
-            systematic_translation_m: 0.001,
-            systematic_rotation_deg: 0.02,
+            systematic_translation_m: 0.0007,
+            systematic_rotation_deg: 0.008,
             estimate_offset: true,
             systematic_offset_ms: 0.0,
         }
