@@ -29,6 +29,10 @@ pub struct Direction {
     pub reason: String,
     /// Standard deviation the data alone would give (scaled units; infinite when exactly 0).
     pub std: f64,
+    /// A translation that an undetermined rotation swings (see `swung_translations`): held
+    /// where the estimate puts it, on the data's circle, never moved to a default (a
+    /// translation moved off the circle no longer fits the motion).
+    pub follows_rotation: bool,
 }
 
 /// The verdict.
@@ -142,6 +146,15 @@ pub fn analyse(
             unobservable.push(desc);
         }
     }
+    swung_translations(
+        &mut unobservable,
+        &mut dirs,
+        information,
+        axis,
+        a_from_b,
+        frames,
+        params,
+    );
     let basis = complement_of(&dirs);
     let mut ev: Vec<f64> = information
         .symmetric_eigen()
@@ -154,6 +167,76 @@ pub fn analyse(
         unobservable,
         information_eigenvalues: [ev[0], ev[1], ev[2], ev[3], ev[4], ev[5]],
         observable_basis: basis,
+    }
+}
+
+/// A flagged direction that turns about an axis away from b's origin is a screw: moving along
+/// it, b's origin runs round a circle about that axis. The information matrix sees only the
+/// circle's tangent at the estimate (the translation coupled to the rotation in the
+/// direction itself), but a rotation the motion does not determine can be anywhere, and
+/// with it the origin anywhere on the circle: also along the normal to the tangent, towards
+/// the axis, which the linearisation states as determined. A robot circling at a constant
+/// rate with its lidar off the turn's axis, or the same trajectory given twice, put b half
+/// a turn round that circle at "± 0.0000". So when the circle's diameter exceeds `max_std`,
+/// that normal is flagged too.
+fn swung_translations(
+    unobservable: &mut Vec<Direction>,
+    dirs: &mut Vec<Vec6>,
+    information: &Mat6,
+    axis: Option<(Vec3, f64)>,
+    a_from_b: &Pose,
+    frames: &FramePair,
+    params: &ObservabilityParams,
+) {
+    let screws: Vec<Vec6> = dirs.clone();
+    for v in screws {
+        let (rho, phi): (Vec3, Vec3) = (v.fixed_rows::<3>(0).into(), v.fixed_rows::<3>(3).into());
+        if phi.norm() < 1e-12 {
+            continue;
+        }
+        // The screw's axis passes through p = phi x rho / |phi|^2 (in b's frame).
+        let p = phi.cross(&rho) / phi.norm_squared();
+        let diameter = 2.0 * p.norm();
+        if !(diameter > params.max_std) {
+            continue;
+        }
+        let u3 = p.normalize();
+        let u = Vec6::new(u3.x, u3.y, u3.z, 0.0, 0.0, 0.0);
+        let spanned = orthonormal(dirs);
+        let mut rest = u;
+        for c in 0..spanned.ncols() {
+            let s = Vec6::from_iterator(spanned.column(c).iter().copied());
+            rest -= s * s.dot(&u);
+        }
+        if rest.norm() < 0.5 {
+            continue;
+        }
+        let info = (information * u).dot(&u);
+        let data_std = if info > 0.0 {
+            1.0 / info.sqrt()
+        } else {
+            f64::INFINITY
+        };
+        let mut d = describe(
+            &u,
+            data_std.max(diameter),
+            axis,
+            a_from_b,
+            frames,
+            params,
+            false,
+        );
+        d.reason = format!(
+            "the rotation flagged with it is not determined, and its axis passes {:.3} m from {}'s origin: as it turns, {}'s position runs round a circle {:.3} m wide, along this direction too (the linearisation alone would state it to {:.4})",
+            p.norm(),
+            frames.child,
+            frames.child,
+            diameter,
+            data_std,
+        );
+        d.follows_rotation = true;
+        dirs.push(u);
+        unobservable.push(d);
     }
 }
 
@@ -300,5 +383,6 @@ fn describe(
         label,
         reason,
         std,
+        follows_rotation: false,
     }
 }

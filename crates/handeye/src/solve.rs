@@ -399,10 +399,12 @@ fn zero_unobservable_translation(initial: &Pose, report: &ObservabilityReport) -
     // The translation directions: moving along one changes the translation along the others
     // (they need not be orthogonal), so the amounts are solved jointly. A coupled direction
     // (a rotation with its lever arm) is left where it is: zeroing a translation of metres
-    // along it would turn the extrinsic by radians.
+    // along it would turn the extrinsic by radians; so is a translation such a rotation
+    // swings (`follows_rotation`).
     let dirs: Vec<(Vec6, lidarcal_core::Vec3)> = report
         .unobservable
         .iter()
+        .filter(|d| !d.follows_rotation)
         .map(|d| (d.direction, d.direction.fixed_rows::<3>(0).into_owned()))
         .filter(|(u, ut)| ut.norm() > 0.5 && u.fixed_rows::<3>(3).norm() < COUPLED_ROTATION)
         .collect();

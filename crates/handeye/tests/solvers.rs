@@ -421,3 +421,72 @@ fn driving_straight_leaves_the_rotation_about_the_travel_direction_undetermined(
         "the case exercises the solve ({solved} of 8 runs solved)"
     );
 }
+
+/// A constant turn with the lidar 1 m off the turn's axis (the same trajectory given twice
+/// is one): the rotation about the axis is undetermined, and with it b's position runs
+/// round a circle about the axis. The linearisation sees only the circle's tangent; the
+/// normal towards the axis must be flagged too. Before, the noise-free case printed the
+/// extrinsic half a turn round that circle, 2 m off, at "± 0.0000" along the normal.
+#[test]
+fn a_constant_turn_flags_the_position_its_free_rotation_swings() {
+    use lidarcal_core::trajectory::StampedPose;
+    use lidarcal_core::{so3, Trajectory, Vec3};
+    // world_from_a: on a circle of radius 1 about the world's z axis, facing outwards.
+    let turn = Trajectory {
+        poses: (0..600)
+            .map(|k| {
+                let a = 0.03 * k as f64;
+                StampedPose {
+                    t_s: k as f64 * 0.1,
+                    world_from_sensor: Pose::from_parts(
+                        nalgebra::Translation3::new(a.cos(), a.sin(), 0.0),
+                        so3::exp(&Vec3::new(0.0, 0.0, a)),
+                    ),
+                }
+            })
+            .collect(),
+    };
+    for (seed, rot_std_deg, trans_std_m) in [(0, 0.0, 0.0), (1, 0.01, 0.001), (2, 0.01, 0.001)] {
+        let c = make_case(
+            &turn,
+            &CaseParams {
+                a_from_b: Pose::identity(),
+                rot_std_rad: f64::to_radians(rot_std_deg),
+                trans_std_m,
+                seed,
+                ..Default::default()
+            },
+        );
+        let sol = calibrate(
+            &c.pairs,
+            &FramePair::default(),
+            None,
+            &HandEyeParams::default(),
+        )
+        .unwrap_or_else(|e| panic!("seed {seed}: refused: {e}"));
+        let labels: Vec<String> = sol
+            .observability
+            .unobservable
+            .iter()
+            .map(|d| d.label.clone())
+            .collect();
+        // The turn's axis is z and passes 1 m from a along -x (b's x is along a's, whichever
+        // half turn the estimate took): what is stated determined holds no translation
+        // along x, the circle's normal (the tangent, y, is flagged with the rotation).
+        let basis = &sol.observability.observable_basis;
+        for k in 0..basis.ncols() {
+            let v = basis.column(k);
+            assert!(
+                v[0].abs() < 0.05,
+                "seed {seed}: the translation towards the turn's axis is stated determined: {basis} {labels:?}"
+            );
+        }
+        assert!(
+            sol.observability
+                .unobservable
+                .iter()
+                .any(|d| d.follows_rotation && d.reason.contains("circle")),
+            "seed {seed}: {labels:?}"
+        );
+    }
+}
