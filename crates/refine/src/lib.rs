@@ -198,6 +198,14 @@ pub fn refine(
         params.systematic_rotation_deg.to_radians().powi(2),
     );
     let mut covariance = combined.covariance;
+    if params.systematic_correlation > 0.0 {
+        // Equicorrelated keyframes (see `RefineParams::systematic_correlation`): what does
+        // not average away has a single match's shape.
+        let mean = measured.iter().map(|m| m.covariance).sum::<Mat6>() / measured.len() as f64;
+        let shared = (mean + mean.transpose()) * (0.5 * params.systematic_correlation);
+        let mut block = covariance.fixed_view_mut::<6, 6>(0, 0);
+        block += shared;
+    }
     for (i, floor) in [
         t2,
         t2,

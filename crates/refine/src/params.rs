@@ -62,6 +62,15 @@ pub struct RefineParams {
     pub systematic_translation_m: f64,
     /// The same for each rotation axis [deg]: 0.008 (see `systematic_translation_m`).
     pub systematic_rotation_deg: f64,
+    /// The keyframes' errors taken as equicorrelated with this correlation: the mean of n
+    /// keyframes then errs with covariance `rho S + (1 - rho) S / n`, `S` a single keyframe's
+    /// match covariance, so `rho` times the keyframes' mean match covariance is added beside
+    /// the scatter and the floors above. It has the match's shape where the floors are the
+    /// same on every axis: on the simulated tunnel a single keyframe of the occluded VLP-16
+    /// determines yaw 2-4x better than roll and pitch, and the map's estimate errs in that
+    /// proportion (yaw 2.6 mdeg rms, pitch 13). 0: off (the default, until measured on
+    /// every profile).
+    pub systematic_correlation: f64,
     /// The keyframes determine the clock offset as well, from how their measurements follow
     /// the reference's velocity (see `combine`); off: the offset stays the motion's.
     pub estimate_offset: bool,
@@ -83,6 +92,7 @@ impl Default for RefineParams {
             covariance_cell_m: 0.8,
             systematic_translation_m: 0.0007,
             systematic_rotation_deg: 0.008,
+            systematic_correlation: 0.0,
             estimate_offset: true,
             systematic_offset_ms: 0.0,
         }
@@ -113,6 +123,16 @@ impl RefineParams {
             "systematic_offset_ms",
             self.systematic_offset_ms,
         )?;
+        if !(0.0..=1.0).contains(&self.systematic_correlation) {
+            return Err(ParamError::new(
+                SECTION,
+                "systematic_correlation",
+                format!(
+                    "must be in [0, 1] (a correlation), got {}",
+                    self.systematic_correlation
+                ),
+            ));
+        }
         if self.min_keyframes < 8 {
             return Err(ParamError::new(
                 SECTION,
@@ -139,3 +159,25 @@ impl RefineParams {
 
 /// The section's name in the config tree.
 const SECTION: &str = "refine";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_correlation_outside_zero_to_one_is_refused_by_name() {
+        for bad in [-0.1, 1.5, f64::NAN] {
+            let p = RefineParams {
+                systematic_correlation: bad,
+                ..RefineParams::default()
+            };
+            let e = p.validate().expect_err("refused").to_string();
+            assert!(e.contains("systematic_correlation"), "{e}");
+        }
+        let p = RefineParams {
+            systematic_correlation: 0.25,
+            ..RefineParams::default()
+        };
+        assert!(p.validate().is_ok());
+    }
+}
