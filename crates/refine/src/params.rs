@@ -68,8 +68,11 @@ pub struct RefineParams {
     /// the scatter and the floors above. It has the match's shape where the floors are the
     /// same on every axis: on the simulated tunnel a single keyframe of the occluded VLP-16
     /// determines yaw 2-4x better than roll and pitch, and the map's estimate errs in that
-    /// proportion (yaw 2.6 mdeg rms, pitch 13). 0: off (the default, until measured on
-    /// every profile).
+    /// proportion (yaw 2.6 mdeg rms, pitch 13). 0: off, the default: at 0.25 with floors of
+    /// 0.3 mm / 0.003 deg the simulated figure8-ramp's rotation errors fell on 16 of 20
+    /// extrinsics (yaw 6.4 -> 4.1 mdeg rms), but in the simulated hall the occluded lidar's
+    /// one-sided tilt bias (13 mdeg, the same sign on every seed) is 3x what it explains and
+    /// its NEES rose to 21-30 (BENCHMARK.md, session 17).
     pub systematic_correlation: f64,
     /// The keyframes determine the clock offset as well, from how their measurements follow
     /// the reference's velocity (see `combine`); off: the offset stays the motion's.
