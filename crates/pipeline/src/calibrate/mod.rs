@@ -348,6 +348,34 @@ fn has_rivals(c: &OffsetEstimate, config: &Config) -> bool {
     c.correlation >= config.time.min_correlation && c.rivals.iter().any(|r| r.0.is_finite())
 }
 
+/// The scale of the given covariances that the residuals estimate, when it is implausible
+/// (outside [`VARIANCE_FACTOR_PLAUSIBLE`]); `None` when plausible or when no covariances
+/// were given. With drift covariances given too (the odometry's map-anchored errors over a
+/// pair), the per-motion and the drift parts share the residuals, and the fit may give all
+/// of them to one: a per-motion factor of zero beside a drift factor of 0.6 is the data
+/// choosing between the two parts of plausible files, not files that do not describe the
+/// motions (it said "0.000x" on 3 of 24 simulated runs of the demo's rig). Such files are
+/// implausible only when neither part is in range.
+fn implausible_scale(
+    noise: &lidarcal_handeye::noise::NoiseModel,
+    drift_given: bool,
+) -> Option<f64> {
+    let lidarcal_handeye::noise::NoiseModel::Given {
+        variance_factor,
+        drift_factor,
+        ..
+    } = *noise
+    else {
+        return None;
+    };
+    let scale = if drift_given {
+        variance_factor.max(drift_factor)
+    } else {
+        variance_factor
+    };
+    (!(VARIANCE_FACTOR_PLAUSIBLE.0..=VARIANCE_FACTOR_PLAUSIBLE.1).contains(&scale)).then_some(scale)
+}
+
 /// The warnings a finished pair calibration earns.
 fn warn_about(
     solution: &HandEyeSolution,
@@ -366,13 +394,11 @@ fn warn_about(
     {
         diagnostics.warn(1, "covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead");
     }
-    if let lidarcal_handeye::noise::NoiseModel::Given {
-        variance_factor, ..
-    } = solution.noise
-    {
-        if !(VARIANCE_FACTOR_PLAUSIBLE.0..=VARIANCE_FACTOR_PLAUSIBLE.1).contains(&variance_factor) {
-            diagnostics.warn(1, format!("the residuals are {variance_factor:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
-        }
+    let drift_given = pairs
+        .iter()
+        .any(|p| p.a_drift_covariance.is_some() || p.b_drift_covariance.is_some());
+    if let Some(scale) = implausible_scale(&solution.noise, drift_given) {
+        diagnostics.warn(1, format!("the residuals are {scale:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
     }
     if let Some(split) = solution.split.as_ref().filter(|s| s.disagree()) {
         let d = &split.difference;
@@ -421,4 +447,41 @@ pub fn read_prior(path: &Path) -> Result<Prior, PipelineError> {
         a_from_b: p.parent_from_child,
         covariance: p.covariance.filter(|c| c.cholesky().is_some()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::implausible_scale;
+    use lidarcal_handeye::noise::NoiseModel;
+
+    fn given(variance_factor: f64, drift_factor: f64) -> NoiseModel {
+        NoiseModel::Given {
+            variance_factor,
+            drift_factor,
+            extra_rot_std_rad: 0.0,
+            extra_trans_std_m: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_fit_that_gives_the_residuals_to_the_drift_is_not_implausible_files() {
+        // Measured on the simulated hall: the per-motion factor at its floor, the drift's 0.57.
+        assert_eq!(implausible_scale(&given(1e-12, 0.57), true), None);
+        assert_eq!(implausible_scale(&given(1.0, 0.0), true), None);
+        assert_eq!(implausible_scale(&given(1.0, 0.0), false), None);
+        // Without drift covariances a vanishing factor is what it says.
+        assert_eq!(implausible_scale(&given(1e-12, 0.0), false), Some(1e-12));
+        // Files in other units: both parts far off.
+        assert_eq!(
+            implausible_scale(&given(3283.0, 3283.0), true),
+            Some(3283.0)
+        );
+        assert_eq!(implausible_scale(&given(1e-4, 1e-4), true), Some(1e-4));
+        // No covariances given: nothing to judge.
+        let iso = NoiseModel::Isotropic {
+            rot_std_rad: 0.01,
+            trans_std_m: 0.01,
+        };
+        assert_eq!(implausible_scale(&iso, true), None);
+    }
 }
