@@ -117,8 +117,25 @@ pub(crate) fn choose_among_peaks(
             f.trans * 1e3
         )
     };
-    if (best_fit.start_s - coarse.offset_s).abs() > 0.5 * coarse.step_s {
-        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {:.4} s best, not the correlation's first choice ({:.4} s)", fits.iter().map(described).collect::<Vec<_>>().join(", "), best_fit.outcome.time.offset_s, coarse.offset_s));
+    // Starts that refine to the same offset are one candidate (the configured offset a
+    // sample period from the correlation's peak climbs to it): judged and listed by where
+    // they ended, not where they began, so that a peak is not said to lose to itself.
+    let first_choice = fits
+        .iter()
+        .find(|f| f.start_s == coarse.offset_s)
+        .map(|f| f.outcome.time.offset_s);
+    let lost =
+        first_choice.is_none_or(|d| (d - best_fit.outcome.time.offset_s).abs() > coarse.step_s);
+    if lost {
+        let mut listed: Vec<&Fit> = Vec::new();
+        for f in &fits {
+            if listed.iter().all(|l| {
+                (l.outcome.time.offset_s - f.outcome.time.offset_s).abs() > 0.5 * coarse.step_s
+            }) {
+                listed.push(f);
+            }
+        }
+        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {:.4} s best, not the correlation's first choice ({:.4} s)", listed.iter().map(|f| described(f)).collect::<Vec<_>>().join(", "), best_fit.outcome.time.offset_s, coarse.offset_s));
     }
     let npairs = best_fit.outcome.pairs.len() as f64;
     let alike: Vec<&Fit> = fits
