@@ -77,7 +77,11 @@ def step_errors(truth_path, est_path, cov_path, clock_offset_s):
         except np.linalg.LinAlgError:
             continue
         z2 = xi ** 2 / np.diag(c)
-        out.append((te[i], nees, z2))
+        # The share of the NEES along the covariance's best-known direction (its smallest
+        # eigenvalue): where a covariance too thin in one direction shows.
+        w, v = np.linalg.eigh(c)
+        best = float((v[:, 0] @ xi) ** 2 / w[0]) / max(nees, 1e-300)
+        out.append((te[i], nees, z2, best))
     return out
 
 
@@ -87,6 +91,16 @@ def summary(rows):
     axes = " ".join(f"{v:5.2f}" for v in z2.mean(axis=0))
     return (f"{len(n):6d} {n.mean():7.2f} {np.median(n):6.2f} {100 * np.mean(n > CHI2_6_999):6.2f}%"
             f" | {axes}")
+
+
+def best_direction_share(rows):
+    """The share of the summed NEES that lies along each step's best-known direction (the
+    stated covariance's smallest eigenvalue), over the steps beyond the 99.9% quantile and over
+    all steps (1/6 each if the covariance's shape were right in every direction)."""
+    n = np.array([r[1] for r in rows])
+    along = np.array([r[3] for r in rows]) * n
+    tail = n > CHI2_6_999
+    return along[tail].sum() / max(n[tail].sum(), 1e-300), along.sum() / n.sum()
 
 
 def main():
@@ -125,13 +139,17 @@ def main():
                 if args.keep:
                     os.makedirs(args.keep, exist_ok=True)
                     np.savetxt(os.path.join(args.keep, f"{seed}_{lidar}.txt"),
-                               np.array([[r[0], r[1], *r[2]] for r in rows]), fmt="%.6g")
+                               np.array([[r[0], r[1], *r[2], r[3]] for r in rows]), fmt="%.6g")
                     for src, ext in ((ours, "tum"), (cov, "cov"), (truth, "truth.tum")):
                         shutil.copy(src, os.path.join(args.keep, f"{seed}_{lidar}.{ext}"))
                 print(f"{seed:4d} {lidar} {summary(rows)} | {seg:5.2f}", flush=True)
     for lidar, rows in pooled.items():
         d = np.array(drifts[lidar])
         print(f"all  {lidar} {summary(rows)} | max {d.max():5.2f} median {np.median(d):5.2f}")
+    for lidar, rows in pooled.items():
+        tail, every = best_direction_share(rows)
+        print(f"{lidar}: share of the NEES along the stated covariance's best-known direction: "
+              f"{tail:.2f} over the steps beyond the 99.9% quantile, {every:.2f} over all")
 
 
 if __name__ == "__main__":

@@ -48,14 +48,23 @@ pub struct OdometryParams {
     pub max_iterations: usize,
     /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
     /// shared across voxels: a wall's reconstruction in the map, the map's own pose error, the
-    /// deskewing). 7.5 is calibrated on the per-step errors of the simulated tunnel against
-    /// its truth (`bench/odometry_nees.py`, seeds 1-20, both VLP-16s: mean NEES 0.65-0.67x
-    /// of 6, 0.8-1.0% of steps beyond the chi-square 99.9% quantile; held-out seeds 21-40:
-    /// 0.68x, 0.9-1.0%); the errors have heavier tails than a Gaussian, so a scale that
-    /// brought the mean to 6 would leave 2-3% of the steps beyond that quantile. On the synthetic hall of
-    /// tests/synthetic_nees.rs (2 cm noise, no motion distortion) the same scale gives a mean
-    /// near 10 (it was 10 when calibrated there, session 4).
+    /// deskewing). 6.75, with `covariance_floor_deg` = 0.02, is calibrated on the per-step
+    /// errors of the simulated tunnel against its truth (`bench/odometry_nees.py`, seeds 1-20,
+    /// both VLP-16s, 1 m / 0.6 m voxels: mean NEES 3.81 / 3.78 = 0.63-0.64x of 6, 0.65% /
+    /// 0.48% of the steps beyond the chi-square(6) 99.9% quantile; held-out seeds 21-40: 3.99
+    /// / 3.86, 0.85% / 0.64%). The errors have heavier tails than a Gaussian, so a scale that
+    /// brought the mean to 6 would leave 2-3% of the steps beyond that quantile. Without the
+    /// floor, the scale used before (7.5) left 1.04% / 0.72% (seeds 1-20)
+    /// and 1.05% / 1.00% (21-40) beyond it. On the synthetic hall of tests/synthetic_nees.rs
+    /// (2 cm noise, no motion distortion) the mean is 5.7 (9.9 without the floor).
     pub covariance_inflation: f64,
+    /// Standard deviation added to every rotation axis of a motion's covariance, after the
+    /// inflation [deg]: no rotation of a step is stated as better known than this. On the
+    /// simulated tunnel the clustered covariance's best-known direction (a rotation, at about
+    /// 0.02 deg) is the one its errors overrun: it carried 44% of the NEES of the steps beyond
+    /// the chi-square(6) 99.9% quantile against 22% over all steps (`bench/odometry_nees.py`,
+    /// seeds 1-20). Calibrated with `covariance_inflation` there, see its note.
+    pub covariance_floor_deg: f64,
     /// A scan whose match is doubtful by more than this rotation (the standard deviation that
     /// rival matches and an unfinished iteration add to its covariance) [deg] is not added to
     /// the map, nor to the deskewing velocity: its pose and covariance are still reported, but
@@ -107,7 +116,8 @@ impl Default for OdometryParams {
             deskew: true,
             deskew_passes: 2,
             max_iterations: 30,
-            covariance_inflation: 7.5,
+            covariance_inflation: 6.75,
+            covariance_floor_deg: 0.02,
             doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
             startup_refine: false,
@@ -186,6 +196,16 @@ impl OdometryParams {
                 "prediction_sigma_m and prediction_sigma_deg are both 0 (never hold) or both positive",
             ));
         }
+        if !(self.covariance_floor_deg >= 0.0 && self.covariance_floor_deg.is_finite()) {
+            return Err(ParamError::new(
+                SECTION,
+                "covariance_floor_deg",
+                format!(
+                    "must be 0 (no floor) or a positive number of degrees, got {}",
+                    self.covariance_floor_deg
+                ),
+            ));
+        }
         if !(0.0..1.0).contains(&self.closer_view_fraction) {
             return Err(ParamError::new(
                 SECTION,
@@ -257,6 +277,11 @@ mod tests {
             ..d.clone()
         })
         .contains("min_range_m"));
+        assert!(bad(OdometryParams {
+            covariance_floor_deg: f64::NAN,
+            ..d.clone()
+        })
+        .contains("covariance_floor_deg"));
         assert!(bad(OdometryParams {
             max_iterations: 0,
             ..d

@@ -58,7 +58,11 @@ impl Odometry {
         } else {
             m.last_step * m.last_step.transpose()
         };
-        let stated = base * self.params.covariance_inflation + spread + unconverged;
+        let floor = self.params.covariance_floor_deg.to_radians().powi(2);
+        let mut stated = base * self.params.covariance_inflation + spread + unconverged;
+        for k in 3..6 {
+            stated[(k, k)] += floor;
+        }
         // Where the surfaces' normals say less than that (a corridor's axis, a round tunnel's
         // roll), the statement is raised to what they say: the match is weak there.
         let (stated, _) = match clustered.and_then(|c| c.normal_information) {
