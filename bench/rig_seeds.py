@@ -34,6 +34,7 @@ CONFIG = """[odometry]
 map_voxel_m = 0.5
 scan_voxel_m = 0.3
 coarse_voxel_m = 2.0
+covariance_floor_deg = 0.04
 [pairs]
 interval_s = 3.0
 step_errors = "map"

@@ -121,12 +121,16 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Odometry settings for tunnels and rooms: the defaults' voxels (1 m map, 0.6 m scan, 3 m
 /// coarse) suit roads; a 6 m wide tunnel needs finer ones (measured on the demo run: hand-eye
-/// error 4.2 cm with the defaults, 1.6 cm with these).
+/// error 4.2 cm with the defaults, 1.6 cm with these). With them the motions' rotations need
+/// a larger floor than the defaults' 0.02 deg (`bench/odometry_nees.py` on the simulated
+/// tunnel, seeds 1-8: 1.8-1.9% of the steps beyond the chi-square(6) 99.9% quantile with
+/// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; BENCHMARK.md session 19).
 pub fn underground_odometry() -> OdometryParams {
     OdometryParams {
         map_voxel_m: 0.5,
         scan_voxel_m: 0.3,
         coarse_voxel_m: 2.0,
+        covariance_floor_deg: 0.04,
         ..Default::default()
     }
 }
