@@ -124,7 +124,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// error 4.2 cm with the defaults, 1.6 cm with these). With them the motions' rotations need
 /// a larger floor than the defaults' 0.02 deg (`bench/odometry_nees.py` on the simulated
 /// tunnel, seeds 1-8: 1.8-1.9% of the steps beyond the chi-square(6) 99.9% quantile with
-/// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; BENCHMARK.md session 19).
+/// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; on held-out seeds 21-28 2.6-2.8% ->
+/// 1.6%, hand-held 1.1-1.3% -> 0.8%; BENCHMARK.md session 19).
 pub fn underground_odometry() -> OdometryParams {
     OdometryParams {
         map_voxel_m: 0.5,
