@@ -65,9 +65,12 @@ impl Odometry {
         }
         // Where the surfaces' normals say less than that (a corridor's axis, a round tunnel's
         // roll), the statement is raised to what they say: the match is weak there.
-        let (stated, _) = match clustered.and_then(|c| c.normal_information) {
-            Some(normal_information) => weaken_to_normals(&stated, &normal_information),
-            None => (stated, 0),
+        let (stated, no_information) = match clustered.and_then(|c| c.normal_information) {
+            Some(normal_information) => {
+                let w = weaken_to_normals(&stated, &normal_information);
+                (w.covariance, w.no_information)
+            }
+            None => (stated, Mat6::zeros()),
         };
         // Where the match is weaker than the motion prediction, the prediction holds.
         // (Not at the first motion: no velocity to predict it with.) The prediction repeats
@@ -80,15 +83,30 @@ impl Odometry {
             .last_covariance
             .map(|c| c + self.change.covariance(cap.0, cap.1))
             .filter(|_| cap.0 > 0.0);
-        let held = hold_weak_directions(&pose, &stated, &prediction, prior.as_ref());
+        let held =
+            hold_weak_directions(&pose, &stated, &prediction, prior.as_ref(), &no_information);
         if self.last_covariance.is_some() && m.converged {
             self.change
                 .update(&se3::log(&(prediction.inverse() * pose)));
         }
-        let (covariance, mut pose) = (held.covariance, held.pose);
+        let mut pose = held.pose;
         pose.rotation.renormalize();
         let mut motion = last.inverse() * pose;
         motion.rotation.renormalize();
+        // The last pose's dead-reckoned error (what held directions accumulated since the map
+        // last pinned them) enters this motion where this match pins the pose again: the
+        // pose comes back to the map and the step absorbs the error (a corridor's boxes
+        // coming into view after a stretch held to the prediction: a 4 cm step error at a
+        // stated 1.6 mm). Where this match holds too, the error stays in the pose and grows
+        // by the prediction's uncertainty.
+        let to_here = se3::adjoint(&motion.inverse());
+        let carried = to_here * self.dead_reckoned * to_here.transpose();
+        let g = held.pinning;
+        let covariance = held.covariance + g * carried * g.transpose();
+        let covariance = (covariance + covariance.transpose()) * 0.5;
+        let free = Mat6::identity() - g;
+        let grown = free * (carried + prior.unwrap_or_else(Mat6::zeros)) * free.transpose();
+        self.dead_reckoned = (grown + grown.transpose()) * 0.5;
         // A doubtful match (rivals that ended elsewhere, an iteration that still moved) is
         // kept out of the map: a pose a few degrees off would otherwise put a tilted copy of
         // the walls into the map, and the next scans would match it (on the simulated tunnel

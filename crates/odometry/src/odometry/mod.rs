@@ -137,6 +137,9 @@ pub struct Odometry {
     last_covariance: Option<Mat6>,
     /// How much the motion changes from scan to scan (the prediction's error).
     change: weak::ChangeModel,
+    /// Covariance of the last pose's error against the map that held directions carried
+    /// forward from the prediction (right perturbation; zero where the map pinned it).
+    dead_reckoned: Mat6,
     /// A pass whose poses only deskew a later pass (see [`Odometry::motion_only`]).
     motion_only: bool,
     /// The first scans' fine points (see [`startup`]).
@@ -169,6 +172,7 @@ impl Odometry {
             motion_only: false,
             last_covariance: None,
             change: Default::default(),
+            dead_reckoned: Mat6::zeros(),
             startup: Default::default(),
         }
     }

@@ -85,14 +85,20 @@ const MAX_WEAKENING: f64 = 1e6;
 /// [`MAX_WEAKENING`]). Returns the covariance and the number of directions raised. Along a
 /// corridor's axis no normal sees the motion: the statement there came from the points'
 /// pull towards their voxels' means, which follows the sampling, not the walls.
-pub(crate) fn weaken_to_normals(stated: &Mat6, normal_information: &Mat6) -> (Mat6, usize) {
+pub(crate) fn weaken_to_normals(stated: &Mat6, normal_information: &Mat6) -> Weakened {
     let sym = (stated + stated.transpose()) * 0.5;
+    let unchanged = Weakened {
+        covariance: *stated,
+        raised: 0,
+        no_information: Mat6::zeros(),
+    };
     if !normal_information.iter().all(|v| v.is_finite()) {
-        return (*stated, 0);
+        return unchanged;
     }
-    let normal_information = &without_degenerate(normal_information);
+    let (normal_information, no_information) = without_degenerate(normal_information);
+    let normal_information = &normal_information;
     let Some(chol) = sym.cholesky() else {
-        return (*stated, 0);
+        return unchanged;
     };
     let l = chol.l();
     let a = l.transpose() * normal_information * l;
@@ -107,12 +113,34 @@ pub(crate) fn weaken_to_normals(stated: &Mat6, normal_information: &Mat6) -> (Ma
         }
     });
     if raised == 0 {
-        return (*stated, 0);
+        return Weakened {
+            no_information,
+            ..unchanged
+        };
     }
     let v = &eig.eigenvectors;
     let inner = v * Mat6::from_diagonal(&f) * v.transpose();
     let out = l * inner * l.transpose();
-    ((out + out.transpose()) * 0.5, raised)
+    Weakened {
+        covariance: (out + out.transpose()) * 0.5,
+        raised,
+        no_information,
+    }
+}
+
+/// A match's statement after [`weaken_to_normals`].
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Weakened {
+    /// The covariance, raised where the normals say less.
+    pub(crate) covariance: Mat6,
+    /// Directions raised.
+    pub(crate) raised: usize,
+    /// Projector (in the tangent, x y z rx ry rz) onto the degenerate directions, where the
+    /// normals carry no information at all (zero when there are none). The raised covariance
+    /// still states them, at [`MAX_WEAKENING`] times the statement, so that a reader without a
+    /// prediction sees "unknown"; a prediction must take them whole (see
+    /// [`hold_weak_directions`]): the match's value there is wherever the solver slid to.
+    pub(crate) no_information: Mat6,
 }
 
 /// A translation (rotation) direction whose normals' information is below this fraction of the
@@ -125,8 +153,8 @@ pub(crate) fn weaken_to_normals(stated: &Mat6, normal_information: &Mat6) -> (Ma
 const DEGENERATE_INFORMATION_RATIO: f64 = 1e-3;
 
 /// `information` with the degenerate translation and rotation directions (see
-/// [`DEGENERATE_INFORMATION_RATIO`]) projected out.
-fn without_degenerate(information: &Mat6) -> Mat6 {
+/// [`DEGENERATE_INFORMATION_RATIO`]) projected out, and the projector onto them.
+fn without_degenerate(information: &Mat6) -> (Mat6, Mat6) {
     let mut keep = Mat6::identity();
     for block in [0, 3] {
         let b = information.fixed_view::<3, 3>(block, block).into_owned();
@@ -144,7 +172,7 @@ fn without_degenerate(information: &Mat6) -> Mat6 {
             }
         }
     }
-    keep * information * keep
+    (keep * information * keep, Mat6::identity() - keep)
 }
 
 /// The match after its weak directions were held to the prediction.
@@ -153,29 +181,65 @@ pub(crate) struct Held {
     pub(crate) covariance: Mat6,
     /// Directions held (0: the match was well constrained in all six).
     pub(crate) directions: usize,
+    /// How far the map pins the pose: the share of an error of the prediction that the match
+    /// corrects (the held pose is `prediction + G (measured - prediction)` in the tangent).
+    /// The identity where nothing is held; towards zero along a held direction.
+    pub(crate) pinning: Mat6,
 }
+
+/// Variance given to a direction without information when it is held, as a multiple of the
+/// prior's total variance: the fusion then takes the prediction there (to 1e-8) with the
+/// prediction's variance.
+const NO_INFORMATION_FACTOR: f64 = 1e8;
 
 /// Hold the weak directions of the match `measured` (right-perturbation covariance
 /// `covariance`) to `predicted`, whose covariance (in the same tangent) is `prior`; `None`
 /// (no prediction to hold to) or a prior that is not positive definite leaves the match as
-/// it is.
+/// it is. Along the directions of `no_information` (a projector, see [`Weakened`]) the match
+/// says nothing: they take the prediction whole. (Fused at the stated, raised variance
+/// instead, a featureless corridor's axis took a share of wherever the solver slid to at
+/// every scan, and the speed along it ran away to 1.4 m a step at a stated 0.3-0.4 m.)
 pub(crate) fn hold_weak_directions(
     measured: &Pose,
     covariance: &Mat6,
     predicted: &Pose,
     prior: Option<&Mat6>,
+    no_information: &Mat6,
 ) -> Held {
     let unchanged = Held {
         pose: *measured,
         covariance: *covariance,
         directions: 0,
+        pinning: Mat6::identity(),
     };
     let Some(prior) = prior else {
         return unchanged;
     };
-    if !covariance.iter().chain(prior.iter()).all(|v| v.is_finite()) {
+    if !covariance
+        .iter()
+        .chain(prior.iter())
+        .chain(no_information.iter())
+        .all(|v| v.is_finite())
+    {
         return unchanged;
     }
+    // Directions without information are fused apart from the rest: the match's value and
+    // covariance there are dropped (the solver slid to wherever it stopped), and so are the
+    // prior's correlations between them and the rest. Those correlations come from earlier
+    // fusions along an estimated null direction a little off the true one (the corridor's
+    // axis with a few thousandths of the wall's normal in it: the prior's x-y correlation
+    // reached -0.997); kept, the tight wall direction fed them back as information along the
+    // axis, and the stated speed there collapsed from 3 m to 0.5 m in two scans while the
+    // estimate ran to 1.5 m a step.
+    let keep = Mat6::identity() - no_information;
+    let (prior, covariance) = if no_information.norm() > 0.0 {
+        (
+            &(keep * prior * keep + no_information * prior * no_information),
+            &(keep * covariance * keep + no_information * (NO_INFORMATION_FACTOR * prior.trace())),
+        )
+    } else {
+        (prior, covariance)
+    };
     let Some(chol) = ((prior + prior.transpose()) * 0.5).cholesky() else {
         return unchanged;
     };
@@ -194,6 +258,7 @@ pub(crate) fn hold_weak_directions(
     let prior = eig.eigenvectors.transpose() * (w * se3::log(&(measured.inverse() * predicted)));
     let mut shift = Vec6::zeros();
     let mut variances = eig.eigenvalues;
+    let mut pinned = Vec6::repeat(1.0);
     let mut directions = 0;
     for i in 0..6 {
         let l = eig.eigenvalues[i];
@@ -201,6 +266,7 @@ pub(crate) fn hold_weak_directions(
             // Measurement 0 with variance l, prior `prior[i]` with variance 1.
             shift[i] = prior[i] * l / (1.0 + l);
             variances[i] = l / (1.0 + l);
+            pinned[i] = 1.0 / (1.0 + l);
             directions += 1;
         }
     }
@@ -211,6 +277,7 @@ pub(crate) fn hold_weak_directions(
         pose: measured * se3::exp(&xi),
         covariance: (c + c.transpose()) * 0.5,
         directions,
+        pinning: w_inv * v * Mat6::from_diagonal(&pinned) * v.transpose() * w,
     }
 }
 
@@ -223,20 +290,35 @@ mod tests {
         let stated = Mat6::identity() * 1e-4;
         // The normals see everything far better than stated: unchanged.
         let strong = Mat6::identity() * 1e5;
-        assert_eq!(weaken_to_normals(&stated, &strong), (stated, 0));
+        let w = weaken_to_normals(&stated, &strong);
+        assert_eq!((w.covariance, w.raised), (stated, 0));
+        assert_eq!(w.no_information, Mat6::zeros());
         // Along y they carry a quarter of the stated information: y's variance x4.
         let mut partial = strong;
         partial[(1, 1)] = 0.25e4;
-        let (c, raised) = weaken_to_normals(&stated, &partial);
+        let Weakened {
+            covariance: c,
+            raised,
+            no_information,
+        } = weaken_to_normals(&stated, &partial);
         assert_eq!(raised, 1);
+        assert_eq!(no_information, Mat6::zeros());
         assert!((c[(1, 1)] / 4e-4 - 1.0).abs() < 1e-9, "{}", c[(1, 1)]);
         assert!((c[(0, 0)] / 1e-4 - 1.0).abs() < 1e-9);
         // A corridor's axis: its tilted-normal information, 1e-4 of the walls', is degenerate
         // (projected out), so the axis is unknown (the largest raise), the rest untouched.
         let mut corridor = strong;
         corridor[(0, 0)] = 10.0;
-        let (c, raised) = weaken_to_normals(&stated, &corridor);
+        let Weakened {
+            covariance: c,
+            raised,
+            no_information,
+        } = weaken_to_normals(&stated, &corridor);
         assert_eq!(raised, 1);
+        // ... and it is the one without information.
+        let mut x_only = Mat6::zeros();
+        x_only[(0, 0)] = 1.0;
+        assert!((no_information - x_only).norm() < 1e-12, "{no_information}");
         assert!(
             (c[(0, 0)] / (1e-4 * MAX_WEAKENING) - 1.0).abs() < 1e-6,
             "{}",
@@ -246,14 +328,16 @@ mod tests {
         // A rotation about the axis of a round tunnel alike, in its own block.
         let mut round = strong;
         round[(3, 3)] = 10.0;
-        let (c, raised) = weaken_to_normals(&stated, &round);
+        let Weakened {
+            covariance: c,
+            raised,
+            ..
+        } = weaken_to_normals(&stated, &round);
         assert_eq!(raised, 1);
         assert!(c[(3, 3)] > 1e-4 * MAX_WEAKENING * 0.99);
         // Not finite: left alone.
-        assert_eq!(
-            weaken_to_normals(&stated, &(strong * f64::NAN)),
-            (stated, 0)
-        );
+        let w = weaken_to_normals(&stated, &(strong * f64::NAN));
+        assert_eq!((w.covariance, w.raised), (stated, 0));
     }
 
     #[test]
@@ -287,14 +371,15 @@ mod tests {
         let sigma = Some(&prior);
         // Every direction better than the prior: nothing changes.
         let strong = Mat6::identity() * 1e-6;
-        let h = hold_weak_directions(&measured, &strong, &predicted, sigma);
+        let h = hold_weak_directions(&measured, &strong, &predicted, sigma, &Mat6::zeros());
         assert_eq!(h.directions, 0);
         assert_eq!(h.pose, measured);
         assert_eq!(h.covariance, strong);
+        assert_eq!(h.pinning, Mat6::identity());
         // x at 10 cm std (weak), the rest at 1 mm / 1 mrad.
         let mut weak = Mat6::identity() * 1e-6;
         weak[(0, 0)] = 0.01;
-        let h = hold_weak_directions(&measured, &weak, &predicted, sigma);
+        let h = hold_weak_directions(&measured, &weak, &predicted, sigma, &Mat6::zeros());
         assert_eq!(h.directions, 1);
         let xi = se3::log(&h.pose);
         // x fused: 0.05 * 100 / 101; the others untouched.
@@ -302,5 +387,22 @@ mod tests {
         assert!(xi.rows(1, 5).norm() < 1e-12, "{xi}");
         assert!((h.covariance[(0, 0)] - 1e-4 * 100.0 / 101.0).abs() < 1e-12);
         assert!((h.covariance[(1, 1)] - 1e-6).abs() < 1e-15);
+        // The map pins x by 1 / 101 of a prediction error there, the rest fully.
+        let mut g = Mat6::identity();
+        g[(0, 0)] = 1.0 / 101.0;
+        assert!((h.pinning - g).norm() < 1e-9, "{}", h.pinning);
+        // The same x without information: the prediction whole, at its variance.
+        let mut none = Mat6::zeros();
+        none[(0, 0)] = 1.0;
+        let h = hold_weak_directions(&measured, &weak, &predicted, sigma, &none);
+        assert_eq!(h.directions, 1);
+        let xi = se3::log(&h.pose);
+        assert!((xi[0] - 0.05).abs() < 1e-8, "{xi}");
+        assert!((h.covariance[(0, 0)] / 1e-4 - 1.0).abs() < 1e-6);
+        assert!((h.covariance[(1, 1)] - 1e-6).abs() < 1e-15);
+        assert!(h.pinning[(0, 0)].abs() < 1e-6, "{}", h.pinning);
+        // Without a prediction it changes nothing.
+        let h = hold_weak_directions(&measured, &weak, &predicted, None, &none);
+        assert_eq!((h.pose, h.covariance, h.directions), (measured, weak, 0));
     }
 }
