@@ -3,6 +3,7 @@
 the simulated tunnel (#13's covariance and drift acceptance).
 
   bench/.venv/bin/python bench/odometry_nees.py [--seeds 1-20] [--duration 30] [--profile legged]
+      [--config FILE] [--drift HALF_WIDTH,HEIGHT]
 
 Each seed: `lidarcal simulate` writes the two VLP-16s of `odometry_tunnel.py`'s rig; `lidarcal
 odometry --scans DIR --cov-out FILE` with no config runs on each. For every step (consecutive
@@ -110,9 +111,18 @@ def main():
     ap.add_argument("--profile", default="legged")
     ap.add_argument("--keep", help="write each seed's step errors under this folder")
     ap.add_argument("--config", help="an odometry config for `lidarcal odometry` (default: none)")
+    ap.add_argument("--drift", metavar="HALF_WIDTH,HEIGHT",
+                    help="the tunnel's mean half-width and height [m], without the duct that "
+                         "would come down to the lidars in a low drift (default: the "
+                         "simulator's 3,4 with its duct; a narrow drift: 1.6,3)")
     args = ap.parse_args()
+    section = ""
+    if args.drift:
+        hw, h = (float(x) for x in args.drift.split(","))
+        section = f"tunnel_half_width_m = {hw}\ntunnel_height_m = {h}\ntunnel_duct_radius_m = 0.0\n"
+    sim_template = SIM.replace('world = "tunnel"\n', 'world = "tunnel"\n' + section)
     a, b = (int(x) for x in args.seeds.split("-"))
-    print(f"# {args.profile}, {args.duration} s, tunnel, two VLP-16 at 10 Hz; seeds {a}-{b}; "
+    print(f"# {args.profile}, {args.duration} s, tunnel {args.drift or '3,4'} (half-width, height), two VLP-16 at 10 Hz; seeds {a}-{b}; "
           f"lidarcal {BIN} odometry, config {args.config or 'none'}")
     print("seed lidar    steps  meanN   medN  >q999 | z^2 mean x y z rx ry rz | seg drift %")
     pooled = {"lidar_a": [], "lidar_b": []}
@@ -120,7 +130,7 @@ def main():
     for seed in range(a, b + 1):
         with tempfile.TemporaryDirectory() as tmp:
             cfg = os.path.join(tmp, "sim.toml")
-            open(cfg, "w").write(SIM.format(seed=seed, duration=args.duration, profile=args.profile))
+            open(cfg, "w").write(sim_template.format(seed=seed, duration=args.duration, profile=args.profile))
             sim = os.path.join(tmp, "sim")
             subprocess.run([BIN, "simulate", "--config", cfg, "--out", sim], check=True,
                            capture_output=True)

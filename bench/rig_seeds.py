@@ -35,6 +35,8 @@ map_voxel_m = 0.5
 scan_voxel_m = 0.3
 coarse_voxel_m = 2.0
 covariance_floor_deg = 0.04
+covariance_inflation = 6.75
+fit_to_scene = false
 [pairs]
 interval_s = 3.0
 step_errors = "map"

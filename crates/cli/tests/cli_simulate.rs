@@ -356,3 +356,80 @@ fn the_default_world_fits_any_duration_and_world_is_a_flag() {
         text(&o)
     );
 }
+
+/// #13 item 4: in a drift 2.6 m wide the odometry fits its lengths to the scene (finer voxels,
+/// a nearer range cut) and says so; a config's keys are kept, and `fit_to_scene = false`
+/// keeps the defaults.
+#[test]
+fn a_narrow_drift_gets_lengths_fitted_to_it_and_a_config_keeps_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim.toml");
+    std::fs::write(
+        &sim,
+        r#"seed = 5
+duration_s = 15.0
+profile = "legged"
+tunnel_half_width_m = 1.3
+tunnel_height_m = 2.6
+tunnel_duct_radius_m = 0.0
+speed_mps = 1.0
+[[body]]
+min_m = [-0.45, -0.22, -0.15]
+max_m = [0.45, 0.22, 0.15]
+[[lidar]]
+name = "lidar_a"
+model = "vlp16"
+translation_m = [0.2, 0.0, 0.75]
+rotation_xyzw = [0.0, 0.0, 0.0, 1.0]
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("sim");
+    let o = lidarcal(&["simulate", "--config", s(&sim), "--out", s(&out)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let run = |config: Option<&str>| {
+        let traj = dir.path().join("a.tum");
+        let mut args = vec![
+            "odometry".to_string(),
+            "--scans".into(),
+            s(&out.join("lidar_a")).into(),
+            "--out".into(),
+            s(&traj).into(),
+            "--quiet".into(),
+        ];
+        if let Some(c) = config {
+            let cfg = dir.path().join("odo.toml");
+            std::fs::write(&cfg, c).unwrap();
+            args.extend(["--config".to_string(), s(&cfg).into()]);
+        }
+        let args: Vec<&str> = args.iter().map(|a| a.as_str()).collect();
+        let o = lidarcal(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        let (est, _) = lidarcal_io::read_trajectory(&traj, None, None).unwrap();
+        let (truth, _) =
+            lidarcal_io::read_trajectory(&out.join("truth_lidar_a.tum"), None, None).unwrap();
+        let (mut r, mut e) = (Vec::new(), Vec::new());
+        for p in &est.poses {
+            if let Some(q) = truth.pose_at(p.t_s) {
+                r.push(q);
+                e.push(p.world_from_sensor);
+            }
+        }
+        let d = lidarcal_core::drift::drift(&r, &e, &[5.0, 10.0], 5).unwrap();
+        (text(&o), d.translation_percent)
+    };
+    let (said, drift) = run(None);
+    let fit = said
+        .lines()
+        .find(|l| l.starts_with("scene: median range"))
+        .unwrap_or_else(|| panic!("{said}"));
+    assert!(fit.contains("narrower than 2.5 m: voxels 0."), "{fit}");
+    assert!(drift < 1.0, "fitted: {drift}% over 5-10 m\n{said}");
+    let (said, _) = run(Some("map_voxel_m = 1.0\n"));
+    assert!(
+        said.contains("voxels 1.00 / 0."),
+        "the given map voxel kept: {said}"
+    );
+    let (said, _) = run(Some("fit_to_scene = false\n"));
+    assert!(!said.contains("scene:"), "{said}");
+}

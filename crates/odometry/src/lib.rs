@@ -14,12 +14,14 @@ pub mod deskew;
 pub mod gaussian_map;
 pub mod odometry;
 pub mod params;
+pub mod scene;
 pub mod sequence;
 pub mod velocity;
 pub mod vgicp;
 
 pub use odometry::{FrameResult, Odometry, OdometryError, PreparedScan, TimedScan};
 pub use params::{OdometryParams, ParamsError};
+pub use scene::Scene;
 pub use sequence::{
     run_sequence, OdometryRun, ReadScan, ScanReadError, ScanSource, SequenceError, SequenceFrame,
 };

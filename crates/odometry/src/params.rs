@@ -48,15 +48,16 @@ pub struct OdometryParams {
     pub max_iterations: usize,
     /// Multiplier of the voxel-clustered motion covariance for what it still misses (errors
     /// shared across voxels: a wall's reconstruction in the map, the map's own pose error, the
-    /// deskewing). 6.75, with `covariance_floor_deg` = 0.02, is calibrated on the per-step
+    /// deskewing). 6.0, with `covariance_floor_deg` = 0.02, is calibrated on the per-step
     /// errors of the simulated tunnel against its truth (`bench/odometry_nees.py`, seeds 1-20,
-    /// both VLP-16s, 1 m / 0.6 m voxels: mean NEES 3.81 / 3.78 = 0.63-0.64x of 6, 0.65% /
-    /// 0.48% of the steps beyond the chi-square(6) 99.9% quantile; held-out seeds 21-40: 3.99
-    /// / 3.86, 0.85% / 0.64%). The errors have heavier tails than a Gaussian, so a scale that
-    /// brought the mean to 6 would leave 2-3% of the steps beyond that quantile. Without the
-    /// floor, the scale used before (7.5) left 1.04% / 0.72% (seeds 1-20)
-    /// and 1.05% / 1.00% (21-40) beyond it. On the synthetic hall of tests/synthetic_nees.rs
-    /// (2 cm noise, no motion distortion) the mean is 5.7 (9.9 without the floor).
+    /// both VLP-16s, 1 m / 0.6 m voxels: mean NEES 4.04 / 3.82 = 0.67x / 0.64x of 6, 0.80% /
+    /// 0.38% of the steps beyond the chi-square(6) 99.9% quantile; held-out seeds 21-40: 3.97
+    /// / 3.99, 0.48% / 0.75%). The errors have heavier tails than a Gaussian, so a scale that
+    /// brought the mean to 6 would leave 2-3% of the steps beyond that quantile. (6.75 before
+    /// the weak directions' dead reckoning, which states the held directions' errors, and
+    /// with it the mean fell to 3.47 / 3.39.) Fitted to a narrow scene with finer voxels, it
+    /// rises (see [`crate::scene`]). On the synthetic hall of tests/synthetic_nees.rs (2 cm
+    /// noise, no motion distortion) the mean is 5.7 (9.9 without the floor).
     pub covariance_inflation: f64,
     /// Standard deviation added to every rotation axis of a motion's covariance, after the
     /// inflation [deg]: no rotation of a step is stated as better known than this. On the
@@ -88,6 +89,15 @@ pub struct OdometryParams {
     /// map: 2.5 cm / 0.30 deg), but on the simulated VLP-16s in motion it put the first motion
     /// 0.65-1.2 deg off the truth (the voxel map: 0.1-0.6 deg).
     pub startup_refine: bool,
+    /// Fit the lengths the config does not give (voxels, near-range cut, first threshold)
+    /// and with them the covariance floor and inflation to the scene, from the scans' median
+    /// range: finer in a narrow drift or a small room, the defaults in open scenes (see
+    /// [`crate::scene`]; done by a pipeline that has the scans, not by [`crate::Odometry`]).
+    pub fit_to_scene: bool,
+    /// The keys the config file gave (set by its reader, not itself a key): the fit keeps
+    /// them.
+    #[serde(skip)]
+    pub given: Vec<String>,
     /// How to run, not what to compute (not in the config file): whether a scan's
     /// correspondences are summed on the rayon pool. Off when lidars run side by side, one
     /// thread each or more per core: the splitting then only adds waits (13% of the wall time
@@ -116,11 +126,13 @@ impl Default for OdometryParams {
             deskew: true,
             deskew_passes: 2,
             max_iterations: 30,
-            covariance_inflation: 6.75,
+            covariance_inflation: 6.0,
             covariance_floor_deg: 0.02,
             doubtful_match_deg: 0.6,
             coarse_voxel_m: 3.0,
             startup_refine: false,
+            fit_to_scene: true,
+            given: Vec::new(),
             parallel: true,
             prediction_sigma_m: 0.05,
             prediction_sigma_deg: 1.0,

@@ -58,6 +58,11 @@ pub trait ScanSource: Sync {
     fn name(&self, k: usize) -> String;
     /// Read scan `k`.
     fn read(&self, k: usize) -> Result<ReadScan, ScanReadError>;
+    /// Whether any scan can be read at about the cost of the next (a folder of files: yes; a
+    /// recording read as a stream: no, a scan behind the stream's place restarts it).
+    fn reads_any_scan_cheaply(&self) -> bool {
+        true
+    }
 }
 
 /// One registered scan.

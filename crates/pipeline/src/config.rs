@@ -79,11 +79,16 @@ impl Config {
 
     /// Parse and check a config file's text (`path` for messages).
     pub fn parse(path: &Path, text: &str) -> Result<Self, PipelineError> {
-        let config: Config = toml::from_str(text).map_err(|e| PipelineError::Config {
+        let error = |e: toml::de::Error| PipelineError::Config {
             path: path.to_path_buf(),
             what: "config",
             message: e.to_string(),
-        })?;
+        };
+        let mut config: Config = toml::from_str(text).map_err(error)?;
+        let table: toml::Table = toml::from_str(text).map_err(error)?;
+        if let Some(toml::Value::Table(odometry)) = table.get("odometry") {
+            config.odometry.given = odometry.keys().cloned().collect();
+        }
         config.validate()?;
         Ok(config)
     }
@@ -106,11 +111,13 @@ impl Config {
         if table.keys().any(|k| SECTIONS.contains(&k.as_str())) {
             return Ok(Self::parse(path, &text)?.odometry);
         }
-        let params: OdometryParams = toml::from_str(&text).map_err(|e| PipelineError::Config {
-            path: path.to_path_buf(),
-            what: "odometry config",
-            message: e.to_string(),
-        })?;
+        let mut params: OdometryParams =
+            toml::from_str(&text).map_err(|e| PipelineError::Config {
+                path: path.to_path_buf(),
+                what: "odometry config",
+                message: e.to_string(),
+            })?;
+        params.given = table.keys().cloned().collect();
         params.validate()?;
         Ok(params)
     }
@@ -135,7 +142,11 @@ mod tests {
         let d = Config::default();
         d.validate().unwrap();
         let text = toml::to_string(&d).unwrap();
-        assert_eq!(Config::parse(Path::new("x.toml"), &text).unwrap(), d);
+        let mut back = Config::parse(Path::new("x.toml"), &text).unwrap();
+        // A file that gives every odometry key fixes them all (none is fitted to the scene).
+        assert!(back.odometry.is_given("map_voxel_m") && back.odometry.is_given("fit_to_scene"));
+        back.odometry.given.clear();
+        assert_eq!(back, d);
         let c = Config::parse(
             Path::new("x.toml"),
             "[pairs]\ninterval_s = 3.0\n[handeye.consensus]\nseed = 2\n",
@@ -165,7 +176,17 @@ mod tests {
         assert_eq!(Config::read_odometry(&flat).unwrap().map_voxel_m, 0.5);
         let tree = dir.path().join("tree.toml");
         std::fs::write(&tree, "[odometry]\nmap_voxel_m = 0.4\n").unwrap();
-        assert_eq!(Config::read_odometry(&tree).unwrap().map_voxel_m, 0.4);
+        let given = Config::read_odometry(&tree).unwrap();
+        assert_eq!(given.map_voxel_m, 0.4);
+        assert_eq!(
+            given.given,
+            vec!["map_voxel_m".to_string()],
+            "what the fit keeps"
+        );
+        assert_eq!(
+            Config::read_odometry(&flat).unwrap().given,
+            vec!["map_voxel_m"]
+        );
         std::fs::write(&flat, "scan_voxel_m = -1.0\n").unwrap();
         let e = Config::read_odometry(&flat).unwrap_err();
         assert!(

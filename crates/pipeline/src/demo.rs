@@ -125,13 +125,18 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// a larger floor than the defaults' 0.02 deg (`bench/odometry_nees.py` on the simulated
 /// tunnel, seeds 1-8: 1.8-1.9% of the steps beyond the chi-square(6) 99.9% quantile with
 /// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; on held-out seeds 21-28 2.6-2.8% ->
-/// 1.6%, hand-held 1.1-1.3% -> 0.8%; BENCHMARK.md session 19).
+/// 1.6%, hand-held 1.1-1.3% -> 0.8%; BENCHMARK.md session 19), and a larger inflation than
+/// the defaults' 6.0 (6.75, seeds 1-8: 0.92% / 0.84% beyond that quantile, 6.0: 0.96% /
+/// 1.17%; BENCHMARK.md session 21). Every value is fixed: not fitted to the scene (the
+/// demo's tunnel is an open scene for the fit, which would keep them anyway).
 pub fn underground_odometry() -> OdometryParams {
     OdometryParams {
         map_voxel_m: 0.5,
         scan_voxel_m: 0.3,
         coarse_voxel_m: 2.0,
         covariance_floor_deg: 0.04,
+        covariance_inflation: 6.75,
+        fit_to_scene: false,
         ..Default::default()
     }
 }

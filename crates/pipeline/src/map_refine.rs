@@ -35,7 +35,10 @@ pub(crate) fn refine_lidar(
     reference: &LidarScans,
     other: &LidarScans,
     (ref_from_k, offset_s, held): (&Pose, f64, &[Vec6]),
-    config: &crate::config::Config,
+    (odometry, params): (
+        &lidarcal_odometry::OdometryParams,
+        &lidarcal_refine::RefineParams,
+    ),
     diagnostics: &mut Diagnostics,
 ) -> Option<Refined> {
     let refined = refine(
@@ -48,8 +51,8 @@ pub(crate) fn refine_lidar(
             trajectory: other.trajectory,
         },
         (ref_from_k, offset_s, held),
-        &config.odometry,
-        &config.refine,
+        odometry,
+        params,
         reference.random_access && other.random_access,
     );
     let (a, b) = (reference.name, other.name);

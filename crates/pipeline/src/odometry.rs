@@ -8,7 +8,7 @@ use crate::source::FolderSource;
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::Trajectory;
 use lidarcal_io::covariance::StampedCovariance;
-use lidarcal_odometry::{run_sequence, OdometryParams, OdometryRun, ScanSource};
+use lidarcal_odometry::{run_sequence, scene, OdometryParams, OdometryRun, ScanSource, Scene};
 use std::path::Path;
 
 /// What the odometry produced.
@@ -20,6 +20,10 @@ pub struct OdometryOutput {
     pub covariances: Vec<StampedCovariance>,
     /// Counts of what was skipped or doubted.
     pub diagnostics: Diagnostics,
+    /// The parameters the odometry ran with (fitted to the scene, see [`fit_to_scene`]).
+    pub params: OdometryParams,
+    /// What the scans said of the scene (`None`: not fitted).
+    pub scene: Option<Scene>,
 }
 
 impl OdometryOutput {
@@ -82,14 +86,73 @@ pub fn odometry_of(
     progress: &mut dyn Progress,
 ) -> Result<OdometryOutput, PipelineError> {
     params.validate()?;
+    let (fitted, scene) = fit_to_scene(source, params);
+    fitted.validate()?;
     let stage = format!("odometry of {origin}");
     progress.start(&stage, source.len());
     let start = std::time::Instant::now();
-    let run = run_sequence(source, params, &mut |done, total| {
+    let run = run_sequence(source, &fitted, &mut |done, total| {
         progress.advance(done, total)
     })?;
     progress.finish(&stage, start.elapsed().as_secs_f64());
-    output(source, origin, run)
+    let mut out = output(source, origin, run, fitted)?;
+    out.scene = scene;
+    Ok(out)
+}
+
+/// `params` fitted to the scene of a few scans spread through `source`
+/// ([`lidarcal_odometry::scene`]); as given when `fit_to_scene` is off or no sampled scan
+/// could be read (the odometry then reports the unreadable ones itself). A few reads of
+/// thousands: the cost of reading the sampled scans twice is nothing (a recording is
+/// sampled within its first scans, so that its stream restarts from near its start).
+pub fn fit_to_scene(
+    source: &dyn ScanSource,
+    params: &OdometryParams,
+) -> (OdometryParams, Option<Scene>) {
+    if !params.fit_to_scene {
+        return (params.clone(), None);
+    }
+    let clouds: Vec<_> = scene::sampled_scans(source)
+        .into_iter()
+        .filter_map(|k| source.read(k).ok())
+        .map(|r| r.cloud)
+        .collect();
+    match Scene::of(&clouds) {
+        Some(s) => (params.fitted(&s), Some(s)),
+        None => (params.clone(), None),
+    }
+}
+
+/// A line for the user on what the fit chose.
+pub fn describe_fit(out: &OdometryOutput) -> Option<String> {
+    let s = out.scene?;
+    let p = &out.params;
+    let body = if s.body_fraction >= 0.01 {
+        format!(
+            " ({:.0}% of the returns, fixed in the lidar's frame, taken for the robot itself and left out)",
+            100.0 * s.body_fraction
+        )
+    } else {
+        String::new()
+    };
+    Some(if s.is_open() {
+        format!(
+            "scene: median range {:.2} m over {} scans{body}, an open scene: voxels {} / {} m (the defaults)",
+            s.median_range_m, s.scans, p.map_voxel_m, p.scan_voxel_m
+        )
+    } else {
+        format!(
+            "scene: median range {:.2} m over {} scans{body}, narrower than {} m: voxels {:.2} / {:.2} m, near-range cut {:.2} m, rotation floor {:.3} deg, inflation {:.2} (odometry.fit_to_scene; a config's keys win)",
+            s.median_range_m,
+            s.scans,
+            scene::OPEN_SCENE_RANGE_M,
+            p.map_voxel_m,
+            p.scan_voxel_m,
+            p.min_range_m,
+            p.covariance_floor_deg,
+            p.covariance_inflation
+        )
+    })
 }
 
 /// The trajectory, covariances and warnings of a finished run.
@@ -97,6 +160,7 @@ fn output(
     source: &dyn ScanSource,
     origin: &str,
     run: OdometryRun,
+    params: OdometryParams,
 ) -> Result<OdometryOutput, PipelineError> {
     let mut diagnostics = Diagnostics::default();
     let kept_out = run.kept_out_of_map();
@@ -165,5 +229,7 @@ fn output(
         trajectory: Trajectory { poses },
         covariances,
         diagnostics,
+        params,
+        scene: None,
     })
 }

@@ -185,6 +185,10 @@ impl ScanSource for BagScans {
         self.order.len()
     }
 
+    fn reads_any_scan_cheaply(&self) -> bool {
+        false
+    }
+
     fn stamp_s(&self, k: usize) -> f64 {
         self.stamps_s[k]
     }

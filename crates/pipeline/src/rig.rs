@@ -160,6 +160,13 @@ fn track_of(
 ) -> Result<Track, PipelineError> {
     let named = |e: PipelineError| PipelineError::Input(format!("lidar '{}': {e}", lidar.name));
     let from_odometry = |odo: OdometryOutput, origin: String, diagnostics: &mut Diagnostics| {
+        // Only a narrow scene's fit is said: it ran with other lengths than the defaults.
+        if let (Some(line), Some(false)) = (
+            crate::odometry::describe_fit(&odo),
+            odo.scene.map(|s| s.is_open()),
+        ) {
+            diagnostics.warn(1, format!("lidar '{}': {line}", lidar.name));
+        }
         for w in odo.diagnostics.iter() {
             diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
         }
@@ -171,6 +178,7 @@ fn track_of(
                 odo.covariances,
             )),
             assumed_times: false,
+            odometry: Some(odo.params),
         }
     };
     match &lidar.source {
@@ -204,6 +212,7 @@ fn track_of(
                     trajectory,
                     covariances: None,
                     assumed_times: false,
+                    odometry: None,
                 })
             }
         }
@@ -564,6 +573,24 @@ fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
     res.warnings.extend(notes);
 }
 
+/// The odometry parameters the map refinement reads two lidars' scans with: the reference's
+/// as its odometry ran (fitted to its scene), with the nearer of the two range cuts (a
+/// lidar that sees a narrower scene than the reference keeps its near points).
+fn refine_odometry(
+    reference: &Track,
+    other: &Track,
+    config: &Config,
+) -> lidarcal_odometry::OdometryParams {
+    let mut p = reference
+        .odometry
+        .clone()
+        .unwrap_or_else(|| config.odometry.clone());
+    if let Some(o) = &other.odometry {
+        p.min_range_m = p.min_range_m.min(o.min_range_m);
+    }
+    p
+}
+
 /// The map refinement of every lidar against the reference, fused into the joint estimate
 /// (three or more lidars) or the pair's (see [`crate::map_refine`]).
 fn refine_rig(
@@ -636,11 +663,12 @@ fn refine_rig(
             })
             .unwrap_or_default();
         let current = (state.ref_from[k - 1], state.offsets_s[k - 1]);
+        let odometry = refine_odometry(&tracks[0], &tracks[k], config);
         let Some(r) = refine_lidar(
             &reference,
             &other,
             (&current.0, current.1, &held),
-            config,
+            (&odometry, &config.refine),
             diagnostics,
         ) else {
             continue;

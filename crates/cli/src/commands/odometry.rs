@@ -68,6 +68,9 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
 }
 
 fn finish(args: &OdometryArgs, out: OdometryOutput) -> Result<()> {
+    if let Some(line) = lidarcal_pipeline::odometry::describe_fit(&out) {
+        eprintln!("{line}");
+    }
     super::print_warnings(&out.diagnostics);
     lidarcal_io::write_tum(&args.out, &out.trajectory)?;
     if let Some(c) = &args.cov_out {

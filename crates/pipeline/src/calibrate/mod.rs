@@ -51,6 +51,10 @@ pub struct Track {
     /// The stamps were made up (a KITTI pose file without its times: 10 Hz from t = 0), not
     /// read: such a track pairs only with another of made-up stamps.
     pub assumed_times: bool,
+    /// The odometry's parameters when the track is an odometry of scans (fitted to its
+    /// scene, see [`crate::odometry::fit_to_scene`]): the map refinement reads the same scans
+    /// with its range cut.
+    pub odometry: Option<lidarcal_odometry::OdometryParams>,
 }
 
 impl Track {
@@ -99,6 +103,7 @@ impl TrackFiles {
                     trajectory,
                     covariances,
                     assumed_times: false,
+                    odometry: None,
                 });
             }
         }
@@ -114,6 +119,7 @@ impl TrackFiles {
             trajectory,
             covariances,
             assumed_times: report.synthetic_times,
+            odometry: None,
         })
     }
 }

@@ -84,6 +84,18 @@ pub struct SimConfig {
     /// hall is always as long as the run needs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tunnel_length_m: Option<f64>,
+    /// The tunnel's mean half-width [m]; absent: 3 m (a mine drift). A narrow drift (1-1.5 m)
+    /// is what a config fitted to wide spaces fails in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tunnel_half_width_m: Option<f64>,
+    /// The tunnel's mean height [m]; absent: 4 m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tunnel_height_m: Option<f64>,
+    /// Radius of the ventilation duct high on the right of the vault [m]; absent: 0.3 m; 0:
+    /// none. It hangs at a fixed place in the cross-section, so in a low drift it comes down to
+    /// the lidars' height where the vault dips.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tunnel_duct_radius_m: Option<f64>,
     /// The robot's body (none when absent).
     #[serde(default)]
     pub body: Vec<BodyBox>,
@@ -116,6 +128,9 @@ impl Default for SimConfig {
             world: default_world(),
             speed_mps: 1.0,
             tunnel_length_m: None,
+            tunnel_half_width_m: None,
+            tunnel_height_m: None,
+            tunnel_duct_radius_m: None,
             // A legged robot's trunk, and a payload case beside lidar_b that blocks part of
             // its view (lidar_a sits on a mast above it all).
             body: vec![
@@ -240,6 +255,25 @@ impl SimConfig {
             if self.world == "tunnel" && self.speed_mps * self.duration_s + TUNNEL_SPARE_M > length
             {
                 return Err(PipelineError::Input(format!("the robot would leave the tunnel: speed_mps x duration_s = {:.1} m but tunnel_length_m = {length} (keep {TUNNEL_SPARE_M} m spare; leave tunnel_length_m out to fit the tunnel to the run)", self.speed_mps * self.duration_s)));
+            }
+        }
+        for (key, value, least) in [
+            ("tunnel_half_width_m", self.tunnel_half_width_m, 0.8),
+            ("tunnel_height_m", self.tunnel_height_m, 1.8),
+        ] {
+            if let Some(v) = value {
+                if !(v >= least && v <= 50.0) {
+                    return Err(PipelineError::Input(format!(
+                        "{key} must be between {least} m (room for the robot) and 50 m, got {v}"
+                    )));
+                }
+            }
+        }
+        if let Some(r) = self.tunnel_duct_radius_m {
+            if !(0.0..=1.0).contains(&r) {
+                return Err(PipelineError::Input(format!(
+                    "tunnel_duct_radius_m must be between 0 (none) and 1 m, got {r}"
+                )));
             }
         }
         if self.lidar.is_empty() {

@@ -102,9 +102,15 @@ pub fn run_with(
         };
         &hall
     } else {
+        let defaults = TunnelParams::default();
         let params = TunnelParams {
             length_m: config.tunnel_length(),
-            ..Default::default()
+            half_width_m: config.tunnel_half_width_m.unwrap_or(defaults.half_width_m),
+            height_m: config.tunnel_height_m.unwrap_or(defaults.height_m),
+            duct_radius_m: config
+                .tunnel_duct_radius_m
+                .unwrap_or(defaults.duct_radius_m),
+            ..defaults
         };
         let (w, shape) = World::tunnel(&params, config.seed);
         world = w;

@@ -41,14 +41,19 @@ pub struct TunnelParams {
     pub pipe_radius_m: f64,
 }
 
+/// The default tunnel's mean half-width [m].
+const DEFAULT_HALF_WIDTH_M: f64 = 3.0;
+/// The default tunnel's mean height [m].
+const DEFAULT_HEIGHT_M: f64 = 4.0;
+
 impl Default for TunnelParams {
     fn default() -> Self {
         Self {
             length_m: 200.0,
             station_m: 0.5,
             ring_vertices: 48,
-            half_width_m: 3.0,
-            height_m: 4.0,
+            half_width_m: DEFAULT_HALF_WIDTH_M,
+            height_m: DEFAULT_HEIGHT_M,
             roughness: 0.015,
             boxes: 60,
             bumps: 0.0,
@@ -122,11 +127,16 @@ impl TunnelShape {
     /// The shape of the tunnel of `seed`.
     pub fn new(params: &TunnelParams, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // A drift narrower or lower than the default (6 m x 4 m) varies less, relatively: its
+        // pinches (the wiggles reach 1.8x their amplitude) would otherwise close on the robot
+        // (a 3.2 m x 3 m drift pinched to 1.7 m x 1.9 m put the lidars 0.2 m from the rock).
+        let narrower = (params.half_width_m / DEFAULT_HALF_WIDTH_M).min(1.0);
+        let lower = (params.height_m / DEFAULT_HEIGHT_M).min(1.0);
         let mut shape = Self {
             heading: Wiggle::new(&mut rng, 0.6, 80.0),
             grade: Wiggle::new(&mut rng, 0.08, 50.0),
-            width: Wiggle::new(&mut rng, 0.25, 30.0),
-            height: Wiggle::new(&mut rng, 0.2, 40.0),
+            width: Wiggle::new(&mut rng, 0.25 * narrower, 30.0),
+            height: Wiggle::new(&mut rng, 0.2 * lower, 40.0),
             params: params.clone(),
             centreline: vec![[0.0; 3]],
         };

@@ -1,0 +1,364 @@
+//! Fitting the odometry's lengths to the scene: the voxels, the near-range cut and the first
+//! correspondence threshold from how far the scans see.
+//!
+//! The defaults ([`OdometryParams::default`]) are those of an open scene, measured where
+//! every median range of a scan is beyond 2.5 m: the simulated mine drift (6 m wide, scans'
+//! median ranges 2.7-4.9 m), the small_gicp room (3.8 m), BALM's hand-held scans (5.2-6.4 m)
+//! and the HDL-64E road (9.8-10.1 m). In a narrower place they fail: in a simulated drift
+//! 2.4 m wide (median ranges 0.3-2.7 m), the 2 m near-range cut drops 65-100% of a scan's
+//! points, the 1 m voxels hold both walls, and the segment drift was 1.3-2.0% (lidar_a) and
+//! 2.1-22.9% (lidar_b) on seeds 1-2 (`bench/odometry_nees.py --drift 1.2,2.4`).
+//!
+//! So every length that scales with the space ([`FITTED_LENGTHS`]) is multiplied by the scale
+//! `median range / OPEN_SCENE_RANGE_M`, clamped to [`MIN_SCALE`, 1], and the near-range cut
+//! by its square: the cut is there for the robot itself, which does not shrink with the
+//! scene, but at the scale alone it would keep its 80% of the median range and drop half of a
+//! narrow scene's points (2 m at a 2.5 m median; 1.3 m of a 1.6 m median); squared, it keeps
+//! 64% at a 2 m median, 48% at 1.5 m, 32% at 1 m. The defaults stand
+//! wherever the scans see as far as in the places they were measured, and only a narrower
+//! place gets finer voxels. The scale is never above 1: coarser voxels on a road would be
+//! faster, but the defaults already meet the real data's agreements there, and a coarser map
+//! was not measured. The median range is the median over a few scans spread through the
+//! recording of each scan's median range (one scan next to a wall or a box would mislead;
+//! a recording read as a stream is sampled within its first scans, [`STREAM_SAMPLE_SPAN`]).
+//!
+//! The rotation floor and the inflation of the motion covariances were calibrated per voxel
+//! size (`bench/odometry_nees.py`): 0.02 deg and 6.0 at 1 m, 0.04 deg and 6.75 at 0.5 m. A
+//! fitted map voxel `v` [m] gets the floor `0.02 / v` and the inflation `6.0 + 1.5 (1 - v)`:
+//! measured at the two ends, interpolated between, extrapolated below 0.5 m.
+//!
+//! Whatever the config file gives is kept ([`OdometryParams::given`]), and `fit_to_scene =
+//! false` keeps every default.
+
+use crate::params::OdometryParams;
+use lidarcal_core::{PointCloud, Vec3};
+use std::collections::{HashMap, HashSet};
+
+/// A scan whose median range is at least this is an open scene: the defaults stand [m].
+pub const OPEN_SCENE_RANGE_M: f64 = 2.5;
+
+/// The smallest scale: voxels of a quarter of the defaults (0.25 m / 0.15 m).
+pub const MIN_SCALE: f64 = 0.25;
+
+/// Scans sampled through a recording for the median range.
+pub const SAMPLED_SCANS: usize = 9;
+
+/// Sensor-frame cells for telling the robot's own returns [m].
+const BODY_CELL_M: f64 = 0.1;
+
+/// Fewest sampled scans for telling the robot's own returns.
+pub const BODY_MIN_SCANS: usize = 5;
+
+/// A cell holding a return in at least this share of the sampled scans moves with the lidar.
+const BODY_SHARE: f64 = 0.8;
+
+/// A scan more than this share of whose points are in such cells is of a robot that did not
+/// move (all its points count).
+const MAX_BODY_SHARE: f64 = 0.9;
+
+/// Points nearer than this are not ranges (a driver's zeros for no return) [m].
+const NO_RETURN_M: f64 = 0.05;
+
+/// The map voxel at which `covariance_floor_deg` and `covariance_inflation`'s defaults were
+/// calibrated [m].
+const CALIBRATED_MAP_VOXEL_M: f64 = 1.0;
+
+/// The inflation's rise per metre of map voxel below [`CALIBRATED_MAP_VOXEL_M`] (6.0 at 1 m,
+/// 6.75 at 0.5 m).
+const INFLATION_PER_M: f64 = 1.5;
+
+/// The lengths that scale with the space, by their config keys.
+pub const FITTED_LENGTHS: [&str; 5] = [
+    "map_voxel_m",
+    "scan_voxel_m",
+    "coarse_voxel_m",
+    "min_range_m",
+    "initial_threshold_m",
+];
+
+/// What the scans said of the scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scene {
+    /// Median over the sampled scans of each scan's median range [m].
+    pub median_range_m: f64,
+    /// Scans that gave a range.
+    pub scans: usize,
+    /// The lengths' scale, in [`MIN_SCALE`, 1].
+    pub scale: f64,
+    /// The share of the sampled points left out as the robot itself.
+    pub body_fraction: f64,
+}
+
+impl Scene {
+    /// The scene of `clouds` (a few scans of a recording); `None` when none has a point.
+    /// With [`BODY_MIN_SCANS`] scans or more, the points in cells that hold a return in
+    /// nearly every scan ([`BODY_SHARE`]) are the robot itself and not counted (see
+    /// [`static_cells`]).
+    pub fn of<'a>(clouds: impl IntoIterator<Item = &'a PointCloud>) -> Option<Self> {
+        let clouds: Vec<&PointCloud> = clouds.into_iter().collect();
+        let body = static_cells(&clouds);
+        let (mut kept, mut total) = (0usize, 0usize);
+        let mut medians = Vec::new();
+        for cloud in &clouds {
+            let ranges = |skip_body: bool| -> Vec<f64> {
+                cloud
+                    .points
+                    .iter()
+                    .filter(|p| !(skip_body && body.contains(&cell(p))))
+                    .map(|p| p.norm())
+                    .filter(|r| r.is_finite() && *r > NO_RETURN_M)
+                    .collect()
+            };
+            let all = ranges(false);
+            let mut scene = ranges(true);
+            // A scan that is nearly all "body" is a robot that did not move: all of it counts.
+            if (scene.len() as f64) < (1.0 - MAX_BODY_SHARE) * all.len() as f64 {
+                scene = all.clone();
+            }
+            total += all.len();
+            kept += scene.len();
+            if !scene.is_empty() {
+                medians.push(median(&mut scene));
+            }
+        }
+        if medians.is_empty() {
+            return None;
+        }
+        let median_range_m = median(&mut medians);
+        Some(Self {
+            median_range_m,
+            scans: medians.len(),
+            scale: (median_range_m / OPEN_SCENE_RANGE_M).clamp(MIN_SCALE, 1.0),
+            body_fraction: 1.0 - kept as f64 / total.max(1) as f64,
+        })
+    }
+
+    /// Whether the defaults stand (an open scene).
+    pub fn is_open(&self) -> bool {
+        self.scale >= 1.0
+    }
+}
+
+/// A source that reads only as a stream is sampled within its first this many scans (20 s
+/// at 10 Hz): sampling the whole of an hour's recording would read it twice.
+pub const STREAM_SAMPLE_SPAN: usize = 200;
+
+/// The scans of `source` to sample: [`sampled_indices`] over the whole of it, or over its
+/// first [`STREAM_SAMPLE_SPAN`] when it reads only as a stream.
+pub fn sampled_scans(source: &dyn crate::ScanSource) -> Vec<usize> {
+    let n = source.len();
+    sampled_indices(if source.reads_any_scan_cheaply() {
+        n
+    } else {
+        n.min(STREAM_SAMPLE_SPAN)
+    })
+}
+
+/// The indices of at most [`SAMPLED_SCANS`] scans spread evenly over `n`.
+pub fn sampled_indices(n: usize) -> Vec<usize> {
+    if n <= SAMPLED_SCANS {
+        return (0..n).collect();
+    }
+    let mut out: Vec<usize> = (0..SAMPLED_SCANS)
+        .map(|i| i * (n - 1) / (SAMPLED_SCANS - 1))
+        .collect();
+    out.dedup();
+    out
+}
+
+/// The cell of a sensor-frame point ([`BODY_CELL_M`]).
+fn cell(p: &Vec3) -> [i32; 3] {
+    let k = |v: f64| (v / BODY_CELL_M).floor().clamp(-1e6, 1e6) as i32;
+    [k(p.x), k(p.y), k(p.z)]
+}
+
+/// The sensor-frame cells that hold a return in at least [`BODY_SHARE`] of `clouds` (at least
+/// [`BODY_MIN_SCANS`] of them, spread through a recording): what moves with the lidar, the
+/// robot's own body (the demo's lidar_b: 39% of its returns from a case 7 cm beside it), whose
+/// near ranges would otherwise pass for a narrow scene. A floor or a wall that keeps its place
+/// relative to the lidar counts too; leaving those out only makes the scene look wider.
+fn static_cells(clouds: &[&PointCloud]) -> HashSet<[i32; 3]> {
+    if clouds.len() < BODY_MIN_SCANS {
+        return HashSet::new();
+    }
+    let mut counts: HashMap<[i32; 3], usize> = HashMap::new();
+    for cloud in clouds {
+        let cells: HashSet<[i32; 3]> = cloud
+            .points
+            .iter()
+            .filter(|p| p.iter().all(|v| v.is_finite()) && p.norm() > NO_RETURN_M)
+            .map(cell)
+            .collect();
+        for c in cells {
+            *counts.entry(c).or_default() += 1;
+        }
+    }
+    let least = (BODY_SHARE * clouds.len() as f64).ceil() as usize;
+    counts
+        .into_iter()
+        .filter(|(_, n)| *n >= least)
+        .map(|(c, _)| c)
+        .collect()
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    *m
+}
+
+impl OdometryParams {
+    /// These parameters fitted to `scene` (see the module's note): the lengths the config did
+    /// not give scaled, and the rotation floor and inflation that the map voxel calls for,
+    /// unless given. Unchanged when `fit_to_scene` is off.
+    pub fn fitted(&self, scene: &Scene) -> OdometryParams {
+        let mut p = self.clone();
+        if !self.fit_to_scene {
+            return p;
+        }
+        let s = scene.scale;
+        for (key, value, factor) in [
+            ("map_voxel_m", &mut p.map_voxel_m, s),
+            ("scan_voxel_m", &mut p.scan_voxel_m, s),
+            ("coarse_voxel_m", &mut p.coarse_voxel_m, s),
+            ("min_range_m", &mut p.min_range_m, s * s),
+            ("initial_threshold_m", &mut p.initial_threshold_m, s),
+        ] {
+            if !self.is_given(key) {
+                *value *= factor;
+            }
+        }
+        let finer = (CALIBRATED_MAP_VOXEL_M / p.map_voxel_m).max(1.0);
+        if !self.is_given("covariance_floor_deg") {
+            p.covariance_floor_deg = self.covariance_floor_deg * finer;
+        }
+        if !self.is_given("covariance_inflation") {
+            p.covariance_inflation = self.covariance_inflation
+                + INFLATION_PER_M * (CALIBRATED_MAP_VOXEL_M - p.map_voxel_m).max(0.0);
+        }
+        p
+    }
+
+    /// Whether the config file gave `key` (see [`OdometryParams::given`]).
+    pub fn is_given(&self, key: &str) -> bool {
+        self.given.iter().any(|k| k == key)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ring(radius: f64, n: usize) -> PointCloud {
+        let points = (0..n)
+            .map(|i| {
+                let a = i as f64 / n as f64 * std::f64::consts::TAU;
+                Vec3::new(radius * a.cos(), radius * a.sin(), 0.0)
+            })
+            .collect();
+        PointCloud {
+            points,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn an_open_scene_keeps_every_default() {
+        let scans = [ring(3.0, 100), ring(8.0, 100), ring(2.6, 100)];
+        let scene = Scene::of(&scans).unwrap();
+        assert_eq!(scene.median_range_m, 3.0);
+        assert!(scene.is_open());
+        let d = OdometryParams::default();
+        assert_eq!(d.fitted(&scene), d);
+    }
+
+    #[test]
+    fn a_narrow_scene_scales_the_lengths_and_the_floor_follows_the_voxel() {
+        let mut scans = vec![ring(1.25, 100); 4];
+        scans.push(ring(30.0, 100)); // one scan down a cross-cut does not decide
+        let mut nans = ring(1.25, 10);
+        nans.points.push(Vec3::new(f64::NAN, 0.0, 0.0));
+        nans.points.push(Vec3::zeros());
+        scans.push(nans);
+        let scene = Scene::of(&scans).unwrap();
+        assert!((scene.scale - 0.5).abs() < 1e-12, "{scene:?}");
+        let d = OdometryParams::default();
+        let p = d.fitted(&scene);
+        assert!((p.map_voxel_m - 0.5).abs() < 1e-12);
+        assert!((p.scan_voxel_m - 0.3).abs() < 1e-12);
+        assert!((p.min_range_m - 0.5).abs() < 1e-12, "the cut at the square");
+        assert!((p.coarse_voxel_m - 1.5).abs() < 1e-12);
+        assert!((p.covariance_floor_deg - 0.04).abs() < 1e-12);
+        assert!((p.covariance_inflation - (d.covariance_inflation + 0.75)).abs() < 1e-12);
+        assert_eq!(p.max_range_m, d.max_range_m, "not a length of the space");
+        // A pipe: no finer than a quarter.
+        let pipe = Scene::of(&[ring(0.2, 50)]).unwrap();
+        assert_eq!(pipe.scale, MIN_SCALE);
+        assert!(Scene::of(&[PointCloud::default()]).is_none());
+    }
+
+    #[test]
+    fn what_the_config_gave_is_kept() {
+        let scene = Scene::of(&[ring(1.0, 100)]).unwrap();
+        let given = OdometryParams {
+            map_voxel_m: 0.5,
+            covariance_inflation: 7.0,
+            given: vec!["map_voxel_m".into(), "covariance_inflation".into()],
+            ..Default::default()
+        };
+        let p = given.fitted(&scene);
+        assert_eq!(p.map_voxel_m, 0.5);
+        assert_eq!(p.covariance_inflation, 7.0);
+        assert!((p.scan_voxel_m - 0.6 * 0.4).abs() < 1e-12);
+        assert!(
+            (p.covariance_floor_deg - 0.04).abs() < 1e-12,
+            "the given voxel's floor"
+        );
+        let off = OdometryParams {
+            fit_to_scene: false,
+            ..Default::default()
+        };
+        assert_eq!(off.fitted(&scene), off);
+    }
+
+    /// The demo's lidar_b, worse: a case beside the lidar holds 60% of the returns in every
+    /// scan; left out, the scene is the open tunnel it is.
+    #[test]
+    fn the_robots_own_returns_are_not_the_scene() {
+        let scans: Vec<PointCloud> = (0..9)
+            .map(|k| {
+                let mut c = ring(3.0, 600);
+                for p in &mut c.points {
+                    p.x += 0.37 * k as f64; // the robot moved: the walls' cells change
+                }
+                for i in 0..900 {
+                    let a = i as f64 * 0.0033;
+                    c.points.push(Vec3::new(0.1 + 0.001 * a, 0.12, 0.01 * a));
+                }
+                c
+            })
+            .collect();
+        let scene = Scene::of(&scans).unwrap();
+        assert!(scene.is_open(), "{scene:?}");
+        assert!((scene.body_fraction - 0.6).abs() < 0.02, "{scene:?}");
+        // Taken whole, the case would have made it narrow.
+        let few = Scene::of(&scans[..BODY_MIN_SCANS - 1]).unwrap();
+        assert!(!few.is_open() && few.body_fraction == 0.0, "{few:?}");
+        // A robot that never moved: everything is static, and all of it counts.
+        let still = vec![ring(1.0, 100); 9];
+        let s = Scene::of(&still).unwrap();
+        assert!(
+            (s.median_range_m - 1.0).abs() < 1e-9 && s.body_fraction == 0.0,
+            "{s:?}"
+        );
+    }
+
+    #[test]
+    fn samples_spread_over_the_recording() {
+        assert_eq!(sampled_indices(3), vec![0, 1, 2]);
+        let s = sampled_indices(1000);
+        assert_eq!(s.len(), SAMPLED_SCANS);
+        assert_eq!((s[0], *s.last().unwrap()), (0, 999));
+        assert!(sampled_indices(0).is_empty());
+    }
+}
