@@ -57,7 +57,7 @@ pub struct OdometryParams {
     /// the weak directions' dead reckoning, which states the held directions' errors, and
     /// with it the mean fell to 3.47 / 3.39.) Fitted to a narrow scene with finer voxels, it
     /// rises (see [`crate::scene`]). On the synthetic hall of tests/synthetic_nees.rs (2 cm
-    /// noise, no motion distortion) the mean is 5.7 (9.9 without the floor).
+    /// noise, no motion distortion) the mean is 6.4 (5.7 at 6.75; 9.9 without the floor).
     pub covariance_inflation: f64,
     /// Standard deviation added to every rotation axis of a motion's covariance, after the
     /// inflation [deg]: no rotation of a step is stated as better known than this. On the

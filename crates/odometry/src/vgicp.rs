@@ -396,4 +396,89 @@ mod tests {
             }
         }
     }
+
+    /// #13 item 2: one robust kernel for the optimiser and the covariance, so that outlier
+    /// correspondences cannot shrink the stated covariance. A scan of the box with a third
+    /// more points scattered through the room (dust, a person, multipath), each within reach
+    /// of some voxel, with flat covariances as a few such points' neighbourhood would have
+    /// (about a third of them find a voxel): the statement stays at least what the clean
+    /// scan's is. Measured: it grows by 17% (translation) and 22% (rotation), the residuals'
+    /// scatter entering the sandwich, while the kernel keeps them out of the information (the
+    /// inverse Hessian 0.999 of the clean scan's) and the estimate (0.44 mm against 0.44 mm).
+    #[test]
+    fn outliers_do_not_shrink_the_stated_covariance() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut map = GaussianMap::new(1.0, 1000);
+        let reference = box_points(&mut rng, 20_000);
+        let (pts, covs): (Vec<Vec3>, Vec<Mat3>) =
+            reference.iter().map(|(p, n)| (*p, plane_cov(n))).unzip();
+        map.insert(&pts, &covs, &Pose::identity());
+        let params = VgicpParams {
+            max_correspondence_m: 1.0,
+            kernel_scale_m2: 1.0,
+            max_iterations: 10,
+            step_tol: 1e-10,
+            parallel: true,
+        };
+        let noise = Normal::new(0.0, 0.01).unwrap();
+        let (mut clean, mut dirty) = (Mat6::zeros(), Mat6::zeros());
+        let (mut clean_err, mut dirty_err) = (0.0, 0.0);
+        // The inverse Hessian alone (no sandwich), for contrast: the outliers' flat
+        // covariances pose as information.
+        let mut hessian = [Mat6::zeros(), Mat6::zeros()];
+        for _ in 0..10 {
+            let scan = box_points(&mut rng, 1500);
+            let (mut points, mut covs): (Vec<Vec3>, Vec<Mat3>) = scan
+                .iter()
+                .map(|(p, n)| (p + n * noise.sample(&mut rng), plane_cov(n)))
+                .unzip();
+            for (i, (c, err, add)) in [
+                (&mut clean, &mut clean_err, 0),
+                (&mut dirty, &mut dirty_err, 3000),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                for _ in 0..add {
+                    let p = Vec3::new(
+                        rng.gen_range(-4.0..4.0),
+                        rng.gen_range(-4.0..4.0),
+                        rng.gen_range(-2.0..2.4),
+                    );
+                    // Flat, as a neighbourhood of a few such points looks: the worst case.
+                    let n = Vec3::new(
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(-1.0..1.0),
+                    )
+                    .normalize();
+                    points.push(p);
+                    covs.push(plane_cov(&n));
+                }
+                let m = register_to_map(&map, &points, &covs, &Pose::identity(), &params);
+                *err += se3::log(&m.world_from_sensor).norm();
+                hessian[i] += m.information.try_inverse().expect("full rank");
+                *c += clustered_covariance(&map, &points, &covs, &m.world_from_sensor, &params)
+                    .expect("well-posed");
+            }
+        }
+        for (name, r) in [("translation", 0), ("rotation", 3)] {
+            let (a, b) = (
+                clean.fixed_view::<3, 3>(r, r).trace(),
+                dirty.fixed_view::<3, 3>(r, r).trace(),
+            );
+            let h = hessian[1].fixed_view::<3, 3>(r, r).trace()
+                / hessian[0].fixed_view::<3, 3>(r, r).trace();
+            eprintln!(
+                "{name}: stated with outliers / without {:.3} (the inverse Hessian's: {h:.3})",
+                b / a
+            );
+            assert!(b >= 0.9 * a, "{name}: {b:e} against {a:e}");
+        }
+        eprintln!(
+            "error with outliers {:.2e}, without {:.2e}",
+            dirty_err / 10.0,
+            clean_err / 10.0
+        );
+    }
 }
