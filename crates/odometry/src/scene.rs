@@ -32,7 +32,7 @@
 
 use crate::params::OdometryParams;
 use lidarcal_core::{PointCloud, Vec3};
-use std::collections::{HashMap, HashSet};
+use rustc_hash::{FxHashMap, FxHashSet};
 
 /// A scan whose median range is at least this is an open scene: the defaults stand [m].
 pub const OPEN_SCENE_RANGE_M: f64 = 2.5;
@@ -55,6 +55,10 @@ const BODY_SHARE: f64 = 0.8;
 /// A scan more than this share of whose points are in such cells is of a robot that did not
 /// move (all its points count).
 const MAX_BODY_SHARE: f64 = 0.9;
+
+/// Points of a scan the scene is judged on, every k-th (a median and the cells' occupancy need
+/// no more; all of an HDL-64E's 120,000 took twice the odometry of its 10 scans).
+const POINTS_PER_SCAN: usize = 4096;
 
 /// Points nearer than this are not ranges (a driver's zeros for no return) [m].
 const NO_RETURN_M: f64 = 0.05;
@@ -95,14 +99,13 @@ impl Scene {
     /// nearly every scan ([`BODY_SHARE`]) are the robot itself and not counted (see
     /// [`static_cells`]).
     pub fn of<'a>(clouds: impl IntoIterator<Item = &'a PointCloud>) -> Option<Self> {
-        let clouds: Vec<&PointCloud> = clouds.into_iter().collect();
-        let body = static_cells(&clouds);
+        let thinned: Vec<Vec<Vec3>> = clouds.into_iter().map(thin).collect();
+        let body = static_cells(&thinned);
         let (mut kept, mut total) = (0usize, 0usize);
         let mut medians = Vec::new();
-        for cloud in &clouds {
+        for points in &thinned {
             let ranges = |skip_body: bool| -> Vec<f64> {
-                cloud
-                    .points
+                points
                     .iter()
                     .filter(|p| !(skip_body && body.contains(&cell(p))))
                     .map(|p| p.norm())
@@ -166,6 +169,12 @@ pub fn sampled_indices(n: usize) -> Vec<usize> {
     out
 }
 
+/// Every k-th point of `cloud`, at most [`POINTS_PER_SCAN`] of them.
+fn thin(cloud: &PointCloud) -> Vec<Vec3> {
+    let stride = cloud.points.len().div_ceil(POINTS_PER_SCAN).max(1);
+    cloud.points.iter().step_by(stride).copied().collect()
+}
+
 /// The cell of a sensor-frame point ([`BODY_CELL_M`]).
 fn cell(p: &Vec3) -> [i32; 3] {
     let k = |v: f64| (v / BODY_CELL_M).floor().clamp(-1e6, 1e6) as i32;
@@ -177,14 +186,13 @@ fn cell(p: &Vec3) -> [i32; 3] {
 /// robot's own body (the demo's lidar_b: 39% of its returns from a case 7 cm beside it), whose
 /// near ranges would otherwise pass for a narrow scene. A floor or a wall that keeps its place
 /// relative to the lidar counts too; leaving those out only makes the scene look wider.
-fn static_cells(clouds: &[&PointCloud]) -> HashSet<[i32; 3]> {
+fn static_cells(clouds: &[Vec<Vec3>]) -> FxHashSet<[i32; 3]> {
     if clouds.len() < BODY_MIN_SCANS {
-        return HashSet::new();
+        return FxHashSet::default();
     }
-    let mut counts: HashMap<[i32; 3], usize> = HashMap::new();
-    for cloud in clouds {
-        let cells: HashSet<[i32; 3]> = cloud
-            .points
+    let mut counts: FxHashMap<[i32; 3], usize> = FxHashMap::default();
+    for points in clouds {
+        let cells: FxHashSet<[i32; 3]> = points
             .iter()
             .filter(|p| p.iter().all(|v| v.is_finite()) && p.norm() > NO_RETURN_M)
             .map(cell)
