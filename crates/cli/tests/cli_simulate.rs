@@ -124,6 +124,27 @@ fn bad_configs_name_the_field() {
             ),
             "lies inside a body box",
         ),
+        (
+            format!(
+                "tunnel_half_width_m = 0.3\n{base}{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "tunnel_half_width_m must be between 0.8 m",
+        ),
+        (
+            format!(
+                "tunnel_height_m = nan\n{base}{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "tunnel_height_m must be between 1.8 m",
+        ),
+        (
+            format!(
+                "tunnel_duct_radius_m = -0.1\n{base}{}",
+                lidar("vlp16", "10.0", "[0.0, 0.0, 0.0, 1.0]")
+            ),
+            "tunnel_duct_radius_m must be between 0",
+        ),
     ] {
         std::fs::write(&cfg, body).unwrap();
         let o = lidarcal(&[
