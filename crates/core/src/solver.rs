@@ -1,7 +1,10 @@
 //! The one damped least-squares solver of the workspace: Gauss-Newton with a fixed small
 //! damping, or Levenberg-Marquardt (an adaptive damping that acts as a trust region, a step
 //! kept only when it lowers the cost). Registration, the odometry's scan-to-map match and
-//! hand-eye each give their own residual through [`Problem`]; this loop is written once.
+//! hand-eye each give their own residual through [`Problem`]; this loop is written once. A
+//! problem whose model is re-formed at each linearisation (an ICP: correspondences and robust
+//! weights) gives that model's cost ([`Problem::model_cost`]), and Levenberg-Marquardt judges
+//! each step against the model it came from.
 //!
 //! A run ends [`Termination::Converged`] (the step, or the cost's decrease, fell below the
 //! problem's tolerance), [`Termination::NoDecrease`] (Levenberg-Marquardt: no damped step,
@@ -29,6 +32,14 @@ pub trait Problem {
         -> Result<Option<NormalEquations>, Self::Error>;
     /// The (robust) cost at `x`; only Levenberg-Marquardt calls it.
     fn cost(&mut self, x: &Self::State) -> f64;
+    /// For a problem whose model changes between linearisations (an ICP's correspondences
+    /// and robust weights, re-formed at each): the cost of the model the last
+    /// [`Problem::normal_equations`] formed, at its own point. Levenberg-Marquardt then judges
+    /// each step against the model it was computed from ([`Problem::cost`] evaluating that
+    /// model, not re-forming it). `None` (the default): one fixed cost.
+    fn model_cost(&self) -> Option<f64> {
+        None
+    }
     /// `x` moved by `step` (a right perturbation, say).
     fn retract(&self, x: &Self::State, step: &DVector<f64>) -> Self::State;
     /// True when `step` is too small to matter: the solver has converged.
@@ -54,6 +65,10 @@ pub enum Damping {
         max_tries: usize,
         /// Converged when a step lowers the cost by less than this fraction of it.
         relative_decrease: f64,
+        /// A step below the tolerance ([`Problem::is_small`]) is still taken when it does not
+        /// raise the cost, as Gauss-Newton takes it; the normal equations of its start then
+        /// stand for the estimate's ([`Outcome::normal_equations`]), to within that step.
+        take_small_step: bool,
     },
 }
 
@@ -116,6 +131,9 @@ pub struct Outcome<S> {
     /// Cost at the estimate (Levenberg-Marquardt; `NaN` for Gauss-Newton, which does not
     /// evaluate it).
     pub cost: f64,
+    /// Steps Levenberg-Marquardt tried and rejected (the cost rose), each followed by a more
+    /// damped one; zero for Gauss-Newton, which takes every step.
+    pub rejected: usize,
 }
 
 /// The smallest `lambda` of Levenberg-Marquardt (below it the damping is rounding).
@@ -152,13 +170,17 @@ pub fn solve<P: Problem>(
             initial_lambda,
             max_tries,
             relative_decrease,
+            take_small_step,
         } => levenberg_marquardt(
             problem,
             start,
             params,
-            initial_lambda,
-            max_tries,
-            relative_decrease,
+            Lm {
+                initial_lambda,
+                max_tries,
+                relative_decrease,
+                take_small_step,
+            },
         ),
     }
 }
@@ -202,23 +224,38 @@ fn gauss_newton<P: Problem>(
         last_step,
         normal_equations: None,
         cost: f64::NAN,
+        rejected: 0,
     })
+}
+
+/// The settings of [`Damping::LevenbergMarquardt`].
+struct Lm {
+    initial_lambda: f64,
+    max_tries: usize,
+    relative_decrease: f64,
+    take_small_step: bool,
 }
 
 fn levenberg_marquardt<P: Problem>(
     problem: &mut P,
     start: P::State,
     params: &SolverParams,
-    initial_lambda: f64,
-    max_tries: usize,
-    relative_decrease: f64,
+    lm: Lm,
 ) -> Result<Outcome<P::State>, P::Error> {
+    let Lm {
+        initial_lambda,
+        max_tries,
+        relative_decrease,
+        take_small_step,
+    } = lm;
     let mut x = start;
-    let mut current = problem.cost(&x);
+    // Evaluated at the first linearisation: a problem with a model cost has no model before.
+    let mut current = f64::NAN;
     let mut lambda = initial_lambda;
     let mut iterations = 0;
     let mut last_step = DVector::zeros(0);
     let mut at_x = None;
+    let mut rejected = 0;
     let mut termination = Termination::IterationLimit;
     'outer: while iterations < params.max_iterations {
         iterations += 1;
@@ -226,6 +263,11 @@ fn levenberg_marquardt<P: Problem>(
             termination = Termination::Stopped;
             break;
         };
+        if let Some(c) = problem.model_cost() {
+            current = c;
+        } else if current.is_nan() {
+            current = problem.cost(&x);
+        }
         let rhs = -&g;
         let mut improved = false;
         for _ in 0..max_tries {
@@ -238,6 +280,15 @@ fn levenberg_marquardt<P: Problem>(
                 continue;
             };
             if problem.is_small(&step) {
+                if take_small_step {
+                    let candidate = problem.retract(&x, &step);
+                    let c = problem.cost(&candidate);
+                    if c <= current {
+                        x = candidate;
+                        current = c;
+                        last_step = step;
+                    }
+                }
                 at_x = Some((h, g));
                 termination = Termination::Converged;
                 break 'outer;
@@ -257,6 +308,7 @@ fn levenberg_marquardt<P: Problem>(
                 }
                 break;
             }
+            rejected += 1;
             lambda *= 10.0;
         }
         if !improved {
@@ -265,6 +317,9 @@ fn levenberg_marquardt<P: Problem>(
             break;
         }
     }
+    if current.is_nan() {
+        current = problem.cost(&x);
+    }
     Ok(Outcome {
         state: x,
         iterations,
@@ -272,6 +327,7 @@ fn levenberg_marquardt<P: Problem>(
         last_step,
         normal_equations: at_x,
         cost: current,
+        rejected,
     })
 }
 
@@ -310,6 +366,7 @@ mod tests {
                 initial_lambda: 1e-3,
                 max_tries: 12,
                 relative_decrease: 1e-15,
+                take_small_step: false,
             },
             linear: LinearSolve::Cholesky,
         }
@@ -332,6 +389,98 @@ mod tests {
         assert!(
             out.cost < Rosenbrock.cost(&start),
             "the best estimate, not the start"
+        );
+    }
+
+    /// A location fit with robust weights re-formed at every linearisation (IRLS): each step
+    /// is judged by the weighted model it came from ([`Problem::model_cost`]), so
+    /// Levenberg-Marquardt reaches the reweighting's fixed point, not the first model's
+    /// minimum, and never takes a step its own model calls worse.
+    #[test]
+    fn levenberg_marquardt_judges_each_step_by_its_own_model() {
+        struct Location {
+            data: Vec<f64>,
+            weights: Vec<f64>,
+            model: f64,
+            worse_steps: usize,
+        }
+        impl Location {
+            fn frozen(&self, x: f64) -> f64 {
+                self.data
+                    .iter()
+                    .zip(&self.weights)
+                    .map(|(d, w)| w * (x - d).powi(2))
+                    .sum()
+            }
+        }
+        impl Problem for Location {
+            type State = f64;
+            type Error = ();
+            fn normal_equations(&mut self, x: &f64) -> Result<Option<NormalEquations>, ()> {
+                // The step that led here, judged by the model it came from.
+                if !self.weights.is_empty() && self.frozen(*x) > self.model {
+                    self.worse_steps += 1;
+                }
+                // Geman-McClure weights on the squared residual, scale 1.
+                self.weights = self
+                    .data
+                    .iter()
+                    .map(|d| 1.0 / (1.0 + (x - d).powi(2)).powi(2))
+                    .collect();
+                self.model = self.frozen(*x);
+                let h: f64 = self.weights.iter().sum();
+                let g: f64 = self
+                    .data
+                    .iter()
+                    .zip(&self.weights)
+                    .map(|(d, w)| w * (x - d))
+                    .sum();
+                Ok(Some((
+                    DMatrix::from_element(1, 1, h),
+                    DVector::from_element(1, g),
+                )))
+            }
+            fn cost(&mut self, x: &f64) -> f64 {
+                self.frozen(*x)
+            }
+            fn model_cost(&self) -> Option<f64> {
+                Some(self.model)
+            }
+            fn retract(&self, x: &f64, s: &DVector<f64>) -> f64 {
+                x + s[0]
+            }
+            fn is_small(&self, s: &DVector<f64>) -> bool {
+                s.norm() < 1e-12
+            }
+        }
+        let mut p = Location {
+            data: vec![-0.1, 0.0, 0.1, 0.2, 6.0],
+            weights: Vec::new(),
+            model: 0.0,
+            worse_steps: 0,
+        };
+        let out = solve(&mut p, 3.0, &lm(100)).unwrap();
+        assert!(out.termination.at_minimum(), "{:?}", out.termination);
+        // The fixed point: the weighted mean under its own weights.
+        let w: Vec<f64> = p
+            .data
+            .iter()
+            .map(|d| 1.0 / (1.0 + (out.state - d).powi(2)).powi(2))
+            .collect();
+        let mean = p.data.iter().zip(&w).map(|(d, w)| d * w).sum::<f64>() / w.iter().sum::<f64>();
+        assert!(
+            (out.state - mean).abs() < 1e-9,
+            "{} against {mean}",
+            out.state
+        );
+        assert!(
+            out.state.abs() < 0.1,
+            "the outlier at 6 is down-weighted: {}",
+            out.state
+        );
+        assert_eq!(
+            p.worse_steps, 0,
+            "a step its own model calls worse was taken"
         );
     }
 

@@ -191,6 +191,7 @@ pub fn refine(
             initial_lambda: params.initial_lambda,
             max_tries: LM_TRIES,
             relative_decrease: LM_RELATIVE_DECREASE,
+            take_small_step: false,
         },
         linear: LinearSolve::Truncated(params.truncation),
     };

@@ -3,12 +3,21 @@
 //! a target, the voxel the nearest (in its own metric) of the eight around the point's nearest
 //! voxel corner ([`GaussianMap::nearest_keyed`]); Geman-McClure weights on the Euclidean
 //! distance with KISS-ICP's scale (sigma / 3) and correspondences beyond 3 sigma dropped;
-//! Gauss-Newton on the right perturbation ([`lidarcal_core::solver`]).
+//! Levenberg-Marquardt on the right perturbation ([`lidarcal_core::solver`]).
+//!
+//! Each linearisation forms a weighted least-squares model: the correspondences it found and
+//! their weights `k W` (kernel weight, GICP weight matrix). Its step is taken only if that
+//! model's cost falls ([`lidarcal_registration::target::model_cost`]); otherwise the damping
+//! grows and the step shrinks, so a step cannot leave the region where the model holds (a
+//! poor start, a scan that half matches). The next linearisation re-forms the model at the
+//! new pose (iteratively reweighted least squares). The covariance
+//! ([`clustered_covariance_kept`]) is formed from the same model at the estimate: the same
+//! correspondences, the same kernel weights. The kernel acts on the Euclidean distance
+//! (KISS-ICP's), and the GICP quadratic does not derive from it, so the reweighting is not
+//! the descent of one robust cost; each step is the descent of its model's.
 
 use crate::gaussian_map::GaussianMap;
-use lidarcal_core::solver::{
-    solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
-};
+use lidarcal_core::solver::{solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams};
 use lidarcal_core::{se3, Kernel, Mat3, Mat6, Pose, Vec3, Vec6};
 use lidarcal_registration::reduction::Normal;
 use lidarcal_registration::register::GAUSS_NEWTON_DAMPING;
@@ -53,12 +62,14 @@ pub struct MapMatch {
     pub iterations: usize,
     /// Converged.
     pub converged: bool,
-    /// The last Gauss-Newton step (right perturbation): its size is how far the estimate
+    /// The last step taken (right perturbation): its size is how far the estimate
     /// still moves when the iteration limit stops a match that has not converged.
     pub last_step: Vec6,
     /// Each point's voxel at the registration's last search (`None`: unmatched), for
     /// [`clustered_covariance_kept`].
     pub voxels: Vec<Option<Kept<[i32; 3]>>>,
+    /// Steps whose model's cost rose, rejected and retried more damped.
+    pub rejected_steps: usize,
 }
 
 impl VgicpParams {
@@ -153,6 +164,18 @@ impl ScanToMap<'_> {
     }
 }
 
+/// The isotropic damping, relative to the largest diagonal entry of the normal equations:
+/// the registration crate's Gauss-Newton damping.
+const ISOTROPIC_DAMPING: f64 = GAUSS_NEWTON_DAMPING;
+
+/// Levenberg-Marquardt's first `lambda`: small, so that a well-posed match takes full
+/// Gauss-Newton steps (and its result stays what it was under Gauss-Newton); each rejected step
+/// multiplies it by ten, each accepted one divides it.
+const INITIAL_LAMBDA: f64 = 1e-6;
+/// Damped steps tried per linearisation before the match stops where it is (`lambda` up to
+/// 1e2: a step of a few hundredths of the Gauss-Newton one).
+const MAX_TRIES: usize = 8;
+
 /// Fewest correspondences a step rests on (six unknowns).
 const MIN_STEP_CORRESPONDENCES: usize = 6;
 
@@ -176,15 +199,28 @@ impl Problem for ScanToMap<'_> {
         );
         self.last = Some(n);
         Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
-            (
-                DMatrix::from_column_slice(6, 6, n.h.as_slice()),
-                DVector::from_column_slice(n.g.as_slice()),
-            )
+            // Marquardt's damping scales with the diagonal, so it does not reach a direction
+            // the surfaces leave free (a corridor's axis) that no axis is aligned with; a small
+            // isotropic term keeps the system definite there.
+            let mut h = DMatrix::from_column_slice(6, 6, n.h.as_slice());
+            let floor = ISOTROPIC_DAMPING * n.h.diagonal().max().max(1e-12);
+            for d in 0..6 {
+                h[(d, d)] += floor;
+            }
+            (h, DVector::from_column_slice(n.g.as_slice()))
         }))
     }
 
+    /// The last linearisation's model at `t` (its correspondences, its weights).
     fn cost(&mut self, t: &Pose) -> f64 {
-        linearize(self.map, self.points, self.covs, t, self.params).chi2
+        if self.last.is_none() {
+            return linearize(self.map, self.points, self.covs, t, self.params).robust;
+        }
+        lidarcal_registration::target::model_cost(self.points, t, &self.kept, self.params.parallel)
+    }
+
+    fn model_cost(&self) -> Option<f64> {
+        self.last.map(|n| n.robust)
     }
 
     fn retract(&self, t: &Pose, step: &DVector<f64>) -> Pose {
@@ -208,8 +244,14 @@ pub fn register_to_map(
 ) -> MapMatch {
     let solver = SolverParams {
         max_iterations: p.max_iterations,
-        damping: Damping::GaussNewton {
-            relative: GAUSS_NEWTON_DAMPING,
+        // Convergence by the step's size (`step_tol`), not by the cost's decrease; the last,
+        // small step taken as Gauss-Newton took it (where no step is rejected, the match is
+        // Gauss-Newton's to the last bit but for the damping's 1e-6 of the diagonal).
+        damping: Damping::LevenbergMarquardt {
+            initial_lambda: INITIAL_LAMBDA,
+            max_tries: MAX_TRIES,
+            relative_decrease: 0.0,
+            take_small_step: true,
         },
         linear: LinearSolve::Cholesky,
     };
@@ -230,11 +272,11 @@ pub fn register_to_map(
     } else {
         Vec6::zeros()
     };
-    // Converged: the last step was below `step_tol` (0.3 mm / 0.017 deg), so the normal
-    // equations formed before it stand for the estimate's (one linearisation of the seven or
-    // so of a registration saved); otherwise they are formed at the estimate.
-    let n = match (out.termination, problem.last.take()) {
-        (Termination::Converged, Some(n)) => n,
+    // At a minimum (the next step below `step_tol`, 0.3 mm / 0.017 deg, or no damped step
+    // lowering the model's cost) the estimate is the last linearisation's point, so its
+    // normal equations are the estimate's; otherwise they are formed at the estimate.
+    let n = match (out.termination.at_minimum(), problem.last.take()) {
+        (true, Some(n)) => n,
         _ => linearize(map, points, covs, &t, p),
     };
     MapMatch {
@@ -243,9 +285,10 @@ pub fn register_to_map(
         chi2: n.chi2,
         count: n.count,
         iterations: out.iterations,
-        converged: out.termination == Termination::Converged,
+        converged: out.termination.at_minimum(),
         last_step,
         voxels: problem.kept,
+        rejected_steps: out.rejected,
     }
 }
 

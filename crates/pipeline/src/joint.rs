@@ -240,6 +240,7 @@ pub fn joint_estimate(n: usize, measurements: &[Measurement]) -> Result<JointEst
             initial_lambda: 1e-6,
             max_tries: 12,
             relative_decrease: 1e-14,
+            take_small_step: false,
         },
         linear: LinearSolve::Cholesky,
     };

@@ -13,6 +13,10 @@ pub struct Normal {
     pub g: Vec6,
     /// `sum e^T W e` (unweighted by the kernel).
     pub chi2: f64,
+    /// `sum k e^T W e`, `k` the kernel weight: the cost of the weighted least-squares model
+    /// these normal equations are the Gauss-Newton form of, at the linearisation point
+    /// ([`crate::target::model_cost`] evaluates the same model elsewhere).
+    pub robust: f64,
     /// Sum of squared Euclidean residuals [m^2].
     pub sq: f64,
     /// Correspondences used.
@@ -26,6 +30,7 @@ impl std::ops::Add for Normal {
             h: self.h + o.h,
             g: self.g + o.g,
             chi2: self.chi2 + o.chi2,
+            robust: self.robust + o.robust,
             sq: self.sq + o.sq,
             count: self.count + o.count,
         }
@@ -37,21 +42,9 @@ impl std::ops::AddAssign for Normal {
         self.h += o.h;
         self.g += o.g;
         self.chi2 += o.chi2;
+        self.robust += o.robust;
         self.sq += o.sq;
         self.count += o.count;
-    }
-}
-
-impl Normal {
-    /// Add one correspondence in place: `k J^T W J`, `k J^T W e` from the blocks
-    /// `jtwj` and `jtwe` already multiplied by the kernel weight.
-    #[inline]
-    pub fn add_terms(&mut self, jtwj: &Mat6, jtwe: &Vec6, chi2: f64, sq: f64) {
-        self.h += jtwj;
-        self.g += jtwe;
-        self.chi2 += chi2;
-        self.sq += sq;
-        self.count += 1;
     }
 }
 

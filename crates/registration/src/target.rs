@@ -27,6 +27,10 @@ pub struct Kept<K> {
     pub cov: Mat3,
     /// Its unit normal, when it has one.
     pub normal: Option<Vec3>,
+    /// The point's weight `k W` (kernel weight times the residual's weight matrix) at the
+    /// last linearisation, zero when the correspondence was dropped there: with the element,
+    /// the weighted least-squares model that linearisation formed ([`model_cost`]).
+    pub weight: Mat3,
 }
 
 impl<K: Copy> Kept<K> {
@@ -36,6 +40,7 @@ impl<K: Copy> Kept<K> {
             mean: *el.mean,
             cov: *el.cov,
             normal: el.normal.copied(),
+            weight: Mat3::zeros(),
         }
     }
 
@@ -168,6 +173,7 @@ fn accumulate(acc: &mut Normal, q: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64))
     let gb = q.cross(&wke);
     acc.g += Vec6::new(wke.x, wke.y, wke.z, gb.x, gb.y, gb.z);
     acc.chi2 += e.dot(&we);
+    acc.robust += k * e.dot(&we);
     acc.sq += d2;
     acc.count += 1;
 }
@@ -246,7 +252,11 @@ pub fn linearize_kept<T: Target>(
             } else {
                 slot.as_ref().map(Kept::element)
             };
-            if let Some((_, e, d2, w, k)) = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el)) {
+            let res = el.and_then(|el| residual(lin, &r, &q, &covs[i], &el));
+            if let Some(s) = slot.as_mut() {
+                s.weight = res.map_or(Mat3::zeros(), |(_, _, _, w, k)| w * k);
+            }
+            if let Some((_, e, d2, w, k)) = res {
                 accumulate(&mut acc, &q, (e, d2, w, k));
             }
         }
@@ -265,6 +275,46 @@ pub fn linearize_kept<T: Target>(
     };
     let left = sums.into_iter().fold(Normal::default(), |a, b| a + b);
     to_right(left, &r, &tr)
+}
+
+/// The cost at `t` of the weighted least-squares model that the last [`linearize_kept`] formed:
+/// `sum k e^T W e` over the points' kept elements with their kept weights `k W`
+/// ([`Kept::weight`]), nothing searched or re-weighted. It equals that linearisation's
+/// [`Normal::robust`] at its own pose, and is the cost a damped solver checks the model's step
+/// against: the correspondences and weights are re-formed at the next linearisation, so a step
+/// is judged by the model it was computed from. Summed in the same fixed chunks as
+/// [`linearize_kept`] (the same at any thread count).
+pub fn model_cost<K: Copy + Send + Sync>(
+    points: &[Vec3],
+    t: &Pose,
+    kept: &[Option<Kept<K>>],
+    parallel: bool,
+) -> f64 {
+    let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
+    let tr = t.translation.vector;
+    let chunk = |c: usize, slots: &[Option<Kept<K>>]| {
+        slots
+            .iter()
+            .enumerate()
+            .filter_map(|(j, s)| s.as_ref().map(|s| (c * crate::reduction::CHUNK + j, s)))
+            .map(|(i, s)| {
+                let e = r * points[i] + tr - s.mean;
+                e.dot(&(s.weight * e))
+            })
+            .sum::<f64>()
+    };
+    let sums: Vec<f64> = if parallel {
+        kept.par_chunks(crate::reduction::CHUNK)
+            .enumerate()
+            .map(|(c, s)| chunk(c, s))
+            .collect()
+    } else {
+        kept.chunks(crate::reduction::CHUNK)
+            .enumerate()
+            .map(|(c, s)| chunk(c, s))
+            .collect()
+    };
+    sums.into_iter().sum()
 }
 
 /// Covariance of a registration at `t` that clusters the residuals by target element: the
@@ -435,6 +485,60 @@ mod tests {
                 normal: None,
             })
         }
+    }
+
+    /// The model a linearisation forms is the one its normal equations describe: at its own
+    /// pose [`model_cost`] is its kernel-weighted chi-square, its slope along a step `d` is
+    /// `2 g^T d`, and along a translation (where the residual is linear) it is exactly the
+    /// quadratic `2 g^T d + d^T H d` the solver's step minimises. So the damped solver checks
+    /// each step against the cost of the model it came from.
+    #[test]
+    fn the_kept_model_is_the_quadratic_of_its_normal_equations() {
+        let t = se3::exp(&Vec6::new(0.3, -0.2, 0.1, 0.2, 0.5, -0.3));
+        let p = [
+            Vec3::new(1.0, 2.0, -0.5),
+            Vec3::new(-0.4, 0.3, 0.9),
+            Vec3::new(0.2, -1.1, 0.4),
+        ];
+        let c = [Mat3::from_diagonal(&Vec3::new(0.01, 0.02, 0.005)); 3];
+        let target = OnePoint(Vec3::new(0.5, 0.5, 0.5), Mat3::identity() * 0.03);
+        let lin = Linearization {
+            factor: Factor::Gicp,
+            kernel: Kernel::GemanMcClure(1.0),
+            kernel_on: KernelOn::Euclidean,
+            max_correspondence_m: 100.0,
+            parallel: false,
+        };
+        let mut kept = Vec::new();
+        let n = linearize_kept(&target, &p, &c, &t, &lin, &mut kept, true);
+        assert_eq!(n.count, 3);
+        assert!(
+            n.robust < n.chi2,
+            "the kernel down-weights: {} {}",
+            n.robust,
+            n.chi2
+        );
+        let at = model_cost(&p, &t, &kept, false);
+        assert!(
+            (at - n.robust).abs() < 1e-12 * n.robust,
+            "{at} {}",
+            n.robust
+        );
+        let cost = |d: &Vec6| model_cost(&p, &(t * se3::exp(d)), &kept, false);
+        for k in 0..6 {
+            let mut d = Vec6::zeros();
+            d[k] = 1e-4;
+            let slope = (cost(&d) - cost(&-d)) / 2.0;
+            assert!(
+                (slope - 2.0 * n.g.dot(&d)).abs() < 1e-9 * n.robust,
+                "{k}: slope {slope} against {}",
+                2.0 * n.g.dot(&d)
+            );
+        }
+        // A translation: the residual moves linearly, so the model is its quadratic.
+        let d = Vec6::new(0.05, -0.03, 0.02, 0.0, 0.0, 0.0);
+        let quadratic = n.robust + 2.0 * n.g.dot(&d) + d.dot(&(n.h * d));
+        assert!((cost(&d) - quadratic).abs() < 1e-9 * n.robust);
     }
 
     /// The gradient `g = J^T W e` is half the derivative of `e^T W e` along the right

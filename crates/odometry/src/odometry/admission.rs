@@ -148,6 +148,7 @@ impl Odometry {
             iterations: m.iterations,
             in_map,
             held_directions: held.directions,
+            rejected_steps: m.rejected_steps,
         })
     }
 }

@@ -42,6 +42,9 @@ pub struct FrameResult {
     /// Directions of the match weaker than the motion prediction, held to it (see
     /// [`OdometryParams::prediction_sigma_m`]).
     pub held_directions: usize,
+    /// Steps of the chosen registration that its model called worse, rejected and retried
+    /// more damped (Levenberg-Marquardt, [`crate::vgicp`]): zero on a well-posed match.
+    pub rejected_steps: usize,
 }
 
 /// Why a scan could not be registered.
@@ -328,6 +331,7 @@ impl Odometry {
             converged: true,
             in_map: true,
             held_directions: 0,
+            rejected_steps: 0,
         })
     }
 }
