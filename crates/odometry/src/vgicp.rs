@@ -272,9 +272,11 @@ pub fn register_to_map(
     } else {
         Vec6::zeros()
     };
-    // At a minimum (the next step below `step_tol`, 0.3 mm / 0.017 deg, or no damped step
-    // lowering the model's cost) the estimate is the last linearisation's point, so its
-    // normal equations are the estimate's; otherwise they are formed at the estimate.
+    // At a minimum (the last step below `step_tol`, 0.3 mm / 0.017 deg, or no damped step
+    // lowering the model's cost) the estimate is within that step of the last
+    // linearisation's point, so its normal equations stand for the estimate's (one
+    // linearisation of the seven or so of a registration saved); otherwise they are formed at
+    // the estimate.
     let n = match (out.termination.at_minimum(), problem.last.take()) {
         (true, Some(n)) => n,
         _ => linearize(map, points, covs, &t, p),
