@@ -8,6 +8,7 @@ use crate::source::FolderSource;
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::Trajectory;
 use lidarcal_io::covariance::StampedCovariance;
+use lidarcal_odometry::sequence::{ReadScan, ScanReadError};
 use lidarcal_odometry::{run_sequence, scene, OdometryParams, OdometryRun, ScanSource, Scene};
 use std::path::Path;
 
@@ -86,45 +87,98 @@ pub fn odometry_of(
     progress: &mut dyn Progress,
 ) -> Result<OdometryOutput, PipelineError> {
     params.validate()?;
-    let (fitted, scene) = fit_to_scene(source, params);
+    let (fitted, scene, mut read) = fit_to_scene(source, params);
     fitted.validate()?;
+    // The scans the fit read among the first few are handed to the odometry, not read again
+    // (on a short sequence they are all of its scans: 9 of 10 HDL-64E scans, whose reading
+    // was a sixth of the whole run's CPU time). A later one would be held in memory until the
+    // odometry reaches it, for one read saved in thousands.
+    read.retain(|(k, _)| *k < PREFETCH_SPAN);
+    let source = Prefetched::new(source, read);
     let stage = format!("odometry of {origin}");
     progress.start(&stage, source.len());
     let start = std::time::Instant::now();
-    let run = run_sequence(source, &fitted, &mut |done, total| {
+    let run = run_sequence(&source, &fitted, &mut |done, total| {
         progress.advance(done, total)
     })?;
     progress.finish(&stage, start.elapsed().as_secs_f64());
-    let mut out = output(source, origin, run, fitted)?;
+    let mut out = output(&source, origin, run, fitted)?;
     out.scene = scene;
     Ok(out)
 }
 
 /// `params` fitted to the scene of a few scans spread through `source`
-/// ([`lidarcal_odometry::scene`]); as given when `fit_to_scene` is off or no sampled scan
-/// could be read (the odometry then reports the unreadable ones itself). A few reads of
-/// thousands: the cost of reading the sampled scans twice is nothing (a recording is
-/// sampled within its first scans, so that its stream restarts from near its start).
+/// ([`lidarcal_odometry::scene`]), and those scans as read, by index; as given when
+/// `fit_to_scene` is off or no sampled scan could be read (the odometry then reports the
+/// unreadable ones itself).
 pub fn fit_to_scene(
     source: &dyn ScanSource,
     params: &OdometryParams,
-) -> (OdometryParams, Option<Scene>) {
+) -> (OdometryParams, Option<Scene>, Vec<(usize, ReadScan)>) {
     if !params.fit_to_scene {
-        return (params.clone(), None);
+        return (params.clone(), None, Vec::new());
     }
     let picks = scene::sampled_scans(source);
-    let read = |k: &usize| source.read(*k).ok().map(|r| r.cloud);
+    let read = |k: &usize| source.read(*k).ok().map(|r| (*k, r));
     // Files side by side (the reads are most of the fit's cost: 9 HDL-64E scans, 30 ms);
     // a stream in order.
-    let clouds: Vec<_> = if source.reads_any_scan_cheaply() {
+    let read: Vec<_> = if source.reads_any_scan_cheaply() {
         use rayon::prelude::*;
         picks.par_iter().filter_map(read).collect()
     } else {
         picks.iter().filter_map(read).collect()
     };
-    match Scene::of(&clouds) {
-        Some(s) => (params.fitted(&s), Some(s)),
-        None => (params.clone(), None),
+    match Scene::of(read.iter().map(|(_, r)| &r.cloud)) {
+        Some(s) => (params.fitted(&s), Some(s), read),
+        None => (params.clone(), None, read),
+    }
+}
+
+/// Scans the scene fit read are kept for the odometry only among the first this many.
+pub const PREFETCH_SPAN: usize = 2 * scene::SAMPLED_SCANS;
+
+/// A scan source whose first read of some scans is served from scans already read (the
+/// scene fit's); every other read, and a second read of those, goes to the source. Each is
+/// handed over once and then dropped, so they are held only until the odometry reaches them.
+pub struct Prefetched<'a> {
+    source: &'a dyn ScanSource,
+    read: std::sync::Mutex<std::collections::HashMap<usize, ReadScan>>,
+}
+
+impl<'a> Prefetched<'a> {
+    /// `source`, with `read` (index, scan) served first.
+    pub fn new(source: &'a dyn ScanSource, read: Vec<(usize, ReadScan)>) -> Self {
+        Self {
+            source,
+            read: std::sync::Mutex::new(read.into_iter().collect()),
+        }
+    }
+}
+
+impl ScanSource for Prefetched<'_> {
+    fn len(&self) -> usize {
+        self.source.len()
+    }
+
+    fn stamp_s(&self, k: usize) -> f64 {
+        self.source.stamp_s(k)
+    }
+
+    fn name(&self, k: usize) -> String {
+        self.source.name(k)
+    }
+
+    fn read(&self, k: usize) -> Result<ReadScan, ScanReadError> {
+        // A poisoned lock (a panic elsewhere while it was held) only loses the cache.
+        let held = self.read.lock().ok().and_then(|mut m| m.remove(&k));
+        match held {
+            Some(scan) => Ok(scan),
+            None => self.source.read(k),
+        }
+    }
+
+    fn reads_any_scan_cheaply(&self) -> bool {
+        self.source.reads_any_scan_cheaply()
     }
 }
 
@@ -237,4 +291,111 @@ fn output(
         params,
         scene: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::{PointCloud, Vec3};
+    use rand::{Rng, SeedableRng};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// The same box room (10 x 8 x 4 m, the lidar inside) at every scan, counting the reads
+    /// of each scan.
+    struct CountingRoom {
+        scans: usize,
+        cloud: PointCloud,
+        reads: Vec<AtomicUsize>,
+    }
+
+    impl CountingRoom {
+        fn new(scans: usize) -> Self {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+            let (lo, hi) = (Vec3::new(-4.0, -3.0, -1.5), Vec3::new(6.0, 5.0, 2.5));
+            let points = (0..6000)
+                .map(|k| {
+                    let mut p = Vec3::new(
+                        rng.gen_range(lo.x..hi.x),
+                        rng.gen_range(lo.y..hi.y),
+                        rng.gen_range(lo.z..hi.z),
+                    );
+                    let axis = k % 3;
+                    p[axis] = if rng.gen_bool(0.5) {
+                        lo[axis]
+                    } else {
+                        hi[axis]
+                    };
+                    p
+                })
+                .collect();
+            Self {
+                scans,
+                cloud: PointCloud::from_points(points),
+                reads: (0..scans).map(|_| AtomicUsize::new(0)).collect(),
+            }
+        }
+
+        fn reads(&self) -> Vec<usize> {
+            self.reads
+                .iter()
+                .map(|r| r.load(Ordering::SeqCst))
+                .collect()
+        }
+    }
+
+    impl ScanSource for CountingRoom {
+        fn len(&self) -> usize {
+            self.scans
+        }
+        fn stamp_s(&self, k: usize) -> f64 {
+            k as f64 * 0.1
+        }
+        fn name(&self, k: usize) -> String {
+            format!("scan {k}")
+        }
+        fn read(&self, k: usize) -> Result<ReadScan, ScanReadError> {
+            self.reads[k].fetch_add(1, Ordering::SeqCst);
+            Ok(ReadScan {
+                cloud: self.cloud.clone(),
+                non_finite_dropped: 0,
+            })
+        }
+    }
+
+    /// The scans the scene fit read are not read again by the odometry: on a short sequence
+    /// every scan is read once; on a long one only the fit's picks among the first
+    /// [`PREFETCH_SPAN`] are spared, and the later picks are read twice rather than held.
+    #[test]
+    fn the_scans_the_fit_read_are_not_read_again() {
+        let params = OdometryParams {
+            min_range_m: 0.5,
+            ..OdometryParams::default()
+        };
+        let short = CountingRoom::new(8);
+        let out = odometry_of(&short, "room", &params, &mut crate::progress::Silent)
+            .expect("odometry of the room");
+        assert_eq!(out.trajectory.poses.len(), 8);
+        assert_eq!(short.reads(), vec![1; 8]);
+
+        let long = CountingRoom::new(60);
+        odometry_of(&long, "room", &params, &mut crate::progress::Silent)
+            .expect("odometry of the room");
+        let picks = scene::sampled_scans(&long);
+        for (k, n) in long.reads().into_iter().enumerate() {
+            let want = if picks.contains(&k) && k >= PREFETCH_SPAN {
+                2
+            } else {
+                1
+            };
+            assert_eq!(n, want, "scan {k}");
+        }
+        // Without the fit nothing is read ahead.
+        let off = CountingRoom::new(8);
+        let params = OdometryParams {
+            fit_to_scene: false,
+            ..params
+        };
+        odometry_of(&off, "room", &params, &mut crate::progress::Silent).expect("odometry");
+        assert_eq!(off.reads(), vec![1; 8]);
+    }
 }
