@@ -56,14 +56,12 @@ impl PointCloud {
 
     /// Drop points with a NaN or infinite coordinate; returns how many were dropped.
     pub fn drop_non_finite(&mut self) -> usize {
-        let keep: Vec<bool> = self
-            .points
-            .iter()
-            .map(|p| p.iter().all(|v| v.is_finite()))
-            .collect();
-        if keep.iter().all(|k| *k) {
+        let finite = |p: &Vec3| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+        // Most scans have none: one pass, no mask.
+        if self.points.iter().all(finite) {
             return 0;
         }
+        let keep: Vec<bool> = self.points.iter().map(finite).collect();
         self.retain(&keep)
     }
 }

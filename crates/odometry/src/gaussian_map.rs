@@ -4,6 +4,7 @@
 //! beyond a distance from the sensor.
 
 use lidarcal_core::{Mat3, Pose, Vec3};
+use lidarcal_registration::covariances::smallest_eigenvector;
 use lidarcal_registration::target::{Element, Target};
 use lidarcal_registration::voxel::voxel_of;
 use rustc_hash::FxHashMap;
@@ -22,6 +23,11 @@ pub struct Voxel {
     pub cov: Mat3,
     /// Cached inverse of `cov` (zero if singular): the metric that picks a point's voxel.
     pub info: Mat3,
+    /// Cached unit eigenvector of `cov`'s smallest eigenvalue: the surface's normal (the
+    /// covariance's check of what the normals see reads it for every matched point).
+    pub normal: Vec3,
+    /// Points entered since the cached values were formed (within one [`GaussianMap::insert`]).
+    stale: bool,
 }
 
 /// The Gaussian voxel map (world frame).
@@ -104,24 +110,27 @@ impl GaussianMap {
         best.map(|(k, v, _)| (k, v))
     }
 
-    /// Add sensor-frame `points` with covariances `covs` seen at `world_from_sensor`.
+    /// Add sensor-frame `points` with covariances `covs` seen at `world_from_sensor`. The
+    /// voxels' cached mean, covariance, inverse and normal are formed once per voxel at the
+    /// end, from the sums, not after every point.
     pub fn insert(&mut self, points: &[Vec3], covs: &[Mat3], world_from_sensor: &Pose) {
         let r: Mat3 = world_from_sensor.rotation.to_rotation_matrix().into_inner();
         let t = world_from_sensor.translation.vector;
+        let mut touched = Vec::new();
         for (p, c) in points.iter().zip(covs) {
             let q = r * p + t;
-            let v = self
-                .cells
-                .entry(voxel_of(&q, self.voxel_m))
-                .or_insert_with(|| Voxel {
-                    n: 0,
-                    range_sum: 0.0,
-                    sum: Vec3::zeros(),
-                    cov_sum: Mat3::zeros(),
-                    mean: q,
-                    cov: Mat3::identity(),
-                    info: Mat3::identity(),
-                });
+            let key = voxel_of(&q, self.voxel_m);
+            let v = self.cells.entry(key).or_insert_with(|| Voxel {
+                n: 0,
+                range_sum: 0.0,
+                sum: Vec3::zeros(),
+                cov_sum: Mat3::zeros(),
+                mean: q,
+                cov: Mat3::identity(),
+                info: Mat3::identity(),
+                normal: Vec3::z(),
+                stale: false,
+            });
             let range = p.norm();
             if v.n >= self.max_points
                 && range >= self.closer_view_fraction * v.range_sum / v.n as f64
@@ -132,9 +141,19 @@ impl GaussianMap {
             v.range_sum += range;
             v.sum += q;
             v.cov_sum += r * c * r.transpose();
-            v.mean = v.sum / v.n as f64;
-            v.cov = v.cov_sum / v.n as f64;
-            v.info = v.cov.try_inverse().unwrap_or_else(Mat3::zeros);
+            if !v.stale {
+                v.stale = true;
+                touched.push(key);
+            }
+        }
+        for key in touched {
+            if let Some(v) = self.cells.get_mut(&key) {
+                v.stale = false;
+                v.mean = v.sum / v.n as f64;
+                v.cov = v.cov_sum / v.n as f64;
+                v.info = v.cov.try_inverse().unwrap_or_else(Mat3::zeros);
+                v.normal = smallest_eigenvector(&v.cov);
+            }
         }
     }
 
@@ -158,7 +177,7 @@ impl Target for GaussianMap {
             key,
             mean: &v.mean,
             cov: &v.cov,
-            normal: None,
+            normal: Some(&v.normal),
         })
     }
 }
@@ -207,6 +226,31 @@ mod tests {
         assert_eq!(key, [0, 0, 1]);
         // Nothing in reach.
         assert!(map.nearest_keyed(&Vec3::new(5.5, 5.5, 5.5)).is_none());
+    }
+
+    /// The cached values are those of the sums after each insertion, however its points
+    /// arrived: the mean, the averaged covariance, its inverse and its normal.
+    #[test]
+    fn cached_values_follow_the_sums() {
+        let (p, c) = patch(Vec3::new(0.1, 0.1, 0.3), Vec3::x(), Vec3::y());
+        let mut map = GaussianMap::new(1.0, 1000);
+        map.insert(&p[..40], &c[..40], &Pose::identity());
+        map.insert(&p[40..], &c[40..], &Pose::identity());
+        let v = map
+            .get(&Vec3::new(0.3, 0.3, 0.3))
+            .expect("the patch's voxel");
+        let n = p.iter().filter(|q| voxel_of(q, 1.0) == [0, 0, 0]).count();
+        assert_eq!(v.n as usize, n);
+        let mean = p
+            .iter()
+            .filter(|q| voxel_of(q, 1.0) == [0, 0, 0])
+            .sum::<Vec3>()
+            / n as f64;
+        assert!((v.mean - mean).norm() < 1e-12);
+        assert!((v.cov - c[0]).norm() < 1e-12);
+        assert!((v.info * v.cov - Mat3::identity()).norm() < 1e-9);
+        assert!((v.normal.z.abs() - 1.0).abs() < 1e-9, "{:?}", v.normal);
+        assert!(!v.stale);
     }
 
     /// A full voxel takes no more points from as far, but a view from less than the fraction

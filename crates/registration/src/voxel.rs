@@ -60,15 +60,25 @@ pub fn voxel_downsample_centroid_filtered(
     let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
     slot.reserve(points.len() / 4);
     let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points.len() / 4);
+    let mut last = (0u64, 0u32);
     for p in points {
         if !keep(p) {
             continue;
         }
-        let next = sums.len() as u32;
-        let s = *slot.entry(packed_key(p, inv)).or_insert(next);
-        if s == next {
-            sums.push((Vec3::zeros(), 0));
-        }
+        // As in `voxel_downsample_timed`: a scan's consecutive points mostly share a voxel,
+        // and the last key's slot saves most of the hash lookups.
+        let key = packed_key(p, inv);
+        let s = if last.0 == key && !sums.is_empty() {
+            last.1
+        } else {
+            let next = sums.len() as u32;
+            let s = *slot.entry(key).or_insert(next);
+            if s == next {
+                sums.push((Vec3::zeros(), 0));
+            }
+            last = (key, s);
+            s
+        };
         let e = &mut sums[s as usize];
         e.0 += p;
         e.1 += 1;
