@@ -257,3 +257,50 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         text(&o)
     );
 }
+
+/// When too few scans register to make a motion, the error says why: how many scans there
+/// were, and what became of the skipped ones.
+#[test]
+fn too_few_registered_scans_are_refused_with_the_reasons() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.tum");
+    let ring: Vec<Vec3> = (0..2000)
+        .map(|i| {
+            let a = i as f64 * 0.0314;
+            Vec3::new(10.0 * a.cos(), 10.0 * a.sin(), (i % 7) as f64 * 0.3 - 1.0)
+        })
+        .collect();
+    std::fs::write(
+        dir.path().join("000000.bin"),
+        write_kitti_bin(&PointCloud::from_points(ring)),
+    )
+    .unwrap();
+    let run = || {
+        lidarcal(&[
+            "odometry",
+            "--scans",
+            s(dir.path()),
+            "--rate",
+            "10",
+            "--out",
+            s(&out),
+            "--quiet",
+        ])
+    };
+    let o = run();
+    assert!(
+        !o.status.success() && text(&o).contains("1 scan, and a motion needs 2"),
+        "{}",
+        text(&o)
+    );
+    std::fs::write(dir.path().join("000001.bin"), []).unwrap();
+    let o = run();
+    assert!(
+        !o.status.success()
+            && text(&o).contains("fewer than 2 of its 2 scans could be registered")
+            && text(&o).contains("1 scans skipped for too few usable points (first:")
+            && text(&o).contains("000001.bin"),
+        "{}",
+        text(&o)
+    );
+}

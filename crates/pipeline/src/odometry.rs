@@ -266,9 +266,26 @@ fn output(
         );
     }
     if run.frames.len() < 2 {
-        return Err(PipelineError::Input(format!(
-            "{origin}: fewer than 2 scans could be registered; nothing to write"
-        )));
+        // Why, where it is known: the skipped scans' reasons go with the error, not lost.
+        let why: Vec<String> = diagnostics
+            .warnings
+            .iter()
+            .map(|w| w.message.clone())
+            .collect();
+        let why = if why.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", why.join("; "))
+        };
+        let n = source.len();
+        return Err(PipelineError::Input(if n < 2 {
+            format!(
+                "{origin}: {n} scan{}, and a motion needs 2{why}; nothing to write",
+                if n == 1 { "" } else { "s" }
+            )
+        } else {
+            format!("{origin}: fewer than 2 of its {n} scans could be registered{why}; nothing to write")
+        }));
     }
     let mut poses = Vec::with_capacity(run.frames.len());
     let mut covariances = Vec::with_capacity(run.frames.len());

@@ -26,9 +26,16 @@ fn scalar(p: &Property) -> Option<f64> {
 pub fn parse_ply(path: &Path, bytes: &[u8]) -> Result<PointCloud, IoError> {
     let parser = Parser::<DefaultElement>::new();
     let mut reader = bytes;
-    let ply = parser
-        .read_ply(&mut reader)
-        .map_err(|e| invalid(path, format!("not a readable PLY file: {e}")))?;
+    let ply = parser.read_ply(&mut reader).map_err(|e| {
+        // The PLY parser's message spans lines (its error, then the I/O error under it):
+        // one line here, as every other message.
+        let e = e
+            .to_string()
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ");
+        invalid(path, format!("not a readable PLY file: {e}"))
+    })?;
     let vertices = ply
         .payload
         .get("vertex")
