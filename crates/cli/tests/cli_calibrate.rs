@@ -302,4 +302,19 @@ fn bad_input_names_the_lidar_and_the_file() {
     // A --cov for no lidar.
     let t = go(&["--lidar", &la, "--lidar", &lb, "--cov", "lidar_c=x.cov"]);
     assert!(t.contains("no --lidar is named 'lidar_c'"), "{t}");
+    // What reading fixed on the way goes with the error it may explain: a straight drive
+    // whose file also repeats a stamp and is out of order.
+    let mut rows = std::fs::read_to_string(&late).unwrap();
+    rows.push_str("3600.0 0 0 0 0 0 0 1\n3599.5 -0.05 0 0 0 0 0 1\n");
+    let messy = tmp.path().join("messy.tum");
+    std::fs::write(&messy, rows).unwrap();
+    let lm = format!("lidar_a={}", s(&messy));
+    let t = go(&["--lidar", &lm, "--lidar", &format!("lidar_b={}", s(&late))]);
+    assert!(
+        t.contains("without rotation")
+            && t.contains("reading the lidars: lidar 'lidar_a': ")
+            && t.contains("not in time order; sorted")
+            && t.contains("repeated stamp dropped"),
+        "{t}"
+    );
 }

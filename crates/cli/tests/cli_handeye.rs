@@ -210,6 +210,24 @@ fn planar_motion_is_degenerate_but_succeeds_and_says_so() {
 fn bad_inputs_give_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let [a, b, ca, _] = write_case(dir.path(), MotionProfile::Smooth6Dof, 60, 0.0);
+    // A failure comes after what reading fixed: a straight drive, out of order, a stamp twice.
+    let straight = dir.path().join("straight.tum");
+    std::fs::write(
+        &straight,
+        "0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n0.5 0.5 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n",
+    )
+    .unwrap();
+    let o = lidarcal(&["handeye", "--a", s(&straight), "--b", s(&straight)]);
+    let t = text(&o);
+    let warned = t.find("warning: ").unwrap_or(usize::MAX);
+    let failed = t.find("error: ").unwrap_or(0);
+    assert!(
+        !o.status.success()
+            && t.contains("not in time order; sorted")
+            && t.contains("repeated stamp dropped")
+            && warned < failed,
+        "{t}"
+    );
     // Missing file.
     let o = lidarcal(&["handeye", "--a", "/no/such/a.tum", "--b", s(&b)]);
     assert!(!o.status.success());

@@ -53,4 +53,14 @@ impl Diagnostics {
     pub fn iter(&self) -> std::slice::Iter<'_, Warning> {
         self.warnings.iter()
     }
+
+    /// The warnings as one clause for an error's message, ` (what: w1; w2)`; empty when there
+    /// are none. What was skipped or fixed on the way is often why a run failed.
+    pub fn as_clause(&self, what: &str) -> String {
+        if self.warnings.is_empty() {
+            return String::new();
+        }
+        let all: Vec<&str> = self.warnings.iter().map(|w| w.message.as_str()).collect();
+        format!(" ({what}: {})", all.join("; "))
+    }
 }

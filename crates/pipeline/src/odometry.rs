@@ -267,16 +267,7 @@ fn output(
     }
     if run.frames.len() < 2 {
         // Why, where it is known: the skipped scans' reasons go with the error, not lost.
-        let why: Vec<String> = diagnostics
-            .warnings
-            .iter()
-            .map(|w| w.message.clone())
-            .collect();
-        let why = if why.is_empty() {
-            String::new()
-        } else {
-            format!(" ({})", why.join("; "))
-        };
+        let why = diagnostics.as_clause("skipped");
         let n = source.len();
         return Err(PipelineError::Input(if n < 2 {
             format!(

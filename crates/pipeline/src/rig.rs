@@ -433,8 +433,10 @@ pub fn calibrate_rig_with(
         )
         .map_err(|e| {
             PipelineError::Input(format!(
-                "calibrating {} against {}: {e}",
-                tracks[j].origin, tracks[i].origin
+                "calibrating {} against {}: {e}{}",
+                tracks[j].origin,
+                tracks[i].origin,
+                diagnostics.as_clause("reading the lidars")
             ))
         })?;
         let seconds = start.elapsed().as_secs_f64();

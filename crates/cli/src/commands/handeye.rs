@@ -256,6 +256,8 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
     let prior = args.prior.as_deref().map(read_prior).transpose()?;
     let frames = FramePair::new(&args.parent_frame, &args.child_frame);
     let out = calibrate_pair(&a, &b, &frames, prior.as_ref(), &config).map_err(|e| {
+        // What the readers skipped or fixed may be why it failed: said before the error.
+        super::print_warnings(&diagnostics);
         let text = e.to_string();
         if text.contains("give the times file") {
             anyhow!("{text} (--times-a / --times-b)")
