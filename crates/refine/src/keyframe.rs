@@ -68,7 +68,7 @@ pub(crate) enum Outcome {
 }
 
 /// Fewest correspondences, and fraction of the scan's points, a keyframe's match rests on.
-const MIN_CORRESPONDENCES: usize = 100;
+pub(crate) const MIN_CORRESPONDENCES: usize = 100;
 /// See [`MIN_CORRESPONDENCES`].
 const MIN_MATCHED_FRACTION: f64 = 0.3;
 /// The fine stages stop when a step is below this (norm of the right perturbation, metres and
@@ -116,11 +116,7 @@ pub(crate) fn keyframe(
     let Some(world_from_a) = reference.trajectory.pose_at(t_a) else {
         return Outcome::Uncovered;
     };
-    let mut map = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel)
-        .with_closer_view(odometry.closer_view_fraction);
-    let coarse_voxel = COARSE_VOXELS * odometry.map_voxel_m;
-    let mut coarse = GaussianMap::new(coarse_voxel, odometry.max_points_per_voxel * 9)
-        .with_closer_view(odometry.closer_view_fraction);
+    let mut map = LocalMap::new(odometry);
     let mut scans = 0;
     // A sweep's stamp is its start: a sweep that started up to one period before the window
     // still has points in it.
@@ -138,13 +134,94 @@ pub(crate) fn keyframe(
         let Some(pose) = reference.trajectory.pose_at(a.t_s) else {
             continue;
         };
-        map.insert(&a.scan.points, &a.scan.covs, &pose);
-        coarse.insert(&a.scan.points, &a.scan.covs, &pose);
+        map.insert(&a.scan, &pose);
         scans += 1;
     }
     if scans < MIN_MAP_SCANS {
         return Outcome::Uncovered;
     }
+    let a_from_b = &search_held(&map.fine, &b.scan.points, &world_from_a, a_from_b, held);
+    let Some(Registered {
+        world_from_b,
+        covariance,
+        ..
+    }) = register_into(
+        &map,
+        &b.scan,
+        &(world_from_a * a_from_b),
+        params,
+        MIN_MATCHED_FRACTION,
+    )
+    else {
+        return Outcome::NoMatch;
+    };
+    let velocity = if params.estimate_offset {
+        reference
+            .trajectory
+            .velocity_at(t_a)
+            .unwrap_or_else(Vec6::zeros)
+    } else {
+        Vec6::zeros()
+    };
+    Outcome::Fit(Box::new((
+        world_from_a.inverse() * world_from_b,
+        covariance,
+        velocity,
+    )))
+}
+
+/// The reference lidar's local map: its scans' Gaussian voxels at the refinement's map voxel,
+/// and a coarse copy at [`COARSE_VOXELS`] of it for a wider basin.
+pub(crate) struct LocalMap {
+    pub(crate) fine: GaussianMap,
+    coarse: GaussianMap,
+}
+
+impl LocalMap {
+    /// An empty map at `odometry`'s map voxel (the refinement's, see [`crate::refine`]).
+    pub(crate) fn new(odometry: &OdometryParams) -> Self {
+        let fine = GaussianMap::new(odometry.map_voxel_m, odometry.max_points_per_voxel)
+            .with_closer_view(odometry.closer_view_fraction);
+        let coarse = GaussianMap::new(
+            COARSE_VOXELS * odometry.map_voxel_m,
+            odometry.max_points_per_voxel * 9,
+        )
+        .with_closer_view(odometry.closer_view_fraction);
+        Self { fine, coarse }
+    }
+
+    /// Add a prepared scan seen at `world_from_sensor`.
+    pub(crate) fn insert(&mut self, scan: &PreparedScan, world_from_sensor: &Pose) {
+        self.fine
+            .insert(&scan.points, &scan.covs, world_from_sensor);
+        self.coarse
+            .insert(&scan.points, &scan.covs, world_from_sensor);
+    }
+}
+
+/// What [`register_into`] found.
+pub(crate) struct Registered {
+    /// `world_from_b`.
+    pub(crate) world_from_b: Pose,
+    /// Its clustered covariance (right perturbation).
+    pub(crate) covariance: Mat6,
+    /// The scan's points that found a voxel within the final correspondence distance.
+    pub(crate) matched: usize,
+    /// The scan's points.
+    pub(crate) points: usize,
+}
+
+/// Register the other lidar's prepared `scan` into `map` from `start` (`world_from_b`): the
+/// coarse map first, then the fine one at twice and at once the correspondence distance.
+/// `None` when it did not register: no convergence, fewer than [`MIN_CORRESPONDENCES`]
+/// correspondences, or fewer than `min_matched_fraction` of the scan's points matched.
+pub(crate) fn register_into(
+    map: &LocalMap,
+    scan: &PreparedScan,
+    start: &Pose,
+    params: &RefineParams,
+    min_matched_fraction: f64,
+) -> Option<Registered> {
     let c = params.max_correspondence_m;
     let stage = |m: f64| VgicpParams {
         max_correspondence_m: m,
@@ -153,9 +230,7 @@ pub(crate) fn keyframe(
         step_tol: FINE_STEP_TOL,
         parallel: true,
     };
-    let (points, covs) = (&b.scan.points, &b.scan.covs);
-    let a_from_b = &search_held(&map, points, &world_from_a, a_from_b, held);
-    let start = world_from_a * a_from_b;
+    let (points, covs) = (&scan.points, &scan.covs);
     // Coarse first: a direction the motion could not determine (a planar rig's height) starts
     // at a default that may be decimetres off, beyond the fine voxels' reach (a point finds
     // only the voxels around it), where the floor's points would match nothing and the height
@@ -166,11 +241,12 @@ pub(crate) fn keyframe(
         .step_by(COARSE_POINT_STRIDE)
         .map(|(p, c)| (*p, *c))
         .unzip();
+    let coarse_voxel = map.coarse.voxel_m();
     let coarse_match = register_to_map(
-        &coarse,
+        &map.coarse,
         &sub_points,
         &sub_covs,
-        &start,
+        start,
         &VgicpParams {
             max_correspondence_m: coarse_voxel,
             kernel_scale_m2: (coarse_voxel / 3.0).powi(2),
@@ -182,37 +258,33 @@ pub(crate) fn keyframe(
     let from = if coarse_match.count >= MIN_CORRESPONDENCES / COARSE_POINT_STRIDE {
         coarse_match.world_from_sensor
     } else {
-        start
+        *start
     };
-    let middle = register_to_map(&map, points, covs, &from, &stage(2.0 * c));
-    let fine = register_to_map(&map, points, covs, &middle.world_from_sensor, &stage(c));
+    let middle = register_to_map(&map.fine, points, covs, &from, &stage(2.0 * c));
+    let fine = register_to_map(
+        &map.fine,
+        points,
+        covs,
+        &middle.world_from_sensor,
+        &stage(c),
+    );
     if !fine.converged
         || fine.count < MIN_CORRESPONDENCES
-        || (fine.count as f64) < MIN_MATCHED_FRACTION * points.len() as f64
+        || (fine.count as f64) < min_matched_fraction * points.len() as f64
     {
-        return Outcome::NoMatch;
+        return None;
     }
-    let Some(covariance) =
-        clustered_covariance(&map, points, covs, &fine.world_from_sensor, &stage(c))
-    else {
-        return Outcome::NoMatch;
-    };
-    if !covariance.iter().all(|v| v.is_finite()) {
-        return Outcome::NoMatch;
-    }
-    let velocity = if params.estimate_offset {
-        reference
-            .trajectory
-            .velocity_at(t_a)
-            .unwrap_or_else(Vec6::zeros)
-    } else {
-        Vec6::zeros()
-    };
-    Outcome::Fit(Box::new((
-        world_from_a.inverse() * fine.world_from_sensor,
-        covariance,
-        velocity,
-    )))
+    let covariance =
+        clustered_covariance(&map.fine, points, covs, &fine.world_from_sensor, &stage(c))?;
+    covariance
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(Registered {
+            world_from_b: fine.world_from_sensor,
+            covariance,
+            matched: fine.count,
+            points: points.len(),
+        })
 }
 
 /// `a_from_b` moved along each `held` direction that is a translation (right perturbation;

@@ -1,0 +1,176 @@
+//! [`register_snapshot`] on real multi-lidar scenes: a car's Hesai Pandar64 (top) and two
+//! PandarQT (left, right), three parked scenes of PJLab's OpenCalib (`pjlab_sensorscalib`),
+//! against PJLab's own calibration of each scene.
+//!
+//! PJLab ships its calibrated merge of each scene: the three clouds concatenated, left and
+//! right moved into the top lidar's frame. The same points in the same order, so a rigid fit
+//! (Kabsch) recovers PJLab's `top_from_left` and `top_from_right` to micrometres. That is a
+//! calibration, not a ground truth: PJLab's three scenes (one rig, minutes apart) disagree
+//! with each other by centimetres. Its initial guesses are 45 deg off (a global registration
+//! problem, outside a refinement's basin), so the registrations start from PJLab's result
+//! moved by a few degrees and centimetres.
+
+use lidarcal_core::{se3, Mat3, PointCloud, Pose, Vec3, Vec6};
+use lidarcal_io::pointcloud::read_scan;
+use lidarcal_odometry::OdometryParams;
+use lidarcal_refine::{register_snapshot, RefineParams};
+use nalgebra::{Rotation3, Translation3, UnitQuaternion};
+use std::path::Path;
+
+/// The scenes: the folder of the three scans, and the name of PJLab's merge.
+const SCENES: [(&str, &str); 3] = [
+    ("0001", "2022-02-15-17-31-37-050"),
+    ("0002", "2022-02-15-17-36-04-449"),
+    ("0003", "2022-02-15-17-45-07-750"),
+];
+
+fn scan(dir: &Path, prefix: &str) -> PointCloud {
+    let path = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix) && n.ends_with(".pcd"))
+        })
+        .unwrap_or_else(|| panic!("no {prefix}*.pcd in {}", dir.display()));
+    read_scan(&path).unwrap().0
+}
+
+/// The rigid `q = T p` fitting corresponding points (Kabsch), and its largest residual [m].
+fn rigid_fit(p: &[Vec3], q: &[Vec3]) -> (Pose, f64) {
+    let n = p.len() as f64;
+    let (mp, mq) = (p.iter().sum::<Vec3>() / n, q.iter().sum::<Vec3>() / n);
+    let h: Mat3 = p
+        .iter()
+        .zip(q)
+        .map(|(a, b)| (a - mp) * (b - mq).transpose())
+        .sum();
+    let svd = h.svd(true, true);
+    let (u, v) = (svd.u.unwrap(), svd.v_t.unwrap().transpose());
+    let d = (v * u.transpose()).determinant().signum();
+    let r = v * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * u.transpose();
+    let t = mq - r * mp;
+    let pose = Pose::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+    );
+    let worst = p
+        .iter()
+        .zip(q)
+        .map(|(a, b)| ((pose * nalgebra::Point3::from(*a)).coords - b).norm())
+        .fold(0.0, f64::max);
+    (pose, worst)
+}
+
+/// PJLab's `top_from_left` and `top_from_right` of a scene, from its merge.
+fn pjlab_calibration(
+    merged: &PointCloud,
+    top: usize,
+    left: &PointCloud,
+    right: &PointCloud,
+) -> [Pose; 2] {
+    let mut out = [Pose::identity(); 2];
+    let mut start = top;
+    for (k, cloud) in [left, right].into_iter().enumerate() {
+        let theirs = &merged.points[start..start + cloud.len()];
+        let (p, q): (Vec<Vec3>, Vec<Vec3>) = cloud
+            .points
+            .iter()
+            .zip(theirs)
+            .filter(|(a, b)| a.iter().chain(b.iter()).all(|v| v.is_finite()))
+            .map(|(a, b)| (*a, *b))
+            .unzip();
+        let (pose, worst) = rigid_fit(&p, &q);
+        assert!(worst < 1e-4, "PJLab's merge is not a rigid copy: {worst} m");
+        out[k] = pose;
+        start += cloud.len();
+    }
+    out
+}
+
+fn difference(a: &Pose, b: &Pose) -> (f64, f64) {
+    let e = a.inverse() * b;
+    (e.translation.vector.norm(), e.rotation.angle().to_degrees())
+}
+
+/// Each snapshot registers from two starts (PJLab's result moved by 3 deg / 5 cm two ways) to
+/// the same basin, within centimetres of PJLab's; and the three scenes' estimates of the one
+/// rig agree with each other about as well as PJLab's own do.
+#[test]
+fn snapshots_of_a_parked_car_agree_with_pjlab_and_with_each_other() {
+    let Some(root) = lidarcal_testdata::dataset("pjlab_sensorscalib") else {
+        return;
+    };
+    let odometry = OdometryParams::default();
+    let params = RefineParams::default();
+    let nudges = [
+        se3::exp(&Vec6::new(0.03, -0.03, 0.03, 0.03, 0.02, -0.03)),
+        se3::exp(&Vec6::new(-0.05, 0.02, -0.03, -0.02, 0.03, 0.04)),
+    ];
+    let mut ours: Vec<[Pose; 2]> = Vec::new();
+    let mut theirs: Vec<[Pose; 2]> = Vec::new();
+    for (folder, merge) in SCENES {
+        let dir = root.join("auto_calib/data").join(folder);
+        let (top, left, right) = (scan(&dir, "top"), scan(&dir, "left"), scan(&dir, "right"));
+        let merged = read_scan(
+            &root
+                .join("old_4a948f6/test_samples/results")
+                .join(format!("{merge}.pcd")),
+        )
+        .unwrap()
+        .0;
+        let pjlab = pjlab_calibration(&merged, top.len(), &left, &right);
+        let mut scene = [Pose::identity(); 2];
+        for (k, (name, other)) in [("left", &left), ("right", &right)].into_iter().enumerate() {
+            let found: Vec<_> = nudges
+                .iter()
+                .map(|n| {
+                    register_snapshot(&top, other, &(pjlab[k] * n), &odometry, &params)
+                        .unwrap_or_else(|| panic!("scene {folder}: {name} did not register"))
+                })
+                .collect();
+            let share = found[0].matched as f64 / found[0].points as f64;
+            let (st, sr) = difference(&found[0].a_from_b, &found[1].a_from_b);
+            let (dt, dr) = difference(&pjlab[k], &found[0].a_from_b);
+            eprintln!(
+                "scene {folder} {name}: {:.2} cm / {dr:.3} deg from PJLab's; {:.0}% of its points matched; the two starts {:.2} cm / {sr:.3} deg apart",
+                dt * 100.0,
+                share * 100.0,
+                st * 100.0
+            );
+            assert!(share > 0.15, "scene {folder} {name}: {share}");
+            // The same basin: within 2 cm (scene 0002's left lidar sees one direction weakly,
+            // and its two starts end 1.0 cm apart along it) and 0.05 deg.
+            assert!(
+                st < 0.02 && sr < 0.05,
+                "scene {folder} {name}: starts {st} m / {sr} deg apart"
+            );
+            assert!(
+                dt < 0.05 && dr < 0.3,
+                "scene {folder} {name}: {dt} m / {dr} deg from PJLab's"
+            );
+            scene[k] = found[0].a_from_b;
+        }
+        ours.push(scene);
+        theirs.push(pjlab);
+    }
+    for (k, name) in ["left", "right"].into_iter().enumerate() {
+        for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+            let (dt, dr) = difference(&ours[i][k], &ours[j][k]);
+            let (pt, pr) = difference(&theirs[i][k], &theirs[j][k]);
+            eprintln!(
+                "{name}, scenes {} and {}: ours {:.2} cm / {dr:.3} deg apart, PJLab's {:.2} cm / {pr:.3} deg",
+                SCENES[i].0,
+                SCENES[j].0,
+                dt * 100.0,
+                pt * 100.0
+            );
+            assert!(
+                dt < 0.05 && dr < 0.35,
+                "{name}, scenes {i}, {j}: {dt} m / {dr} deg apart"
+            );
+        }
+    }
+}
