@@ -30,8 +30,7 @@ pub use keyframe::Scans;
 pub use params::RefineParams;
 
 use keyframe::{keyframe, register_into, LocalMap, Outcome};
-use lidarcal_core::PointCloud;
-use lidarcal_core::{Mat6, Pose, Vec6};
+use lidarcal_core::{Mat6, PointCloud, Pose, Vec6};
 use lidarcal_odometry::{Odometry, OdometryParams};
 use rayon::prelude::*;
 
