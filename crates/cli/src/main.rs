@@ -38,6 +38,9 @@ enum Command {
     Handeye(Box<commands::handeye::HandeyeArgs>),
     /// Per-lidar odometry over a folder of scans: a TUM trajectory and motion covariances.
     Odometry(Box<commands::odometry::OdometryArgs>),
+    /// Extrinsics of a parked rig from one scan per lidar taken at the same time (lidars that
+    /// see common surfaces), in one or more scenes; no guess needed.
+    Snapshot(Box<commands::snapshot::SnapshotArgs>),
     /// Simulate a robot with several lidars in a procedural tunnel, with exact truth.
     Simulate(Box<commands::simulate::SimulateArgs>),
     /// What a recording (ROS1 bag, MCAP, ROS2 db3 or bag folder) holds, and which topics
@@ -96,6 +99,7 @@ fn main() -> ExitCode {
         Command::Handeye(args) => commands::handeye::run(&args, &sub("handeye")),
         Command::Odometry(args) => commands::odometry::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
+        Command::Snapshot(args) => commands::snapshot::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Info(args) => commands::info::run(&args),
     };

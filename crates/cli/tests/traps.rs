@@ -560,3 +560,52 @@ fn write_a_trap_for_a_look() {
     write_tum(&std::path::Path::new(&out).join("a.tum"), &a).unwrap();
     write_tum(&std::path::Path::new(&out).join("b.tum"), &b).unwrap();
 }
+
+/// A straight drive determines the rotation about its direction of travel only through the
+/// noise. These seeds of `straight-noisy` once stated it: seed 43 (3 s pairs) 130 deg off at
+/// 13 deg (10 sigma), seeds 10, 14 and 29 at 8-256 deg. The covariance as stated (raised for
+/// the residuals' correlation in time) is judged again, and a rotation whose standard
+/// deviation exceeds 5 deg is not determined.
+#[test]
+fn a_straight_drive_does_not_state_its_roll() {
+    let dir = tempfile::tempdir().unwrap();
+    let fam = families()
+        .into_iter()
+        .find(|f| f.name == "straight-noisy")
+        .unwrap();
+    for seed in [43, 10, 14, 29] {
+        let (a, b) = make(&fam, seed);
+        let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+        write_tum(&pa, &a).unwrap();
+        write_tum(&pb, &b).unwrap();
+        let o = lidarcal(&[
+            "handeye",
+            "--a",
+            s(&pa),
+            "--b",
+            s(&pb),
+            "--json",
+            "--pair-interval",
+            "3",
+        ]);
+        if !o.status.success() {
+            continue;
+        }
+        let r: CalibrationResult = serde_json::from_slice(&o.stdout).unwrap();
+        let roll_flagged = r
+            .observability
+            .unobservable
+            .iter()
+            .any(|u| u.direction[3].abs() > 0.3);
+        assert!(
+            roll_flagged,
+            "seed {seed}: the roll about the direction of travel is stated: {:?}",
+            r.observability
+                .unobservable
+                .iter()
+                .map(|u| &u.label)
+                .collect::<Vec<_>>()
+        );
+        assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "seed {seed}");
+    }
+}

@@ -130,18 +130,20 @@ pub fn analyse(
         } else {
             f64::INFINITY
         };
-        if std > params.max_std || lambda < params.relative_floor * lmax {
-            let v = &c * eig.eigenvectors.column(k);
-            let dir = snap(
-                &(d * Vec6::from_iterator(v.iter().copied())).normalize(),
-                axis,
-                a_from_b,
-                params,
-            );
+        let v = Vec6::from_iterator((&c * eig.eigenvectors.column(k)).iter().copied());
+        let rotation_std = rotation_std_deg(&v, std, l);
+        if std > params.max_std
+            || rotation_std > params.max_rotation_std_deg
+            || lambda < params.relative_floor * lmax
+        {
+            let dir = snap(&(d * v).normalize(), axis, a_from_b, params);
             // Information the noise alone explains was removed before (see
             // `noise_information`): what is left of such a direction is rounding.
             let from_noise = lambda < NOISE_ONLY * lmax;
-            let desc = describe(&dir, std, axis, a_from_b, frames, params, from_noise);
+            let mut desc = describe(&dir, std, axis, a_from_b, frames, params, from_noise);
+            if std <= params.max_std && !from_noise {
+                desc.reason = rotation_reason(rotation_std, params);
+            }
             dirs.push(desc.direction);
             unobservable.push(desc);
         }
@@ -168,6 +170,82 @@ pub fn analyse(
         information_eigenvalues: [ev[0], ev[1], ev[2], ev[3], ev[4], ev[5]],
         observable_basis: basis,
     }
+}
+
+/// The rotation part's standard deviation [deg] along the unit direction `v` of the scaled
+/// coordinates (rotation in `l` metres per radian) whose standard deviation there is `std`.
+fn rotation_std_deg(v: &Vec6, std: f64, l: f64) -> f64 {
+    (std * v.fixed_rows::<3>(3).norm() / l).to_degrees()
+}
+
+fn rotation_reason(rotation_std: f64, params: &ObservabilityParams) -> String {
+    format!(
+        "too little excitation in this direction: the data give its rotation a standard deviation of {rotation_std:.1} deg (limit {} deg), where the linearised cost no longer describes the error; more varied rotation is needed",
+        params.max_rotation_std_deg
+    )
+}
+
+/// The directions that the final covariance `covariance` (x y z rx ry rz, right
+/// perturbation) leaves undetermined beyond those `report` flags: the information says what
+/// the noise model allows, and the stated covariance can be wider (residuals correlated in
+/// time, the recording's halves disagreeing: `why` says which). The same limits as
+/// [`analyse`]; each new direction's reason ends with `why`. `None` when there is none.
+pub fn widened(
+    report: &ObservabilityReport,
+    covariance: &Mat6,
+    a_from_b: &Pose,
+    frames: &FramePair,
+    params: &ObservabilityParams,
+    why: &str,
+) -> Option<ObservabilityReport> {
+    let l = params.length_scale_m;
+    let d = Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, 1.0 / l, 1.0 / l, 1.0 / l));
+    let d_inv = Mat6::from_diagonal(&Vec6::new(1.0, 1.0, 1.0, l, l, l));
+    let c = &report.observable_basis;
+    let scaled = d_inv * covariance * d_inv;
+    let reduced = c.transpose() * DMatrix::from_column_slice(6, 6, scaled.as_slice()) * c;
+    let eig = reduced.symmetric_eigen();
+    let mut unobservable = report.unobservable.clone();
+    let mut dirs: Vec<Vec6> = unobservable.iter().map(|u| u.direction).collect();
+    let before = unobservable.len();
+    for k in 0..eig.eigenvalues.len() {
+        let std = eig.eigenvalues[k].max(0.0).sqrt();
+        let v = Vec6::from_iterator((c * eig.eigenvectors.column(k)).iter().copied());
+        let rotation_std = rotation_std_deg(&v, std, l);
+        if std > params.max_std || rotation_std > params.max_rotation_std_deg {
+            let dir = snap(&(d * v).normalize(), None, a_from_b, params);
+            let mut desc = describe(&dir, std, None, a_from_b, frames, params, false);
+            if std <= params.max_std {
+                desc.reason = rotation_reason(rotation_std, params);
+            }
+            desc.reason = format!("{} ({why})", desc.reason);
+            dirs.push(desc.direction);
+            unobservable.push(desc);
+        }
+    }
+    if unobservable.len() == before {
+        return None;
+    }
+    // What the covariance states as information, for the swung translations' text.
+    let plain = c.transpose() * DMatrix::from_column_slice(6, 6, covariance.as_slice()) * c;
+    let stated = plain
+        .cholesky()
+        .map(|ch| c * ch.inverse() * c.transpose())
+        .map_or_else(Mat6::zeros, |m| Mat6::from_fn(|r, k| m[(r, k)]));
+    swung_translations(
+        &mut unobservable,
+        &mut dirs,
+        &stated,
+        None,
+        a_from_b,
+        frames,
+        params,
+    );
+    Some(ObservabilityReport {
+        unobservable,
+        information_eigenvalues: report.information_eigenvalues,
+        observable_basis: complement_of(&dirs),
+    })
 }
 
 /// A flagged direction that turns about an axis away from b's origin is a screw: moving along

@@ -165,6 +165,11 @@ pub struct ObservabilityParams {
     pub length_scale_m: f64,
     /// A direction whose standard deviation exceeds this is unobservable [m, or m-equivalent].
     pub max_std: f64,
+    /// ... or whose rotation part's standard deviation exceeds this [deg]: beyond a few
+    /// degrees the linearised cost no longer describes the estimate's error (a straight drive
+    /// determines the rotation about its direction of travel only through the noise, and one
+    /// came out 130 deg off at a stated 13 deg; 13 deg was within `max_std`'s 0.25 rad).
+    pub max_rotation_std_deg: f64,
     /// ... or whose eigenvalue is below this fraction of the largest.
     pub relative_floor: f64,
     /// Rotation axes count as parallel when the angle-weighted spread of their directions
@@ -177,6 +182,7 @@ impl Default for ObservabilityParams {
         Self {
             length_scale_m: 1.0,
             max_std: 0.25,
+            max_rotation_std_deg: 5.0,
             relative_floor: 1e-9,
             parallel_axes_deg: 15.0,
         }
@@ -260,6 +266,11 @@ impl HandEyeParams {
         let o = &self.observability;
         positive(s, "observability.length_scale_m", o.length_scale_m)?;
         positive(s, "observability.max_std", o.max_std)?;
+        positive(
+            s,
+            "observability.max_rotation_std_deg",
+            o.max_rotation_std_deg,
+        )?;
         positive(s, "observability.parallel_axes_deg", o.parallel_axes_deg)?;
         if self.lm.max_iterations == 0 {
             return Err(ParamError::new(

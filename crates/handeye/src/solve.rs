@@ -107,28 +107,73 @@ pub fn calibrate(
         Method::ClosedForm(c) => closed_form(c, &data, &sel, given)?,
     };
     let used: Vec<&PairData> = estimate.refined.inliers.iter().map(|&i| &data[i]).collect();
-    let judged = judge(&used, &estimate, frames, params)?;
-    let (a_from_b, initial, converged) = match params.method {
-        Method::Mle => hold_unobservable(&used, &estimate, &judged.report, prior, params),
-        Method::ClosedForm(_) => (estimate.refined.a_from_b, estimate.initial, true),
+    let mut judged = judge(&used, &estimate, frames, params)?;
+    let mut passes = 0;
+    let (a_from_b, initial, converged, covariance, observable_covariance, inflation, split) = loop {
+        let (a_from_b, initial, converged) = match params.method {
+            Method::Mle => hold_unobservable(&used, &estimate, &judged.report, prior, params),
+            Method::ClosedForm(_) => (estimate.refined.a_from_b, estimate.initial, true),
+        };
+        let (mut covariance, mut observable_covariance, inflation) =
+            covariance_of(&judged.information, &judged.meat, &judged.report, prior);
+        let split = match params.method {
+            Method::Mle => split_check(
+                &used,
+                &a_from_b,
+                &estimate.refined.model.not_below_given(),
+                &judged.report.observable_basis,
+                params.kernel,
+                &params.lm,
+            ),
+            Method::ClosedForm(_) => None,
+        };
+        let disagree = split.as_ref().is_some_and(|s| s.disagree());
+        if let Some(s) = split.as_ref().filter(|s| s.disagree()) {
+            covariance = s.widened(&covariance);
+            observable_covariance = s.widened(&observable_covariance);
+        }
+        // The stated covariance can be wider than the information the directions were judged
+        // by: judged again, what it leaves undetermined is held too (a few passes at most:
+        // each holds at least one more direction).
+        let why = widening(inflation, disagree);
+        let again = (passes < 6)
+            .then(|| {
+                crate::observability::widened(
+                    &judged.report,
+                    &observable_covariance,
+                    &estimate.refined.a_from_b,
+                    frames,
+                    &params.observability,
+                    &why,
+                )
+            })
+            .flatten();
+        match again {
+            Some(report) if report.observable_basis.ncols() == 0 => {
+                let reason = report
+                    .unobservable
+                    .last()
+                    .map_or(String::new(), |d| d.reason.clone());
+                return Err(HandEyeError::NothingObservable(reason));
+            }
+            Some(report) => {
+                judged.report = report;
+                passes += 1;
+            }
+            None => {
+                break (
+                    a_from_b,
+                    initial,
+                    converged,
+                    covariance,
+                    observable_covariance,
+                    inflation,
+                    split,
+                )
+            }
+        }
     };
-    let (mut covariance, mut observable_covariance, correlation_inflation) =
-        covariance_of(&judged.information, &judged.meat, &judged.report, prior);
-    let split = match params.method {
-        Method::Mle => split_check(
-            &used,
-            &a_from_b,
-            &estimate.refined.model.not_below_given(),
-            &judged.report.observable_basis,
-            params.kernel,
-            &params.lm,
-        ),
-        Method::ClosedForm(_) => None,
-    };
-    if let Some(s) = split.as_ref().filter(|s| s.disagree()) {
-        covariance = s.widened(&covariance);
-        observable_covariance = s.widened(&observable_covariance);
-    }
+    let correlation_inflation = inflation;
     let refined = estimate.refined;
     let variances = pair_variances(&used, &a_from_b, &refined.model);
     let counts = PairCounts {
@@ -153,6 +198,25 @@ pub fn calibrate(
         frames: frames.clone(),
         split,
     })
+}
+
+/// What widened the stated covariance beyond the information, for the reasons of the
+/// directions it leaves undetermined ([`crate::observability::widened`]).
+fn widening(inflation: f64, halves_disagree: bool) -> String {
+    let mut causes = Vec::new();
+    if inflation > 1.0 + 1e-9 {
+        causes.push(format!(
+            "its uncertainty x{inflation:.1} the noise model's: the residuals of overlapping pairs are correlated in time"
+        ));
+    }
+    if halves_disagree {
+        causes.push("widened by the disagreement of the recording's two halves".to_string());
+    }
+    if causes.is_empty() {
+        "as the covariance states it".to_string()
+    } else {
+        format!("as stated, {}", causes.join("; "))
+    }
 }
 
 /// An estimate before it is judged: the refined pose with its pairs and noise model, where it

@@ -84,6 +84,115 @@ pub fn pairwise_loops(rig: &RigCalibration) -> Vec<LoopJson> {
         .collect()
 }
 
+/// The files a robot loads: `extrinsics.yaml`, a URDF `<joint>` per lidar and the ROS 2
+/// `static_transform_publisher` command lines, for `results` (each a lidar in `reference`).
+fn write_robot_files(
+    dir: &Path,
+    reference: &str,
+    results: &[CalibrationResult],
+    files: &mut Vec<PathBuf>,
+) -> Result<(), PipelineError> {
+    let yaml = ExtrinsicsYaml {
+        reference: reference.to_string(),
+        extrinsics: results.iter().map(ExtrinsicYaml::of).collect(),
+    };
+    let yaml_text = serde_norway::to_string(&yaml)
+        .map_err(|e| PipelineError::Input(format!("cannot write extrinsics.yaml: {e}")))?;
+    files.push(write(&dir.join("extrinsics.yaml"), &format!("# lidarcal extrinsics: each child_frame in parent_frame (see README, 'Outputs')\n{yaml_text}"))?);
+    let mut commands = String::from("#!/bin/sh\n# ROS 2: publish each lidar's extrinsic as a static transform (one process per line)\n");
+    for r in results {
+        files.push(write(
+            &dir.join(format!("{}.urdf.xml", r.child_frame)),
+            &urdf_joint(r),
+        )?);
+        commands.push_str(&static_transform_command(r));
+        commands.push_str(" &\n");
+    }
+    commands.push_str("wait\n");
+    files.push(write(&dir.join("static_transforms.sh"), &commands)?);
+    Ok(())
+}
+
+/// `snapshot.json`: what `lidarcal snapshot` found.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SnapshotJson {
+    /// The reference lidar (every result's parent).
+    pub reference: String,
+    /// Every lidar, the reference first.
+    pub lidars: Vec<String>,
+    /// Every lidar but the reference, the scenes combined (`result.json` schema; method
+    /// `snapshot`).
+    pub results: Vec<CalibrationResult>,
+    /// Every lidar's match in every scene that registered.
+    pub scenes: Vec<SceneJson>,
+}
+
+/// One lidar's match in one scene in `snapshot.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneJson {
+    /// The lidar.
+    pub lidar: String,
+    /// The scene.
+    pub scene: String,
+    /// The lidar's origin in the reference's frame, from this scene [m].
+    pub translation_m: [f64; 3],
+    /// Its orientation, quaternion x y z w.
+    pub rotation_xyzw: [f64; 4],
+    /// Share of the lidar's downsampled points on the reference's surfaces.
+    pub matched_fraction: f64,
+    /// The same for the best match of another pose, if any.
+    pub runner_up_fraction: Option<f64>,
+    /// Why the scene was left out of the combined estimate, if it was.
+    pub left_out: Option<String>,
+}
+
+/// Write what `lidarcal snapshot` found into `dir`: `snapshot.json`, the robot's files (as
+/// [`write_rig`] writes them) and the effective config.
+pub fn write_snapshots(
+    dir: &Path,
+    cal: &crate::snapshot::SnapshotCalibration,
+    config: &Config,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
+    let mut files = Vec::new();
+    let scenes = cal
+        .lidars
+        .iter()
+        .flat_map(|l| {
+            l.scenes.iter().map(move |s| {
+                let t = s.a_from_b.translation.vector;
+                let q = s.a_from_b.rotation;
+                SceneJson {
+                    lidar: l.name.clone(),
+                    scene: s.scene.clone(),
+                    translation_m: [t.x, t.y, t.z],
+                    rotation_xyzw: [q.i, q.j, q.k, q.w],
+                    matched_fraction: s.matched_fraction,
+                    runner_up_fraction: s.runner_up_fraction,
+                    left_out: s.left_out.clone(),
+                }
+            })
+        })
+        .collect();
+    let out = SnapshotJson {
+        reference: cal.names[0].clone(),
+        lidars: cal.names.clone(),
+        results: cal.results.clone(),
+        scenes,
+    };
+    files.push(write(&dir.join("snapshot.json"), &json(&out))?);
+    write_robot_files(dir, &cal.names[0], &cal.results, &mut files)?;
+    let toml = toml::to_string(config)
+        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
+    files.push(write(
+        &dir.join("config.toml"),
+        &format!(
+            "# the effective config of this run (lidarcal snapshot --config takes it back)\n{toml}"
+        ),
+    )?);
+    Ok(files)
+}
+
 /// `extrinsics.yaml`: what a robot's launch files load.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExtrinsicsYaml {
@@ -235,24 +344,7 @@ pub fn write_rig(
     let toml = toml::to_string(config)
         .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
     files.push(write(&dir.join("config.toml"), &format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}"))?);
-    let yaml = ExtrinsicsYaml {
-        reference: rig.names[0].clone(),
-        extrinsics: rig.results.iter().map(ExtrinsicYaml::of).collect(),
-    };
-    let yaml_text = serde_norway::to_string(&yaml)
-        .map_err(|e| PipelineError::Input(format!("cannot write extrinsics.yaml: {e}")))?;
-    files.push(write(&dir.join("extrinsics.yaml"), &format!("# lidarcal extrinsics: each child_frame in parent_frame (see README, 'Outputs')\n{yaml_text}"))?);
-    let mut commands = String::from("#!/bin/sh\n# ROS 2: publish each lidar's extrinsic as a static transform (one process per line)\n");
-    for r in &rig.results {
-        files.push(write(
-            &dir.join(format!("{}.urdf.xml", r.child_frame)),
-            &urdf_joint(r),
-        )?);
-        commands.push_str(&static_transform_command(r));
-        commands.push_str(" &\n");
-    }
-    commands.push_str("wait\n");
-    files.push(write(&dir.join("static_transforms.sh"), &commands)?);
+    write_robot_files(dir, &rig.names[0], &rig.results, &mut files)?;
     let mut log = String::from("# lidarcal calibrate: stage timings [s] and warnings\n");
     for (stage, seconds) in &rig.timings {
         log.push_str(&format!("{seconds:9.3}  {stage}\n"));

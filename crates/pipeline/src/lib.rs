@@ -25,6 +25,7 @@ pub mod recording;
 pub mod result;
 pub mod rig;
 pub mod simulate;
+pub mod snapshot;
 pub mod source;
 pub mod time;
 

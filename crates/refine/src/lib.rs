@@ -24,14 +24,16 @@
 mod combine;
 mod keyframe;
 pub mod params;
+pub mod snapshot;
 
 pub use combine::{Mat7, Vec7};
 pub use keyframe::Scans;
 pub use params::RefineParams;
+pub use snapshot::{register_snapshot, search_snapshot, Searched, Snapshot};
 
-use keyframe::{keyframe, register_into, LocalMap, Outcome};
-use lidarcal_core::{Mat6, PointCloud, Pose, Vec6};
-use lidarcal_odometry::{Odometry, OdometryParams};
+use keyframe::{keyframe, Outcome};
+use lidarcal_core::{Mat6, Pose, Vec6};
+use lidarcal_odometry::OdometryParams;
 use rayon::prelude::*;
 
 /// What the refinement gave.
@@ -101,57 +103,11 @@ fn keyframes(stamps: &[f64], interval: f64, max: usize) -> Vec<usize> {
     picks
 }
 
-/// `a_from_b` measured at one instant (see [`register_snapshot`]).
-#[derive(Clone, Debug)]
-pub struct Snapshot {
-    /// The other lidar in the reference's frame.
-    pub a_from_b: Pose,
-    /// The other scan's points (downsampled) that found the reference's surfaces.
-    pub matched: usize,
-    /// The other scan's points (downsampled).
-    pub points: usize,
-}
-
-/// `a_from_b` measured at one instant, from the guess `a_from_b`: the other lidar's scan
-/// `other` registered into the reference lidar's scan `reference`, both taken at the same
-/// time (a parked rig). The stages of one keyframe of [`refine`], with the reference's one
-/// scan as the map, at the refinement's voxels and neighbourhoods and `odometry`'s range
-/// filter; the scans are taken as they are (no deskewing). One scan of the reference covers
-/// only its own view, so a share of the other's points matching nothing is the scene's
-/// overlap, not a failed match: the share is reported ([`Snapshot::matched`]), and only a
-/// match on fewer than 100 points, or one that does not converge, is refused (`None`: too
-/// little overlap, or a guess outside the basin).
-///
-/// No covariance is given: the match's own (its clustered sandwich) states 2-4 mm and
-/// 0.01-0.03 deg on PJLab's parked car (`tests/pjlab_snapshots.rs`), where its three scenes'
-/// estimates of one rig differ by 0.7-4 cm and 0.08-0.26 deg. Several snapshots' spread is
-/// the uncertainty; a recording's keyframes ([`refine`]) measure it.
-pub fn register_snapshot(
-    reference: &PointCloud,
-    other: &PointCloud,
-    a_from_b: &Pose,
+/// `odometry`'s range filter and deskewing, at the refinement's voxels and neighbourhoods.
+pub(crate) fn at_refinement_voxels(
     odometry: &OdometryParams,
     params: &RefineParams,
-) -> Option<Snapshot> {
-    let odometry = at_refinement_voxels(odometry, params);
-    let mut map = LocalMap::new(&odometry);
-    map.insert(&Odometry::prepare(&odometry, reference), &Pose::identity());
-    let r = register_into(
-        &map,
-        &Odometry::prepare(&odometry, other),
-        a_from_b,
-        params,
-        0.0,
-    )?;
-    Some(Snapshot {
-        a_from_b: r.world_from_b,
-        matched: r.matched,
-        points: r.points,
-    })
-}
-
-/// `odometry`'s range filter and deskewing, at the refinement's voxels and neighbourhoods.
-fn at_refinement_voxels(odometry: &OdometryParams, params: &RefineParams) -> OdometryParams {
+) -> OdometryParams {
     OdometryParams {
         scan_voxel_m: params.scan_voxel_m,
         map_voxel_m: params.map_voxel_m,

@@ -13,7 +13,7 @@
 use lidarcal_core::{se3, Mat3, PointCloud, Pose, Vec3, Vec6};
 use lidarcal_io::pointcloud::read_scan;
 use lidarcal_odometry::OdometryParams;
-use lidarcal_refine::{register_snapshot, RefineParams};
+use lidarcal_refine::{register_snapshot, search_snapshot, RefineParams};
 use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use std::path::Path;
 
@@ -171,6 +171,93 @@ fn snapshots_of_a_parked_car_agree_with_pjlab_and_with_each_other() {
                 dt < 0.05 && dr < 0.35,
                 "{name}, scenes {i}, {j}: {dt} m / {dr} deg apart"
             );
+        }
+    }
+}
+
+/// PJLab's deliberately perturbed initial guess of `device` (1: left, 2: right) in a scene's
+/// `initial_extrinsic.txt` (`(Roll,Pitch,Yaw,tx,ty,tz): r p y x y z`, degrees and metres).
+fn pjlab_guess(path: &Path, device: usize) -> Pose {
+    let text = std::fs::read_to_string(path).unwrap();
+    let line = text
+        .lines()
+        .skip_while(|l| l.trim() != format!("device_id: {device}"))
+        .nth(1)
+        .unwrap_or_else(|| panic!("no device {device} in {}", path.display()));
+    let v: Vec<f64> = line
+        .split(':')
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    Pose::from_parts(
+        Translation3::new(v[3], v[4], v[5]),
+        UnitQuaternion::from_euler_angles(v[0].to_radians(), v[1].to_radians(), v[2].to_radians()),
+    )
+}
+
+/// [`search_snapshot`] without a guess and from PJLab's perturbed guesses (52-90 deg and
+/// 3-12 cm from PJLab's calibration): the basin a start at PJLab's calibration reaches, within
+/// centimetres of PJLab's.
+#[test]
+fn the_search_finds_the_rig_without_a_guess() {
+    let Some(root) = lidarcal_testdata::dataset("pjlab_sensorscalib") else {
+        return;
+    };
+    let odometry = OdometryParams::default();
+    let params = RefineParams::default();
+    for (folder, merge) in SCENES {
+        let dir = root.join("auto_calib/data").join(folder);
+        let (top, left, right) = (scan(&dir, "top"), scan(&dir, "left"), scan(&dir, "right"));
+        let merged = read_scan(
+            &root
+                .join("old_4a948f6/test_samples/results")
+                .join(format!("{merge}.pcd")),
+        )
+        .unwrap()
+        .0;
+        let pjlab = pjlab_calibration(&merged, top.len(), &left, &right);
+        let guesses = root
+            .join("old_4a948f6/test_samples/real_world")
+            .join(merge)
+            .join("initial_extrinsic.txt");
+        for (k, (name, other)) in [("left", &left), ("right", &right)].into_iter().enumerate() {
+            let near = register_snapshot(&top, other, &pjlab[k], &odometry, &params).unwrap();
+            let guess = pjlab_guess(&guesses, k + 1);
+            let (gt, gr) = difference(&pjlab[k], &guess);
+            for (how, g) in [("no guess", None), ("PJLab's guess", Some(&guess))] {
+                let t0 = std::time::Instant::now();
+                let s = search_snapshot(&top, other, g, &odometry, &params)
+                    .unwrap_or_else(|| panic!("scene {folder} {name}: nothing registered"));
+                let (dt, dr) = difference(&near.a_from_b, &s.best.a_from_b);
+                let runner = s.runner_up.as_ref().map_or(0.0, |r| r.matched_fraction());
+                eprintln!(
+                    "scene {folder} {name}, {how} ({:.0} cm / {gr:.0} deg off): {:.2} cm / {dr:.3} deg from the near start's, {:.0}% matched (runner-up {:.0}%), {} starts, {:.1} s",
+                    gt * 100.0,
+                    dt * 100.0,
+                    100.0 * s.best.matched_fraction(),
+                    100.0 * runner,
+                    s.starts,
+                    t0.elapsed().as_secs_f64()
+                );
+                // The near start's basin (the fine match ends up to 1 cm apart along a weakly
+                // seen direction, as from the nudged starts above), and no other pose nearly
+                // as good.
+                assert!(
+                    dt < 0.02 && dr < 0.05,
+                    "scene {folder} {name}, {how}: {dt} m / {dr} deg from the near start's"
+                );
+                assert!(
+                    runner < 0.9 * s.best.matched_fraction(),
+                    "scene {folder} {name}, {how}: ambiguous ({runner})"
+                );
+                let (pt, pr) = difference(&pjlab[k], &s.best.a_from_b);
+                assert!(
+                    pt < 0.05 && pr < 0.3,
+                    "scene {folder} {name}, {how}: {pt} m / {pr} deg from PJLab's"
+                );
+            }
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod info;
 pub mod odometry;
 pub mod progress;
 pub mod simulate;
+pub mod snapshot;
 
 /// Print the pipeline's warnings to stderr.
 pub fn print_warnings(d: &lidarcal_pipeline::Diagnostics) {
