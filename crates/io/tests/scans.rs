@@ -81,6 +81,16 @@ fn truncated_and_lying_pcds_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("POINTS 12 but WIDTH x HEIGHT = 10"), "{e}");
+    // WIDTH 0 beside POINTS (mlcc's Livox captures): the organisation unset, POINTS read.
+    let mut unset = header("binary", 0, 3).into_bytes();
+    for k in 0..3 {
+        for v in [k as f32, 1.0, 2.0, 0.5] {
+            unset.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let (c, _) = parse_scan(Path::new("w0.pcd"), &unset, ScanFormat::Pcd).unwrap();
+    assert_eq!(c.len(), 3);
+    assert_eq!(c.points[2].x, 2.0);
     let no_xyz =
         header("ascii", 1, 1).replace("FIELDS x y z intensity", "FIELDS a b c d") + "1 2 3 4\n";
     assert!(

@@ -1,7 +1,8 @@
 //! The files `calibrate` writes: `results.json` (every lidar in the `result.json` schema, the
 //! joint covariance), `result.json` for a pair, each lidar's trajectory and covariances, the
 //! effective config, a log, and files a robot loads: `extrinsics.yaml`, a URDF `<joint>` per
-//! lidar, and the ROS 2 `static_transform_publisher` command line per lidar.
+//! lidar, and the ROS 2 `static_transform_publisher` command line per lidar. `snapshot`
+//! writes `snapshot.json` and the same robot files.
 
 use crate::config::Config;
 use crate::error::{write_error, PipelineError};

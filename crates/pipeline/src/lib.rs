@@ -8,6 +8,7 @@
 //! * [`odometry`]: the odometry of a scan folder (or any [`lidarcal_odometry::ScanSource`]).
 //! * [`calibrate`]: tracks (trajectories with motion covariances) to motion pairs to the
 //!   hand-eye estimate of a pair, and its `result.json`.
+//! * [`snapshot`]: a parked rig's extrinsics from one scan per lidar per scene.
 //! * [`simulate`]: the simulator's config schema, a simulated run written to disk, `truth.json`.
 //! * [`demo`]: all of it on a simulated rig, measured against the truth.
 

@@ -164,14 +164,7 @@ pub fn calibrate_snapshots(
     for k in 1..names.len() {
         let mut scenes_k = std::mem::take(&mut matches[k - 1]);
         for f in &failures[k - 1] {
-            diagnostics.warn(
-                1,
-                format!(
-                    "{} left out of {}'s estimate: {f}",
-                    f.split(':').next().unwrap_or(""),
-                    names[k]
-                ),
-            );
+            diagnostics.warn(1, format!("{}'s estimate leaves out scene {f}", names[k]));
         }
         leave_out_outliers(&mut scenes_k);
         for s in scenes_k.iter().filter(|s| s.left_out.is_some()) {

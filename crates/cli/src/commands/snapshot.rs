@@ -124,7 +124,7 @@ fn scenes(args: &SnapshotArgs) -> Result<(Vec<String>, Vec<SnapshotScene>)> {
                 files.push(PathBuf::from(path));
             }
             let scene = SnapshotScene {
-                label: "the scene".into(),
+                label: "1".into(),
                 scans: files,
             };
             (names, vec![scene])

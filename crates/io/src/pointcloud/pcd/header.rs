@@ -143,6 +143,10 @@ pub(super) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, IoError>
                 }
                 let declared = width.map(|w| w.saturating_mul(height));
                 let points = match (points, declared) {
+                    // WIDTH 0 (HEIGHT 0) beside a POINTS count: the writer left the
+                    // organisation unset (mlcc's Livox captures); POINTS is unambiguous, as
+                    // PCL reads such files.
+                    (Some(p), Some(0)) => p,
                     (Some(p), Some(d)) if p != d => return Err(invalid(path, format!("header says POINTS {p} but WIDTH x HEIGHT = {d}: the header is inconsistent"))),
                     (Some(p), _) => p,
                     (None, Some(d)) => d,
