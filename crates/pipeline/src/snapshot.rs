@@ -194,12 +194,29 @@ pub fn calibrate_snapshots(
                 names[k]
             )));
         }
+        if let [x, y] = kept.as_slice() {
+            let d = x.a_from_b.inverse() * y.a_from_b;
+            let (t, r) = (d.translation.vector.norm(), d.rotation.angle().to_degrees());
+            if t > SCENE_OUTLIER_M || r > SCENE_OUTLIER_DEG {
+                diagnostics.warn(
+                    2,
+                    format!(
+                        "{}: the two scenes' estimates are {:.1} cm / {:.2} deg apart (limits {} cm, {} deg): one of them may have matched another pose; a third scene would tell which",
+                        names[k],
+                        100.0 * t,
+                        r,
+                        100.0 * SCENE_OUTLIER_M,
+                        SCENE_OUTLIER_DEG
+                    ),
+                );
+            }
+        }
         let (a_from_b, covariance) = combine(&kept, config);
         if covariance.is_none() {
             diagnostics.warn(
                 1,
                 format!(
-                    "{}: no uncertainty is stated: {} scene{} entered the estimate, and {MIN_SCENES_FOR_COVARIANCE} or more measure it by their spread (the match's own covariance is about ten times too small)",
+                    "{}: no uncertainty is stated: {} scene{} entered the estimate, and {MIN_SCENES_FOR_COVARIANCE} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one",
                     names[k],
                     kept.len(),
                     if kept.len() == 1 { "" } else { "s" }
