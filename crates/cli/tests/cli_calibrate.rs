@@ -251,6 +251,19 @@ fn bad_input_names_the_lidar_and_the_file() {
         t.contains("reference 'lidar_z' is not one of the lidars (lidar_a, lidar_b)"),
         "{t}"
     );
+    // A rig that stood still: the error points to the snapshot.
+    let still = tmp.path().join("still.tum");
+    let rows: String = (0..200)
+        .map(|k| format!("{:.3} 0 0 0 0 0 0 1\n", k as f64 * 0.1))
+        .collect();
+    std::fs::write(&still, rows).unwrap();
+    let s_a = format!("lidar_a={}", s(&still));
+    let s_b = format!("lidar_b={}", s(&still));
+    let t = go(&["--lidar", &s_a, "--lidar", &s_b]);
+    assert!(
+        t.contains("only 0 of 199 motion pairs rotate") && t.contains("lidarcal snapshot"),
+        "{t}"
+    );
     // A path that does not exist.
     let t = go(&["--lidar", &la, "--lidar", "lidar_b=/nonexistent/b.tum"]);
     assert!(

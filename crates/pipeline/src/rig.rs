@@ -432,10 +432,23 @@ pub fn calibrate_rig_with(
             config,
         )
         .map_err(|e| {
+            // No pair turned at all: the rig stood still, which a snapshot calibrates.
+            let parked = matches!(
+                &e,
+                PipelineError::HandEye(lidarcal_handeye::HandEyeError::TooFewInformativePairs {
+                    informative: 0,
+                    ..
+                })
+            );
             PipelineError::Input(format!(
-                "calibrating {} against {}: {e}{}",
+                "calibrating {} against {}: {e}{}{}",
                 tracks[j].origin,
                 tracks[i].origin,
+                if parked {
+                    " (a rig that stood still is calibrated from one scan per lidar: lidarcal snapshot, when the lidars see common surfaces)"
+                } else {
+                    ""
+                },
                 diagnostics.as_clause("reading the lidars")
             ))
         })?;
