@@ -391,3 +391,105 @@ fn bad_snapshot_inputs_name_the_flag_or_the_file() {
         assert!(!t.contains("panicked"), "{args:?}: {t}");
     }
 }
+
+/// The simulator's parked rig recorded as a ROS1 bag: `snapshot` takes each topic's scan and
+/// finds the truth; `calibrate` on the same scans refuses (no motion) and points to the
+/// snapshot; a recording of a rig that moves is named.
+#[test]
+fn a_parked_recording_is_a_snapshot_and_a_moving_one_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let bag = d.join("parked.bag");
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&d.join("parked")),
+        "--duration",
+        "0.5",
+        "--profile",
+        "parked",
+        "--seed",
+        "5",
+        "--bag",
+        s(&bag),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let topic = |n: &str| format!("{n}={}:/{n}/points", s(&bag));
+    let out = d.join("snap");
+    let o = lidarcal(&[
+        "snapshot",
+        "--lidar",
+        &topic("lidar_a"),
+        "--lidar",
+        &topic("lidar_b"),
+        "--lidar",
+        &topic("lidar_c"),
+        "--out",
+        s(&out),
+    ]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(!t.contains("the rig moved"), "{t}");
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("parked/truth.json")).unwrap()).unwrap();
+    for r in results(&out) {
+        let l = truth["lidars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["name"] == r.child_frame.as_str())
+            .unwrap();
+        let e: CalibrationResult = serde_json::from_value(l["extrinsic"].clone()).unwrap();
+        let (dt, dr) = gap(
+            &e.parent_from_child().unwrap(),
+            &r.parent_from_child().unwrap(),
+        );
+        eprintln!(
+            "parked bag: {}: {:.2} cm / {dr:.3} deg",
+            r.child_frame,
+            100.0 * dt
+        );
+        assert!(
+            dt < 0.02 && dr < 0.3,
+            "{}: {dt} m / {dr} deg",
+            r.child_frame
+        );
+    }
+    let o = lidarcal(&[
+        "calibrate",
+        "--lidar",
+        &format!("lidar_a={}", s(&d.join("parked/lidar_a"))),
+        "--lidar",
+        &format!("lidar_b={}", s(&d.join("parked/lidar_b"))),
+        "--out",
+        s(&d.join("cal")),
+        "--quiet",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("lidarcal snapshot"), "{}", text(&o));
+    // A legged robot walking: the snapshot warns that the rig moved.
+    let moving = d.join("moving.bag");
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&d.join("moving")),
+        "--duration",
+        "0.3",
+        "--seed",
+        "5",
+        "--bag",
+        s(&moving),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let topic = |n: &str| format!("{n}={}:/{n}/points", s(&moving));
+    let o = lidarcal(&[
+        "snapshot",
+        "--lidar",
+        &topic("lidar_a"),
+        "--lidar",
+        &topic("lidar_b"),
+        "--out",
+        s(&d.join("snap2")),
+    ]);
+    assert!(text(&o).contains("the rig moved"), "{}", text(&o));
+}

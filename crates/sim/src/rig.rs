@@ -21,6 +21,9 @@ pub enum Profile {
     /// Figure eights along the way over ramps: yaw swings of +-30 deg with pitch, roll and
     /// height changes, exciting every axis.
     Figure8Ramp,
+    /// Standing still at the start (a parked rig, for `lidarcal snapshot`; no motion for the
+    /// hand-eye calibration to use).
+    Parked,
 }
 
 impl Profile {
@@ -31,6 +34,7 @@ impl Profile {
             "wheeled" => Self::Wheeled,
             "handheld" => Self::Handheld,
             "figure8-ramp" => Self::Figure8Ramp,
+            "parked" => Self::Parked,
             _ => return None,
         })
     }
@@ -117,6 +121,7 @@ impl Motion<'_> {
                 (1.0f64).min(free) * (0.65 * (0.2 * t).sin() + 0.35 * (0.53 * t + 1.1).sin()),
             ),
             Profile::Handheld => (2.0 + v * t, (0.5f64).min(free) * (0.3 * t).sin()),
+            Profile::Parked => (2.0, 0.0),
             Profile::Figure8Ramp => {
                 // A lemniscate riding on the forward motion; the forward speed stays positive.
                 let w = 0.5;
@@ -140,7 +145,11 @@ impl Motion<'_> {
     pub fn pose(&self, t: f64) -> Pose {
         let h = 0.02;
         let p = self.track_point(t);
-        let f = (self.track_point(t + h) - self.track_point(t - h)).normalize();
+        let f = match self.profile {
+            // No velocity to head along: the floor's forward direction.
+            Profile::Parked => self.ground.frame(self.track(t).0).1,
+            _ => (self.track_point(t + h) - self.track_point(t - h)).normalize(),
+        };
         let left = Vec3::z().cross(&f).normalize();
         let up = f.cross(&left);
         let base = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[f, left, up]));
@@ -154,7 +163,7 @@ impl Motion<'_> {
                 ),
                 sine(0.03, 4.0, 0.0, t),
             ),
-            Profile::Wheeled => (Vec3::zeros(), 0.0),
+            Profile::Wheeled | Profile::Parked => (Vec3::zeros(), 0.0),
             Profile::Handheld => (
                 Vec3::new(
                     sine(0.35, 0.9, 0.0, t),

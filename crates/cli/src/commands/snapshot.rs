@@ -11,7 +11,7 @@ use clap::Args;
 use lidarcal_core::Pose;
 use lidarcal_pipeline::export::write_snapshots;
 use lidarcal_pipeline::snapshot::{
-    calibrate_snapshots, pose_from_xyz_rpy_deg, SnapshotCalibration, SnapshotScene,
+    calibrate_snapshots, pose_from_xyz_rpy_deg, SnapshotCalibration, SnapshotScan, SnapshotScene,
 };
 use lidarcal_pipeline::Config;
 use std::path::{Path, PathBuf};
@@ -19,10 +19,14 @@ use std::path::{Path, PathBuf};
 /// Arguments of `lidarcal snapshot`.
 #[derive(Args, Debug)]
 pub struct SnapshotArgs {
-    /// A lidar and its scan of the one scene (repeat for every lidar; the first is the
-    /// reference unless --reference names another).
+    /// A lidar and its scan of the one scene: a scan file, or a recording's point-cloud topic
+    /// (BAG:/topic: the reference's middle message, the others' nearest to it), repeat for
+    /// every lidar; the first is the reference unless --reference names another.
     #[arg(long = "lidar", value_name = "NAME=FILE")]
     pub lidars: Vec<String>,
+    /// Which stamp a recorded message carries: its header's or when it was recorded.
+    #[arg(long, value_enum, default_value_t = super::odometry::Stamp::Header)]
+    pub stamp: super::odometry::Stamp,
     /// A scene: a folder holding one scan per lidar, each named by its lidar (NAME.pcd,
     /// .ply or .bin, or NAME-STAMP.pcd with a time stamp); repeat for more scenes, whose spread gives the uncertainty (three or
     /// more).
@@ -117,11 +121,22 @@ fn scenes(args: &SnapshotArgs) -> Result<(Vec<String>, Vec<SnapshotScene>)> {
                 if names.iter().any(|n| n == name) {
                     bail!("--lidar {name}=...: given twice");
                 }
-                if !Path::new(path).is_file() {
-                    bail!("--lidar {name}={path}: no such file");
-                }
+                let scan = match lidarcal_pipeline::recording::split_source(path) {
+                    Some((bag, topic)) => SnapshotScan::Topic {
+                        path: bag,
+                        topic,
+                        stamps: args.stamp.into(),
+                    },
+                    None if !Path::new(path).is_file() => {
+                        bail!("--lidar {name}={path}: no such file")
+                    }
+                    None if lidarcal_pipeline::bag::sniff(Path::new(path)).is_ok() => bail!(
+                        "--lidar {name}={path}: a recording; name the topic: {name}={path}:/TOPIC (`lidarcal info {path}` lists them)"
+                    ),
+                    None => SnapshotScan::File(PathBuf::from(path)),
+                };
                 names.push(name.to_string());
-                files.push(PathBuf::from(path));
+                files.push(scan);
             }
             let scene = SnapshotScene {
                 label: "1".into(),
@@ -147,7 +162,10 @@ fn scenes(args: &SnapshotArgs) -> Result<(Vec<String>, Vec<SnapshotScene>)> {
                 }
                 scenes.push(SnapshotScene {
                     label: dir.display().to_string(),
-                    scans: found.into_iter().map(|(_, p)| p).collect(),
+                    scans: found
+                        .into_iter()
+                        .map(|(_, p)| SnapshotScan::File(p))
+                        .collect(),
                 });
             }
             (names, scenes)
@@ -187,7 +205,10 @@ fn reorder(names: &mut Vec<String>, scenes: &mut [SnapshotScene], k: usize) {
 /// The lidar whose scan in `scene` holds the most points.
 fn densest(scene: &SnapshotScene) -> Result<usize> {
     let mut best = (0, 0);
-    for (k, path) in scene.scans.iter().enumerate() {
+    for (k, scan) in scene.scans.iter().enumerate() {
+        let SnapshotScan::File(path) = scan else {
+            continue;
+        };
         let (cloud, _) = lidarcal_io::pointcloud::read_scan(path)?;
         if cloud.points.len() > best.1 {
             best = (k, cloud.points.len());

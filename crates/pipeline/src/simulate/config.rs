@@ -73,7 +73,7 @@ pub struct SimConfig {
     pub seed: u64,
     /// Simulated time [s].
     pub duration_s: f64,
-    /// `legged`, `wheeled`, `handheld` or `figure8-ramp`.
+    /// `legged`, `wheeled`, `handheld`, `figure8-ramp` or `parked` (standing still).
     pub profile: String,
     /// `tunnel` (underground, ramps, cross-cuts, rubble) or `hall` (flat, pillars).
     #[serde(default = "default_world")]
@@ -211,7 +211,7 @@ impl SimConfig {
     pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>, Body), PipelineError> {
         let profile = Profile::from_name(&self.profile).ok_or_else(|| {
             PipelineError::Input(format!(
-                "profile: unknown '{}', expected legged, wheeled, handheld or figure8-ramp",
+                "profile: unknown '{}', expected legged, wheeled, handheld, figure8-ramp or parked",
                 self.profile
             ))
         })?;
