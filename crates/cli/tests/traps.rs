@@ -609,3 +609,39 @@ fn a_straight_drive_does_not_state_its_roll() {
         assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "seed {seed}");
     }
 }
+
+/// A planar robot turns alike one period of its motion apart. On seed 78 of `planar-offset`
+/// (3 s pairs, b 50 ms late) the correlation's rivals were grid lags: the one at 0 s failed
+/// sample consensus half a sample from the truth, and the one candidate left, 33 s off,
+/// was stated to 0.8 ms (41,000 sigma). Each rival now starts from its own peak to a fraction
+/// of a sample, and a fit that leaves most of the pairs' translation unexplained is refused.
+#[test]
+fn a_period_off_clock_offset_is_not_stated() {
+    let dir = tempfile::tempdir().unwrap();
+    let fam = families()
+        .into_iter()
+        .find(|f| f.name == "planar-offset")
+        .unwrap();
+    let (a, b) = make(&fam, 78);
+    let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+    write_tum(&pa, &a).unwrap();
+    write_tum(&pb, &b).unwrap();
+    let o = lidarcal(&[
+        "handeye",
+        "--a",
+        s(&pa),
+        "--b",
+        s(&pb),
+        "--json",
+        "--pair-interval",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: CalibrationResult = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        (r.time_offset_s - fam.offset_s).abs() < 0.005,
+        "offset {} s",
+        r.time_offset_s
+    );
+    assert!(matches!(judge(&fam, &r), Verdict::Fine(_)));
+}

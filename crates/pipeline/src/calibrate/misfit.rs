@@ -43,8 +43,37 @@ const MIN_TURNING: usize = 10;
 /// which the run is refused.
 const MAX_UNEXPLAINED: f64 = 0.25;
 
-/// Refuse when the extrinsic `x` leaves much of the turning pairs' rotation unexplained.
+/// Pairs whose both motions translate by at least this much are judged for the unexplained
+/// share of their translation [m].
+const MOVING_M: f64 = 0.3;
+
+/// Refuse when the extrinsic `x` leaves much of the turning pairs' rotation, or of the moving
+/// pairs' translation, unexplained. The translation catches what the rotation cannot: a
+/// planar robot turns alike one period of its motion apart, and its pairs misassociated by a
+/// clock offset 33 s off left 3.5 m of translation residual on 3.6 m motions (0.65 deg of
+/// rotation, as at the true offset); the offset was stated to 0.8 ms.
 pub(crate) fn check_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), PipelineError> {
+    check_rotation_explained(pairs, x)?;
+    let xd = XData::new(x);
+    let shares: Vec<f64> = pairs
+        .iter()
+        .map(PairData::new)
+        .filter(|p| p.ta.norm().min(p.tb.norm()) >= MOVING_M)
+        .map(|p| residual(&p, &xd).fixed_rows::<3>(0).norm() / p.ta.norm())
+        .collect();
+    if shares.len() < MIN_TURNING {
+        return Ok(());
+    }
+    let n = shares.len();
+    let share = median(shares);
+    if share > MAX_UNEXPLAINED {
+        return Err(PipelineError::Input(format!("the model does not fit: the extrinsic found leaves {:.0}% of the translation of the {n} pairs that move by more than {MOVING_M} m unexplained (median): no fixed extrinsic relates these two trajectories at this clock offset. Likely causes: a clock offset off by a period of a repeating motion (give --time-offset or narrow --max-offset), one trajectory in other frames or units than assumed (sensor_from_world poses, millimetres), the files of different runs or sensors, or one sensor's odometry failed", share * 100.0)));
+    }
+    Ok(())
+}
+
+/// The rotation half of [`check_explained`].
+fn check_rotation_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), PipelineError> {
     let xd = XData::new(x);
     let shares: Vec<f64> = pairs
         .iter()
@@ -119,4 +148,60 @@ pub(crate) fn check_long_pairs(
         return Err(PipelineError::Input(format!("the model does not fit: pairs spanning {span:.2} s leave residuals of {:.3} deg / {:.1} mm (medians), {:.0} times what the consecutive motions' residuals ({:.4} deg / {:.2} mm) could add up to over {n:.0} steps; the trajectories do not differ by one fixed extrinsic: one drifts against the other, or one is in other frames than assumed (sensor_from_world poses instead of world_from_sensor) or other units, or the mount moved. Check the two files; --pair-interval 0 (consecutive motions) sees less of the drift but cannot remove it", rot.to_degrees(), trans * 1e3, (over_rot.max(over_trans)) * MAX_RATIO, rot1.to_degrees(), trans1 * 1e3)));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::{se3, Vec6};
+
+    /// Pairs of a rig with extrinsic `x`: a's motions turn and move, b's are `x^-1 A x`; with
+    /// `swap`, b's translations are another motion's (a misassociation).
+    fn pairs(x: &Pose, swap: bool) -> Vec<MotionPair> {
+        (0..40)
+            .map(|k| {
+                let f = k as f64;
+                let a = se3::exp(&Vec6::new(
+                    1.0 + 0.3 * (0.7 * f).sin(),
+                    0.5 * (0.3 * f).cos(),
+                    0.1 * (0.5 * f).sin(),
+                    0.2 * (0.4 * f).sin(),
+                    0.15 * (0.9 * f).cos(),
+                    0.3 * (0.2 * f).sin() + 0.1,
+                ));
+                let mut b = x.inverse() * a * x;
+                if swap {
+                    // Another pair's translation: the rotation still fits, the translation not.
+                    let other =
+                        se3::exp(&Vec6::new(-0.9, 1.1 * (0.2 * f).cos(), 0.3, 0.0, 0.0, 0.0));
+                    b.translation = other.translation;
+                }
+                MotionPair {
+                    t0_s: f,
+                    t1_s: f + 1.0,
+                    a_motion: a,
+                    b_motion: b,
+                    a_covariance: None,
+                    b_covariance: None,
+                    a_drift_covariance: None,
+                    b_drift_covariance: None,
+                    b_rate: None,
+                    b_rate_noise_gain: None,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn unexplained_translation_is_refused_and_explained_motion_passes() {
+        let x = se3::exp(&Vec6::new(0.4, -0.2, 0.1, 0.05, -0.1, 0.8));
+        assert!(check_explained(&pairs(&x, false), &x).is_ok());
+        let e = check_explained(&pairs(&x, true), &x)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("of the translation") && e.contains("unexplained"),
+            "{e}"
+        );
+    }
 }

@@ -61,16 +61,39 @@ pub(crate) fn choose_among_peaks(
     coarse: &OffsetEstimate,
     diagnostics: &mut Diagnostics,
 ) -> Result<RoundsOutcome, PipelineError> {
-    let mut starts = vec![coarse.offset_s];
-    for &(d, _) in coarse.rivals.iter().filter(|r| r.0.is_finite()) {
-        starts.push(d);
-    }
+    // Each rival peak is a lag of the correlation's grid; it starts from its own peak found
+    // to a fraction of a sample (as the best peak is), and the configured offset from the
+    // peak near it (a peak among many near-equal ones need not be listed as a rival). A start
+    // half a sample off can fail where the peak succeeds: planar motion, 3 s pairs, a 50 ms
+    // offset, a rival at the grid's lag 0: sample consensus found no pair agreeing there, and
+    // the one candidate left, 33 s off, was stated to 0.8 ms.
+    let peak_near = |d: f64, within: f64| {
+        lidarcal_sync::coarse_offset(
+            &ctx.a.trajectory,
+            &ctx.b.trajectory,
+            &lidarcal_sync::OffsetSearch {
+                assumed_s: d,
+                max_offset_s: Some(within),
+                min_overlap_fraction: ctx.config.time.min_overlap_fraction,
+            },
+        )
+        .ok()
+        .map(|e| e.offset_s)
+        .filter(|e| e.is_finite() && (e - d).abs() <= within)
+    };
+    let half = 0.5 * lidarcal_sync::offset::SEPARATE_PEAK_S;
     let configured = ctx.config.association.time_offset_s;
-    if starts
-        .iter()
-        .all(|s| (s - configured).abs() > coarse.step_s)
-    {
-        starts.push(configured);
+    let mut candidates = vec![coarse.offset_s];
+    for &(d, _) in coarse.rivals.iter().filter(|r| r.0.is_finite()) {
+        candidates.push(peak_near(d, half).unwrap_or(d));
+    }
+    candidates.extend(peak_near(configured, 2.0 * half));
+    candidates.push(configured);
+    let mut starts: Vec<f64> = Vec::new();
+    for d in candidates {
+        if starts.iter().all(|s| (s - d).abs() > coarse.step_s) {
+            starts.push(d);
+        }
     }
     let list = starts
         .iter()
