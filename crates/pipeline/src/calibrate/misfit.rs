@@ -55,19 +55,35 @@ const MOVING_M: f64 = 0.3;
 pub(crate) fn check_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), PipelineError> {
     check_rotation_explained(pairs, x)?;
     let xd = XData::new(x);
-    let shares: Vec<f64> = pairs
+    let moving: Vec<PairData> = pairs
         .iter()
         .map(PairData::new)
         .filter(|p| p.ta.norm().min(p.tb.norm()) >= MOVING_M)
-        .map(|p| residual(&p, &xd).fixed_rows::<3>(0).norm() / p.ta.norm())
         .collect();
-    if shares.len() < MIN_TURNING {
+    if moving.len() < MIN_TURNING {
         return Ok(());
     }
-    let n = shares.len();
-    let share = median(shares);
+    let n = moving.len();
+    let share = median(
+        moving
+            .iter()
+            .map(|p| residual(p, &xd).fixed_rows::<3>(0).norm() / p.ta.norm())
+            .collect(),
+    );
     if share > MAX_UNEXPLAINED {
-        return Err(PipelineError::Input(format!("the model does not fit: the extrinsic found leaves {:.0}% of the translation of the {n} pairs that move by more than {MOVING_M} m unexplained (median): no fixed extrinsic relates these two trajectories at this clock offset. Likely causes: a clock offset off by a period of a repeating motion (give --time-offset or narrow --max-offset), one trajectory in other frames or units than assumed (sensor_from_world poses, millimetres), the files of different runs or sensors, or one sensor's odometry failed", share * 100.0)));
+        let left = if share > 2.0 {
+            format!("residuals {share:.0} times the translation")
+        } else {
+            format!("{:.0}% of the translation", share * 100.0)
+        };
+        // b moving many times as far as a (or a fraction): other units, most likely.
+        let ratio = median(moving.iter().map(|p| p.tb.norm() / p.ta.norm()).collect());
+        let units = if !(1.0 / 3.0..=3.0).contains(&ratio) {
+            format!(" b's pairs move {ratio:.3} times as far as a's: are b's poses in other units (millimetres, feet)?")
+        } else {
+            String::new()
+        };
+        return Err(PipelineError::Input(format!("the model does not fit: the extrinsic found leaves {left} of the {n} pairs that move by more than {MOVING_M} m unexplained (median): no fixed extrinsic relates these two trajectories at this clock offset.{units} Likely causes: a clock offset off by a period of a repeating motion (give --time-offset or narrow --max-offset), one trajectory in other frames or units than assumed (sensor_from_world poses, millimetres), the files of different runs or sensors, or one sensor's odometry failed")));
     }
     Ok(())
 }
