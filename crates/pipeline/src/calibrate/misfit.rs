@@ -216,7 +216,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("of the translation") && e.contains("unexplained"),
+            e.contains("the translation of the 40 pairs") && e.contains("unexplained"),
             "{e}"
         );
     }
