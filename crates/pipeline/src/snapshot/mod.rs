@@ -10,13 +10,20 @@
 //! widened for the few degrees of freedom ([`student_widening`]), with the refinement's
 //! systematic floors (`refine.systematic_*`) added; with fewer, none is stated. The clock offset is not measured by a snapshot.
 
+mod combine;
+mod read;
+
+pub use combine::student_widening;
+pub use read::{MAX_STAMP_GAP_S, PARKED_DEG, PARKED_M};
+
 use crate::error::PipelineError;
-use crate::recording::{BagScans, StampSource};
+use crate::recording::StampSource;
 use crate::{Config, Diagnostics};
+use combine::{combine, leave_out_outliers};
 use lidarcal_core::result::{Observability, UnobservableDirection};
-use lidarcal_core::{se3, CalibrationResult, Extrinsic, FramePair, Mat6, PointCloud, Pose, Vec6};
-use lidarcal_odometry::ScanSource;
+use lidarcal_core::{CalibrationResult, Extrinsic, FramePair, Mat6, Pose, Vec6};
 use lidarcal_refine::search_snapshot;
+use read::read_scene;
 use std::path::PathBuf;
 
 /// One scene: a scan of every lidar, in the order of the names.
@@ -44,10 +51,6 @@ pub enum SnapshotScan {
         stamps: StampSource,
     },
 }
-
-/// A recorded scan whose stamp lies farther than this from the reference's is named [s]
-/// (a parked rig's scans may be apart; a rig that moved between them is not parked).
-pub const MAX_STAMP_GAP_S: f64 = 0.5;
 
 /// One lidar's match in one scene.
 #[derive(Clone, Debug)]
@@ -280,281 +283,6 @@ pub fn pose_from_xyz_rpy_deg(v: [f64; 6]) -> Pose {
     )
 }
 
-/// Every lidar's scan of `scene`, its fixes counted in `diagnostics`; an empty scan is an
-/// error. A recorded reference gives its middle message; another recorded lidar the message
-/// nearest to the reference's stamp.
-fn read_scene(
-    scene: &SnapshotScene,
-    names: &[String],
-    config: &Config,
-    diagnostics: &mut Diagnostics,
-) -> Result<Vec<PointCloud>, PipelineError> {
-    let mut clouds = Vec::new();
-    let mut reference_stamp: Option<f64> = None;
-    for (k, scan) in scene.scans.iter().enumerate() {
-        let (cloud, dropped, origin) = match scan {
-            SnapshotScan::File(path) => {
-                let (cloud, report) = lidarcal_io::pointcloud::read_scan(path)?;
-                (cloud, report.non_finite_dropped, path.display().to_string())
-            }
-            SnapshotScan::Topic {
-                path,
-                topic,
-                stamps,
-            } => {
-                let (cloud, dropped, origin, stamp) =
-                    recorded_scan(path, topic, *stamps, reference_stamp, diagnostics)?;
-                if k == 0 {
-                    check_parked(path, topic, *stamps, stamp, &cloud, config, diagnostics);
-                }
-                match reference_stamp {
-                    None if k == 0 => reference_stamp = Some(stamp),
-                    Some(t) if (stamp - t).abs() > MAX_STAMP_GAP_S => diagnostics.warn(
-                        1,
-                        format!(
-                            "{origin}: {}'s nearest scan is {:.2} s from {}'s: the rig must stand still between them",
-                            names[k],
-                            (stamp - t).abs(),
-                            names[0]
-                        ),
-                    ),
-                    _ => {}
-                }
-                (cloud, dropped, origin)
-            }
-        };
-        if dropped > 0 {
-            diagnostics.warn(
-                dropped,
-                format!("{origin}: {dropped} points with NaN or infinite coordinates dropped"),
-            );
-        }
-        if cloud.points.is_empty() {
-            return Err(PipelineError::Input(format!(
-                "{origin}: the scan holds no finite point"
-            )));
-        }
-        clouds.push(cloud);
-    }
-    Ok(clouds)
-}
-
-/// A rig that moves during the recording is not parked: the reference's next scan after the
-/// one taken (the one before, at the end) is registered into it, and a motion above [`PARKED_M`] / [`PARKED_DEG`] is
-/// named (the other lidars' scans were taken at other instants).
-fn check_parked(
-    path: &std::path::Path,
-    topic: &str,
-    stamps: StampSource,
-    stamp: f64,
-    cloud: &PointCloud,
-    config: &Config,
-    diagnostics: &mut Diagnostics,
-) {
-    let Ok(source) = BagScans::open(path, topic, stamps) else {
-        return;
-    };
-    // The next scan, or the one before the last.
-    let Some(next) = (0..source.len())
-        .find(|&i| source.stamp_s(i) > stamp)
-        .or_else(|| (0..source.len()).rev().find(|&i| source.stamp_s(i) < stamp))
-    else {
-        return;
-    };
-    let Ok(read) = source.read(next) else {
-        return;
-    };
-    let Some(m) = lidarcal_refine::register_snapshot(
-        cloud,
-        &read.cloud,
-        &Pose::identity(),
-        &config.odometry,
-        &config.refine,
-    ) else {
-        return;
-    };
-    let (t, r) = (
-        m.a_from_b.translation.vector.norm(),
-        m.a_from_b.rotation.angle().to_degrees(),
-    );
-    if t > PARKED_M || r > PARKED_DEG {
-        diagnostics.warn(
-            1,
-            format!(
-                "{}:{topic}: the rig moved {:.1} cm / {:.2} deg in {:.3} s between two of its scans: a snapshot needs it parked, and the lidars' scans of other instants are then apart by the motion (calibrate the recording instead: lidarcal calibrate)",
-                path.display(),
-                100.0 * t,
-                r,
-                (source.stamp_s(next) - stamp).abs()
-            ),
-        );
-    }
-}
-
-/// A reference lidar that moved more than this between two scans is not parked [m].
-pub const PARKED_M: f64 = 0.01;
-/// See [`PARKED_M`] [deg].
-pub const PARKED_DEG: f64 = 0.1;
-
-/// The scan of `topic` nearest to `near` (its middle one without): the cloud, its dropped
-/// points, its name in messages and its stamp.
-fn recorded_scan(
-    path: &std::path::Path,
-    topic: &str,
-    stamps: StampSource,
-    near: Option<f64>,
-    diagnostics: &mut Diagnostics,
-) -> Result<(PointCloud, usize, String, f64), PipelineError> {
-    let source = BagScans::open(path, topic, stamps)?;
-    diagnostics.append(source.diagnostics.clone());
-    if source.is_empty() {
-        return Err(PipelineError::Input(format!(
-            "{}:{topic}: no point-cloud message to take a scan from",
-            path.display()
-        )));
-    }
-    let pick = match near {
-        None => source.len() / 2,
-        Some(t) => (0..source.len())
-            .min_by(|a, b| {
-                (source.stamp_s(*a) - t)
-                    .abs()
-                    .total_cmp(&(source.stamp_s(*b) - t).abs())
-            })
-            .unwrap_or(0),
-    };
-    let stamp = source.stamp_s(pick);
-    let origin = format!(
-        "{}:{topic} (message {} of {}, at {stamp:.3} s)",
-        path.display(),
-        pick + 1,
-        source.len()
-    );
-    let read = source
-        .read(pick)
-        .map_err(|e| PipelineError::Input(format!("{origin}: {e}")))?;
-    Ok((read.cloud, read.non_finite_dropped, origin, stamp))
-}
-
-/// Leave out the scenes farther than [`SCENE_OUTLIER_M`] / [`SCENE_OUTLIER_DEG`] from the
-/// medoid of the unambiguous ones (a scene whose match fell into another basin).
-fn leave_out_outliers(scenes: &mut [SceneMatch]) {
-    let kept: Vec<usize> = (0..scenes.len())
-        .filter(|&i| scenes[i].left_out.is_none())
-        .collect();
-    if kept.len() < 3 {
-        return;
-    }
-    let gap = |a: &Pose, b: &Pose| {
-        let d = a.inverse() * b;
-        (d.translation.vector.norm(), d.rotation.angle().to_degrees())
-    };
-    let cost = |i: usize| {
-        kept.iter()
-            .map(|&j| {
-                let (t, r) = gap(&scenes[i].a_from_b, &scenes[j].a_from_b);
-                t / SCENE_OUTLIER_M + r / SCENE_OUTLIER_DEG
-            })
-            .sum::<f64>()
-    };
-    let medoid = *kept
-        .iter()
-        .min_by(|a, b| cost(**a).total_cmp(&cost(**b)))
-        .unwrap_or(&kept[0]);
-    let centre = scenes[medoid].a_from_b;
-    for &i in &kept {
-        let (t, r) = gap(&centre, &scenes[i].a_from_b);
-        if t > SCENE_OUTLIER_M || r > SCENE_OUTLIER_DEG {
-            scenes[i].left_out = Some(format!(
-                "{:.1} cm / {:.2} deg from the other scenes' estimates (limits {} cm, {} deg): its match found another pose",
-                100.0 * t,
-                r,
-                100.0 * SCENE_OUTLIER_M,
-                SCENE_OUTLIER_DEG
-            ));
-        }
-    }
-}
-
-/// The scenes' mean on SE(3) and, from [`MIN_SCENES_FOR_COVARIANCE`] scenes, the covariance
-/// of the mean: each axis's sample variance over the number of scenes, plus the refinement's
-/// systematic floors.
-fn combine(kept: &[&SceneMatch], config: &Config) -> (Pose, Option<Mat6>) {
-    let mut mean = kept[0].a_from_b;
-    for _ in 0..10 {
-        let step: Vec6 = kept
-            .iter()
-            .map(|s| se3::log(&(mean.inverse() * s.a_from_b)))
-            .sum::<Vec6>()
-            / kept.len() as f64;
-        mean *= se3::exp(&step);
-        if step.norm() < 1e-12 {
-            break;
-        }
-    }
-    let n = kept.len();
-    if n < MIN_SCENES_FOR_COVARIANCE {
-        return (mean, None);
-    }
-    let deviations: Vec<Vec6> = kept
-        .iter()
-        .map(|s| se3::log(&(mean.inverse() * s.a_from_b)))
-        .collect();
-    let r = &config.refine;
-    let floors = [
-        r.systematic_translation_m.powi(2),
-        r.systematic_translation_m.powi(2),
-        r.systematic_translation_m.powi(2),
-        r.systematic_rotation_deg.to_radians().powi(2),
-        r.systematic_rotation_deg.to_radians().powi(2),
-        r.systematic_rotation_deg.to_radians().powi(2),
-    ];
-    let widen = student_widening(n - 1).powi(2);
-    let mut covariance = Mat6::zeros();
-    for (j, floor) in floors.iter().enumerate() {
-        let var = deviations.iter().map(|d| d[j] * d[j]).sum::<f64>() / (n - 1) as f64;
-        covariance[(j, j)] = widen * var / n as f64 + floor;
-    }
-    (mean, Some(covariance))
-}
-
-/// The factor on a standard deviation estimated with `dof` degrees of freedom that makes
-/// +-1.96 of it cover 95%, as Student's t interval does: `t(0.975, dof) / 1.96` (2.2 for
-/// three scenes, 1.4 for five, 1.04 for thirty-one). A spread of three scenes is itself
-/// uncertain by about half.
-pub fn student_widening(dof: usize) -> f64 {
-    const T975: [(usize, f64); 13] = [
-        (2, 4.303),
-        (3, 3.182),
-        (4, 2.776),
-        (5, 2.571),
-        (6, 2.447),
-        (7, 2.365),
-        (8, 2.306),
-        (9, 2.262),
-        (10, 2.228),
-        (12, 2.179),
-        (15, 2.131),
-        (20, 2.086),
-        (30, 2.042),
-    ];
-    let t = match T975.iter().position(|(d, _)| *d >= dof) {
-        Some(0) => T975[0].1,
-        Some(k) => {
-            // Linear in 1/dof between the table's neighbours.
-            let ((d0, t0), (d1, t1)) = (T975[k - 1], T975[k]);
-            let (x0, x1, x) = (1.0 / d0 as f64, 1.0 / d1 as f64, 1.0 / dof as f64);
-            t0 + (t1 - t0) * (x - x0) / (x1 - x0)
-        }
-        None => {
-            // Beyond 30: towards the normal's 1.96 as 1/dof.
-            let (d0, t0) = T975[T975.len() - 1];
-            1.96 + (t0 - 1.96) * d0 as f64 / dof as f64
-        }
-    };
-    t / 1.96
-}
-
 /// One lidar in the `result.json` schema: the clock offset flagged as not measured; without
 /// a covariance, [`lidarcal_core::UNKNOWN_VARIANCE`] on its diagonal.
 fn result_of(
@@ -593,19 +321,4 @@ fn result_of(
         information_eigenvalues: [0.0; 6],
     };
     res
-}
-
-#[cfg(test)]
-mod tests {
-    use super::student_widening;
-
-    #[test]
-    fn the_widening_follows_students_t() {
-        assert!((student_widening(2) - 4.303 / 1.96).abs() < 1e-12);
-        assert!((student_widening(10) - 2.228 / 1.96).abs() < 1e-12);
-        assert!((student_widening(11) - student_widening(10)) < 0.0);
-        assert!(student_widening(11) > student_widening(12));
-        assert!((student_widening(60) - (1.96 + 0.082 / 2.0) / 1.96).abs() < 1e-12);
-        assert!(student_widening(100_000) > 1.0 && student_widening(100_000) < 1.0001);
-    }
 }
