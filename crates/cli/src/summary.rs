@@ -103,6 +103,9 @@ pub fn print_summary(
         q[0], q[1], q[2], q[3]
     );
     println!("  clock offset      {}", time_text(time));
+    if let Some(rate) = rate_text(time) {
+        println!("  clock rate        {rate}");
+    }
     match sol.noise {
         NoiseModel::Given {
             variance_factor,
@@ -157,6 +160,24 @@ pub fn print_summary(
     if let Some(path) = out {
         println!("  written           {}", path.display());
     }
+}
+
+/// b's clock rate as the summary states it, when it was tested.
+pub fn rate_text(time: &TimeEstimate) -> Option<String> {
+    let r = time.rate.as_ref()?;
+    let raised = r
+        .scatter
+        .filter(|w| w.factor > 1.2)
+        .map_or(String::new(), |w| format!("; the offset's and the rate's uncertainties raised x{:.1} to the scatter of the offset in {} windows", w.ratio.sqrt(), w.windows));
+    Some(if r.estimated {
+        format!("b's clock runs {:+.1} ± {:.1} ppm against a's (estimated with the offset, which holds at {:.3} s on a's clock){raised}", r.rate * 1e6, r.std() * 1e6, r.reference_s)
+    } else {
+        format!(
+            "alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (one constant offset){raised}",
+            r.measured * 1e6,
+            r.std() * 1e6
+        )
+    })
 }
 
 /// The clock offset as the summary states it.

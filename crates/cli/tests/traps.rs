@@ -47,6 +47,9 @@ struct Family {
     b_rate_hz: Option<f64>,
     /// b's clock offset: b's stamp t was taken at t - d on a's clock [s].
     offset_s: f64,
+    /// b's clock rate against a's [parts per million]: b's offset grows by this much a
+    /// second, and is `offset_s` halfway through.
+    drift_ppm: f64,
     /// What else is wrong with b's file.
     damage: Damage,
 }
@@ -212,6 +215,7 @@ fn families() -> Vec<Family> {
         noise: Noise::Walk,
         b_noise: 1.0,
         b_rate_hz: None,
+        drift_ppm: 0.0,
     };
     let f = |name, motion: fn(f64) -> Pose| Family {
         name,
@@ -305,6 +309,15 @@ fn families() -> Vec<Family> {
             ..f("short", smooth)
         },
         f("two-axis", two_axis),
+        Family {
+            drift_ppm: 200.0,
+            ..f("clock-drift", smooth)
+        },
+        Family {
+            offset_s: 0.03,
+            drift_ppm: -50.0,
+            ..f("clock-drift-small", smooth)
+        },
     ]
 }
 
@@ -347,7 +360,8 @@ fn make(fam: &Family, seed: u64) -> (Trajectory, Trajectory) {
     let true_a = |k: usize| (fam.motion)(k as f64 / fam.rate_hz);
     let true_b = |k: usize| {
         let t = k as f64 / b_rate;
-        (fam.motion)(t - fam.offset_s) * x_at(t)
+        let d = fam.offset_s + fam.drift_ppm * 1e-6 * (t - half);
+        (fam.motion)(t - d) * x_at(t)
     };
     let (rot, trans) = (fam.rot_deg.to_radians(), fam.trans_m);
     let (rot_b, trans_b) = (rot * fam.b_noise, trans * fam.b_noise);
@@ -455,6 +469,21 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
             worst = worst.max(z);
         }
     }
+    // b's clock rate: estimated within 4 sigma of the truth, or said to be alike only where
+    // the truth is within 4 of the test's sigma.
+    if let Some(c) = r.clock_rate.as_ref().filter(|_| !time_flagged) {
+        let err = if c.estimated {
+            c.rate_ppm - fam.drift_ppm
+        } else {
+            fam.drift_ppm
+        };
+        let z = err.abs() / c.rate_std_ppm.max(1e-300);
+        if z > 4.0 {
+            bad.push(format!("rate{err:+.1}ppm/{z:.1}s"));
+        } else {
+            worst = worst.max(z);
+        }
+    }
     let flags = r.observability.unobservable.len();
     if std::env::var("LIDARCAL_TRAP_Z").is_ok() {
         let z: Vec<String> = (0..6)
@@ -463,7 +492,19 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
                 format!("{:+.2}", err / r.covariance_ros[k][k].max(1e-300).sqrt())
             })
             .collect();
-        println!("Z {} {}", fam.name, z.join(" "));
+        let rate = r.clock_rate.as_ref().map_or("-".into(), |c| {
+            let e = if c.estimated {
+                c.rate_ppm
+            } else {
+                c.measured_ppm
+            };
+            format!(
+                "{}{:+.2}",
+                if c.estimated { "E" } else { "T" },
+                (e - fam.drift_ppm) / c.rate_std_ppm
+            )
+        });
+        println!("Z {} {} {rate}", fam.name, z.join(" "));
     }
     if bad.is_empty() {
         Verdict::Fine(format!(

@@ -120,6 +120,10 @@ pub struct CalibrationResult {
     /// correlate best [s], when it was searched (the start of the joint estimate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_offset_coarse_s: Option<f64>,
+    /// b's clock rate against a's, when the offset was estimated: tested always, and estimated
+    /// (the offset then stated at its reference time) when the data show one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_rate: Option<ClockRateJson>,
     /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
     /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
@@ -158,6 +162,30 @@ pub struct CalibrationResult {
     /// one of them is biased.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_refinement: Option<MapEstimateJson>,
+}
+
+/// b's clock rate against a's: b's stamp `t` was taken at `t - offset - rate (t - offset -
+/// reference)` on a's clock, the offset `time_offset_s` at `reference_time_s` (a's clock).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClockRateJson {
+    /// How fast b's clock gains on a's [parts per million]: its offset grows by this many
+    /// microseconds a second. Zero when not estimated.
+    pub rate_ppm: f64,
+    /// Its standard deviation [ppm]; when not estimated, that of the test.
+    pub rate_std_ppm: f64,
+    /// The rate the test measured (estimated or not) [ppm].
+    pub measured_ppm: f64,
+    /// The time at which `time_offset_s` holds [s, a's clock].
+    pub reference_time_s: f64,
+    /// The data showed a rate (beyond 3.29 standard deviations), and it was estimated with the
+    /// offset and the extrinsic; `false`: the clocks run alike within the test's resolution,
+    /// and the offset is one constant.
+    pub estimated: bool,
+    /// The offset measured in windows of the recording, each on its own: their chi-square
+    /// about a line in time over its degrees of freedom (1 where the motion noise explains
+    /// their scatter). The offset's and the rate's variances are raised by it when above 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window_scatter: Option<f64>,
 }
 
 /// The map refinement's own estimate of an extrinsic and clock offset.
@@ -223,6 +251,7 @@ impl CalibrationResult {
             loop_consistency: LoopConsistency::default(),
             initial_guess: None,
             pair_interval_s: None,
+            clock_rate: None,
             warnings: Vec::new(),
             map_refinement: None,
         }

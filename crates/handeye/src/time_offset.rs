@@ -19,7 +19,7 @@ use crate::params::{HandEyeParams, Kernel, Method};
 use crate::residual::{noise_jacobians, residual_and_jacobian, PairData, XData};
 use crate::solve::HandEyeSolution;
 use lidarcal_core::{Mat6, MotionPair, Vec6};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix6x2, Vector2};
 
 /// The offset counts as undetermined when more than this fraction of its information is what
 /// the rates' noise alone would give (the same rule as the extrinsic's translation,
@@ -62,10 +62,101 @@ pub fn offset_step(
     solution: &HandEyeSolution,
     params: &HandEyeParams,
 ) -> Option<OffsetStep> {
+    offset_step_within(pairs, solution, params, (f64::NEG_INFINITY, f64::INFINITY))
+}
+
+/// [`offset_step`] from the inlier pairs whose middle time lies in `[t_lo, t_hi)` alone (one
+/// window of the recording), at the whole recording's solution.
+pub fn offset_step_within(
+    pairs: &[MotionPair],
+    solution: &HandEyeSolution,
+    params: &HandEyeParams,
+    (t_lo, t_hi): (f64, f64),
+) -> Option<OffsetStep> {
+    let j = time_step(pairs, solution, params, None, (t_lo, t_hi))?;
+    Some(OffsetStep {
+        delta_s: j.delta[0],
+        variance_s2: j.cov[(0, 0)],
+        cross: j.cross.column(0).into_owned(),
+        pairs_with_rate: j.pairs_with_rate,
+    })
+}
+
+/// The joint linearisation of b's clock as an offset and a rate: b's stamp `t` was taken at
+/// `t - d - r (t - t_ref)` on a's clock, `d` the offset at `t_ref` and `r` how fast b's clock
+/// gains on a's (dimensionless; 1e-6 is one part per million).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClockStep {
+    /// Gauss-Newton step of the offset at `t_ref` [s] and of the rate.
+    pub delta: Vector2<f64>,
+    /// Covariance of (offset [s], rate), the extrinsic's observable directions free.
+    pub cov: Matrix2<f64>,
+    /// Covariance of the extrinsic (right perturbation, x y z rx ry rz) with (offset, rate).
+    pub cross: Matrix6x2<f64>,
+    /// Pairs that carried an offset rate.
+    pub pairs_with_rate: usize,
+}
+
+impl ClockStep {
+    /// Standard deviation of the rate.
+    pub fn rate_std(&self) -> f64 {
+        self.cov[(1, 1)].sqrt()
+    }
+
+    /// What the clock's uncertainty adds to the extrinsic's covariance given the clock:
+    /// `Σ_xc Σ_cc^-1 Σ_cx`.
+    pub fn extrinsic_increase(&self) -> Mat6 {
+        match self.cov.try_inverse() {
+            Some(inv) => self.cross * inv * self.cross.transpose(),
+            None => Mat6::zeros(),
+        }
+    }
+}
+
+/// The clock step at `solution` with b's clock rate free beside its offset, the rate's lever
+/// the pair's middle time less `t_ref_s` (a's clock); `None` when the offset or the rate is not
+/// determined (see [`offset_step`]; the rate also needs the offset's information spread in
+/// time).
+pub fn clock_step(
+    pairs: &[MotionPair],
+    solution: &HandEyeSolution,
+    params: &HandEyeParams,
+    t_ref_s: f64,
+) -> Option<ClockStep> {
+    let all = (f64::NEG_INFINITY, f64::INFINITY);
+    let j = time_step(pairs, solution, params, Some(t_ref_s), all)?;
+    Some(ClockStep {
+        delta: Vector2::new(j.delta[0], j.delta[1]),
+        cov: Matrix2::new(j.cov[(0, 0)], j.cov[(0, 1)], j.cov[(1, 0)], j.cov[(1, 1)]),
+        cross: Matrix6x2::from_columns(&[
+            j.cross.column(0).into_owned(),
+            j.cross.column(1).into_owned(),
+        ]),
+        pairs_with_rate: j.pairs_with_rate,
+    })
+}
+
+/// The joint Gauss-Newton system in the extrinsic's observable directions and the clock's
+/// parameters: the offset, and with `rate_ref_s` the rate about that time.
+struct TimeStep {
+    delta: DVector<f64>,
+    cov: DMatrix<f64>,
+    cross: nalgebra::Matrix6xX<f64>,
+    pairs_with_rate: usize,
+}
+
+fn time_step(
+    pairs: &[MotionPair],
+    solution: &HandEyeSolution,
+    params: &HandEyeParams,
+    rate_ref_s: Option<f64>,
+    (t_lo, t_hi): (f64, f64),
+) -> Option<TimeStep> {
     let data: Vec<PairData> = solution
         .inliers
         .iter()
         .filter_map(|&i| pairs.get(i))
+        .filter(|p| (t_lo..t_hi).contains(&(0.5 * (p.t0_s + p.t1_s))))
         .map(PairData::new)
         .collect();
     let with_rate = data.iter().filter(|p| p.rate_b.is_some()).count();
@@ -80,12 +171,22 @@ pub fn offset_step(
         Method::Mle => params.kernel,
         Method::ClosedForm(_) => Kernel::None,
     };
-    let (mut h_xx, mut h_xd, mut h_dd) = (Mat6::zeros(), Vec6::zeros(), 0.0);
+    // The clock's columns: the offset's, and the rate's (the offset's times the pair's time
+    // from the reference: the rate shifts a pair by r (t - t_ref)).
+    let m = if rate_ref_s.is_some() { 2 } else { 1 };
+    let lever = |p: &PairData, c: usize| match (c, rate_ref_s) {
+        (0, _) => 1.0,
+        (_, Some(t_ref)) => 0.5 * (p.t0_s + p.t1_s) - t_ref,
+        _ => 0.0,
+    };
+    let (mut h_xx, mut g_x) = (Mat6::zeros(), Vec6::zeros());
+    let mut h_xd = nalgebra::Matrix6xX::<f64>::zeros(m);
+    let mut h_dd = DMatrix::<f64>::zeros(m, m);
+    let mut g_d = DVector::<f64>::zeros(m);
     // What the rates' own noise (pose noise differenced over short spans) puts into h_dd: a
     // noisy rate is never zero, so without this a robot at constant velocity would seem to
     // determine the offset.
-    let mut h_noise = 0.0;
-    let (mut g_x, mut g_d) = (Vec6::zeros(), 0.0);
+    let mut h_noise = DMatrix::<f64>::zeros(m, m);
     for (p, w) in used.iter().zip(&w) {
         let (r, jx) = residual_and_jacobian(p, &xd);
         let (_, jb) = noise_jacobians(p, &xd, &r);
@@ -93,53 +194,64 @@ pub fn offset_step(
         let k = kernel.weight(mahalanobis_sq(&r, w));
         let (wjx, wjd, wr) = (w * jx * k, w * jd * k, w * r * k);
         h_xx += jx.transpose() * wjx;
-        h_xd += jx.transpose() * wjd;
-        h_dd += jd.dot(&wjd);
-        if let Some(gain) = p.rate_noise_gain_b {
-            let rate_cov = model.motion_jitter(p).1 * gain;
-            h_noise += (jb.transpose() * w * jb * k).component_mul(&rate_cov).sum();
-        }
         g_x += jx.transpose() * wr;
-        g_d += jd.dot(&wr);
+        let noise = p.rate_noise_gain_b.map_or(0.0, |gain| {
+            let rate_cov = model.motion_jitter(p).1 * gain;
+            (jb.transpose() * w * jb * k).component_mul(&rate_cov).sum()
+        });
+        let hd = jd.dot(&wjd);
+        let gd = jd.dot(&wr);
+        let xd_col = jx.transpose() * wjd;
+        for c in 0..m {
+            let lc = lever(p, c);
+            h_xd.column_mut(c).axpy(lc, &xd_col, 1.0);
+            g_d[c] += lc * gd;
+            for e in 0..m {
+                let le = lever(p, e);
+                h_dd[(c, e)] += lc * le * hd;
+                h_noise[(c, e)] += lc * le * noise;
+            }
+        }
     }
-    // The information the motion shows about d beyond what noise alone would give; mostly
-    // noise: the motion does not determine the offset.
-    let signal = h_dd - h_noise;
-    if !(signal > (1.0 - NOISE_DOMINATED) * h_dd) {
-        return None;
+    // The information the motion shows about each clock parameter beyond what noise alone
+    // would give; mostly noise: the motion does not determine it.
+    let signal = &h_dd - &h_noise;
+    for c in 0..m {
+        if !(signal[(c, c)] > (1.0 - NOISE_DOMINATED) * h_dd[(c, c)]) {
+            return None;
+        }
     }
     let h_dd = signal;
-    // The joint system on the observable directions P and d.
+    // The joint system on the observable directions P and the clock.
     let basis = &solution.observability.observable_basis;
     let k = basis.ncols();
     let dense = |m: &Mat6| DMatrix::from_column_slice(6, 6, m.as_slice());
-    let col = |v: &Vec6| DVector::from_column_slice(v.as_slice());
     let h_yy = basis.transpose() * dense(&h_xx) * basis;
-    let h_yd = basis.transpose() * col(&h_xd);
-    let g_y = basis.transpose() * col(&g_x);
-    let mut m = DMatrix::zeros(k + 1, k + 1);
-    m.view_mut((0, 0), (k, k)).copy_from(&h_yy);
-    m.view_mut((0, k), (k, 1)).copy_from(&h_yd);
-    m.view_mut((k, 0), (1, k)).copy_from(&h_yd.transpose());
-    m[(k, k)] = h_dd;
-    let mut rhs = DVector::zeros(k + 1);
+    let h_yd = basis.transpose() * DMatrix::from_column_slice(6, m, h_xd.as_slice());
+    let g_y = basis.transpose() * DVector::from_column_slice(g_x.as_slice());
+    let mut big = DMatrix::zeros(k + m, k + m);
+    big.view_mut((0, 0), (k, k)).copy_from(&h_yy);
+    big.view_mut((0, k), (k, m)).copy_from(&h_yd);
+    big.view_mut((k, 0), (m, k)).copy_from(&h_yd.transpose());
+    big.view_mut((k, k), (m, m)).copy_from(&h_dd);
+    let mut rhs = DVector::zeros(k + m);
     rhs.rows_mut(0, k).copy_from(&(-g_y));
-    rhs[k] = -g_d;
-    let cov = m.cholesky()?.inverse();
+    rhs.rows_mut(k, m).copy_from(&(-g_d));
+    let cov = big.cholesky()?.inverse();
     let step = &cov * rhs;
-    let variance = cov[(k, k)];
-    if !(variance > 0.0 && variance.is_finite()) {
+    let cov_dd = cov.view((k, k), (m, m)).into_owned();
+    if (0..m).any(|c| !(cov_dd[(c, c)] > 0.0 && cov_dd[(c, c)].is_finite())) {
         return None;
     }
-    let cross_y = cov.view((0, k), (k, 1)).into_owned();
+    let cross_y = cov.view((0, k), (k, m)).into_owned();
     let cross = basis * cross_y;
     // The hand-eye stage raised its covariance where the residuals' correlation in time makes
-    // the error larger; the offset, estimated from the same residuals, is raised alike.
+    // the error larger; the clock, estimated from the same residuals, is raised alike.
     let f2 = solution.correlation_inflation.max(1.0).powi(2);
-    Some(OffsetStep {
-        delta_s: step[k],
-        variance_s2: variance * f2,
-        cross: Vec6::from_column_slice(cross.as_slice()) * f2,
+    Some(TimeStep {
+        delta: step.rows(k, m).into_owned(),
+        cov: cov_dd * f2,
+        cross: nalgebra::Matrix6xX::from_column_slice(cross.as_slice()) * f2,
         pairs_with_rate: with_rate,
     })
 }

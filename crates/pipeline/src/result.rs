@@ -20,6 +20,17 @@ pub fn to_result(
     let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
     res.set_time_offset(time.offset_s, time.variance_s2, &time.cross);
     res.time_offset_coarse_s = time.coarse.map(|c| c.offset_s);
+    res.clock_rate = time
+        .rate
+        .as_ref()
+        .map(|r| lidarcal_core::result::ClockRateJson {
+            rate_ppm: r.rate * 1e6,
+            rate_std_ppm: r.std() * 1e6,
+            measured_ppm: r.measured * 1e6,
+            reference_time_s: r.reference_s,
+            estimated: r.estimated,
+            window_scatter: r.scatter.map(|w| w.ratio),
+        });
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol
         .observability

@@ -41,6 +41,53 @@ pub struct TimeEstimate {
     pub status: TimeStatus,
     /// The coarse search's result, when it ran.
     pub coarse: Option<OffsetEstimate>,
+    /// b's clock rate against a's, when it was tested (an estimated offset); `offset_s` holds
+    /// at its reference time.
+    pub rate: Option<ClockRate>,
+}
+
+/// b's clock rate against a's: b's stamp `t` was taken at `t - d - r (t - d - t_ref)` on a's
+/// clock, `d` the offset at `t_ref`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClockRate {
+    /// `r`, as estimated (0 when not: the offset is one constant) [s/s].
+    pub rate: f64,
+    /// Its variance; when not estimated, that of the test [(s/s)^2].
+    pub variance: f64,
+    /// The rate the test measured, estimated or not [s/s].
+    pub measured: f64,
+    /// `t_ref`, a's clock [s].
+    pub reference_s: f64,
+    /// The data showed a rate and it was estimated.
+    pub estimated: bool,
+    /// Covariance of the extrinsic's right perturbation with the rate (zero when not
+    /// estimated).
+    pub cross: Vec6,
+    /// Covariance of the offset with the rate [s].
+    pub offset_covariance: f64,
+    /// How the offset measured in windows of the recording scattered about its line (the
+    /// offset's and the rate's variances are raised by its factor); `None`: too few windows
+    /// determine the offset.
+    pub scatter: Option<WindowScatter>,
+}
+
+/// The offset measured in windows of the recording, each on its own, against a line in time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowScatter {
+    /// Windows that determined the offset.
+    pub windows: usize,
+    /// Their chi-square about the line over its degrees of freedom (1 where the motion
+    /// noise explains the scatter).
+    pub ratio: f64,
+    /// The factor the clock's variances were raised by: the ratio, at least 1.
+    pub factor: f64,
+}
+
+impl ClockRate {
+    /// Standard deviation [s/s].
+    pub fn std(&self) -> f64 {
+        self.variance.max(0.0).sqrt()
+    }
 }
 
 impl TimeEstimate {
@@ -52,6 +99,34 @@ impl TimeEstimate {
             cross: Vec6::zeros(),
             status: TimeStatus::Given,
             coarse: None,
+            rate: None,
+        }
+    }
+
+    /// What the clock's uncertainty adds to the extrinsic's covariance given the clock (the
+    /// marginal is the conditional plus this): the offset's, or with an estimated rate the
+    /// offset's and the rate's together.
+    pub fn extrinsic_increase(&self) -> Mat6 {
+        if !(self.variance_s2 > 0.0) {
+            return Mat6::zeros();
+        }
+        match self
+            .rate
+            .as_ref()
+            .filter(|r| r.estimated && r.variance > 0.0)
+        {
+            None => self.cross * self.cross.transpose() / self.variance_s2,
+            Some(r) => {
+                let cov = nalgebra::Matrix2::new(
+                    self.variance_s2,
+                    r.offset_covariance,
+                    r.offset_covariance,
+                    r.variance,
+                );
+                let cross = nalgebra::Matrix6x2::from_columns(&[self.cross, r.cross]);
+                cov.try_inverse()
+                    .map_or_else(Mat6::zeros, |inv| cross * inv * cross.transpose())
+            }
         }
     }
 
@@ -241,6 +316,7 @@ pub fn after_round(
                 reason: format!("{why}; {}", anchor.place),
             },
             coarse: coarse.copied(),
+            rate: None,
         })
     };
     let Some(s) = step else {
@@ -265,6 +341,7 @@ pub fn after_round(
             converged,
         },
         coarse: coarse.copied(),
+        rate: None,
     })
 }
 

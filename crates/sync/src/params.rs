@@ -249,6 +249,9 @@ pub struct TimeParams {
     pub max_iterations: usize,
     /// An offset step below this ends the rounds [s].
     pub tolerance_s: f64,
+    /// Test whether b's clock runs at another rate than a's (clocks that drift apart), and
+    /// estimate the rate with the offset when the data show one; `false`: one constant offset.
+    pub estimate_rate: bool,
 }
 
 impl Default for TimeParams {
@@ -261,6 +264,7 @@ impl Default for TimeParams {
             max_std_s: 0.01,
             max_iterations: 8,
             tolerance_s: 1e-5,
+            estimate_rate: true,
         }
     }
 }

@@ -6,7 +6,7 @@
 //! [`calibrate_rig`] does the work; this prints it.
 
 use super::progress::Bars;
-use crate::summary::time_text;
+use crate::summary::{rate_text, time_text};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use lidarcal_pipeline::calibrate::TrackFiles;
@@ -202,6 +202,9 @@ fn print_rig(rig: &RigCalibration) {
         time.offset_s = r.time_offset_s;
         time.variance_s2 = r.time_offset_std_s.powi(2);
         println!("    clock offset     {}", time_text(&time));
+        if let Some(rate) = rate_text(&time) {
+            println!("    clock rate       {rate}");
+        }
         match &p.calibration.pair_interval.reason {
             Some(why) => println!("    pair interval    {why}"),
             None => println!(

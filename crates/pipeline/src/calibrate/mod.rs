@@ -1,6 +1,7 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+mod clock_rate;
 pub mod interval;
 mod misfit;
 mod rivals;
@@ -279,14 +280,22 @@ pub fn calibrate_pair(
     diagnostics.append(run.diagnostics);
     let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
     misfit::check_explained(&pairs, &solution.a_from_b)?;
-    misfit::check_long_pairs(a, b, time.offset_s, &pairs, &solution.a_from_b, config)?;
-    let increase = Mat6::from_fn(|r, c| {
-        if time.variance_s2 > 0.0 {
-            time.cross[r] * time.cross[c] / time.variance_s2
-        } else {
-            0.0
-        }
-    });
+    // With an estimated clock rate the checks pair b's stamps on a's rate, as the estimate did.
+    let b_clock = time
+        .rate
+        .as_ref()
+        .filter(|r| r.estimated)
+        .map(|r| clock_rate::rescaled(b, r.rate, time.offset_s, r.reference_s));
+    let b_paired = b_clock.as_ref().unwrap_or(b);
+    misfit::check_long_pairs(
+        a,
+        b_paired,
+        time.offset_s,
+        &pairs,
+        &solution.a_from_b,
+        config,
+    )?;
+    let increase = time.extrinsic_increase();
     solution.covariance += increase;
     solution.observable_covariance += increase;
     warn_about(&solution, &time, &pairs, a, b, config, &mut diagnostics);
@@ -342,10 +351,11 @@ fn run_at(
         config,
         coarse,
     };
-    match coarse.filter(|c| has_rivals(c, config)) {
+    let outcome = match coarse.filter(|c| has_rivals(c, config)) {
         Some(c) => rivals::choose_among_peaks(&ctx, c, diagnostics),
         None => ctx.run(d, &Anchor::of_coarse(coarse, config)),
-    }
+    }?;
+    clock_rate::settle(&ctx, outcome)
 }
 
 /// Whether the coarse search found other peaks that correlate nearly as well (a repeating

@@ -37,9 +37,13 @@ pub struct LidarConfig {
     /// Points taken at their own firing time as the robot moves (a real lidar's distortion).
     #[serde(default = "default_true")]
     pub motion_distortion: bool,
-    /// This lidar's clock runs `clock_offset_s` ahead of the first lidar's [s].
+    /// This lidar's clock runs `clock_offset_s` ahead of the first lidar's [s] at the start.
     #[serde(default)]
     pub clock_offset_s: f64,
+    /// And gains this much on true time [parts per million]: a clock nothing disciplines (its
+    /// offset grows by `clock_rate_ppm` microseconds a second of the run).
+    #[serde(default)]
+    pub clock_rate_ppm: f64,
 }
 
 fn default_true() -> bool {
@@ -119,6 +123,7 @@ impl Default for SimConfig {
             dropout: 0.0,
             max_range_m: 100.0,
             clock_offset_s: clock,
+            clock_rate_ppm: 0.0,
             motion_distortion: true,
         };
         Self {
@@ -299,6 +304,11 @@ impl SimConfig {
                 ),
                 ("dropout", l.dropout, (0.0..1.0).contains(&l.dropout)),
                 ("max_range_m", l.max_range_m, l.max_range_m > 1.0),
+                (
+                    "clock_rate_ppm",
+                    l.clock_rate_ppm,
+                    l.clock_rate_ppm.abs() <= 10_000.0,
+                ),
             ] {
                 if !(ok && v.is_finite()) {
                     return Err(PipelineError::Input(format!(

@@ -153,7 +153,9 @@ pub fn run_with(
             let path = dirs[l].join(format!("{:06}.pcd", counts[l]));
             counts[l] += 1;
             std::fs::write(&path, write_pcd(&cloud)).map_err(|e| write_error(&path, e))?;
-            let stamp = format!("{:.9}", t + config.lidar[l].clock_offset_s + clock_start_s);
+            let clock = &config.lidar[l];
+            let drift = clock.clock_rate_ppm * 1e-6 * t;
+            let stamp = format!("{:.9}", t + clock.clock_offset_s + drift + clock_start_s);
             writers.scan(l, stamp_ns(&stamp), &rig[l].name, &cloud)?;
             stamps[l].push_str(&stamp);
             stamps[l].push('\n');
@@ -194,6 +196,7 @@ pub fn run_with(
         lidars.push(TruthLidar {
             name: run.lidar.name.clone(),
             clock_offset_s: cfg.clock_offset_s + clock_start_s,
+            clock_rate_ppm: cfg.clock_rate_ppm - config.lidar[0].clock_rate_ppm,
             blocked_fraction,
             trajectory: traj,
             scans: run.lidar.name.clone(),

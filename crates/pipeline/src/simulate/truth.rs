@@ -9,6 +9,9 @@ use serde::Serialize;
 pub(crate) struct TruthLidar {
     pub(crate) name: String,
     pub(crate) clock_offset_s: f64,
+    /// How fast this lidar's clock gains on the first lidar's [ppm]: its offset from it at
+    /// time `t` of the run is `extrinsic.time_offset_s + clock_rate_ppm * 1e-6 * t`.
+    pub(crate) clock_rate_ppm: f64,
     pub(crate) blocked_fraction: f64,
     pub(crate) trajectory: String,
     pub(crate) scans: String,

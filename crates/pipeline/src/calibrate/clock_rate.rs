@@ -1,0 +1,216 @@
+//! b's clock rate against a's: tested once the offset is estimated, and estimated with it when
+//! the data show one.
+//!
+//! Two clocks that nothing disciplines to each other (a lidar stamping with its own
+//! oscillator, a second computer without PTP or chrony) drift apart by tens of parts per
+//! million: 50 ppm is 30 ms over ten minutes, 1.8 deg of a motion pair's rotation at 60 deg/s.
+//! A constant offset then fits the recording's middle and misses its ends, while its stated
+//! uncertainty, drawn from the whole recording, is a fraction of a millisecond.
+//!
+//! The test is the joint Gauss-Newton system with the rate as one more unknown beside the
+//! offset ([`clock_step`]), at the constant-offset solution. A rate beyond [`RATE_Z`] of its
+//! standard deviations is estimated: b's stamps are put on a clock running at a's rate
+//! ([`rescaled`]) and the rounds of the offset estimate run again, until the rate's step
+//! vanishes. The offset is then stated at the reference time (the middle of the pairs), and
+//! the extrinsic's covariance includes the rate's uncertainty. Below the threshold the offset
+//! stays one constant and the test's resolution is reported with it.
+
+use super::rounds::{Rounds, RoundsOutcome};
+use super::Track;
+use crate::error::PipelineError;
+use crate::time::{Anchor, ClockRate, TimeStatus, WindowScatter};
+use lidarcal_core::Vec6;
+use lidarcal_handeye::time_offset::{clock_step, offset_step_within, ClockStep};
+
+/// A rate counts as shown when it is this many standard deviations from zero (two-sided
+/// 0.1%: one run in a thousand of two clocks that run alike estimates a rate it need not).
+pub const RATE_Z: f64 = 3.29;
+
+/// Rounds of (rate step -> offset rounds on the rescaled clock) at most.
+const MAX_RATE_ROUNDS: usize = 8;
+
+/// b's track with its stamps on a clock running at a's rate: a stamp `t` becomes
+/// `t - rate (t - offset - t_ref)`, the covariance rows alike (they are matched to the poses
+/// by stamp).
+pub(crate) fn rescaled(b: &Track, rate: f64, offset_s: f64, t_ref_s: f64) -> Track {
+    let map = |t: f64| t - rate * (t - offset_s - t_ref_s);
+    let mut out = b.clone();
+    for p in &mut out.trajectory.poses {
+        p.t_s = map(p.t_s);
+    }
+    if let Some((_, rows)) = &mut out.covariances {
+        for r in rows.iter_mut() {
+            r.t_s = map(r.t_s);
+        }
+    }
+    out
+}
+
+/// Test b's clock rate at `outcome` (the constant-offset estimate of `ctx`), and estimate it
+/// when the data show one. An offset that was not estimated is left as it is.
+pub(crate) fn settle(
+    ctx: &Rounds<'_>,
+    mut outcome: RoundsOutcome,
+) -> Result<RoundsOutcome, PipelineError> {
+    let config = ctx.config;
+    if !config.time.estimate_rate || !matches!(outcome.time.status, TimeStatus::Estimated { .. }) {
+        return Ok(outcome);
+    }
+    let Some((lo, hi)) = span(&outcome) else {
+        return Ok(outcome);
+    };
+    let (t_ref, half_span) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    let Some(test) = clock_step(&outcome.pairs, &outcome.solution, &config.handeye, t_ref) else {
+        return Ok(outcome);
+    };
+    let measured = test.delta[1];
+    // The offset measured window by window scatters about its line more than the motion
+    // noise says on real recordings (Tango phones: 2.3-3.2x in std); both the test and the
+    // offset's statement are raised to match.
+    let scatter = window_scatter(&outcome, config, (lo, hi), t_ref);
+    let factor = scatter.map_or(1.0, |w| w.factor);
+    if let Some(w) = scatter.filter(|w| w.factor > NOTED_SCATTER) {
+        outcome.diagnostics.warn(1, format!("the clock offset measured in {} windows of the recording, each on its own, scatters {:.1} times (in standard deviations) what the motion noise explains: its uncertainty (and the clock rate's) is raised to match. Likely causes: odometry errors correlated in time beyond their covariance, or an offset that wanders (a clock stamping on a loaded host)", w.windows, w.ratio.sqrt()));
+    }
+    let test = scaled(test, factor);
+    scale_offset(&mut outcome, factor);
+    let tested = ClockRate {
+        rate: 0.0,
+        variance: test.cov[(1, 1)],
+        measured,
+        reference_s: t_ref,
+        estimated: false,
+        cross: Vec6::zeros(),
+        offset_covariance: 0.0,
+        scatter,
+    };
+    if !(measured.abs() > RATE_Z * test.rate_std()) {
+        outcome.time.rate = Some(tested);
+        return Ok(outcome);
+    }
+    let anchor = Anchor::of_coarse(ctx.coarse, config);
+    let (mut rate, mut d) = (measured, outcome.time.offset_s + test.delta[0]);
+    for _ in 0..MAX_RATE_ROUNDS {
+        let b = rescaled(ctx.b, rate, d, t_ref);
+        let here = Rounds { b: &b, ..*ctx };
+        let mut o = here.run(d, &anchor)?;
+        let step = match (
+            &o.time.status,
+            clock_step(&o.pairs, &o.solution, &config.handeye, t_ref),
+        ) {
+            (TimeStatus::Estimated { .. }, Some(s)) => s,
+            _ => break,
+        };
+        let scatter = window_scatter(&o, config, (lo, hi), t_ref);
+        let step = scaled(step, scatter.map_or(1.0, |w| w.factor));
+        let done = step.delta[1].abs() * half_span < config.time.tolerance_s;
+        if done {
+            o.time.variance_s2 = step.cov[(0, 0)];
+            o.time.cross = step.cross.column(0).into_owned();
+            o.time.rate = Some(ClockRate {
+                rate,
+                variance: step.cov[(1, 1)],
+                measured,
+                reference_s: t_ref,
+                estimated: true,
+                cross: step.cross.column(1).into_owned(),
+                offset_covariance: step.cov[(0, 1)],
+                scatter,
+            });
+            o.diagnostics.warn(1, format!("b's clock runs {:+.1} ± {:.1} ppm against a's: its offset moves by {:+.2} ms over the {:.0} s of the motion pairs. The rate was estimated with the offset, which is stated at {t_ref:.3} s (a's clock), the pairs' middle; the robot files carry that one offset, right only near that time: discipline the two clocks to each other (PTP, chrony) or stamp both on one clock", rate * 1e6, step.rate_std() * 1e6, rate * 2.0 * half_span * 1e3, 2.0 * half_span));
+            return Ok(o);
+        }
+        rate += step.delta[1];
+        d = o.time.offset_s + step.delta[0];
+    }
+    outcome.time.rate = Some(tested);
+    outcome.diagnostics.warn(1, format!("the clock rate test shows b's clock {:+.1} ± {:.1} ppm against a's, but the rate's estimate did not settle in {MAX_RATE_ROUNDS} rounds: the offset is stated as one constant, and may be wrong towards the ends of the recording", measured * 1e6, test.rate_std() * 1e6));
+    Ok(outcome)
+}
+
+/// A scatter factor beyond this (1.4x in standard deviations) earns a warning.
+const NOTED_SCATTER: f64 = 2.0;
+
+/// Windows of the recording in which the offset is measured on its own.
+const WINDOWS: usize = 6;
+
+/// Fewer windows that determine the offset say nothing about its scatter.
+const MIN_WINDOWS: usize = 4;
+
+/// How the offset, measured in windows of the recording on its own, scatters about a line in
+/// time against the motion noise's statement: the factor by which the clock's variances are
+/// raised, at least 1 (a Birge ratio, chi-square over its degrees of freedom). `None` when
+/// too few windows determine the offset.
+fn window_scatter(
+    outcome: &RoundsOutcome,
+    config: &crate::config::Config,
+    (lo, hi): (f64, f64),
+    t_ref: f64,
+) -> Option<WindowScatter> {
+    let mut points = Vec::new();
+    for w in 0..WINDOWS {
+        let a = lo + (hi - lo) * w as f64 / WINDOWS as f64;
+        let b = lo + (hi - lo) * (w + 1) as f64 / WINDOWS as f64;
+        let step = offset_step_within(&outcome.pairs, &outcome.solution, &config.handeye, (a, b));
+        if let Some(s) = step.filter(|s| s.variance_s2 > 0.0) {
+            points.push((0.5 * (a + b) - t_ref, s.delta_s, s.variance_s2));
+        }
+    }
+    if points.len() < MIN_WINDOWS {
+        return None;
+    }
+    // The weighted line through the windows' offsets.
+    let (mut sw, mut st, mut stt, mut sd, mut std) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(t, d, v) in &points {
+        let w = 1.0 / v;
+        sw += w;
+        st += w * t;
+        stt += w * t * t;
+        sd += w * d;
+        std += w * t * d;
+    }
+    let det = sw * stt - st * st;
+    if !(det > 0.0) {
+        return None;
+    }
+    let slope = (sw * std - st * sd) / det;
+    let intercept = (stt * sd - st * std) / det;
+    let chi2: f64 = points
+        .iter()
+        .map(|&(t, d, v)| (d - intercept - slope * t).powi(2) / v)
+        .sum();
+    let dof = points.len() - 2;
+    Some(WindowScatter {
+        windows: points.len(),
+        ratio: chi2 / dof as f64,
+        factor: (chi2 / dof as f64).max(1.0),
+    })
+}
+
+/// The clock step with its variances raised by `factor`.
+fn scaled(mut step: ClockStep, factor: f64) -> ClockStep {
+    step.cov *= factor;
+    step.cross *= factor;
+    step
+}
+
+/// The estimate's offset variance (and its covariance with the extrinsic) raised by `factor`.
+fn scale_offset(outcome: &mut RoundsOutcome, factor: f64) {
+    outcome.time.variance_s2 *= factor;
+    outcome.time.cross *= factor;
+}
+
+/// First start and last end of the outcome's pairs [s, a's clock].
+fn span(outcome: &RoundsOutcome) -> Option<(f64, f64)> {
+    let lo = outcome
+        .pairs
+        .iter()
+        .map(|p| p.t0_s)
+        .fold(f64::INFINITY, f64::min);
+    let hi = outcome
+        .pairs
+        .iter()
+        .map(|p| p.t1_s)
+        .fold(f64::NEG_INFINITY, f64::max);
+    (lo.is_finite() && hi > lo).then_some((lo, hi))
+}
