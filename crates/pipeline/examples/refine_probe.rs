@@ -15,7 +15,7 @@ use lidarcal_core::{Pose, StampedPose, Trajectory, Vec6};
 use lidarcal_io::trajectory::read_trajectory;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_pipeline::source::FolderSource;
-use lidarcal_refine::{refine, RefineParams, Scans};
+use lidarcal_refine::{refine, Clock, RefineParams, Scans};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use std::path::Path;
 
@@ -98,7 +98,7 @@ fn main() {
             source: &b,
             trajectory: &other_traj,
         },
-        (&a_from_b, offset, &[] as &[Vec6]),
+        (&a_from_b, Clock::constant(offset), &[] as &[Vec6]),
         &odometry,
         &params,
         true,

@@ -14,7 +14,7 @@
 use crate::diagnostics::Diagnostics;
 use lidarcal_core::{se3, Pose, Trajectory, Vec6};
 use lidarcal_odometry::ScanSource;
-use lidarcal_refine::{refine, Mat7, Refined, Scans, Vec7};
+use lidarcal_refine::{refine, Clock, Mat7, Refined, Scans, Vec7};
 use nalgebra::{DMatrix, DVector};
 
 /// A lidar's scans for the refinement.
@@ -29,12 +29,13 @@ pub(crate) struct LidarScans<'a> {
     pub(crate) trajectory: &'a Trajectory,
 }
 
-/// Refine `other`'s extrinsic `ref_from_k` (offset `offset_s`) against `reference`; `None`,
+/// Refine `other`'s extrinsic `ref_from_k` (its stamps on the reference's clock by `clock`)
+/// against `reference`; `None`,
 /// with a warning, when the maps do not determine it.
 pub(crate) fn refine_lidar(
     reference: &LidarScans,
     other: &LidarScans,
-    (ref_from_k, offset_s, held): (&Pose, f64, &[Vec6]),
+    (ref_from_k, clock, held): (&Pose, Clock, &[Vec6]),
     (odometry, params): (
         &lidarcal_odometry::OdometryParams,
         &lidarcal_refine::RefineParams,
@@ -50,7 +51,7 @@ pub(crate) fn refine_lidar(
             source: other.source,
             trajectory: other.trajectory,
         },
-        (ref_from_k, offset_s, held),
+        (ref_from_k, clock, held),
         odometry,
         params,
         reference.random_access && other.random_access,

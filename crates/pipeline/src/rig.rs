@@ -16,6 +16,7 @@ use crate::recording::{bag_trajectory, frame_of, static_transforms, StampSource}
 use crate::result::to_result;
 use lidarcal_core::{CalibrationResult, FramePair, Mat6, Vec6};
 use lidarcal_handeye::Prior;
+use lidarcal_refine::Clock;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -677,12 +678,26 @@ fn refine_rig(
                     .collect()
             })
             .unwrap_or_default();
-        let current = (state.ref_from[k - 1], state.offsets_s[k - 1]);
+        // A clock rate the pair estimated places the keyframes too (its offset is the one at
+        // the rate's reference time).
+        let clock = match pairwise
+            .iter()
+            .find(|p| p.i == 0 && p.j == k)
+            .and_then(|p| p.calibration.time.rate.as_ref())
+            .filter(|r| r.estimated)
+        {
+            Some(r) => Clock {
+                offset_s: state.offsets_s[k - 1],
+                rate: r.rate,
+                reference_s: r.reference_s,
+            },
+            None => Clock::constant(state.offsets_s[k - 1]),
+        };
         let odometry = refine_odometry(&tracks[0], &tracks[k], config);
         let Some(r) = refine_lidar(
             &reference,
             &other,
-            (&current.0, current.1, &held),
+            (&state.ref_from[k - 1], clock, &held),
             (&odometry, &config.refine),
             diagnostics,
         ) else {

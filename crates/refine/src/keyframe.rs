@@ -2,6 +2,7 @@
 //! that instant, giving one direct measurement of the extrinsic.
 
 use crate::params::RefineParams;
+use crate::Clock;
 use lidarcal_core::{se3, Mat6, Pose, Trajectory, Vec3, Vec6};
 use lidarcal_odometry::gaussian_map::GaussianMap;
 use lidarcal_odometry::sequence::sweep_stamp;
@@ -102,7 +103,7 @@ pub(crate) fn keyframe(
     other: &Scans,
     k: usize,
     (a_from_b, held): (&Pose, &[Vec6]),
-    offset_s: f64,
+    clock: Clock,
     odometry: &OdometryParams,
     params: &RefineParams,
 ) -> Outcome {
@@ -111,8 +112,8 @@ pub(crate) fn keyframe(
         Ok(None) => return Outcome::Uncovered,
         Err(e) => return Outcome::Unreadable(e),
     };
-    // b's stamp t was taken at t - d on a's clock.
-    let t_a = b.t_s - offset_s;
+    // b's stamp t was taken at t - d (the offset there) on a's clock.
+    let t_a = clock.reference_time(b.t_s);
     let Some(world_from_a) = reference.trajectory.pose_at(t_a) else {
         return Outcome::Uncovered;
     };

@@ -43,8 +43,9 @@ pub struct Refined {
     pub a_from_b: Pose,
     /// Its covariance (x y z rx ry rz, right perturbation).
     pub covariance: Mat6,
-    /// The clock offset the keyframes determine [s] (the other's stamp `t` was taken at
-    /// `t - offset_s` on the reference's clock): the given offset moved by where the
+    /// The clock offset the keyframes determine [s] (at the given [`Clock`]'s reference time;
+    /// with a constant clock, the other's stamp `t` was taken at `t - offset_s` on the
+    /// reference's clock): the given offset moved by where the
     /// keyframes' pattern along the reference's velocity puts it (see [`combine`]); where the
     /// velocity hardly varies, the given offset with a large variance.
     pub offset_s: f64,
@@ -63,6 +64,37 @@ pub struct Refined {
     pub outliers: usize,
     /// Scans that could not be read, and the first reader's message.
     pub unreadable: (usize, Option<String>),
+}
+
+/// The other lidar's clock against the reference's: its stamp `t` was taken at
+/// `t - offset_s - rate (t - offset_s - reference_s)` on the reference's clock, so that
+/// `offset_s` is the offset at `reference_s` (the reference's clock) and the offset moves by
+/// `rate` seconds per second. A constant offset has `rate` 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Clock {
+    /// The offset at `reference_s` [s].
+    pub offset_s: f64,
+    /// How fast the other's clock gains on the reference's [s/s].
+    pub rate: f64,
+    /// The time the offset is stated at, on the reference's clock [s].
+    pub reference_s: f64,
+}
+
+impl Clock {
+    /// One offset for the whole recording.
+    pub fn constant(offset_s: f64) -> Self {
+        Self {
+            offset_s,
+            rate: 0.0,
+            reference_s: 0.0,
+        }
+    }
+
+    /// The reference's time of the other's stamp `t_s`.
+    pub fn reference_time(&self, t_s: f64) -> f64 {
+        let t = t_s - self.offset_s;
+        t - self.rate * (t - self.reference_s)
+    }
 }
 
 /// Why there is no refined estimate.
@@ -116,15 +148,15 @@ pub(crate) fn at_refinement_voxels(
     }
 }
 
-/// Refine `a_from_b` (the other lidar in the reference's frame; the other's stamp `t` was
-/// taken at `t - offset_s` on the reference's clock) against the reference's maps; the
+/// Refine `a_from_b` (the other lidar in the reference's frame; its stamps on the reference's
+/// clock by `clock`) against the reference's maps; the
 /// keyframes run on the rayon pool when `parallel` (the result is the same). `held`: the
 /// directions of `a_from_b` (right perturbation) the motion could not determine; each keyframe
 /// searches the translations among them before registering (see `keyframe::search_held`).
 pub fn refine(
     reference: &Scans,
     other: &Scans,
-    (a_from_b, offset_s, held): (&Pose, f64, &[Vec6]),
+    (a_from_b, clock, held): (&Pose, Clock, &[Vec6]),
     odometry: &OdometryParams,
     params: &RefineParams,
     parallel: bool,
@@ -144,7 +176,7 @@ pub fn refine(
     let mut out = Refined {
         a_from_b: *a_from_b,
         covariance: Mat6::zeros(),
-        offset_s,
+        offset_s: clock.offset_s,
         covariance_with_time: Mat7::zeros(),
         keyframes: picks.len(),
         used: 0,
@@ -160,7 +192,7 @@ pub fn refine(
             other,
             *k,
             (a_from_b, held),
-            offset_s,
+            clock,
             odometry,
             params,
         )
@@ -231,7 +263,7 @@ pub fn refine(
     }
     out.covariance = covariance.fixed_view::<6, 6>(0, 0).into_owned();
     out.covariance_with_time = covariance;
-    out.offset_s = offset_s + combined.offset_correction_s;
+    out.offset_s = clock.offset_s + combined.offset_correction_s;
     out.outliers = combined.outliers;
     Ok(out)
 }
@@ -239,6 +271,23 @@ pub fn refine(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A clock that gains `r` s/s: b stamps `t + d + r (t - t_ref)` at the reference's time
+    /// `t`; the clock maps it back, to first order in `r` (the rest, `r^2 (t - t_ref)`, is 2 us
+    /// at 200 ppm, 50 s from the reference).
+    #[test]
+    fn a_drifting_clock_maps_stamps_back_to_the_reference() {
+        let clock = Clock {
+            offset_s: 0.037,
+            rate: 200e-6,
+            reference_s: 50.0,
+        };
+        for t in [0.0, 50.0, 100.0] {
+            let stamp = t + 0.037 + 200e-6 * (t - 50.0);
+            assert!((clock.reference_time(stamp) - t).abs() < 3e-6, "{t}");
+        }
+        assert_eq!(Clock::constant(0.5).reference_time(10.0), 9.5);
+    }
 
     #[test]
     fn keyframes_are_spread_over_the_stamps() {
