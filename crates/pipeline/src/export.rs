@@ -224,6 +224,14 @@ pub struct ExtrinsicYaml {
     pub time_offset_s: f64,
     /// Its standard deviation [s].
     pub time_offset_std_s: f64,
+    /// When the two clocks ran at different rates (estimated; see `clock_rate` in
+    /// `result.json`), the offset at the reference's time `t` is `time_offset_s + 1e-6 *
+    /// clock_rate_ppm * (t - clock_reference_time_s)`; absent for one constant offset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_rate_ppm: Option<f64>,
+    /// The reference's time at which `time_offset_s` holds [s] (with `clock_rate_ppm`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_reference_time_s: Option<f64>,
     /// Directions the motion did not determine (labels), if any.
     pub undetermined: Vec<String>,
 }
@@ -239,6 +247,8 @@ impl ExtrinsicYaml {
             covariance_ros: r.covariance_ros.iter().flatten().copied().collect(),
             time_offset_s: r.time_offset_s,
             time_offset_std_s: r.time_offset_std_s,
+            clock_rate_ppm: estimated_rate(r).map(|c| c.rate_ppm),
+            clock_reference_time_s: estimated_rate(r).map(|c| c.reference_time_s),
             undetermined: r
                 .observability
                 .unobservable
@@ -249,16 +259,25 @@ impl ExtrinsicYaml {
     }
 }
 
+/// The clock rate of `r`, when it was estimated (not one constant offset).
+fn estimated_rate(r: &CalibrationResult) -> Option<&lidarcal_core::result::ClockRateJson> {
+    r.clock_rate.as_ref().filter(|c| c.estimated)
+}
+
 /// A URDF fixed `<joint>` placing the child's link in the parent's (rpy in radians, fixed
 /// axes: R = Rz(yaw) Ry(pitch) Rx(roll), URDF's convention).
 pub fn urdf_joint(r: &CalibrationResult) -> String {
     let [x, y, z] = r.translation_m;
     let [roll, pitch, yaw] = r.rotation_rpy_deg.map(f64::to_radians);
     format!(
-        "<!-- lidarcal: {child} in {parent}; clock offset {d} s (a stamp t of {child} was taken at t - offset on {parent}'s clock) -->\n<joint name=\"{parent}_to_{child}\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  <child link=\"{child}\"/>\n  <origin xyz=\"{x} {y} {z}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
+        "<!-- lidarcal: {child} in {parent}; clock offset {d} s{drift} (a stamp t of {child} was taken at t - offset on {parent}'s clock) -->\n<joint name=\"{parent}_to_{child}\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  <child link=\"{child}\"/>\n  <origin xyz=\"{x} {y} {z}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
         parent = r.parent_frame,
         child = r.child_frame,
-        d = r.time_offset_s
+        d = r.time_offset_s,
+        drift = estimated_rate(r).map_or(String::new(), |c| format!(
+            " at {} s, moving by {:+} ppm",
+            c.reference_time_s, c.rate_ppm
+        ))
     )
 }
 
@@ -438,5 +457,36 @@ mod tests {
         }
         assert!((e.time_offset_s - r.time_offset_s).abs() < 1e-12);
         assert_eq!(e.covariance_ros.len(), 36);
+        assert_eq!((e.clock_rate_ppm, e.clock_reference_time_s), (None, None));
+        assert!(!text.contains("clock_rate_ppm"));
+    }
+
+    /// An estimated clock rate reaches the robot files with the time its offset holds at; a
+    /// rate only tested (one constant offset) does not.
+    #[test]
+    fn an_estimated_clock_rate_reaches_the_robot_files() {
+        let mut r = result();
+        let rate = lidarcal_core::result::ClockRateJson {
+            rate_ppm: 212.5,
+            rate_std_ppm: 20.0,
+            measured_ppm: 212.5,
+            reference_time_s: 1234.5,
+            estimated: true,
+            window_scatter: Some(1.0),
+        };
+        r.clock_rate = Some(rate.clone());
+        let e = ExtrinsicYaml::of(&r);
+        assert_eq!(
+            (e.clock_rate_ppm, e.clock_reference_time_s),
+            (Some(212.5), Some(1234.5))
+        );
+        assert!(urdf_joint(&r).contains("at 1234.5 s, moving by +212.5 ppm"));
+        r.clock_rate = Some(lidarcal_core::result::ClockRateJson {
+            estimated: false,
+            rate_ppm: 0.0,
+            ..rate
+        });
+        assert_eq!(ExtrinsicYaml::of(&r).clock_rate_ppm, None);
+        assert!(!urdf_joint(&r).contains("ppm"));
     }
 }
