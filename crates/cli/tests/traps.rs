@@ -175,6 +175,20 @@ fn tiny(t: f64) -> Pose {
 fn smooth(t: f64) -> Pose {
     pose_at(MotionProfile::Smooth6Dof, t)
 }
+fn wander(t: f64) -> Pose {
+    // 6-DoF at incommensurate frequencies: no period within a long recording (the smooth
+    // profile repeats every 100 s).
+    pose(
+        2.0 * (0.31 * t).sin() + (0.537 * t).sin(),
+        2.0 * (0.273 * t).cos() + (0.691 * t).sin(),
+        0.4 * (0.613 * t).sin(),
+        Vec3::new(
+            0.3 * (0.93 * t).sin() + 0.15 * (0.371 * t).sin(),
+            0.3 * (0.83 * t + 1.0).sin() + 0.15 * (0.413 * t).cos(),
+            0.8 * (0.57 * t).sin() + 0.5 * (0.217 * t).sin(),
+        ),
+    )
+}
 fn fast_spin(t: f64) -> Pose {
     // 140 deg/s about z with a small wobble, driving a circle.
     let w = 140f64.to_radians();
@@ -317,6 +331,11 @@ fn families() -> Vec<Family> {
             offset_s: 0.03,
             drift_ppm: -50.0,
             ..f("clock-drift-small", smooth)
+        },
+        Family {
+            duration_s: 600.0,
+            drift_ppm: 150.0,
+            ..f("clock-drift-long", wander)
         },
     ]
 }
