@@ -679,17 +679,18 @@ fn refine_rig(
             })
             .unwrap_or_default();
         // A clock rate the pair estimated places the keyframes too (its offset is the one at
-        // the rate's reference time).
+        // the rate's reference time); estimated or only tested (then 0), its variance goes
+        // into the map's covariance.
         let clock = match pairwise
             .iter()
             .find(|p| p.i == 0 && p.j == k)
             .and_then(|p| p.calibration.time.rate.as_ref())
-            .filter(|r| r.estimated)
         {
             Some(r) => Clock {
                 offset_s: state.offsets_s[k - 1],
-                rate: r.rate,
+                rate: if r.estimated { r.rate } else { 0.0 },
                 reference_s: r.reference_s,
+                rate_variance: r.variance,
             },
             None => Clock::constant(state.offsets_s[k - 1]),
         };

@@ -26,6 +26,8 @@ pub(crate) struct Measured {
     pub(crate) a_from_b: Pose,
     pub(crate) covariance: Mat6,
     pub(crate) velocity: Vec6,
+    /// The instant it was placed at, on the reference's clock [s].
+    pub(crate) t_s: f64,
 }
 
 /// The combined estimate.
@@ -60,12 +62,18 @@ fn design(centre: &Pose, m: &Measured) -> SMatrix<f64, 6, 7> {
 }
 
 /// Combine the measurements about `start` (the hand-eye estimate, its offset unchanged).
+/// `drift`: the reference time of the clock the keyframes were placed with and the variance of
+/// its rate (see below), when that rate is uncertain.
 ///
 /// The weights are each keyframe's information (its match's clustered covariance inverted),
 /// which says which directions a keyframe determines (a tunnel's axis barely); the covariance
 /// is the sandwich of the weighted scores' scatter, so it rests on how much the keyframes
 /// really disagree, but never below what the matches' covariances give.
-pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
+pub(crate) fn combine(
+    start: &Pose,
+    measured: &[Measured],
+    drift: Option<(f64, f64)>,
+) -> Option<Combined> {
     let infos: Vec<(Mat6, &Measured)> = measured
         .iter()
         .filter_map(|m| {
@@ -165,6 +173,22 @@ pub(crate) fn combine(start: &Pose, measured: &[Measured]) -> Option<Combined> {
         * Mat7::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
         * eig.eigenvectors.transpose();
     let mut covariance = l_inv.transpose() * floored * l_inv;
+    // A rate error `e` of the clock misplaces keyframe k by `e (t_k - t_ref)` in offset: its
+    // measurement moves by the offset's column times that, and the estimate by
+    // `s e = A^-1 sum_k H_k' W_k (j_k (t_k - t_ref)) e`. The keyframes' offsets are then not
+    // the offset at `t_ref` but at the time their information leans to (where the velocity
+    // varied most); the rate's variance carried through `s` says how uncertain that makes
+    // the offset, and the extrinsic with it. (Measured, a clock 120 ppm off that the motion
+    // found alike at 63 ppm: the map's offset had been 2.9 stds off at a stated 0.51 ms.)
+    if let Some((t_ref, rate_variance)) = drift {
+        let mut g = Vec7::zeros();
+        for (((w, m), h), wt) in infos.iter().zip(&designs).zip(&weights) {
+            let moved = h.column(6) * (m.t_s - t_ref);
+            g += h.transpose() * (w * moved) * *wt;
+        }
+        let sensitivity = chol.solve(&g);
+        covariance += sensitivity * sensitivity.transpose() * rate_variance;
+    }
     covariance = (covariance + covariance.transpose()) * 0.5;
     Some(Combined {
         a_from_b: centre,
@@ -208,10 +232,11 @@ mod tests {
                         a_from_b: truth * se3::exp(&e),
                         covariance,
                         velocity: Vec6::zeros(),
+                        t_s: 0.0,
                     }
                 })
                 .collect();
-            let c = combine(&start, &measured).expect("enough keyframes");
+            let c = combine(&start, &measured, None).expect("enough keyframes");
             let e = se3::log(&(truth.inverse() * c.a_from_b));
             assert!(e[1].abs() < 0.003, "outliers pulled y by {} m", e[1]);
             assert!(c.outliers >= 3);
@@ -240,10 +265,11 @@ mod tests {
                     a_from_b: start * se3::exp(&e),
                     covariance: Mat6::from_diagonal(&stated),
                     velocity: Vec6::zeros(),
+                    t_s: 0.0,
                 }
             })
             .collect();
-        let c = combine(&start, &measured).expect("enough keyframes");
+        let c = combine(&start, &measured, None).expect("enough keyframes");
         let z_std = c.covariance[(2, 2)].sqrt();
         assert!(
             z_std > 0.1,
@@ -285,6 +311,7 @@ mod tests {
                         a_from_b: placed * se3::exp(&e),
                         covariance: Mat6::from_diagonal(&std.map(|s| s * s)),
                         velocity,
+                        t_s: 0.0,
                     }
                 })
                 .collect()
@@ -292,7 +319,7 @@ mod tests {
         let trials = 200;
         let mut nees = 0.0;
         for _ in 0..trials {
-            let c = combine(&truth, &keyframes(&mut rng, true)).expect("enough keyframes");
+            let c = combine(&truth, &keyframes(&mut rng, true), None).expect("enough keyframes");
             let e = se3::log(&(truth.inverse() * c.a_from_b));
             let d = c.offset_correction_s - delta;
             let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { d });
@@ -302,12 +329,69 @@ mod tests {
         let mean = nees / trials as f64;
         eprintln!("mean 7-D NEES {mean:.2} (7 expected)");
         assert!((5.6..9.8).contains(&mean), "mean NEES {mean}");
-        let c = combine(&truth, &keyframes(&mut rng, false)).expect("enough keyframes");
+        let c = combine(&truth, &keyframes(&mut rng, false), None).expect("enough keyframes");
         let offset_std = c.covariance[(6, 6)].sqrt();
         let z = (c.offset_correction_s - delta) / offset_std;
         assert!(
             offset_std > 0.003 && z.abs() < 3.0,
             "std {offset_std} s, z {z}"
+        );
+    }
+    /// Keyframes placed with a clock whose rate is off by a random error of known variance,
+    /// the velocity varying most early in the recording: the offset they give is the one
+    /// early on, not at the reference time, and only the covariance that carries the rate's
+    /// variance holds the truth (7-D NEES near 7; without it, far above). Measured 5.4 against
+    /// 113: a little conservative, since the keyframes' scatter, which the sandwich holds,
+    /// already shows part of the misplacement.
+    #[test]
+    fn an_uncertain_clock_rate_is_carried_into_the_covariance() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let truth = se3::exp(&Vec6::new(-0.5, 0.32, 0.1, 0.02, -0.01, 1.57));
+        let std = Vec6::new(0.003, 0.002, 0.002, 1e-4, 1e-4, 1e-4);
+        let (t_ref, rate_std) = (30.0, 100e-6);
+        let trials = 200;
+        let (mut with, mut without) = (0.0, 0.0);
+        for _ in 0..trials {
+            let rate_error = rate_std * unit.sample(&mut rng);
+            let measured: Vec<Measured> = (0..50)
+                .map(|i| {
+                    let t = i as f64 * 1.2;
+                    let turn = if t < 20.0 { 1.0 } else { 0.1 };
+                    let velocity = Vec6::new(
+                        1.0,
+                        0.0,
+                        0.0,
+                        0.2 * turn * (1.3 * t).cos(),
+                        0.0,
+                        0.5 * turn * (0.7 * t).sin(),
+                    );
+                    let delta = rate_error * (t - t_ref);
+                    let placed = se3::exp(&(-velocity * delta)) * truth;
+                    let e = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
+                    Measured {
+                        a_from_b: placed * se3::exp(&e),
+                        covariance: Mat6::from_diagonal(&std.map(|s| s * s)),
+                        velocity,
+                        t_s: t,
+                    }
+                })
+                .collect();
+            for (drift, sum) in [
+                (Some((t_ref, rate_std * rate_std)), &mut with),
+                (None, &mut without),
+            ] {
+                let c = combine(&truth, &measured, drift).expect("enough keyframes");
+                let e = se3::log(&(truth.inverse() * c.a_from_b));
+                let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { c.offset_correction_s });
+                *sum += x.dot(&(c.covariance.try_inverse().unwrap() * x)) / trials as f64;
+            }
+        }
+        eprintln!("mean 7-D NEES {with:.2} with the rate's variance, {without:.2} without");
+        assert!((4.5..9.8).contains(&with), "mean NEES {with}");
+        assert!(
+            without > 2.0 * with,
+            "without the rate's variance: {without}"
         );
     }
 }

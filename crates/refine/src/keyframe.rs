@@ -58,8 +58,9 @@ pub(crate) fn placed(
 #[derive(Clone, Debug)]
 pub(crate) enum Outcome {
     /// `a_from_b` measured, with its covariance (right perturbation), and the reference's
-    /// body velocity at the instant it was placed at (see [`crate::combine::Measured`]).
-    Fit(Box<(Pose, Mat6, Vec6)>),
+    /// body velocity at the instant it was placed at (see [`crate::combine::Measured`]), and
+    /// that instant on the reference's clock [s].
+    Fit(Box<(Pose, Mat6, Vec6, f64)>),
     /// The trajectories do not cover the instant.
     Uncovered,
     /// The scan did not register to the map (too little overlap, no convergence).
@@ -168,6 +169,7 @@ pub(crate) fn keyframe(
         world_from_a.inverse() * world_from_b,
         covariance,
         velocity,
+        t_a,
     )))
 }
 

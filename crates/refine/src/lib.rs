@@ -78,6 +78,11 @@ pub struct Clock {
     pub rate: f64,
     /// The time the offset is stated at, on the reference's clock [s].
     pub reference_s: f64,
+    /// The rate's variance [(s/s)^2]: a rate the motion tested and found alike (rate 0)
+    /// is still uncertain by its test's std. The keyframes are placed with `rate`; a rate
+    /// error moves each by its time from `reference_s`, and the refined estimate's covariance
+    /// carries what that does to it (see `combine`). 0: the rate is taken as exact.
+    pub rate_variance: f64,
 }
 
 impl Clock {
@@ -87,6 +92,7 @@ impl Clock {
             offset_s,
             rate: 0.0,
             reference_s: 0.0,
+            rate_variance: 0.0,
         }
     }
 
@@ -211,6 +217,7 @@ pub fn refine(
                 a_from_b: fit.0,
                 covariance: fit.1,
                 velocity: fit.2,
+                t_s: fit.3,
             }),
             Outcome::Uncovered => out.uncovered += 1,
             Outcome::NoMatch => out.no_match += 1,
@@ -231,7 +238,9 @@ pub fn refine(
     if measured.len() < params.min_keyframes {
         return Err(too_few(measured.len()));
     }
-    let combined = combine::combine(a_from_b, &measured).ok_or_else(|| too_few(measured.len()))?;
+    let drift = (clock.rate_variance > 0.0).then_some((clock.reference_s, clock.rate_variance));
+    let combined =
+        combine::combine(a_from_b, &measured, drift).ok_or_else(|| too_few(measured.len()))?;
     out.used = measured.len();
     out.a_from_b = combined.a_from_b;
     let (t2, r2) = (
@@ -281,6 +290,7 @@ mod tests {
             offset_s: 0.037,
             rate: 200e-6,
             reference_s: 50.0,
+            rate_variance: 0.0,
         };
         for t in [0.0, 50.0, 100.0] {
             let stamp = t + 0.037 + 200e-6 * (t - 50.0);
