@@ -106,6 +106,9 @@ pub fn print_summary(
     if let Some(rate) = rate_text(time) {
         println!("  clock rate        {rate}");
     }
+    if let Some(jump) = jump_text(time) {
+        println!("  clock jump        {jump}");
+    }
     match sol.noise {
         NoiseModel::Given {
             variance_factor,
@@ -176,6 +179,21 @@ pub fn rate_text(time: &TimeEstimate) -> Option<String> {
             "alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (one constant offset){raised}",
             r.measured * 1e6,
             r.std() * 1e6
+        )
+    })
+}
+
+/// A jump of b's clock as the summary states it, when one was tested.
+pub fn jump_text(time: &TimeEstimate) -> Option<String> {
+    let j = time.jump.as_ref()?;
+    Some(if j.estimated {
+        format!("b's clock jumped {:+.2} ± {:.2} ms at {:.2} s on a's clock (between {:.2} and {:.2} s); the offset holds after it", j.size_s * 1e3, j.std_s() * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
+    } else {
+        format!(
+            "none shown: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s, below the test's 4 sigma (one constant offset)",
+            j.measured_s * 1e3,
+            j.std_s() * 1e3,
+            j.at_s
         )
     })
 }

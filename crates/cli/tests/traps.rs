@@ -50,6 +50,9 @@ struct Family {
     /// b's clock rate against a's [parts per million]: b's offset grows by this much a
     /// second, and is `offset_s` halfway through.
     drift_ppm: f64,
+    /// A jump of b's clock: at this time of b's clock from the start [s], b's offset grows by
+    /// this much [s] (0: none).
+    jump: (f64, f64),
     /// What else is wrong with b's file.
     damage: Damage,
 }
@@ -230,6 +233,7 @@ fn families() -> Vec<Family> {
         b_noise: 1.0,
         b_rate_hz: None,
         drift_ppm: 0.0,
+        jump: (0.0, 0.0),
     };
     let f = |name, motion: fn(f64) -> Pose| Family {
         name,
@@ -337,6 +341,20 @@ fn families() -> Vec<Family> {
             drift_ppm: 150.0,
             ..f("clock-drift-long", wander)
         },
+        Family {
+            jump: (55.0, 0.02),
+            ..f("clock-jump", smooth)
+        },
+        Family {
+            offset_s: 0.05,
+            jump: (30.0, -0.008),
+            ..f("clock-jump-back", smooth)
+        },
+        Family {
+            duration_s: 600.0,
+            jump: (410.0, 0.005),
+            ..f("clock-jump-long", wander)
+        },
     ]
 }
 
@@ -379,7 +397,8 @@ fn make(fam: &Family, seed: u64) -> (Trajectory, Trajectory) {
     let true_a = |k: usize| (fam.motion)(k as f64 / fam.rate_hz);
     let true_b = |k: usize| {
         let t = k as f64 / b_rate;
-        let d = fam.offset_s + fam.drift_ppm * 1e-6 * (t - half);
+        let jumped = if t >= fam.jump.0 { fam.jump.1 } else { 0.0 };
+        let d = fam.offset_s + fam.drift_ppm * 1e-6 * (t - half) + jumped;
         (fam.motion)(t - d) * x_at(t)
     };
     let (rot, trans) = (fam.rot_deg.to_radians(), fam.trans_m);
@@ -479,8 +498,17 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
         .unobservable
         .iter()
         .any(|u| u.label == "time offset");
+    let jump = r.clock_jump.as_ref().filter(|_| !time_flagged);
     if r.time_offset_std_s > 0.0 && !time_flagged {
-        let err = r.time_offset_s - fam.offset_s;
+        // Stated after an estimated jump; one constant offset anywhere between the two sides
+        // of a jump it did not see is what the data show.
+        let (before, after) = (fam.offset_s, fam.offset_s + fam.jump.1);
+        let err = if jump.is_some_and(|j| j.estimated) {
+            r.time_offset_s - after
+        } else {
+            let d = r.time_offset_s;
+            d - d.clamp(before.min(after), before.max(after))
+        };
         let z = err.abs() / r.time_offset_std_s;
         if z > 4.0 {
             bad.push(format!("dt{:+.1}ms/{:.1}s", err * 1e3, z));
@@ -503,6 +531,34 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
             worst = worst.max(z);
         }
     }
+    // b's clock jump: estimated within 4 sigma of the truth and at a time the data's range
+    // holds (0.5 s beside it: the pairs that span the jump), or said to be none only where the
+    // truth is within 5 of the test's sigma (the test's threshold is 4, the likeliest of
+    // many times being taken, and a jump just beyond it is missed half the time).
+    if let Some(j) = jump {
+        let (err, limit) = if j.estimated {
+            (j.size_ms - fam.jump.1 * 1e3, 4.0)
+        } else {
+            (fam.jump.1 * 1e3, 5.0)
+        };
+        let z = err.abs() / j.size_std_ms.max(1e-300);
+        if z > limit {
+            bad.push(format!("jump{err:+.2}ms/{z:.1}s"));
+        } else {
+            worst = worst.max(z);
+        }
+        // The truth's time on a's clock (a's stamps start at 1000 s).
+        let at = 1000.0 + fam.jump.0 - fam.offset_s;
+        if j.estimated
+            && fam.jump.1 != 0.0
+            && !(j.at_range_s[0] - 0.5..=j.at_range_s[1] + 0.5).contains(&at)
+        {
+            bad.push(format!(
+                "jump at {:.2} s, not in [{:.2}, {:.2}]",
+                at, j.at_range_s[0], j.at_range_s[1]
+            ));
+        }
+    }
     let flags = r.observability.unobservable.len();
     if std::env::var("LIDARCAL_TRAP_Z").is_ok() {
         let z: Vec<String> = (0..6)
@@ -523,7 +579,20 @@ fn judge(fam: &Family, r: &CalibrationResult) -> Verdict {
                 (e - fam.drift_ppm) / c.rate_std_ppm
             )
         });
-        println!("Z {} {} {rate}", fam.name, z.join(" "));
+        let jump = jump.map_or("-".into(), |j| {
+            let e = if j.estimated {
+                j.size_ms
+            } else {
+                j.measured_ms
+            };
+            format!(
+                "{}{:+.2}@{:.1}",
+                if j.estimated { "E" } else { "T" },
+                (e - fam.jump.1 * 1e3) / j.size_std_ms,
+                j.at_s - 1000.0
+            )
+        });
+        println!("Z {} {} {rate} {jump}", fam.name, z.join(" "));
     }
     if bad.is_empty() {
         Verdict::Fine(format!(

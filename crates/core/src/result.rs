@@ -124,6 +124,10 @@ pub struct CalibrationResult {
     /// (the offset then stated at its reference time) when the data show one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock_rate: Option<ClockRateJson>,
+    /// A jump of b's clock during the recording, when the offset was estimated: tested always,
+    /// and estimated (the offset then stated after it) when the data show one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_jump: Option<ClockJumpJson>,
     /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
     /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
@@ -186,6 +190,26 @@ pub struct ClockRateJson {
     /// their scatter). The offset's and the rate's variances are raised by it when above 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_scatter: Option<f64>,
+}
+
+/// A jump of b's clock against a's: b's stamps before `at_s` (a's clock) carry the offset
+/// `time_offset_s - size_ms / 1000`, those after it `time_offset_s`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClockJumpJson {
+    /// How far b's clock jumped ahead [ms]. Zero when not estimated.
+    pub size_ms: f64,
+    /// Its standard deviation [ms]; when not estimated, that of the test at `at_s`.
+    pub size_std_ms: f64,
+    /// The jump the test measured at `at_s` (estimated or not) [ms].
+    pub measured_ms: f64,
+    /// The likeliest time of the jump [s, a's clock].
+    pub at_s: f64,
+    /// The times the data do not tell from `at_s` [s, a's clock].
+    pub at_range_s: [f64; 2],
+    /// The data showed a jump (beyond 4 standard deviations at its likeliest time, and beyond
+    /// 3.29 with a clock rate free beside it), and it was estimated with the offset and the
+    /// extrinsic; `false`: no jump beyond the test's resolution, one constant offset.
+    pub estimated: bool,
 }
 
 /// The map refinement's own estimate of an extrinsic and clock offset.
@@ -252,6 +276,7 @@ impl CalibrationResult {
             initial_guess: None,
             pair_interval_s: None,
             clock_rate: None,
+            clock_jump: None,
             warnings: Vec::new(),
             map_refinement: None,
         }

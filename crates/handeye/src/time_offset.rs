@@ -73,7 +73,13 @@ pub fn offset_step_within(
     params: &HandEyeParams,
     (t_lo, t_hi): (f64, f64),
 ) -> Option<OffsetStep> {
-    let j = time_step(pairs, solution, params, None, (t_lo, t_hi))?;
+    let j = time_step(
+        pairs,
+        solution,
+        params,
+        &[ClockColumn::Offset],
+        (t_lo, t_hi),
+    )?;
     Some(OffsetStep {
         delta_s: j.delta[0],
         variance_s2: j.cov[(0, 0)],
@@ -123,8 +129,12 @@ pub fn clock_step(
     params: &HandEyeParams,
     t_ref_s: f64,
 ) -> Option<ClockStep> {
-    let all = (f64::NEG_INFINITY, f64::INFINITY);
-    let j = time_step(pairs, solution, params, Some(t_ref_s), all)?;
+    let j = clock_system(
+        pairs,
+        solution,
+        params,
+        &[ClockColumn::Offset, ClockColumn::Rate { t_ref_s }],
+    )?;
     Some(ClockStep {
         delta: Vector2::new(j.delta[0], j.delta[1]),
         cov: Matrix2::new(j.cov[(0, 0)], j.cov[(0, 1)], j.cov[(1, 0)], j.cov[(1, 1)]),
@@ -136,22 +146,83 @@ pub fn clock_step(
     })
 }
 
+/// One parameter of b's clock in [`clock_system`]: how a pair's offset moves with it (its
+/// lever, by the pair's middle time `t` on a's clock).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ClockColumn {
+    /// The offset (lever 1).
+    Offset,
+    /// The rate about `t_ref_s` (lever `t - t_ref_s`).
+    Rate {
+        /// Where the rate's offset is the offset column's [s, a's clock].
+        t_ref_s: f64,
+    },
+    /// A jump of b's clock at `at_s` (a's clock): the offset before it is the offset column's
+    /// less the jump (lever -1 before `at_s`, 0 after), so the offset column holds after it.
+    Jump {
+        /// When b's clock was set [s, a's clock].
+        at_s: f64,
+    },
+}
+
+impl ClockColumn {
+    fn lever(&self, t: f64) -> f64 {
+        match *self {
+            ClockColumn::Offset => 1.0,
+            ClockColumn::Rate { t_ref_s } => t - t_ref_s,
+            ClockColumn::Jump { at_s } if t < at_s => -1.0,
+            ClockColumn::Jump { .. } => 0.0,
+        }
+    }
+}
+
 /// The joint Gauss-Newton system in the extrinsic's observable directions and the clock's
-/// parameters: the offset, and with `rate_ref_s` the rate about that time.
-struct TimeStep {
-    delta: DVector<f64>,
-    cov: DMatrix<f64>,
-    cross: nalgebra::Matrix6xX<f64>,
-    pairs_with_rate: usize,
+/// parameters `columns`, at a solution of the six-dimensional problem.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClockSystem {
+    /// Gauss-Newton step of each clock parameter.
+    pub delta: DVector<f64>,
+    /// Their covariance, the extrinsic's observable directions free.
+    pub cov: DMatrix<f64>,
+    /// Covariance of the extrinsic (right perturbation, x y z rx ry rz) with each.
+    pub cross: nalgebra::Matrix6xX<f64>,
+    /// Pairs that carried an offset rate.
+    pub pairs_with_rate: usize,
+}
+
+impl ClockSystem {
+    /// The step of parameter `c` in its standard deviations (its score: what adding it
+    /// lowers the cost by is about the square).
+    pub fn z(&self, c: usize) -> f64 {
+        self.delta[c] / self.cov[(c, c)].sqrt()
+    }
+}
+
+/// The clock's Gauss-Newton step and covariance for any set of `columns` (the offset among
+/// them); `None` when one of them is not determined by the inlier pairs (its information
+/// mostly what the rates' noise gives, see [`offset_step`]).
+pub fn clock_system(
+    pairs: &[MotionPair],
+    solution: &HandEyeSolution,
+    params: &HandEyeParams,
+    columns: &[ClockColumn],
+) -> Option<ClockSystem> {
+    time_step(
+        pairs,
+        solution,
+        params,
+        columns,
+        (f64::NEG_INFINITY, f64::INFINITY),
+    )
 }
 
 fn time_step(
     pairs: &[MotionPair],
     solution: &HandEyeSolution,
     params: &HandEyeParams,
-    rate_ref_s: Option<f64>,
+    columns: &[ClockColumn],
     (t_lo, t_hi): (f64, f64),
-) -> Option<TimeStep> {
+) -> Option<ClockSystem> {
     let data: Vec<PairData> = solution
         .inliers
         .iter()
@@ -171,14 +242,10 @@ fn time_step(
         Method::Mle => params.kernel,
         Method::ClosedForm(_) => Kernel::None,
     };
-    // The clock's columns: the offset's, and the rate's (the offset's times the pair's time
-    // from the reference: the rate shifts a pair by r (t - t_ref)).
-    let m = if rate_ref_s.is_some() { 2 } else { 1 };
-    let lever = |p: &PairData, c: usize| match (c, rate_ref_s) {
-        (0, _) => 1.0,
-        (_, Some(t_ref)) => 0.5 * (p.t0_s + p.t1_s) - t_ref,
-        _ => 0.0,
-    };
+    // The clock's columns: the offset's times each parameter's lever at the pair's middle
+    // (the rate shifts a pair by r (t - t_ref), a jump the pairs before it by -s).
+    let m = columns.len();
+    let lever = |p: &PairData, c: usize| columns[c].lever(0.5 * (p.t0_s + p.t1_s));
     let (mut h_xx, mut g_x) = (Mat6::zeros(), Vec6::zeros());
     let mut h_xd = nalgebra::Matrix6xX::<f64>::zeros(m);
     let mut h_dd = DMatrix::<f64>::zeros(m, m);
@@ -248,7 +315,7 @@ fn time_step(
     // The hand-eye stage raised its covariance where the residuals' correlation in time makes
     // the error larger; the clock, estimated from the same residuals, is raised alike.
     let f2 = solution.correlation_inflation.max(1.0).powi(2);
-    Some(TimeStep {
+    Some(ClockSystem {
         delta: step.rows(k, m).into_owned(),
         cov: cov_dd * f2,
         cross: nalgebra::Matrix6xX::from_column_slice(cross.as_slice()) * f2,

@@ -232,6 +232,14 @@ pub struct ExtrinsicYaml {
     /// The reference's time at which `time_offset_s` holds [s] (with `clock_rate_ppm`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock_reference_time_s: Option<f64>,
+    /// When this lidar's clock jumped during the recording (estimated; see `clock_jump` in
+    /// `result.json`): how far ahead [ms]. `time_offset_s` holds after the jump; before it the
+    /// offset was `time_offset_s - clock_jump_ms / 1000`. Absent without a jump.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_jump_ms: Option<f64>,
+    /// The reference's time of the jump [s] (with `clock_jump_ms`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_jump_at_s: Option<f64>,
     /// Directions the motion did not determine (labels), if any.
     pub undetermined: Vec<String>,
 }
@@ -249,6 +257,8 @@ impl ExtrinsicYaml {
             time_offset_std_s: r.time_offset_std_s,
             clock_rate_ppm: estimated_rate(r).map(|c| c.rate_ppm),
             clock_reference_time_s: estimated_rate(r).map(|c| c.reference_time_s),
+            clock_jump_ms: estimated_jump(r).map(|j| j.size_ms),
+            clock_jump_at_s: estimated_jump(r).map(|j| j.at_s),
             undetermined: r
                 .observability
                 .unobservable
@@ -264,19 +274,28 @@ fn estimated_rate(r: &CalibrationResult) -> Option<&lidarcal_core::result::Clock
     r.clock_rate.as_ref().filter(|c| c.estimated)
 }
 
+/// The clock jump of `r`, when it was estimated.
+fn estimated_jump(r: &CalibrationResult) -> Option<&lidarcal_core::result::ClockJumpJson> {
+    r.clock_jump.as_ref().filter(|j| j.estimated)
+}
+
 /// A URDF fixed `<joint>` placing the child's link in the parent's (rpy in radians, fixed
 /// axes: R = Rz(yaw) Ry(pitch) Rx(roll), URDF's convention).
 pub fn urdf_joint(r: &CalibrationResult) -> String {
     let [x, y, z] = r.translation_m;
     let [roll, pitch, yaw] = r.rotation_rpy_deg.map(f64::to_radians);
     format!(
-        "<!-- lidarcal: {child} in {parent}; clock offset {d} s{drift} (a stamp t of {child} was taken at t - offset on {parent}'s clock) -->\n<joint name=\"{parent}_to_{child}\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  <child link=\"{child}\"/>\n  <origin xyz=\"{x} {y} {z}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
+        "<!-- lidarcal: {child} in {parent}; clock offset {d} s{drift}{jump} (a stamp t of {child} was taken at t - offset on {parent}'s clock) -->\n<joint name=\"{parent}_to_{child}\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  <child link=\"{child}\"/>\n  <origin xyz=\"{x} {y} {z}\" rpy=\"{roll} {pitch} {yaw}\"/>\n</joint>\n",
         parent = r.parent_frame,
         child = r.child_frame,
         d = r.time_offset_s,
         drift = estimated_rate(r).map_or(String::new(), |c| format!(
             " at {} s, moving by {:+} ppm",
             c.reference_time_s, c.rate_ppm
+        )),
+        jump = estimated_jump(r).map_or(String::new(), |j| format!(
+            ", after its clock jumped {:+} ms at {} s",
+            j.size_ms, j.at_s
         ))
     )
 }
@@ -488,5 +507,36 @@ mod tests {
         });
         assert_eq!(ExtrinsicYaml::of(&r).clock_rate_ppm, None);
         assert!(!urdf_joint(&r).contains("ppm"));
+    }
+
+    /// An estimated clock jump reaches the robot files with its time (the offset holds after
+    /// it); a jump only tested does not.
+    #[test]
+    fn an_estimated_clock_jump_reaches_the_robot_files() {
+        let mut r = result();
+        let jump = lidarcal_core::result::ClockJumpJson {
+            size_ms: 20.25,
+            size_std_ms: 0.5,
+            measured_ms: 20.0,
+            at_s: 1055.5,
+            at_range_s: [1055.0, 1056.0],
+            estimated: true,
+        };
+        r.clock_jump = Some(jump.clone());
+        let e = ExtrinsicYaml::of(&r);
+        assert_eq!(
+            (e.clock_jump_ms, e.clock_jump_at_s),
+            (Some(20.25), Some(1055.5))
+        );
+        let text = serde_norway::to_string(&e).unwrap();
+        assert!(text.contains("clock_jump_ms"), "{text}");
+        assert!(urdf_joint(&r).contains("after its clock jumped +20.25 ms at 1055.5 s"));
+        r.clock_jump = Some(lidarcal_core::result::ClockJumpJson {
+            estimated: false,
+            size_ms: 0.0,
+            ..jump
+        });
+        assert_eq!(ExtrinsicYaml::of(&r).clock_jump_ms, None);
+        assert!(!urdf_joint(&r).contains("jumped"));
     }
 }

@@ -31,6 +31,17 @@ pub fn to_result(
             estimated: r.estimated,
             window_scatter: r.scatter.map(|w| w.ratio),
         });
+    res.clock_jump = time
+        .jump
+        .as_ref()
+        .map(|j| lidarcal_core::result::ClockJumpJson {
+            size_ms: j.size_s * 1e3,
+            size_std_ms: j.std_s() * 1e3,
+            measured_ms: j.measured_s * 1e3,
+            at_s: j.at_s,
+            at_range_s: [j.at_range_s.0, j.at_range_s.1],
+            estimated: j.estimated,
+        });
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol
         .observability

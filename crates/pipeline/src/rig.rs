@@ -680,20 +680,29 @@ fn refine_rig(
             .unwrap_or_default();
         // A clock rate the pair estimated places the keyframes too (its offset is the one at
         // the rate's reference time); estimated or only tested (then 0), its variance goes
-        // into the map's covariance.
-        let clock = match pairwise
+        // into the map's covariance. An estimated jump alike (the offset holds after it).
+        let time = pairwise
             .iter()
             .find(|p| p.i == 0 && p.j == k)
-            .and_then(|p| p.calibration.time.rate.as_ref())
-        {
+            .map(|p| &p.calibration.time);
+        let mut clock = match time.and_then(|t| t.rate.as_ref()) {
             Some(r) => Clock {
                 offset_s: state.offsets_s[k - 1],
                 rate: if r.estimated { r.rate } else { 0.0 },
                 reference_s: r.reference_s,
                 rate_variance: r.variance,
+                jump: None,
             },
             None => Clock::constant(state.offsets_s[k - 1]),
         };
+        clock.jump = time
+            .and_then(|t| t.jump.as_ref())
+            .filter(|j| j.estimated)
+            .map(|j| lidarcal_refine::ClockJump {
+                at_s: j.at_s,
+                size_s: j.size_s,
+                variance_s2: j.variance_s2,
+            });
         let odometry = refine_odometry(&tracks[0], &tracks[k], config);
         let Some(r) = refine_lidar(
             &reference,

@@ -44,6 +44,40 @@ pub struct TimeEstimate {
     /// b's clock rate against a's, when it was tested (an estimated offset); `offset_s` holds
     /// at its reference time.
     pub rate: Option<ClockRate>,
+    /// A jump of b's clock during the recording (a clock set by NTP, say), when the offset was
+    /// tested for one; `offset_s` holds after it.
+    pub jump: Option<ClockJump>,
+}
+
+/// A jump of b's clock against a's during the recording: b's stamps before `at_s` (a's clock)
+/// carry the offset `d - size_s`, those after it `d` (the offset of [`TimeEstimate`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClockJump {
+    /// How far b's clock jumped ahead [s] (0 when not estimated).
+    pub size_s: f64,
+    /// Its variance; when not estimated, that of the test at the likeliest time [s^2].
+    pub variance_s2: f64,
+    /// The jump the test measured at its likeliest time, estimated or not [s].
+    pub measured_s: f64,
+    /// The likeliest time of the jump, a's clock [s].
+    pub at_s: f64,
+    /// The times the data do not tell from `at_s` (the jump's fit within 2 in chi-square of
+    /// the best), a's clock [s].
+    pub at_range_s: (f64, f64),
+    /// The data showed a jump and it was estimated.
+    pub estimated: bool,
+    /// Covariance of the extrinsic's right perturbation with the jump (zero when not
+    /// estimated).
+    pub cross: Vec6,
+    /// Covariance of the offset with the jump [s^2].
+    pub offset_covariance: f64,
+}
+
+impl ClockJump {
+    /// Standard deviation [s].
+    pub fn std_s(&self) -> f64 {
+        self.variance_s2.max(0.0).sqrt()
+    }
 }
 
 /// b's clock rate against a's: b's stamp `t` was taken at `t - d - r (t - d - t_ref)` on a's
@@ -100,6 +134,7 @@ impl TimeEstimate {
             status: TimeStatus::Given,
             coarse: None,
             rate: None,
+            jump: None,
         }
     }
 
@@ -110,24 +145,39 @@ impl TimeEstimate {
         if !(self.variance_s2 > 0.0) {
             return Mat6::zeros();
         }
-        match self
+        // The clock's estimated parameters: the offset, an estimated rate, an estimated jump
+        // (the rate and the jump are estimated one after the other, their covariance taken
+        // as nil).
+        let mut cols = vec![self.cross];
+        let mut var = vec![self.variance_s2];
+        let mut with_offset = vec![0.0];
+        if let Some(r) = self
             .rate
             .as_ref()
             .filter(|r| r.estimated && r.variance > 0.0)
         {
-            None => self.cross * self.cross.transpose() / self.variance_s2,
-            Some(r) => {
-                let cov = nalgebra::Matrix2::new(
-                    self.variance_s2,
-                    r.offset_covariance,
-                    r.offset_covariance,
-                    r.variance,
-                );
-                let cross = nalgebra::Matrix6x2::from_columns(&[self.cross, r.cross]);
-                cov.try_inverse()
-                    .map_or_else(Mat6::zeros, |inv| cross * inv * cross.transpose())
-            }
+            cols.push(r.cross);
+            var.push(r.variance);
+            with_offset.push(r.offset_covariance);
         }
+        if let Some(j) = self
+            .jump
+            .as_ref()
+            .filter(|j| j.estimated && j.variance_s2 > 0.0)
+        {
+            cols.push(j.cross);
+            var.push(j.variance_s2);
+            with_offset.push(j.offset_covariance);
+        }
+        let m = cols.len();
+        let mut cov = nalgebra::DMatrix::<f64>::from_diagonal(&nalgebra::DVector::from_vec(var));
+        for c in 1..m {
+            cov[(0, c)] = with_offset[c];
+            cov[(c, 0)] = with_offset[c];
+        }
+        let cross = nalgebra::Matrix6xX::from_columns(&cols);
+        cov.try_inverse()
+            .map_or_else(Mat6::zeros, |inv| &cross * inv * cross.transpose())
     }
 
     /// Standard deviation [s].
@@ -317,6 +367,7 @@ pub fn after_round(
             },
             coarse: coarse.copied(),
             rate: None,
+            jump: None,
         })
     };
     let Some(s) = step else {
@@ -342,6 +393,7 @@ pub fn after_round(
         },
         coarse: coarse.copied(),
         rate: None,
+        jump: None,
     })
 }
 

@@ -69,10 +69,36 @@ fn design(centre: &Pose, m: &Measured) -> SMatrix<f64, 6, 7> {
 /// which says which directions a keyframe determines (a tunnel's axis barely); the covariance
 /// is the sandwich of the weighted scores' scatter, so it rests on how much the keyframes
 /// really disagree, but never below what the matches' covariances give.
+/// An uncertain clock parameter beyond the offset, with its variance: a keyframe at time `t`
+/// (the reference's clock) is misplaced in offset by its error times the parameter's lever.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Nuisance {
+    /// The rate about `t_ref_s` (lever `t - t_ref_s`) [(s/s)^2].
+    Rate { t_ref_s: f64, variance: f64 },
+    /// A jump at `at_s` (lever -1 before it, 0 after) [s^2].
+    Jump { at_s: f64, variance: f64 },
+}
+
+impl Nuisance {
+    fn lever(&self, t: f64) -> f64 {
+        match *self {
+            Nuisance::Rate { t_ref_s, .. } => t - t_ref_s,
+            Nuisance::Jump { at_s, .. } if t < at_s => -1.0,
+            Nuisance::Jump { .. } => 0.0,
+        }
+    }
+
+    fn variance(&self) -> f64 {
+        match *self {
+            Nuisance::Rate { variance, .. } | Nuisance::Jump { variance, .. } => variance,
+        }
+    }
+}
+
 pub(crate) fn combine(
     start: &Pose,
     measured: &[Measured],
-    drift: Option<(f64, f64)>,
+    nuisances: &[Nuisance],
 ) -> Option<Combined> {
     let infos: Vec<(Mat6, &Measured)> = measured
         .iter()
@@ -180,14 +206,15 @@ pub(crate) fn combine(
     // varied most); the rate's variance carried through `s` says how uncertain that makes
     // the offset, and the extrinsic with it. (Measured, a clock 120 ppm off that the motion
     // found alike at 63 ppm: the map's offset had been 2.9 stds off at a stated 0.51 ms.)
-    if let Some((t_ref, rate_variance)) = drift {
+    // A jump's error misplaces the keyframes before it alike, by the error itself.
+    for n in nuisances {
         let mut g = Vec7::zeros();
         for (((w, m), h), wt) in infos.iter().zip(&designs).zip(&weights) {
-            let moved = h.column(6) * (m.t_s - t_ref);
+            let moved = h.column(6) * n.lever(m.t_s);
             g += h.transpose() * (w * moved) * *wt;
         }
         let sensitivity = chol.solve(&g);
-        covariance += sensitivity * sensitivity.transpose() * rate_variance;
+        covariance += sensitivity * sensitivity.transpose() * n.variance();
     }
     covariance = (covariance + covariance.transpose()) * 0.5;
     Some(Combined {
@@ -236,7 +263,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let c = combine(&start, &measured, None).expect("enough keyframes");
+            let c = combine(&start, &measured, &[]).expect("enough keyframes");
             let e = se3::log(&(truth.inverse() * c.a_from_b));
             assert!(e[1].abs() < 0.003, "outliers pulled y by {} m", e[1]);
             assert!(c.outliers >= 3);
@@ -269,7 +296,7 @@ mod tests {
                 }
             })
             .collect();
-        let c = combine(&start, &measured, None).expect("enough keyframes");
+        let c = combine(&start, &measured, &[]).expect("enough keyframes");
         let z_std = c.covariance[(2, 2)].sqrt();
         assert!(
             z_std > 0.1,
@@ -319,7 +346,7 @@ mod tests {
         let trials = 200;
         let mut nees = 0.0;
         for _ in 0..trials {
-            let c = combine(&truth, &keyframes(&mut rng, true), None).expect("enough keyframes");
+            let c = combine(&truth, &keyframes(&mut rng, true), &[]).expect("enough keyframes");
             let e = se3::log(&(truth.inverse() * c.a_from_b));
             let d = c.offset_correction_s - delta;
             let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { d });
@@ -329,7 +356,7 @@ mod tests {
         let mean = nees / trials as f64;
         eprintln!("mean 7-D NEES {mean:.2} (7 expected)");
         assert!((5.6..9.8).contains(&mean), "mean NEES {mean}");
-        let c = combine(&truth, &keyframes(&mut rng, false), None).expect("enough keyframes");
+        let c = combine(&truth, &keyframes(&mut rng, false), &[]).expect("enough keyframes");
         let offset_std = c.covariance[(6, 6)].sqrt();
         let z = (c.offset_correction_s - delta) / offset_std;
         assert!(
@@ -377,10 +404,11 @@ mod tests {
                     }
                 })
                 .collect();
-            for (drift, sum) in [
-                (Some((t_ref, rate_std * rate_std)), &mut with),
-                (None, &mut without),
-            ] {
+            let rate = [Nuisance::Rate {
+                t_ref_s: t_ref,
+                variance: rate_std * rate_std,
+            }];
+            for (drift, sum) in [(&rate[..], &mut with), (&[][..], &mut without)] {
                 let c = combine(&truth, &measured, drift).expect("enough keyframes");
                 let e = se3::log(&(truth.inverse() * c.a_from_b));
                 let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { c.offset_correction_s });

@@ -69,7 +69,8 @@ pub struct Refined {
 /// The other lidar's clock against the reference's: its stamp `t` was taken at
 /// `t - offset_s - rate (t - offset_s - reference_s)` on the reference's clock, so that
 /// `offset_s` is the offset at `reference_s` (the reference's clock) and the offset moves by
-/// `rate` seconds per second. A constant offset has `rate` 0.
+/// `rate` seconds per second. A constant offset has `rate` 0. With a `jump`, the stamps
+/// before it carry `offset_s - jump.size_s` instead.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Clock {
     /// The offset at `reference_s` [s].
@@ -83,6 +84,21 @@ pub struct Clock {
     /// error moves each by its time from `reference_s`, and the refined estimate's covariance
     /// carries what that does to it (see `combine`). 0: the rate is taken as exact.
     pub rate_variance: f64,
+    /// A jump of the other's clock during the recording (the rate's line holds after it).
+    pub jump: Option<ClockJump>,
+}
+
+/// A jump of the other lidar's clock: its stamps before `at_s` (the reference's clock) carry
+/// the offset less `size_s`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClockJump {
+    /// When, on the reference's clock [s].
+    pub at_s: f64,
+    /// How far the other's clock jumped ahead [s].
+    pub size_s: f64,
+    /// Its variance [s^2]: a keyframe before the jump is misplaced by its error, and the
+    /// refined estimate's covariance carries what that does to it (see `combine`).
+    pub variance_s2: f64,
 }
 
 impl Clock {
@@ -93,13 +109,35 @@ impl Clock {
             rate: 0.0,
             reference_s: 0.0,
             rate_variance: 0.0,
+            jump: None,
         }
     }
 
     /// The reference's time of the other's stamp `t_s`.
     pub fn reference_time(&self, t_s: f64) -> f64 {
-        let t = t_s - self.offset_s;
+        let mut t = t_s - self.offset_s;
+        if let Some(j) = self.jump.filter(|j| t + j.size_s < j.at_s) {
+            t += j.size_s;
+        }
         t - self.rate * (t - self.reference_s)
+    }
+
+    /// The clock's uncertain parameters beyond the offset, as the keyframes feel them.
+    fn nuisances(&self) -> Vec<combine::Nuisance> {
+        let mut out = Vec::new();
+        if self.rate_variance > 0.0 {
+            out.push(combine::Nuisance::Rate {
+                t_ref_s: self.reference_s,
+                variance: self.rate_variance,
+            });
+        }
+        if let Some(j) = self.jump.filter(|j| j.variance_s2 > 0.0) {
+            out.push(combine::Nuisance::Jump {
+                at_s: j.at_s,
+                variance: j.variance_s2,
+            });
+        }
+        out
     }
 }
 
@@ -238,9 +276,8 @@ pub fn refine(
     if measured.len() < params.min_keyframes {
         return Err(too_few(measured.len()));
     }
-    let drift = (clock.rate_variance > 0.0).then_some((clock.reference_s, clock.rate_variance));
-    let combined =
-        combine::combine(a_from_b, &measured, drift).ok_or_else(|| too_few(measured.len()))?;
+    let combined = combine::combine(a_from_b, &measured, &clock.nuisances())
+        .ok_or_else(|| too_few(measured.len()))?;
     out.used = measured.len();
     out.a_from_b = combined.a_from_b;
     let (t2, r2) = (
@@ -291,12 +328,30 @@ mod tests {
             rate: 200e-6,
             reference_s: 50.0,
             rate_variance: 0.0,
+            jump: None,
         };
         for t in [0.0, 50.0, 100.0] {
             let stamp = t + 0.037 + 200e-6 * (t - 50.0);
             assert!((clock.reference_time(stamp) - t).abs() < 3e-6, "{t}");
         }
         assert_eq!(Clock::constant(0.5).reference_time(10.0), 9.5);
+    }
+
+    /// A clock that jumped 20 ms ahead at 40 s: stamps before it carry the smaller offset.
+    #[test]
+    fn a_jumped_clock_maps_stamps_on_either_side_back_to_the_reference() {
+        let clock = Clock {
+            jump: Some(ClockJump {
+                at_s: 40.0,
+                size_s: 0.02,
+                variance_s2: 0.0,
+            }),
+            ..Clock::constant(0.05)
+        };
+        for t in [0.0, 39.95, 40.05, 100.0] {
+            let d = if t < 40.0 { 0.03 } else { 0.05 };
+            assert!((clock.reference_time(t + d) - t).abs() < 1e-12, "{t}");
+        }
     }
 
     #[test]

@@ -252,6 +252,10 @@ pub struct TimeParams {
     /// Test whether b's clock runs at another rate than a's (clocks that drift apart), and
     /// estimate the rate with the offset when the data show one; `false`: one constant offset.
     pub estimate_rate: bool,
+    /// Test whether b's clock jumped during the recording (a clock set by NTP or a new PTP
+    /// master), and estimate the jump with the offset when the data show one; `false`: no
+    /// jump is looked for.
+    pub estimate_jump: bool,
 }
 
 impl Default for TimeParams {
@@ -265,6 +269,7 @@ impl Default for TimeParams {
             max_iterations: 8,
             tolerance_s: 1e-5,
             estimate_rate: true,
+            estimate_jump: true,
         }
     }
 }

@@ -6,7 +6,7 @@
 //! [`calibrate_rig`] does the work; this prints it.
 
 use super::progress::Bars;
-use crate::summary::{rate_text, time_text};
+use crate::summary::{jump_text, rate_text, time_text};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use lidarcal_pipeline::calibrate::TrackFiles;
@@ -204,6 +204,9 @@ fn print_rig(rig: &RigCalibration) {
         println!("    clock offset     {}", time_text(&time));
         if let Some(rate) = rate_text(&time) {
             println!("    clock rate       {rate}");
+        }
+        if let Some(jump) = jump_text(&time) {
+            println!("    clock jump       {jump}");
         }
         match &p.calibration.pair_interval.reason {
             Some(why) => println!("    pair interval    {why}"),

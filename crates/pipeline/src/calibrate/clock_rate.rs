@@ -117,6 +117,7 @@ pub(crate) fn settle(
                 offset_covariance: step.cov[(0, 1)],
                 scatter,
             });
+            o.time.jump = outcome.time.jump.clone();
             o.diagnostics.warn(1, format!("b's clock runs {:+.1} ± {:.1} ppm against a's: its offset moves by {:+.2} ms over the {:.0} s of the motion pairs. The rate was estimated with the offset, which is stated at {t_ref:.3} s (a's clock), the pairs' middle; the robot files carry that one offset, right only near that time: discipline the two clocks to each other (PTP, chrony) or stamp both on one clock", rate * 1e6, step.rate_std() * 1e6, rate * 2.0 * half_span * 1e3, 2.0 * half_span));
             return Ok(o);
         }
@@ -141,7 +142,7 @@ const MIN_WINDOWS: usize = 4;
 /// time against the motion noise's statement: the factor by which the clock's variances are
 /// raised, at least 1 (a Birge ratio, chi-square over its degrees of freedom). `None` when
 /// too few windows determine the offset.
-fn window_scatter(
+pub(crate) fn window_scatter(
     outcome: &RoundsOutcome,
     config: &crate::config::Config,
     (lo, hi): (f64, f64),

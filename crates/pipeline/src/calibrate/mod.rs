@@ -1,6 +1,7 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+mod clock_jump;
 mod clock_rate;
 pub mod interval;
 mod misfit;
@@ -280,12 +281,8 @@ pub fn calibrate_pair(
     diagnostics.append(run.diagnostics);
     let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
     misfit::check_explained(&pairs, &solution.a_from_b)?;
-    // With an estimated clock rate the checks pair b's stamps on a's rate, as the estimate did.
-    let b_clock = time
-        .rate
-        .as_ref()
-        .filter(|r| r.estimated)
-        .map(|r| clock_rate::rescaled(b, r.rate, time.offset_s, r.reference_s));
+    // With an estimated clock jump or rate the checks pair b's stamps as the estimate did.
+    let b_clock = b_as_paired(b, &time);
     let b_paired = b_clock.as_ref().unwrap_or(b);
     misfit::check_long_pairs(
         a,
@@ -350,12 +347,37 @@ fn run_at(
         prior,
         config,
         coarse,
+        excluded: None,
     };
     let outcome = match coarse.filter(|c| has_rivals(c, config)) {
         Some(c) => rivals::choose_among_peaks(&ctx, c, diagnostics),
         None => ctx.run(d, &Anchor::of_coarse(coarse, config)),
     }?;
-    clock_rate::settle(&ctx, outcome)
+    let (outcome, b_jumped) = clock_jump::settle(&ctx, outcome)?;
+    match &b_jumped {
+        Some(b) => {
+            let excluded = outcome.time.jump.as_ref().map(|j| j.at_range_s);
+            clock_rate::settle(&Rounds { b, excluded, ..ctx }, outcome)
+        }
+        None => clock_rate::settle(&ctx, outcome),
+    }
+}
+
+/// b's track on a's clock as the estimate paired it, when its clock was modelled beyond one
+/// offset: an estimated jump undone, then an estimated rate.
+fn b_as_paired(b: &Track, time: &TimeEstimate) -> Option<Track> {
+    let jump = time.jump.as_ref().filter(|j| j.estimated);
+    let rate = time.rate.as_ref().filter(|r| r.estimated);
+    let after_jump = jump.map(|j| clock_jump::jumped(b, j, time.offset_s, true));
+    match rate {
+        Some(r) => Some(clock_rate::rescaled(
+            after_jump.as_ref().unwrap_or(b),
+            r.rate,
+            time.offset_s,
+            r.reference_s,
+        )),
+        None => after_jump,
+    }
 }
 
 /// Whether the coarse search found other peaks that correlate nearly as well (a repeating

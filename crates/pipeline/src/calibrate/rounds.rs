@@ -33,6 +33,9 @@ pub(crate) struct Rounds<'a> {
     pub prior: Option<&'a Prior>,
     pub config: &'a Config,
     pub coarse: Option<&'a OffsetEstimate>,
+    /// Pairs touching this span of a's clock are left out (the times an estimated clock jump
+    /// may be at, where b's stamps may sit on the wrong side of it).
+    pub excluded: Option<(f64, f64)>,
 }
 
 /// The rounds' result.
@@ -44,6 +47,14 @@ pub(crate) struct RoundsOutcome {
 }
 
 impl Rounds<'_> {
+    /// `pairs` without those touching the excluded span.
+    fn outside_excluded(&self, mut pairs: Vec<MotionPair>) -> Vec<MotionPair> {
+        if let Some((lo, hi)) = self.excluded {
+            pairs.retain(|p| p.t1_s < lo || p.t0_s > hi);
+        }
+        pairs
+    }
+
     /// Rounds of (pairs at the offset -> hand-eye -> joint offset step) from `d` until the step
     /// vanishes; an offset the motion does not determine is held at `anchor`.
     pub fn run(&self, mut d: f64, anchor: &Anchor) -> Result<RoundsOutcome, PipelineError> {
@@ -54,7 +65,7 @@ impl Rounds<'_> {
         loop {
             round += 1;
             let mut here = Diagnostics::default();
-            let pairs = pairs_at(a, b, d, config, &mut here)?;
+            let pairs = self.outside_excluded(pairs_at(a, b, d, config, &mut here)?);
             let solution = calibrate(&pairs, self.frames, self.prior, &config.handeye)?;
             let step = offset_step(&pairs, &solution, &config.handeye);
             let decision = after_round(
@@ -81,7 +92,8 @@ impl Rounds<'_> {
                 }
                 Round::Hold(time) => {
                     let mut here = Diagnostics::default();
-                    let pairs = pairs_at(a, b, time.offset_s, config, &mut here)?;
+                    let pairs =
+                        self.outside_excluded(pairs_at(a, b, time.offset_s, config, &mut here)?);
                     let solution = calibrate(&pairs, self.frames, self.prior, &config.handeye)?;
                     return Ok(RoundsOutcome {
                         solution,

@@ -44,6 +44,13 @@ pub struct LidarConfig {
     /// offset grows by `clock_rate_ppm` microseconds a second of the run).
     #[serde(default)]
     pub clock_rate_ppm: f64,
+    /// And jumps ahead by this much at `clock_jump_at_s` of the run [ms]: a clock that a time
+    /// service sets while recording (negative: back).
+    #[serde(default)]
+    pub clock_jump_ms: f64,
+    /// When the clock jumps, in seconds of the run (with `clock_jump_ms`).
+    #[serde(default)]
+    pub clock_jump_at_s: f64,
 }
 
 fn default_true() -> bool {
@@ -124,6 +131,8 @@ impl Default for SimConfig {
             max_range_m: 100.0,
             clock_offset_s: clock,
             clock_rate_ppm: 0.0,
+            clock_jump_ms: 0.0,
+            clock_jump_at_s: 0.0,
             motion_distortion: true,
         };
         Self {
@@ -308,6 +317,16 @@ impl SimConfig {
                     "clock_rate_ppm",
                     l.clock_rate_ppm,
                     l.clock_rate_ppm.abs() <= 10_000.0,
+                ),
+                (
+                    "clock_jump_ms",
+                    l.clock_jump_ms,
+                    l.clock_jump_ms.abs() <= 60_000.0,
+                ),
+                (
+                    "clock_jump_at_s",
+                    l.clock_jump_at_s,
+                    l.clock_jump_at_s >= 0.0,
                 ),
             ] {
                 if !(ok && v.is_finite()) {

@@ -155,7 +155,15 @@ pub fn run_with(
             std::fs::write(&path, write_pcd(&cloud)).map_err(|e| write_error(&path, e))?;
             let clock = &config.lidar[l];
             let drift = clock.clock_rate_ppm * 1e-6 * t;
-            let stamp = format!("{:.9}", t + clock.clock_offset_s + drift + clock_start_s);
+            let jump = if t >= clock.clock_jump_at_s {
+                clock.clock_jump_ms * 1e-3
+            } else {
+                0.0
+            };
+            let stamp = format!(
+                "{:.9}",
+                t + clock.clock_offset_s + drift + jump + clock_start_s
+            );
             writers.scan(l, stamp_ns(&stamp), &rig[l].name, &cloud)?;
             stamps[l].push_str(&stamp);
             stamps[l].push('\n');
@@ -197,6 +205,8 @@ pub fn run_with(
             name: run.lidar.name.clone(),
             clock_offset_s: cfg.clock_offset_s + clock_start_s,
             clock_rate_ppm: cfg.clock_rate_ppm - config.lidar[0].clock_rate_ppm,
+            clock_jump_ms: cfg.clock_jump_ms,
+            clock_jump_at_s: cfg.clock_jump_at_s,
             blocked_fraction,
             trajectory: traj,
             scans: run.lidar.name.clone(),

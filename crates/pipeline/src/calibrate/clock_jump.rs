@@ -1,0 +1,356 @@
+//! A jump of b's clock during the recording: tested once the offset is estimated, and
+//! estimated with it when the data show one.
+//!
+//! A clock that a time service sets while the sensors record (NTP stepping a host's clock
+//! when it first syncs, chrony's `makestep`, a PTP master that changes) moves one sensor's
+//! stamps by milliseconds at an instant. One constant offset then fits neither half: it
+//! settles between the two, and a clock-rate test reads the jump as a rate (measured: a
+//! 20 ms jump halfway through 100 s was stated as b's clock running +312 ppm fast).
+//!
+//! The test scans the times a jump could have happened: at each, the joint Gauss-Newton system
+//! of the offset and a jump there ([`clock_system`] with [`ClockColumn::Jump`]) at the
+//! constant-offset solution, and keeps the time whose jump explains the most (the largest
+//! score). Its statistic is raised by how the offset, measured in windows of the recording
+//! on its own, scatters about the two-level model (as the rate's test is, see
+//! [`super::clock_rate`]). A jump counts as shown when it is beyond [`JUMP_Z`] standard
+//! deviations there, and explains more than the rate's line does, by [`LINE_MARGIN`] in
+//! chi-square (each judged by its own scatter; the two have as many parameters). b's stamps
+//! before the jump are then moved onto the clock after it ([`jumped`]), the pairs that touch
+//! the times the data cannot tell from the jump's are left out, and the rounds of the offset
+//! estimate run again, until the jump's step vanishes; the offset is stated after the jump.
+
+use super::clock_rate::window_scatter;
+use super::rounds::{Rounds, RoundsOutcome};
+use super::Track;
+use crate::error::PipelineError;
+use crate::time::{Anchor, ClockJump, TimeStatus};
+use lidarcal_core::Vec6;
+use lidarcal_handeye::time_offset::{
+    clock_step, clock_system, offset_step_within, ClockColumn, ClockSystem,
+};
+
+/// A jump counts as shown when it is this many standard deviations from zero at its likeliest
+/// time. Above the rate's 3.29 because the likeliest of [`COARSE_TIMES`] + [`FINE_TIMES`]
+/// times is taken: about 0.1% two-sided over some 20 independent times.
+pub const JUMP_Z: f64 = 4.0;
+
+/// Times tried, evenly by the pairs between the [`EDGE`] and 1 - [`EDGE`] quantiles of their
+/// middle times (at most one for every [`PAIRS_PER_TIME`] pairs) ...
+const COARSE_TIMES: usize = 40;
+/// ... so that neighbouring times differ by a few pairs.
+const PAIRS_PER_TIME: usize = 3;
+/// Fewer pairs with an offset rate than this are not scanned for a jump.
+const MIN_PAIRS: usize = 20;
+/// ... then this many between the best one's neighbours.
+const FINE_TIMES: usize = 20;
+/// A jump with fewer than this fraction of the pairs on one side is not looked for: that
+/// side's offset is barely determined.
+const EDGE: f64 = 0.05;
+/// A jump must explain this much more of the residuals than a clock rate (a line in time,
+/// with as many parameters) does, in chi-square: a drift is a line, not a step.
+const LINE_MARGIN: f64 = 4.0;
+/// Rounds of (jump step -> offset rounds on the corrected clock) at most.
+const MAX_JUMP_ROUNDS: usize = 8;
+/// The jump's time range: the times whose fit is within this of the best in chi-square (the
+/// scatter's factor applied), where the jump may be. A change point's profile is not
+/// regular, and the residuals' errors are correlated in time: a weak jump's profile is flat
+/// over tens of seconds with bumps of several units. Measured on trap `clock-jump-long` (5 ms
+/// over 600 s, seeds 1-6): at 4 (two sigma of a regular parameter) the range missed the truth
+/// on 3 of 8 estimated runs, at 9 on 1 (by 7 s).
+const TIME_RANGE_CHI2: f64 = 16.0;
+/// Windows of the recording for the scatter about the two-level model.
+const WINDOWS: usize = 6;
+/// Fewer windows say nothing about the scatter.
+const MIN_WINDOWS: usize = 4;
+
+/// b's track with the stamps before the jump moved onto b's clock after it: with the offset
+/// `offset_after_s` after `jump`'s jump (at its time on a's clock), a stamp `t` with
+/// `t - (offset_after_s - size_s) < at_s` becomes `t + size_s`. With `drop_unclear`, the
+/// poses within the times the data cannot tell from the jump's (`jump.at_range_s`) are
+/// dropped; stamps that the move puts on or before an earlier one (a jump back by more than
+/// a sample period) always are.
+pub(crate) fn jumped(
+    b: &Track,
+    jump: &ClockJump,
+    offset_after_s: f64,
+    drop_unclear: bool,
+) -> Track {
+    let (size_s, at_s, (lo, hi)) = (jump.size_s, jump.at_s, jump.at_range_s);
+    let before = |t: f64| t - (offset_after_s - size_s) < at_s;
+    let map = |t: f64| if before(t) { t + size_s } else { t };
+    let unclear = |t: f64| drop_unclear && (lo..=hi).contains(&(t - offset_after_s));
+    let mut out = b.clone();
+    let mut last = f64::NEG_INFINITY;
+    let mut kept = Vec::new();
+    out.trajectory.poses.retain_mut(|p| {
+        p.t_s = map(p.t_s);
+        let keep = p.t_s > last && !unclear(p.t_s);
+        if keep {
+            last = p.t_s;
+            kept.push(p.t_s);
+        }
+        keep
+    });
+    if let Some((_, rows)) = &mut out.covariances {
+        for r in rows.iter_mut() {
+            r.t_s = map(r.t_s);
+        }
+        // A row belongs to the motion ending at its stamp: rows of dropped poses go.
+        rows.retain(|r| kept.binary_search_by(|t| t.total_cmp(&r.t_s)).is_ok());
+    }
+    out
+}
+
+/// Test b's clock for a jump at `outcome` (the constant-offset estimate of `ctx`), and
+/// estimate it when the data show one: the outcome, and b's track on its clock after the
+/// jump when one was estimated (the rate's test runs on it).
+pub(crate) fn settle(
+    ctx: &Rounds<'_>,
+    mut outcome: RoundsOutcome,
+) -> Result<(RoundsOutcome, Option<Track>), PipelineError> {
+    let config = ctx.config;
+    if !config.time.estimate_jump || !matches!(outcome.time.status, TimeStatus::Estimated { .. }) {
+        return Ok((outcome, None));
+    }
+    let Some(scan) = scan(&outcome, config) else {
+        return Ok((outcome, None));
+    };
+    let at_s = scan.at_s;
+    let factor = two_level_scatter(&outcome, config, at_s).max(1.0);
+    let z = scan.system.z(1) / factor.sqrt();
+    let range = scan.range(factor);
+    // The line the rate's test fits, judged by its own scatter: a jump must explain more.
+    let t_ref = 0.5 * (scan.span.0 + scan.span.1);
+    let line =
+        clock_step(&outcome.pairs, &outcome.solution, &config.handeye, t_ref).map_or(0.0, |s| {
+            let f = window_scatter(&outcome, config, scan.span, t_ref).map_or(1.0, |w| w.factor);
+            s.delta[1] / (s.rate_std() * f.sqrt())
+        });
+    let tested = ClockJump {
+        size_s: 0.0,
+        variance_s2: scan.system.cov[(1, 1)] * factor,
+        measured_s: scan.system.delta[1],
+        at_s,
+        at_range_s: range,
+        estimated: false,
+        cross: Vec6::zeros(),
+        offset_covariance: 0.0,
+    };
+    if !(z.abs() > JUMP_Z && z.powi(2) > line.powi(2) + LINE_MARGIN) {
+        outcome.time.jump = Some(tested);
+        return Ok((outcome, None));
+    }
+    let anchor = Anchor::of_coarse(ctx.coarse, config);
+    let (mut size, mut d) = (
+        scan.system.delta[1],
+        outcome.time.offset_s + scan.system.delta[0],
+    );
+    for _ in 0..MAX_JUMP_ROUNDS {
+        let trial = ClockJump {
+            size_s: size,
+            ..tested.clone()
+        };
+        // The pairs that touch the times the jump may be at are left out: b's stamps there
+        // may sit on the wrong side of it. (Dropping b's poses there instead leaves a gap
+        // that pairs span, tens of seconds long, at the noise of one.)
+        let b = jumped(ctx.b, &trial, d, false);
+        let here = Rounds {
+            b: &b,
+            excluded: Some(range),
+            ..*ctx
+        };
+        let mut o = here.run(d, &anchor)?;
+        let columns = [ClockColumn::Offset, ClockColumn::Jump { at_s }];
+        let step = match (
+            &o.time.status,
+            clock_system(&o.pairs, &o.solution, &config.handeye, &columns),
+        ) {
+            (TimeStatus::Estimated { .. }, Some(s)) => s,
+            _ => break,
+        };
+        if step.delta[1].abs() < config.time.tolerance_s {
+            let f = factor;
+            o.time.variance_s2 = step.cov[(0, 0)] * f;
+            o.time.cross = step.cross.column(0) * f;
+            let estimated = ClockJump {
+                size_s: size,
+                variance_s2: step.cov[(1, 1)] * f,
+                measured_s: scan.system.delta[1],
+                at_s,
+                at_range_s: range,
+                estimated: true,
+                cross: step.cross.column(1) * f,
+                offset_covariance: step.cov[(0, 1)] * f,
+            };
+            o.diagnostics.warn(1, format!("b's clock jumped by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock; the data place it between {:.2} and {:.2} s): a clock set during the recording (NTP or chrony stepping it, a new PTP master). The jump was estimated with the offset, which is stated after it; the robot files carry that offset. Set the clocks before recording, or let the time service slew rather than step them", size * 1e3, estimated.std_s() * 1e3, range.0, range.1));
+            o.time.jump = Some(estimated);
+            return Ok((o, Some(b)));
+        }
+        size += step.delta[1];
+        d = o.time.offset_s + step.delta[0];
+    }
+    outcome.diagnostics.warn(1, format!("b's clock seems to jump by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock), but the jump's estimate did not settle in {MAX_JUMP_ROUNDS} rounds: the offset is stated as one constant, and may be wrong on one side of that time", tested.measured_s * 1e3, tested.std_s() * 1e3));
+    outcome.time.jump = Some(tested);
+    Ok((outcome, None))
+}
+
+/// The jump's likeliest time and its system there.
+struct Scan {
+    at_s: f64,
+    system: ClockSystem,
+    /// Each time tried, in order, with its jump's score (z squared) ...
+    profile: Vec<(f64, f64)>,
+    /// ... and the best's place there.
+    best: usize,
+    /// First start and last end of the pairs [s].
+    span: (f64, f64),
+}
+
+/// Scan the times a jump could have happened for the one whose jump explains the most.
+fn scan(outcome: &RoundsOutcome, config: &crate::config::Config) -> Option<Scan> {
+    let mut mids: Vec<f64> = outcome
+        .solution
+        .inliers
+        .iter()
+        .filter_map(|&i| outcome.pairs.get(i))
+        .filter(|p| p.b_rate.is_some())
+        .map(|p| 0.5 * (p.t0_s + p.t1_s))
+        .collect();
+    mids.sort_by(f64::total_cmp);
+    let span = (
+        outcome
+            .pairs
+            .iter()
+            .map(|p| p.t0_s)
+            .fold(f64::INFINITY, f64::min),
+        outcome
+            .pairs
+            .iter()
+            .map(|p| p.t1_s)
+            .fold(f64::NEG_INFINITY, f64::max),
+    );
+    if mids.len() < MIN_PAIRS || !(span.1 > span.0) {
+        return None;
+    }
+    let n_coarse = COARSE_TIMES.min(mids.len() / PAIRS_PER_TIME);
+    let quantile = |q: f64| mids[((mids.len() - 1) as f64 * q).round() as usize];
+    let columns = |at_s| [ClockColumn::Offset, ClockColumn::Jump { at_s }];
+    let at = |t: f64| {
+        clock_system(
+            &outcome.pairs,
+            &outcome.solution,
+            &config.handeye,
+            &columns(t),
+        )
+        .map(|s| (t, s.z(1).powi(2), s))
+    };
+    let coarse: Vec<f64> = (0..n_coarse)
+        .map(|k| quantile(EDGE + (1.0 - 2.0 * EDGE) * k as f64 / (n_coarse - 1) as f64))
+        .collect();
+    let mut tried: Vec<(f64, f64, ClockSystem)> = coarse.iter().filter_map(|&t| at(t)).collect();
+    let best = tried
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1 .1.total_cmp(&b.1 .1))?
+        .0;
+    let k = coarse.iter().position(|&t| t == tried[best].0)?;
+    let (f_lo, f_hi) = (
+        coarse[k.saturating_sub(1)],
+        coarse[(k + 1).min(coarse.len() - 1)],
+    );
+    for i in 1..FINE_TIMES {
+        let t = f_lo + (f_hi - f_lo) * i as f64 / FINE_TIMES as f64;
+        if let Some(s) = at(t) {
+            tried.push(s);
+        }
+    }
+    tried.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let best = tried
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1 .1.total_cmp(&b.1 .1))?
+        .0;
+    let profile = tried.iter().map(|s| (s.0, s.1)).collect();
+    let (at_s, _, system) = tried.swap_remove(best);
+    Some(Scan {
+        at_s,
+        system,
+        profile,
+        best,
+        span,
+    })
+}
+
+impl Scan {
+    /// The times whose fit is within [`TIME_RANGE_CHI2`] of the best, the chi-squares
+    /// divided by the scatter's `factor` (at least the best's neighbours).
+    fn range(&self, factor: f64) -> (f64, f64) {
+        let p = &self.profile;
+        let top = p[self.best].1;
+        let near: Vec<f64> = p
+            .iter()
+            .filter(|s| (top - s.1) / factor <= TIME_RANGE_CHI2)
+            .map(|s| s.0)
+            .collect();
+        let below = p[self.best.saturating_sub(1)].0;
+        let above = p[(self.best + 1).min(p.len() - 1)].0;
+        (
+            near.first().map_or(below, |t| t.min(below)),
+            near.last().map_or(above, |t| t.max(above)),
+        )
+    }
+}
+
+/// How the offset, measured in windows of the recording each on its own (the window holding
+/// `at_s` split there), scatters about two levels, one either side of `at_s`: chi-square over
+/// its degrees of freedom (1 where the motion noise explains it; 1 when too few windows
+/// determine the offset).
+fn two_level_scatter(outcome: &RoundsOutcome, config: &crate::config::Config, at_s: f64) -> f64 {
+    let lo = outcome
+        .pairs
+        .iter()
+        .map(|p| p.t0_s)
+        .fold(f64::INFINITY, f64::min);
+    let hi = outcome
+        .pairs
+        .iter()
+        .map(|p| p.t1_s)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut edges: Vec<f64> = (0..=WINDOWS)
+        .map(|w| lo + (hi - lo) * w as f64 / WINDOWS as f64)
+        .collect();
+    edges.push(at_s);
+    edges.sort_by(f64::total_cmp);
+    let points: Vec<(bool, f64, f64)> = edges
+        .windows(2)
+        .filter_map(|w| {
+            let s = offset_step_within(
+                &outcome.pairs,
+                &outcome.solution,
+                &config.handeye,
+                (w[0], w[1]),
+            )?;
+            (s.variance_s2 > 0.0).then_some((w[0] >= at_s, s.delta_s, s.variance_s2))
+        })
+        .collect();
+    if points.len() < MIN_WINDOWS {
+        return 1.0;
+    }
+    let level = |after: bool| {
+        let (sw, sd) = points
+            .iter()
+            .filter(|p| p.0 == after)
+            .fold((0.0, 0.0), |(sw, sd), p| (sw + 1.0 / p.2, sd + p.1 / p.2));
+        (sw > 0.0).then(|| sd / sw)
+    };
+    let (before, after) = (level(false), level(true));
+    let levels = usize::from(before.is_some()) + usize::from(after.is_some());
+    let chi2: f64 = points
+        .iter()
+        .map(|p| {
+            let l = if p.0 { after } else { before };
+            (p.1 - l.unwrap_or(0.0)).powi(2) / p.2
+        })
+        .sum();
+    chi2 / (points.len() - levels) as f64
+}
