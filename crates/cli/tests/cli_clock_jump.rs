@@ -5,40 +5,18 @@
 
 mod common;
 
-use common::{lidarcal, s, text};
+use common::{lidarcal, s, text, two_vlp16_sim};
 use lidarcal_core::result::CalibrationResult;
-
-const SIM: &str = r#"seed = 6
-duration_s = 60.0
-profile = "legged"
-world = "tunnel"
-speed_mps = 1.0
-
-[[body]]
-min_m = [-0.45, -0.22, -0.15]
-max_m = [0.45, 0.22, 0.15]
-
-[[lidar]]
-name = "lidar_a"
-model = "vlp16"
-translation_m = [0.2, 0.0, 0.75]
-rotation_xyzw = [0.0, 0.0, 0.0, 1.0]
-
-[[lidar]]
-name = "lidar_b"
-model = "vlp16"
-translation_m = [-0.3, 0.32, 0.75]
-rotation_xyzw = [0.0, 0.0, 0.7071067811865476, 0.7071067811865476]
-clock_offset_s = 0.037
-clock_jump_ms = 25.0
-clock_jump_at_s = 35.0
-"#;
 
 #[test]
 fn a_clock_that_jumps_25_ms_is_found_from_the_scans() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("sim.toml");
-    std::fs::write(&cfg, SIM).unwrap();
+    std::fs::write(
+        &cfg,
+        two_vlp16_sim(6, "clock_jump_ms = 25.0\nclock_jump_at_s = 35.0"),
+    )
+    .unwrap();
     let sim = dir.path().join("sim");
     let o = lidarcal(&["simulate", "--out", s(&sim), "--config", s(&cfg)]);
     assert!(o.status.success(), "{}", text(&o));

@@ -364,23 +364,19 @@ mod tests {
             "std {offset_std} s, z {z}"
         );
     }
-    /// Keyframes placed with a clock whose rate is off by a random error of known variance,
-    /// the velocity varying most early in the recording: the offset they give is the one
-    /// early on, not at the reference time, and only the covariance that carries the rate's
-    /// variance holds the truth (7-D NEES near 7; without it, far above). Measured 5.4 against
-    /// 113: a little conservative, since the keyframes' scatter, which the sandwich holds,
-    /// already shows part of the misplacement.
-    #[test]
-    fn an_uncertain_clock_rate_is_carried_into_the_covariance() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
+    /// The mean 7-D NEES of the combined estimate over `trials`, with the clock parameter
+    /// `nuisance` carried and without, its error drawn at its variance and the keyframes
+    /// misplaced in offset by the error times its lever; the velocity varies most early in
+    /// the recording (before 20 s), so the keyframes' offset is the one early on.
+    fn nees_with_and_without(nuisance: Nuisance, seed: u64) -> (f64, f64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let unit = Normal::new(0.0, 1.0).unwrap();
         let truth = se3::exp(&Vec6::new(-0.5, 0.32, 0.1, 0.02, -0.01, 1.57));
         let std = Vec6::new(0.003, 0.002, 0.002, 1e-4, 1e-4, 1e-4);
-        let (t_ref, rate_std) = (30.0, 100e-6);
         let trials = 200;
         let (mut with, mut without) = (0.0, 0.0);
         for _ in 0..trials {
-            let rate_error = rate_std * unit.sample(&mut rng);
+            let error = nuisance.variance().sqrt() * unit.sample(&mut rng);
             let measured: Vec<Measured> = (0..50)
                 .map(|i| {
                     let t = i as f64 * 1.2;
@@ -393,7 +389,7 @@ mod tests {
                         0.0,
                         0.5 * turn * (0.7 * t).sin(),
                     );
-                    let delta = rate_error * (t - t_ref);
+                    let delta = error * nuisance.lever(t);
                     let placed = se3::exp(&(-velocity * delta)) * truth;
                     let e = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
                     Measured {
@@ -404,22 +400,50 @@ mod tests {
                     }
                 })
                 .collect();
-            let rate = [Nuisance::Rate {
-                t_ref_s: t_ref,
-                variance: rate_std * rate_std,
-            }];
-            for (drift, sum) in [(&rate[..], &mut with), (&[][..], &mut without)] {
-                let c = combine(&truth, &measured, drift).expect("enough keyframes");
+            for (carried, sum) in [(&[nuisance][..], &mut with), (&[][..], &mut without)] {
+                let c = combine(&truth, &measured, carried).expect("enough keyframes");
                 let e = se3::log(&(truth.inverse() * c.a_from_b));
                 let x = Vec7::from_fn(|r, _| if r < 6 { e[r] } else { c.offset_correction_s });
                 *sum += x.dot(&(c.covariance.try_inverse().unwrap() * x)) / trials as f64;
             }
         }
+        (with, without)
+    }
+
+    /// Keyframes placed with a clock whose rate is off by a random error of known variance:
+    /// only the covariance that carries the rate's variance holds the truth (7-D NEES near 7;
+    /// without it, far above). Measured 5.4 against 113: a little conservative, since the
+    /// keyframes' scatter, which the sandwich holds, already shows part of the misplacement.
+    #[test]
+    fn an_uncertain_clock_rate_is_carried_into_the_covariance() {
+        let rate = Nuisance::Rate {
+            t_ref_s: 30.0,
+            variance: 100e-6 * 100e-6,
+        };
+        let (with, without) = nees_with_and_without(rate, 5);
         eprintln!("mean 7-D NEES {with:.2} with the rate's variance, {without:.2} without");
         assert!((4.5..9.8).contains(&with), "mean NEES {with}");
         assert!(
             without > 2.0 * with,
             "without the rate's variance: {without}"
+        );
+    }
+
+    /// Keyframes before a clock jump placed with a jump off by a random error of 2 ms std
+    /// (those after it are right): the covariance that carries the jump's variance holds the
+    /// truth, without it the offset is overconfident.
+    #[test]
+    fn an_uncertain_clock_jump_is_carried_into_the_covariance() {
+        let jump = Nuisance::Jump {
+            at_s: 25.0,
+            variance: 0.002 * 0.002,
+        };
+        let (with, without) = nees_with_and_without(jump, 6);
+        eprintln!("mean 7-D NEES {with:.2} with the jump's variance, {without:.2} without");
+        assert!((4.5..9.8).contains(&with), "mean NEES {with}");
+        assert!(
+            without > 2.0 * with,
+            "without the jump's variance: {without}"
         );
     }
 }

@@ -72,3 +72,34 @@ pub fn pose_error(est: &Pose, truth: &Pose) -> (f64, f64) {
         (est.translation.vector - truth.translation.vector).norm(),
     )
 }
+
+/// A simulator config: 60 s of the legged robot in the tunnel with two VLP-16s, lidar_b
+/// turned 90 deg and 37 ms late, `seed`, and `clock` (more keys of lidar_b's clock) appended.
+pub fn two_vlp16_sim(seed: u64, clock: &str) -> String {
+    format!(
+        r#"seed = {seed}
+duration_s = 60.0
+profile = "legged"
+world = "tunnel"
+speed_mps = 1.0
+
+[[body]]
+min_m = [-0.45, -0.22, -0.15]
+max_m = [0.45, 0.22, 0.15]
+
+[[lidar]]
+name = "lidar_a"
+model = "vlp16"
+translation_m = [0.2, 0.0, 0.75]
+rotation_xyzw = [0.0, 0.0, 0.0, 1.0]
+
+[[lidar]]
+name = "lidar_b"
+model = "vlp16"
+translation_m = [-0.3, 0.32, 0.75]
+rotation_xyzw = [0.0, 0.0, 0.7071067811865476, 0.7071067811865476]
+clock_offset_s = 0.037
+{clock}
+"#
+    )
+}
