@@ -19,24 +19,72 @@ pub struct Trajectory {
 }
 
 /// What [`Trajectory::from_unsorted`] had to fix.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SortReport {
     /// True when the input was not in time order.
     pub was_unsorted: bool,
     /// Poses dropped because their stamp repeated an earlier one (the first is kept).
     pub duplicates_dropped: usize,
+    /// Places where a stamp is earlier than the one before it, in the input's order ...
+    pub steps_back: usize,
+    /// ... the largest such step [s] ...
+    pub largest_step_back_s: f64,
+    /// ... and the stamp it went back from [s].
+    pub largest_step_back_at_s: f64,
+}
+
+impl SortReport {
+    /// How the input's stamps went back, for a warning (`None` when in order).
+    pub fn out_of_order(&self) -> Option<String> {
+        if !self.was_unsorted {
+            return None;
+        }
+        let times = if self.steps_back == 1 {
+            "once"
+        } else {
+            "times"
+        };
+        let count = if self.steps_back == 1 {
+            String::new()
+        } else {
+            format!("{} ", self.steps_back)
+        };
+        // One large step back in an otherwise ordered file is a clock set back while
+        // recording; sorting then interleaves the poses on either side of it.
+        let why = if self.steps_back <= 3 {
+            ": a clock set back while recording (NTP, PTP) interleaves the poses around it when sorted, and the motion there is wrong; record on a clock that is not stepped, or cut the file there"
+        } else {
+            ""
+        };
+        Some(format!(
+            "stamps were not in time order; sorted (they go back {count}{times}, by up to {:.3} s, from {:.3} s){why}",
+            self.largest_step_back_s, self.largest_step_back_at_s
+        ))
+    }
 }
 
 impl Trajectory {
     /// Sort by time (stable) and drop repeated stamps, reporting what was done.
     pub fn from_unsorted(mut poses: Vec<StampedPose>) -> (Self, SortReport) {
-        let was_unsorted = poses.windows(2).any(|w| w[1].t_s < w[0].t_s);
+        let (mut steps_back, mut largest, mut largest_at) = (0, 0.0f64, 0.0);
+        for w in poses.windows(2) {
+            let back = w[0].t_s - w[1].t_s;
+            if back > 0.0 {
+                steps_back += 1;
+                if back > largest {
+                    (largest, largest_at) = (back, w[0].t_s);
+                }
+            }
+        }
         poses.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
         let before = poses.len();
         poses.dedup_by(|later, earlier| later.t_s == earlier.t_s);
         let report = SortReport {
-            was_unsorted,
+            was_unsorted: steps_back > 0,
             duplicates_dropped: before - poses.len(),
+            steps_back,
+            largest_step_back_s: largest,
+            largest_step_back_at_s: largest_at,
         };
         (Self { poses }, report)
     }
@@ -148,6 +196,32 @@ mod tests {
             })
             .collect();
         Trajectory { poses }
+    }
+
+    /// A clock set back 0.25 s at 2.0 s of a 10 Hz file: one step back, named with its size
+    /// and place; a file in order says nothing.
+    #[test]
+    fn a_clock_set_back_is_named_by_its_step() {
+        let pose = |t: f64| StampedPose {
+            t_s: t,
+            world_from_sensor: Pose::identity(),
+        };
+        let stamps: Vec<f64> = (0..40)
+            .map(|k| k as f64 * 0.1 - if k > 20 { 0.25 } else { 0.0 })
+            .collect();
+        let (t, r) = Trajectory::from_unsorted(stamps.iter().map(|&t| pose(t)).collect());
+        assert!(t.poses.windows(2).all(|w| w[0].t_s < w[1].t_s));
+        assert_eq!(r.steps_back, 1);
+        assert!((r.largest_step_back_s - 0.15).abs() < 1e-9, "{r:?}");
+        assert!((r.largest_step_back_at_s - 2.0).abs() < 1e-9);
+        let text = r.out_of_order().unwrap();
+        assert!(
+            text.contains("go back once, by up to 0.150 s, from 2.000 s"),
+            "{text}"
+        );
+        assert!(text.contains("clock set back"), "{text}");
+        let (_, r) = Trajectory::from_unsorted(vec![pose(0.0), pose(0.1)]);
+        assert_eq!(r.out_of_order(), None);
     }
 
     #[test]

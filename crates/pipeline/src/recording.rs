@@ -290,14 +290,8 @@ pub fn bag_trajectory(
         );
     }
     let (traj, report) = Trajectory::from_unsorted(poses);
-    if report.was_unsorted {
-        diagnostics.warn(
-            1,
-            format!(
-                "{}:{topic}: stamps not in time order; sorted",
-                path.display()
-            ),
-        );
+    if let Some(text) = report.out_of_order() {
+        diagnostics.warn(1, format!("{}:{topic}: {text}", path.display()));
     }
     if report.duplicates_dropped > 0 {
         let n = report.duplicates_dropped;

@@ -100,6 +100,8 @@ pub struct TrajectoryReport {
     pub poses: usize,
     /// The file was not in time order (it was sorted).
     pub was_unsorted: bool,
+    /// How it was out of order.
+    pub sort: lidarcal_core::trajectory::SortReport,
     /// Poses dropped because their stamp repeated an earlier one.
     pub duplicates_dropped: usize,
     /// Line numbers skipped for NaN or infinite values.
@@ -115,8 +117,8 @@ impl TrajectoryReport {
     pub fn warnings(&self, path: &Path) -> Vec<String> {
         let p = path.display();
         let mut w = Vec::new();
-        if self.was_unsorted {
-            w.push(format!("{p}: stamps were not in time order; sorted"));
+        if let Some(text) = self.sort.out_of_order() {
+            w.push(format!("{p}: {text}"));
         }
         if self.duplicates_dropped > 0 {
             w.push(format!(
@@ -299,6 +301,7 @@ pub fn parse_trajectory(
             .collect(),
     );
     report.was_unsorted = sort.was_unsorted;
+    report.sort = sort;
     report.duplicates_dropped = sort.duplicates_dropped;
     report.poses = traj.len();
     Ok((traj, report))
