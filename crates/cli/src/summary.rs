@@ -3,6 +3,7 @@
 use lidarcal_core::{CalibrationResult, Vec3};
 use lidarcal_handeye::noise::NoiseModel;
 use lidarcal_handeye::HandEyeSolution;
+use lidarcal_pipeline::calibrate::JUMP_Z;
 use lidarcal_pipeline::time::{TimeEstimate, TimeStatus};
 use std::path::Path;
 
@@ -172,8 +173,11 @@ pub fn rate_text(time: &TimeEstimate) -> Option<String> {
         .scatter
         .filter(|w| w.factor > 1.2)
         .map_or(String::new(), |w| format!("; the offset's and the rate's uncertainties raised x{:.1} to the scatter of the offset in {} windows", w.ratio.sqrt(), w.windows));
+    let jump_unplaced = time.jump.as_ref().is_some_and(|j| j.shown && !j.estimated);
     Some(if r.estimated {
         format!("b's clock runs {:+.1} ± {:.1} ppm against a's (estimated with the offset, which holds at {:.3} s on a's clock){raised}", r.rate * 1e6, r.std() * 1e6, r.reference_s)
+    } else if jump_unplaced {
+        format!("not estimated: {:+.1} ± {:.1} ppm measured, but a jump explains the offset's change as well or better (see the clock jump){raised}", r.measured * 1e6, r.std() * 1e6)
     } else {
         format!(
             "alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (one constant offset){raised}",
@@ -188,9 +192,16 @@ pub fn jump_text(time: &TimeEstimate) -> Option<String> {
     let j = time.jump.as_ref()?;
     Some(if j.estimated {
         format!("b's clock jumped {:+.2} ± {:.2} ms at {:.2} s on a's clock (between {:.2} and {:.2} s); the offset holds after it", j.size_s * 1e3, j.std_s() * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
+    } else if j.shown {
+        format!("shown, not estimated: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s (between {:.2} and {:.2} s on a's clock), but the data do not say when, or whether a clock rate explains it as well; neither is estimated (one constant offset, its uncertainty raised)", j.measured_s * 1e3, j.std_s() * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
     } else {
+        let why = if j.measured_s.abs() > JUMP_Z * j.std_s() {
+            "a clock rate explains the change better"
+        } else {
+            "below the test's 4 sigma"
+        };
         format!(
-            "none shown: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s, below the test's 4 sigma (one constant offset)",
+            "none shown: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s, {why} (one constant offset)",
             j.measured_s * 1e3,
             j.std_s() * 1e3,
             j.at_s

@@ -208,8 +208,13 @@ pub struct ClockJumpJson {
     pub at_range_s: [f64; 2],
     /// The data showed a jump (beyond 4 standard deviations at its likeliest time, and beyond
     /// 3.29 with a clock rate free beside it), and it was estimated with the offset and the
-    /// extrinsic; `false`: no jump beyond the test's resolution, one constant offset.
+    /// extrinsic; `false`: one constant offset.
     pub estimated: bool,
+    /// The data showed a jump, estimated or not; shown but not estimated: the data do not say
+    /// when (its time range spans more than a quarter of the recording) or whether a clock
+    /// rate explains the change as well, and neither the jump nor a rate is estimated.
+    #[serde(default)]
+    pub shown: bool,
 }
 
 /// The map refinement's own estimate of an extrinsic and clock offset.

@@ -521,6 +521,7 @@ mod tests {
             at_s: 1055.5,
             at_range_s: [1055.0, 1056.0],
             estimated: true,
+            shown: true,
         };
         r.clock_jump = Some(jump.clone());
         let e = ExtrinsicYaml::of(&r);

@@ -41,6 +41,7 @@ pub fn to_result(
             at_s: j.at_s,
             at_range_s: [j.at_range_s.0, j.at_range_s.1],
             estimated: j.estimated,
+            shown: j.shown,
         });
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol

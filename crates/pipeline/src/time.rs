@@ -61,11 +61,15 @@ pub struct ClockJump {
     pub measured_s: f64,
     /// The likeliest time of the jump, a's clock [s].
     pub at_s: f64,
-    /// The times the data do not tell from `at_s` (the jump's fit within 2 in chi-square of
-    /// the best), a's clock [s].
+    /// The times the data do not tell from `at_s` (the jump's fit within 16 in chi-square of
+    /// the best, the scatter's factor applied), a's clock [s].
     pub at_range_s: (f64, f64),
     /// The data showed a jump and it was estimated.
     pub estimated: bool,
+    /// The data showed a jump (beyond the test's threshold, and not clearly worse than a
+    /// rate), estimated or not: one that is shown but not estimated could not be placed in
+    /// time, or told from a rate, and keeps the rate from being estimated too.
+    pub shown: bool,
     /// Covariance of the extrinsic's right perturbation with the jump (zero when not
     /// estimated).
     pub cross: Vec6,

@@ -13,11 +13,14 @@
 //! score). Its statistic is raised by how the offset, measured in windows of the recording
 //! on its own, scatters about the two-level model (as the rate's test is, see
 //! [`super::clock_rate`]). A jump counts as shown when it is beyond [`JUMP_Z`] standard
-//! deviations there, and explains more than the rate's line does, by [`LINE_MARGIN`] in
-//! chi-square (each judged by its own scatter; the two have as many parameters). b's stamps
-//! before the jump are then moved onto the clock after it ([`jumped`]), the pairs that touch
-//! the times the data cannot tell from the jump's are left out, and the rounds of the offset
-//! estimate run again, until the jump's step vanishes; the offset is stated after the jump.
+//! deviations there and explains more than the rate's line does (each judged by its own
+//! scatter; the two have as many parameters). It is estimated when it explains more by
+//! [`LINE_MARGIN`] in chi-square and the data place it in time ([`MAX_RANGE_FRACTION`]);
+//! otherwise it is shown, not estimated, and neither is the rate: one constant offset, its
+//! variance raised by the change's spread. To estimate it, b's stamps before the jump are
+//! moved onto the clock after it ([`jumped`]), the pairs that touch the times the data cannot
+//! tell from the jump's are left out, and the rounds of the offset estimate run again, until
+//! the jump's step vanishes; the offset is stated after the jump.
 
 use super::clock_rate::window_scatter;
 use super::rounds::{Rounds, RoundsOutcome};
@@ -49,6 +52,10 @@ const EDGE: f64 = 0.05;
 /// A jump must explain this much more of the residuals than a clock rate (a line in time,
 /// with as many parameters) does, in chi-square: a drift is a line, not a step.
 const LINE_MARGIN: f64 = 4.0;
+/// A jump whose time range spans more than this fraction of the pairs' span is shown but not
+/// placed: it is not estimated, and no clock rate is either (nor when the jump explains the
+/// change better than the line, but by less than [`LINE_MARGIN`]).
+const MAX_RANGE_FRACTION: f64 = 0.25;
 /// Rounds of (jump step -> offset rounds on the corrected clock) at most.
 const MAX_JUMP_ROUNDS: usize = 8;
 /// The jump's time range: the times whose fit is within this of the best in chi-square (the
@@ -101,6 +108,38 @@ pub(crate) fn jumped(
     out
 }
 
+/// One constant offset for a clock that changed by `jump.measured_s` at `jump.at_s` is wrong
+/// by that change's spread over the pairs (a jump at the fraction p of them: `|size|`
+/// sqrt(p (1 - p)) rms), which the motion noise's variance does not hold: added to the
+/// offset's variance, and returned [s].
+fn spread(outcome: &mut RoundsOutcome, jump: &ClockJump) -> f64 {
+    let spread_s2 = spread_of(outcome, jump);
+    outcome.time.variance_s2 += spread_s2;
+    spread_s2.sqrt()
+}
+
+/// The variance [s^2] that [`spread`] added to the offset's for a jump shown, not estimated,
+/// in `outcome` (0 for any other).
+pub(crate) fn spread_s2(outcome: &RoundsOutcome) -> f64 {
+    outcome
+        .time
+        .jump
+        .as_ref()
+        .filter(|j| j.shown && !j.estimated)
+        .map_or(0.0, |j| spread_of(outcome, j))
+}
+
+fn spread_of(outcome: &RoundsOutcome, jump: &ClockJump) -> f64 {
+    let n = outcome.pairs.len().max(1) as f64;
+    let before = outcome
+        .pairs
+        .iter()
+        .filter(|p| 0.5 * (p.t0_s + p.t1_s) < jump.at_s)
+        .count() as f64;
+    let p = before / n;
+    jump.measured_s.powi(2) * p * (1.0 - p)
+}
+
 /// Test b's clock for a jump at `outcome` (the constant-offset estimate of `ctx`), and
 /// estimate it when the data show one: the outcome, and b's track on its clock after the
 /// jump when one was estimated (the rate's test runs on it).
@@ -133,10 +172,38 @@ pub(crate) fn settle(
         at_s,
         at_range_s: range,
         estimated: false,
+        shown: false,
         cross: Vec6::zeros(),
         offset_covariance: 0.0,
     };
-    if !(z.abs() > JUMP_Z && z.powi(2) > line.powi(2) + LINE_MARGIN) {
+    // Not shown: below the test's threshold, or a line (a clock rate) explains the change at
+    // least as well (though the likeliest of many times is the jump's, which favours it).
+    if !(z.abs() > JUMP_Z && z.powi(2) > line.powi(2)) {
+        outcome.time.jump = Some(tested);
+        return Ok((outcome, None));
+    }
+    let tested = ClockJump {
+        shown: true,
+        ..tested
+    };
+    // A jump explains the change better than a line, but not by the margin: the data do not
+    // say which it is, and neither is estimated. (Measured, trap `clock-jump-long` seed 138, 5 ms at 410 s of 600 s
+    // with the offset wandering: jump 4.65 sigma, line 4.56; the rate estimated instead was
+    // 4.6 sigma from the truth, 0.)
+    if z.powi(2) <= line.powi(2) + LINE_MARGIN {
+        let spread_ms = spread(&mut outcome, &tested) * 1e3;
+        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording, but the data do not say whether b's clock jumped (by {:+.2} ± {:.2} ms, at {:.2} s on a's clock at the likeliest) or runs at a rate ({:.1} and {:.1} standard deviations): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). Discipline the two clocks to each other (PTP, chrony) and do not let a time service step them while recording", tested.measured_s * 1e3, tested.std_s() * 1e3, at_s, z.abs(), line.abs(), spread_ms));
+        outcome.time.jump = Some(tested);
+        return Ok((outcome, None));
+    }
+    // Shown, but not when: estimating it would leave out most of the pairs (those at the
+    // times it may be at), and what is left says little. (Measured, trap `clock-jump` seed 127
+    // with 3 s pairs: a range of 76 of the 100 s left 177 of 968 pairs, and the extrinsic
+    // 5.7 sigma off.)
+    let span = scan.span.1 - scan.span.0;
+    if range.1 - range.0 > MAX_RANGE_FRACTION * span {
+        let spread_ms = spread(&mut outcome, &tested) * 1e3;
+        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording: a jump of {:+.2} ± {:.2} ms explains it better than a clock rate, but the data do not say when (anywhere between {:.2} and {:.2} s, a's clock): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). A clock set during the recording (NTP or chrony stepping it) does this: set the clocks before recording", tested.measured_s * 1e3, tested.std_s() * 1e3, range.0, range.1, spread_ms));
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
@@ -179,6 +246,7 @@ pub(crate) fn settle(
                 at_s,
                 at_range_s: range,
                 estimated: true,
+                shown: true,
                 cross: step.cross.column(1) * f,
                 offset_covariance: step.cov[(0, 1)] * f,
             };

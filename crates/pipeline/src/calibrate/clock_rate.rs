@@ -84,7 +84,14 @@ pub(crate) fn settle(
         offset_covariance: 0.0,
         scatter,
     };
-    if !(measured.abs() > RATE_Z * test.rate_std()) {
+    // A jump that explains the offset's change better than a rate, but could not be placed,
+    // is not read as a rate either.
+    let jump_unplaced = outcome
+        .time
+        .jump
+        .as_ref()
+        .is_some_and(|j| j.shown && !j.estimated);
+    if !(measured.abs() > RATE_Z * test.rate_std()) || jump_unplaced {
         outcome.time.rate = Some(tested);
         return Ok(outcome);
     }
@@ -197,7 +204,9 @@ fn scaled(mut step: ClockStep, factor: f64) -> ClockStep {
 
 /// The estimate's offset variance (and its covariance with the extrinsic) raised by `factor`.
 fn scale_offset(outcome: &mut RoundsOutcome, factor: f64) {
-    outcome.time.variance_s2 *= factor;
+    // The spread of a jump shown, not estimated, is no motion noise: it is not scaled.
+    let spread_s2 = super::clock_jump::spread_s2(outcome);
+    outcome.time.variance_s2 = (outcome.time.variance_s2 - spread_s2) * factor + spread_s2;
     outcome.time.cross *= factor;
 }
 

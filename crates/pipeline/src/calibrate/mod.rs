@@ -2,6 +2,7 @@
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
 mod clock_jump;
+pub use clock_jump::JUMP_Z;
 mod clock_rate;
 pub mod interval;
 mod misfit;
