@@ -796,8 +796,8 @@ fn a_period_off_clock_offset_is_not_stated() {
     assert!(matches!(judge(&fam, &r), Verdict::Fine(_)));
 }
 
-/// A 5 ms jump at 410 s of 600 s, the offset wandering: on seed 131 the data show it (4.4
-/// sigma) but place it anywhere in 290 s, on seed 138 a rate explains it almost as well (4.6
+/// A 5 ms jump at 410 s of 600 s, the offset wandering: on seed 131 the data show it (4.2
+/// sigma) but place it anywhere in 387 s, on seed 138 a rate explains it almost as well (4.6
 /// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). Both
 /// are shown, not estimated: no rate, one constant offset whose std holds the change's spread.
 #[test]

@@ -211,7 +211,7 @@ pub struct ClockJumpJson {
     /// extrinsic; `false`: one constant offset.
     pub estimated: bool,
     /// The data showed a jump, estimated or not; shown but not estimated: the data do not say
-    /// when (its time range spans more than a quarter of the recording) or whether a clock
+    /// when (its time range touches more than half of the motion pairs) or whether a clock
     /// rate explains the change as well, and neither the jump nor a rate is estimated.
     #[serde(default)]
     pub shown: bool,

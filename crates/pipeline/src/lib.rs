@@ -25,6 +25,7 @@ pub mod progress;
 pub mod recording;
 pub mod result;
 pub mod rig;
+mod rig_clock;
 pub mod simulate;
 pub mod snapshot;
 pub mod source;

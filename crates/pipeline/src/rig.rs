@@ -464,6 +464,13 @@ pub fn calibrate_rig_with(
         }
         pairwise.push(PairOutcome { i, j, calibration });
     }
+    let jumps: Vec<_> = pairwise
+        .iter()
+        .map(|p| (p.i, p.j, p.calibration.time.jump.as_ref()))
+        .collect();
+    if let Some(m) = crate::rig_clock::jump_attribution(&names, &jumps) {
+        diagnostics.warn(1, m);
+    }
     let joint = if n >= 3 {
         let start = Instant::now();
         progress.start("joint estimate", 0);

@@ -15,7 +15,7 @@
 //! [`super::clock_rate`]). A jump counts as shown when it is beyond [`JUMP_Z`] standard
 //! deviations there and explains more than the rate's line does (each judged by its own
 //! scatter; the two have as many parameters). It is estimated when it explains more by
-//! [`LINE_MARGIN`] in chi-square and the data place it in time ([`MAX_RANGE_FRACTION`]);
+//! [`LINE_MARGIN`] in chi-square and the data place it in time ([`MAX_LEFT_OUT`]);
 //! otherwise it is shown, not estimated, and neither is the rate: one constant offset, its
 //! variance raised by the change's spread. To estimate it, b's stamps before the jump are
 //! moved onto the clock after it ([`jumped`]), the pairs that touch the times the data cannot
@@ -52,10 +52,13 @@ const EDGE: f64 = 0.05;
 /// A jump must explain this much more of the residuals than a clock rate (a line in time,
 /// with as many parameters) does, in chi-square: a drift is a line, not a step.
 const LINE_MARGIN: f64 = 4.0;
-/// A jump whose time range spans more than this fraction of the pairs' span is shown but not
-/// placed: it is not estimated, and no clock rate is either (nor when the jump explains the
-/// change better than the line, but by less than [`LINE_MARGIN`]).
-const MAX_RANGE_FRACTION: f64 = 0.25;
+/// A jump whose time range touches more than this fraction of the pairs (which its estimate
+/// leaves out) is shown but not placed: it is not estimated, and no clock rate is either (nor
+/// when the jump explains the change better than the line, but by less than
+/// [`LINE_MARGIN`]). Measured: 16 s of a 60 s recording touched 30-35% of the 3 s pairs, and
+/// the jump was estimated well (`bench/clock_jump_seeds.py`, seeds 1-10); a range of 76 s of
+/// 100 s, four fifths, left 177 of 968 pairs and the extrinsic 5.7 sigma off.
+const MAX_LEFT_OUT: f64 = 0.5;
 /// Rounds of (jump step -> offset rounds on the corrected clock) at most.
 const MAX_JUMP_ROUNDS: usize = 8;
 /// The jump's time range: the times whose fit is within this of the best in chi-square (the
@@ -197,11 +200,14 @@ pub(crate) fn settle(
         return Ok((outcome, None));
     }
     // Shown, but not when: estimating it would leave out most of the pairs (those at the
-    // times it may be at), and what is left says little. (Measured, trap `clock-jump` seed 127
-    // with 3 s pairs: a range of 76 of the 100 s left 177 of 968 pairs, and the extrinsic
-    // 5.7 sigma off.)
-    let span = scan.span.1 - scan.span.0;
-    if range.1 - range.0 > MAX_RANGE_FRACTION * span {
+    // times it may be at), and what is left says little (trap `clock-jump` seed 127, 3 s
+    // pairs).
+    let touching = outcome
+        .pairs
+        .iter()
+        .filter(|p| p.t1_s >= range.0 && p.t0_s <= range.1)
+        .count();
+    if touching as f64 > MAX_LEFT_OUT * outcome.pairs.len() as f64 {
         let spread_ms = spread(&mut outcome, &tested) * 1e3;
         outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording: a jump of {:+.2} ± {:.2} ms explains it better than a clock rate, but the data do not say when (anywhere between {:.2} and {:.2} s, a's clock): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). A clock set during the recording (NTP or chrony stepping it) does this: set the clocks before recording", tested.measured_s * 1e3, tested.std_s() * 1e3, range.0, range.1, spread_ms));
         outcome.time.jump = Some(tested);
