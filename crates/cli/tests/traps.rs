@@ -798,41 +798,48 @@ fn a_period_off_clock_offset_is_not_stated() {
 
 /// A 5 ms jump at 410 s of 600 s, the offset wandering: on seed 131 the data show it (4.2
 /// sigma) but place it anywhere in 387 s, on seed 138 a rate explains it almost as well (4.6
-/// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). Both
-/// are shown, not estimated: no rate, one constant offset whose std holds the change's spread.
+/// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). A -8 ms
+/// jump at 30 s of 100 s with 3 s pairs (`clock-jump-back` seed 147): the jump at 3.5 sigma,
+/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. All are shown,
+/// not estimated: no rate, one constant offset whose std holds the change's spread.
 #[test]
 fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
     let dir = tempfile::tempdir().unwrap();
-    let fam = families()
-        .into_iter()
-        .find(|f| f.name == "clock-jump-long")
-        .unwrap();
-    for seed in [131, 138] {
+    for (name, seed, interval) in [
+        ("clock-jump-long", 131, None),
+        ("clock-jump-long", 138, None),
+        ("clock-jump-back", 147, Some("3")),
+    ] {
+        let fam = families().into_iter().find(|f| f.name == name).unwrap();
         let (a, b) = make(&fam, seed);
         let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
         write_tum(&pa, &a).unwrap();
         write_tum(&pb, &b).unwrap();
-        let o = lidarcal(&["handeye", "--a", s(&pa), "--b", s(&pb), "--json"]);
+        let mut args = vec!["handeye", "--a", s(&pa), "--b", s(&pb), "--json"];
+        if let Some(i) = interval {
+            args.extend(["--pair-interval", i]);
+        }
+        let o = lidarcal(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let r: CalibrationResult = serde_json::from_slice(&o.stdout).unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
         let j = r.clock_jump.as_ref().expect("the jump was tested");
-        assert!(j.shown && !j.estimated, "seed {seed}: {j:?}\n{stderr}");
+        assert!(j.shown && !j.estimated, "{name} {seed}: {j:?}\n{stderr}");
         assert!(
             r.clock_rate.as_ref().is_some_and(|c| !c.estimated),
-            "seed {seed}"
+            "{name} {seed}"
         );
         assert!(
             stderr.contains("neither is estimated"),
-            "seed {seed}: {stderr}"
+            "{name} {seed}: {stderr}"
         );
         // A jump between the 20% and 80% of the pairs spreads by at least 0.4 of its size.
         assert!(
             r.time_offset_std_s * 1e3 > 0.4 * j.measured_ms.abs(),
-            "seed {seed}: offset std {} ms, jump {} ms",
+            "{name} {seed}: offset std {} ms, jump {} ms",
             r.time_offset_std_s * 1e3,
             j.measured_ms
         );
-        assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "seed {seed}");
+        assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "{name} {seed}");
     }
 }

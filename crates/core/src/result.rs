@@ -210,9 +210,10 @@ pub struct ClockJumpJson {
     /// 3.29 with a clock rate free beside it), and it was estimated with the offset and the
     /// extrinsic; `false`: one constant offset.
     pub estimated: bool,
-    /// The data showed a jump, estimated or not; shown but not estimated: the data do not say
-    /// when (its time range touches more than half of the motion pairs) or whether a clock
-    /// rate explains the change as well, and neither the jump nor a rate is estimated.
+    /// The data showed a jump, or a change of the offset they cannot tell from one, estimated
+    /// or not; shown but not estimated: the data do not say when (its time range touches more
+    /// than half of the motion pairs) or whether a clock rate explains the change as well,
+    /// and neither the jump nor a rate is estimated (the offset's std holds the change).
     #[serde(default)]
     pub shown: bool,
 }

@@ -66,9 +66,10 @@ pub struct ClockJump {
     pub at_range_s: (f64, f64),
     /// The data showed a jump and it was estimated.
     pub estimated: bool,
-    /// The data showed a jump (beyond the test's threshold, and not clearly worse than a
-    /// rate), estimated or not: one that is shown but not estimated could not be placed in
-    /// time, or told from a rate, and keeps the rate from being estimated too.
+    /// The data showed a jump (beyond the test's threshold, or a change that the rate's test
+    /// shows and that a line does not explain clearly better), estimated or not: one that is
+    /// shown but not estimated could not be placed in time, or told from a rate, and keeps
+    /// the rate from being estimated too.
     pub shown: bool,
     /// Covariance of the extrinsic's right perturbation with the jump (zero when not
     /// estimated).

@@ -12,17 +12,18 @@
 //! constant-offset solution, and keeps the time whose jump explains the most (the largest
 //! score). Its statistic is raised by how the offset, measured in windows of the recording
 //! on its own, scatters about the two-level model (as the rate's test is, see
-//! [`super::clock_rate`]). A jump counts as shown when it is beyond [`JUMP_Z`] standard
-//! deviations there and explains more than the rate's line does (each judged by its own
-//! scatter; the two have as many parameters). It is estimated when it explains more by
-//! [`LINE_MARGIN`] in chi-square and the data place it in time ([`MAX_LEFT_OUT`]);
-//! otherwise it is shown, not estimated, and neither is the rate: one constant offset, its
-//! variance raised by the change's spread. To estimate it, b's stamps before the jump are
+//! [`super::clock_rate`]). The jump is set against the rate's line (each judged by its own
+//! scatter; the two have as many parameters): it is estimated when it is beyond [`JUMP_Z`]
+//! standard deviations, explains more than the line by [`LINE_MARGIN`] in chi-square, and
+//! the data place it in time ([`MAX_LEFT_OUT`]); a line that explains more by the margin is
+//! left to the rate's test. Between the two, when either test shows a change, or when the
+//! jump cannot be placed, it is shown, not estimated, and neither is the rate: one constant
+//! offset, its variance raised by the change's spread. To estimate it, b's stamps before the jump are
 //! moved onto the clock after it ([`jumped`]), the pairs that touch the times the data cannot
 //! tell from the jump's are left out, and the rounds of the offset estimate run again, until
 //! the jump's step vanishes; the offset is stated after the jump.
 
-use super::clock_rate::window_scatter;
+use super::clock_rate::{window_scatter, RATE_Z};
 use super::rounds::{Rounds, RoundsOutcome};
 use super::Track;
 use crate::error::PipelineError;
@@ -50,12 +51,12 @@ const FINE_TIMES: usize = 20;
 /// side's offset is barely determined.
 const EDGE: f64 = 0.05;
 /// A jump must explain this much more of the residuals than a clock rate (a line in time,
-/// with as many parameters) does, in chi-square: a drift is a line, not a step.
+/// with as many parameters) does, in chi-square, to be estimated, and a rate this much more
+/// than the jump: a drift is a line, not a step.
 const LINE_MARGIN: f64 = 4.0;
 /// A jump whose time range touches more than this fraction of the pairs (which its estimate
 /// leaves out) is shown but not placed: it is not estimated, and no clock rate is either (nor
-/// when the jump explains the change better than the line, but by less than
-/// [`LINE_MARGIN`]). Measured: 16 s of a 60 s recording touched 30-35% of the 3 s pairs, and
+/// when the jump and the line explain the change within [`LINE_MARGIN`] of each other). Measured: 16 s of a 60 s recording touched 30-35% of the 3 s pairs, and
 /// the jump was estimated well (`bench/clock_jump_seeds.py`, seeds 1-10); a range of 76 s of
 /// 100 s, four fifths, left 177 of 968 pairs and the extrinsic 5.7 sigma off.
 const MAX_LEFT_OUT: f64 = 0.5;
@@ -179,9 +180,18 @@ pub(crate) fn settle(
         cross: Vec6::zeros(),
         offset_covariance: 0.0,
     };
-    // Not shown: below the test's threshold, or a line (a clock rate) explains the change at
-    // least as well (though the likeliest of many times is the jump's, which favours it).
-    if !(z.abs() > JUMP_Z && z.powi(2) > line.powi(2)) {
+    // Which explains the change: a jump beyond its threshold that explains more than the line
+    // by the margin is a jump; a line that explains more than the jump by the margin is a
+    // rate (the rate's test decides); between the two, when either test shows a change, the
+    // data do not say which, and neither is estimated. (Measured: `clock-jump-long` seed 138,
+    // a 5 ms jump at 4.65 sigma and the line at 4.56, was read as a rate 4.6 sigma from the
+    // truth, 0; `clock-jump-back` seed 147 with 3 s pairs, a -8 ms jump at 3.5 sigma and the
+    // line at 4.0, as -163 ± 41 ppm. The price: a drift whose line is within the margin of
+    // the best jump is not estimated either, `clock-drift` with 3 s pairs 6 of 20.)
+    let jump_shown = z.abs() > JUMP_Z;
+    let rate_shown = config.time.estimate_rate && line.abs() > RATE_Z;
+    let d = z.powi(2) - line.powi(2);
+    if !(jump_shown || rate_shown) || d <= -LINE_MARGIN {
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
@@ -189,11 +199,7 @@ pub(crate) fn settle(
         shown: true,
         ..tested
     };
-    // A jump explains the change better than a line, but not by the margin: the data do not
-    // say which it is, and neither is estimated. (Measured, trap `clock-jump-long` seed 138, 5 ms at 410 s of 600 s
-    // with the offset wandering: jump 4.65 sigma, line 4.56; the rate estimated instead was
-    // 4.6 sigma from the truth, 0.)
-    if z.powi(2) <= line.powi(2) + LINE_MARGIN {
+    if !(jump_shown && d > LINE_MARGIN) {
         let spread_ms = spread(&mut outcome, &tested) * 1e3;
         outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording, but the data do not say whether b's clock jumped (by {:+.2} ± {:.2} ms, at {:.2} s on a's clock at the likeliest) or runs at a rate ({:.1} and {:.1} standard deviations): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). Discipline the two clocks to each other (PTP, chrony) and do not let a time service step them while recording", tested.measured_s * 1e3, tested.std_s() * 1e3, at_s, z.abs(), line.abs(), spread_ms));
         outcome.time.jump = Some(tested);
