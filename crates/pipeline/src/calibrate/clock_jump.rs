@@ -60,6 +60,12 @@ const LINE_MARGIN: f64 = 4.0;
 /// the jump was estimated well (`bench/clock_jump_seeds.py`, seeds 1-10); a range of 76 s of
 /// 100 s, four fifths, left 177 of 968 pairs and the extrinsic 5.7 sigma off.
 const MAX_LEFT_OUT: f64 = 0.5;
+/// The jump's score is the best of the times scanned, the line's is one fit: a jump at a time
+/// chosen by the data explains this much more in chi-square than one at a time fixed
+/// beforehand (about the expected excess of the best of a handful of correlated times), and
+/// the line is read as a rate when it explains more than the jump less this by
+/// [`LINE_MARGIN`].
+const LOOK_ELSEWHERE: f64 = 3.0;
 /// Rounds of (jump step -> offset rounds on the corrected clock) at most.
 const MAX_JUMP_ROUNDS: usize = 8;
 /// The jump's time range: the times whose fit is within this of the best in chi-square (the
@@ -187,11 +193,13 @@ pub(crate) fn settle(
     // a 5 ms jump at 4.65 sigma and the line at 4.56, was read as a rate 4.6 sigma from the
     // truth, 0; `clock-jump-back` seed 147 with 3 s pairs, a -8 ms jump at 3.5 sigma and the
     // line at 4.0, as -163 ± 41 ppm. The price: a drift whose line is within the margin of
-    // the best jump is not estimated either, `clock-drift` with 3 s pairs 6 of 20.)
+    // the best jump is not estimated either. The jump's side of the comparison is lowered by
+    // [`LOOK_ELSEWHERE`] for the line's: with it, `clock-drift` with 3 s pairs kept 15 of 20
+    // rate estimates, 4 of 20 without.)
     let jump_shown = z.abs() > JUMP_Z;
     let rate_shown = config.time.estimate_rate && line.abs() > RATE_Z;
     let d = z.powi(2) - line.powi(2);
-    if !(jump_shown || rate_shown) || d <= -LINE_MARGIN {
+    if !(jump_shown || rate_shown) || d <= LOOK_ELSEWHERE - LINE_MARGIN {
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
