@@ -277,7 +277,10 @@ pub(crate) fn settle(
         size += step.delta[1];
         d = o.time.offset_s + step.delta[0];
     }
-    outcome.diagnostics.warn(1, format!("b's clock seems to jump by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock), but the jump's estimate did not settle in {MAX_JUMP_ROUNDS} rounds: the offset is stated as one constant, and may be wrong on one side of that time", tested.measured_s * 1e3, tested.std_s() * 1e3));
+    // Shown, not estimated, as above: the spread goes into the offset's variance (and
+    // `clock_rate` leaves it unscaled), and no rate is estimated.
+    let spread_ms = spread(&mut outcome, &tested) * 1e3;
+    outcome.diagnostics.warn(1, format!("b's clock seems to jump by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock), but the jump's estimate did not settle in {MAX_JUMP_ROUNDS} rounds: neither it nor a clock rate is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({spread_ms:.2} ms)", tested.measured_s * 1e3, tested.std_s() * 1e3));
     outcome.time.jump = Some(tested);
     Ok((outcome, None))
 }

@@ -205,7 +205,7 @@ fn scaled(mut step: ClockStep, factor: f64) -> ClockStep {
 /// The estimate's offset variance (and its covariance with the extrinsic) raised by `factor`.
 fn scale_offset(outcome: &mut RoundsOutcome, factor: f64) {
     // The spread of a jump shown, not estimated, is no motion noise: it is not scaled.
-    let spread_s2 = super::clock_jump::spread_s2(outcome);
+    let spread_s2 = super::clock_jump::spread_s2(outcome).min(outcome.time.variance_s2);
     outcome.time.variance_s2 = (outcome.time.variance_s2 - spread_s2) * factor + spread_s2;
     outcome.time.cross *= factor;
 }
