@@ -10,7 +10,7 @@
 //! minutes, stop-and-go, pitch and yaw only, a short recording, b noisier than a or slower,
 //! noise about each pose instead of a random walk (as from a motion capture), and broken models
 //! (b's poses inverted, b in millimetres, a mount that moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
-//! `LIDARCAL_TRAP_FAMILY=name`. The table of every run is printed (`--nocapture`);
+//! `LIDARCAL_TRAP_FAMILY=name[,name...]`. The table of every run is printed (`--nocapture`);
 //! `LIDARCAL_TRAP_Z=1` also prints each run's z-scores (x y z rx ry rz in the parent frame).
 
 mod common;
@@ -355,6 +355,11 @@ fn families() -> Vec<Family> {
             jump: (410.0, 0.005),
             ..f("clock-jump-long", wander)
         },
+        Family {
+            drift_ppm: 150.0,
+            jump: (60.0, 0.02),
+            ..f("clock-drift-jump", smooth)
+        },
     ]
 }
 
@@ -642,7 +647,10 @@ fn trap_motions_are_never_confidently_wrong() {
     let mut wrong = Vec::new();
     let mut runs = 0;
     for fam in families() {
-        if only.as_deref().is_some_and(|o| o != fam.name) {
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.split(',').any(|n| n == fam.name))
+        {
             continue;
         }
         for seed in seeds() {
@@ -800,14 +808,18 @@ fn a_period_off_clock_offset_is_not_stated() {
 /// sigma) but place it anywhere in 387 s, on seed 138 a rate explains it almost as well (4.6
 /// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). A -8 ms
 /// jump at 30 s of 100 s with 3 s pairs (`clock-jump-back` seed 147): the jump at 3.5 sigma,
-/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. All are shown,
-/// not estimated: no rate, one constant offset whose std holds the change's spread.
+/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. On
+/// `clock-jump-long` seed 162 the jump is at 4.9 sigma and the line at 5.5, but the line given
+/// the jump is not beyond the rate's test (it was estimated at +17.5 ± 3.2 ppm, 5.4 sigma from
+/// the truth). All are shown, not estimated: no rate, one constant offset whose std holds the
+/// change's spread.
 #[test]
 fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
     let dir = tempfile::tempdir().unwrap();
     for (name, seed, interval) in [
         ("clock-jump-long", 131, None),
         ("clock-jump-long", 138, None),
+        ("clock-jump-long", 162, None),
         ("clock-jump-back", 147, Some("3")),
     ] {
         let fam = families().into_iter().find(|f| f.name == name).unwrap();
@@ -841,5 +853,41 @@ fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
             j.measured_ms
         );
         assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "{name} {seed}");
+    }
+}
+
+/// b's clock runs 150 ppm fast and jumps by 20 ms at 60 s of 100 s. Estimated one after the
+/// other, the jump took up the line's difference between its sides (7.5 ms too large) and the
+/// rate read what was left as about -120 ppm: 11 of 20 runs of seeds 161-170 confidently
+/// wrong. Now the jump is estimated with the rate: on seeds 162 and 165 the data show the rate
+/// given the jump and both are estimated; on 161 and 164 they do not, the rate is alike and the
+/// jump's variance holds it (7.5 ms off at 7 sigma alone, 1.2 sigma now).
+#[test]
+fn a_clock_that_drifts_and_jumps_is_estimated_with_its_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let fam = families()
+        .into_iter()
+        .find(|f| f.name == "clock-drift-jump")
+        .unwrap();
+    for (seed, rate_shown) in [(161, false), (162, true), (164, false), (165, true)] {
+        let (a, b) = make(&fam, seed);
+        let (pa, pb) = (dir.path().join("a.tum"), dir.path().join("b.tum"));
+        write_tum(&pa, &a).unwrap();
+        write_tum(&pb, &b).unwrap();
+        let o = lidarcal(&["handeye", "--a", s(&pa), "--b", s(&pb), "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r: CalibrationResult = serde_json::from_slice(&o.stdout).unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        let j = r.clock_jump.as_ref().expect("the jump was tested");
+        let c = r.clock_rate.as_ref().expect("the rate was tested");
+        assert!(j.estimated, "seed {seed}: {j:?}\n{stderr}");
+        assert_eq!(c.estimated, rate_shown, "seed {seed}: {c:?}\n{stderr}");
+        let said = if rate_shown {
+            "Both were estimated with the offset"
+        } else {
+            "which the data do not tell from 0"
+        };
+        assert!(stderr.contains(said), "seed {seed}: {stderr}");
+        assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "seed {seed}");
     }
 }

@@ -76,6 +76,9 @@ pub struct ClockJump {
     pub cross: Vec6,
     /// Covariance of the offset with the jump [s^2].
     pub offset_covariance: f64,
+    /// Covariance of the jump with the rate, when the two were estimated together (zero
+    /// otherwise) [s].
+    pub rate_covariance: f64,
 }
 
 impl ClockJump {
@@ -151,25 +154,24 @@ impl TimeEstimate {
             return Mat6::zeros();
         }
         // The clock's estimated parameters: the offset, an estimated rate, an estimated jump
-        // (the rate and the jump are estimated one after the other, their covariance taken
-        // as nil).
+        // (their covariance nil unless the two were estimated together).
         let mut cols = vec![self.cross];
         let mut var = vec![self.variance_s2];
         let mut with_offset = vec![0.0];
-        if let Some(r) = self
+        let rate = self
             .rate
             .as_ref()
-            .filter(|r| r.estimated && r.variance > 0.0)
-        {
+            .filter(|r| r.estimated && r.variance > 0.0);
+        if let Some(r) = rate {
             cols.push(r.cross);
             var.push(r.variance);
             with_offset.push(r.offset_covariance);
         }
-        if let Some(j) = self
+        let jump = self
             .jump
             .as_ref()
-            .filter(|j| j.estimated && j.variance_s2 > 0.0)
-        {
+            .filter(|j| j.estimated && j.variance_s2 > 0.0);
+        if let Some(j) = jump {
             cols.push(j.cross);
             var.push(j.variance_s2);
             with_offset.push(j.offset_covariance);
@@ -179,6 +181,10 @@ impl TimeEstimate {
         for c in 1..m {
             cov[(0, c)] = with_offset[c];
             cov[(c, 0)] = with_offset[c];
+        }
+        if let (Some(_), Some(j)) = (rate, jump) {
+            cov[(1, 2)] = j.rate_covariance;
+            cov[(2, 1)] = j.rate_covariance;
         }
         let cross = nalgebra::Matrix6xX::from_columns(&cols);
         cov.try_inverse()

@@ -256,6 +256,10 @@ pub struct TimeParams {
     /// master), and estimate the jump with the offset when the data show one; `false`: no
     /// jump is looked for.
     pub estimate_jump: bool,
+    /// The spread of b's clock rate against a's before the data, when it is estimated with a
+    /// jump: a short recording cannot tell a rate from a jump, and a rate without bounds would
+    /// leave the jump's size free (two undisciplined crystal clocks: tens of ppm) [ppm].
+    pub rate_prior_ppm: f64,
 }
 
 impl Default for TimeParams {
@@ -270,6 +274,7 @@ impl Default for TimeParams {
             tolerance_s: 1e-5,
             estimate_rate: true,
             estimate_jump: true,
+            rate_prior_ppm: 100.0,
         }
     }
 }
@@ -298,6 +303,7 @@ impl TimeParams {
             ));
         }
         positive(Self::SECTION, "max_std_s", self.max_std_s)?;
+        positive(Self::SECTION, "rate_prior_ppm", self.rate_prior_ppm)?;
         positive(Self::SECTION, "tolerance_s", self.tolerance_s)?;
         if self.max_iterations == 0 {
             return Err(ParamError::new(

@@ -23,6 +23,7 @@
 //! tell from the jump's are left out, and the rounds of the offset estimate run again, until
 //! the jump's step vanishes; the offset is stated after the jump.
 
+use super::clock_joint;
 use super::clock_rate::{window_scatter, RATE_Z};
 use super::rounds::{Rounds, RoundsOutcome};
 use super::Track;
@@ -185,6 +186,7 @@ pub(crate) fn settle(
         shown: false,
         cross: Vec6::zeros(),
         offset_covariance: 0.0,
+        rate_covariance: 0.0,
     };
     // Which explains the change: a jump beyond its threshold that explains more than the line
     // by the margin is a jump; a line that explains more than the jump by the margin is a
@@ -199,7 +201,24 @@ pub(crate) fn settle(
     let jump_shown = z.abs() > JUMP_Z;
     let rate_shown = config.time.estimate_rate && line.abs() > RATE_Z;
     let d = z.powi(2) - line.powi(2);
-    if !(jump_shown || rate_shown) || d <= LOOK_ELSEWHERE - LINE_MARGIN {
+    if !(jump_shown || rate_shown) {
+        outcome.time.jump = Some(tested);
+        return Ok((outcome, None));
+    }
+    // Each given the other (see [`super::clock_joint`]): a rate the step's misfit hides from
+    // the line's test, a jump the line's misfit hides.
+    let joint = config
+        .time
+        .estimate_rate
+        .then(|| clock_joint::test(&outcome, config, at_s, t_ref, scan.span))
+        .flatten();
+    let both = joint
+        .as_ref()
+        .is_some_and(|j| j.jump_z.abs() > JUMP_Z && j.rate_z.abs() > RATE_Z);
+    // A line read as a rate must explain the change beyond a jump at its likeliest time when
+    // that jump is shown too.
+    let rate_alone = !jump_shown || joint.as_ref().is_none_or(|j| j.rate_z.abs() > RATE_Z);
+    if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both && rate_alone {
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
@@ -207,9 +226,16 @@ pub(crate) fn settle(
         shown: true,
         ..tested
     };
-    if !(jump_shown && d > LINE_MARGIN) {
+    if !(both || (jump_shown && d > LINE_MARGIN)) {
         let spread_ms = spread(&mut outcome, &tested) * 1e3;
-        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording, but the data do not say whether b's clock jumped (by {:+.2} ± {:.2} ms, at {:.2} s on a's clock at the likeliest) or runs at a rate ({:.1} and {:.1} standard deviations): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). Discipline the two clocks to each other (PTP, chrony) and do not let a time service step them while recording", tested.measured_s * 1e3, tested.std_s() * 1e3, at_s, z.abs(), line.abs(), spread_ms));
+        let given = joint.as_ref().map_or(String::new(), |j| {
+            format!(
+                "; each given the other, {:.1} and {:.1}",
+                j.jump_z.abs(),
+                j.rate_z.abs()
+            )
+        });
+        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording, but the data do not say whether b's clock jumped (by {:+.2} ± {:.2} ms, at {:.2} s on a's clock at the likeliest) or runs at a rate ({:.1} and {:.1} standard deviations{given}): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). Discipline the two clocks to each other (PTP, chrony) and do not let a time service step them while recording", tested.measured_s * 1e3, tested.std_s() * 1e3, at_s, z.abs(), line.abs(), spread_ms));
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
@@ -226,6 +252,18 @@ pub(crate) fn settle(
         outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording: a jump of {:+.2} ± {:.2} ms explains it better than a clock rate, but the data do not say when (anywhere between {:.2} and {:.2} s, a's clock): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). A clock set during the recording (NTP or chrony stepping it) does this: set the clocks before recording", tested.measured_s * 1e3, tested.std_s() * 1e3, range.0, range.1, spread_ms));
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
+    }
+    // With the rate estimated too, whether the data show it given the jump or not: fitted
+    // without it, the jump takes up a drift the data cannot exclude, with a variance that
+    // does not hold it.
+    if let Some(joint) = &joint {
+        let half_span = 0.5 * (scan.span.1 - scan.span.0);
+        if let Some((o, b)) =
+            clock_joint::estimate(ctx, &outcome, &tested, joint, t_ref, half_span)?
+        {
+            return Ok((o, Some(b)));
+        }
+        // Not settled: the jump alone, as without a rate.
     }
     let anchor = Anchor::of_coarse(ctx.coarse, config);
     let (mut size, mut d) = (
@@ -269,6 +307,7 @@ pub(crate) fn settle(
                 shown: true,
                 cross: step.cross.column(1) * f,
                 offset_covariance: step.cov[(0, 1)] * f,
+                rate_covariance: 0.0,
             };
             o.diagnostics.warn(1, format!("b's clock jumped by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock; the data place it between {:.2} and {:.2} s): a clock set during the recording (NTP or chrony stepping it, a new PTP master). The jump was estimated with the offset, which is stated after it; the robot files carry that offset. Set the clocks before recording, or let the time service slew rather than step them", size * 1e3, estimated.std_s() * 1e3, range.0, range.1));
             o.time.jump = Some(estimated);

@@ -1,6 +1,7 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
+mod clock_joint;
 mod clock_jump;
 pub use clock_jump::JUMP_Z;
 mod clock_rate;
@@ -356,6 +357,8 @@ fn run_at(
     }?;
     let (outcome, b_jumped) = clock_jump::settle(&ctx, outcome)?;
     match &b_jumped {
+        // Tested and estimated with the jump (`clock_joint`).
+        Some(_) if outcome.time.rate.is_some() => Ok(outcome),
         Some(b) => {
             let excluded = outcome.time.jump.as_ref().map(|j| j.at_range_s);
             clock_rate::settle(&Rounds { b, excluded, ..ctx }, outcome)
