@@ -178,6 +178,8 @@ pub fn rate_text(time: &TimeEstimate) -> Option<String> {
         format!("b's clock runs {:+.1} ± {:.1} ppm against a's (estimated with the offset, which holds at {:.3} s on a's clock){raised}", r.rate * 1e6, r.std() * 1e6, r.reference_s)
     } else if jump_unplaced {
         format!("not estimated: {:+.1} ± {:.1} ppm measured, but the data do not tell it from a jump (see the clock jump){raised}", r.measured * 1e6, r.std() * 1e6)
+    } else if time.jump.as_ref().is_some_and(|j| j.estimated) {
+        format!("alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (no rate; the offset holds after the jump){raised}", r.measured * 1e6, r.std() * 1e6)
     } else {
         format!(
             "alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (one constant offset){raised}",
