@@ -102,8 +102,11 @@ pub struct ClockRate {
     pub reference_s: f64,
     /// The data showed a rate and it was estimated.
     pub estimated: bool,
-    /// Covariance of the extrinsic's right perturbation with the rate (zero when not
-    /// estimated).
+    /// Estimated with a jump (`calibrate::clock_joint`), shown or not: its uncertainty is in
+    /// the extrinsic's, the offset's and the jump's even when it is alike.
+    pub with_jump: bool,
+    /// Covariance of the extrinsic's right perturbation with the rate (zero when neither
+    /// estimated nor estimated with a jump).
     pub cross: Vec6,
     /// Covariance of the offset with the rate [s].
     pub offset_covariance: f64,
@@ -161,7 +164,7 @@ impl TimeEstimate {
         let rate = self
             .rate
             .as_ref()
-            .filter(|r| r.estimated && r.variance > 0.0);
+            .filter(|r| (r.estimated || r.with_jump) && r.variance > 0.0);
         if let Some(r) = rate {
             cols.push(r.cross);
             var.push(r.variance);

@@ -196,8 +196,10 @@ pub(crate) fn estimate(
             let (cov, cross) = (&step.cov * f, &step.cross * f);
             let (jump_std, rate_std) = (cov[(1, 1)].sqrt(), cov[(2, 2)].sqrt());
             // The rate is stated as estimated when the data alone show it given the jump;
-            // below its test it is alike (its cross terms dropped), but the jump's and the
-            // offset's variances are still those of the three together, the prior with them.
+            // below its test it is alike, but its uncertainty stays in the extrinsic's, the
+            // offset's and the jump's (the three were estimated together, the prior with
+            // them): b's stamps were rescaled by it, and a drift it does not exclude moves
+            // the motion pairs' times.
             let shown = rate.abs() > RATE_Z * (data.cov[(2, 2)] * f).sqrt();
             o.time.variance_s2 = cov[(0, 0)];
             o.time.cross = cross.column(0).into_owned();
@@ -208,7 +210,7 @@ pub(crate) fn estimate(
                 shown: true,
                 cross: cross.column(1).into_owned(),
                 offset_covariance: cov[(0, 1)],
-                rate_covariance: if shown { cov[(1, 2)] } else { 0.0 },
+                rate_covariance: cov[(1, 2)],
                 ..tested.clone()
             });
             o.time.rate = Some(ClockRate {
@@ -217,12 +219,9 @@ pub(crate) fn estimate(
                 measured: rate,
                 reference_s: t_ref_s,
                 estimated: shown,
-                cross: if shown {
-                    cross.column(2).into_owned()
-                } else {
-                    lidarcal_core::Vec6::zeros()
-                },
-                offset_covariance: if shown { cov[(0, 2)] } else { 0.0 },
+                with_jump: true,
+                cross: cross.column(2).into_owned(),
+                offset_covariance: cov[(0, 2)],
                 scatter: joint.scatter,
             });
             let place = format!(

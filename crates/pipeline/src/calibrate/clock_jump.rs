@@ -216,7 +216,9 @@ pub(crate) fn settle(
         .as_ref()
         .is_some_and(|j| j.jump_z.abs() > JUMP_Z && j.rate_z.abs() > RATE_Z);
     // A line read as a rate must explain the change beyond a jump at its likeliest time when
-    // that jump is shown too.
+    // that jump is shown too. (Asked of every line, it cost `clock-drift` 7 of 22 rate
+    // estimates on seeds 161-175, to turn down one wrong rate in 360 runs: `clock-jump-long`
+    // seed 173, a 5 ms jump at 3.1 sigma, below its test, read as +13.7 ± 3.2 ppm.)
     let rate_alone = !jump_shown || joint.as_ref().is_none_or(|j| j.rate_z.abs() > RATE_Z);
     if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both && rate_alone {
         outcome.time.jump = Some(tested);
