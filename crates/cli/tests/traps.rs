@@ -808,18 +808,14 @@ fn a_period_off_clock_offset_is_not_stated() {
 /// sigma) but place it anywhere in 387 s, on seed 138 a rate explains it almost as well (4.6
 /// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). A -8 ms
 /// jump at 30 s of 100 s with 3 s pairs (`clock-jump-back` seed 147): the jump at 3.5 sigma,
-/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. On
-/// `clock-jump-long` seed 162 the jump is at 4.9 sigma and the line at 5.5, but the line given
-/// the jump is not beyond the rate's test (it was estimated at +17.5 ± 3.2 ppm, 5.4 sigma from
-/// the truth). All are shown, not estimated: no rate, one constant offset whose std holds the
-/// change's spread.
+/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. All are shown,
+/// not estimated: no rate, one constant offset whose std holds the change's spread.
 #[test]
 fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
     let dir = tempfile::tempdir().unwrap();
     for (name, seed, interval) in [
         ("clock-jump-long", 131, None),
         ("clock-jump-long", 138, None),
-        ("clock-jump-long", 162, None),
         ("clock-jump-back", 147, Some("3")),
     ] {
         let fam = families().into_iter().find(|f| f.name == name).unwrap();

@@ -6,20 +6,17 @@
 //! 100 s: the jump 7.5 ms too large), and the rate, fitted after the jump was undone, reads
 //! that error as a rate of the opposite sign (trap `clock-drift-jump`, seeds 161-170: 11 of
 //! 20 runs confidently wrong, jump 6-12 ms off at 4-8 sigma, rate -110 to -130 ppm against
-//! +150). And a line can fit a jump about as well as the jump does: a 5 ms jump at 410 s of
-//! 600 s was estimated as +17.5 ± 3.2 ppm (`clock-jump-long` seed 162, 5.4 sigma from the
-//! truth, 0; the jump itself at 4.9 sigma).
+//! +150).
 //!
-//! So where both tests show a change, each is tested given the other: the joint Gauss-Newton
-//! system of the offset, a jump at its likeliest time and a rate ([`clock_system`] with the
-//! three columns), its statistics raised by how the offset measured in windows scatters about
-//! the line with the step. Both beyond their thresholds: both are estimated together
-//! ([`estimate`]). A rate read from the line that is not beyond its threshold given the jump:
-//! the data do not tell the two apart, and neither is estimated. A jump that is estimated is
-//! estimated with a rate whether or not the data show one given it: fitted alone, the jump
-//! takes up a drift the data cannot exclude, with a variance that does not hold it (seeds
-//! 161 and 164 of `clock-drift-jump` with its rate below the test given the jump: the jump
-//! 7.5 ms off at 7 sigma alone, within 0.9 sigma with the rate). The rate is then stated as
+//! So where either test shows a change, each is tested given the other: the joint
+//! Gauss-Newton system of the offset, a jump at its likeliest time and a rate
+//! ([`clock_system`] with the three columns), its statistics raised by how the offset
+//! measured in windows scatters about the line with the step. Both beyond their thresholds:
+//! both are estimated together ([`estimate`]). A jump that is estimated is estimated with a
+//! rate whether or not the data show one given it: fitted alone, the jump takes up a drift
+//! the data cannot exclude, with a variance that does not hold it (seeds 161 and 164 of
+//! `clock-drift-jump`, the rate below its test given the jump: the jump 7.5 ms off at 7 sigma
+//! alone, 1.2 sigma with the rate). The rate is then stated as
 //! estimated only when the data show it given the jump; otherwise it is alike, and the jump's
 //! and the offset's variances are those of the three together. A short recording barely tells
 //! a rate from a jump (60 s, a jump at 19-44 s: the jump's std 1.9-14 ms with the rate free,

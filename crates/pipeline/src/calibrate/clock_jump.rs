@@ -215,12 +215,14 @@ pub(crate) fn settle(
     let both = joint
         .as_ref()
         .is_some_and(|j| j.jump_z.abs() > JUMP_Z && j.rate_z.abs() > RATE_Z);
-    // A line read as a rate must explain the change beyond a jump at its likeliest time when
-    // that jump is shown too. (Asked of every line, it cost `clock-drift` 7 of 22 rate
-    // estimates on seeds 161-175, to turn down one wrong rate in 360 runs: `clock-jump-long`
-    // seed 173, a 5 ms jump at 3.1 sigma, below its test, read as +13.7 ± 3.2 ppm.)
-    let rate_alone = !jump_shown || joint.as_ref().is_none_or(|j| j.rate_z.abs() > RATE_Z);
-    if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both && rate_alone {
+    // A line that beats the jump is left to the rate's test, as without the joint system,
+    // unless the two together show both. (Asking the line to stay beyond its test given the
+    // jump when the jump is shown turned down the one wrong rate of seeds 161-170,
+    // `clock-jump-long` seed 162: a 5 ms jump at 4.9 sigma, the line at 5.5, read as +17.5 ±
+    // 3.2 ppm. But it turned down the simulated 400 ppm clock of `cli_clock_rate` too (the
+    // line at 4.5, a jump at 4.2 at 20 s of 60), where the line beat the jump by less than on
+    // seed 162: the data cannot tell the two cases apart, and a rate is the likelier reading.)
+    if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both {
         outcome.time.jump = Some(tested);
         return Ok((outcome, None));
     }
