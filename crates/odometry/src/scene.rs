@@ -22,9 +22,19 @@
 //! recording of each scan's median range (one scan next to a wall or a box would mislead;
 //! a recording read as a stream is sampled within its first scans, [`STREAM_SAMPLE_SPAN`]).
 //!
+//! The map voxel is fitted further, below [`MAP_OPEN_RANGE_M`]: scaled again by `median range
+//! / MAP_OPEN_RANGE_M`, at most down to [`MAP_MIN_FACTOR`]. In the simulated 6 m tunnel
+//! (median ranges 3-4.2 m, an open scene for the other lengths) 1 m voxels averaged the walls'
+//! shape away along the axis: 0.8 m ones halved the worst segment drift (legged, 30 s, seeds
+//! 301-320: 0.61% -> 0.33%) at the same CPU, where finer scan voxels cost 1.2-1.5x the time
+//! for less (BENCHMARK.md, session 30). At 5 m and beyond (BALM's hand-held scans, the roads)
+//! the default stands. The rotation floor and the inflation below follow the voxel of the
+//! scale alone, not this factor (see [`OdometryParams::fitted`]).
+//!
 //! The rotation floor and the inflation of the motion covariances were calibrated per voxel
-//! size (`bench/odometry_nees.py`): 0.02 deg and 6.0 at 1 m, 0.04 deg and 6.75 at 0.5 m. A
-//! fitted map voxel `v` [m] gets the floor `0.02 / v` and the inflation `6.0 + 1.5 (1 - v)`:
+//! size (`bench/odometry_nees.py`): 0.02 deg and 6.0 at 1 m, 0.04 deg and 6.75 at 0.5 m, map
+//! and scan voxels scaled together. The scale's map voxel `v` [m] (the default times the
+//! scale, or the config's) gets the floor `0.02 / v` and the inflation `6.0 + 1.5 (1 - v)`:
 //! measured at the two ends, interpolated between, extrapolated below 0.5 m.
 //!
 //! Whatever the config file gives is kept ([`OdometryParams::given`]), and `fit_to_scene =
@@ -39,6 +49,14 @@ pub const OPEN_SCENE_RANGE_M: f64 = 2.5;
 
 /// The smallest scale: voxels of a quarter of the defaults (0.25 m / 0.15 m).
 pub const MIN_SCALE: f64 = 0.25;
+
+/// A scan whose median range is below this gets a map voxel finer than the other lengths'
+/// scale alone gives (see the module's note) [m].
+pub const MAP_OPEN_RANGE_M: f64 = 5.0;
+
+/// The smallest extra factor on the map voxel: 0.8, the finest measured (0.7 m voxels in the
+/// tunnel drifted no less than 0.8 m ones and cost 10% more time).
+pub const MAP_MIN_FACTOR: f64 = 0.8;
 
 /// Scans sampled through a recording for the median range.
 pub const SAMPLED_SCANS: usize = 9;
@@ -89,6 +107,8 @@ pub struct Scene {
     pub scans: usize,
     /// The lengths' scale, in [`MIN_SCALE`, 1].
     pub scale: f64,
+    /// The map voxel's extra factor, in [`MAP_MIN_FACTOR`, 1].
+    pub map_factor: f64,
     /// The share of the sampled points left out as the robot itself.
     pub body_fraction: f64,
 }
@@ -132,13 +152,19 @@ impl Scene {
             median_range_m,
             scans: medians.len(),
             scale: (median_range_m / OPEN_SCENE_RANGE_M).clamp(MIN_SCALE, 1.0),
+            map_factor: (median_range_m / MAP_OPEN_RANGE_M).clamp(MAP_MIN_FACTOR, 1.0),
             body_fraction: 1.0 - kept as f64 / total.max(1) as f64,
         })
     }
 
-    /// Whether the defaults stand (an open scene).
+    /// Whether the lengths other than the map voxel keep their defaults (an open scene).
     pub fn is_open(&self) -> bool {
         self.scale >= 1.0
+    }
+
+    /// Whether every default stands, the map voxel's too.
+    pub fn keeps_defaults(&self) -> bool {
+        self.is_open() && self.map_factor >= 1.0
     }
 }
 
@@ -225,8 +251,18 @@ impl OdometryParams {
             return p;
         }
         let s = scene.scale;
+        // The floor and the inflation were calibrated with the map and scan voxels scaled
+        // together; the map voxel's own factor leaves them as the scale sets them (the tunnel,
+        // seeds 301-320, 0.83 m map voxels: NEES mean 4.16 / 4.17 and 0.62% / 0.69% beyond the
+        // 99.9% quantile with those of 1 m, as at 1 m; with those of 0.83 m, 3.73 / 3.72: too
+        // wide).
+        let calibrated_voxel = if self.is_given("map_voxel_m") {
+            self.map_voxel_m
+        } else {
+            self.map_voxel_m * s
+        };
         for (key, value, factor) in [
-            ("map_voxel_m", &mut p.map_voxel_m, s),
+            ("map_voxel_m", &mut p.map_voxel_m, s * scene.map_factor),
             ("scan_voxel_m", &mut p.scan_voxel_m, s),
             ("coarse_voxel_m", &mut p.coarse_voxel_m, s),
             ("min_range_m", &mut p.min_range_m, s * s),
@@ -236,13 +272,13 @@ impl OdometryParams {
                 *value *= factor;
             }
         }
-        let finer = (CALIBRATED_MAP_VOXEL_M / p.map_voxel_m).max(1.0);
+        let finer = (CALIBRATED_MAP_VOXEL_M / calibrated_voxel).max(1.0);
         if !self.is_given("covariance_floor_deg") {
             p.covariance_floor_deg = self.covariance_floor_deg * finer;
         }
         if !self.is_given("covariance_inflation") {
             p.covariance_inflation = self.covariance_inflation
-                + INFLATION_PER_M * (CALIBRATED_MAP_VOXEL_M - p.map_voxel_m).max(0.0);
+                + INFLATION_PER_M * (CALIBRATED_MAP_VOXEL_M - calibrated_voxel).max(0.0);
         }
         p
     }
@@ -272,12 +308,30 @@ mod tests {
 
     #[test]
     fn an_open_scene_keeps_every_default() {
-        let scans = [ring(3.0, 100), ring(8.0, 100), ring(2.6, 100)];
+        let scans = [ring(6.0, 100), ring(18.0, 100), ring(5.2, 100)];
         let scene = Scene::of(&scans).unwrap();
-        assert_eq!(scene.median_range_m, 3.0);
-        assert!(scene.is_open());
+        assert_eq!(scene.median_range_m, 6.0);
+        assert!(scene.is_open() && scene.keeps_defaults());
         let d = OdometryParams::default();
         assert_eq!(d.fitted(&scene), d);
+    }
+
+    /// A tunnel: open for every length but the map voxel, which follows the median range
+    /// below 5 m down to 0.8 of the default; the floor and the inflation keep the defaults.
+    #[test]
+    fn a_tunnel_gets_a_finer_map_voxel_only() {
+        let d = OdometryParams::default();
+        for (range, factor) in [(3.0, 0.8), (4.0, 0.8), (4.5, 0.9)] {
+            let scene = Scene::of(&[ring(range, 100)]).unwrap();
+            assert!(scene.is_open() && !scene.keeps_defaults(), "{scene:?}");
+            let p = d.fitted(&scene);
+            assert!((p.map_voxel_m - factor).abs() < 1e-12, "{range}: {p:?}");
+            let same = OdometryParams {
+                map_voxel_m: d.map_voxel_m,
+                ..p
+            };
+            assert_eq!(same, d, "nothing else changes");
+        }
     }
 
     #[test]
@@ -292,11 +346,17 @@ mod tests {
         assert!((scene.scale - 0.5).abs() < 1e-12, "{scene:?}");
         let d = OdometryParams::default();
         let p = d.fitted(&scene);
-        assert!((p.map_voxel_m - 0.5).abs() < 1e-12);
+        assert!(
+            (p.map_voxel_m - 0.4).abs() < 1e-12,
+            "the scale and the map's 0.8"
+        );
         assert!((p.scan_voxel_m - 0.3).abs() < 1e-12);
         assert!((p.min_range_m - 0.5).abs() < 1e-12, "the cut at the square");
         assert!((p.coarse_voxel_m - 1.5).abs() < 1e-12);
-        assert!((p.covariance_floor_deg - 0.04).abs() < 1e-12);
+        assert!(
+            (p.covariance_floor_deg - 0.04).abs() < 1e-12,
+            "as the 0.5 m scale sets it"
+        );
         assert!((p.covariance_inflation - (d.covariance_inflation + 0.75)).abs() < 1e-12);
         assert_eq!(p.max_range_m, d.max_range_m, "not a length of the space");
         // A pipe: no finer than a quarter.

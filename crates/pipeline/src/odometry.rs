@@ -194,10 +194,26 @@ pub fn describe_fit(out: &OdometryOutput) -> Option<String> {
     } else {
         String::new()
     };
-    Some(if s.is_open() {
+    let given = if p.given.is_empty() {
+        ""
+    } else {
+        "; a config's keys win"
+    };
+    Some(if s.keeps_defaults() {
         format!(
-            "scene: median range {:.2} m over {} scans{body}, an open scene: voxels {} / {} m (the defaults)",
+            "scene: median range {:.2} m over {} scans{body}, an open scene: voxels {} / {} m (the defaults{given})",
             s.median_range_m, s.scans, p.map_voxel_m, p.scan_voxel_m
+        )
+    } else if s.is_open() {
+        format!(
+            "scene: median range {:.2} m over {} scans{body}, open but nearer than {} m: map voxel {:.2} m, scan voxel {:.2} m, rotation floor {:.3} deg, inflation {:.2} (odometry.fit_to_scene{given})",
+            s.median_range_m,
+            s.scans,
+            scene::MAP_OPEN_RANGE_M,
+            p.map_voxel_m,
+            p.scan_voxel_m,
+            p.covariance_floor_deg,
+            p.covariance_inflation
         )
     } else {
         format!(
