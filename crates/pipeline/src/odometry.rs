@@ -200,8 +200,13 @@ pub fn describe_fit(out: &OdometryOutput) -> Option<String> {
         "; a config's keys win"
     };
     Some(if s.keeps_defaults() {
+        let whose = if p.given.is_empty() {
+            "the defaults"
+        } else {
+            "the config's where it gave them, else the defaults"
+        };
         format!(
-            "scene: median range {:.2} m over {} scans{body}, an open scene: voxels {} / {} m (the defaults{given})",
+            "scene: median range {:.2} m over {} scans{body}, an open scene: voxels {} / {} m ({whose})",
             s.median_range_m, s.scans, p.map_voxel_m, p.scan_voxel_m
         )
     } else if s.is_open() {
@@ -384,6 +389,64 @@ mod tests {
                 non_finite_dropped: 0,
             })
         }
+    }
+
+    /// A ring of `n` points at `radius` around the lidar.
+    fn ring(radius: f64, n: usize) -> PointCloud {
+        PointCloud::from_points(
+            (0..n)
+                .map(|i| {
+                    let a = i as f64 / n as f64 * std::f64::consts::TAU;
+                    Vec3::new(radius * a.cos(), radius * a.sin(), 0.0)
+                })
+                .collect(),
+        )
+    }
+
+    /// The fit's line names what it chose: the defaults in an open scene, the map voxel alone
+    /// nearer than 5 m, every length in a narrow scene, and that a config's keys won.
+    #[test]
+    fn the_fit_says_what_it_chose() {
+        let said = |radius: f64, params: &OdometryParams| {
+            let scene = Scene::of(&[ring(radius, 100)]).expect("a scene");
+            describe_fit(&OdometryOutput {
+                trajectory: Default::default(),
+                covariances: Vec::new(),
+                diagnostics: Diagnostics::default(),
+                params: params.fitted(&scene),
+                scene: Some(scene),
+            })
+            .expect("a line")
+        };
+        let d = OdometryParams::default();
+        let open = said(8.0, &d);
+        assert!(
+            open.contains("an open scene: voxels 1 / 0.6 m (the defaults)"),
+            "{open}"
+        );
+        let tunnel = said(4.0, &d);
+        assert!(
+            tunnel.contains("open but nearer than 5 m: map voxel 0.80 m, scan voxel 0.60 m"),
+            "{tunnel}"
+        );
+        assert!(!tunnel.contains("a config's keys win"), "{tunnel}");
+        let narrow = said(1.25, &d);
+        assert!(
+            narrow.contains("narrower than 2.5 m: voxels 0.40 / 0.30 m"),
+            "{narrow}"
+        );
+        let given = OdometryParams {
+            map_voxel_m: 0.5,
+            given: vec!["map_voxel_m".into()],
+            ..d
+        };
+        let kept = said(8.0, &given);
+        assert!(
+            kept.contains(
+                "voxels 0.5 / 0.6 m (the config's where it gave them, else the defaults)"
+            ),
+            "{kept}"
+        );
     }
 
     /// The scans the scene fit read are not read again by the odometry: on a short sequence
