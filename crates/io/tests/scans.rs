@@ -240,3 +240,68 @@ fn real_scans_of_every_format() {
         f.stamps_s
     );
 }
+
+/// Every numeric type a binary body can hold decodes to the value an ascii body of the same
+/// numbers gives, row-major and column-major alike; a field of COUNT 3 gives its first
+/// element, and an unsigned `t` is nanoseconds.
+#[test]
+fn pcd_binary_decodes_every_type() {
+    let fields = "FIELDS x y z pad intensity t ring\nSIZE 8 4 2 1 1 4 2\nTYPE F F I U U U U\nCOUNT 1 1 1 3 1 1 1";
+    let head = |data: &str| {
+        format!("# .PCD v0.7\nVERSION 0.7\n{fields}\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA {data}\n")
+    };
+    // (x f64, y f32, z i16, pad 3 x u8, intensity u8, t u32 ns, ring u16)
+    let rows: [(f64, f32, i16, [u8; 3], u8, u32, u16); 2] = [
+        (-1.25, 2.5, -3, [9, 9, 9], 200, 50_000_000, 15),
+        (4.0, -0.75, 7, [1, 2, 3], 7, 1_000, 0),
+    ];
+    let mut row_major = head("binary").into_bytes();
+    for r in &rows {
+        row_major.extend_from_slice(&r.0.to_le_bytes());
+        row_major.extend_from_slice(&r.1.to_le_bytes());
+        row_major.extend_from_slice(&r.2.to_le_bytes());
+        row_major.extend_from_slice(&r.3);
+        row_major.push(r.4);
+        row_major.extend_from_slice(&r.5.to_le_bytes());
+        row_major.extend_from_slice(&r.6.to_le_bytes());
+    }
+    let mut cols: Vec<u8> = Vec::new();
+    rows.iter()
+        .for_each(|r| cols.extend_from_slice(&r.0.to_le_bytes()));
+    rows.iter()
+        .for_each(|r| cols.extend_from_slice(&r.1.to_le_bytes()));
+    rows.iter()
+        .for_each(|r| cols.extend_from_slice(&r.2.to_le_bytes()));
+    rows.iter().for_each(|r| cols.extend_from_slice(&r.3));
+    rows.iter().for_each(|r| cols.push(r.4));
+    rows.iter()
+        .for_each(|r| cols.extend_from_slice(&r.5.to_le_bytes()));
+    rows.iter()
+        .for_each(|r| cols.extend_from_slice(&r.6.to_le_bytes()));
+    let mut compressed = head("binary_compressed").into_bytes();
+    let literal: Vec<u8> = cols
+        .chunks(32)
+        .flat_map(|c| std::iter::once((c.len() - 1) as u8).chain(c.iter().copied()))
+        .collect();
+    compressed.extend_from_slice(&(literal.len() as u32).to_le_bytes());
+    compressed.extend_from_slice(&(cols.len() as u32).to_le_bytes());
+    compressed.extend_from_slice(&literal);
+    let ascii = head("ascii") + "-1.25 2.5 -3 9 9 9 200 50000000 15\n4 -0.75 7 1 2 3 7 1000 0\n";
+    let read = |b: &[u8]| {
+        parse_scan(Path::new("t.pcd"), b, ScanFormat::Pcd)
+            .unwrap()
+            .0
+    };
+    let want = read(ascii.as_bytes());
+    assert_eq!(want.points[0], Vec3::new(-1.25, 2.5, -3.0));
+    assert_eq!(want.intensity, Some(vec![200.0, 7.0]));
+    let t = want.time_s.clone().unwrap();
+    assert!(
+        (t[0] - 0.05).abs() < 1e-15 && (t[1] - 1e-6).abs() < 1e-15,
+        "{t:?}"
+    );
+    assert_eq!(want.ring, Some(vec![15, 0]));
+    for (name, bytes) in [("binary", &row_major), ("binary_compressed", &compressed)] {
+        assert_eq!(read(bytes), want, "{name}");
+    }
+}

@@ -44,6 +44,50 @@ pub fn packed_key(p: &Vec3, inv_size: f64) -> u64 {
     f(p.x) | (f(p.y) << 21) | (f(p.z) << 42)
 }
 
+/// Entries of [`Slots`]' direct-mapped cache of recent voxels.
+const RECENT: usize = 128;
+
+/// The slot of each voxel key met in a downsampling, in order of first sight. A sweep's
+/// points revisit a few voxels again and again (one firing's beams lie in different voxels,
+/// but each beam's next firing mostly in the same one as its last), so a small cache of
+/// recent keys in front of the hash map answers most lookups: on simulated VLP-16 sweeps,
+/// ordered by firing, the last key alone matched few of them.
+struct Slots {
+    map: FxHashMap<u64, u32>,
+    /// (key, slot); the key `u64::MAX`, which [`packed_key`] never gives (its top bit is
+    /// always clear), marks an empty entry.
+    recent: [(u64, u32); RECENT],
+    len: u32,
+}
+
+impl Slots {
+    fn with_capacity(n: usize) -> Self {
+        let mut map = FxHashMap::default();
+        map.reserve(n);
+        Self {
+            map,
+            recent: [(u64::MAX, 0); RECENT],
+            len: 0,
+        }
+    }
+
+    /// The slot of `key`, and whether it is new (the next slot, `len` before the call).
+    #[inline]
+    fn slot(&mut self, key: u64) -> (u32, bool) {
+        let h = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 57) as usize % RECENT;
+        if self.recent[h].0 == key {
+            return (self.recent[h].1, false);
+        }
+        let next = self.len;
+        let s = *self.map.entry(key).or_insert(next);
+        self.recent[h] = (key, s);
+        if s == next {
+            self.len += 1;
+        }
+        (s, s == next)
+    }
+}
+
 /// The centroid of the points of every occupied voxel of `size_m` (small_gicp's
 /// downsampling: smoother local geometry, better covariances for GICP).
 pub fn voxel_downsample_centroid(points: &[Vec3], size_m: f64) -> Vec<Vec3> {
@@ -57,28 +101,16 @@ pub fn voxel_downsample_centroid_filtered(
     keep: impl Fn(&Vec3) -> bool,
 ) -> Vec<Vec3> {
     let inv = 1.0 / size_m;
-    let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
-    slot.reserve(points.len() / 4);
+    let mut slots = Slots::with_capacity(points.len() / 4);
     let mut sums: Vec<(Vec3, u32)> = Vec::with_capacity(points.len() / 4);
-    let mut last = (0u64, 0u32);
     for p in points {
         if !keep(p) {
             continue;
         }
-        // As in `voxel_downsample_timed`: a scan's consecutive points mostly share a voxel,
-        // and the last key's slot saves most of the hash lookups.
-        let key = packed_key(p, inv);
-        let s = if last.0 == key && !sums.is_empty() {
-            last.1
-        } else {
-            let next = sums.len() as u32;
-            let s = *slot.entry(key).or_insert(next);
-            if s == next {
-                sums.push((Vec3::zeros(), 0));
-            }
-            last = (key, s);
-            s
-        };
+        let (s, new) = slots.slot(packed_key(p, inv));
+        if new {
+            sums.push((Vec3::zeros(), 0));
+        }
         let e = &mut sums[s as usize];
         e.0 += p;
         e.1 += 1;
@@ -116,10 +148,10 @@ pub fn voxel_downsample_timed(
     keep: impl Fn(&Vec3) -> bool,
 ) -> TimedCentroids {
     let inv = 1.0 / size_m;
+    let slices_per_s = TIME_SLICES as f64 / span_s;
     let slice_of = |t: f64| {
         if span_s > 0.0 {
-            (((t - t0_s) / span_s * TIME_SLICES as f64) as i64).clamp(0, TIME_SLICES as i64 - 1)
-                as u64
+            (((t - t0_s) * slices_per_s) as i64).clamp(0, TIME_SLICES as i64 - 1) as u64
         } else {
             0
         }
@@ -127,11 +159,9 @@ pub fn voxel_downsample_timed(
     // One integer key: the time slice (4 bits) xor'ed into the top of the packed voxel's z
     // field, which it could only confuse with a voxel 2^17 voxels away (tens of kilometres).
     const _: () = assert!(TIME_SLICES <= 16);
-    let mut slot: FxHashMap<u64, u32> = FxHashMap::default();
-    slot.reserve(points.len() / 4);
+    let mut slots = Slots::with_capacity(points.len() / 4);
     let mut sums: Vec<(Vec3, f64, u32)> = Vec::with_capacity(points.len() / 4);
     let mut untimed = 0;
-    let mut last = (0u64, 0u32);
     for (p, &t) in points.iter().zip(times_s) {
         if !keep(p) {
             continue;
@@ -140,20 +170,10 @@ pub fn voxel_downsample_timed(
             untimed += 1;
             continue;
         }
-        // A sweep's consecutive points (one firing's beams, one beam's neighbours) mostly
-        // share a voxel: the last key's slot saves most of the hash lookups.
-        let key = packed_key(p, inv) ^ (slice_of(t) << 59);
-        let s = if last.0 == key && !sums.is_empty() {
-            last.1
-        } else {
-            let next = sums.len() as u32;
-            let s = *slot.entry(key).or_insert(next);
-            if s == next {
-                sums.push((Vec3::zeros(), 0.0, 0));
-            }
-            last = (key, s);
-            s
-        };
+        let (s, new) = slots.slot(packed_key(p, inv) ^ (slice_of(t) << 59));
+        if new {
+            sums.push((Vec3::zeros(), 0.0, 0));
+        }
         let e = &mut sums[s as usize];
         e.0 += p;
         e.1 += t;

@@ -56,34 +56,47 @@ fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
     ])
 }
 
-/// The decoder of one field's value, chosen once per field rather than per value.
-fn decoder(kind: Kind, size: usize) -> fn(&[u8]) -> f64 {
-    fn bytes<const N: usize>(b: &[u8]) -> [u8; N] {
-        let mut a = [0u8; N];
-        a.copy_from_slice(&b[..N]);
-        a
+/// Decode one field of every point into `out` (point i's value at `base + i * stride` of
+/// `body`) through `set`. The conversion is chosen once per field and compiled into the loop
+/// for each (kind, size): an indirect call per value was two thirds of a VLP-16 scan's
+/// reading. Fields the header's TYPE/SIZE pair does not name a number for read as NaN.
+fn gather<T>(
+    body: &[u8],
+    (base, stride): (usize, usize),
+    (kind, size): (Kind, usize),
+    out: &mut [T],
+    set: impl Fn(&mut T, f64),
+) {
+    fn each<T, const N: usize>(
+        body: &[u8],
+        (base, stride): (usize, usize),
+        out: &mut [T],
+        conv: impl Fn([u8; N]) -> f64,
+        set: impl Fn(&mut T, f64),
+    ) {
+        // The callers checked that the body holds every point's record, so every value's
+        // bytes are there; a value that were not would stay unset rather than panic.
+        let values = body.get(base..).unwrap_or_default().chunks(stride.max(1));
+        for (o, chunk) in out.iter_mut().zip(values) {
+            if let Some(b) = chunk.first_chunk::<N>() {
+                set(o, conv(*b));
+            }
+        }
     }
+    let at = (base, stride);
     match (kind, size) {
-        (Kind::Float, 4) => |b| f32::from_le_bytes(bytes(b)) as f64,
-        (Kind::Float, 8) => |b| f64::from_le_bytes(bytes(b)),
-        (Kind::Signed, 1) => |b| b[0] as i8 as f64,
-        (Kind::Signed, 2) => |b| i16::from_le_bytes(bytes(b)) as f64,
-        (Kind::Signed, 4) => |b| i32::from_le_bytes(bytes(b)) as f64,
-        (Kind::Signed, 8) => |b| i64::from_le_bytes(bytes(b)) as f64,
-        (Kind::Unsigned, 1) => |b| b[0] as f64,
-        (Kind::Unsigned, 2) => |b| u16::from_le_bytes(bytes(b)) as f64,
-        (Kind::Unsigned, 4) => |b| u32::from_le_bytes(bytes(b)) as f64,
-        (Kind::Unsigned, 8) => |b| u64::from_le_bytes(bytes(b)) as f64,
-        _ => |_| f64::NAN,
+        (Kind::Float, 4) => each(body, at, out, |b| f32::from_le_bytes(b) as f64, set),
+        (Kind::Float, 8) => each(body, at, out, f64::from_le_bytes, set),
+        (Kind::Signed, 1) => each(body, at, out, |b: [u8; 1]| b[0] as i8 as f64, set),
+        (Kind::Signed, 2) => each(body, at, out, |b| i16::from_le_bytes(b) as f64, set),
+        (Kind::Signed, 4) => each(body, at, out, |b| i32::from_le_bytes(b) as f64, set),
+        (Kind::Signed, 8) => each(body, at, out, |b| i64::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 1) => each(body, at, out, |b: [u8; 1]| b[0] as f64, set),
+        (Kind::Unsigned, 2) => each(body, at, out, |b| u16::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 4) => each(body, at, out, |b| u32::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 8) => each(body, at, out, |b| u64::from_le_bytes(b) as f64, set),
+        _ => out.iter_mut().for_each(|o| set(o, f64::NAN)),
     }
-}
-
-/// Where a field's values lie in a binary body: point i's at `base + i * stride`, decoded by
-/// `decode`.
-struct Located {
-    base: usize,
-    stride: usize,
-    decode: fn(&[u8]) -> f64,
 }
 
 /// The cloud of a binary body (row-major records, or the column-major layout that a
@@ -96,41 +109,48 @@ fn cloud_binary(
     points: usize,
     column_major: bool,
 ) -> PointCloud {
-    let locate = |f: &Field| {
-        let (base, stride) = if column_major {
+    let place = |f: &Field| {
+        if column_major {
             (f.offset * points, f.size * f.count)
         } else {
             (f.offset, h.record)
-        };
-        Located {
-            base,
-            stride,
-            decode: decoder(f.kind, f.size),
         }
     };
-    let value = |loc: &Located, i: usize| (loc.decode)(&body[loc.base + i * loc.stride..]);
-    let column = |f: &Option<Field>| -> Option<Vec<f64>> {
-        let loc = locate(f.as_ref()?);
-        Some((0..points).map(|i| value(&loc, i)).collect())
-    };
-    let xyz: Vec<Vec3> = match (&w[0], &w[1], &w[2]) {
-        (Some(fx), Some(fy), Some(fz)) => {
-            let (lx, ly, lz) = (locate(fx), locate(fy), locate(fz));
-            (0..points)
-                .map(|i| Vec3::new(value(&lx, i), value(&ly, i), value(&lz, i)))
-                .collect()
-        }
-        _ => Vec::new(),
-    };
+    let mut xyz = vec![Vec3::zeros(); points];
+    if let (Some(fx), Some(fy), Some(fz)) = (&w[0], &w[1], &w[2]) {
+        gather(body, place(fx), (fx.kind, fx.size), &mut xyz, |p, v| {
+            p.x = v
+        });
+        gather(body, place(fy), (fy.kind, fy.size), &mut xyz, |p, v| {
+            p.y = v
+        });
+        gather(body, place(fz), (fz.kind, fz.size), &mut xyz, |p, v| {
+            p.z = v
+        });
+    } else {
+        xyz.clear();
+    }
     let intensity = w[3].as_ref().map(|f| {
-        let loc = locate(f);
-        (0..points).map(|i| value(&loc, i) as f32).collect()
+        let mut out = vec![0f32; points];
+        gather(body, place(f), (f.kind, f.size), &mut out, |o, v| {
+            *o = v as f32
+        });
+        out
     });
     let time_s = w[4].as_ref().map(|f| {
-        let (loc, scale) = (locate(f), time_scale(f));
-        (0..points).map(|i| value(&loc, i) * scale).collect()
+        let (mut out, scale) = (vec![0f64; points], time_scale(f));
+        gather(body, place(f), (f.kind, f.size), &mut out, |o, v| {
+            *o = v * scale
+        });
+        out
     });
-    let ring = column(&w[5]).map(|v| v.into_iter().map(ring_of).collect());
+    let ring = w[5].as_ref().map(|f| {
+        let mut out = vec![0u16; points];
+        gather(body, place(f), (f.kind, f.size), &mut out, |o, v| {
+            *o = ring_of(v)
+        });
+        out
+    });
     PointCloud {
         points: xyz,
         intensity,
