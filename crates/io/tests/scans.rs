@@ -250,8 +250,9 @@ fn pcd_binary_decodes_every_type() {
     let head = |data: &str| {
         format!("# .PCD v0.7\nVERSION 0.7\n{fields}\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA {data}\n")
     };
-    // (x f64, y f32, z i16, pad 3 x u8, intensity u8, t u32 ns, ring u16)
-    let rows: [(f64, f32, i16, [u8; 3], u8, u32, u16); 2] = [
+    /// x f64, y f32, z i16, pad 3 x u8, intensity u8, t u32 ns, ring u16.
+    type Row = (f64, f32, i16, [u8; 3], u8, u32, u16);
+    let rows: [Row; 2] = [
         (-1.25, 2.5, -3, [9, 9, 9], 200, 50_000_000, 15),
         (4.0, -0.75, 7, [1, 2, 3], 7, 1_000, 0),
     ];
