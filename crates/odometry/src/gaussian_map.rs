@@ -36,6 +36,8 @@ pub struct GaussianMap {
     voxel_m: f64,
     max_points: u32,
     closer_view_fraction: f64,
+    /// Whether the voxels' normals are formed (see [`GaussianMap::without_normals`]).
+    normals: bool,
     cells: FxHashMap<[i32; 3], Voxel>,
 }
 
@@ -46,8 +48,17 @@ impl GaussianMap {
             voxel_m,
             max_points,
             closer_view_fraction: 0.0,
+            normals: true,
             cells: FxHashMap::default(),
         }
+    }
+
+    /// A map whose voxels form no normal (an eigen-decomposition per voxel per insertion) and
+    /// whose elements offer none: for a map that only registers scans (a coarse map, a pass
+    /// whose poses only deskew a later one), which no covariance's normals check reads.
+    pub fn without_normals(mut self) -> Self {
+        self.normals = false;
+        self
     }
 
     /// A full voxel still takes a point seen from nearer than `fraction` of the mean range
@@ -152,7 +163,9 @@ impl GaussianMap {
                 v.mean = v.sum / v.n as f64;
                 v.cov = v.cov_sum / v.n as f64;
                 v.info = v.cov.try_inverse().unwrap_or_else(Mat3::zeros);
-                v.normal = smallest_eigenvector(&v.cov);
+                if self.normals {
+                    v.normal = smallest_eigenvector(&v.cov);
+                }
             }
         }
     }
@@ -177,7 +190,7 @@ impl Target for GaussianMap {
             key,
             mean: &v.mean,
             cov: &v.cov,
-            normal: Some(&v.normal),
+            normal: self.normals.then_some(&v.normal),
         })
     }
 }
@@ -251,6 +264,24 @@ mod tests {
         assert!((v.info * v.cov - Mat3::identity()).norm() < 1e-9);
         assert!((v.normal.z.abs() - 1.0).abs() < 1e-9, "{:?}", v.normal);
         assert!(!v.stale);
+    }
+
+    /// A map without normals matches as the map with them (the same voxels, means,
+    /// covariances and inverses) and offers no normal to a covariance's check.
+    #[test]
+    fn a_map_without_normals_matches_alike_and_offers_none() {
+        let (p, c) = patch(Vec3::new(0.1, 0.1, 0.3), Vec3::x(), Vec3::y());
+        let mut with = GaussianMap::new(1.0, 1000);
+        let mut without = GaussianMap::new(1.0, 1000).without_normals();
+        with.insert(&p, &c, &Pose::identity());
+        without.insert(&p, &c, &Pose::identity());
+        let q = Vec3::new(0.3, 0.3, 0.31);
+        let (a, b) = (
+            with.correspond(&q).expect("a voxel"),
+            without.correspond(&q).expect("a voxel"),
+        );
+        assert_eq!((a.key, a.mean, a.cov), (b.key, b.mean, b.cov));
+        assert!(a.normal.is_some() && b.normal.is_none());
     }
 
     /// A full voxel takes no more points from as far, but a view from less than the fraction

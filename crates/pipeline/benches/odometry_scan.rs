@@ -1,12 +1,13 @@
 //! The odometry's cost per scan, by stage, on simulated VLP-16 tunnel sweeps written as the
-//! simulator writes them (binary PCD with x y z intensity t ring): reading one file, its
+//! simulator writes them (binary PCD with x y z intensity t ring): reading one file (every
+//! channel, and the geometry alone as the odometry reads it), its
 //! timed downsampling, and the whole `odometry_of_folder` over 100 scans (both passes, one
 //! thread for the sums, as when two lidars run side by side).
 //!
 //! `cargo bench -p lidarcal-pipeline --bench odometry_scan`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use lidarcal_io::pointcloud::read_scan;
+use lidarcal_io::pointcloud::{read_scan, read_scan_channels, ScanChannels};
 use lidarcal_odometry::{Odometry, OdometryParams};
 use lidarcal_pipeline::odometry::odometry_of_folder;
 use lidarcal_pipeline::progress::Silent;
@@ -48,6 +49,11 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("odometry_scan");
     g.bench_function("read_pcd_vlp16", |b| {
         b.iter(|| black_box(read_scan(&first).map(|(c, _)| c.len())))
+    });
+    g.bench_function("read_pcd_vlp16_geometry", |b| {
+        b.iter(|| {
+            black_box(read_scan_channels(&first, ScanChannels::GEOMETRY).map(|(c, _)| c.len()))
+        })
     });
     g.bench_function("timed_downsample_vlp16", |b| {
         b.iter(|| black_box(Odometry::timed(&params, &cloud).map(|t| t.centroids.points.len())))

@@ -1,7 +1,7 @@
 //! Scan sources the odometry reads: a folder of PCD/PLY/KITTI files (later: bag topics).
 
 use lidarcal_io::pointcloud::folder::{open_scan_folder, ScanFolder};
-use lidarcal_io::pointcloud::read_scan;
+use lidarcal_io::pointcloud::{read_scan_channels, ScanChannels};
 use lidarcal_io::IoError;
 use lidarcal_odometry::{ReadScan, ScanReadError, ScanSource};
 use std::path::Path;
@@ -36,7 +36,8 @@ impl ScanSource for FolderSource {
     }
 
     fn read(&self, k: usize) -> Result<ReadScan, ScanReadError> {
-        let (cloud, report) = read_scan(&self.folder.files[k])?;
+        // The odometry uses x y z and time only.
+        let (cloud, report) = read_scan_channels(&self.folder.files[k], ScanChannels::GEOMETRY)?;
         Ok(ReadScan {
             cloud,
             non_finite_dropped: report.non_finite_dropped,

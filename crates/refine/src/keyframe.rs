@@ -189,7 +189,8 @@ impl LocalMap {
             COARSE_VOXELS * odometry.map_voxel_m,
             odometry.max_points_per_voxel * 9,
         )
-        .with_closer_view(odometry.closer_view_fraction);
+        .with_closer_view(odometry.closer_view_fraction)
+        .without_normals();
         Self { fine, coarse }
     }
 

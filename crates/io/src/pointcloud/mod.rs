@@ -49,22 +49,62 @@ impl ScanFormat {
     }
 }
 
+/// The per-point channels beside x y z a reader decodes (per-point time always, when the
+/// file has it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScanChannels {
+    /// Intensity.
+    pub intensity: bool,
+    /// Ring (beam) number.
+    pub ring: bool,
+}
+
+impl ScanChannels {
+    /// Every channel the file has.
+    pub const ALL: Self = Self {
+        intensity: true,
+        ring: true,
+    };
+    /// The geometry alone: x y z and per-point time, all the odometry uses (on a simulated
+    /// VLP-16 scan the other two were a third of the decoding).
+    pub const GEOMETRY: Self = Self {
+        intensity: false,
+        ring: false,
+    };
+}
+
 /// Parse scan bytes of a known format.
 pub fn parse_scan(
     path: &Path,
     bytes: &[u8],
     format: ScanFormat,
 ) -> Result<(PointCloud, ScanReport), IoError> {
+    parse_scan_channels(path, bytes, format, ScanChannels::ALL)
+}
+
+/// [`parse_scan`] decoding only `channels` besides x y z and time.
+pub fn parse_scan_channels(
+    path: &Path,
+    bytes: &[u8],
+    format: ScanFormat,
+    channels: ScanChannels,
+) -> Result<(PointCloud, ScanReport), IoError> {
     let mut report = ScanReport::default();
     let mut cloud = match format {
         ScanFormat::Pcd => {
-            let (c, notes) = pcd::parse_pcd(path, bytes)?;
+            let (c, notes) = pcd::parse_pcd_channels(path, bytes, channels)?;
             report.declared_points = notes.declared_points;
             c
         }
         ScanFormat::Ply => ply::parse_ply(path, bytes)?,
         ScanFormat::KittiBin => kitti_bin::parse_kitti_bin(path, bytes)?,
     };
+    if !channels.intensity {
+        cloud.intensity = None;
+    }
+    if !channels.ring {
+        cloud.ring = None;
+    }
     report.non_finite_dropped = cloud.drop_non_finite();
     report.points = cloud.len();
     Ok((cloud, report))
@@ -72,6 +112,14 @@ pub fn parse_scan(
 
 /// Read a scan file, format by extension.
 pub fn read_scan(path: &Path) -> Result<(PointCloud, ScanReport), IoError> {
+    read_scan_channels(path, ScanChannels::ALL)
+}
+
+/// [`read_scan`] decoding only `channels` besides x y z and time.
+pub fn read_scan_channels(
+    path: &Path,
+    channels: ScanChannels,
+) -> Result<(PointCloud, ScanReport), IoError> {
     let format = ScanFormat::from_path(path).ok_or_else(|| {
         invalid(
             path,
@@ -82,5 +130,5 @@ pub fn read_scan(path: &Path) -> Result<(PointCloud, ScanReport), IoError> {
         path: path.to_path_buf(),
         source,
     })?;
-    parse_scan(path, &bytes, format)
+    parse_scan_channels(path, &bytes, format, channels)
 }

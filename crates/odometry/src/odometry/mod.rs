@@ -158,7 +158,8 @@ impl Odometry {
             params.coarse_voxel_m.max(params.map_voxel_m),
             params.max_points_per_voxel * 9,
         )
-        .with_closer_view(params.closer_view_fraction);
+        .with_closer_view(params.closer_view_fraction)
+        .without_normals();
         let threshold = AdaptiveThreshold::new(
             params.initial_threshold_m,
             params.min_motion_m,
@@ -185,9 +186,12 @@ impl Odometry {
     /// re-deskewing with the motion just found (the later pass deskews with the velocity
     /// around the sweep instead), on every third point.
     pub fn motion_only(params: OdometryParams) -> Self {
+        let odometry = Self::new(params);
         Self {
             motion_only: true,
-            ..Self::new(params)
+            // Its covariances skip the normals' check, so its map needs no normals.
+            map: odometry.map.clone().without_normals(),
+            ..odometry
         }
     }
 

@@ -43,12 +43,15 @@ impl Odometry {
     /// thread. `None` when the scan has no per-point times or deskewing is off.
     pub fn timed(params: &OdometryParams, cloud: &PointCloud) -> Option<TimedScan> {
         let times = cloud.time_s.as_ref().filter(|_| params.deskew)?;
-        let (t0, t1) = times
-            .iter()
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(*v), b.max(*v))
-            });
+        let (mut t0, mut t1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &v in times.iter().filter(|v| v.is_finite()) {
+            if v < t0 {
+                t0 = v;
+            }
+            if v > t1 {
+                t1 = v;
+            }
+        }
         let sweep = (t1 >= t0).then_some((t0, t1 - t0));
         let (t0, span) = sweep.unwrap_or((0.0, 0.0));
         let (lo, hi) = (params.min_range_m.powi(2), params.max_range_m.powi(2));

@@ -9,6 +9,7 @@
 mod header;
 
 use super::lzf;
+use super::ScanChannels;
 use crate::lines::invalid;
 use crate::IoError;
 use header::{parse_header, Data, Field, Header, Kind};
@@ -40,7 +41,7 @@ fn time_scale(f: &Field) -> f64 {
     }
 }
 
-fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
+fn wanted(h: &Header, path: &Path, channels: ScanChannels) -> Result<[Option<Field>; 6], IoError> {
     let get = |n: &[&str]| find(&h.fields, n).cloned();
     let (x, y, z) = (get(&["x"]), get(&["y"]), get(&["z"]));
     if x.is_none() || y.is_none() || z.is_none() {
@@ -50,53 +51,76 @@ fn wanted(h: &Header, path: &Path) -> Result<[Option<Field>; 6], IoError> {
         x,
         y,
         z,
-        get(&["intensity", "i", "reflectivity"]),
+        get(&["intensity", "i", "reflectivity"]).filter(|_| channels.intensity),
         get(&["t", "time", "timestamp", "offset_time"]),
-        get(&["ring", "channel", "line"]),
+        get(&["ring", "channel", "line"]).filter(|_| channels.ring),
     ])
 }
 
-/// Decode one field of every point into `out` (point i's value at `base + i * stride` of
-/// `body`) through `set`. The conversion is chosen once per field and compiled into the loop
-/// for each (kind, size): an indirect call per value was two thirds of a VLP-16 scan's
-/// reading. Fields the header's TYPE/SIZE pair does not name a number for read as NaN.
+/// Where a field's values lie in a binary body: point i's bytes at
+/// `start + i * stride + at`.
+#[derive(Clone, Copy)]
+struct Place {
+    start: usize,
+    stride: usize,
+    at: usize,
+}
+
+/// Decode one field of every point into `out` through `set`. The conversion is chosen once
+/// per field and compiled into the loop for each (kind, size): an indirect call per value was
+/// two thirds of a VLP-16 scan's reading. Fields the header's TYPE/SIZE pair does not name a
+/// number for read as NaN.
 fn gather<T>(
     body: &[u8],
-    (base, stride): (usize, usize),
+    place: Place,
     (kind, size): (Kind, usize),
     out: &mut [T],
     set: impl Fn(&mut T, f64),
 ) {
     fn each<T, const N: usize>(
         body: &[u8],
-        (base, stride): (usize, usize),
+        p: Place,
         out: &mut [T],
         conv: impl Fn([u8; N]) -> f64,
         set: impl Fn(&mut T, f64),
     ) {
         // The callers checked that the body holds every point's record, so every value's
         // bytes are there; a value that were not would stay unset rather than panic.
-        let values = body.get(base..).unwrap_or_default().chunks(stride.max(1));
-        for (o, chunk) in out.iter_mut().zip(values) {
-            if let Some(b) = chunk.first_chunk::<N>() {
+        let end = p.start + out.len() * p.stride;
+        let records = body.get(p.start..end).unwrap_or_default();
+        for (o, r) in out.iter_mut().zip(records.chunks_exact(p.stride.max(1))) {
+            if let Some(b) = r.get(p.at..).and_then(|r| r.first_chunk::<N>()) {
                 set(o, conv(*b));
             }
         }
     }
-    let at = (base, stride);
     match (kind, size) {
-        (Kind::Float, 4) => each(body, at, out, |b| f32::from_le_bytes(b) as f64, set),
-        (Kind::Float, 8) => each(body, at, out, f64::from_le_bytes, set),
-        (Kind::Signed, 1) => each(body, at, out, |b: [u8; 1]| b[0] as i8 as f64, set),
-        (Kind::Signed, 2) => each(body, at, out, |b| i16::from_le_bytes(b) as f64, set),
-        (Kind::Signed, 4) => each(body, at, out, |b| i32::from_le_bytes(b) as f64, set),
-        (Kind::Signed, 8) => each(body, at, out, |b| i64::from_le_bytes(b) as f64, set),
-        (Kind::Unsigned, 1) => each(body, at, out, |b: [u8; 1]| b[0] as f64, set),
-        (Kind::Unsigned, 2) => each(body, at, out, |b| u16::from_le_bytes(b) as f64, set),
-        (Kind::Unsigned, 4) => each(body, at, out, |b| u32::from_le_bytes(b) as f64, set),
-        (Kind::Unsigned, 8) => each(body, at, out, |b| u64::from_le_bytes(b) as f64, set),
+        (Kind::Float, 4) => each(body, place, out, |b| f32::from_le_bytes(b) as f64, set),
+        (Kind::Float, 8) => each(body, place, out, f64::from_le_bytes, set),
+        (Kind::Signed, 1) => each(body, place, out, |b: [u8; 1]| b[0] as i8 as f64, set),
+        (Kind::Signed, 2) => each(body, place, out, |b| i16::from_le_bytes(b) as f64, set),
+        (Kind::Signed, 4) => each(body, place, out, |b| i32::from_le_bytes(b) as f64, set),
+        (Kind::Signed, 8) => each(body, place, out, |b| i64::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 1) => each(body, place, out, |b: [u8; 1]| b[0] as f64, set),
+        (Kind::Unsigned, 2) => each(body, place, out, |b| u16::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 4) => each(body, place, out, |b| u32::from_le_bytes(b) as f64, set),
+        (Kind::Unsigned, 8) => each(body, place, out, |b| u64::from_le_bytes(b) as f64, set),
         _ => out.iter_mut().for_each(|o| set(o, f64::NAN)),
     }
+}
+
+/// x y z of row-major records whose three coordinates are `f32` (nearly every lidar's PCD),
+/// in one pass over the records.
+fn xyz_f32_rows(body: &[u8], record: usize, at: [usize; 3], points: usize) -> Vec<Vec3> {
+    let value = |r: &[u8], at: usize| {
+        r.get(at..)
+            .and_then(|r| r.first_chunk::<4>())
+            .map_or(f64::NAN, |b| f32::from_le_bytes(*b) as f64)
+    };
+    body.chunks_exact(record.max(1))
+        .take(points)
+        .map(|r| Vec3::new(value(r, at[0]), value(r, at[1]), value(r, at[2])))
+        .collect()
 }
 
 /// The cloud of a binary body (row-major records, or the column-major layout that a
@@ -111,25 +135,43 @@ fn cloud_binary(
 ) -> PointCloud {
     let place = |f: &Field| {
         if column_major {
-            (f.offset * points, f.size * f.count)
+            Place {
+                start: f.offset * points,
+                stride: f.size * f.count,
+                at: 0,
+            }
         } else {
-            (f.offset, h.record)
+            Place {
+                start: 0,
+                stride: h.record,
+                at: f.offset,
+            }
         }
     };
-    let mut xyz = vec![Vec3::zeros(); points];
-    if let (Some(fx), Some(fy), Some(fz)) = (&w[0], &w[1], &w[2]) {
-        gather(body, place(fx), (fx.kind, fx.size), &mut xyz, |p, v| {
-            p.x = v
-        });
-        gather(body, place(fy), (fy.kind, fy.size), &mut xyz, |p, v| {
-            p.y = v
-        });
-        gather(body, place(fz), (fz.kind, fz.size), &mut xyz, |p, v| {
-            p.z = v
-        });
-    } else {
-        xyz.clear();
-    }
+    let xyz = match (&w[0], &w[1], &w[2]) {
+        (Some(fx), Some(fy), Some(fz))
+            if !column_major
+                && [fx, fy, fz]
+                    .iter()
+                    .all(|f| (f.kind, f.size) == (Kind::Float, 4)) =>
+        {
+            xyz_f32_rows(body, h.record, [fx.offset, fy.offset, fz.offset], points)
+        }
+        (Some(fx), Some(fy), Some(fz)) => {
+            let mut xyz = vec![Vec3::zeros(); points];
+            gather(body, place(fx), (fx.kind, fx.size), &mut xyz, |p, v| {
+                p.x = v
+            });
+            gather(body, place(fy), (fy.kind, fy.size), &mut xyz, |p, v| {
+                p.y = v
+            });
+            gather(body, place(fz), (fz.kind, fz.size), &mut xyz, |p, v| {
+                p.z = v
+            });
+            xyz
+        }
+        _ => Vec::new(),
+    };
     let intensity = w[3].as_ref().map(|f| {
         let mut out = vec![0f32; points];
         gather(body, place(f), (f.kind, f.size), &mut out, |o, v| {
@@ -240,8 +282,17 @@ pub struct PcdNotes {
 
 /// Parse a PCD file's bytes; `path` names it in messages.
 pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<(PointCloud, PcdNotes), IoError> {
+    parse_pcd_channels(path, bytes, ScanChannels::ALL)
+}
+
+/// [`parse_pcd`] decoding only `channels` besides x y z and time.
+pub fn parse_pcd_channels(
+    path: &Path,
+    bytes: &[u8],
+    channels: ScanChannels,
+) -> Result<(PointCloud, PcdNotes), IoError> {
     let h = parse_header(path, bytes)?;
-    let w = wanted(&h, path)?;
+    let w = wanted(&h, path, channels)?;
     let body = &bytes[h.body..];
     let mut notes = PcdNotes::default();
     let cloud = match h.data {
