@@ -110,17 +110,18 @@ fn gather<T>(
 }
 
 /// x y z of row-major records whose three coordinates are `f32` (nearly every lidar's PCD),
-/// in one pass over the records.
+/// in one pass over the records. `at` holds the three fields' offsets within a record.
 fn xyz_f32_rows(body: &[u8], record: usize, at: [usize; 3], points: usize) -> Vec<Vec3> {
-    let value = |r: &[u8], at: usize| {
-        r.get(at..)
-            .and_then(|r| r.first_chunk::<4>())
-            .map_or(f64::NAN, |b| f32::from_le_bytes(*b) as f64)
-    };
-    body.chunks_exact(record.max(1))
-        .take(points)
-        .map(|r| Vec3::new(value(r, at[0]), value(r, at[1]), value(r, at[2])))
-        .collect()
+    // The header gave every field within the record; were one not, NaN.
+    if at.iter().any(|&a| a + 4 > record) {
+        return vec![Vec3::repeat(f64::NAN); points];
+    }
+    let mut out = Vec::with_capacity(points);
+    for r in body.chunks_exact(record).take(points) {
+        let value = |a: usize| f32::from_le_bytes([r[a], r[a + 1], r[a + 2], r[a + 3]]) as f64;
+        out.push(Vec3::new(value(at[0]), value(at[1]), value(at[2])));
+    }
+    out
 }
 
 /// The cloud of a binary body (row-major records, or the column-major layout that a
