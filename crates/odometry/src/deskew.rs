@@ -52,16 +52,25 @@ pub fn deskew_over(
             })
             .collect();
     }
-    let table: Vec<(nalgebra::Matrix3<f64>, Vec3)> = (0..DESKEW_BINS)
-        .map(|k| {
-            let s = (k as f64 + 0.5) / DESKEW_BINS as f64 - at;
-            let m = se3::exp(&(sweep_motion * s));
-            (
-                m.rotation.to_rotation_matrix().into_inner(),
-                m.translation.vector,
-            )
-        })
-        .collect();
+    // The constant-velocity motions form a one-parameter group, `Exp(a xi) Exp(b xi) =
+    // Exp((a + b) xi)`, so each bin's motion is the last one's times the motion over one bin:
+    // one 3x3 product a bin instead of an exponential (2048 of them were 6% of the odometry's
+    // instructions); the products' rounding stays near 1e-13 over the sweep.
+    let parts = |m: lidarcal_core::Pose| {
+        (
+            m.rotation.to_rotation_matrix().into_inner(),
+            m.translation.vector,
+        )
+    };
+    let first = 0.5 / DESKEW_BINS as f64 - at;
+    let (mut r, mut tr) = parts(se3::exp(&(sweep_motion * first)));
+    let (dr, dt) = parts(se3::exp(&(sweep_motion / DESKEW_BINS as f64)));
+    let mut table: Vec<(nalgebra::Matrix3<f64>, Vec3)> = Vec::with_capacity(DESKEW_BINS);
+    for _ in 0..DESKEW_BINS {
+        table.push((r, tr));
+        tr += r * dt;
+        r *= dr;
+    }
     points
         .iter()
         .zip(time_s)
@@ -83,6 +92,31 @@ const DESKEW_BINS: usize = 2048;
 mod tests {
     use super::*;
     use lidarcal_core::Pose;
+
+    /// A sweep of more points than bins is moved by its bin's motion, built up bin by bin:
+    /// at the bins' middles that is the exponential's own motion to rounding.
+    #[test]
+    fn the_bins_motions_are_the_exponentials() {
+        let xi = Vec6::new(1.0, 0.2, -0.1, 0.3, 0.02, 0.5);
+        let n = 3 * DESKEW_BINS;
+        let points: Vec<Vec3> = (0..n)
+            .map(|i| Vec3::new(20.0 * (i as f64).cos(), 20.0 * (i as f64).sin(), 1.0))
+            .collect();
+        // Times at the bins' middles over a sweep of 0.1 s from 2 s.
+        let times: Vec<f64> = (0..n)
+            .map(|i| 2.0 + ((i % DESKEW_BINS) as f64 + 0.5) / DESKEW_BINS as f64 * 0.1)
+            .collect();
+        let binned = deskew_over(&points, &times, (2.0, 0.1), &xi, 0.5);
+        let worst = binned
+            .iter()
+            .zip(points.iter().zip(&times))
+            .map(|(b, (p, t))| {
+                let s = (t - 2.0) / 0.1 - 0.5;
+                (b - (se3::exp(&(xi * s)) * Point3::from(*p)).coords).norm()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{worst} m");
+    }
 
     #[test]
     fn deskewing_with_the_true_motion_restores_the_scene() {

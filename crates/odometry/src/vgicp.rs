@@ -137,19 +137,32 @@ struct ScanToMap<'a> {
     params: &'a VgicpParams,
     /// The last normal equations formed (see [`register_to_map`]).
     last: Option<Normal>,
-    /// Each point's voxel at its last search, and where the point was then.
+    /// Each point's voxel at the last search, and the pose of that search.
     kept: Vec<Option<Kept<[i32; 3]>>>,
-    searched_at: Vec<Vec3>,
+    searched_at: Option<Pose>,
+    /// The farthest point's range [m].
+    reach_m: f64,
 }
 
-/// A point keeps the voxel of its last search while it has moved less than this fraction of a
-/// voxel since (the search, eight hash lookups a point, is most of a linearisation's cost; the
-/// steps after the first two or three are below a millimetre). When every point searched
-/// again as soon as the farthest had moved this far, 80% of the linearisations of a tunnel
-/// run searched; 5% (5 cm of a 1 m voxel) under that rule cost 7% less CPU, but a
-/// registration then stopped on voxels that old (the first motion of the HDL-64E scans moved
-/// by 1.1 cm), and searching once more before stopping cost as much as 2%.
+/// The points keep the voxels of the last search while no point has moved more than this
+/// fraction of a voxel since (the search, eight hash lookups a point, is most of a
+/// linearisation's cost; the steps after the first two or three are below a millimetre). 5%
+/// (5 cm of a 1 m voxel) cost 7% less CPU, but a registration then stops on voxels that old
+/// (the first motion of the HDL-64E scans moved by 1.1 cm), and searching once more before
+/// stopping cost as much as 2%.
 const KEEP_VOXELS_WITHIN: f64 = 0.02;
+
+impl ScanToMap<'_> {
+    /// Whether the pose `t` is far enough from the last search to search again.
+    fn must_search(&self, t: &Pose) -> bool {
+        let Some(at) = &self.searched_at else {
+            return true;
+        };
+        let d = se3::log(&(at.inverse() * t));
+        let moved = d.fixed_rows::<3>(0).norm() + d.fixed_rows::<3>(3).norm() * self.reach_m;
+        moved > KEEP_VOXELS_WITHIN * self.map.voxel_m()
+    }
+}
 
 /// The isotropic damping, relative to the largest diagonal entry of the normal equations:
 /// the registration crate's Gauss-Newton damping.
@@ -171,6 +184,10 @@ impl Problem for ScanToMap<'_> {
     type Error = std::convert::Infallible;
 
     fn normal_equations(&mut self, t: &Pose) -> Result<Option<NormalEquations>, Self::Error> {
+        let search = self.must_search(t);
+        if search {
+            self.searched_at = Some(*t);
+        }
         let n = lidarcal_registration::target::linearize_kept(
             self.map,
             self.points,
@@ -178,8 +195,7 @@ impl Problem for ScanToMap<'_> {
             t,
             &self.params.linearization(),
             &mut self.kept,
-            &mut self.searched_at,
-            KEEP_VOXELS_WITHIN * self.map.voxel_m(),
+            search,
         );
         self.last = Some(n);
         Ok((n.count >= MIN_STEP_CORRESPONDENCES).then(|| {
@@ -246,7 +262,8 @@ pub fn register_to_map(
         params: p,
         last: None,
         kept: Vec::new(),
-        searched_at: Vec::new(),
+        searched_at: None,
+        reach_m: points.iter().map(|q| q.norm()).fold(0.0, f64::max),
     };
     let Ok(out) = solve(&mut problem, *initial, &solver);
     let t = out.state;

@@ -223,15 +223,11 @@ pub fn linearize<T: Target>(
     to_right(left, &r, &tr)
 }
 
-/// [`linearize`] that keeps each point's element in `kept` across a registration's
-/// iterations: a point searches again only when it has moved more than `keep_within_m` since
-/// its last search (its position then is in `searched_at`; empty vectors search every point).
-/// Once a registration's steps are far below the target's resolution the points keep their
-/// elements, and the search is most of a linearisation's cost. The rule is per point: a
-/// rotation moves a far point by more than a near one, and one far point no longer sends
-/// every point to search again. Sums in the same fixed chunks as [`reduce_parallel`], so the
-/// result does not depend on the thread count.
-#[allow(clippy::too_many_arguments)]
+/// [`linearize`] that keeps each point's element in `kept` (`search`), or takes it from there
+/// instead of searching (`!search`): once a registration's steps are far below the target's
+/// resolution, the points keep their elements, and the search is most of a linearisation's
+/// cost. Sums in the same fixed chunks
+/// as [`reduce_parallel`], so the result does not depend on the thread count.
 pub fn linearize_kept<T: Target>(
     target: &T,
     points: &[Vec3],
@@ -239,23 +235,17 @@ pub fn linearize_kept<T: Target>(
     t: &Pose,
     lin: &Linearization,
     kept: &mut Vec<Option<Kept<T::Key>>>,
-    searched_at: &mut Vec<Vec3>,
-    keep_within_m: f64,
+    search: bool,
 ) -> Normal {
     let r: Mat3 = t.rotation.to_rotation_matrix().into_inner();
     let tr = t.translation.vector;
     kept.resize(points.len(), None);
-    // Never searched: infinitely far from any position.
-    searched_at.resize(points.len(), Vec3::repeat(f64::INFINITY));
-    let keep2 = keep_within_m * keep_within_m;
-    let chunk = |c: usize, slots: &mut [Option<Kept<T::Key>>], at: &mut [Vec3]| {
+    let chunk = |c: usize, slots: &mut [Option<Kept<T::Key>>]| {
         let mut acc = Normal::default();
-        for (j, (slot, at)) in slots.iter_mut().zip(at).enumerate() {
+        for (j, slot) in slots.iter_mut().enumerate() {
             let i = c * crate::reduction::CHUNK + j;
             let q = r * points[i] + tr;
-            // `!(d2 <= keep2)`: a NaN distance searches too.
-            let el = if !((q - *at).norm_squared() <= keep2) {
-                *at = q;
+            let el = if search {
                 let el = target.correspond(&q);
                 *slot = el.as_ref().map(Kept::of);
                 el
@@ -274,15 +264,13 @@ pub fn linearize_kept<T: Target>(
     };
     let sums: Vec<Normal> = if lin.parallel {
         kept.par_chunks_mut(crate::reduction::CHUNK)
-            .zip(searched_at.par_chunks_mut(crate::reduction::CHUNK))
             .enumerate()
-            .map(|(c, (slots, at))| chunk(c, slots, at))
+            .map(|(c, slots)| chunk(c, slots))
             .collect()
     } else {
         kept.chunks_mut(crate::reduction::CHUNK)
-            .zip(searched_at.chunks_mut(crate::reduction::CHUNK))
             .enumerate()
-            .map(|(c, (slots, at))| chunk(c, slots, at))
+            .map(|(c, slots)| chunk(c, slots))
             .collect()
     };
     let left = sums.into_iter().fold(Normal::default(), |a, b| a + b);
@@ -499,56 +487,6 @@ mod tests {
         }
     }
 
-    /// A target that counts its searches.
-    struct Counting(OnePoint, std::sync::atomic::AtomicUsize);
-
-    impl Target for Counting {
-        type Key = ();
-        fn correspond(&self, q: &Vec3) -> Option<Element<'_, ()>> {
-            self.1.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            self.0.correspond(q)
-        }
-    }
-
-    /// A point searches its element again only once it has moved more than the given
-    /// distance since its last search: after a small rotation the far point searches, the
-    /// near one keeps its element; the first linearisation searches every point.
-    #[test]
-    fn only_the_points_that_moved_search_again() {
-        let target = Counting(
-            OnePoint(Vec3::new(0.5, 0.5, 0.5), Mat3::identity() * 0.03),
-            Default::default(),
-        );
-        let searches = || target.1.load(std::sync::atomic::Ordering::Relaxed);
-        let (p, c) = (
-            [Vec3::new(1.0, 0.0, 0.0), Vec3::new(50.0, 0.0, 0.0)],
-            [Mat3::identity() * 0.01; 2],
-        );
-        let lin = Linearization {
-            factor: Factor::Gicp,
-            kernel: Kernel::GemanMcClure(1.0),
-            kernel_on: KernelOn::Euclidean,
-            max_correspondence_m: 100.0,
-            parallel: false,
-        };
-        let (mut kept, mut at) = (Vec::new(), Vec::new());
-        let t0 = Pose::identity();
-        linearize_kept(&target, &p, &c, &t0, &lin, &mut kept, &mut at, 0.01);
-        assert_eq!(searches(), 2);
-        // 0.01 rad about z: the near point moves 1 cm, the far one 50 cm.
-        let t1 = se3::exp(&Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0099));
-        linearize_kept(&target, &p, &c, &t1, &lin, &mut kept, &mut at, 0.01);
-        assert_eq!(searches(), 3);
-        assert!(
-            (at[0] - p[0]).norm() < 1e-12,
-            "the near point kept its search's place"
-        );
-        assert!(
-            (at[1] - t1 * p[1]).norm() < 1e-12,
-            "the far point searched again"
-        );
-    }
-
     /// The model a linearisation forms is the one its normal equations describe: at its own
     /// pose [`model_cost`] is its kernel-weighted chi-square, its slope along a step `d` is
     /// `2 g^T d`, and along a translation (where the residual is linear) it is exactly the
@@ -571,8 +509,8 @@ mod tests {
             max_correspondence_m: 100.0,
             parallel: false,
         };
-        let (mut kept, mut at) = (Vec::new(), Vec::new());
-        let n = linearize_kept(&target, &p, &c, &t, &lin, &mut kept, &mut at, 0.0);
+        let mut kept = Vec::new();
+        let n = linearize_kept(&target, &p, &c, &t, &lin, &mut kept, true);
         assert_eq!(n.count, 3);
         assert!(
             n.robust < n.chi2,
