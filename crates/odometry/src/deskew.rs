@@ -42,7 +42,7 @@ pub fn deskew_over(
     if !(span > 0.0) {
         return points.to_vec();
     }
-    if points.len() <= DESKEW_BINS {
+    if points.len() <= EXACT_BELOW {
         return points
             .iter()
             .zip(time_s)
@@ -88,6 +88,12 @@ pub fn deskew_over(
 /// metre, 1.5 mm at 20 m of a 0.3 rad turn).
 const DESKEW_BINS: usize = 2048;
 
+/// Sweeps of at most this many points are moved each by the motion at its own time (an
+/// exponential a point). Beyond, the bins' table (built at the cost of about 250 exponentials,
+/// see [`deskew_over`]) is the cheaper: a tunnel sweep's 1,100 centroids, deskewed point by
+/// point, were 5% of the odometry's instructions.
+const EXACT_BELOW: usize = 64;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,8 +128,9 @@ mod tests {
     fn deskewing_with_the_true_motion_restores_the_scene() {
         // A sensor moving with constant velocity xi per sweep measures a static scene: the point
         // taken at normalised time s is p_s = Exp(s xi)^-1 p (in the frame at time s).
+        // Few points (see `EXACT_BELOW`): each moved by its own time's motion, exactly.
         let xi = Vec6::new(1.0, 0.2, 0.0, 0.0, 0.02, 0.3);
-        let scene: Vec<Vec3> = (0..200)
+        let scene: Vec<Vec3> = (0..EXACT_BELOW)
             .map(|i| {
                 Vec3::new(
                     (i as f64 * 0.7).sin() * 10.0,
@@ -132,7 +139,10 @@ mod tests {
                 )
             })
             .collect();
-        let times: Vec<f64> = (0..200).map(|i| 5.0 + i as f64 * 0.1 / 199.0).collect();
+        let last = (EXACT_BELOW - 1) as f64;
+        let times: Vec<f64> = (0..EXACT_BELOW)
+            .map(|i| 5.0 + i as f64 * 0.1 / last)
+            .collect();
         let measured: Vec<Vec3> = scene
             .iter()
             .zip(&times)
