@@ -159,10 +159,8 @@ fn accumulate(acc: &mut Normal, q: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64))
         let mut h = acc.h.fixed_view_mut::<3, 3>(0, 3);
         h -= p;
     }
-    {
-        let mut h = acc.h.fixed_view_mut::<3, 3>(3, 0);
-        h -= p.transpose();
-    }
+    // The lower-left block, `-P^T`, is the upper-right's transpose: summed in the same order,
+    // it is that sum's transpose to the bit, so it is filled once at the end ([`mirrored`]).
     {
         let mut h = acc.h.fixed_view_mut::<3, 3>(3, 3);
         h += hbb;
@@ -178,11 +176,20 @@ fn accumulate(acc: &mut Normal, q: &Vec3, (e, d2, w, k): (Vec3, f64, Mat3, f64))
     acc.count += 1;
 }
 
-/// Normal equations summed in the left perturbation at `(r, tr)` turned into the right one:
-/// `T Exp(xi) = Exp(Ad_T xi) T`, so `J_right = J_left Ad_T`, `H -> Ad^T H Ad`, `g -> Ad^T g`.
+/// A Hessian summed by [`accumulate`] with its lower-left block filled: the transpose of the
+/// upper-right one.
+fn mirrored(mut h: Mat6) -> Mat6 {
+    let upper_right = h.fixed_view::<3, 3>(0, 3).transpose();
+    h.fixed_view_mut::<3, 3>(3, 0).copy_from(&upper_right);
+    h
+}
+
+/// Normal equations summed in the left perturbation at `(r, tr)` (by [`accumulate`]) turned
+/// into the right one: `T Exp(xi) = Exp(Ad_T xi) T`, so `J_right = J_left Ad_T`, `H -> Ad^T H
+/// Ad`, `g -> Ad^T g`.
 fn to_right(mut n: Normal, r: &Mat3, tr: &Vec3) -> Normal {
     let ad = adjoint(r, tr);
-    n.h = ad.transpose() * n.h * ad;
+    n.h = ad.transpose() * mirrored(n.h) * ad;
     n.g = ad.transpose() * n.g;
     n
 }
@@ -457,7 +464,7 @@ fn clustered<'t, K: Copy + Eq + std::hash::Hash + Send + Sync>(
     }
     let meat: Mat6 = scores.values().map(|g| g * g.transpose()).sum();
     let ad = adjoint(&r, &tr);
-    let h = ad.transpose() * h * ad;
+    let h = ad.transpose() * mirrored(h) * ad;
     let meat = ad.transpose() * meat * ad;
     let hinv = h.try_inverse()?;
     let s2 = (chi2n / (count_n as f64 - 6.0).max(1.0)).max(f64::MIN_POSITIVE);
