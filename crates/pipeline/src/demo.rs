@@ -6,11 +6,12 @@
 
 use crate::calibrate::Track;
 use crate::config::Config;
-use crate::error::{write_error, PipelineError};
+use crate::error::PipelineError;
 use crate::export::write_rig;
 use crate::progress::Progress;
 use crate::rig::{calibrate_rig, LidarInput, LidarSource, RigCalibration};
-use crate::simulate::{run as run_simulation, SimConfig, SimLidar};
+use crate::output::OutputFolder;
+use crate::simulate::{simulate_into, SimConfig, SimLidar};
 use lidarcal_core::drift::{drift, Drift};
 use lidarcal_core::{se3, Pose};
 use lidarcal_odometry::OdometryParams;
@@ -194,11 +195,13 @@ fn figures_of(
 }
 
 /// Simulate `sim` under `out` (`out/sim`), calibrate its lidars with `config` (outputs in
-/// `out`), and measure against the truth.
+/// `out`), and measure against the truth. `out` is claimed as an [`OutputFolder`]: `force`
+/// removes an earlier run's outputs first (only those its manifest names).
 pub fn run(
     sim: &SimConfig,
     config: &Config,
     out: &Path,
+    force: bool,
     progress: &mut dyn Progress,
 ) -> Result<DemoFigures, PipelineError> {
     config.validate()?;
@@ -208,14 +211,11 @@ pub fn run(
             sim.lidar.len()
         )));
     }
+    sim.validate()?;
+    let mut folder = OutputFolder::claim(out, "demo", force, &[])?;
     let start = Instant::now();
-    // The demo owns its `sim` folder: clear an earlier demo's (recognised by its truth.json).
-    let sim_dir = out.join("sim");
-    if sim_dir.join("truth.json").is_file() {
-        std::fs::remove_dir_all(&sim_dir).map_err(|e| write_error(&sim_dir, e))?;
-    }
     progress.start("simulation", 0);
-    let lidars_sim = run_simulation(sim, &sim_dir)?;
+    let lidars_sim = simulate_into(sim, &mut folder, "sim/", &Default::default())?;
     let simulation_seconds = start.elapsed().as_secs_f64();
     progress.finish("simulation", simulation_seconds);
     let inputs: Vec<LidarInput> = lidars_sim
@@ -228,7 +228,8 @@ pub fn run(
     let start = Instant::now();
     let rig = calibrate_rig(&inputs, None, config, progress)?;
     let calibration_seconds = start.elapsed().as_secs_f64();
-    write_rig(out, &rig, config)?;
+    write_rig(&mut folder, &rig, config)?;
+    folder.finish()?;
     let lidars = lidars_sim
         .iter()
         .zip(&rig.tracks)

@@ -11,6 +11,9 @@ pub enum PipelineError {
     /// A parameter is out of range (the error names it by its path in the config tree).
     #[error(transparent)]
     Param(#[from] lidarcal_core::ParamError),
+    /// A lidar's name is not a word (it would become a path, see `lidarcal_core::name`).
+    #[error(transparent)]
+    Name(#[from] lidarcal_core::NameError),
     /// A config file is not valid TOML for its schema (unknown keys included).
     #[error("{}: not a valid {what}: {message}", path.display())]
     Config {
@@ -41,6 +44,10 @@ pub enum PipelineError {
     /// The odometry could not run over its source.
     #[error(transparent)]
     Odometry(#[from] lidarcal_odometry::SequenceError),
+    /// An output would replace an input or another run's files, or leave its folder (the
+    /// message says which and what to do).
+    #[error("{0}")]
+    Output(String),
     /// The inputs, though readable, cannot give a result (the message says why and what to
     /// do).
     #[error("{0}")]

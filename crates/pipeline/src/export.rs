@@ -5,11 +5,12 @@
 //! writes `snapshot.json` and the same robot files.
 
 use crate::config::Config;
-use crate::error::{write_error, PipelineError};
+use crate::error::PipelineError;
+use crate::output::OutputFolder;
 use crate::rig::RigCalibration;
 use lidarcal_core::CalibrationResult;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// `results.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -88,7 +89,7 @@ pub fn pairwise_loops(rig: &RigCalibration) -> Vec<LoopJson> {
 /// The files a robot loads: `extrinsics.yaml`, a URDF `<joint>` per lidar and the ROS 2
 /// `static_transform_publisher` command lines, for `results` (each a lidar in `reference`).
 fn write_robot_files(
-    dir: &Path,
+    dir: &mut OutputFolder,
     reference: &str,
     results: &[CalibrationResult],
     files: &mut Vec<PathBuf>,
@@ -99,18 +100,18 @@ fn write_robot_files(
     };
     let yaml_text = serde_norway::to_string(&yaml)
         .map_err(|e| PipelineError::Input(format!("cannot write extrinsics.yaml: {e}")))?;
-    files.push(write(&dir.join("extrinsics.yaml"), &format!("# lidarcal extrinsics: each child_frame in parent_frame (see README, 'Outputs')\n{yaml_text}"))?);
+    files.push(dir.write("extrinsics.yaml", format!("# lidarcal extrinsics: each child_frame in parent_frame (see README, 'Outputs')\n{yaml_text}").as_bytes())?);
     let mut commands = String::from("#!/bin/sh\n# ROS 2: publish each lidar's extrinsic as a static transform (one process per line)\n");
     for r in results {
-        files.push(write(
-            &dir.join(format!("{}.urdf.xml", r.child_frame)),
-            &urdf_joint(r),
+        files.push(dir.write(
+            &format!("{}.urdf.xml", r.child_frame),
+            urdf_joint(r).as_bytes(),
         )?);
         commands.push_str(&static_transform_command(r));
         commands.push_str(" &\n");
     }
     commands.push_str("wait\n");
-    files.push(write(&dir.join("static_transforms.sh"), &commands)?);
+    files.push(dir.write("static_transforms.sh", commands.as_bytes())?);
     Ok(())
 }
 
@@ -150,11 +151,10 @@ pub struct SceneJson {
 /// Write what `lidarcal snapshot` found into `dir`: `snapshot.json`, the robot's files (as
 /// [`write_rig`] writes them) and the effective config.
 pub fn write_snapshots(
-    dir: &Path,
+    dir: &mut OutputFolder,
     cal: &crate::snapshot::SnapshotCalibration,
     config: &Config,
 ) -> Result<Vec<PathBuf>, PipelineError> {
-    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
     let mut files = Vec::new();
     let scenes = cal
         .lidars
@@ -181,15 +181,16 @@ pub fn write_snapshots(
         results: cal.results.clone(),
         scenes,
     };
-    files.push(write(&dir.join("snapshot.json"), &json(&out))?);
+    files.push(dir.write("snapshot.json", json(&out).as_bytes())?);
     write_robot_files(dir, &cal.names[0], &cal.results, &mut files)?;
     let toml = toml::to_string(config)
         .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
-    files.push(write(
-        &dir.join("config.toml"),
-        &format!(
+    files.push(dir.write(
+        "config.toml",
+        format!(
             "# the effective config of this run (lidarcal snapshot --config takes it back)\n{toml}"
-        ),
+        )
+        .as_bytes(),
     )?);
     Ok(files)
 }
@@ -310,11 +311,6 @@ pub fn static_transform_command(r: &CalibrationResult) -> String {
     )
 }
 
-fn write(path: &Path, text: &str) -> Result<PathBuf, PipelineError> {
-    std::fs::write(path, text).map_err(|e| write_error(path, e))?;
-    Ok(path.to_path_buf())
-}
-
 fn json<T: Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(v).expect("plain data serialises") + "\n"
 }
@@ -356,33 +352,32 @@ pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
     }
 }
 
-/// Write every output of `calibrate` into `dir` (created if missing); returns the files
+/// Write every output of `calibrate` into the claimed folder `dir`; returns the files
 /// written.
 pub fn write_rig(
-    dir: &Path,
+    dir: &mut OutputFolder,
     rig: &RigCalibration,
     config: &Config,
 ) -> Result<Vec<PathBuf>, PipelineError> {
-    std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
     let mut files = Vec::new();
     let results = rig_results(rig, config);
-    files.push(write(&dir.join("results.json"), &json(&results))?);
+    files.push(dir.write("results.json", json(&results).as_bytes())?);
     if rig.results.len() == 1 {
-        files.push(write(&dir.join("result.json"), &json(&rig.results[0]))?);
+        files.push(dir.write("result.json", json(&rig.results[0]).as_bytes())?);
     }
     for (name, track) in rig.names.iter().zip(&rig.tracks) {
-        let tum = dir.join(format!("{name}.tum"));
+        let tum = dir.file(&format!("{name}.tum"))?;
         lidarcal_io::write_tum(&tum, &track.trajectory)?;
         files.push(tum);
         if let Some((_, rows)) = &track.covariances {
-            let cov = dir.join(format!("{name}.cov"));
+            let cov = dir.file(&format!("{name}.cov"))?;
             lidarcal_io::covariance::write_covariances(&cov, rows)?;
             files.push(cov);
         }
     }
     let toml = toml::to_string(config)
         .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
-    files.push(write(&dir.join("config.toml"), &format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}"))?);
+    files.push(dir.write("config.toml", format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}").as_bytes())?);
     write_robot_files(dir, &rig.names[0], &rig.results, &mut files)?;
     let mut log = String::from("# lidarcal calibrate: stage timings [s] and warnings\n");
     for (stage, seconds) in &rig.timings {
@@ -391,7 +386,7 @@ pub fn write_rig(
     for w in rig.diagnostics.iter() {
         log.push_str(&format!("warning: {}\n", w.message));
     }
-    files.push(write(&dir.join("log.txt"), &log)?);
+    files.push(dir.write("log.txt", log.as_bytes())?);
     Ok(files)
 }
 

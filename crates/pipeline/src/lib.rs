@@ -11,6 +11,7 @@
 //! * [`snapshot`]: a parked rig's extrinsics from one scan per lidar per scene.
 //! * [`simulate`]: the simulator's config schema, a simulated run written to disk, `truth.json`.
 //! * [`demo`]: all of it on a simulated rig, measured against the truth.
+//! * [`output`]: output folders that are lidarcal's or empty, and outputs that are never inputs.
 
 pub mod calibrate;
 pub mod config;
@@ -21,6 +22,7 @@ pub mod export;
 pub mod joint;
 mod map_refine;
 pub mod odometry;
+pub mod output;
 pub mod progress;
 pub mod recording;
 pub mod result;

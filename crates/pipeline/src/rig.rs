@@ -40,6 +40,19 @@ pub enum LidarSource {
 }
 
 impl LidarSource {
+    /// The files and folders it reads (no output may be one of them).
+    pub fn paths(&self) -> Vec<PathBuf> {
+        match self {
+            LidarSource::Scans(dir) => vec![dir.clone()],
+            LidarSource::Trajectory(t) => [Some(&t.trajectory), t.times.as_ref(), t.covariance.as_ref()]
+                .into_iter()
+                .flatten()
+                .cloned()
+                .collect(),
+            LidarSource::Recording { path, .. } => vec![path.clone()],
+        }
+    }
+
     /// True when the odometry runs over it.
     pub fn is_scans(&self) -> bool {
         match self {
@@ -114,13 +127,7 @@ fn ordered<'a>(
         )));
     }
     for (k, l) in inputs.iter().enumerate() {
-        if l.name.is_empty()
-            || l.name
-                .chars()
-                .any(|c| c.is_whitespace() || c == '"' || c == '<' || c == '>')
-        {
-            return Err(PipelineError::Input(format!("lidar name '{}' is not a frame name: use letters, digits, '_', '-', '/' (no spaces or quotes)", l.name)));
-        }
+        lidarcal_core::check_name(&l.name)?;
         if inputs[..k].iter().any(|o| o.name == l.name) {
             return Err(PipelineError::Input(format!(
                 "two lidars are named '{}': each --lidar needs its own name",

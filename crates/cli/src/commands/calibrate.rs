@@ -12,6 +12,7 @@ use clap::Args;
 use lidarcal_pipeline::calibrate::TrackFiles;
 use lidarcal_pipeline::export::write_rig;
 use lidarcal_pipeline::rig::{calibrate_rig_with, LidarInput, LidarSource, RigCalibration};
+use lidarcal_pipeline::output::OutputFolder;
 use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
 
@@ -44,9 +45,13 @@ pub struct CalibrateArgs {
     /// (time.max_offset_s); default: every offset at which the recordings overlap.
     #[arg(long)]
     pub max_offset: Option<f64>,
-    /// Output folder (created if missing).
+    /// Output folder: new, empty, or an earlier run's (refused unless --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Into a folder holding an earlier run's outputs: remove those (only the files its
+    /// manifest lists) first.
+    #[arg(long)]
+    pub force: bool,
     /// Print the default config tree and exit.
     #[arg(long)]
     pub print_config: bool,
@@ -151,6 +156,15 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     }
     config.validate()?;
     let inputs = inputs(args)?;
+    for l in &inputs {
+        lidarcal_core::check_name(&l.name)?;
+    }
+    if let Some(r) = &args.reference {
+        lidarcal_core::check_name(r)?;
+    }
+    let mut read: Vec<PathBuf> = inputs.iter().flat_map(|l| l.source.paths()).collect();
+    read.extend(args.config.iter().cloned());
+    let mut folder = OutputFolder::claim(out, "calibrate", args.force, &read)?;
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
     let rig = calibrate_rig_with(
@@ -161,7 +175,8 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         progress,
     )?;
     super::print_warnings(&rig.diagnostics);
-    let files = write_rig(out, &rig, &config)?;
+    let files = write_rig(&mut folder, &rig, &config)?;
+    folder.finish()?;
     print_rig(&rig);
     println!("\nwrote {} files to {}", files.len(), out.display());
     Ok(())

@@ -19,6 +19,10 @@ pub struct DemoArgs {
     /// dir).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Into a folder (--out) holding an earlier run's outputs: remove those (only the files
+    /// its manifest lists) first. The default folder is always reused this way.
+    #[arg(long)]
+    pub force: bool,
     /// Random seed of the world and the noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -38,10 +42,10 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             args.pair_interval
         );
     }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| std::env::temp_dir().join("lidarcal-demo"));
+    let (out, force) = match &args.out {
+        Some(out) => (out.clone(), args.force),
+        None => (std::env::temp_dir().join("lidarcal-demo"), true),
+    };
     let config = SimConfig {
         seed: args.seed,
         ..Default::default()
@@ -68,7 +72,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     );
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let f = run_demo(&config, &demo_config(args.pair_interval), &out, progress)?;
+    let f = run_demo(&config, &demo_config(args.pair_interval), &out, force, progress)?;
     super::print_warnings(&f.rig.diagnostics);
     println!(
         "\n== simulation: {:.1} s of scans in {:.1} s; calibration in {:.1} s",

@@ -52,6 +52,9 @@ pub struct HandeyeArgs {
     /// Write result.json here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    pub force: bool,
     /// Trajectory format of both files (tum, kitti, euroc, csv); default: by extension and content.
     #[arg(long)]
     pub format: Option<String>,
@@ -238,8 +241,23 @@ fn name_the_flag(e: PipelineError) -> anyhow::Error {
 
 /// Run the command.
 pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
+    lidarcal_core::check_name(&args.parent_frame)?;
+    lidarcal_core::check_name(&args.child_frame)?;
     if let Some(out) = &args.out {
-        super::check_output("--out", out)?;
+        let read: Vec<PathBuf> = [
+            Some(&args.a),
+            Some(&args.b),
+            args.cov_a.as_ref(),
+            args.cov_b.as_ref(),
+            args.times_a.as_ref(),
+            args.times_b.as_ref(),
+            args.config.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .cloned()
+        .collect();
+        lidarcal_pipeline::output::check_output_file("--out", out, args.force, &read)?;
     }
     let config = config_of(args, matches)?;
     let format = parse_format(&args.format)?;

@@ -5,6 +5,7 @@ use anyhow::Result;
 use clap::Args;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_pipeline::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
+use lidarcal_pipeline::output::{check_output_file, resolved};
 use lidarcal_pipeline::recording::StampSource;
 use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
@@ -30,6 +31,9 @@ pub struct OdometryArgs {
     /// [odometry] section; unknown keys are errors.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Replace --out and --cov-out if they exist.
+    #[arg(long)]
+    pub force: bool,
     /// Scan rate when the folder has no times [Hz].
     #[arg(long)]
     pub rate: Option<f64>,
@@ -40,9 +44,18 @@ pub struct OdometryArgs {
 
 /// Run the command.
 pub fn run(args: &OdometryArgs) -> Result<()> {
-    super::check_output("--out", &args.out)?;
+    let spec = args.scans.to_string_lossy();
+    let recording = lidarcal_pipeline::recording::split_source(&spec);
+    let mut read = vec![recording
+        .as_ref()
+        .map_or_else(|| args.scans.clone(), |(bag, _)| bag.clone())];
+    read.extend(args.config.iter().cloned());
+    check_output_file("--out", &args.out, args.force, &read)?;
     if let Some(c) = &args.cov_out {
-        super::check_output("--cov-out", c)?;
+        check_output_file("--cov-out", c, args.force, &read)?;
+        if resolved(c) == resolved(&args.out) {
+            anyhow::bail!("--cov-out {}: the same file as --out", c.display());
+        }
     }
     let params = match &args.config {
         Some(p) => Config::read_odometry(p)?,
@@ -50,8 +63,7 @@ pub fn run(args: &OdometryArgs) -> Result<()> {
     };
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let spec = args.scans.to_string_lossy();
-    if let Some((bag, topic)) = lidarcal_pipeline::recording::split_source(&spec) {
+    if let Some((bag, topic)) = recording {
         let out = odometry_of_recording(&bag, &topic, args.stamp.into(), &params, progress)?;
         return finish(args, out);
     }

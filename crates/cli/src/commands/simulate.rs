@@ -9,9 +9,13 @@ use std::path::PathBuf;
 /// Arguments of `lidarcal simulate`.
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
-    /// Output folder.
+    /// Output folder: new, empty, or an earlier run's (refused unless --force).
     #[arg(long)]
     pub out: PathBuf,
+    /// Into a folder holding an earlier run's outputs: remove those (only the files its
+    /// manifest lists) first; replace a --bag or --mcap file that exists.
+    #[arg(long)]
+    pub force: bool,
     /// Simulation config (TOML); defaults: the demo's rig (two VLP-16 and an OS1-64, clocks +37 ms and -120 ms) on a legged robot, 60 s in a tunnel fitted to the run.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -54,16 +58,11 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     if let Some(w) = &args.world {
         config.world = w.clone();
     }
-    for (flag, p) in [("--bag", &args.bag), ("--mcap", &args.mcap)] {
-        if let Some(p) = p {
-            super::check_output(flag, p)?;
-        }
-    }
     let recordings = Recordings {
         ros1: args.bag.clone(),
         mcap: args.mcap.clone(),
     };
-    run_with(&config, &args.out, &recordings)?;
+    run_with(&config, &args.out, &recordings, args.force)?;
     eprintln!(
         "simulated {} s of {} lidars into {}",
         config.duration_s,

@@ -13,6 +13,7 @@ use lidarcal_pipeline::export::write_snapshots;
 use lidarcal_pipeline::snapshot::{
     calibrate_snapshots, pose_from_xyz_rpy_deg, SnapshotCalibration, SnapshotScan, SnapshotScene,
 };
+use lidarcal_pipeline::output::OutputFolder;
 use lidarcal_pipeline::Config;
 use std::path::{Path, PathBuf};
 
@@ -45,9 +46,13 @@ pub struct SnapshotArgs {
     /// Config tree (TOML; the `[odometry]` range filter and the `[refine]` matching are used).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Output folder (created if missing).
+    /// Output folder: new, empty, or an earlier run's (refused unless --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Into a folder holding an earlier run's outputs: remove those (only the files its
+    /// manifest lists) first.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The scan files in `dir`, by lidar name (the file stem), sorted by name.
@@ -258,9 +263,24 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
         .iter()
         .map(|g| guess(g))
         .collect::<Result<Vec<_>>>()?;
+    for name in &names {
+        lidarcal_core::check_name(name)?;
+    }
+    let mut read: Vec<PathBuf> = args.scenes.clone();
+    for scene in &scenes {
+        for scan in &scene.scans {
+            read.push(match scan {
+                SnapshotScan::File(p) => p.clone(),
+                SnapshotScan::Topic { path, .. } => path.clone(),
+            });
+        }
+    }
+    read.extend(args.config.iter().cloned());
+    let mut folder = OutputFolder::claim(out, "snapshot", args.force, &read)?;
     let cal = calibrate_snapshots(&names, &scenes, &guesses, &config)?;
     super::print_warnings(&cal.diagnostics);
-    let files = write_snapshots(out, &cal, &config)?;
+    let files = write_snapshots(&mut folder, &cal, &config)?;
+    folder.finish()?;
     print(&cal);
     println!("\nwrote {} files to {}", files.len(), out.display());
     Ok(())

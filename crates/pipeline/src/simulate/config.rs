@@ -193,6 +193,10 @@ impl Default for SimConfig {
     }
 }
 
+/// Longest simulated run taken [s] (an hour of scans is tens of gigabytes on disk).
+const MAX_SIM_DURATION_S: f64 = 3600.0;
+/// Most lidars a simulated rig takes.
+const MAX_SIM_LIDARS: usize = 32;
 /// The robot must end this far from the tunnel's end [m].
 const TUNNEL_SPARE_M: f64 = 7.0;
 /// A tunnel fitted to the run is at least this long [m] (the demo's world).
@@ -248,15 +252,15 @@ impl SimConfig {
             }
             body.boxes.push((Vec3::from(b.min_m), Vec3::from(b.max_m)));
         }
-        if !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
+        if !(self.duration_s > 0.0 && self.duration_s <= MAX_SIM_DURATION_S) {
             return Err(PipelineError::Input(format!(
-                "duration_s must be positive, got {}",
+                "duration_s must be positive and at most {MAX_SIM_DURATION_S} s, got {}",
                 self.duration_s
             )));
         }
-        if !(self.speed_mps >= 0.0 && self.speed_mps.is_finite()) {
+        if !(self.speed_mps >= 0.0 && self.speed_mps <= 20.0) {
             return Err(PipelineError::Input(format!(
-                "speed_mps must be non-negative, got {}",
+                "speed_mps must be between 0 and 20 m/s, got {}",
                 self.speed_mps
             )));
         }
@@ -295,9 +299,22 @@ impl SimConfig {
                 "lidar: at least one lidar is needed".into(),
             ));
         }
+        if self.lidar.len() > MAX_SIM_LIDARS {
+            return Err(PipelineError::Input(format!(
+                "lidar: at most {MAX_SIM_LIDARS} lidars, got {}",
+                self.lidar.len()
+            )));
+        }
         let mut rig = Vec::new();
         for (i, l) in self.lidar.iter().enumerate() {
-            let at = format!("lidar[{i}] ({})", l.name);
+            let at = format!("lidar[{i}] ({})", l.name.escape_debug());
+            lidarcal_core::check_name(&l.name).map_err(|e| PipelineError::Input(format!("{at}.name: {e}")))?;
+            if self.lidar[..i].iter().any(|o| o.name == l.name) {
+                return Err(PipelineError::Input(format!(
+                    "{at}.name: two lidars are named '{}'; each needs its own name (its scans go to a folder of that name)",
+                    l.name
+                )));
+            }
             let Some(mut model) = LidarModel::from_name(&l.model) else {
                 return Err(PipelineError::Input(format!(
                     "{at}.model: unknown '{}', expected vlp16, hdl32, os1-64, os1-128 or livox",
@@ -312,7 +329,11 @@ impl SimConfig {
                     l.range_noise_m >= 0.0 && l.range_noise_m < 1.0,
                 ),
                 ("dropout", l.dropout, (0.0..1.0).contains(&l.dropout)),
-                ("max_range_m", l.max_range_m, l.max_range_m > 1.0),
+                (
+                    "max_range_m",
+                    l.max_range_m,
+                    l.max_range_m > 1.0 && l.max_range_m <= 1000.0,
+                ),
                 (
                     "clock_rate_ppm",
                     l.clock_rate_ppm,
@@ -342,9 +363,10 @@ impl SimConfig {
                     "{at}.rotation_xyzw: norm {n:.4}, expected a unit quaternion"
                 )));
             }
-            if l.translation_m.iter().any(|v| !v.is_finite()) {
+            if l.translation_m.iter().any(|v| !(v.abs() <= 100.0)) {
                 return Err(PipelineError::Input(format!(
-                    "{at}.translation_m: not finite"
+                    "{at}.translation_m: {:?} is out of range (each axis within 100 m of the robot's origin)",
+                    l.translation_m
                 )));
             }
             model.rate_hz = l.rate_hz;

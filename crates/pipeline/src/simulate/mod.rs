@@ -9,6 +9,7 @@ mod truth;
 pub use config::{BodyBox, LidarConfig, SimConfig};
 
 use crate::error::{write_error, PipelineError};
+use crate::output::{check_output_file, resolved, OutputFolder};
 use lidarcal_bag::write::{encode, schema, McapWriter, Ros1Writer};
 use lidarcal_bag::Encoding;
 use lidarcal_core::{CalibrationResult, Pose, Trajectory};
@@ -52,9 +53,9 @@ impl Recordings {
     }
 }
 
-/// Run the simulation and write everything under `out`.
+/// Run the simulation and write everything under `out` (a new or empty folder).
 pub fn run(config: &SimConfig, out: &Path) -> Result<Vec<SimLidar>, PipelineError> {
-    run_with(config, out, &Recordings::default())
+    run_with(config, out, &Recordings::default(), false)
 }
 
 /// Nanoseconds of a stamp as the scan folder writes it (`{:.9}`), so that the bag's stamp
@@ -75,24 +76,60 @@ fn stamp_ns(text: &str) -> i64 {
 /// Run the simulation and write everything under `out`, and the recordings asked for. With
 /// recordings every clock starts late enough that no stamp is negative (ROS1 time is
 /// unsigned): the clock offsets between lidars are unchanged, `truth.json` says each
-/// lidar's clock against the robot's.
+/// lidar's clock against the robot's. `out` is claimed as an [`OutputFolder`] (`force`
+/// removes an earlier run's outputs first); a recording that exists is replaced only with
+/// `force`.
 pub fn run_with(
     config: &SimConfig,
     out: &Path,
     recordings: &Recordings,
+    force: bool,
 ) -> Result<Vec<SimLidar>, PipelineError> {
-    let (profile, rig, body) = config.validate()?;
-    // Scans left by an earlier run would mix with these (and outnumber the new stamps).
-    for l in &config.lidar {
-        let dir = out.join(&l.name);
-        let stale = std::fs::read_dir(&dir).is_ok_and(|mut entries| {
-            entries.any(|e| e.is_ok_and(|e| e.path().extension().is_some_and(|x| x == "pcd")))
-        });
-        if stale {
-            return Err(PipelineError::Input(format!("{} already holds scans from an earlier run; give an empty output folder or remove it",
-                dir.display())));
+    config.validate()?;
+    // A recording inside the output folder is one of its outputs; one elsewhere is a file
+    // of the user's, replaced only with `force`.
+    let out_resolved = resolved(out);
+    let inside = |p: &Path| {
+        resolved(p)
+            .strip_prefix(&out_resolved)
+            .ok()
+            .map(|r| r.to_string_lossy().into_owned())
+    };
+    for (flag, p) in [("--bag", &recordings.ros1), ("--mcap", &recordings.mcap)] {
+        if let Some(p) = p {
+            if inside(p).is_none() {
+                check_output_file(flag, p, force, &[])?;
+            }
         }
     }
+    let mut folder = OutputFolder::claim(out, "simulate", force, &[])?;
+    let mut mine = |p: &Option<PathBuf>| -> Result<Option<PathBuf>, PipelineError> {
+        match p {
+            Some(p) => match inside(p) {
+                Some(rel) => folder.file(&rel).map(Some),
+                None => Ok(Some(p.clone())),
+            },
+            None => Ok(None),
+        }
+    };
+    let recordings = Recordings {
+        ros1: mine(&recordings.ros1)?,
+        mcap: mine(&recordings.mcap)?,
+    };
+    let lidars = simulate_into(config, &mut folder, "", &recordings)?;
+    folder.finish()?;
+    Ok(lidars)
+}
+
+/// [`run_with`] into `folder`, every output's name prefixed by `prefix` (`""`, or a
+/// subfolder such as `"sim/"`).
+pub fn simulate_into(
+    config: &SimConfig,
+    folder: &mut OutputFolder,
+    prefix: &str,
+    recordings: &Recordings,
+) -> Result<Vec<SimLidar>, PipelineError> {
+    let (profile, rig, body) = config.validate()?;
     let (world, tunnel, hall);
     let ground: &dyn Ground = if config.world == "hall" {
         let length = config.speed_mps * config.duration_s + 20.0;
@@ -124,11 +161,10 @@ pub fn run_with(
         profile,
         base_height_m: 0.6,
     };
-    std::fs::create_dir_all(out).map_err(|e| write_error(out, e))?;
-    let dirs: Vec<PathBuf> = rig.iter().map(|l| out.join(&l.name)).collect();
-    for dir in &dirs {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
+    let dirs: Vec<PathBuf> = rig
+        .iter()
+        .map(|l| folder.folder(&format!("{prefix}{}", l.name)))
+        .collect::<Result<_, _>>()?;
     // Each scan goes to disk as soon as it is cast: memory does not grow with the duration.
     let mut stamps = vec![String::new(); rig.len()];
     let mut counts = vec![0usize; rig.len()];
@@ -150,9 +186,11 @@ pub fn run_with(
         config.duration_s,
         config.seed,
         &mut |l, t, cloud| {
+            // The lidar's folder is new (claimed above): its scans are written without the
+            // manifest's checks, one file each.
             let path = dirs[l].join(format!("{:06}.pcd", counts[l]));
             counts[l] += 1;
-            std::fs::write(&path, write_pcd(&cloud)).map_err(|e| write_error(&path, e))?;
+            write_new(&path, &write_pcd(&cloud))?;
             let clock = &config.lidar[l];
             let drift = clock.clock_rate_ppm * 1e-6 * t;
             let jump = if t >= clock.clock_jump_at_s {
@@ -177,20 +215,19 @@ pub fn run_with(
     for (l, (truth, lidar)) in truths.into_iter().zip(&rig).enumerate() {
         let cfg = &config.lidar[l];
         let dir = dirs[l].clone();
-        let stamps_path = dir.join("timestamps.txt");
-        std::fs::write(&stamps_path, &stamps[l]).map_err(|e| write_error(&stamps_path, e))?;
+        write_new(&dir.join("timestamps.txt"), stamps[l].as_bytes())?;
         let run = lidarcal_sim::rig::LidarRun {
             lidar: lidar.clone(),
             scans: Vec::new(),
             truth,
         };
         let traj = format!("truth_{}.tum", run.lidar.name);
-        lidarcal_io::write_tum(&out.join(&traj), &run.truth)?;
+        lidarcal_io::write_tum(&folder.file(&format!("{prefix}{traj}"))?, &run.truth)?;
         // The same truth ten times a scan period, for poses at other instants than the scan
         // starts (an odometry's sweep middles): interpolating the per-scan truth there errs by
         // a fifth of a legged gait's 2 Hz bounce.
         let dense = dense_truth(&motion, lidar, config.duration_s);
-        let dense_path = out.join(format!("truth_{}_dense.tum", run.lidar.name));
+        let dense_path = folder.file(&format!("{prefix}truth_{}_dense.tum", run.lidar.name))?;
         lidarcal_io::write_tum(&dense_path, &dense)?;
         let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
         let mut extrinsic =
@@ -226,11 +263,21 @@ pub fn run_with(
         lidars,
         config: config.clone(),
     };
-    let path = out.join("truth.json");
     let text = serde_json::to_string_pretty(&truth)
         .map_err(|e| PipelineError::Input(format!("truth.json: {e}")))?;
-    std::fs::write(&path, text + "\n").map_err(|e| write_error(&path, e))?;
+    folder.write(&format!("{prefix}truth.json"), (text + "\n").as_bytes())?;
     Ok(written)
+}
+
+/// Write a new file (never over an existing one).
+fn write_new(path: &Path, bytes: &[u8]) -> Result<(), PipelineError> {
+    use std::io::Write;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+        .and_then(|mut f| f.write_all(bytes))
+        .map_err(|e| write_error(path, e))
 }
 
 /// The bag writers of a run.

@@ -122,6 +122,14 @@ pub fn calibrate_snapshots(
             names.len()
         )));
     }
+    for (k, name) in names.iter().enumerate() {
+        lidarcal_core::check_name(name)?;
+        if names[..k].contains(name) {
+            return Err(PipelineError::Input(format!(
+                "two lidars are named '{name}': each lidar needs its own name"
+            )));
+        }
+    }
     if scenes.is_empty() {
         return Err(PipelineError::Input(
             "no scenes: give one scan per lidar (--lidar NAME=FILE) or folders of them (--scene DIR)".into(),
