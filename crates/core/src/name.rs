@@ -41,7 +41,9 @@ pub fn check_name(name: &str) -> Result<&str, NameError> {
         return Err(refuse(format!("it holds {:?}", c)));
     }
     if name.starts_with('-') {
-        return Err(refuse("it starts with '-' (it would read as a flag)".into()));
+        return Err(refuse(
+            "it starts with '-' (it would read as a flag)".into(),
+        ));
     }
     Ok(name)
 }
@@ -60,8 +62,20 @@ mod tests {
     #[test]
     fn paths_and_odd_characters_are_not() {
         for n in [
-            "", "..", ".", "../../victim", "/abs/x", "a/b", "a b", "a\"b", "a.b", "a\\b", "a\0b",
-            "-rf", "é", "a\nb",
+            "",
+            "..",
+            ".",
+            "../../victim",
+            "/abs/x",
+            "a/b",
+            "a b",
+            "a\"b",
+            "a.b",
+            "a\\b",
+            "a\0b",
+            "-rf",
+            "é",
+            "a\nb",
         ] {
             let e = check_name(n).unwrap_err();
             assert!(e.to_string().contains(NAME_RULE), "{e}");

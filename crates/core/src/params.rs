@@ -55,6 +55,69 @@ pub fn non_negative(section: &str, field: &str, v: f64) -> Result<(), ParamError
     }
 }
 
+/// A number's range, `min ..= max`, both ends inclusive: what keeps a config from hanging a
+/// run (a billion hypotheses) or from asking for nonsense (a negative voxel). Each stage
+/// lists its bounds in one table that its `validate` checks and `--print-config` states.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    /// The field's path inside its section (`consensus.hypotheses`).
+    pub field: &'static str,
+    /// Smallest value taken.
+    pub min: f64,
+    /// Largest value taken.
+    pub max: f64,
+}
+
+/// A [`Bound`] (for the stages' tables).
+pub const fn bound(field: &'static str, min: f64, max: f64) -> Bound {
+    Bound { field, min, max }
+}
+
+impl std::fmt::Display for Bound {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ..= {}", self.min, self.max)
+    }
+}
+
+/// A bounded number of a parameter struct `T`: its [`Bound`] and how to read it (`None`: the
+/// field is off or unset, as `0` means "off" for some).
+pub struct Field<T> {
+    /// The range.
+    pub bound: Bound,
+    /// The value, as a number.
+    pub get: fn(&T) -> Option<f64>,
+}
+
+/// A [`Field`] (for the stages' tables).
+pub const fn field<T>(
+    name: &'static str,
+    min: f64,
+    max: f64,
+    get: fn(&T) -> Option<f64>,
+) -> Field<T> {
+    Field {
+        bound: bound(name, min, max),
+        get,
+    }
+}
+
+/// Check every field of `fields` on `params` (NaN is outside every bound).
+pub fn check_fields<T>(section: &str, fields: &[Field<T>], params: &T) -> Result<(), ParamError> {
+    for f in fields {
+        if let Some(v) = (f.get)(params) {
+            let b = f.bound;
+            if !(v >= b.min && v <= b.max) {
+                return Err(ParamError::new(
+                    section,
+                    b.field,
+                    format!("must be within {b}, got {v}"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

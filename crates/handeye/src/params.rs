@@ -2,7 +2,7 @@
 //! defaults, written once, and their checks. Every sub-stage's parameters live here, so that
 //! the stages import their parameters and the parameters import no stage.
 
-use lidarcal_core::params::{positive, ParamError};
+use lidarcal_core::params::{check_fields, field, positive, Field, ParamError};
 pub use lidarcal_core::Kernel;
 use serde::{Deserialize, Serialize};
 
@@ -219,9 +219,75 @@ impl HandEyeParams {
     /// The section's name in the config tree.
     pub const SECTION: &'static str = "handeye";
 
+    /// Every number's range: the consensus costs hypotheses x score_subset pair scores per
+    /// round, the refinement iterations x rounds solves; no value makes either crawl.
+    pub const BOUNDS: &'static [Field<Self>] = &[
+        field("min_rotation_deg", 0.0, 90.0, |p| Some(p.min_rotation_deg)),
+        field("min_translation_m", 0.0, 10.0, |p| {
+            Some(p.min_translation_m)
+        }),
+        field("min_informative_pairs", 2.0, 1e5, |p| {
+            Some(p.min_informative_pairs as f64)
+        }),
+        field("max_translation_std_m", 1e-6, 100.0, |p| {
+            Some(p.max_translation_std_m)
+        }),
+        field("max_rotation_std_deg", 1e-6, 180.0, |p| {
+            Some(p.max_rotation_std_deg)
+        }),
+        field("outlier_chi2", 1.0, 1e6, |p| Some(p.outlier_chi2)),
+        field("kernel", 1e-3, 1e3, |p| match p.kernel {
+            Kernel::None => None,
+            Kernel::Huber(k) | Kernel::GemanMcClure(k) => Some(k),
+        }),
+        field("reweighting_rounds", 0.0, 20.0, |p| {
+            Some(p.reweighting_rounds as f64)
+        }),
+        field("consensus.hypotheses", 1.0, 4096.0, |p| {
+            Some(p.consensus.hypotheses as f64)
+        }),
+        field("consensus.score_subset", 1.0, 5000.0, |p| {
+            Some(p.consensus.score_subset as f64)
+        }),
+        field("consensus.screw_angle_tol_deg", 1e-6, 180.0, |p| {
+            Some(p.consensus.screw_angle_tol_deg)
+        }),
+        field("consensus.screw_pitch_tol_m", 1e-6, 10.0, |p| {
+            Some(p.consensus.screw_pitch_tol_m)
+        }),
+        field("consensus.score_length_m", 1e-3, 100.0, |p| {
+            Some(p.consensus.score_length_m)
+        }),
+        field("consensus.translation_ridge", 0.0, 1.0, |p| {
+            Some(p.consensus.translation_ridge)
+        }),
+        field("observability.length_scale_m", 1e-3, 100.0, |p| {
+            Some(p.observability.length_scale_m)
+        }),
+        field("observability.max_std", 1e-9, 1e3, |p| {
+            Some(p.observability.max_std)
+        }),
+        field("observability.max_rotation_std_deg", 1e-6, 180.0, |p| {
+            Some(p.observability.max_rotation_std_deg)
+        }),
+        field("observability.relative_floor", 0.0, 1.0, |p| {
+            Some(p.observability.relative_floor)
+        }),
+        field("observability.parallel_axes_deg", 1e-6, 90.0, |p| {
+            Some(p.observability.parallel_axes_deg)
+        }),
+        field("lm.max_iterations", 1.0, 1000.0, |p| {
+            Some(p.lm.max_iterations as f64)
+        }),
+        field("lm.step_tolerance", 0.0, 1.0, |p| Some(p.lm.step_tolerance)),
+        field("lm.initial_lambda", 0.0, 1e6, |p| Some(p.lm.initial_lambda)),
+        field("lm.truncation", 0.0, 1.0, |p| Some(p.lm.truncation)),
+    ];
+
     /// Check every value; the error names the parameter (`handeye.min_rotation_deg`).
     pub fn validate(&self) -> Result<(), ParamError> {
         let s = Self::SECTION;
+        check_fields(s, Self::BOUNDS, self)?;
         positive(s, "max_translation_std_m", self.max_translation_std_m)?;
         positive(s, "max_rotation_std_deg", self.max_rotation_std_deg)?;
         positive(s, "outlier_chi2", self.outlier_chi2)?;

@@ -1,6 +1,6 @@
 //! The odometry's parameters, their defaults (written here once) and their checks.
 
-use lidarcal_core::params::{positive, ParamError};
+use lidarcal_core::params::{check_fields, field, positive, Field, ParamError};
 use serde::{Deserialize, Serialize};
 
 /// The odometry's section of the config tree.
@@ -143,9 +143,61 @@ impl Default for OdometryParams {
 /// Why odometry parameters were refused.
 pub type ParamsError = ParamError;
 
+/// `Some(v)` when `v` is not 0 (0 turns the feature off, and is outside no bound).
+fn unless_off(v: f64) -> Option<f64> {
+    (v != 0.0).then_some(v)
+}
+
+/// Every number's range: wide enough for any lidar and scene (the scene fit's finest voxels
+/// are a quarter of the defaults), narrow enough that no value makes a run crawl (a voxel of
+/// a centimetre keeps every point; a thousand iterations per scan).
+pub const BOUNDS: &[Field<OdometryParams>] = &[
+    field("max_range_m", 1.0, 1000.0, |p| Some(p.max_range_m)),
+    field("min_range_m", 0.0, 100.0, |p| Some(p.min_range_m)),
+    field("map_voxel_m", 0.05, 20.0, |p| Some(p.map_voxel_m)),
+    field("scan_voxel_m", 0.05, 20.0, |p| Some(p.scan_voxel_m)),
+    field("k_neighbors", 0.0, 64.0, |p| Some(p.k_neighbors as f64)),
+    field("covariance_cell_m", 0.05, 20.0, |p| {
+        unless_off(p.covariance_cell_m)
+    }),
+    field("max_points_per_voxel", 1.0, 100.0, |p| {
+        Some(f64::from(p.max_points_per_voxel))
+    }),
+    field("closer_view_fraction", 0.0, 0.99, |p| {
+        Some(p.closer_view_fraction)
+    }),
+    field("initial_threshold_m", 0.01, 50.0, |p| {
+        Some(p.initial_threshold_m)
+    }),
+    field("min_motion_m", 0.0, 10.0, |p| Some(p.min_motion_m)),
+    field("deskew_passes", 1.0, 2.0, |p| Some(p.deskew_passes as f64)),
+    field("max_iterations", 1.0, 100.0, |p| {
+        Some(p.max_iterations as f64)
+    }),
+    field("covariance_inflation", 0.01, 1000.0, |p| {
+        Some(p.covariance_inflation)
+    }),
+    field("covariance_floor_deg", 0.0, 10.0, |p| {
+        Some(p.covariance_floor_deg)
+    }),
+    field("doubtful_match_deg", 0.0, 180.0, |p| {
+        Some(p.doubtful_match_deg)
+    }),
+    field("prediction_sigma_m", 0.0, 10.0, |p| {
+        Some(p.prediction_sigma_m)
+    }),
+    field("prediction_sigma_deg", 0.0, 180.0, |p| {
+        Some(p.prediction_sigma_deg)
+    }),
+    field("coarse_voxel_m", 0.1, 50.0, |p| {
+        unless_off(p.coarse_voxel_m)
+    }),
+];
+
 impl OdometryParams {
     /// Check every value; the error names the parameter (`odometry.map_voxel_m`).
     pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(SECTION, BOUNDS, self)?;
         for (name, v) in [
             ("max_range_m", self.max_range_m),
             ("map_voxel_m", self.map_voxel_m),

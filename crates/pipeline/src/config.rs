@@ -21,6 +21,7 @@
 //! ```
 
 use crate::error::PipelineError;
+use lidarcal_core::params::{Bound, Field};
 use lidarcal_handeye::HandEyeParams;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_refine::RefineParams;
@@ -75,6 +76,81 @@ impl Config {
         self.pairs.validate()?;
         self.handeye.validate()?;
         Ok(())
+    }
+
+    /// Every bounded number of the tree: its path (`handeye.consensus.hypotheses`) and
+    /// range, as each stage's `validate` checks it.
+    pub fn bounds() -> Vec<(String, Bound)> {
+        fn of<T>(section: &str, fields: &[Field<T>]) -> Vec<(String, Bound)> {
+            fields
+                .iter()
+                .map(|f| (format!("{section}.{}", f.bound.field), f.bound))
+                .collect()
+        }
+        [
+            of(
+                lidarcal_odometry::params::SECTION,
+                lidarcal_odometry::params::BOUNDS,
+            ),
+            of(AssociationParams::SECTION, AssociationParams::BOUNDS),
+            of(TimeParams::SECTION, TimeParams::BOUNDS),
+            of(PairParams::SECTION, PairParams::BOUNDS),
+            of(HandEyeParams::SECTION, HandEyeParams::BOUNDS),
+            of("refine", lidarcal_refine::params::BOUNDS),
+        ]
+        .concat()
+    }
+
+    /// The tree as TOML, each bounded key followed by its range as a comment
+    /// (`--print-config`; the comments read back as comments).
+    pub fn annotated_toml(&self) -> Result<String, PipelineError> {
+        let text = toml::to_string(self)
+            .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
+        let bounds = Self::bounds();
+        let mut section = String::new();
+        let mut out = String::from(
+            "# lidarcal's config tree with its defaults; each number's range follows it (min ..= max)\n",
+        );
+        let mut seen: Vec<String> = Vec::new();
+        // Optional keys unset by default are not in the text: state them as comments at the
+        // end of their section.
+        let unset = |section: &str, seen: &[String], out: &mut String| {
+            for (path, b) in &bounds {
+                let Some(key) = path.strip_prefix(&format!("{section}.")) else {
+                    continue;
+                };
+                let table = format!("[{path}]");
+                if !key.contains('.')
+                    && !seen.iter().any(|s| s == path)
+                    && !text.lines().any(|l| l == table)
+                {
+                    out.push_str(&format!("# {key} = (unset by default)  # {b}\n"));
+                }
+            }
+        };
+        for line in text.lines() {
+            if let Some(header) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                unset(&section, &seen, &mut out);
+                section = header.to_string();
+                out.push_str(line);
+                // A bounded value written as a table (the kernel: `[handeye.kernel]`).
+                if let Some((_, b)) = bounds.iter().find(|(p, _)| *p == section) {
+                    out.push_str(&format!("  # {b}"));
+                }
+            } else if let Some((key, _)) = line.split_once(" = ") {
+                let path = format!("{section}.{}", key.trim());
+                out.push_str(line);
+                if let Some((_, b)) = bounds.iter().find(|(p, _)| *p == path) {
+                    out.push_str(&format!("  # {b}"));
+                }
+                seen.push(path);
+            } else {
+                out.push_str(line);
+            }
+            out.push('\n');
+        }
+        unset(&section, &seen, &mut out);
+        Ok(out)
     }
 
     /// Parse and check a config file's text (`path` for messages).
@@ -160,6 +236,52 @@ mod tests {
         assert_eq!(c.odometry, OdometryParams::default());
     }
 
+    /// Every bound is enforced: its key set just outside it is refused by name, at its
+    /// ends taken; and `--print-config` states it.
+    #[test]
+    fn every_bound_is_checked_and_printed() {
+        let printed = Config::default().annotated_toml().unwrap();
+        // The annotated tree reads back as the default.
+        let mut back = Config::parse(Path::new("p.toml"), &printed).unwrap();
+        back.odometry.given.clear();
+        assert_eq!(back, Config::default());
+        let bounds = Config::bounds();
+        assert!(bounds.len() > 50, "{}", bounds.len());
+        for (path, b) in &bounds {
+            let (section, key) = path.rsplit_once('.').unwrap();
+            let is_count = b.min.fract() == 0.0 && b.max.fract() == 0.0 && b.max > 1.0;
+            let text = |v: f64| {
+                let value = if is_count && v >= 0.0 && v.fract() == 0.0 {
+                    format!("{}", v as u64)
+                } else {
+                    format!("{v:?}")
+                };
+                format!("[{section}]\n{key} = {value}\n")
+            };
+            let outside = [b.max * 2.0 + 1.0, b.min - 1.0];
+            for v in outside {
+                if v < 0.0 && is_count {
+                    continue;
+                }
+                let e = match Config::parse(Path::new("x.toml"), &text(v)) {
+                    Ok(_) => panic!("{path} = {v} was taken (bound {b})"),
+                    Err(e) => e.to_string(),
+                };
+                assert!(e.contains(key.rsplit('.').next().unwrap()), "{path}: {e}");
+            }
+            assert!(
+                printed.lines().any(|l| {
+                    let leaf = key.rsplit('.').next().unwrap();
+                    (l.starts_with(&format!("{leaf} = "))
+                        || l.starts_with(&format!("# {leaf} = "))
+                        || l.starts_with(&format!("[{path}]")))
+                        && l.ends_with(&format!("# {b}"))
+                }),
+                "{path} ({b}) not stated in --print-config"
+            );
+        }
+    }
+
     #[test]
     fn unknown_keys_and_bad_values_are_errors_that_name_them() {
         let e = Config::parse(Path::new("x.toml"), "[odometry]\nvoxel = 1.0\n").unwrap_err();
@@ -189,9 +311,6 @@ mod tests {
         );
         std::fs::write(&flat, "scan_voxel_m = -1.0\n").unwrap();
         let e = Config::read_odometry(&flat).unwrap_err();
-        assert!(
-            e.to_string().contains("scan_voxel_m: must be a positive"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("scan_voxel_m: must be"), "{e}");
     }
 }

@@ -185,13 +185,15 @@ pub fn write_snapshots(
     write_robot_files(dir, &cal.names[0], &cal.results, &mut files)?;
     let toml = toml::to_string(config)
         .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
-    files.push(dir.write(
-        "config.toml",
-        format!(
+    files.push(
+        dir.write(
+            "config.toml",
+            format!(
             "# the effective config of this run (lidarcal snapshot --config takes it back)\n{toml}"
         )
-        .as_bytes(),
-    )?);
+            .as_bytes(),
+        )?,
+    );
     Ok(files)
 }
 

@@ -149,10 +149,7 @@ pub fn check_output_file(
 /// `rel` as a path inside an output folder: plain names only (no root, `..` or `.`).
 fn inside(rel: &str) -> Result<PathBuf, PipelineError> {
     let path = Path::new(rel);
-    let plain = !rel.is_empty()
-        && path
-            .components()
-            .all(|c| matches!(c, Component::Normal(_)));
+    let plain = !rel.is_empty() && path.components().all(|c| matches!(c, Component::Normal(_)));
     if !plain {
         return Err(refuse(format!(
             "output '{}' would not stay inside the output folder (a bug: names are checked first)",
@@ -411,10 +408,16 @@ mod tests {
         std::fs::write(dir.join("notes.txt"), "mine").unwrap();
         let mut g = OutputFolder::claim(&dir, "calibrate", true, &[]).unwrap();
         assert!(!dir.join("a.tum").exists() && !dir.join("sub").exists());
-        assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+            "mine"
+        );
         // ... and never replaces a file it did not write.
         assert!(g.write("notes.txt", b"theirs").is_err());
-        assert_eq!(std::fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+            "mine"
+        );
     }
 
     #[test]
@@ -425,7 +428,10 @@ mod tests {
             let e = OutputFolder::claim(tmp.path(), "calibrate", force, &[]).unwrap_err();
             assert!(e.to_string().contains("did not write"), "{e}");
         }
-        assert_eq!(std::fs::read_to_string(tmp.path().join("scan.pcd")).unwrap(), "x");
+        assert_eq!(
+            std::fs::read_to_string(tmp.path().join("scan.pcd")).unwrap(),
+            "x"
+        );
     }
 
     #[test]

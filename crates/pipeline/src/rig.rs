@@ -44,11 +44,13 @@ impl LidarSource {
     pub fn paths(&self) -> Vec<PathBuf> {
         match self {
             LidarSource::Scans(dir) => vec![dir.clone()],
-            LidarSource::Trajectory(t) => [Some(&t.trajectory), t.times.as_ref(), t.covariance.as_ref()]
-                .into_iter()
-                .flatten()
-                .cloned()
-                .collect(),
+            LidarSource::Trajectory(t) => {
+                [Some(&t.trajectory), t.times.as_ref(), t.covariance.as_ref()]
+                    .into_iter()
+                    .flatten()
+                    .cloned()
+                    .collect()
+            }
             LidarSource::Recording { path, .. } => vec![path.clone()],
         }
     }

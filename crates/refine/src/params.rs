@@ -1,6 +1,6 @@
 //! Parameters of the map-based refinement.
 
-use lidarcal_core::params::{positive, ParamError};
+use lidarcal_core::params::{check_fields, field, positive, Field, ParamError};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of [`crate::refine`].
@@ -102,9 +102,45 @@ impl Default for RefineParams {
     }
 }
 
+/// Every number's range: no value makes the refinement crawl (it costs about keyframes x
+/// the points a window of scans holds at the scan voxel).
+pub const BOUNDS: &[Field<RefineParams>] = &[
+    field("keyframe_interval_s", 0.01, 3600.0, |p| {
+        Some(p.keyframe_interval_s)
+    }),
+    field("max_keyframes", 8.0, 400.0, |p| {
+        Some(p.max_keyframes as f64)
+    }),
+    field("window_s", 0.01, 5.0, |p| Some(p.window_s)),
+    field("min_keyframes", 8.0, 400.0, |p| {
+        Some(p.min_keyframes as f64)
+    }),
+    field("max_correspondence_m", 0.001, 5.0, |p| {
+        Some(p.max_correspondence_m)
+    }),
+    field("scan_voxel_m", 0.05, 5.0, |p| Some(p.scan_voxel_m)),
+    field("map_voxel_m", 0.05, 5.0, |p| Some(p.map_voxel_m)),
+    field("covariance_cell_m", 0.05, 10.0, |p| {
+        Some(p.covariance_cell_m)
+    }),
+    field("systematic_translation_m", 0.0, 1.0, |p| {
+        Some(p.systematic_translation_m)
+    }),
+    field("systematic_rotation_deg", 0.0, 10.0, |p| {
+        Some(p.systematic_rotation_deg)
+    }),
+    field("systematic_correlation", 0.0, 1.0, |p| {
+        Some(p.systematic_correlation)
+    }),
+    field("systematic_offset_ms", 0.0, 1000.0, |p| {
+        Some(p.systematic_offset_ms)
+    }),
+];
+
 impl RefineParams {
     /// Check every value.
     pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(SECTION, BOUNDS, self)?;
         positive(SECTION, "keyframe_interval_s", self.keyframe_interval_s)?;
         positive(SECTION, "window_s", self.window_s)?;
         positive(SECTION, "max_correspondence_m", self.max_correspondence_m)?;

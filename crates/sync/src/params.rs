@@ -1,6 +1,6 @@
 //! The parameters of time association and of motion pairs, their defaults and their checks.
 
-use lidarcal_core::params::{non_negative, positive, ParamError};
+use lidarcal_core::params::{check_fields, field, non_negative, positive, Field, ParamError};
 use serde::{Deserialize, Serialize};
 
 /// How the errors of consecutive odometry steps relate (see [`crate::covariance`]).
@@ -103,8 +103,16 @@ impl AssociationParams {
     /// The section's name in the config tree.
     pub const SECTION: &'static str = "association";
 
+    /// Every number's range.
+    pub const BOUNDS: &'static [Field<Self>] = &[
+        field("max_dt_s", 1e-9, 1.0, |p| Some(p.max_dt_s)),
+        field("max_gap_s", 1e-6, 60.0, |p| Some(p.max_gap_s)),
+        field("time_offset_s", -1e6, 1e6, |p| Some(p.time_offset_s)),
+    ];
+
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(Self::SECTION, Self::BOUNDS, self)?;
         positive(Self::SECTION, "max_dt_s", self.max_dt_s)?;
         positive(Self::SECTION, "max_gap_s", self.max_gap_s)?;
         if !self.time_offset_s.is_finite() {
@@ -217,8 +225,17 @@ impl PairParams {
     /// The section's name in the config tree.
     pub const SECTION: &'static str = "pairs";
 
+    /// Every number's range (a pair spanning more than a minute holds no motion the
+    /// odometry's drift has not spoilt).
+    pub const BOUNDS: &'static [Field<Self>] =
+        &[field("interval_s", 0.0, 60.0, |p| match p.interval_s {
+            PairInterval::Auto => None,
+            PairInterval::Seconds(s) => Some(s),
+        })];
+
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(Self::SECTION, Self::BOUNDS, self)?;
         match self.interval_s {
             PairInterval::Auto => Ok(()),
             PairInterval::Seconds(s) => non_negative(Self::SECTION, "interval_s", s),
@@ -283,8 +300,24 @@ impl TimeParams {
     /// The section's name in the config tree.
     pub const SECTION: &'static str = "time";
 
+    /// Every number's range (each round of `max_iterations` is a hand-eye solve).
+    pub const BOUNDS: &'static [Field<Self>] = &[
+        field("max_offset_s", 0.0, 1e6, |p| p.max_offset_s),
+        field("min_overlap_fraction", 0.0, 1.0, |p| {
+            Some(p.min_overlap_fraction)
+        }),
+        field("min_correlation", -1.0, 1.0, |p| Some(p.min_correlation)),
+        field("max_std_s", 1e-9, 10.0, |p| Some(p.max_std_s)),
+        field("max_iterations", 1.0, 50.0, |p| {
+            Some(p.max_iterations as f64)
+        }),
+        field("tolerance_s", 1e-9, 1.0, |p| Some(p.tolerance_s)),
+        field("rate_prior_ppm", 1e-3, 1e5, |p| Some(p.rate_prior_ppm)),
+    ];
+
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(Self::SECTION, Self::BOUNDS, self)?;
         if let Some(m) = self.max_offset_s {
             non_negative(Self::SECTION, "max_offset_s", m)?;
         }

@@ -11,8 +11,8 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use lidarcal_pipeline::calibrate::TrackFiles;
 use lidarcal_pipeline::export::write_rig;
-use lidarcal_pipeline::rig::{calibrate_rig_with, LidarInput, LidarSource, RigCalibration};
 use lidarcal_pipeline::output::OutputFolder;
+use lidarcal_pipeline::rig::{calibrate_rig_with, LidarInput, LidarSource, RigCalibration};
 use lidarcal_pipeline::{Config, Progress, Silent};
 use std::path::PathBuf;
 
@@ -140,7 +140,7 @@ fn has_scans(dir: &std::path::Path) -> bool {
 /// Run the command.
 pub fn run(args: &CalibrateArgs) -> Result<()> {
     if args.print_config {
-        print!("{}", toml::to_string(&Config::default())?);
+        print!("{}", Config::default().annotated_toml()?);
         return Ok(());
     }
     let out = args

@@ -72,7 +72,13 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     );
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let f = run_demo(&config, &demo_config(args.pair_interval), &out, force, progress)?;
+    let f = run_demo(
+        &config,
+        &demo_config(args.pair_interval),
+        &out,
+        force,
+        progress,
+    )?;
     super::print_warnings(&f.rig.diagnostics);
     println!(
         "\n== simulation: {:.1} s of scans in {:.1} s; calibration in {:.1} s",

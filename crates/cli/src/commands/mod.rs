@@ -15,4 +15,3 @@ pub fn print_warnings(d: &lidarcal_pipeline::Diagnostics) {
         eprintln!("warning: {w}");
     }
 }
-

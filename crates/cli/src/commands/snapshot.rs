@@ -10,10 +10,10 @@ use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use lidarcal_core::Pose;
 use lidarcal_pipeline::export::write_snapshots;
+use lidarcal_pipeline::output::OutputFolder;
 use lidarcal_pipeline::snapshot::{
     calibrate_snapshots, pose_from_xyz_rpy_deg, SnapshotCalibration, SnapshotScan, SnapshotScene,
 };
-use lidarcal_pipeline::output::OutputFolder;
 use lidarcal_pipeline::Config;
 use std::path::{Path, PathBuf};
 

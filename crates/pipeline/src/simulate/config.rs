@@ -308,7 +308,8 @@ impl SimConfig {
         let mut rig = Vec::new();
         for (i, l) in self.lidar.iter().enumerate() {
             let at = format!("lidar[{i}] ({})", l.name.escape_debug());
-            lidarcal_core::check_name(&l.name).map_err(|e| PipelineError::Input(format!("{at}.name: {e}")))?;
+            lidarcal_core::check_name(&l.name)
+                .map_err(|e| PipelineError::Input(format!("{at}.name: {e}")))?;
             if self.lidar[..i].iter().any(|o| o.name == l.name) {
                 return Err(PipelineError::Input(format!(
                     "{at}.name: two lidars are named '{}'; each needs its own name (its scans go to a folder of that name)",
