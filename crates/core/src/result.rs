@@ -257,6 +257,26 @@ fn one() -> f64 {
 }
 
 impl CalibrationResult {
+    /// The first field holding a NaN or an infinity, if any: such a result must not be
+    /// printed or written (a NaN variance prints as `± 0.0000`).
+    pub fn non_finite_field(&self) -> Option<&'static str> {
+        let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+        let flat = |m: &[[f64; 6]; 6]| m.iter().flatten().copied().collect::<Vec<f64>>();
+        if bad(&self.translation_m) {
+            Some("translation")
+        } else if bad(&self.rotation_xyzw) || bad(&self.rotation_rpy_deg) {
+            Some("rotation")
+        } else if bad(&[self.time_offset_s, self.time_offset_std_s]) {
+            Some("clock offset")
+        } else if bad(&flat(&self.covariance)) || bad(&flat(&self.covariance_ros)) {
+            Some("covariance")
+        } else if bad(&self.covariance_with_time.iter().flatten().copied().collect::<Vec<_>>()) {
+            Some("covariance with the clock offset")
+        } else {
+            None
+        }
+    }
+
     /// A result for `parent_from_child` with empty diagnostics.
     pub fn new(parent: &str, child: &str, parent_from_child: &Pose, method: &str) -> Self {
         let q = parent_from_child.rotation;

@@ -2,6 +2,17 @@
 
 use crate::{se3, Pose, Vec6};
 
+/// Largest magnitude a stamp [s] or a coordinate [m] may have: a stamp of 1e12 s is 31,000
+/// years, a coordinate of 1e12 m beyond the solar system. A larger number is a unit or parse
+/// mistake (nanoseconds read as seconds), and would swamp every sum it entered: the readers
+/// skip or refuse it.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// `v` is finite and within [`MAX_MAGNITUDE`].
+pub fn is_plausible(v: f64) -> bool {
+    v.abs() <= MAX_MAGNITUDE
+}
+
 /// One pose of a trajectory: `world_from_sensor` at `t_s` [s].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StampedPose {

@@ -7,6 +7,7 @@
 
 use crate::lines::{data_lines, invalid, parse_error, read_text};
 use crate::IoError;
+use lidarcal_core::trajectory::{is_plausible, MAX_MAGNITUDE};
 use lidarcal_core::Mat6;
 use std::path::Path;
 
@@ -21,6 +22,9 @@ pub struct StampedCovariance {
 
 /// Largest accepted asymmetry, relative to the largest diagonal entry.
 const SYMMETRY_TOL: f64 = 1e-6;
+/// Most negative eigenvalue accepted, relative to the largest diagonal entry (entries printed
+/// with 10 significant digits leave eigenvalues of about 1e-10 of it on either side of 0).
+const PSD_TOL: f64 = 1e-8;
 
 /// Read a covariance file, sorted by time.
 pub fn read_covariances(path: &Path) -> Result<Vec<StampedCovariance>, IoError> {
@@ -55,6 +59,24 @@ pub fn parse_covariances(path: &Path, text: &str) -> Result<Vec<StampedCovarianc
                 path,
                 l.line,
                 "negative variance on the diagonal".into(),
+            ));
+        }
+        if !is_plausible(l.fields[0]) || !is_plausible(scale) {
+            return Err(parse_error(
+                path,
+                l.line,
+                format!("a stamp or variance beyond {MAX_MAGNITUDE:e}: expected seconds and squared metres or radians"),
+            ));
+        }
+        // Positive semidefinite, up to rounding of the printed entries: a matrix with a
+        // negative eigenvalue is no covariance (its "variance" along that direction is
+        // negative) and would make every weight built from it meaningless.
+        let least = ((c + c.transpose()) * 0.5).symmetric_eigenvalues().min();
+        if least < -PSD_TOL * scale {
+            return Err(parse_error(
+                path,
+                l.line,
+                format!("covariance is not positive semidefinite (an eigenvalue of {least:.3e}, the largest variance {scale:.3e}): expected a covariance matrix"),
             ));
         }
         out.push(StampedCovariance {

@@ -57,7 +57,7 @@ fn nan_lines_are_skipped_and_counted() {
     assert!(r
         .warnings(Path::new("x"))
         .iter()
-        .any(|w| w.contains("2 lines with NaN/inf skipped")));
+        .any(|w| w.contains("2 lines with NaN, infinite or absurd values")));
 }
 
 #[test]

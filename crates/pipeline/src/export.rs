@@ -94,6 +94,15 @@ fn write_robot_files(
     results: &[CalibrationResult],
     files: &mut Vec<PathBuf>,
 ) -> Result<(), PipelineError> {
+    if let Some((r, field)) = results
+        .iter()
+        .find_map(|r| r.non_finite_field().map(|f| (r, f)))
+    {
+        return Err(PipelineError::Input(format!(
+            "the estimate of {} in {} is not finite ({field}); no robot file is written",
+            r.child_frame, r.parent_frame
+        )));
+    }
     let yaml = ExtrinsicsYaml {
         reference: reference.to_string(),
         extrinsics: results.iter().map(ExtrinsicYaml::of).collect(),

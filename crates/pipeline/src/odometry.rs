@@ -51,7 +51,23 @@ pub fn odometry_of_folder(
 ) -> Result<OdometryOutput, PipelineError> {
     params.validate()?;
     let source = FolderSource::open(dir, rate_hz)?;
-    odometry_of(&source, &dir.display().to_string(), params, progress)
+    let mut out = odometry_of(&source, &dir.display().to_string(), params, progress)?;
+    let unused = source.folder.unused_stamp_lines;
+    if unused > 0 {
+        out.diagnostics.warnings.insert(
+            0,
+            crate::Warning {
+                count: unused,
+                message: format!(
+                    "{}: {unused} lines of timestamps.txt name no scan file here (the scans, named by their line index, took {} of its {} lines); check that no scan is missing",
+                    dir.display(),
+                    source.folder.files.len(),
+                    source.folder.files.len() + unused
+                ),
+            },
+        );
+    }
+    Ok(out)
 }
 
 /// Odometry over a topic of point clouds in a recording (see [`crate::recording::BagScans`]);

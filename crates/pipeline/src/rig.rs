@@ -515,7 +515,7 @@ pub fn calibrate_rig_with(
     } else {
         vec![None; n]
     };
-    let results = (1..n)
+    let results: Vec<lidarcal_core::CalibrationResult> = (1..n)
         .map(|k| {
             let mut res = result_of(k, &pairwise, joint.as_ref(), config);
             if let Some(m) = &refinements[k] {
@@ -544,6 +544,24 @@ pub fn calibrate_rig_with(
             res
         })
         .collect();
+    for r in &results {
+        if let Some(field) = r.non_finite_field() {
+            let child = lidars.iter().find(|l| l.name == r.child_frame);
+            let from: Vec<String> = child
+                .map(|l| l.source.paths())
+                .unwrap_or_default()
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect();
+            return Err(PipelineError::Input(format!(
+                "the estimate of {} in {} is not finite ({field}): its inputs ({}, and {}'s) hold values that swamp the solve; check them for absurd poses or covariances",
+                r.child_frame,
+                r.parent_frame,
+                from.join(", "),
+                r.parent_frame
+            )));
+        }
+    }
     Ok(RigCalibration {
         names,
         tracks,

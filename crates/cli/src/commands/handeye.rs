@@ -292,6 +292,13 @@ pub fn run(args: &HandeyeArgs, matches: &ArgMatches) -> Result<()> {
         &diagnostics,
     );
     result.pair_interval_s = Some(out.pair_interval.seconds);
+    if let Some(field) = result.non_finite_field() {
+        anyhow::bail!(
+            "the estimate is not finite ({field}): {} or {} (or their covariances) hold values that swamp the solve; check them for absurd poses",
+            args.a.display(),
+            args.b.display()
+        );
+    }
     if let Some(path) = &args.out {
         lidarcal_io::result_json::write_result(path, &result)?;
     }

@@ -6,6 +6,7 @@
 use super::ScanFormat;
 use crate::lines::{invalid, parse_error, read_text};
 use crate::IoError;
+use lidarcal_core::trajectory::is_plausible;
 use std::path::{Path, PathBuf};
 
 /// Where the stamps came from.
@@ -28,6 +29,9 @@ pub struct ScanFolder {
     pub stamps_s: Vec<f64>,
     /// Where the stamps came from.
     pub source: StampSource,
+    /// Lines of `timestamps.txt` that name no scan here (files named by their line index
+    /// select their lines; the others are left unused and reported).
+    pub unused_stamp_lines: usize,
 }
 
 /// Days from 1970-01-01 to a civil date (Howard Hinnant's `days_from_civil`).
@@ -45,7 +49,7 @@ fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
 pub fn parse_stamp(s: &str) -> Option<f64> {
     let s = s.trim();
     if let Ok(v) = s.parse::<f64>() {
-        return v.is_finite().then_some(v);
+        return is_plausible(v).then_some(v);
     }
     let (date, time) = s.split_once(' ')?;
     let d: Vec<i64> = date
@@ -116,7 +120,7 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
                     &ts,
                     k + 1,
                     format!(
-                        "'{}' is not a time: expected seconds or YYYY-MM-DD HH:MM:SS.fff",
+                        "'{}' is not a time: expected seconds (finite, within 1e12) or YYYY-MM-DD HH:MM:SS.fff",
                         l.trim()
                     ),
                 )
@@ -130,6 +134,7 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
                     files,
                     stamps_s: stamps,
                     source: StampSource::TimestampsFile,
+                    unused_stamp_lines: 0,
                 },
             );
         }
@@ -149,6 +154,7 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
                     files,
                     stamps_s: stamps,
                     source: StampSource::TimestampsFile,
+                    unused_stamp_lines: lines.len() - idx.len(),
                 },
             );
         }
@@ -165,12 +171,16 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
             if stamps.iter().any(|s| *s > 1e12) {
                 stamps.iter_mut().for_each(|s| *s *= 1e-9);
             }
+            if let Some(k) = stamps.iter().position(|s| !is_plausible(*s)) {
+                return Err(invalid(dir, format!("{}: its name is not a time (seconds or nanoseconds within 1e12 s): rename the scans or put a timestamps.txt beside them", files[k].display())));
+            }
             return checked(
                 dir,
                 ScanFolder {
                     files,
                     stamps_s: stamps,
                     source: StampSource::FileNames,
+                    unused_stamp_lines: 0,
                 },
             );
         }
@@ -178,7 +188,7 @@ pub fn open_scan_folder(dir: &Path, rate_hz: Option<f64>) -> Result<ScanFolder, 
     match rate_hz {
         Some(r) if r > 0.0 && r.is_finite() => {
             let stamps = (0..files.len()).map(|k| k as f64 / r).collect();
-            Ok(ScanFolder { files, stamps_s: stamps, source: StampSource::Rate })
+            Ok(ScanFolder { files, stamps_s: stamps, source: StampSource::Rate, unused_stamp_lines: 0 })
         }
         Some(r) => Err(invalid(dir, format!("the scan rate {r} must be a positive number of scans per second"))),
         None => Err(invalid(

@@ -3,6 +3,7 @@
 use super::{expect_fields, pose_from_quaternion, RawPose, TrajectoryReport};
 use crate::lines::DataLine;
 use crate::IoError;
+use lidarcal_core::trajectory::is_plausible;
 use std::path::Path;
 
 pub(crate) fn parse(
@@ -14,7 +15,10 @@ pub(crate) fn parse(
     for l in lines {
         expect_fields(path, l, 8, true, "timestamp_ns, px, py, pz, qw, qx, qy, qz")?;
         let f = &l.fields;
-        if f[..8].iter().any(|v| !v.is_finite()) {
+        if f[..8].iter().any(|v| !v.is_finite())
+            || !is_plausible(f[0] * 1e-9)
+            || f[1..4].iter().any(|v| !is_plausible(*v))
+        {
             report.non_finite_lines.push(l.line);
             continue;
         }

@@ -4,6 +4,7 @@
 use super::{expect_fields, RawPose, TrajectoryReport};
 use crate::lines::{data_lines, invalid, parse_error, read_text, DataLine};
 use crate::IoError;
+use lidarcal_core::trajectory::{is_plausible, MAX_MAGNITUDE};
 use lidarcal_core::{Mat3, Pose};
 use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use std::path::Path;
@@ -17,11 +18,11 @@ pub(crate) fn read_times(path: &Path) -> Result<Vec<f64>, IoError> {
     lines
         .iter()
         .map(|l| match l.fields.as_slice() {
-            [t] if t.is_finite() => Ok(*t),
+            [t] if is_plausible(*t) => Ok(*t),
             _ => Err(parse_error(
                 path,
                 l.line,
-                "expected one time in seconds".into(),
+                format!("expected one finite time in seconds, within {MAX_MAGNITUDE:e} s"),
             )),
         })
         .collect()
@@ -57,7 +58,7 @@ pub(crate) fn parse(
     for (l, t) in lines.iter().zip(times) {
         expect_fields(path, l, 12, false, "a 3x4 row-major pose matrix")?;
         let f = &l.fields;
-        if f.iter().any(|v| !v.is_finite()) {
+        if f.iter().any(|v| !is_plausible(*v)) || !is_plausible(t) {
             report.non_finite_lines.push(l.line);
             continue;
         }

@@ -104,7 +104,8 @@ pub struct TrajectoryReport {
     pub sort: lidarcal_core::trajectory::SortReport,
     /// Poses dropped because their stamp repeated an earlier one.
     pub duplicates_dropped: usize,
-    /// Line numbers skipped for NaN or infinite values.
+    /// Line numbers skipped for NaN, infinite or absurd values (a stamp or coordinate beyond
+    /// [`lidarcal_core::trajectory::MAX_MAGNITUDE`]).
     pub non_finite_lines: Vec<usize>,
     /// Quaternions that were slightly off unit length and were normalised.
     pub normalised_quaternions: usize,
@@ -134,7 +135,7 @@ impl TrajectoryReport {
                 .map(|l| l.to_string())
                 .collect();
             w.push(format!(
-                "{p}: {} lines with NaN/inf skipped (lines {}{})",
+                "{p}: {} lines with NaN, infinite or absurd values (beyond 1e12 s or m) skipped (lines {}{})",
                 self.non_finite_lines.len(),
                 shown.join(", "),
                 if self.non_finite_lines.len() > 5 {

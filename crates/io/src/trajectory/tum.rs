@@ -3,6 +3,7 @@
 use super::{expect_fields, pose_from_quaternion, RawPose, TrajectoryReport};
 use crate::lines::DataLine;
 use crate::IoError;
+use lidarcal_core::trajectory::is_plausible;
 use std::path::Path;
 
 pub(crate) fn parse(
@@ -14,7 +15,7 @@ pub(crate) fn parse(
     for l in lines {
         expect_fields(path, l, 8, false, "timestamp tx ty tz qx qy qz qw")?;
         let f = &l.fields;
-        if f.iter().any(|v| !v.is_finite()) {
+        if f.iter().any(|v| !is_plausible(*v)) {
             report.non_finite_lines.push(l.line);
             continue;
         }
