@@ -182,6 +182,20 @@ impl Bag {
         Ok(out)
     }
 
+    /// Damage that costs no message: a ROS1 bag's index section damaged, or bytes appended
+    /// after it. One sentence per file, for a warning (the messages are read in full).
+    pub fn notes(&self) -> Vec<String> {
+        self.files
+            .iter()
+            .filter(|(_, f)| *f == Format::Ros1)
+            .filter_map(|(file, _)| {
+                ros1::trailing_damage(file).map(|d| {
+                    format!("{d} (past the last message, in the index or after it: every message is read, the index is not used)")
+                })
+            })
+            .collect()
+    }
+
     /// Check that `topic` exists: the error lists the topics there are.
     pub fn require_topic(&self, topic: &str) -> Result<Topic, BagError> {
         let topics = self.topics()?;

@@ -270,7 +270,13 @@ impl CalibrationResult {
             Some("clock offset")
         } else if bad(&flat(&self.covariance)) || bad(&flat(&self.covariance_ros)) {
             Some("covariance")
-        } else if bad(&self.covariance_with_time.iter().flatten().copied().collect::<Vec<_>>()) {
+        } else if bad(&self
+            .covariance_with_time
+            .iter()
+            .flatten()
+            .copied()
+            .collect::<Vec<_>>())
+        {
             Some("covariance with the clock offset")
         } else {
             None

@@ -83,12 +83,19 @@ impl BagScans {
             ))
         })?;
         let mut diagnostics = Diagnostics::default();
+        diagnostics.extend_messages(bag.notes());
         let mut found: Vec<(i64, usize)> = Vec::new();
         let mut bad_header = 0usize;
         let mut first_bad = None;
         for (k, m) in bag.messages(Some(&[topic.to_string()]))?.enumerate() {
             let m = match m {
                 Ok(m) => m,
+                Err(e) if found.is_empty() && bad_header == 0 => {
+                    return Err(PipelineError::Input(format!(
+                        "{}:{topic}: damage before the topic's first message: {e}",
+                        path.display()
+                    )));
+                }
                 Err(e) => {
                     diagnostics.warn(
                         1,
@@ -250,9 +257,16 @@ pub fn bag_trajectory(
     }
     let mut poses = Vec::new();
     let (mut bad, mut first_bad) = (0usize, None);
+    diagnostics.extend_messages(bag.notes());
     for (k, m) in bag.messages(Some(&[topic.to_string()]))?.enumerate() {
         let m = match m {
             Ok(m) => m,
+            Err(e) if poses.is_empty() && bad == 0 => {
+                return Err(PipelineError::Input(format!(
+                    "{}:{topic}: damage before the topic's first message: {e}",
+                    path.display()
+                )));
+            }
             Err(e) => {
                 diagnostics.warn(1, format!("{e}: using the {} poses before it", poses.len()));
                 break;

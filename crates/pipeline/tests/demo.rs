@@ -15,6 +15,7 @@ fn demo_calibrates_the_simulated_rig_to_the_truth() {
         &SimConfig::default(),
         &demo_config(DEFAULT_PAIR_INTERVAL_S),
         dir.path(),
+        false,
         &mut Silent,
     )
     .unwrap();

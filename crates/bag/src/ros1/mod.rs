@@ -58,21 +58,60 @@ pub fn topics(path: &Path) -> Result<Vec<Topic>, BagError> {
             conns.push((id, t));
         }
     };
-    if indexed {
-        r.seek(header.index_pos)?;
-        while let Some(rec) = r.next_record()? {
-            let f = fields(&rec.header).map_err(|m| BagError::format(path, Some(rec.at), m))?;
-            if field(&f, "op").and_then(|v| v.first().copied()) == Some(op::CONNECTION) {
-                let (id, t) = connection(path, rec.at, &f, &rec.data)?;
+    // A damaged index (or bytes appended after it) leaves every message intact: the
+    // connections are then read from the chunks, as for an unindexed bag, and the damage is
+    // reported by `trailing_damage`.
+    let from_index = if indexed {
+        index_connections(&mut r, path, header.index_pos).ok()
+    } else {
+        None
+    };
+    match from_index {
+        Some(found) if !found.is_empty() => found.into_iter().for_each(|(id, t)| add(id, t)),
+        _ => {
+            for (id, t) in Ros1Stream::new(path, None)?.all_connections()? {
                 add(id, t);
             }
         }
-    } else {
-        for (id, t) in Ros1Stream::new(path, None)?.all_connections()? {
-            add(id, t);
-        }
     }
     Ok(conns.into_iter().map(|(_, t)| t).collect())
+}
+
+/// The connection records of the index section.
+fn index_connections(
+    r: &mut RecordReader,
+    path: &Path,
+    index_pos: u64,
+) -> Result<Vec<(u32, Topic)>, BagError> {
+    r.seek(index_pos)?;
+    let mut out = Vec::new();
+    while let Some(rec) = r.next_record()? {
+        if rec.truncated {
+            return Err(BagError::format(
+                path,
+                Some(rec.at),
+                "the index section ends inside this record",
+            ));
+        }
+        let f = fields(&rec.header).map_err(|m| BagError::format(path, Some(rec.at), m))?;
+        if field(&f, "op").and_then(|v| v.first().copied()) == Some(op::CONNECTION) {
+            out.push(connection(path, rec.at, &f, &rec.data)?);
+        }
+    }
+    Ok(out)
+}
+
+/// Damage after the last message: in the index section, or bytes after it. The messages
+/// (which end where the index starts) are all readable; this says what is wrong past them.
+pub fn trailing_damage(path: &Path) -> Option<String> {
+    let (mut r, header) = open_reader(path).ok()?;
+    let indexed = header.index_pos > r.position() && header.index_pos < r.len();
+    if !indexed {
+        return None;
+    }
+    index_connections(&mut r, path, header.index_pos)
+        .err()
+        .map(|e| e.to_string())
 }
 
 /// Stream the messages (of `filter`'s topics when given).

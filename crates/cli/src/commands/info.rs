@@ -53,6 +53,9 @@ pub fn run(args: &InfoArgs) -> Result<()> {
         return decode(&bag, topic);
     }
     let facts = info(&bag)?;
+    for note in bag.notes() {
+        eprintln!("warning: {note}");
+    }
     println!("path:      {}", args.bag.display());
     for (file, format) in bag.files() {
         if bag.files().len() > 1 || file != &args.bag {

@@ -330,7 +330,16 @@ pub fn parse_pcd_channels(
                 .checked_mul(h.record)
                 .ok_or_else(|| invalid(path, "POINTS x record size overflows"))?;
             if raw != need {
-                return Err(invalid(path, format!("binary_compressed body decompresses to {raw} bytes but the header promises {} points of {} bytes ({need}); the header's POINTS is wrong", h.points, h.record)));
+                // Which of the two is damaged: LZF expands at most about 100-fold (a
+                // back-reference of 3 bytes copies at most 264), and a size that is no whole
+                // number of points cannot be right; otherwise the two only disagree.
+                let word_is_wrong = raw % h.record.max(1) != 0 || raw / 100 > comp.max(1);
+                let what = if word_is_wrong {
+                    format!("the body's uncompressed-size word (its bytes 4-7) says {raw} bytes, which {} compressed bytes cannot hold as whole {}-byte points: the size word is damaged", comp, h.record)
+                } else {
+                    format!("the body's uncompressed-size word (its bytes 4-7) says {raw} bytes ({} points) but the header's POINTS says {} points of {} bytes ({need}): one of them is damaged", raw / h.record.max(1), h.points, h.record)
+                };
+                return Err(invalid(path, format!("binary_compressed: {what}")));
             }
             let data = body.get(8..8 + comp).ok_or_else(|| {
                 invalid(
