@@ -106,7 +106,7 @@ fn pose_topics_are_trajectories() {
         "--lidar",
         &format!("b={}:/tf_static", s(&bag)),
         "--out",
-        s(out.path()),
+        s(&out.path().join("refused")),
         "--quiet",
     ]);
     let t = text(&o);
@@ -267,6 +267,7 @@ fn damaged_bags_and_wrong_topics_are_explained() {
         &format!("{}:/front/points", s(&bag)),
         "--out",
         s(&traj),
+        "--force",
     ]);
     let t = text(&o);
     assert!(

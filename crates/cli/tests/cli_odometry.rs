@@ -85,6 +85,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         s(dir.path()),
         "--out",
         s(&out),
+        "--force",
         "--quiet",
     ]);
     assert!(
@@ -110,6 +111,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", text(&o));
@@ -130,6 +132,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
             "10",
             "--out",
             s(&out),
+            "--force",
             "--quiet",
         ])
     };
@@ -169,6 +172,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
         "--config",
         s(&cfg),
     ]);
@@ -187,6 +191,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
         "--config",
         s(&cfg),
     ]);
@@ -204,6 +209,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
         "--config",
         s(&cfg),
     ]);
@@ -221,6 +227,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
         "--config",
         s(&cfg),
     ]);
@@ -250,6 +257,7 @@ fn bad_scan_folders_give_clear_errors_or_counted_skips() {
         "10",
         "--out",
         s(&out),
+        "--force",
     ]);
     assert!(
         !o.status.success() && text(&o).contains("/no/such/dir"),
@@ -284,6 +292,7 @@ fn too_few_registered_scans_are_refused_with_the_reasons() {
             "10",
             "--out",
             s(&out),
+            "--force",
             "--quiet",
         ])
     };

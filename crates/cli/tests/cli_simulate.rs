@@ -48,14 +48,14 @@ fn same_seed_gives_byte_identical_output_and_another_seed_another_world() {
     let (fa, fb, fc) = (files(a.path()), files(b.path()), files(c.path()));
     assert_eq!(
         fa.len(),
-        3 * 5 + 3 + 3 + 3 + 1,
-        "5 scans and a timestamps.txt per lidar, 3 trajectories and their dense versions, truth.json"
+        3 * 5 + 3 + 3 + 3 + 1 + 1,
+        "5 scans and a timestamps.txt per lidar, 3 trajectories and their dense versions, truth.json, the manifest"
     );
     assert!(fa == fb, "same seed, same bytes");
-    // A second run into the same folder would mix its scans with the first's: refused.
+    // A second run into the same folder would replace the first's: refused.
     let o = lidarcal(&["simulate", "--out", s(a.path()), "--duration", "0.5"]);
     assert!(
-        !o.status.success() && text(&o).contains("already holds scans"),
+        !o.status.success() && text(&o).contains("earlier `lidarcal simulate` run"),
         "{}",
         text(&o)
     );
@@ -417,6 +417,7 @@ rotation_xyzw = [0.0, 0.0, 0.0, 1.0]
             "--out".into(),
             s(&traj).into(),
             "--quiet".into(),
+            "--force".into(),
         ];
         if let Some(c) = config {
             let cfg = dir.path().join("odo.toml");

@@ -287,7 +287,6 @@ impl HandEyeParams {
     /// Check every value; the error names the parameter (`handeye.min_rotation_deg`).
     pub fn validate(&self) -> Result<(), ParamError> {
         let s = Self::SECTION;
-        check_fields(s, Self::BOUNDS, self)?;
         positive(s, "max_translation_std_m", self.max_translation_std_m)?;
         positive(s, "max_rotation_std_deg", self.max_rotation_std_deg)?;
         positive(s, "outlier_chi2", self.outlier_chi2)?;
@@ -345,7 +344,7 @@ impl HandEyeParams {
                 "must be at least 1",
             ));
         }
-        Ok(())
+        check_fields(s, Self::BOUNDS, self)
     }
 }
 

@@ -197,7 +197,6 @@ pub const BOUNDS: &[Field<OdometryParams>] = &[
 impl OdometryParams {
     /// Check every value; the error names the parameter (`odometry.map_voxel_m`).
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_fields(SECTION, BOUNDS, self)?;
         for (name, v) in [
             ("max_range_m", self.max_range_m),
             ("map_voxel_m", self.map_voxel_m),
@@ -305,7 +304,7 @@ impl OdometryParams {
                 return Err(ParamError::new(SECTION, name, "must be at least 1"));
             }
         }
-        Ok(())
+        check_fields(SECTION, BOUNDS, self)
     }
 }
 

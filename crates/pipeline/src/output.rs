@@ -111,15 +111,33 @@ pub fn check_not_input(flag: &str, out: &Path, inputs: &[PathBuf]) -> Result<(),
     Ok(())
 }
 
+/// A file a scan folder's reader takes as one of its inputs (a scan or its stamps).
+fn read_by_a_scan_folder(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| n == "timestamps.txt")
+        || path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "pcd" | "ply" | "bin"))
+}
+
 /// Refuse an output file that exists, unless `force`; an output file that is an input, or
-/// whose folder does not exist, always.
+/// whose folder does not exist, always. A file inside an input folder is taken unless the
+/// folder's reader would read it (a scan, `timestamps.txt`).
 pub fn check_output_file(
     flag: &str,
     path: &Path,
     force: bool,
     inputs: &[PathBuf],
 ) -> Result<(), PipelineError> {
-    check_not_input(flag, path, inputs)?;
+    let o = resolved(path);
+    for input in inputs {
+        let i = resolved(input);
+        let inside = o.starts_with(&i) && o != i;
+        if inside && !read_by_a_scan_folder(&o) {
+            continue;
+        }
+        check_not_input(flag, path, std::slice::from_ref(input))?;
+    }
     let parent = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -472,7 +490,9 @@ mod tests {
         std::fs::write(scans.join("timestamps.txt"), "0\n").unwrap();
         let inputs = [scans.clone()];
         assert!(check_output_file("--out", &scans.join("timestamps.txt"), true, &inputs).is_err());
-        assert!(check_output_file("--out", &scans.join("./x/../new.tum"), true, &inputs).is_err());
+        assert!(check_output_file("--out", &scans.join("./x/../new.pcd"), true, &inputs).is_err());
+        // A new trajectory beside the scans is no input.
+        assert!(check_output_file("--out", &scans.join("traj.tum"), false, &inputs).is_ok());
         assert!(OutputFolder::claim(&scans.join("out"), "calibrate", false, &inputs).is_err());
         assert!(OutputFolder::claim(tmp.path(), "calibrate", false, &inputs).is_err());
         assert!(check_output_file("--out", &tmp.path().join("new.tum"), false, &inputs).is_ok());

@@ -140,7 +140,6 @@ pub const BOUNDS: &[Field<RefineParams>] = &[
 impl RefineParams {
     /// Check every value.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_fields(SECTION, BOUNDS, self)?;
         positive(SECTION, "keyframe_interval_s", self.keyframe_interval_s)?;
         positive(SECTION, "window_s", self.window_s)?;
         positive(SECTION, "max_correspondence_m", self.max_correspondence_m)?;
@@ -192,7 +191,7 @@ impl RefineParams {
                 ),
             ));
         }
-        Ok(())
+        check_fields(SECTION, BOUNDS, self)
     }
 }
 

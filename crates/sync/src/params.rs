@@ -112,7 +112,6 @@ impl AssociationParams {
 
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_fields(Self::SECTION, Self::BOUNDS, self)?;
         positive(Self::SECTION, "max_dt_s", self.max_dt_s)?;
         positive(Self::SECTION, "max_gap_s", self.max_gap_s)?;
         if !self.time_offset_s.is_finite() {
@@ -125,7 +124,7 @@ impl AssociationParams {
                 ),
             ));
         }
-        Ok(())
+        check_fields(Self::SECTION, Self::BOUNDS, self)
     }
 }
 
@@ -235,11 +234,10 @@ impl PairParams {
 
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_fields(Self::SECTION, Self::BOUNDS, self)?;
-        match self.interval_s {
-            PairInterval::Auto => Ok(()),
-            PairInterval::Seconds(s) => non_negative(Self::SECTION, "interval_s", s),
+        if let PairInterval::Seconds(s) = self.interval_s {
+            non_negative(Self::SECTION, "interval_s", s)?;
         }
+        check_fields(Self::SECTION, Self::BOUNDS, self)
     }
 }
 
@@ -317,7 +315,6 @@ impl TimeParams {
 
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_fields(Self::SECTION, Self::BOUNDS, self)?;
         if let Some(m) = self.max_offset_s {
             non_negative(Self::SECTION, "max_offset_s", m)?;
         }
@@ -345,7 +342,7 @@ impl TimeParams {
                 "must be at least 1",
             ));
         }
-        Ok(())
+        check_fields(Self::SECTION, Self::BOUNDS, self)
     }
 }
 

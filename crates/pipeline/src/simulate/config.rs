@@ -218,11 +218,18 @@ impl SimConfig {
             path: path.to_path_buf(),
             source,
         })?;
-        toml::from_str(&text).map_err(|e| PipelineError::Config {
+        Self::parse(path, &text)
+    }
+
+    /// Parse and check a config's text (`path` for messages).
+    pub fn parse(path: &Path, text: &str) -> Result<Self, PipelineError> {
+        let config: Self = toml::from_str(text).map_err(|e| PipelineError::Config {
             path: path.to_path_buf(),
             what: "simulation config",
             message: e.to_string(),
-        })
+        })?;
+        config.validate()?;
+        Ok(config)
     }
 
     /// Check every field; the error names it.
