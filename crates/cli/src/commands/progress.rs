@@ -22,6 +22,12 @@ impl Bars {
     }
 }
 
+impl Default for Bars {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Progress for Bars {
     fn start(&mut self, stage: &str, total: usize) {
         if !self.terminal {
