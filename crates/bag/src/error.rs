@@ -50,7 +50,7 @@ pub enum BagError {
         message: String,
     },
     /// The recording has no such topic.
-    #[error("{}: no topic '{topic}'; its topics: {available}", path.display())]
+    #[error("{}: no topic '{topic}'; its topics: {available}{}", path.display(), damage.as_ref().map_or(String::new(), |d| format!("; the recording is damaged ({d}), and the topic may have been lost there")))]
     NoTopic {
         /// The file.
         path: PathBuf,
@@ -58,6 +58,8 @@ pub enum BagError {
         topic: String,
         /// The topics it has, with their types.
         available: String,
+        /// Damage found reading the recording, where a topic's declaration may have been lost.
+        damage: Option<String>,
     },
     /// A message does not decode.
     #[error("{}: topic '{topic}', message {index} ({msg_type}): {source}", path.display())]

@@ -196,6 +196,17 @@ impl Bag {
             .collect()
     }
 
+    /// The first damage met reading every record (no message data is kept), if any: why a
+    /// topic may be missing.
+    pub fn damage(&self) -> Option<String> {
+        let notes = self.notes();
+        let streamed = match self.messages(Some(&[])) {
+            Err(e) => Some(e.to_string()),
+            Ok(mut messages) => messages.find_map(|m| m.err()).map(|e| e.to_string()),
+        };
+        streamed.or_else(|| notes.into_iter().next())
+    }
+
     /// Check that `topic` exists: the error lists the topics there are.
     pub fn require_topic(&self, topic: &str) -> Result<Topic, BagError> {
         let topics = self.topics()?;
@@ -204,6 +215,7 @@ impl Bag {
             .find(|t| t.name == topic)
             .cloned()
             .ok_or_else(|| BagError::NoTopic {
+                damage: self.damage(),
                 path: self.path.clone(),
                 topic: topic.to_string(),
                 available: if topics.is_empty() {
