@@ -34,6 +34,25 @@ pub struct DemoArgs {
     pub quiet: bool,
 }
 
+/// The demo's own folder in the system temp dir, reused from run to run (its manifest names
+/// what it may replace). A folder of that name lidarcal did not write (an older version's,
+/// without a manifest, or another program's) is left alone: a new one beside it is used.
+fn default_folder() -> PathBuf {
+    let dir = std::env::temp_dir().join("lidarcal-demo");
+    let foreign = !dir.join(lidarcal_pipeline::output::MANIFEST).exists()
+        && std::fs::read_dir(&dir).is_ok_and(|mut e| e.next().is_some());
+    if foreign {
+        let other = std::env::temp_dir().join(format!("lidarcal-demo-{}", std::process::id()));
+        eprintln!(
+            "note: {} holds files lidarcal did not list; this run uses {}",
+            dir.display(),
+            other.display()
+        );
+        return other;
+    }
+    dir
+}
+
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
     if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
@@ -44,7 +63,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     }
     let (out, force) = match &args.out {
         Some(out) => (out.clone(), args.force),
-        None => (std::env::temp_dir().join("lidarcal-demo"), true),
+        None => (default_folder(), true),
     };
     let config = SimConfig {
         seed: args.seed,
