@@ -612,7 +612,10 @@ fn damage_is_named_where_it_hits() {
         "--quiet",
     ]);
     let t = text(&o);
-    assert!(!o.status.success() && t.contains("damaged") && t.contains("byte"), "{t}");
+    assert!(
+        !o.status.success() && t.contains("damaged") && t.contains("byte"),
+        "{t}"
+    );
     // binary_compressed PCD whose uncompressed-size word is absurd: blamed on the word.
     let pcd = tmp.path().join("c.pcd");
     let mut body = b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA binary_compressed\n".to_vec();

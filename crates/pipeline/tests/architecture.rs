@@ -1,5 +1,6 @@
 //! The workspace's structure, checked: no module imports a module that imports it back (at
-//! any level: siblings under one parent, across the whole workspace), and no library crate
+//! any level: siblings under one parent, across the whole workspace; paths in every form,
+//! `crate::`, `self::` and `super::`), and no library crate
 //! prints (only the binary, `crates/cli`, talks to the terminal).
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -53,37 +54,49 @@ fn code(text: &str) -> String {
         .join("\n")
 }
 
-/// Module paths named after `crate::` in `code` (identifiers only; a trailing item name is
-/// resolved away by the caller).
-fn crate_paths(code: &str) -> Vec<Vec<String>> {
-    let mut out = Vec::new();
-    let mut rest = code;
-    while let Some(i) = rest.find("crate::") {
-        let before = rest[..i].chars().last();
-        rest = &rest[i + 7..];
-        if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
-            continue; // e.g. `lidarcal_crate::`
-        }
-        let path: Vec<String> = rest
-            .split(|c: char| !(c.is_alphanumeric() || c == '_' || c == ':'))
-            .next()
-            .unwrap_or("")
-            .split("::")
-            .filter(|s| !s.is_empty())
+/// Module paths named in `code` of the module `from`, in every form: `crate::a::b`,
+/// `self::a`, `super::a` and `super::super::a` resolved against `from`, and the items of
+/// `prefix::{a, b::c}` braces (identifiers only; a trailing item name is resolved away by the
+/// caller).
+fn module_paths(code: &str, from: &[String]) -> Vec<Vec<String>> {
+    let ident = |c: char| c.is_alphanumeric() || c == '_';
+    let segments = |s: &str| -> Vec<String> {
+        s.split("::")
+            .map(str::trim)
+            .filter(|x| !x.is_empty() && x.chars().all(ident))
             .map(str::to_string)
-            .collect();
-        out.push(path);
-        // `use crate::{a::x, b}`: the braces hold more paths.
-        if rest.starts_with('{') {
-            let end = rest.find('}').unwrap_or(rest.len());
-            for item in rest[1..end].split(',') {
-                let p: Vec<String> = item
-                    .trim()
-                    .split("::")
-                    .filter(|s| !s.is_empty())
-                    .map(|s| s.trim().to_string())
-                    .collect();
-                out.push(p);
+            .collect()
+    };
+    let mut out = Vec::new();
+    for prefix in ["crate::", "self::", "super::"] {
+        let mut rest = code;
+        while let Some(i) = rest.find(prefix) {
+            let before = rest[..i].chars().last();
+            rest = &rest[i + prefix.len()..];
+            if before.is_some_and(|c| ident(c) || c == ':') {
+                continue; // `lidarcal_crate::`, or the second `super::` of a chain
+            }
+            let mut base: Vec<String> = match prefix {
+                "crate::" => Vec::new(),
+                "self::" => from.to_vec(),
+                _ => from[..from.len().saturating_sub(1)].to_vec(),
+            };
+            let mut tail = rest;
+            while let Some(t) = tail.strip_prefix("super::") {
+                base.pop();
+                tail = t;
+            }
+            let end = tail
+                .find(|c: char| !(ident(c) || c == ':'))
+                .unwrap_or(tail.len());
+            let path = [base.clone(), segments(&tail[..end])].concat();
+            out.push(path.clone());
+            // `use crate::a::{x::y, b}`: the braces hold more paths under `a`.
+            if tail[end..].starts_with('{') {
+                let close = tail[end..].find('}').map_or(tail.len(), |k| end + k);
+                for item in tail[end + 1..close].split(',') {
+                    out.push([path.clone(), segments(item)].concat());
+                }
             }
         }
     }
@@ -145,7 +158,7 @@ fn no_module_imports_a_module_that_imports_it_back() {
         for f in &files {
             let from = module_of(&src, f);
             let text = std::fs::read_to_string(f).unwrap();
-            for path in crate_paths(&code(&text)) {
+            for path in module_paths(&code(&text), &from) {
                 // The longest prefix of `path` that is a module of the crate.
                 let to: Vec<String> = (0..=path.len())
                     .rev()
@@ -210,4 +223,27 @@ fn no_library_crate_prints() {
         "library code that prints:\n{}",
         found.join("\n")
     );
+}
+
+/// Every path form resolves to the module it names (a cycle through `super::` once went
+/// unseen).
+#[test]
+fn paths_in_every_form_are_resolved() {
+    let from: Vec<String> = ["calibrate", "clock_jump"].map(String::from).to_vec();
+    let code = "use super::clock_joint;\nuse super::clock_rate::{window_scatter, RATE_Z};\n\
+                let x = super::super::time::Anchor;\nuse self::inner::f;\nuse crate::error::E;";
+    let found = module_paths(code, &from);
+    let has = |p: &[&str]| {
+        found
+            .iter()
+            .any(|f| f == &p.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+    };
+    assert!(has(&["calibrate", "clock_joint"]), "{found:?}");
+    assert!(
+        has(&["calibrate", "clock_rate", "window_scatter"]),
+        "{found:?}"
+    );
+    assert!(has(&["time", "Anchor"]), "{found:?}");
+    assert!(has(&["calibrate", "clock_jump", "inner", "f"]), "{found:?}");
+    assert!(has(&["error", "E"]), "{found:?}");
 }

@@ -23,8 +23,8 @@
 //! against a rate the data cannot bound), so the rate has a prior, mean 0 and
 //! `time.rate_prior_ppm` (100 ppm: two undisciplined crystal clocks differ by tens).
 
-use super::clock_jump::jumped;
-use super::clock_rate::{rescaled, RATE_Z};
+use super::clock_rate::RATE_Z;
+use super::clock_terms::{jumped, rescaled};
 use super::rounds::{Rounds, RoundsOutcome};
 use super::Track;
 use crate::error::PipelineError;

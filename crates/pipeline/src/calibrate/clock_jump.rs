@@ -25,6 +25,7 @@
 
 use super::clock_joint;
 use super::clock_rate::{window_scatter, RATE_Z};
+use super::clock_terms::{jumped, spread_of};
 use super::rounds::{Rounds, RoundsOutcome};
 use super::Track;
 use crate::error::PipelineError;
@@ -81,44 +82,6 @@ const WINDOWS: usize = 6;
 /// Fewer windows say nothing about the scatter.
 const MIN_WINDOWS: usize = 4;
 
-/// b's track with the stamps before the jump moved onto b's clock after it: with the offset
-/// `offset_after_s` after `jump`'s jump (at its time on a's clock), a stamp `t` with
-/// `t - (offset_after_s - size_s) < at_s` becomes `t + size_s`. With `drop_unclear`, the
-/// poses within the times the data cannot tell from the jump's (`jump.at_range_s`) are
-/// dropped; stamps that the move puts on or before an earlier one (a jump back by more than
-/// a sample period) always are.
-pub(crate) fn jumped(
-    b: &Track,
-    jump: &ClockJump,
-    offset_after_s: f64,
-    drop_unclear: bool,
-) -> Track {
-    let (size_s, at_s, (lo, hi)) = (jump.size_s, jump.at_s, jump.at_range_s);
-    let before = |t: f64| t - (offset_after_s - size_s) < at_s;
-    let map = |t: f64| if before(t) { t + size_s } else { t };
-    let unclear = |t: f64| drop_unclear && (lo..=hi).contains(&(t - offset_after_s));
-    let mut out = b.clone();
-    let mut last = f64::NEG_INFINITY;
-    let mut kept = Vec::new();
-    out.trajectory.poses.retain_mut(|p| {
-        p.t_s = map(p.t_s);
-        let keep = p.t_s > last && !unclear(p.t_s);
-        if keep {
-            last = p.t_s;
-            kept.push(p.t_s);
-        }
-        keep
-    });
-    if let Some((_, rows)) = &mut out.covariances {
-        for r in rows.iter_mut() {
-            r.t_s = map(r.t_s);
-        }
-        // A row belongs to the motion ending at its stamp: rows of dropped poses go.
-        rows.retain(|r| kept.binary_search_by(|t| t.total_cmp(&r.t_s)).is_ok());
-    }
-    out
-}
-
 /// One constant offset for a clock that changed by `jump.measured_s` at `jump.at_s` is wrong
 /// by that change's spread over the pairs (a jump at the fraction p of them: `|size|`
 /// sqrt(p (1 - p)) rms), which the motion noise's variance does not hold: added to the
@@ -127,28 +90,6 @@ fn spread(outcome: &mut RoundsOutcome, jump: &ClockJump) -> f64 {
     let spread_s2 = spread_of(outcome, jump);
     outcome.time.variance_s2 += spread_s2;
     spread_s2.sqrt()
-}
-
-/// The variance [s^2] that [`spread`] added to the offset's for a jump shown, not estimated,
-/// in `outcome` (0 for any other).
-pub(crate) fn spread_s2(outcome: &RoundsOutcome) -> f64 {
-    outcome
-        .time
-        .jump
-        .as_ref()
-        .filter(|j| j.shown && !j.estimated)
-        .map_or(0.0, |j| spread_of(outcome, j))
-}
-
-fn spread_of(outcome: &RoundsOutcome, jump: &ClockJump) -> f64 {
-    let n = outcome.pairs.len().max(1) as f64;
-    let before = outcome
-        .pairs
-        .iter()
-        .filter(|p| 0.5 * (p.t0_s + p.t1_s) < jump.at_s)
-        .count() as f64;
-    let p = before / n;
-    jump.measured_s.powi(2) * p * (1.0 - p)
 }
 
 /// Test b's clock for a jump at `outcome` (the constant-offset estimate of `ctx`), and

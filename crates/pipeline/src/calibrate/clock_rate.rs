@@ -15,8 +15,8 @@
 //! the extrinsic's covariance includes the rate's uncertainty. Below the threshold the offset
 //! stays one constant and the test's resolution is reported with it.
 
+use super::clock_terms::rescaled;
 use super::rounds::{Rounds, RoundsOutcome};
-use super::Track;
 use crate::error::PipelineError;
 use crate::time::{Anchor, ClockRate, TimeStatus, WindowScatter};
 use lidarcal_core::Vec6;
@@ -28,23 +28,6 @@ pub const RATE_Z: f64 = 3.29;
 
 /// Rounds of (rate step -> offset rounds on the rescaled clock) at most.
 const MAX_RATE_ROUNDS: usize = 8;
-
-/// b's track with its stamps on a clock running at a's rate: a stamp `t` becomes
-/// `t - rate (t - offset - t_ref)`, the covariance rows alike (they are matched to the poses
-/// by stamp).
-pub(crate) fn rescaled(b: &Track, rate: f64, offset_s: f64, t_ref_s: f64) -> Track {
-    let map = |t: f64| t - rate * (t - offset_s - t_ref_s);
-    let mut out = b.clone();
-    for p in &mut out.trajectory.poses {
-        p.t_s = map(p.t_s);
-    }
-    if let Some((_, rows)) = &mut out.covariances {
-        for r in rows.iter_mut() {
-            r.t_s = map(r.t_s);
-        }
-    }
-    out
-}
 
 /// Test b's clock rate at `outcome` (the constant-offset estimate of `ctx`), and estimate it
 /// when the data show one. An offset that was not estimated is left as it is.
@@ -207,7 +190,7 @@ fn scaled(mut step: ClockStep, factor: f64) -> ClockStep {
 /// The estimate's offset variance (and its covariance with the extrinsic) raised by `factor`.
 fn scale_offset(outcome: &mut RoundsOutcome, factor: f64) {
     // The spread of a jump shown, not estimated, is no motion noise: it is not scaled.
-    let spread_s2 = super::clock_jump::spread_s2(outcome).min(outcome.time.variance_s2);
+    let spread_s2 = super::clock_terms::spread_s2(outcome).min(outcome.time.variance_s2);
     outcome.time.variance_s2 = (outcome.time.variance_s2 - spread_s2) * factor + spread_s2;
     outcome.time.cross *= factor;
 }

@@ -5,6 +5,7 @@ mod clock_joint;
 mod clock_jump;
 pub use clock_jump::JUMP_Z;
 mod clock_rate;
+mod clock_terms;
 pub mod interval;
 mod misfit;
 mod rivals;
@@ -372,9 +373,9 @@ fn run_at(
 fn b_as_paired(b: &Track, time: &TimeEstimate) -> Option<Track> {
     let jump = time.jump.as_ref().filter(|j| j.estimated);
     let rate = time.rate.as_ref().filter(|r| r.estimated);
-    let after_jump = jump.map(|j| clock_jump::jumped(b, j, time.offset_s, true));
+    let after_jump = jump.map(|j| clock_terms::jumped(b, j, time.offset_s, true));
     match rate {
-        Some(r) => Some(clock_rate::rescaled(
+        Some(r) => Some(clock_terms::rescaled(
             after_jump.as_ref().unwrap_or(b),
             r.rate,
             time.offset_s,
