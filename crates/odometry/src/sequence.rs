@@ -103,6 +103,8 @@ pub struct OdometryRun {
     /// Scans whose per-point times were neither relative to the scan nor near its stamp:
     /// stamped at the scan's stamp.
     pub unrelated_times: usize,
+    /// Scans whose per-point time channel spanned no time (all one value): taken without it.
+    pub timeless_scans: usize,
     /// Scans that could not be read (truncated, damaged): their indices and the first
     /// reader's message. They are skipped; see [`MAX_UNREADABLE_FRACTION`].
     pub unreadable: Vec<usize>,
@@ -183,6 +185,7 @@ pub fn run_sequence(
             }
             first.deskewed += usize::from(msg.timed);
             first.unrelated_times += usize::from(msg.unrelated);
+            first.timeless_scans += usize::from(msg.timeless);
             let position = match msg.outcome {
                 Some(Ok(r)) => {
                     first.frames.push(frame(k, msg.stamp_s, &r));
@@ -263,6 +266,22 @@ enum Item {
 struct Read {
     item: Item,
     non_finite: usize,
+    /// It carried a per-point time channel that spans no time (dropped).
+    timeless: bool,
+}
+
+/// A per-point time channel that spans no time (every finite value the same, or none finite:
+/// a driver that fills the field with zeros) says nothing of when each point was taken: the
+/// scan is taken as one without per-point times, as the same points without the channel are.
+fn spans_no_time(cloud: &PointCloud) -> bool {
+    let Some(times) = &cloud.time_s else {
+        return false;
+    };
+    let mut finite = times.iter().copied().filter(|t| t.is_finite());
+    let Some(first) = finite.next() else {
+        return true;
+    };
+    finite.all(|t| t == first)
 }
 
 /// Read every scan in order and prepare what needs no odometry state.
@@ -272,7 +291,11 @@ fn read_all(
     tx: std::sync::mpsc::SyncSender<Result<Read, String>>,
 ) {
     for k in 0..source.len() {
-        let read = source.read(k).map_err(|e| e.to_string()).map(|scan| {
+        let read = source.read(k).map_err(|e| e.to_string()).map(|mut scan| {
+            let timeless = spans_no_time(&scan.cloud);
+            if timeless {
+                scan.cloud.time_s = None;
+            }
             let startup = Odometry::startup_scan(params, k);
             let item = match Odometry::timed(params, &scan.cloud) {
                 Some(mut timed) => {
@@ -292,6 +315,7 @@ fn read_all(
             Read {
                 item,
                 non_finite: scan.non_finite_dropped,
+                timeless,
             }
         });
         if tx.send(read).is_err() {
@@ -308,6 +332,8 @@ struct FirstPassed {
     /// The reader's message when the scan could not be read.
     unreadable: Option<String>,
     non_finite: usize,
+    /// Its per-point time channel spanned no time and was dropped.
+    timeless: bool,
     /// Deskewed with per-point times.
     timed: bool,
     /// Per-point times unrelated to the stamp (see [`sweep_stamp`]).
@@ -336,12 +362,17 @@ fn first_pass(
                 item: None,
                 unreadable: Some(message),
                 non_finite: 0,
+                timeless: false,
                 timed: false,
                 unrelated: false,
                 stamp_s: source.stamp_s(k),
                 outcome: None,
             },
-            Ok(Read { item, non_finite }) => {
+            Ok(Read {
+                item,
+                non_finite,
+                timeless,
+            }) => {
                 let timed = matches!(item, Item::Timed(_));
                 let two = *two.get_or_insert_with(|| {
                     if wants_two && timed {
@@ -371,6 +402,7 @@ fn first_pass(
                     item,
                     unreadable: None,
                     non_finite,
+                    timeless,
                     timed,
                     unrelated,
                     stamp_s,

@@ -267,6 +267,10 @@ fn output(
     if held > 0 {
         diagnostics.warn(held, format!("{held} scans matched the map weakly along some direction (a corridor along its axis, a floor seen alone): there the motion was held to the constant-velocity prediction, and its covariance says how uncertain that is (odometry.prediction_sigma_m, prediction_sigma_deg)"));
     }
+    if run.timeless_scans > 0 {
+        let n = run.timeless_scans;
+        diagnostics.warn(n, format!("{n} scans carry a per-point time channel that spans no time (every point at one instant): taken as scans without per-point times, not deskewed"));
+    }
     if run.unrelated_times > 0 {
         let n = run.unrelated_times;
         diagnostics.warn(n, format!("{n} scans carry per-point times neither relative to the scan (under {} s) nor within {} s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle", lidarcal_odometry::sequence::RELATIVE_TIME_LIMIT_S, lidarcal_odometry::sequence::ABSOLUTE_TIME_AGREEMENT_S));
