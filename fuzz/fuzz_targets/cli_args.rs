@@ -18,5 +18,7 @@ fuzz_target!(|data: &[u8]| {
     }
     let path = std::path::Path::new("fuzz.toml");
     let _ = lidarcal_pipeline::Config::parse(path, &text);
-    let _ = lidarcal_pipeline::simulate::SimConfig::parse(path, &text);
+    if let Ok(sim) = lidarcal_pipeline::simulate::SimConfig::parse(path, &text) {
+        let _ = sim.validate();
+    }
 });

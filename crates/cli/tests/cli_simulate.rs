@@ -455,3 +455,40 @@ rotation_xyzw = [0.0, 0.0, 0.0, 1.0]
     let (said, _) = run(Some("fit_to_scene = false\n"));
     assert!(!said.contains("scene:"), "{said}");
 }
+
+/// Every field of a simulator config takes its default: `--print-config` prints them (and
+/// reads back), and a config of a seed and one named lidar runs.
+#[test]
+fn a_simulator_config_takes_every_default() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = lidarcal(&["simulate", "--print-config"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let printed = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        printed.contains("speed_mps = 1.0") && printed.contains("[[lidar]]"),
+        "{printed}"
+    );
+    let full = dir.path().join("full.toml");
+    std::fs::write(&full, &printed).unwrap();
+    let small = dir.path().join("small.toml");
+    std::fs::write(
+        &small,
+        "seed = 4\nprofile = \"parked\"\n[[lidar]]\nname = \"only\"\n",
+    )
+    .unwrap();
+    for (k, cfg) in [&full, &small].into_iter().enumerate() {
+        let out = dir.path().join(format!("run{k}"));
+        let o = lidarcal(&[
+            "simulate",
+            "--config",
+            s(cfg),
+            "--out",
+            s(&out),
+            "--duration",
+            "0.3",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(out.join("truth.json").is_file());
+    }
+    assert!(dir.path().join("run1/only/timestamps.txt").is_file());
+}

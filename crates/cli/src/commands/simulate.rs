@@ -10,8 +10,12 @@ use std::path::PathBuf;
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
     /// Output folder: new, empty, or an earlier run's (refused unless --force).
+    #[arg(long, required_unless_present = "print_config")]
+    pub out: Option<PathBuf>,
+    /// Print the default simulation config (every field; a config may give any subset) and
+    /// exit.
     #[arg(long)]
-    pub out: PathBuf,
+    pub print_config: bool,
     /// Into a folder holding an earlier run's outputs: remove those (only the files its
     /// manifest lists) first; replace a --bag or --mcap file that exists.
     #[arg(long)]
@@ -42,6 +46,17 @@ pub struct SimulateArgs {
 
 /// Run the command.
 pub fn run(args: &SimulateArgs) -> Result<()> {
+    if args.print_config {
+        print!(
+            "# lidarcal simulate's config with its defaults: the demo's rig. A config may give any\n# subset; without [[lidar]] tables the demo's lidars, without [[body]] tables no body.\n{}",
+            toml::to_string(&SimConfig::default())?
+        );
+        return Ok(());
+    }
+    let out = args
+        .out
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
     let mut config = match &args.config {
         Some(p) => SimConfig::read(p)?,
         None => SimConfig::default(),
@@ -62,12 +77,12 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         ros1: args.bag.clone(),
         mcap: args.mcap.clone(),
     };
-    run_with(&config, &args.out, &recordings, args.force)?;
+    run_with(&config, out, &recordings, args.force)?;
     eprintln!(
         "simulated {} s of {} lidars into {}",
         config.duration_s,
         config.lidar.len(),
-        args.out.display()
+        out.display()
     );
     Ok(())
 }

@@ -10,20 +10,24 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_1_SQRT_2;
 use std::path::Path;
 
-/// One lidar of a simulation config.
+/// One lidar of a simulation config: `name` is required, every other field takes its
+/// default (a VLP-16 at the robot's origin, level, on the first lidar's clock).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LidarConfig {
     /// Frame name.
     pub name: String,
     /// `vlp16`, `hdl32`, `os1-64`, `os1-128` or `livox`.
+    #[serde(default = "default_model")]
     pub model: String,
     /// Revolutions per second [Hz].
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
     /// Position in the robot frame [m].
+    #[serde(default)]
     pub translation_m: [f64; 3],
     /// Orientation in the robot frame, quaternion x y z w.
+    #[serde(default = "default_rotation")]
     pub rotation_xyzw: [f64; 4],
     /// Range noise [m].
     #[serde(default = "default_noise")]
@@ -56,6 +60,12 @@ pub struct LidarConfig {
 fn default_true() -> bool {
     true
 }
+fn default_model() -> String {
+    "vlp16".into()
+}
+fn default_rotation() -> [f64; 4] {
+    [0.0, 0.0, 0.0, 1.0]
+}
 fn default_rate() -> f64 {
     10.0
 }
@@ -76,9 +86,11 @@ pub struct BodyBox {
     pub max_m: [f64; 3],
 }
 
-/// A simulation config (TOML); unknown keys are errors.
+/// A simulation config (TOML); unknown keys are errors. Every field takes its default
+/// (`lidarcal simulate --print-config` prints them): without `[[lidar]]` tables the demo's
+/// three lidars; without `[[body]]` tables no body.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Random seed of the world and the noise.
     pub seed: u64,
@@ -221,15 +233,14 @@ impl SimConfig {
         Self::parse(path, &text)
     }
 
-    /// Parse and check a config's text (`path` for messages).
+    /// Parse a config's text (`path` for messages); [`SimConfig::validate`] checks it once
+    /// the command line's overrides are applied.
     pub fn parse(path: &Path, text: &str) -> Result<Self, PipelineError> {
-        let config: Self = toml::from_str(text).map_err(|e| PipelineError::Config {
+        toml::from_str(text).map_err(|e| PipelineError::Config {
             path: path.to_path_buf(),
             what: "simulation config",
             message: e.to_string(),
-        })?;
-        config.validate()?;
-        Ok(config)
+        })
     }
 
     /// Check every field; the error names it.
