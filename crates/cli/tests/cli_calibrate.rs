@@ -331,3 +331,42 @@ fn bad_input_names_the_lidar_and_the_file() {
         "{t}"
     );
 }
+
+/// What a run does as a matter of course (b's poses interpolated to a's stamps, a pose at
+/// the edge skipped) is a notice: in log.txt and the result files, not on the terminal.
+#[test]
+fn notices_go_to_the_log_not_the_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = pair_files(dir.path(), 300);
+    let out = dir.path().join("out");
+    let o = lidarcal(&[
+        "calibrate",
+        "--lidar",
+        &format!("a={}", s(&a)),
+        "--lidar",
+        &format!("b={}", s(&b)),
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!stderr.contains("interpolated on SE(3)"), "{stderr}");
+    let log = std::fs::read_to_string(out.join("log.txt")).unwrap();
+    assert!(
+        log.lines()
+            .any(|l| l.starts_with("notice: ") && l.contains("interpolated on SE(3)")),
+        "{log}"
+    );
+    let r = read_result(&out.join("result.json"));
+    assert!(
+        r.notices.iter().any(|n| n.contains("interpolated")),
+        "{:?}",
+        r.notices
+    );
+    assert!(
+        !r.warnings.iter().any(|n| n.contains("interpolated")),
+        "{:?}",
+        r.warnings
+    );
+}

@@ -161,6 +161,10 @@ pub struct CalibrationResult {
     /// What the run skipped, fixed or doubted (the summary's warnings), for a reader of the file.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// What the run did as a matter of course (poses interpolated, a pose at the edge
+    /// skipped): the log's, not the terminal's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notices: Vec<String>,
     /// The map refinement's own estimate, before it was fused with the motion's (`calibrate`
     /// with both lidars' scans): where the two disagree by more than their uncertainties,
     /// one of them is biased.
@@ -310,6 +314,7 @@ impl CalibrationResult {
             clock_rate: None,
             clock_jump: None,
             warnings: Vec::new(),
+            notices: Vec::new(),
             map_refinement: None,
         }
     }

@@ -1,13 +1,29 @@
-//! What a pipeline function skipped, fixed or doubted, for the caller to show: warnings, each
-//! with the number of items it concerns.
+//! What a pipeline function skipped, fixed or doubted, for the caller to show: warnings and
+//! notices, each with the number of items it concerns.
+//!
+//! A *warning* asks something of the user or changes how far to trust the result: the
+//! terminal shows it. A *notice* records what was done as a matter of course (poses
+//! interpolated to the other's stamps, a pose at the recordings' edge skipped): it goes to
+//! `log.txt` and the result files only.
 
-/// One warning.
+/// How much a [`Warning`] asks of the user.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    /// Asks something of the user, or changes how far to trust the result.
+    Warning,
+    /// What was done as a matter of course (for the log).
+    Notice,
+}
+
+/// One warning or notice.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Warning {
     /// How many items (poses, scans, points, pairs) it concerns; 1 for a single fact.
     pub count: usize,
     /// The sentence for the user (names the file or the track, says what was done).
     pub message: String,
+    /// Warning or notice.
+    pub level: Level,
 }
 
 impl std::fmt::Display for Warning {
@@ -29,7 +45,36 @@ impl Diagnostics {
         self.warnings.push(Warning {
             count,
             message: message.into(),
+            level: Level::Warning,
         });
+    }
+
+    /// Add a notice about `count` items (the log's, not the terminal's).
+    pub fn notice(&mut self, count: usize, message: impl Into<String>) {
+        self.warnings.push(Warning {
+            count,
+            message: message.into(),
+            level: Level::Notice,
+        });
+    }
+
+    /// Pass on `w` (a stage's) with its level, as `message` (it names the lidar or the pair).
+    pub fn relay(&mut self, w: &Warning, message: String) {
+        self.warnings.push(Warning {
+            count: w.count,
+            message,
+            level: w.level,
+        });
+    }
+
+    /// The warnings, without the notices.
+    pub fn warnings_only(&self) -> impl Iterator<Item = &Warning> {
+        self.warnings.iter().filter(|w| w.level == Level::Warning)
+    }
+
+    /// The notices.
+    pub fn notices(&self) -> impl Iterator<Item = &Warning> {
+        self.warnings.iter().filter(|w| w.level == Level::Notice)
     }
 
     /// Add single-fact warnings (a reader's report).
@@ -49,7 +94,7 @@ impl Diagnostics {
         self.warnings.is_empty()
     }
 
-    /// The warnings.
+    /// The warnings and notices, in the order they arose.
     pub fn iter(&self) -> std::slice::Iter<'_, Warning> {
         self.warnings.iter()
     }

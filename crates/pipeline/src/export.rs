@@ -390,12 +390,16 @@ pub fn write_rig(
         .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
     files.push(dir.write("config.toml", format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}").as_bytes())?);
     write_robot_files(dir, &rig.names[0], &rig.results, &mut files)?;
-    let mut log = String::from("# lidarcal calibrate: stage timings [s] and warnings\n");
+    let mut log = String::from("# lidarcal calibrate: stage timings [s], warnings and notices\n");
     for (stage, seconds) in &rig.timings {
         log.push_str(&format!("{seconds:9.3}  {stage}\n"));
     }
     for w in rig.diagnostics.iter() {
-        log.push_str(&format!("warning: {}\n", w.message));
+        let level = match w.level {
+            crate::diagnostics::Level::Warning => "warning",
+            crate::diagnostics::Level::Notice => "notice",
+        };
+        log.push_str(&format!("{level}: {}\n", w.message));
     }
     files.push(dir.write("log.txt", log.as_bytes())?);
     Ok(files)

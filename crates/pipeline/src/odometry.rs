@@ -57,6 +57,7 @@ pub fn odometry_of_folder(
         out.diagnostics.warnings.insert(
             0,
             crate::Warning {
+                level: crate::diagnostics::Level::Warning,
                 count: unused,
                 message: format!(
                     "{}: {unused} lines of timestamps.txt name no scan file here (the scans, named by their line index, took {} of its {} lines); check that no scan is missing",
@@ -261,15 +262,15 @@ fn output(
     let mut diagnostics = Diagnostics::default();
     let kept_out = run.kept_out_of_map();
     if kept_out > 0 {
-        diagnostics.warn(kept_out, format!("{kept_out} scans matched the map ambiguously (rival matches or an unfinished iteration beyond doubtful_match_deg): kept out of the map; their motions carry that uncertainty in the covariance file"));
+        diagnostics.notice(kept_out, format!("{kept_out} scans matched the map ambiguously (rival matches or an unfinished iteration beyond doubtful_match_deg): kept out of the map; their motions carry that uncertainty in the covariance file"));
     }
     let held = run.held_to_prediction();
     if held > 0 {
-        diagnostics.warn(held, format!("{held} scans matched the map weakly along some direction (a corridor along its axis, a floor seen alone): there the motion was held to the constant-velocity prediction, and its covariance says how uncertain that is (odometry.prediction_sigma_m, prediction_sigma_deg)"));
+        diagnostics.notice(held, format!("{held} scans matched the map weakly along some direction (a corridor along its axis, a floor seen alone): there the motion was held to the constant-velocity prediction, and its covariance says how uncertain that is (odometry.prediction_sigma_m, prediction_sigma_deg)"));
     }
     if run.timeless_scans > 0 {
         let n = run.timeless_scans;
-        diagnostics.warn(n, format!("{n} scans carry a per-point time channel that spans no time (every point at one instant): taken as scans without per-point times, not deskewed"));
+        diagnostics.notice(n, format!("{n} scans carry a per-point time channel that spans no time (every point at one instant): taken as scans without per-point times, not deskewed"));
     }
     if run.unrelated_times > 0 {
         let n = run.unrelated_times;

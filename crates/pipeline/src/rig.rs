@@ -175,10 +175,10 @@ fn track_of(
             crate::odometry::describe_fit(&odo),
             odo.scene.map(|s| s.is_open()),
         ) {
-            diagnostics.warn(1, format!("lidar '{}': {line}", lidar.name));
+            diagnostics.notice(1, format!("lidar '{}': {line}", lidar.name));
         }
         for w in odo.diagnostics.iter() {
-            diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+            diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
         }
         Track {
             origin,
@@ -215,7 +215,7 @@ fn track_of(
                 let mut here = Diagnostics::default();
                 let trajectory = bag_trajectory(path, topic, *stamps, &mut here).map_err(named)?;
                 for w in here.iter() {
-                    diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+                    diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
                 }
                 Ok(Track {
                     origin: format!("lidar '{}' ({}:{topic})", lidar.name, path.display()),
@@ -230,7 +230,7 @@ fn track_of(
             let mut here = Diagnostics::default();
             let mut track = files.read(&mut here).map_err(named)?;
             for w in here.iter() {
-                diagnostics.warn(w.count, format!("lidar '{}': {}", lidar.name, w.message));
+                diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
             }
             track.origin = format!("lidar '{}' ({})", lidar.name, track.origin);
             Ok(track)
@@ -466,8 +466,8 @@ pub fn calibrate_rig_with(
         progress.finish(&stage, seconds);
         timings.push((stage, seconds));
         for w in calibration.diagnostics.iter() {
-            diagnostics.warn(
-                w.count,
+            diagnostics.relay(
+                w,
                 format!("{} against {}: {}", names[j], names[i], w.message),
             );
         }

@@ -9,9 +9,9 @@ pub mod progress;
 pub mod simulate;
 pub mod snapshot;
 
-/// Print the pipeline's warnings to stderr.
+/// Print the pipeline's warnings to stderr (its notices go to the log and result files).
 pub fn print_warnings(d: &lidarcal_pipeline::Diagnostics) {
-    for w in d.iter() {
+    for w in d.warnings_only() {
         eprintln!("warning: {w}");
     }
 }

@@ -182,7 +182,13 @@ pub fn motion_pairs_of(
         source,
     })?;
     if assoc.unmatched > 0 {
-        diagnostics.warn(assoc.unmatched, match association.matching {
+        // A pose or two at the recordings' edges is a matter of course; more is a gap.
+        let level = if 100 * assoc.unmatched <= ta.len() {
+            crate::diagnostics::Diagnostics::notice
+        } else {
+            crate::diagnostics::Diagnostics::warn
+        };
+        level(diagnostics, assoc.unmatched, match association.matching {
             lidarcal_sync::Matching::Interpolate => format!("{} of {} poses of a fell outside b's span or in a gap of b longer than {} s and were skipped", assoc.unmatched, ta.len(), association.max_gap_s),
             lidarcal_sync::Matching::Nearest => format!("{} of {} poses of a had no pose of b within {} s and were skipped", assoc.unmatched, ta.len(), association.max_dt_s),
         });
@@ -191,7 +197,7 @@ pub fn motion_pairs_of(
         diagnostics.warn(assoc.reused, format!("{} poses of b were matched to more than one pose of a (nearest-stamp matching, b at a lower rate): the motions that share them are not independent; interpolation (the default matching) avoids it", assoc.reused));
     }
     if assoc.interpolated > 0 {
-        diagnostics.warn(
+        diagnostics.notice(
             assoc.interpolated,
             format!(
                 "{} poses of b were interpolated on SE(3) to a's stamps",

@@ -268,7 +268,11 @@ pub fn calibrate_snapshots(
         });
     }
     for r in &mut results {
-        r.warnings = diagnostics.iter().map(|w| w.message.clone()).collect();
+        r.warnings = diagnostics
+            .warnings_only()
+            .map(|w| w.message.clone())
+            .collect();
+        r.notices = diagnostics.notices().map(|w| w.message.clone()).collect();
     }
     Ok(SnapshotCalibration {
         names: names.to_vec(),
