@@ -240,9 +240,22 @@ fn every_command_writes_inside_its_output_folder_only() {
         s(&he.join("r.json")),
     ]);
     assert!(o.status.success(), "{}", text(&o));
+    let odo = runs.join("odo");
+    std::fs::create_dir(&odo).unwrap();
+    let o = lidarcal(&[
+        "odometry",
+        "--scans",
+        s(&sim_out.join("lidar_a")),
+        "--out",
+        s(&odo.join("a.tum")),
+        "--cov-out",
+        s(&odo.join("a.cov")),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
     assert_eq!(tree(&inputs), before, "an input changed");
     for (path, _) in tree(&runs) {
-        let inside = ["sim", "cal", "snap", "he"]
+        let inside = ["sim", "cal", "snap", "he", "odo"]
             .iter()
             .any(|n| outputs_of(n)(&path) || path == runs.join(n));
         assert!(inside, "{} is outside every output folder", path.display());
