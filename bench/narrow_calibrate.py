@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """`lidarcal calibrate` in a narrow drift, with the odometry's lengths fitted to the scene (the
-default) and with `fit_to_scene = false`, on the same scans (#13 item 4).
+default) and with `fit_to_scene = false`, on the same scans.
 
   LIDARCAL_BIN=<copy> bench/.venv/bin/python bench/narrow_calibrate.py [--seeds 11-24]
       [--duration 40] [--drift 1.3,2.6]

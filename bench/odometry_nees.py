@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Per-step honesty of `lidarcal odometry`'s motion covariances, and its drift, on many seeds of
-the simulated tunnel (#13's covariance and drift acceptance).
+the simulated tunnel (the covariance and drift figures of BENCHMARK.md).
 
   bench/.venv/bin/python bench/odometry_nees.py [--seeds 1-20] [--duration 30] [--profile legged]
       [--config FILE] [--drift HALF_WIDTH,HEIGHT]

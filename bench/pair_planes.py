@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The small_gicp pair's own large planes as a judge of its motion (#13's two-frame line).
+"""The small_gicp pair's own large planes as a judge of its motion (the two-frame check against koide3's reference).
 
 The pair's reference (`T_target_source.txt`) is koide3's GICP result, not ground truth. This
 script asks the scans themselves: it fits the large planes of the target (floor, ceiling,

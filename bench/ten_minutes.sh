@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# #13's 10-minute line: two simulated VLP-16s at 10 Hz for 600 s (12,000 scans, seed 333, the
+# The 10-minute run: two simulated VLP-16s at 10 Hz for 600 s (12,000 scans, seed 333, the
 # legged tunnel rig of bench/odometry_tunnel.py), calibrated by each binary given, alternated,
 # for ROUNDS rounds (default 3); prints the odometry's wall time, the whole run's CPU and peak
 # memory per run. The machine's speed drifts: compare medians of alternated runs.

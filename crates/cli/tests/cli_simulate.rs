@@ -378,7 +378,7 @@ fn the_default_world_fits_any_duration_and_world_is_a_flag() {
     );
 }
 
-/// #13 item 4: in a drift 2.6 m wide the odometry fits its lengths to the scene (finer voxels,
+/// In a drift 2.6 m wide the odometry fits its lengths to the scene (finer voxels,
 /// a nearer range cut) and says so; a config's keys are kept, and `fit_to_scene = false`
 /// keeps the defaults.
 #[test]

@@ -2,7 +2,7 @@
 //! explicit pair interval: no component of the answer may be confidently wrong. Each of x, y,
 //! z, the rotation about each of the parent's axes, and the clock offset is either flagged as
 //! not determined, or within 4 stated standard deviations of the truth, or the run refuses
-//! with a message (#11).
+//! with a message.
 //!
 //! The families are motions a calibration tool meets or is tricked by: straight lines, circles,
 //! screws, planar and single-axis rotation, pure rotation and pure translation, motion at the

@@ -27,7 +27,7 @@
 //! (median ranges 3-4.2 m, an open scene for the other lengths) 1 m voxels averaged the walls'
 //! shape away along the axis: 0.8 m ones halved the worst segment drift (legged, 30 s, seeds
 //! 301-320: 0.61% -> 0.33%) at the same CPU, where finer scan voxels cost 1.2-1.5x the time
-//! for less (BENCHMARK.md, session 30). At 5 m and beyond (BALM's hand-held scans, the roads)
+//! for less (BENCHMARK.md, the map voxel in tunnels). At 5 m and beyond (BALM's hand-held scans, the roads)
 //! the default stands. The rotation floor and the inflation below follow the voxel of the
 //! scale alone, not this factor (see [`OdometryParams::fitted`]).
 //!

@@ -442,7 +442,7 @@ mod tests {
         }
     }
 
-    /// #13 item 2: one robust kernel for the optimiser and the covariance, so that outlier
+    /// One robust kernel for the optimiser and the covariance, so that outlier
     /// correspondences cannot shrink the stated covariance. A scan of the box with a third
     /// more points scattered through the room (dust, a person, multipath), each within reach
     /// of some voxel, with flat covariances as a few such points' neighbourhood would have

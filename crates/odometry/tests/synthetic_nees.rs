@@ -1,7 +1,7 @@
 //! Odometry on synthetic scans of a corridor of planes with known Gaussian point noise: the
 //! motions are recovered, and their covariances are within a factor 2 of honest (mean NEES in
-//! [0.5, 2] x 6) with the default `covariance_inflation`. The inflation was calibrated here
-//! until session 10 (10: mean 7.6); it is now calibrated on the simulated tunnel's ray-cast
+//! [0.5, 2] x 6) with the default `covariance_inflation`. The inflation was once calibrated
+//! here (mean 7.6 then); it is now calibrated on the simulated tunnel's ray-cast
 //! scans against their truth (`bench/odometry_nees.py`: 6.75 with a 0.02 deg rotation floor),
 //! which gives 5.7 here (the inflation 7.5 alone gave 9.9: the floor is what this scene's
 //! well-determined rotations lacked). The two scenes' errors differ in shape (2 cm Gaussian

@@ -4,15 +4,15 @@
 //! its walls, which fix the axis, must state it at the millimetre level and have its errors
 //! inside the stated uncertainty.
 //!
-//! History (#13 item 1). At session 11 the featureless corridor was held on 0 of 22 scans, its
+//! History. Once the featureless corridor was held on 0 of 22 scans, its
 //! axis stated at 3.1 mm a step while each step missed the 0.2 m it moved (69 sigma): the
 //! points' in-plane pull towards their voxels' means made the Hessian regular along the axis
-//! and the clustered sandwich small. Since session 12 the statement is checked against the
+//! and the clustered sandwich small. Then the statement is checked against the
 //! information along the surfaces' normals alone, with degenerate directions (under 1e-3 of
 //! the best) projected out: the axis was held on every scan, but the unobservable speed ran
 //! away in the first scans (to -1.4 m a step at a stated 0.3-0.4 m: 3.0-6.3 sigma on seeds
 //! 1-12), because the fusion still took a share of the solver's value there and kept the
-//! prior's correlations with the tight wall direction. Since session 20 a direction without
+//! prior's correlations with the tight wall direction. Now a direction without
 //! information takes the prediction whole, apart from the rest (0.1 sigma on every seed); and
 //! the dead-reckoned error a held stretch carries enters the step where the boxes pin the pose
 //! again (the boxed corridor's worst step was 27.1 sigma on seed 1, 3.6-10.6 on others).
@@ -54,7 +54,7 @@ fn scan(world_from_sensor: &Pose, rng: &mut ChaCha8Rng, boxes: bool) -> PointClo
     PointCloud::from_points(pts)
 }
 
-/// Half-metre voxels with the covariance settings this test was measured with at session 20
+/// Half-metre voxels with the covariance settings this test was measured with
 /// (inflation 6.75, the default floor 0.02 deg). Known sensitivity, not hidden: with the 0.5 m
 /// voxels' calibrated floor (0.04 deg, `lidarcal_odometry::scene`) the boxed corridor's worst
 /// step is 5.8 sigma, and with the 1 m voxels' inflation (6.0) 6.2 sigma (mean z^2 1.13-1.19,
@@ -62,7 +62,7 @@ fn scan(world_from_sensor: &Pose, rng: &mut ChaCha8Rng, boxes: bool) -> PointClo
 /// stated 9-17 mm (measured, not held, so no dead reckoning carries them); when boxes mapped
 /// before the drift come back into view the pose snaps back, and one step takes 9.6 mm of it
 /// at a stated 1.7 mm. A step's error is the difference of two poses' errors about the map,
-/// which no per-step covariance of ours models yet (BENCHMARK.md sessions 19 and 21).
+/// which no per-step covariance of ours models yet (BENCHMARK.md, the per-step covariances).
 fn params() -> OdometryParams {
     OdometryParams {
         max_range_m: 20.0,
@@ -135,7 +135,7 @@ fn the_featureless_axis_is_held_and_reported_unknown() {
 #[test]
 fn boxes_fix_the_axis_and_its_errors_stay_inside_the_statement() {
     // Pooled over seeds: the boxes' faces are few, and a step the map snaps back after a held
-    // stretch is the heavy tail (16 seeds at session 20: mean z^2 1.11, 2.8% beyond 3 sigma,
+    // stretch is the heavy tail (16 seeds when measured: mean z^2 1.11, 2.8% beyond 3 sigma,
     // worst 4.6 sigma).
     let mut z = Vec::new();
     for seed in 1..=8 {

@@ -21,10 +21,10 @@ use std::time::Instant;
 
 /// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
 /// under a degree, too little against the odometry's noise; over a few seconds its yaw sway and
-/// roll swing, while the odometry's drift over the pair stays small. Session 2 (one deskewing
-/// pass) measured 2.1, 2.8, 1.6 cm weighted translation error on seeds 1, 3, 6 with 2 s pairs
-/// and 1.4, 1.3, 0.9 cm with 4 s. With the odometry of session 3 (two-pass deskewing,
-/// clustered covariances) 3 s is better: RMS over seeds 1-10 0.060 deg / 0.91 cm against 0.071 deg /
+/// roll swing, while the odometry's drift over the pair stays small. With one deskewing pass
+/// the demo measured 2.1, 2.8, 1.6 cm weighted translation error on seeds 1, 3, 6 with 2 s pairs
+/// and 1.4, 1.3, 0.9 cm with 4 s. With two-pass deskewing and
+/// clustered covariances 3 s is better: RMS over seeds 1-10 0.060 deg / 0.91 cm against 0.071 deg /
 /// 1.26 cm at 4 s, and on seeds 11-20, held out when choosing, 0.046 deg / 0.80 cm against
 /// 0.049 deg / 0.95 cm (2 s and 3.5 s: 0.060 / 0.98 and 0.070 / 1.00 on seeds 1-10).
 pub const DEFAULT_PAIR_INTERVAL_S: f64 = 3.0;
@@ -126,9 +126,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// a larger floor than the defaults' 0.02 deg (`bench/odometry_nees.py` on the simulated
 /// tunnel, seeds 1-8: 1.8-1.9% of the steps beyond the chi-square(6) 99.9% quantile with
 /// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; on held-out seeds 21-28 2.6-2.8% ->
-/// 1.6%, hand-held 1.1-1.3% -> 0.8%; BENCHMARK.md session 19), and a larger inflation than
+/// 1.6%, hand-held 1.1-1.3% -> 0.8%; BENCHMARK.md, the rotation floor), and a larger inflation than
 /// the defaults' 6.0 (6.75, seeds 1-8: 0.92% / 0.84% beyond that quantile, 6.0: 0.96% /
-/// 1.17%; BENCHMARK.md session 21). Every value is fixed: not fitted to the scene (the
+/// 1.17%; BENCHMARK.md, the inflation). Every value is fixed: not fitted to the scene (the
 /// demo's tunnel is an open scene for the fit, which would keep them anyway).
 pub fn underground_odometry() -> OdometryParams {
     OdometryParams {

@@ -53,7 +53,7 @@ pub struct RefineParams {
     /// 0.045 deg (a tilt), the same on every seed (601-603), where the keyframes' scatter said
     /// 0.8 mm and 0.003 deg (7-D NEES 275-356). That bias was the point covariances' (see
     /// `covariance_cell_m`); with them from wider cells, the map's own estimate with the
-    /// odometry's trajectories (session 16: 76 extrinsics, seeds 421-430, 331-340, 521-530,
+    /// odometry's trajectories (76 extrinsics, seeds 421-430, 331-340, 521-530,
     /// 601-604, 611-614) errs by 0.4-0.7 mm rms per translation axis (at most 1.8 mm) and
     /// 1.4-9.4 mdeg rms per rotation axis (at most 24 mdeg), about a third of what the
     /// earlier floors of 1 mm and 0.02 deg stated, so the fusion kept the motion's biases
@@ -72,7 +72,7 @@ pub struct RefineParams {
     /// 0.3 mm / 0.003 deg the simulated figure8-ramp's rotation errors fell on 16 of 20
     /// extrinsics (yaw 6.4 -> 4.1 mdeg rms), but in the simulated hall the occluded lidar's
     /// one-sided tilt bias (13 mdeg, the same sign on every seed) is 3x what it explains and
-    /// its NEES rose to 21-30 (BENCHMARK.md, session 17).
+    /// its NEES rose to 21-30 (BENCHMARK.md, the map's floors).
     pub systematic_correlation: f64,
     /// The keyframes determine the clock offset as well, from how their measurements follow
     /// the reference's velocity (see `combine`); off: the offset stays the motion's.

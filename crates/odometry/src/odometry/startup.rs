@@ -33,7 +33,7 @@
 //!
 //! Not the tilted discs of one ring (the map refinement's bias, cured there by wide cells):
 //! with the fine points' covariances from the moments of 0.3 or 0.5 m cells instead of 10
-//! neighbours (session 16, seeds 1-2, legged and hand-held) the stage still put the simulated
+//! neighbours (seeds 1-2, legged and hand-held) the stage still put the simulated
 //! VLP-16's first motion 0.13-1.08 deg off (0.5 m: 0.17-0.87 on the legged runs) and the
 //! HDL-32E's 0.05-0.56, and moved the small_gicp pair away from its reference (0.5 m:
 //! 0.47 cm / 0.054 deg; 0.8 m: 0.77 cm / 0.197 deg).
