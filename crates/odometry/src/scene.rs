@@ -293,6 +293,24 @@ impl OdometryParams {
 mod tests {
     use super::*;
 
+    /// The keys the fit keeps when a config gives them are named as strings (the config's
+    /// reader records the keys it saw): each must be a key of the odometry's section, so that
+    /// renaming a field cannot silently make the fit overrule a user's value.
+    #[test]
+    fn every_key_the_fit_reads_is_a_config_key() {
+        let table: toml::Table =
+            toml::from_str(&toml::to_string(&OdometryParams::default()).unwrap()).unwrap();
+        let source = include_str!("scene.rs");
+        let mut named: Vec<&str> = FITTED_LENGTHS.to_vec();
+        for part in source.split("is_given(\"").skip(1) {
+            named.push(part.split('"').next().unwrap());
+        }
+        assert!(named.len() >= FITTED_LENGTHS.len() + 3, "{named:?}");
+        for key in named {
+            assert!(table.contains_key(key), "'{key}' is not a key of [odometry]");
+        }
+    }
+
     fn ring(radius: f64, n: usize) -> PointCloud {
         let points = (0..n)
             .map(|i| {
