@@ -307,7 +307,10 @@ mod tests {
         }
         assert!(named.len() >= FITTED_LENGTHS.len() + 3, "{named:?}");
         for key in named {
-            assert!(table.contains_key(key), "'{key}' is not a key of [odometry]");
+            assert!(
+                table.contains_key(key),
+                "'{key}' is not a key of [odometry]"
+            );
         }
     }
 
