@@ -326,6 +326,21 @@ fn a_second_run_into_a_used_folder_leaves_the_first_byte_identical() {
     ]);
     assert!(!o.status.success(), "{}", text(&o));
     assert_eq!(tree(&out), first);
+    // --force over an earlier simulated run replaces it, scan folders and all.
+    let again = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&sim),
+        "--duration",
+        "0.3",
+        "--profile",
+        "parked",
+        "--seed",
+        "3",
+        "--force",
+    ]);
+    assert!(again.status.success(), "{}", text(&again));
+    assert!(sim.join("lidar_a/000000.pcd").is_file());
     // A folder of the user's own files (a truth.json there) is refused even with --force.
     let theirs = tmp.path().join("theirs");
     std::fs::create_dir(&theirs).unwrap();

@@ -243,7 +243,7 @@ impl OutputFolder {
     pub fn file(&mut self, rel: &str) -> Result<PathBuf, PipelineError> {
         let rel_path = inside(rel)?;
         let path = self.dir.join(&rel_path);
-        self.record(&rel_path)?;
+        self.record(&rel_path, false)?;
         if path.symlink_metadata().is_ok() {
             return Err(refuse(format!(
                 "{}: exists and is not this run's; lidarcal does not replace it",
@@ -272,7 +272,7 @@ impl OutputFolder {
     pub fn folder(&mut self, rel: &str) -> Result<PathBuf, PipelineError> {
         let rel_path = inside(rel)?;
         let path = self.dir.join(&rel_path);
-        self.record(&rel_path)?;
+        self.record(&rel_path, true)?;
         if path.symlink_metadata().is_ok() {
             return Err(refuse(format!(
                 "{}: exists and is not this run's; lidarcal does not write into it",
@@ -291,15 +291,15 @@ impl OutputFolder {
     }
 
     /// Record the top-level entry of `rel` (once; the manifest is saved at once, so a run
-    /// that stops leaves its entries listed). A folder entry is new when recorded: what is
-    /// under it is this run's.
-    fn record(&mut self, rel: &Path) -> Result<(), PipelineError> {
+    /// that stops leaves its entries listed), a folder when `rel` has more than one part or
+    /// `is_folder`. A folder entry is new when recorded: what is under it is this run's.
+    fn record(&mut self, rel: &Path, is_folder: bool) -> Result<(), PipelineError> {
         let mut parts = rel.components();
         let top = parts
             .next()
             .map(|c| c.as_os_str().to_string_lossy().into_owned())
             .unwrap_or_default();
-        let kind = if parts.next().is_some() {
+        let kind = if parts.next().is_some() || is_folder {
             EntryKind::Folder
         } else {
             EntryKind::File
@@ -436,6 +436,19 @@ mod tests {
             std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
             "mine"
         );
+    }
+
+    #[test]
+    fn force_removes_a_folder_the_run_made() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        let mut f = OutputFolder::claim(&dir, "simulate", false, &[]).unwrap();
+        let scans = f.folder("lidar_a").unwrap();
+        std::fs::write(scans.join("000000.pcd"), "x").unwrap();
+        f.finish().unwrap();
+        let mut g = OutputFolder::claim(&dir, "simulate", true, &[]).unwrap();
+        assert!(!dir.join("lidar_a").exists());
+        g.folder("lidar_a").unwrap();
     }
 
     #[test]
