@@ -4,7 +4,7 @@ use lidarcal_core::{CalibrationResult, Vec3};
 use lidarcal_handeye::noise::NoiseModel;
 use lidarcal_handeye::HandEyeSolution;
 use lidarcal_pipeline::calibrate::JUMP_Z;
-use lidarcal_pipeline::time::{TimeEstimate, TimeStatus};
+use lidarcal_pipeline::clock::{ClockModel, TimeStatus};
 use std::path::Path;
 
 fn std_text(var: f64, unit_scale: f64, unit: &str, decimals: usize, undetermined: bool) -> String {
@@ -38,7 +38,7 @@ pub fn print_summary(
     pairs: usize,
     out: Option<&Path>,
     prior_given: bool,
-    time: &TimeEstimate,
+    time: &ClockModel,
 ) {
     let p = &res.pairs;
     println!("{} in {} (method {}): {} of {pairs} motion pairs used, {} rejected by covariance, {} outliers, {} uninformative", res.child_frame, res.parent_frame, res.method, p.used, p.rejected_by_covariance, p.rejected_as_outliers, p.uninformative);
@@ -167,37 +167,39 @@ pub fn print_summary(
 }
 
 /// b's clock rate as the summary states it, when it was tested.
-pub fn rate_text(time: &TimeEstimate) -> Option<String> {
+pub fn rate_text(time: &ClockModel) -> Option<String> {
     let r = time.rate.as_ref()?;
     let raised = r
         .scatter
         .filter(|w| w.factor > 1.2)
         .map_or(String::new(), |w| format!("; the offset's and the rate's uncertainties raised x{:.1} to the scatter of the offset in {} windows", w.ratio.sqrt(), w.windows));
-    let jump_unplaced = time.jump.as_ref().is_some_and(|j| j.shown && !j.estimated);
-    Some(if r.estimated {
-        format!("b's clock runs {:+.1} ± {:.1} ppm against a's (estimated with the offset, which holds at {:.3} s on a's clock){raised}", r.rate * 1e6, r.std() * 1e6, r.reference_s)
+    let jump_unplaced = time.unresolved_jump();
+    let std_ppm = time.rate_variance().unwrap_or(0.0).max(0.0).sqrt() * 1e6;
+    Some(if r.finding.estimated() {
+        format!("b's clock runs {:+.1} ± {:.1} ppm against a's (estimated with the offset, which holds at {:.3} s on a's clock){raised}", r.rate * 1e6, std_ppm, r.reference_s)
     } else if jump_unplaced {
-        format!("not estimated: {:+.1} ± {:.1} ppm measured, but the data do not tell it from a jump (see the clock jump){raised}", r.measured * 1e6, r.std() * 1e6)
-    } else if time.jump.as_ref().is_some_and(|j| j.estimated) {
-        format!("alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (no rate; the offset holds after the jump){raised}", r.measured * 1e6, r.std() * 1e6)
+        format!("not estimated: {:+.1} ± {:.1} ppm measured, but the data do not tell it from a jump (see the clock jump){raised}", r.measured * 1e6, std_ppm)
+    } else if time.estimated_jump().is_some() {
+        format!("alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (no rate; the offset holds after the jump){raised}", r.measured * 1e6, std_ppm)
     } else {
         format!(
             "alike: {:+.1} ± {:.1} ppm, not distinguishable from 0 (one constant offset){raised}",
             r.measured * 1e6,
-            r.std() * 1e6
+            std_ppm
         )
     })
 }
 
 /// A jump of b's clock as the summary states it, when one was tested.
-pub fn jump_text(time: &TimeEstimate) -> Option<String> {
+pub fn jump_text(time: &ClockModel) -> Option<String> {
     let j = time.jump.as_ref()?;
-    Some(if j.estimated {
-        format!("b's clock jumped {:+.2} ± {:.2} ms at {:.2} s on a's clock (between {:.2} and {:.2} s); the offset holds after it", j.size_s * 1e3, j.std_s() * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
-    } else if j.shown {
-        format!("shown, not estimated: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s (between {:.2} and {:.2} s on a's clock), but the data do not say when, or whether a clock rate explains it as well; neither is estimated (one constant offset, its uncertainty raised)", j.measured_s * 1e3, j.std_s() * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
+    let std_s = time.jump_variance_s2().unwrap_or(0.0).max(0.0).sqrt();
+    Some(if j.finding.estimated() {
+        format!("b's clock jumped {:+.2} ± {:.2} ms at {:.2} s on a's clock (between {:.2} and {:.2} s); the offset holds after it", j.size_s * 1e3, std_s * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
+    } else if j.finding.shown() {
+        format!("shown, not estimated: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s (between {:.2} and {:.2} s on a's clock), but the data do not say when, or whether a clock rate explains it as well; neither is estimated (one constant offset, its uncertainty raised)", j.measured_s * 1e3, std_s * 1e3, j.at_s, j.at_range_s.0, j.at_range_s.1)
     } else {
-        let why = if j.measured_s.abs() > JUMP_Z * j.std_s() {
+        let why = if j.measured_s.abs() > JUMP_Z * std_s {
             "a clock rate explains the change better"
         } else {
             "below the test's 4 sigma"
@@ -205,14 +207,14 @@ pub fn jump_text(time: &TimeEstimate) -> Option<String> {
         format!(
             "none shown: {:+.2} ± {:.2} ms at the likeliest time, {:.2} s, {why} (one constant offset)",
             j.measured_s * 1e3,
-            j.std_s() * 1e3,
+            std_s * 1e3,
             j.at_s
         )
     })
 }
 
 /// The clock offset as the summary states it.
-pub fn time_text(time: &TimeEstimate) -> String {
+pub fn time_text(time: &ClockModel) -> String {
     let d = time.offset_s;
     let value = if d.abs() >= 1.0 {
         format!("{d:+.4} s")

@@ -11,7 +11,9 @@
 //! noise about each pose instead of a random walk (as from a motion capture), and broken models
 //! (b's poses inverted, b in millimetres, a mount that moved, outliers). Seeds: `LIDARCAL_TRAP_SEEDS=A-B` (default 1-2); one family:
 //! `LIDARCAL_TRAP_FAMILY=name[,name...]`. The table of every run is printed (`--nocapture`);
-//! `LIDARCAL_TRAP_Z=1` also prints each run's z-scores (x y z rx ry rz in the parent frame).
+//! `LIDARCAL_TRAP_Z=1` also prints each run's z-scores (x y z rx ry rz in the parent frame);
+//! `LIDARCAL_TRAP_DUMP=DIR` keeps each run's output (`DIR/FAMILY-SEED-INTERVAL.json`, or
+//! `.err` for a refusal), to compare two builds run by run (`LIDARCAL_BIN` runs another).
 
 mod common;
 
@@ -27,6 +29,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use std::f64::consts::{PI, TAU};
+use std::path::Path;
 
 /// One trap: a's true motion, the true extrinsic over time, noise, and how b's file is made.
 struct Family {
@@ -665,6 +668,15 @@ fn trap_motions_are_never_confidently_wrong() {
                 }
                 let o = lidarcal(&args);
                 runs += 1;
+                if let Ok(d) = std::env::var("LIDARCAL_TRAP_DUMP") {
+                    let stem = format!("{}-{seed}-{}", fam.name, interval.unwrap_or("default"));
+                    let (ext, body) = match o.status.success() {
+                        true => ("json", &o.stdout),
+                        false => ("err", &o.stderr),
+                    };
+                    std::fs::create_dir_all(&d).unwrap();
+                    std::fs::write(Path::new(&d).join(format!("{stem}.{ext}")), body).unwrap();
+                }
                 let verdict = if o.status.success() {
                     match serde_json::from_slice::<CalibrationResult>(&o.stdout) {
                         Ok(r) => judge(&fam, &r),

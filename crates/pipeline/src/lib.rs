@@ -14,24 +14,21 @@
 //! * [`output`]: output folders that are lidarcal's or empty, and outputs that are never inputs.
 
 pub mod calibrate;
+pub mod clock;
 pub mod config;
 pub mod demo;
 pub mod diagnostics;
 pub mod error;
 pub mod export;
-pub mod joint;
-mod map_refine;
 pub mod odometry;
 pub mod output;
 pub mod progress;
 pub mod recording;
 pub mod result;
 pub mod rig;
-mod rig_clock;
 pub mod simulate;
 pub mod snapshot;
 pub mod source;
-pub mod time;
 
 pub use config::Config;
 pub use diagnostics::{Diagnostics, Warning};

@@ -1,6 +1,6 @@
 //! From a hand-eye solution to the `result.json` schema.
 
-use crate::time::{TimeEstimate, TimeStatus};
+use crate::clock::{ClockModel, TimeStatus};
 use lidarcal_core::result::{LoopConsistency, Observability, PoseJson, UnobservableDirection};
 use lidarcal_core::CalibrationResult;
 use lidarcal_handeye::HandEyeSolution;
@@ -13,22 +13,26 @@ pub const TIME_OFFSET_LABEL: &str = "time offset";
 /// warnings.
 pub fn to_result(
     sol: &HandEyeSolution,
-    time: &TimeEstimate,
+    time: &ClockModel,
     method: &str,
     diagnostics: &crate::Diagnostics,
 ) -> CalibrationResult {
     let mut res = CalibrationResult::from_extrinsic(&sol.extrinsic(), method);
-    res.set_time_offset(time.offset_s, time.variance_s2, &time.cross);
+    res.set_time_offset(
+        time.offset_s,
+        time.variance_s2(),
+        &time.covariance.cross(crate::clock::Term::Offset),
+    );
     res.time_offset_coarse_s = time.coarse.map(|c| c.offset_s);
     res.clock_rate = time
         .rate
         .as_ref()
         .map(|r| lidarcal_core::result::ClockRateJson {
             rate_ppm: r.rate * 1e6,
-            rate_std_ppm: r.std() * 1e6,
+            rate_std_ppm: time.rate_variance().unwrap_or(0.0).max(0.0).sqrt() * 1e6,
             measured_ppm: r.measured * 1e6,
             reference_time_s: r.reference_s,
-            estimated: r.estimated,
+            estimated: r.finding.estimated(),
             window_scatter: r.scatter.map(|w| w.ratio),
         });
     res.clock_jump = time
@@ -36,12 +40,12 @@ pub fn to_result(
         .as_ref()
         .map(|j| lidarcal_core::result::ClockJumpJson {
             size_ms: j.size_s * 1e3,
-            size_std_ms: j.std_s() * 1e3,
+            size_std_ms: time.jump_variance_s2().unwrap_or(0.0).max(0.0).sqrt() * 1e3,
             measured_ms: j.measured_s * 1e3,
             at_s: j.at_s,
             at_range_s: [j.at_range_s.0, j.at_range_s.1],
-            estimated: j.estimated,
-            shown: j.shown,
+            estimated: j.finding.estimated(),
+            shown: j.finding.shown(),
         });
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol

@@ -215,7 +215,11 @@ fn print_rig(rig: &RigCalibration) {
         );
         let mut time = p.calibration.time.clone();
         time.offset_s = r.time_offset_s;
-        time.variance_s2 = r.time_offset_std_s.powi(2);
+        let cross = time
+            .covariance
+            .cross(lidarcal_pipeline::clock::Term::Offset);
+        time.covariance
+            .set_offset(r.time_offset_std_s.powi(2), cross);
         println!("    clock offset     {}", time_text(&time));
         if let Some(rate) = rate_text(&time) {
             println!("    clock rate       {rate}");

@@ -1,20 +1,17 @@
 //! Calibration of a pair of sensors: two tracks (trajectories with optional motion
 //! covariances) -> association in time -> motion pairs -> the hand-eye estimate.
 
-mod clock_joint;
-mod clock_jump;
-pub use clock_jump::JUMP_Z;
-mod clock_rate;
-mod clock_terms;
+mod clock;
+pub use clock::JUMP_Z;
 pub mod interval;
 mod misfit;
 mod rivals;
 mod rounds;
 
+use crate::clock::{starting_offset, Anchor, ClockModel, Named, TimeStatus};
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use crate::time::{starting_offset, Anchor, Named, TimeEstimate, TimeStatus};
 use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
 use lidarcal_io::covariance::{read_covariances, StampedCovariance};
@@ -220,7 +217,7 @@ pub struct PairCalibration {
     /// one (the offset's uncertainty included).
     pub solution: HandEyeSolution,
     /// b's clock offset.
-    pub time: TimeEstimate,
+    pub time: ClockModel,
     /// Motion pairs built (in the last round).
     pub pairs: usize,
     /// The span of the pairs, and how it was chosen.
@@ -304,6 +301,9 @@ pub fn calibrate_pair(
     let increase = time.extrinsic_increase();
     solution.covariance += increase;
     solution.observable_covariance += increase;
+    for w in clock::warnings::clock_warnings(&time) {
+        diagnostics.warn(1, w);
+    }
     warn_about(&solution, &time, &pairs, a, b, config, &mut diagnostics);
     Ok(PairCalibration {
         solution,
@@ -344,7 +344,7 @@ fn run_at(
         let solution = calibrate(&pairs, frames, prior, &config.handeye)?;
         return Ok(RoundsOutcome {
             solution,
-            time: TimeEstimate::given(d),
+            time: ClockModel::given(d),
             pairs,
             diagnostics: here,
         });
@@ -362,26 +362,17 @@ fn run_at(
         Some(c) => rivals::choose_among_peaks(&ctx, c, diagnostics),
         None => ctx.run(d, &Anchor::of_coarse(coarse, config)),
     }?;
-    let (outcome, b_jumped) = clock_jump::settle(&ctx, outcome)?;
-    match &b_jumped {
-        // Tested and estimated with the jump (`clock_joint`).
-        Some(_) if outcome.time.rate.is_some() => Ok(outcome),
-        Some(b) => {
-            let excluded = outcome.time.jump.as_ref().map(|j| j.at_range_s);
-            clock_rate::settle(&Rounds { b, excluded, ..ctx }, outcome)
-        }
-        None => clock_rate::settle(&ctx, outcome),
-    }
+    clock::decide(&ctx, outcome)
 }
 
 /// b's track on a's clock as the estimate paired it, when its clock was modelled beyond one
 /// offset: an estimated jump undone, then an estimated rate.
-fn b_as_paired(b: &Track, time: &TimeEstimate) -> Option<Track> {
-    let jump = time.jump.as_ref().filter(|j| j.estimated);
-    let rate = time.rate.as_ref().filter(|r| r.estimated);
-    let after_jump = jump.map(|j| clock_terms::jumped(b, j, time.offset_s, true));
-    match rate {
-        Some(r) => Some(clock_terms::rescaled(
+fn b_as_paired(b: &Track, time: &ClockModel) -> Option<Track> {
+    let after_jump = time
+        .estimated_jump()
+        .map(|j| clock::terms::jumped(b, j, time.offset_s, true));
+    match time.estimated_rate() {
+        Some(r) => Some(clock::terms::rescaled(
             after_jump.as_ref().unwrap_or(b),
             r.rate,
             time.offset_s,
@@ -428,7 +419,7 @@ fn implausible_scale(
 /// The warnings a finished pair calibration earns.
 fn warn_about(
     solution: &HandEyeSolution,
-    time: &TimeEstimate,
+    time: &ClockModel,
     pairs: &[MotionPair],
     a: &Track,
     b: &Track,

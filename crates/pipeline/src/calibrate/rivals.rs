@@ -11,9 +11,9 @@
 //! do not, the run refuses and says what to give.
 
 use super::rounds::{Rounds, RoundsOutcome};
+use crate::clock::{Anchor, TimeStatus};
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use crate::time::{Anchor, TimeStatus};
 use lidarcal_core::{se3, UNKNOWN_VARIANCE};
 use lidarcal_handeye::residual::{residual, PairData, XData};
 use lidarcal_sync::OffsetEstimate;
@@ -212,8 +212,11 @@ pub(crate) fn choose_among_peaks(
     }
     let mut chosen = fits.swap_remove(best);
     let d = chosen.outcome.time.offset_s;
-    chosen.outcome.time.variance_s2 = UNKNOWN_VARIANCE;
-    chosen.outcome.time.cross = lidarcal_core::Vec6::zeros();
+    chosen
+        .outcome
+        .time
+        .covariance
+        .set_offset(UNKNOWN_VARIANCE, lidarcal_core::Vec6::zeros());
     chosen.outcome.time.status = TimeStatus::Unobservable {
         reason: format!("the motion repeats itself: the clock offsets {offsets} (offset, rotation and translation residual) fit the motion pairs alike, and give the same extrinsic: the data do not tell which is b's offset; held at {d:.4} s, the best fit; give --time-offset S if you know it"),
     };

@@ -1,10 +1,10 @@
 //! The rounds of the joint offset-and-extrinsic estimate from one starting offset.
 
 use super::{motion_pairs_of, Track};
+use crate::clock::{after_round, step_limit, Anchor, ClockModel, Round};
 use crate::config::Config;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
-use crate::time::{after_round, step_limit, Anchor, Round, TimeEstimate};
 use lidarcal_core::{FramePair, MotionPair};
 use lidarcal_handeye::time_offset::offset_step;
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
@@ -41,7 +41,7 @@ pub(crate) struct Rounds<'a> {
 /// The rounds' result.
 pub(crate) struct RoundsOutcome {
     pub solution: HandEyeSolution,
-    pub time: TimeEstimate,
+    pub time: ClockModel,
     pub pairs: Vec<MotionPair>,
     pub diagnostics: Diagnostics,
 }

@@ -23,12 +23,14 @@
 //! against a rate the data cannot bound), so the rate has a prior, mean 0 and
 //! `time.rate_prior_ppm` (100 ppm: two undisciplined crystal clocks differ by tens).
 
-use super::clock_rate::RATE_Z;
-use super::clock_terms::{jumped, rescaled};
-use super::rounds::{Rounds, RoundsOutcome};
-use super::Track;
+use super::rate::RATE_Z;
+use super::terms::{jumped, rescaled};
+use crate::calibrate::rounds::{Rounds, RoundsOutcome};
+use crate::calibrate::Track;
+use crate::clock::{
+    Anchor, ClockCovariance, ClockJump, ClockRate, Finding, Term, TimeStatus, WindowScatter,
+};
 use crate::error::PipelineError;
-use crate::time::{Anchor, ClockJump, ClockRate, TimeStatus, WindowScatter};
 use lidarcal_handeye::time_offset::{clock_system, offset_step_within, ClockColumn, ClockSystem};
 
 /// Windows of the recording for the scatter about the line with the step (the window holding
@@ -190,46 +192,37 @@ pub(crate) fn estimate(
         let tol = config.time.tolerance_s;
         if step.delta[1].abs() < tol && step.delta[2].abs() * half_span_s < tol {
             let f = joint.factor();
-            let (cov, cross) = (&step.cov * f, &step.cross * f);
-            let (jump_std, rate_std) = (cov[(1, 1)].sqrt(), cov[(2, 2)].sqrt());
             // The rate is stated as estimated when the data alone show it given the jump;
             // below its test it is alike, but its uncertainty stays in the extrinsic's, the
             // offset's and the jump's (the three were estimated together, the prior with
             // them): b's stamps were rescaled by it, and a drift it does not exclude moves
             // the motion pairs' times.
             let shown = rate.abs() > RATE_Z * (data.cov[(2, 2)] * f).sqrt();
-            o.time.variance_s2 = cov[(0, 0)];
-            o.time.cross = cross.column(0).into_owned();
+            o.time.covariance = ClockCovariance::of_system(
+                &[Term::Offset, Term::Jump, Term::Rate],
+                &step.cov,
+                &step.cross,
+                f,
+            );
             o.time.jump = Some(ClockJump {
                 size_s: size,
-                variance_s2: cov[(1, 1)],
-                estimated: true,
-                shown: true,
-                cross: cross.column(1).into_owned(),
-                offset_covariance: cov[(0, 1)],
-                rate_covariance: cov[(1, 2)],
+                finding: Finding::Estimated,
                 ..tested.clone()
             });
             o.time.rate = Some(ClockRate {
                 rate: if shown { rate } else { 0.0 },
-                variance: cov[(2, 2)],
                 measured: rate,
+                test_variance: data.cov[(2, 2)] * f,
                 reference_s: t_ref_s,
-                estimated: shown,
-                with_jump: true,
-                cross: cross.column(2).into_owned(),
-                offset_covariance: cov[(0, 2)],
+                span_s: 2.0 * half_span_s,
+                finding: if shown {
+                    Finding::Estimated
+                } else {
+                    Finding::Alike
+                },
+                given_jump: true,
                 scatter: joint.scatter,
             });
-            let place = format!(
-                "at {:.2} s (a's clock; the data place it between {:.2} and {:.2} s)",
-                tested.at_s, tested.at_range_s.0, tested.at_range_s.1
-            );
-            if shown {
-                o.diagnostics.warn(1, format!("b's clock runs {:+.1} ± {:.1} ppm against a's and jumped by {:+.2} ± {:.2} ms {place}: a clock of its own, set during the recording (NTP or chrony stepping it). Both were estimated with the offset, which is stated after the jump at {t_ref_s:.3} s (a's clock), the pairs' middle; the robot files carry that one offset, right only near that time: discipline the two clocks to each other (PTP, chrony) before recording", rate * 1e6, rate_std * 1e6, size * 1e3, jump_std * 1e3));
-            } else {
-                o.diagnostics.warn(1, format!("b's clock jumped by {:+.2} ± {:.2} ms against a's {place}: a clock set during the recording (NTP or chrony stepping it, a new PTP master). The jump was estimated with the offset, which is stated after it, and with a clock rate, which the data do not tell from 0 ({:+.1} ± {:.1} ppm) but which the jump's and the offset's uncertainties hold; the robot files carry that offset. Set the clocks before recording, or let the time service slew rather than step them", size * 1e3, jump_std * 1e3, rate * 1e6, rate_std * 1e6));
-            }
             return Ok(Some((o, b)));
         }
         size += step.delta[1];

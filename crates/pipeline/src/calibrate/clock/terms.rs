@@ -1,10 +1,9 @@
 //! What the clock's terms do to b's stamps and to the offset's variance: shared by the rate,
-//! the jump and the two together (`clock_rate`, `clock_jump`, `clock_joint`), which each
-//! test and estimate one model and import this leaf, never each other's helpers.
+//! the jump and the two together (`rate`, `jump`, `joint`), which import this leaf.
 
-use super::rounds::RoundsOutcome;
-use super::Track;
-use crate::time::ClockJump;
+use crate::calibrate::rounds::RoundsOutcome;
+use crate::calibrate::Track;
+use crate::clock::ClockJump;
 
 /// b's track with the stamps before the jump moved onto b's clock after it: with the offset
 /// `offset_after_s` after `jump`'s jump (at its time on a's clock), a stamp `t` with
@@ -59,17 +58,6 @@ pub(crate) fn rescaled(b: &Track, rate: f64, offset_s: f64, t_ref_s: f64) -> Tra
         }
     }
     out
-}
-
-/// The variance [s^2] that `clock_jump`'s spread added to the offset's for a jump shown, not estimated,
-/// in `outcome` (0 for any other).
-pub(crate) fn spread_s2(outcome: &RoundsOutcome) -> f64 {
-    outcome
-        .time
-        .jump
-        .as_ref()
-        .filter(|j| j.shown && !j.estimated)
-        .map_or(0.0, |j| spread_of(outcome, j))
 }
 
 /// A jump's spread over the pairs of `outcome` [s^2].

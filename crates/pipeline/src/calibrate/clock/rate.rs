@@ -15,22 +15,28 @@
 //! the extrinsic's covariance includes the rate's uncertainty. Below the threshold the offset
 //! stays one constant and the test's resolution is reported with it.
 
-use super::clock_terms::rescaled;
-use super::rounds::{Rounds, RoundsOutcome};
+use super::terms::rescaled;
+use crate::calibrate::rounds::{Rounds, RoundsOutcome};
+use crate::clock::{
+    Anchor, ClockCovariance, ClockModel, ClockRate, Finding, Term, TimeStatus, Unresolved,
+    WindowScatter,
+};
 use crate::error::PipelineError;
-use crate::time::{Anchor, ClockRate, TimeStatus, WindowScatter};
-use lidarcal_core::Vec6;
 use lidarcal_handeye::time_offset::{clock_step, offset_step_within, ClockStep};
+use nalgebra::{DMatrix, Matrix6xX};
 
 /// A rate counts as shown when it is this many standard deviations from zero (two-sided
 /// 0.1%: one run in a thousand of two clocks that run alike estimates a rate it need not).
 pub const RATE_Z: f64 = 3.29;
 
 /// Rounds of (rate step -> offset rounds on the rescaled clock) at most.
-const MAX_RATE_ROUNDS: usize = 8;
+pub(crate) const MAX_RATE_ROUNDS: usize = 8;
 
-/// Test b's clock rate at `outcome` (the constant-offset estimate of `ctx`), and estimate it
-/// when the data show one. An offset that was not estimated is left as it is.
+/// Test b's clock rate at `outcome` (the constant-offset estimate of `ctx`, or the estimate
+/// after a jump), and estimate it when the data show one: beyond [`RATE_Z`] standard
+/// deviations, and no jump shown but not estimated (a change that a jump explains better
+/// than a rate, but that could not be placed, is not read as a rate either). An offset that
+/// was not estimated is left as it is.
 pub(crate) fn settle(
     ctx: &Rounds<'_>,
     mut outcome: RoundsOutcome,
@@ -49,38 +55,58 @@ pub(crate) fn settle(
     let measured = test.delta[1];
     // The offset measured window by window scatters about its line more than the motion
     // noise says on real recordings (Tango phones: 2.3-3.2x in std); both the test and the
-    // offset's statement are raised to match.
+    // offset's statement are raised to match. The spread of a jump shown, not estimated, is
+    // no motion noise: it is not raised.
     let scatter = window_scatter(&outcome, config, (lo, hi), t_ref);
     let factor = scatter.map_or(1.0, |w| w.factor);
-    if let Some(w) = scatter.filter(|w| w.factor > NOTED_SCATTER) {
-        outcome.diagnostics.warn(1, format!("the clock offset measured in {} windows of the recording, each on its own, scatters {:.1} times (in standard deviations) what the motion noise explains: its uncertainty (and the clock rate's) is raised to match. Likely causes: odometry errors correlated in time beyond their covariance, or an offset that wanders (a clock stamping on a loaded host)", w.windows, w.ratio.sqrt()));
-    }
     let test = scaled(test, factor);
-    scale_offset(&mut outcome, factor);
-    let tested = ClockRate {
+    let kept = outcome.time.jump.as_ref().map_or(0.0, |j| j.spread_s2);
+    outcome.time.covariance.raise_offset(factor, kept);
+    let shown = measured.abs() > RATE_Z * test.rate_std();
+    let mut tested = ClockRate {
         rate: 0.0,
-        variance: test.cov[(1, 1)],
         measured,
+        test_variance: test.cov[(1, 1)],
         reference_s: t_ref,
-        estimated: false,
-        with_jump: false,
-        cross: Vec6::zeros(),
-        offset_covariance: 0.0,
+        span_s: 2.0 * half_span,
+        finding: Finding::NotShown,
+        given_jump: false,
         scatter,
     };
-    // A jump that explains the offset's change better than a rate, but could not be placed,
-    // is not read as a rate either.
-    let jump_unplaced = outcome
-        .time
-        .jump
-        .as_ref()
-        .is_some_and(|j| j.shown && !j.estimated);
-    if !(measured.abs() > RATE_Z * test.rate_std()) || jump_unplaced {
+    if !shown {
         outcome.time.rate = Some(tested);
         return Ok(outcome);
     }
+    if outcome.time.unresolved_jump() {
+        tested.finding = Finding::Unresolved(Unresolved::BesideJump);
+        outcome.time.rate = Some(tested);
+        return Ok(outcome);
+    }
+    match estimate(ctx, &outcome, &tested, test.delta[0], (lo, hi))? {
+        Some(o) => Ok(o),
+        None => {
+            tested.finding = Finding::Unresolved(Unresolved::Unsettled);
+            outcome.time.rate = Some(tested);
+            Ok(outcome)
+        }
+    }
+}
+
+/// Estimate the rate `tested` with the offset (stepped by `offset_step_s` from the test):
+/// b's stamps put on a clock running at a's rate ([`rescaled`]), the rounds run again until
+/// the rate's step vanishes. `None` when it does not settle in [`MAX_RATE_ROUNDS`]. An
+/// estimated jump of `outcome` stays in the model, its covariance with the rate nil.
+fn estimate(
+    ctx: &Rounds<'_>,
+    outcome: &RoundsOutcome,
+    tested: &ClockRate,
+    offset_step_s: f64,
+    (lo, hi): (f64, f64),
+) -> Result<Option<RoundsOutcome>, PipelineError> {
+    let config = ctx.config;
+    let (t_ref, half_span) = (tested.reference_s, 0.5 * (hi - lo));
     let anchor = Anchor::of_coarse(ctx.coarse, config);
-    let (mut rate, mut d) = (measured, outcome.time.offset_s + test.delta[0]);
+    let (mut rate, mut d) = (tested.measured, outcome.time.offset_s + offset_step_s);
     for _ in 0..MAX_RATE_ROUNDS {
         let b = rescaled(ctx.b, rate, d, t_ref);
         let here = Rounds { b: &b, ..*ctx };
@@ -90,39 +116,67 @@ pub(crate) fn settle(
             clock_step(&o.pairs, &o.solution, &config.handeye, t_ref),
         ) {
             (TimeStatus::Estimated { .. }, Some(s)) => s,
-            _ => break,
+            _ => return Ok(None),
         };
         let scatter = window_scatter(&o, config, (lo, hi), t_ref);
         let step = scaled(step, scatter.map_or(1.0, |w| w.factor));
-        let done = step.delta[1].abs() * half_span < config.time.tolerance_s;
-        if done {
-            o.time.variance_s2 = step.cov[(0, 0)];
-            o.time.cross = step.cross.column(0).into_owned();
+        if step.delta[1].abs() * half_span < config.time.tolerance_s {
+            o.time.covariance = with_jump_of(&outcome.time, &step);
             o.time.rate = Some(ClockRate {
                 rate,
-                variance: step.cov[(1, 1)],
-                measured,
-                reference_s: t_ref,
-                estimated: true,
-                with_jump: false,
-                cross: step.cross.column(1).into_owned(),
-                offset_covariance: step.cov[(0, 1)],
+                finding: Finding::Estimated,
                 scatter,
+                ..tested.clone()
             });
             o.time.jump = outcome.time.jump.clone();
-            o.diagnostics.warn(1, format!("b's clock runs {:+.1} ± {:.1} ppm against a's: its offset moves by {:+.2} ms over the {:.0} s of the motion pairs. The rate was estimated with the offset, which is stated at {t_ref:.3} s (a's clock), the pairs' middle; the robot files carry that one offset, right only near that time: discipline the two clocks to each other (PTP, chrony) or stamp both on one clock", rate * 1e6, step.rate_std() * 1e6, rate * 2.0 * half_span * 1e3, 2.0 * half_span));
-            return Ok(o);
+            return Ok(Some(o));
         }
         rate += step.delta[1];
         d = o.time.offset_s + step.delta[0];
     }
-    outcome.time.rate = Some(tested);
-    outcome.diagnostics.warn(1, format!("the clock rate test shows b's clock {:+.1} ± {:.1} ppm against a's, but the rate's estimate did not settle in {MAX_RATE_ROUNDS} rounds: the offset is stated as one constant, and may be wrong towards the ends of the recording", measured * 1e6, test.rate_std() * 1e6));
-    Ok(outcome)
+    Ok(None)
+}
+
+/// The covariance of (offset, rate) from the rate's `step`, with the estimated jump of
+/// `before` (the model the rate was tested at) kept: its variance, its covariance with the
+/// offset and with the extrinsic; its covariance with the rate nil (the two were estimated
+/// one after the other).
+fn with_jump_of(before: &ClockModel, step: &ClockStep) -> ClockCovariance {
+    let c = &before.covariance;
+    let Some(jump_var) = c.variance(Term::Jump) else {
+        return ClockCovariance::of_system(
+            &[Term::Offset, Term::Rate],
+            &DMatrix::from_column_slice(2, 2, step.cov.as_slice()),
+            &Matrix6xX::from_columns(&[step.cross.column(0), step.cross.column(1)]),
+            1.0,
+        );
+    };
+    let oj = c.between(Term::Offset, Term::Jump);
+    let cov = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            step.cov[(0, 0)],
+            step.cov[(0, 1)],
+            oj,
+            step.cov[(1, 0)],
+            step.cov[(1, 1)],
+            0.0,
+            oj,
+            0.0,
+            jump_var,
+        ],
+    );
+    let cross = Matrix6xX::from_columns(&[
+        step.cross.column(0).into_owned(),
+        step.cross.column(1).into_owned(),
+        c.cross(Term::Jump),
+    ]);
+    ClockCovariance::of_system(&[Term::Offset, Term::Rate, Term::Jump], &cov, &cross, 1.0)
 }
 
 /// A scatter factor beyond this (1.4x in standard deviations) earns a warning.
-const NOTED_SCATTER: f64 = 2.0;
+pub(crate) const NOTED_SCATTER: f64 = 2.0;
 
 /// Windows of the recording in which the offset is measured on its own.
 const WINDOWS: usize = 6;
@@ -185,14 +239,6 @@ fn scaled(mut step: ClockStep, factor: f64) -> ClockStep {
     step.cov *= factor;
     step.cross *= factor;
     step
-}
-
-/// The estimate's offset variance (and its covariance with the extrinsic) raised by `factor`.
-fn scale_offset(outcome: &mut RoundsOutcome, factor: f64) {
-    // The spread of a jump shown, not estimated, is no motion noise: it is not scaled.
-    let spread_s2 = super::clock_terms::spread_s2(outcome).min(outcome.time.variance_s2);
-    outcome.time.variance_s2 = (outcome.time.variance_s2 - spread_s2) * factor + spread_s2;
-    outcome.time.cross *= factor;
 }
 
 /// First start and last end of the outcome's pairs [s, a's clock].

@@ -6,7 +6,7 @@
 //! exactly the pairs of one lidar, that lidar is named, with the jump's size as its clock saw
 //! it (the pairs' jumps, each turned to that lidar's side, weighted by their variances).
 
-use crate::time::ClockJump;
+use crate::clock::ClockModel;
 
 /// One pair's shown jump: `(i, j, size_s, variance_s2, at_s)`, j's clock against i's
 /// (estimated, or measured where only shown).
@@ -14,27 +14,27 @@ type Shown = (usize, usize, f64, f64, f64);
 
 /// A sentence for the rig's warnings when any pair showed a jump: which lidar's clock jumped,
 /// or that the pairs do not say. `pairs`: each pair's parent and child (indices into `names`)
-/// and its jump test, when it ran. `None` when no pair showed one, or with fewer than three
+/// and its clock model (its jump test, when it ran). `None` when no pair showed one, or with fewer than three
 /// lidars (one pair cannot tell its two clocks apart).
 pub(crate) fn jump_attribution(
     names: &[String],
-    pairs: &[(usize, usize, Option<&ClockJump>)],
+    pairs: &[(usize, usize, &ClockModel)],
 ) -> Option<String> {
     let shown: Vec<Shown> = pairs
         .iter()
-        .filter_map(|&(i, j, jump)| {
-            let jump = jump.filter(|j| j.shown)?;
-            let size = if jump.estimated {
+        .filter_map(|&(i, j, model)| {
+            let jump = model.jump.as_ref().filter(|j| j.finding.shown())?;
+            let size = if jump.finding.estimated() {
                 jump.size_s
             } else {
                 jump.measured_s
             };
-            Some((i, j, size, jump.variance_s2, jump.at_s))
+            Some((i, j, size, model.jump_variance_s2()?, jump.at_s))
         })
         .collect();
     let tested: Vec<(usize, usize)> = pairs
         .iter()
-        .filter(|p| p.2.is_some())
+        .filter(|p| p.2.jump.is_some())
         .map(|p| (p.0, p.1))
         .collect();
     attribute(names, &tested, &shown)

@@ -23,14 +23,14 @@
 //! tell from the jump's are left out, and the rounds of the offset estimate run again, until
 //! the jump's step vanishes; the offset is stated after the jump.
 
-use super::clock_joint;
-use super::clock_rate::{window_scatter, RATE_Z};
-use super::clock_terms::{jumped, spread_of};
-use super::rounds::{Rounds, RoundsOutcome};
-use super::Track;
+use super::joint as clock_joint;
+use super::rate::{window_scatter, RATE_Z};
+use super::terms::{jumped, spread_of};
+use crate::calibrate::rounds::{Rounds, RoundsOutcome};
+use crate::calibrate::Track;
+use crate::clock::{Anchor, ClockCovariance, ClockJump, Finding, Term, TimeStatus, Unresolved};
+use crate::config::Config;
 use crate::error::PipelineError;
-use crate::time::{Anchor, ClockJump, TimeStatus};
-use lidarcal_core::Vec6;
 use lidarcal_handeye::time_offset::{
     clock_step, clock_system, offset_step_within, ClockColumn, ClockSystem,
 };
@@ -69,7 +69,7 @@ const MAX_LEFT_OUT: f64 = 0.5;
 /// [`LINE_MARGIN`].
 const LOOK_ELSEWHERE: f64 = 3.0;
 /// Rounds of (jump step -> offset rounds on the corrected clock) at most.
-const MAX_JUMP_ROUNDS: usize = 8;
+pub(crate) const MAX_JUMP_ROUNDS: usize = 8;
 /// The jump's time range: the times whose fit is within this of the best in chi-square (the
 /// scatter's factor applied), where the jump may be. A change point's profile is not
 /// regular, and the residuals' errors are correlated in time: a weak jump's profile is flat
@@ -82,151 +82,227 @@ const WINDOWS: usize = 6;
 /// Fewer windows say nothing about the scatter.
 const MIN_WINDOWS: usize = 4;
 
-/// One constant offset for a clock that changed by `jump.measured_s` at `jump.at_s` is wrong
-/// by that change's spread over the pairs (a jump at the fraction p of them: `|size|`
-/// sqrt(p (1 - p)) rms), which the motion noise's variance does not hold: added to the
-/// offset's variance, and returned [s].
-fn spread(outcome: &mut RoundsOutcome, jump: &ClockJump) -> f64 {
-    let spread_s2 = spread_of(outcome, jump);
-    outcome.time.variance_s2 += spread_s2;
-    spread_s2.sqrt()
+/// The evidence for a change of b's clock that the rule reads: the jump's statistic at its
+/// likeliest time and the line's (each raised by its own scatter), each given the other when
+/// either shows a change, and how many of the pairs the jump's estimate would leave out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Evidence {
+    /// The jump's statistic (its step over its standard deviation).
+    pub jump_z: f64,
+    /// The line's, when the rate is tested (`time.estimate_rate`); 0 otherwise.
+    pub line_z: f64,
+    /// The rate is tested.
+    pub rate_tested: bool,
+    /// (jump, rate) each given the other, when either shows a change and the rate is tested.
+    pub given_other: Option<(f64, f64)>,
+    /// The fraction of the pairs the jump's time range touches.
+    pub left_out: f64,
 }
 
-/// Test b's clock for a jump at `outcome` (the constant-offset estimate of `ctx`), and
-/// estimate it when the data show one: the outcome, and b's track on its clock after the
-/// jump when one was estimated (the rate's test runs on it).
-pub(crate) fn settle(
-    ctx: &Rounds<'_>,
-    mut outcome: RoundsOutcome,
-) -> Result<(RoundsOutcome, Option<Track>), PipelineError> {
-    let config = ctx.config;
-    if !config.time.estimate_jump || !matches!(outcome.time.status, TimeStatus::Estimated { .. }) {
-        return Ok((outcome, None));
+/// What the rule makes of the evidence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Choice {
+    /// No jump: one constant offset, the rate's test to follow.
+    NoJump,
+    /// A change that a jump and a rate explain about as well: neither is estimated.
+    JumpOrRate,
+    /// A jump the data do not place in time: not estimated, nor a rate.
+    Unplaced,
+    /// A jump, estimated (with the rate when the rate is tested).
+    Jump,
+}
+
+/// The one rule: a jump beyond [`JUMP_Z`] that explains more than the line by [`LINE_MARGIN`]
+/// (or both beyond their thresholds given each other) is a jump, estimated when the data place
+/// it ([`MAX_LEFT_OUT`]); a line that explains more than the jump by the margin, the jump's
+/// side lowered by [`LOOK_ELSEWHERE`], is left to the rate's test; between the two, when
+/// either test shows a change, neither is estimated.
+///
+/// Measured: `clock-jump-long` seed 138 (a 5 ms jump at 4.65 sigma, the line at 4.56) was read
+/// as a rate 4.6 sigma from the truth; `clock-jump-back` seed 147 with 3 s pairs (-8 ms at
+/// 3.5 sigma, the line at 4.0) as -163 ± 41 ppm: hence the margin. With the look-elsewhere
+/// allowance `clock-drift` with 3 s pairs kept 15 of 20 rate estimates, 4 of 20 without. A
+/// line that beats the jump is left to the rate unless the two together show both: asking the
+/// line to stay beyond its test given a shown jump turned down the simulated 400 ppm clock of
+/// `cli_clock_rate`, where the data cannot tell the two readings apart and a rate is the
+/// likelier one.
+pub(crate) fn rule(e: &Evidence) -> Choice {
+    let jump_shown = e.jump_z.abs() > JUMP_Z;
+    let rate_shown = e.rate_tested && e.line_z.abs() > RATE_Z;
+    if !(jump_shown || rate_shown) {
+        return Choice::NoJump;
     }
-    let Some(scan) = scan(&outcome, config) else {
-        return Ok((outcome, None));
-    };
+    let both = e
+        .given_other
+        .is_some_and(|(j, r)| j.abs() > JUMP_Z && r.abs() > RATE_Z);
+    let d = e.jump_z.powi(2) - e.line_z.powi(2);
+    if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both {
+        return Choice::NoJump;
+    }
+    if !(both || (jump_shown && d > LINE_MARGIN)) {
+        return Choice::JumpOrRate;
+    }
+    if e.left_out > MAX_LEFT_OUT {
+        return Choice::Unplaced;
+    }
+    Choice::Jump
+}
+
+/// The jump's test at the constant-offset estimate `outcome`: its record (not shown), the
+/// evidence, its scan, the scatter's factor, and the joint test when it ran.
+struct Tested {
+    record: ClockJump,
+    evidence: Evidence,
+    scan: Scan,
+    factor: f64,
+    joint: Option<clock_joint::JointTest>,
+    t_ref: f64,
+}
+
+fn test(outcome: &RoundsOutcome, config: &Config) -> Option<Tested> {
+    let scan = scan(outcome, config)?;
     let at_s = scan.at_s;
-    let factor = two_level_scatter(&outcome, config, at_s).max(1.0);
-    let z = scan.system.z(1) / factor.sqrt();
+    let factor = two_level_scatter(outcome, config, at_s).max(1.0);
+    let jump_z = scan.system.z(1) / factor.sqrt();
     let range = scan.range(factor);
-    // The line the rate's test fits, judged by its own scatter: a jump must explain more.
+    // The line the rate's test fits, judged by its own scatter.
     let t_ref = 0.5 * (scan.span.0 + scan.span.1);
-    let line =
+    let line_z =
         clock_step(&outcome.pairs, &outcome.solution, &config.handeye, t_ref).map_or(0.0, |s| {
-            let f = window_scatter(&outcome, config, scan.span, t_ref).map_or(1.0, |w| w.factor);
+            let f = window_scatter(outcome, config, scan.span, t_ref).map_or(1.0, |w| w.factor);
             s.delta[1] / (s.rate_std() * f.sqrt())
         });
-    let tested = ClockJump {
-        size_s: 0.0,
-        variance_s2: scan.system.cov[(1, 1)] * factor,
-        measured_s: scan.system.delta[1],
-        at_s,
-        at_range_s: range,
-        estimated: false,
-        shown: false,
-        cross: Vec6::zeros(),
-        offset_covariance: 0.0,
-        rate_covariance: 0.0,
-    };
-    // Which explains the change: a jump beyond its threshold that explains more than the line
-    // by the margin is a jump; a line that explains more than the jump by the margin is a
-    // rate (the rate's test decides); between the two, when either test shows a change, the
-    // data do not say which, and neither is estimated. (Measured: `clock-jump-long` seed 138,
-    // a 5 ms jump at 4.65 sigma and the line at 4.56, was read as a rate 4.6 sigma from the
-    // truth, 0; `clock-jump-back` seed 147 with 3 s pairs, a -8 ms jump at 3.5 sigma and the
-    // line at 4.0, as -163 ± 41 ppm. The price: a drift whose line is within the margin of
-    // the best jump is not estimated either. The jump's side of the comparison is lowered by
-    // [`LOOK_ELSEWHERE`] for the line's: with it, `clock-drift` with 3 s pairs kept 15 of 20
-    // rate estimates, 4 of 20 without.)
-    let jump_shown = z.abs() > JUMP_Z;
-    let rate_shown = config.time.estimate_rate && line.abs() > RATE_Z;
-    let d = z.powi(2) - line.powi(2);
-    if !(jump_shown || rate_shown) {
-        outcome.time.jump = Some(tested);
-        return Ok((outcome, None));
-    }
-    // Each given the other (see [`super::clock_joint`]): a rate the step's misfit hides from
-    // the line's test, a jump the line's misfit hides.
-    let joint = config
-        .time
-        .estimate_rate
-        .then(|| clock_joint::test(&outcome, config, at_s, t_ref, scan.span))
+    let rate_tested = config.time.estimate_rate;
+    let changed = jump_z.abs() > JUMP_Z || (rate_tested && line_z.abs() > RATE_Z);
+    // Each given the other (see [`super::joint`]): a rate the step's misfit hides from the
+    // line's test, a jump the line's misfit hides.
+    let joint = (changed && rate_tested)
+        .then(|| clock_joint::test(outcome, config, at_s, t_ref, scan.span))
         .flatten();
-    let both = joint
-        .as_ref()
-        .is_some_and(|j| j.jump_z.abs() > JUMP_Z && j.rate_z.abs() > RATE_Z);
-    // A line that beats the jump is left to the rate's test, as without the joint system,
-    // unless the two together show both. (Asking the line to stay beyond its test given the
-    // jump when the jump is shown turned down the one wrong rate of seeds 161-170,
-    // `clock-jump-long` seed 162: a 5 ms jump at 4.9 sigma, the line at 5.5, read as +17.5 ±
-    // 3.2 ppm. But it turned down the simulated 400 ppm clock of `cli_clock_rate` too (the
-    // line at 4.5, a jump at 4.2 at 20 s of 60), where the line beat the jump by less than on
-    // seed 162: the data cannot tell the two cases apart, and a rate is the likelier reading.)
-    if d <= LOOK_ELSEWHERE - LINE_MARGIN && !both {
-        outcome.time.jump = Some(tested);
-        return Ok((outcome, None));
-    }
-    let tested = ClockJump {
-        shown: true,
-        ..tested
-    };
-    if !(both || (jump_shown && d > LINE_MARGIN)) {
-        let spread_ms = spread(&mut outcome, &tested) * 1e3;
-        let given = joint.as_ref().map_or(String::new(), |j| {
-            format!(
-                "; each given the other, {:.1} and {:.1}",
-                j.jump_z.abs(),
-                j.rate_z.abs()
-            )
-        });
-        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording, but the data do not say whether b's clock jumped (by {:+.2} ± {:.2} ms, at {:.2} s on a's clock at the likeliest) or runs at a rate ({:.1} and {:.1} standard deviations{given}): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). Discipline the two clocks to each other (PTP, chrony) and do not let a time service step them while recording", tested.measured_s * 1e3, tested.std_s() * 1e3, at_s, z.abs(), line.abs(), spread_ms));
-        outcome.time.jump = Some(tested);
-        return Ok((outcome, None));
-    }
-    // Shown, but not when: estimating it would leave out most of the pairs (those at the
-    // times it may be at), and what is left says little (trap `clock-jump` seed 127, 3 s
-    // pairs).
     let touching = outcome
         .pairs
         .iter()
         .filter(|p| p.t1_s >= range.0 && p.t0_s <= range.1)
         .count();
-    if touching as f64 > MAX_LEFT_OUT * outcome.pairs.len() as f64 {
-        let spread_ms = spread(&mut outcome, &tested) * 1e3;
-        outcome.diagnostics.warn(1, format!("b's clock offset changes during the recording: a jump of {:+.2} ± {:.2} ms explains it better than a clock rate, but the data do not say when (anywhere between {:.2} and {:.2} s, a's clock): neither is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({:.2} ms). A clock set during the recording (NTP or chrony stepping it) does this: set the clocks before recording", tested.measured_s * 1e3, tested.std_s() * 1e3, range.0, range.1, spread_ms));
-        outcome.time.jump = Some(tested);
+    let record = ClockJump {
+        size_s: 0.0,
+        measured_s: scan.system.delta[1],
+        test_variance_s2: scan.system.cov[(1, 1)] * factor,
+        at_s,
+        at_range_s: range,
+        finding: Finding::NotShown,
+        spread_s2: 0.0,
+    };
+    let evidence = Evidence {
+        jump_z,
+        line_z,
+        rate_tested,
+        given_other: joint.as_ref().map(|j| (j.jump_z, j.rate_z)),
+        left_out: touching as f64 / outcome.pairs.len().max(1) as f64,
+    };
+    Some(Tested {
+        record,
+        evidence,
+        scan,
+        factor,
+        joint,
+        t_ref,
+    })
+}
+
+/// One constant offset for a clock that changed by `jump.measured_s` at `jump.at_s` is wrong
+/// by that change's spread over the pairs (a jump at the fraction p of them: `|size|`
+/// sqrt(p (1 - p)) rms), which the motion noise's variance does not hold: added to the
+/// offset's variance and kept with the jump's record.
+fn unresolved(mut outcome: RoundsOutcome, mut jump: ClockJump, why: Unresolved) -> RoundsOutcome {
+    jump.spread_s2 = spread_of(&outcome, &jump);
+    jump.finding = Finding::Unresolved(why);
+    outcome.time.covariance.add_offset_variance(jump.spread_s2);
+    outcome.time.jump = Some(jump);
+    outcome
+}
+
+/// Test b's clock for a jump at `outcome` (the constant-offset estimate of `ctx`), and
+/// estimate it when the rule says so: the outcome, and b's track on its clock after the
+/// jump when one was estimated alone (the rate's test runs on it).
+pub(crate) fn settle(
+    ctx: &Rounds<'_>,
+    outcome: RoundsOutcome,
+) -> Result<(RoundsOutcome, Option<Track>), PipelineError> {
+    let config = ctx.config;
+    if !config.time.estimate_jump || !matches!(outcome.time.status, TimeStatus::Estimated { .. }) {
         return Ok((outcome, None));
     }
-    // With the rate estimated too, whether the data show it given the jump or not: fitted
-    // without it, the jump takes up a drift the data cannot exclude, with a variance that
-    // does not hold it.
-    if let Some(joint) = &joint {
-        let half_span = 0.5 * (scan.span.1 - scan.span.0);
-        if let Some((o, b)) =
-            clock_joint::estimate(ctx, &outcome, &tested, joint, t_ref, half_span)?
-        {
-            return Ok((o, Some(b)));
+    let Some(tested) = test(&outcome, config) else {
+        return Ok((outcome, None));
+    };
+    let e = tested.evidence;
+    let shown = ClockJump {
+        finding: Finding::Estimated,
+        ..tested.record.clone()
+    };
+    match rule(&e) {
+        Choice::NoJump => {
+            let mut outcome = outcome;
+            outcome.time.jump = Some(tested.record);
+            Ok((outcome, None))
         }
-        // Not settled: the jump alone, as without a rate.
+        Choice::JumpOrRate => {
+            let why = Unresolved::JumpOrRate {
+                jump_z: e.jump_z,
+                line_z: e.line_z,
+                given_other: e.given_other,
+            };
+            Ok((unresolved(outcome, shown, why), None))
+        }
+        Choice::Unplaced => Ok((unresolved(outcome, shown, Unresolved::Unplaced), None)),
+        Choice::Jump => {
+            // With the rate estimated too, whether the data show it given the jump or not:
+            // fitted without it, the jump takes up a drift the data cannot exclude, with a
+            // variance that does not hold it.
+            if let Some(joint) = &tested.joint {
+                let span = tested.scan.span;
+                let half_span = 0.5 * (span.1 - span.0);
+                if let Some((o, b)) =
+                    clock_joint::estimate(ctx, &outcome, &shown, joint, tested.t_ref, half_span)?
+                {
+                    return Ok((o, Some(b)));
+                }
+                // Not settled: the jump alone, as without a rate.
+            }
+            match estimate_alone(ctx, &outcome, &shown, &tested)? {
+                Some((o, b)) => Ok((o, Some(b))),
+                None => Ok((unresolved(outcome, shown, Unresolved::Unsettled), None)),
+            }
+        }
     }
+}
+
+/// Estimate the jump `jump` alone with the offset: b's stamps before it moved across it, the
+/// pairs touching its time range left out (b's stamps there may sit on the wrong side of it;
+/// dropping b's poses there instead leaves a gap that pairs span, tens of seconds long, at the
+/// noise of one), the rounds run again until the jump's step vanishes. `None` when it does
+/// not settle in [`MAX_JUMP_ROUNDS`].
+fn estimate_alone(
+    ctx: &Rounds<'_>,
+    outcome: &RoundsOutcome,
+    jump: &ClockJump,
+    tested: &Tested,
+) -> Result<Option<(RoundsOutcome, Track)>, PipelineError> {
+    let config = ctx.config;
+    let at_s = jump.at_s;
     let anchor = Anchor::of_coarse(ctx.coarse, config);
-    let (mut size, mut d) = (
-        scan.system.delta[1],
-        outcome.time.offset_s + scan.system.delta[0],
-    );
+    let system = &tested.scan.system;
+    let (mut size, mut d) = (system.delta[1], outcome.time.offset_s + system.delta[0]);
     for _ in 0..MAX_JUMP_ROUNDS {
         let trial = ClockJump {
             size_s: size,
-            ..tested.clone()
+            ..jump.clone()
         };
-        // The pairs that touch the times the jump may be at are left out: b's stamps there
-        // may sit on the wrong side of it. (Dropping b's poses there instead leaves a gap
-        // that pairs span, tens of seconds long, at the noise of one.)
         let b = jumped(ctx.b, &trial, d, false);
         let here = Rounds {
             b: &b,
-            excluded: Some(range),
+            excluded: Some(jump.at_range_s),
             ..*ctx
         };
         let mut o = here.run(d, &anchor)?;
@@ -236,37 +312,22 @@ pub(crate) fn settle(
             clock_system(&o.pairs, &o.solution, &config.handeye, &columns),
         ) {
             (TimeStatus::Estimated { .. }, Some(s)) => s,
-            _ => break,
+            _ => return Ok(None),
         };
         if step.delta[1].abs() < config.time.tolerance_s {
-            let f = factor;
-            o.time.variance_s2 = step.cov[(0, 0)] * f;
-            o.time.cross = step.cross.column(0) * f;
-            let estimated = ClockJump {
-                size_s: size,
-                variance_s2: step.cov[(1, 1)] * f,
-                measured_s: scan.system.delta[1],
-                at_s,
-                at_range_s: range,
-                estimated: true,
-                shown: true,
-                cross: step.cross.column(1) * f,
-                offset_covariance: step.cov[(0, 1)] * f,
-                rate_covariance: 0.0,
-            };
-            o.diagnostics.warn(1, format!("b's clock jumped by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock; the data place it between {:.2} and {:.2} s): a clock set during the recording (NTP or chrony stepping it, a new PTP master). The jump was estimated with the offset, which is stated after it; the robot files carry that offset. Set the clocks before recording, or let the time service slew rather than step them", size * 1e3, estimated.std_s() * 1e3, range.0, range.1));
-            o.time.jump = Some(estimated);
-            return Ok((o, Some(b)));
+            o.time.covariance = ClockCovariance::of_system(
+                &[Term::Offset, Term::Jump],
+                &step.cov,
+                &step.cross,
+                tested.factor,
+            );
+            o.time.jump = Some(trial);
+            return Ok(Some((o, b)));
         }
         size += step.delta[1];
         d = o.time.offset_s + step.delta[0];
     }
-    // Shown, not estimated, as above: the spread goes into the offset's variance (and
-    // `clock_rate` leaves it unscaled), and no rate is estimated.
-    let spread_ms = spread(&mut outcome, &tested) * 1e3;
-    outcome.diagnostics.warn(1, format!("b's clock seems to jump by {:+.2} ± {:.2} ms against a's at {at_s:.2} s (a's clock), but the jump's estimate did not settle in {MAX_JUMP_ROUNDS} rounds: neither it nor a clock rate is estimated, and the offset is stated as one constant, its uncertainty raised by the change's spread over the recording ({spread_ms:.2} ms)", tested.measured_s * 1e3, tested.std_s() * 1e3));
-    outcome.time.jump = Some(tested);
-    Ok((outcome, None))
+    Ok(None)
 }
 
 /// The jump's likeliest time and its system there.
@@ -282,7 +343,7 @@ struct Scan {
 }
 
 /// Scan the times a jump could have happened for the one whose jump explains the most.
-fn scan(outcome: &RoundsOutcome, config: &crate::config::Config) -> Option<Scan> {
+fn scan(outcome: &RoundsOutcome, config: &Config) -> Option<Scan> {
     let mut mids: Vec<f64> = outcome
         .solution
         .inliers
@@ -380,7 +441,7 @@ impl Scan {
 /// `at_s` split there), scatters about two levels, one either side of `at_s`: chi-square over
 /// its degrees of freedom (1 where the motion noise explains it; 1 when too few windows
 /// determine the offset).
-fn two_level_scatter(outcome: &RoundsOutcome, config: &crate::config::Config, at_s: f64) -> f64 {
+fn two_level_scatter(outcome: &RoundsOutcome, config: &Config, at_s: f64) -> f64 {
     let lo = outcome
         .pairs
         .iter()

@@ -1,0 +1,197 @@
+//! Each lidar's result in the `result.json` schema: the pairwise one against the reference,
+//! with the joint estimate's pose, offset and covariance, and what the map refinement did.
+
+use super::inputs::Lidar;
+use super::joint::{JointEstimate, Mat7};
+use super::refine::MapRefinement;
+use super::PairOutcome;
+use crate::config::Config;
+use crate::error::PipelineError;
+use crate::result::to_result;
+use lidarcal_core::{CalibrationResult, Mat6, Vec6};
+
+/// Every lidar's result but the reference's; an estimate that is not finite is an error.
+pub(crate) fn results(
+    lidars: &[Lidar<'_>],
+    pairwise: &[PairOutcome],
+    joint: Option<&JointEstimate>,
+    refinements: &[Option<MapRefinement>],
+    config: &Config,
+) -> Result<Vec<CalibrationResult>, PipelineError> {
+    let results: Vec<CalibrationResult> = (1..lidars.len())
+        .map(|k| {
+            let mut res = result_of(k, pairwise, joint, config);
+            if let Some(m) = &refinements[k] {
+                with_map(&mut res, m);
+            }
+            res
+        })
+        .collect();
+    for r in &results {
+        check_finite(r, lidars)?;
+    }
+    Ok(results)
+}
+
+/// `res` with what the map refinement `m` did: its method, the directions it determined, and
+/// the map's own estimate.
+fn with_map(res: &mut CalibrationResult, m: &MapRefinement) {
+    res.method = format!(
+        "{} + map ({} of {} keyframes)",
+        res.method, m.used, m.keyframes
+    );
+    recovered_by_map(res, m);
+    let (pose, offset_s, offset_std_s) = m.map_estimate;
+    let q = pose.rotation;
+    let t = pose.translation.vector;
+    res.map_refinement = Some(lidarcal_core::result::MapEstimateJson {
+        keyframes: m.keyframes,
+        used: m.used,
+        outliers: m.outliers,
+        translation_m: [t.x, t.y, t.z],
+        rotation_xyzw: [q.i, q.j, q.k, q.w],
+        std: m.map_std.into(),
+        time_offset_s: offset_s,
+        time_offset_std_s: offset_std_s,
+        disagreement: m.disagreement,
+        directions: m.directions,
+        motion_scale: m.motion_scale,
+    });
+}
+
+/// A result that is not finite, as an error naming its inputs.
+fn check_finite(r: &CalibrationResult, lidars: &[Lidar<'_>]) -> Result<(), PipelineError> {
+    let Some(field) = r.non_finite_field() else {
+        return Ok(());
+    };
+    let child = lidars.iter().find(|l| l.name == r.child_frame);
+    let from: Vec<String> = child
+        .map(|l| l.source.paths())
+        .unwrap_or_default()
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    Err(PipelineError::Input(format!(
+        "the estimate of {} in {} is not finite ({field}): its inputs ({}, and {}'s) hold values that swamp the solve; check them for absurd poses or covariances",
+        r.child_frame,
+        r.parent_frame,
+        from.join(", "),
+        r.parent_frame
+    )))
+}
+
+/// The directions of `res` the motion could not determine and the map refinement `m` did:
+/// no longer reported unobservable, and a warning says so, with the map's uncertainty.
+fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
+    let mut notes = Vec::new();
+    res.observability.unobservable.retain(|d| {
+        let p = Vec6::from_column_slice(&d.perturbation);
+        match m.recovered.iter().find(|(u, _)| p.dot(u).abs() > 0.99) {
+            Some((_, std)) => {
+                notes.push(format!(
+                    "{}: the motion could not determine it ({}); the map refinement did, to {:.1} mm (1 sigma)",
+                    d.label,
+                    d.reason,
+                    std * 1e3
+                ));
+                false
+            }
+            None => true,
+        }
+    });
+    res.observability.degenerate = !res.observability.unobservable.is_empty();
+    res.warnings.extend(notes);
+}
+
+/// Lidar `k`'s result: the pairwise one against the reference, with the joint estimate's
+/// pose, offset and covariance when there is one.
+fn result_of(
+    k: usize,
+    pairwise: &[PairOutcome],
+    joint: Option<&JointEstimate>,
+    config: &Config,
+) -> CalibrationResult {
+    let p = pairwise
+        .iter()
+        .find(|p| p.i == 0 && p.j == k)
+        .expect("every lidar is calibrated against the reference");
+    let c = &p.calibration;
+    let method = config.handeye.method.name();
+    let Some(e) = joint else {
+        let mut res = to_result(&c.solution, &c.time, method, &c.diagnostics);
+        res.pair_interval_s = Some(c.pair_interval.seconds);
+        return res;
+    };
+    let block: Mat7 = e.block(k);
+    let mut solution = c.solution.clone();
+    solution.a_from_b = e.ref_from[k];
+    solution.covariance = Mat6::from_fn(|r, s| block[(r, s)]);
+    let mut time = c.time.clone();
+    time.set_offset_from(e.offsets_s[k], &block);
+    let mut res = to_result(&solution, &time, "joint", &c.diagnostics);
+    res.method = format!("joint ({method} pairwise)");
+    res.pair_interval_s = Some(c.pair_interval.seconds);
+    res
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::result::UnobservableDirection;
+
+    /// A height the map determined leaves the unobservable list, with a warning that says so;
+    /// a direction it did not stays.
+    #[test]
+    fn a_height_the_map_recovered_is_no_longer_reported_unobservable() {
+        let mut res = CalibrationResult::new(
+            "lidar_a",
+            "lidar_b",
+            &lidarcal_core::Pose::identity(),
+            "mle",
+        );
+        let direction = |u: [f64; 6], label: &str| UnobservableDirection {
+            direction: u,
+            frame: "lidar_a".into(),
+            perturbation: u,
+            label: label.into(),
+            reason: "planar motion".into(),
+        };
+        res.observability.unobservable = vec![
+            direction(
+                [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+                "translation along z of lidar_a",
+            ),
+            direction(
+                [0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+                "rotation about x of lidar_b",
+            ),
+        ];
+        res.observability.degenerate = true;
+        let m = MapRefinement {
+            keyframes: 60,
+            used: 59,
+            outliers: 0,
+            correction: Vec6::zeros(),
+            map_std: Vec6::zeros(),
+            map_estimate: (lidarcal_core::Pose::identity(), 0.0, 1.0),
+            recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
+            disagreement: 3.0,
+            directions: 6,
+            motion_scale: 1.0,
+        };
+        recovered_by_map(&mut res, &m);
+        assert_eq!(res.observability.unobservable.len(), 1);
+        assert_eq!(
+            res.observability.unobservable[0].label,
+            "rotation about x of lidar_b"
+        );
+        assert!(res.observability.degenerate);
+        assert_eq!(res.warnings.len(), 1);
+        assert!(
+            res.warnings[0].starts_with("translation along z of lidar_a: the motion could not")
+                && res.warnings[0].contains("2.1 mm"),
+            "{}",
+            res.warnings[0]
+        );
+    }
+}
