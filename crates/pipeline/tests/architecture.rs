@@ -247,3 +247,140 @@ fn paths_in_every_form_are_resolved() {
     assert!(has(&["calibrate", "clock_jump", "inner", "f"]), "{found:?}");
     assert!(has(&["error", "E"]), "{found:?}");
 }
+
+/// The line count of every function in `code` (comments and the test tail removed), with its
+/// name and first line: from its `fn` line to the brace that closes its body.
+fn function_lengths(code: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = code.lines().collect();
+    let mut out = Vec::new();
+    for (start, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let t = t.strip_prefix("pub(crate) ").unwrap_or(t);
+        let t = t.strip_prefix("pub ").unwrap_or(t);
+        let t = t.strip_prefix("const ").unwrap_or(t);
+        let Some(rest) = t.strip_prefix("fn ") else {
+            continue;
+        };
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let (mut depth, mut opened) = (0i64, false);
+        for (k, l) in lines[start..].iter().enumerate() {
+            // Braces inside string and char literals are not the body's.
+            let mut in_str = false;
+            let mut prev = ' ';
+            for c in l.chars() {
+                match c {
+                    '"' if prev != '\\' => in_str = !in_str,
+                    '{' if !in_str => {
+                        depth += 1;
+                        opened = true;
+                    }
+                    '}' if !in_str => depth -= 1,
+                    _ => {}
+                }
+                prev = if prev == '\\' && c == '\\' { ' ' } else { c };
+            }
+            if opened && depth <= 0 {
+                out.push((name.clone(), start + 1, k + 1));
+                break;
+            }
+            if !opened && l.trim_end().ends_with(';') {
+                break; // a declaration without a body
+            }
+        }
+    }
+    out
+}
+
+/// The pipeline's functions read as their algorithm: none is over 100 lines.
+#[test]
+fn no_pipeline_function_is_over_100_lines() {
+    const LIMIT: usize = 100;
+    let src = workspace().join("crates/pipeline/src");
+    let mut files = Vec::new();
+    sources(&src, &mut files);
+    let mut long = Vec::new();
+    for f in files {
+        let text = code(&std::fs::read_to_string(&f).unwrap());
+        for (name, line, n) in function_lengths(&text) {
+            if n > LIMIT {
+                long.push(format!("{}:{line}: {name} ({n} lines)", f.display()));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions over {LIMIT} lines:\n{}",
+        long.join("\n")
+    );
+    // The counter itself: a body's braces, not those of its strings.
+    let sample = "fn a() {\n    let s = \"{\";\n    if x {\n    }\n}\nfn b();\n";
+    assert_eq!(
+        function_lengths(sample),
+        vec![("a".to_string(), 1, 5)],
+        "the line counter"
+    );
+}
+
+/// ARCHITECTURE.md's floors are the crates' true dependencies: each crate depends only on
+/// crates of lower floors, and every crate is on one.
+#[test]
+fn the_floors_of_architecture_md_are_true() {
+    let text = std::fs::read_to_string(workspace().join("ARCHITECTURE.md")).unwrap();
+    let section = text
+        .split("## Floors")
+        .nth(1)
+        .expect("ARCHITECTURE.md has a `## Floors` section");
+    let mut floor_of: BTreeMap<String, usize> = BTreeMap::new();
+    for row in section.lines().take_while(|l| !l.starts_with("## ")) {
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let Some(floor) = cells.get(1).and_then(|c| c.parse::<usize>().ok()) else {
+            continue;
+        };
+        // `name`, or `name` (why it sits there).
+        for c in cells[2].split(',') {
+            let c = c.split('(').next().unwrap_or("");
+            floor_of.insert(c.trim().trim_matches('`').to_string(), floor);
+        }
+    }
+    let mut wrong = Vec::new();
+    for krate in std::fs::read_dir(workspace().join("crates"))
+        .unwrap()
+        .flatten()
+    {
+        let name = krate.file_name().to_string_lossy().to_string();
+        let Some(&floor) = floor_of.get(&name) else {
+            wrong.push(format!("{name} is on no floor"));
+            continue;
+        };
+        let toml = std::fs::read_to_string(krate.path().join("Cargo.toml")).unwrap();
+        let deps = toml
+            .split("[dependencies]")
+            .nth(1)
+            .map(|s| s.split("\n[").next().unwrap_or(""))
+            .unwrap_or("");
+        for dep in deps
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("lidarcal-"))
+        {
+            let dep: String = dep
+                .chars()
+                .take_while(|c| c.is_alphanumeric() || *c == '_')
+                .collect();
+            match floor_of.get(&dep) {
+                Some(&f) if f < floor => {}
+                Some(&f) => wrong.push(format!(
+                    "{name} (floor {floor}) depends on {dep} (floor {f})"
+                )),
+                None => wrong.push(format!("{name} depends on {dep}, which is on no floor")),
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "ARCHITECTURE.md's floors:\n{}",
+        wrong.join("\n")
+    );
+}

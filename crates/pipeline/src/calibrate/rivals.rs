@@ -55,12 +55,9 @@ fn rms_of_all(outcome: &RoundsOutcome) -> (f64, f64) {
     ((r2 / n).sqrt(), (t2 / n).sqrt())
 }
 
-/// Refine every candidate peak and keep the one the hand-eye fits best (see the module).
-pub(crate) fn choose_among_peaks(
-    ctx: &Rounds<'_>,
-    coarse: &OffsetEstimate,
-    diagnostics: &mut Diagnostics,
-) -> Result<RoundsOutcome, PipelineError> {
+/// The offsets to start from: the correlation's best peak, each rival peak and the
+/// configured offset, each refined to its own peak, one per sample period.
+fn candidate_starts(ctx: &Rounds<'_>, coarse: &OffsetEstimate) -> Vec<f64> {
     // Each rival peak is a lag of the correlation's grid; it starts from its own peak found
     // to a fraction of a sample (as the best peak is), and the configured offset from the
     // peak near it (a peak among many near-equal ones need not be listed as a rival). A start
@@ -95,6 +92,16 @@ pub(crate) fn choose_among_peaks(
             starts.push(d);
         }
     }
+    starts
+}
+
+/// Run the rounds from each start, each held (where the motion does not determine it) at its
+/// start; the fits, and the last error when a start failed.
+fn refine_each(
+    ctx: &Rounds<'_>,
+    coarse: &OffsetEstimate,
+    starts: &[f64],
+) -> (Vec<Fit>, Option<PipelineError>) {
     let list = starts
         .iter()
         .map(|d| format!("{d:.3}"))
@@ -102,7 +109,7 @@ pub(crate) fn choose_among_peaks(
         .join(", ");
     let mut fits = Vec::new();
     let mut last_error = None;
-    for &d in &starts {
+    for &d in starts {
         let anchor = Anchor {
             offset_s: d,
             variance_s2: coarse.step_s * coarse.step_s,
@@ -121,25 +128,27 @@ pub(crate) fn choose_among_peaks(
             Err(e) => last_error = Some(e),
         }
     }
-    let (min_rot, min_trans) = fits.iter().fold((f64::INFINITY, f64::INFINITY), |m, f| {
-        (m.0.min(f.rot), m.1.min(f.trans))
-    });
-    let score = |f: &Fit| f.rot / min_rot.max(1e-12) + f.trans / min_trans.max(1e-12);
-    let Some(best) = (0..fits.len()).min_by(|&i, &j| score(&fits[i]).total_cmp(&score(&fits[j])))
-    else {
-        return Err(last_error.unwrap_or_else(|| {
-            PipelineError::Input("no candidate clock offset gave a hand-eye estimate".into())
-        }));
-    };
+    (fits, last_error)
+}
+
+/// A fit's offset and residuals, for messages.
+fn described(f: &Fit) -> String {
+    format!(
+        "{:.4} s ({:.3} deg, {:.1} mm)",
+        f.outcome.time.offset_s,
+        f.rot.to_degrees(),
+        f.trans * 1e3
+    )
+}
+
+/// A warning when the hand-eye fits another offset best than the correlation's first choice.
+fn warn_if_first_choice_lost(
+    fits: &[Fit],
+    best: usize,
+    coarse: &OffsetEstimate,
+    diagnostics: &mut Diagnostics,
+) {
     let best_fit = &fits[best];
-    let described = |f: &Fit| {
-        format!(
-            "{:.4} s ({:.3} deg, {:.1} mm)",
-            f.outcome.time.offset_s,
-            f.rot.to_degrees(),
-            f.trans * 1e3
-        )
-    };
     // Starts that refine to the same offset are one candidate (the configured offset a
     // sample period from the correlation's peak climbs to it): judged and listed by where
     // they ended, not where they began, so that a peak is not said to lose to itself.
@@ -151,7 +160,7 @@ pub(crate) fn choose_among_peaks(
         first_choice.is_none_or(|d| (d - best_fit.outcome.time.offset_s).abs() > coarse.step_s);
     if lost {
         let mut listed: Vec<&Fit> = Vec::new();
-        for f in &fits {
+        for f in fits {
             if listed.iter().all(|l| {
                 (l.outcome.time.offset_s - f.outcome.time.offset_s).abs() > 0.5 * coarse.step_s
             }) {
@@ -160,6 +169,62 @@ pub(crate) fn choose_among_peaks(
         }
         diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {:.4} s best, not the correlation's first choice ({:.4} s)", listed.iter().map(|f| described(f)).collect::<Vec<_>>().join(", "), best_fit.outcome.time.offset_s, coarse.offset_s));
     }
+}
+
+/// How far the extrinsics of the fits `alike` to `best` lie from its own, when any lies
+/// beyond their summed covariances' chi-square(6) 99.9% quantile; `None` when all agree.
+fn apart(best: &Fit, alike: &[&Fit]) -> Option<String> {
+    let x = best.outcome.solution.a_from_b;
+    let cov = best.outcome.solution.covariance;
+    let disagree: Vec<&&Fit> = alike
+        .iter()
+        .filter(|f| {
+            let s = &f.outcome.solution;
+            let diff = se3::log(&(x.inverse() * s.a_from_b));
+            let c = cov + s.covariance;
+            c.cholesky()
+                .is_none_or(|ch| diff.dot(&ch.solve(&diff)) > AGREE_CHI2)
+        })
+        .collect();
+    if disagree.is_empty() {
+        return None;
+    }
+    let apart = disagree
+        .iter()
+        .map(|f| {
+            let d = x.inverse() * f.outcome.solution.a_from_b;
+            format!(
+                "{:.2} deg / {:.1} cm apart at {:.4} s",
+                d.rotation.angle().to_degrees(),
+                d.translation.vector.norm() * 100.0,
+                f.outcome.time.offset_s
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    Some(apart)
+}
+
+/// Refine every candidate peak and keep the one the hand-eye fits best (see the module).
+pub(crate) fn choose_among_peaks(
+    ctx: &Rounds<'_>,
+    coarse: &OffsetEstimate,
+    diagnostics: &mut Diagnostics,
+) -> Result<RoundsOutcome, PipelineError> {
+    let starts = candidate_starts(ctx, coarse);
+    let (mut fits, last_error) = refine_each(ctx, coarse, &starts);
+    let (min_rot, min_trans) = fits.iter().fold((f64::INFINITY, f64::INFINITY), |m, f| {
+        (m.0.min(f.rot), m.1.min(f.trans))
+    });
+    let score = |f: &Fit| f.rot / min_rot.max(1e-12) + f.trans / min_trans.max(1e-12);
+    let Some(best) = (0..fits.len()).min_by(|&i, &j| score(&fits[i]).total_cmp(&score(&fits[j])))
+    else {
+        return Err(last_error.unwrap_or_else(|| {
+            PipelineError::Input("no candidate clock offset gave a hand-eye estimate".into())
+        }));
+    };
+    warn_if_first_choice_lost(&fits, best, coarse, diagnostics);
+    let best_fit = &fits[best];
     let npairs = best_fit.outcome.pairs.len() as f64;
     let alike: Vec<&Fit> = fits
         .iter()
@@ -177,37 +242,12 @@ pub(crate) fn choose_among_peaks(
     if alike.is_empty() {
         return Ok(fits.swap_remove(best).outcome);
     }
-    let x = best_fit.outcome.solution.a_from_b;
-    let cov = best_fit.outcome.solution.covariance;
-    let disagree: Vec<&&Fit> = alike
-        .iter()
-        .filter(|f| {
-            let s = &f.outcome.solution;
-            let diff = se3::log(&(x.inverse() * s.a_from_b));
-            let c = cov + s.covariance;
-            c.cholesky()
-                .is_none_or(|ch| diff.dot(&ch.solve(&diff)) > AGREE_CHI2)
-        })
-        .collect();
     let offsets = std::iter::once(best_fit)
         .chain(alike.iter().copied())
         .map(described)
         .collect::<Vec<_>>()
         .join(", ");
-    if !disagree.is_empty() {
-        let apart = disagree
-            .iter()
-            .map(|f| {
-                let d = x.inverse() * f.outcome.solution.a_from_b;
-                format!(
-                    "{:.2} deg / {:.1} cm apart at {:.4} s",
-                    d.rotation.angle().to_degrees(),
-                    d.translation.vector.norm() * 100.0,
-                    f.outcome.time.offset_s
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(", ");
+    if let Some(apart) = apart(best_fit, &alike) {
         return Err(PipelineError::Input(format!("the motion repeats itself: the clock offsets {offsets} (offset, rotation and translation residual) fit the motion pairs alike, and the extrinsics they give are {apart}: these data cannot tell which is right. Give the offset if you know it (--time-offset S, association.time_offset_s with time.estimate = false) or narrow the search around it (--max-offset S, time.max_offset_s); a recording whose motion does not repeat (turns of different rates and lengths) avoids it")));
     }
     let mut chosen = fits.swap_remove(best);

@@ -1,11 +1,11 @@
 //! Priors from the recordings' `/tf_static`.
 
 use super::inputs::Lidar;
+use super::pairs::Priors;
 use super::LidarSource;
 use crate::diagnostics::Diagnostics;
 use crate::error::PipelineError;
 use crate::recording::{frame_of, static_transforms};
-use super::pairs::Priors;
 use lidarcal_handeye::Prior;
 use std::path::PathBuf;
 

@@ -257,6 +257,43 @@ impl SimConfig {
                 self.world
             )));
         }
+        let body = self.body()?;
+        self.check_run()?;
+        if self.lidar.is_empty() {
+            return Err(PipelineError::Input(
+                "lidar: at least one lidar is needed".into(),
+            ));
+        }
+        if self.lidar.len() > MAX_SIM_LIDARS {
+            return Err(PipelineError::Input(format!(
+                "lidar: at most {MAX_SIM_LIDARS} lidars, got {}",
+                self.lidar.len()
+            )));
+        }
+        let rig = self
+            .lidar
+            .iter()
+            .enumerate()
+            .map(|(i, l)| self.rig_lidar(i, l))
+            .collect::<Result<Vec<_>, _>>()?;
+        for l in &rig {
+            let p = l.robot_from_lidar.translation.vector;
+            if body
+                .boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k]))
+            {
+                return Err(PipelineError::Input(format!(
+                    "lidar {}: translation_m lies inside a body box; it would see nothing",
+                    l.name
+                )));
+            }
+        }
+        Ok((profile, rig, body))
+    }
+
+    /// The body's boxes, each with its minimum below its maximum on every axis.
+    fn body(&self) -> Result<Body, PipelineError> {
         let mut body = Body::default();
         for (i, b) in self.body.iter().enumerate() {
             let ok = (0..3).all(|k| {
@@ -270,6 +307,11 @@ impl SimConfig {
             }
             body.boxes.push((Vec3::from(b.min_m), Vec3::from(b.max_m)));
         }
+        Ok(body)
+    }
+
+    /// The run's duration, speed and world sizes in their ranges.
+    fn check_run(&self) -> Result<(), PipelineError> {
         if !(self.duration_s > 0.0 && self.duration_s <= MAX_SIM_DURATION_S) {
             return Err(PipelineError::Input(format!(
                 "duration_s must be positive and at most {MAX_SIM_DURATION_S} s, got {}",
@@ -312,108 +354,85 @@ impl SimConfig {
                 )));
             }
         }
-        if self.lidar.is_empty() {
-            return Err(PipelineError::Input(
-                "lidar: at least one lidar is needed".into(),
-            ));
-        }
-        if self.lidar.len() > MAX_SIM_LIDARS {
+        Ok(())
+    }
+
+    /// Lidar `i`'s fields in their ranges, as the simulator's lidar.
+    fn rig_lidar(&self, i: usize, l: &LidarConfig) -> Result<RigLidar, PipelineError> {
+        let at = format!("lidar[{i}] ({})", l.name.escape_debug());
+        lidarcal_core::check_name(&l.name)
+            .map_err(|e| PipelineError::Input(format!("{at}.name: {e}")))?;
+        if self.lidar[..i].iter().any(|o| o.name == l.name) {
             return Err(PipelineError::Input(format!(
-                "lidar: at most {MAX_SIM_LIDARS} lidars, got {}",
-                self.lidar.len()
+                "{at}.name: two lidars are named '{}'; each needs its own name (its scans go to a folder of that name)",
+                l.name
             )));
         }
-        let mut rig = Vec::new();
-        for (i, l) in self.lidar.iter().enumerate() {
-            let at = format!("lidar[{i}] ({})", l.name.escape_debug());
-            lidarcal_core::check_name(&l.name)
-                .map_err(|e| PipelineError::Input(format!("{at}.name: {e}")))?;
-            if self.lidar[..i].iter().any(|o| o.name == l.name) {
+        let Some(mut model) = LidarModel::from_name(&l.model) else {
+            return Err(PipelineError::Input(format!(
+                "{at}.model: unknown '{}', expected vlp16, hdl32, os1-64, os1-128 or livox",
+                l.model
+            )));
+        };
+        for (field, v, ok) in [
+            ("rate_hz", l.rate_hz, l.rate_hz > 0.0 && l.rate_hz <= 100.0),
+            (
+                "range_noise_m",
+                l.range_noise_m,
+                l.range_noise_m >= 0.0 && l.range_noise_m < 1.0,
+            ),
+            ("dropout", l.dropout, (0.0..1.0).contains(&l.dropout)),
+            (
+                "max_range_m",
+                l.max_range_m,
+                l.max_range_m > 1.0 && l.max_range_m <= 1000.0,
+            ),
+            (
+                "clock_rate_ppm",
+                l.clock_rate_ppm,
+                l.clock_rate_ppm.abs() <= 10_000.0,
+            ),
+            (
+                "clock_jump_ms",
+                l.clock_jump_ms,
+                l.clock_jump_ms.abs() <= 60_000.0,
+            ),
+            (
+                "clock_jump_at_s",
+                l.clock_jump_at_s,
+                l.clock_jump_at_s >= 0.0,
+            ),
+        ] {
+            if !(ok && v.is_finite()) {
                 return Err(PipelineError::Input(format!(
-                    "{at}.name: two lidars are named '{}'; each needs its own name (its scans go to a folder of that name)",
-                    l.name
-                )));
-            }
-            let Some(mut model) = LidarModel::from_name(&l.model) else {
-                return Err(PipelineError::Input(format!(
-                    "{at}.model: unknown '{}', expected vlp16, hdl32, os1-64, os1-128 or livox",
-                    l.model
-                )));
-            };
-            for (field, v, ok) in [
-                ("rate_hz", l.rate_hz, l.rate_hz > 0.0 && l.rate_hz <= 100.0),
-                (
-                    "range_noise_m",
-                    l.range_noise_m,
-                    l.range_noise_m >= 0.0 && l.range_noise_m < 1.0,
-                ),
-                ("dropout", l.dropout, (0.0..1.0).contains(&l.dropout)),
-                (
-                    "max_range_m",
-                    l.max_range_m,
-                    l.max_range_m > 1.0 && l.max_range_m <= 1000.0,
-                ),
-                (
-                    "clock_rate_ppm",
-                    l.clock_rate_ppm,
-                    l.clock_rate_ppm.abs() <= 10_000.0,
-                ),
-                (
-                    "clock_jump_ms",
-                    l.clock_jump_ms,
-                    l.clock_jump_ms.abs() <= 60_000.0,
-                ),
-                (
-                    "clock_jump_at_s",
-                    l.clock_jump_at_s,
-                    l.clock_jump_at_s >= 0.0,
-                ),
-            ] {
-                if !(ok && v.is_finite()) {
-                    return Err(PipelineError::Input(format!(
-                        "{at}.{field}: {v} is out of range"
-                    )));
-                }
-            }
-            let [x, y, z, w] = l.rotation_xyzw;
-            let n = (x * x + y * y + z * z + w * w).sqrt();
-            if !((n - 1.0).abs() < 1e-3) {
-                return Err(PipelineError::Input(format!(
-                    "{at}.rotation_xyzw: norm {n:.4}, expected a unit quaternion"
-                )));
-            }
-            if l.translation_m.iter().any(|v| !(v.abs() <= 100.0)) {
-                return Err(PipelineError::Input(format!(
-                    "{at}.translation_m: {:?} is out of range (each axis within 100 m of the robot's origin)",
-                    l.translation_m
-                )));
-            }
-            model.rate_hz = l.rate_hz;
-            model.range_noise_m = l.range_noise_m;
-            model.dropout = l.dropout;
-            model.max_range_m = l.max_range_m;
-            model.motion_distortion = l.motion_distortion;
-            let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
-            let [tx, ty, tz] = l.translation_m;
-            rig.push(RigLidar {
-                name: l.name.clone(),
-                robot_from_lidar: Pose::from_parts(Translation3::new(tx, ty, tz), q),
-                model,
-            });
-        }
-        for l in &rig {
-            let p = l.robot_from_lidar.translation.vector;
-            if body
-                .boxes
-                .iter()
-                .any(|(lo, hi)| (0..3).all(|k| lo[k] < p[k] && p[k] < hi[k]))
-            {
-                return Err(PipelineError::Input(format!(
-                    "lidar {}: translation_m lies inside a body box; it would see nothing",
-                    l.name
+                    "{at}.{field}: {v} is out of range"
                 )));
             }
         }
-        Ok((profile, rig, body))
+        let [x, y, z, w] = l.rotation_xyzw;
+        let n = (x * x + y * y + z * z + w * w).sqrt();
+        if !((n - 1.0).abs() < 1e-3) {
+            return Err(PipelineError::Input(format!(
+                "{at}.rotation_xyzw: norm {n:.4}, expected a unit quaternion"
+            )));
+        }
+        if l.translation_m.iter().any(|v| !(v.abs() <= 100.0)) {
+            return Err(PipelineError::Input(format!(
+                "{at}.translation_m: {:?} is out of range (each axis within 100 m of the robot's origin)",
+                l.translation_m
+            )));
+        }
+        model.rate_hz = l.rate_hz;
+        model.range_noise_m = l.range_noise_m;
+        model.dropout = l.dropout;
+        model.max_range_m = l.max_range_m;
+        model.motion_distortion = l.motion_distortion;
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+        let [tx, ty, tz] = l.translation_m;
+        Ok(RigLidar {
+            name: l.name.clone(),
+            robot_from_lidar: Pose::from_parts(Translation3::new(tx, ty, tz), q),
+            model,
+        })
     }
 }

@@ -130,33 +130,10 @@ pub fn simulate_into(
     recordings: &Recordings,
 ) -> Result<Vec<SimLidar>, PipelineError> {
     let (profile, rig, body) = config.validate()?;
-    let (world, tunnel, hall);
-    let ground: &dyn Ground = if config.world == "hall" {
-        let length = config.speed_mps * config.duration_s + 20.0;
-        world = World::hall(length as f32, 30.0, 6.0, config.seed);
-        hall = HallGround {
-            free_half_width_m: 2.0,
-        };
-        &hall
-    } else {
-        let defaults = TunnelParams::default();
-        let params = TunnelParams {
-            length_m: config.tunnel_length(),
-            half_width_m: config.tunnel_half_width_m.unwrap_or(defaults.half_width_m),
-            height_m: config.tunnel_height_m.unwrap_or(defaults.height_m),
-            duct_radius_m: config
-                .tunnel_duct_radius_m
-                .unwrap_or(defaults.duct_radius_m),
-            ..defaults
-        };
-        let (w, shape) = World::tunnel(&params, config.seed);
-        world = w;
-        tunnel = shape;
-        &tunnel
-    };
+    let (world, ground) = world_of(config);
     let caster = Caster::new(world);
     let motion = Motion {
-        ground,
+        ground: ground.as_dyn(),
         speed_mps: config.speed_mps,
         profile,
         base_height_m: 0.6,
@@ -191,17 +168,7 @@ pub fn simulate_into(
             let path = dirs[l].join(format!("{:06}.pcd", counts[l]));
             counts[l] += 1;
             write_new(&path, &write_pcd(&cloud))?;
-            let clock = &config.lidar[l];
-            let drift = clock.clock_rate_ppm * 1e-6 * t;
-            let jump = if t >= clock.clock_jump_at_s {
-                clock.clock_jump_ms * 1e-3
-            } else {
-                0.0
-            };
-            let stamp = format!(
-                "{:.9}",
-                t + clock.clock_offset_s + drift + jump + clock_start_s
-            );
+            let stamp = stamp_of(&config.lidar[l], t, clock_start_s);
             writers.scan(l, stamp_ns(&stamp), &rig[l].name, &cloud)?;
             stamps[l].push_str(&stamp);
             stamps[l].push('\n');
@@ -209,10 +176,96 @@ pub fn simulate_into(
         },
     )?;
     writers.finish()?;
+    let (lidars, written) = write_truths(
+        (config, &rig, &body, &motion),
+        truths,
+        (folder, prefix, &dirs, &stamps),
+        clock_start_s,
+    )?;
+    let truth = Truth {
+        parent_frame: rig[0].name.clone(),
+        lidars,
+        config: config.clone(),
+    };
+    let text = serde_json::to_string_pretty(&truth)
+        .map_err(|e| PipelineError::Input(format!("truth.json: {e}")))?;
+    folder.write(&format!("{prefix}truth.json"), (text + "\n").as_bytes())?;
+    Ok(written)
+}
+
+/// The simulated world and the ground the robot moves on.
+enum SimGround {
+    Tunnel(lidarcal_sim::world::TunnelShape),
+    Hall(HallGround),
+}
+
+impl SimGround {
+    fn as_dyn(&self) -> &dyn Ground {
+        match self {
+            SimGround::Tunnel(t) => t,
+            SimGround::Hall(h) => h,
+        }
+    }
+}
+
+/// The world of `config`: a parking hall, or a tunnel of its sizes (fitted to the run when
+/// its length is not given).
+fn world_of(config: &SimConfig) -> (World, SimGround) {
+    if config.world == "hall" {
+        let length = config.speed_mps * config.duration_s + 20.0;
+        let world = World::hall(length as f32, 30.0, 6.0, config.seed);
+        let hall = HallGround {
+            free_half_width_m: 2.0,
+        };
+        return (world, SimGround::Hall(hall));
+    }
+    let defaults = TunnelParams::default();
+    let params = TunnelParams {
+        length_m: config.tunnel_length(),
+        half_width_m: config.tunnel_half_width_m.unwrap_or(defaults.half_width_m),
+        height_m: config.tunnel_height_m.unwrap_or(defaults.height_m),
+        duct_radius_m: config
+            .tunnel_duct_radius_m
+            .unwrap_or(defaults.duct_radius_m),
+        ..defaults
+    };
+    let (world, shape) = World::tunnel(&params, config.seed);
+    (world, SimGround::Tunnel(shape))
+}
+
+/// A scan's stamp on its lidar's clock at simulation time `t` [s]: offset, drift and jump,
+/// every clock started `clock_start_s` late.
+fn stamp_of(clock: &config::LidarConfig, t: f64, clock_start_s: f64) -> String {
+    let drift = clock.clock_rate_ppm * 1e-6 * t;
+    let jump = if t >= clock.clock_jump_at_s {
+        clock.clock_jump_ms * 1e-3
+    } else {
+        0.0
+    };
+    format!(
+        "{:.9}",
+        t + clock.clock_offset_s + drift + jump + clock_start_s
+    )
+}
+
+/// Each lidar's stamps and true trajectories (at scan starts and dense), and its entry of
+/// `truth.json`.
+#[allow(clippy::type_complexity)]
+fn write_truths(
+    (config, rig, body, motion): (
+        &SimConfig,
+        &[lidarcal_sim::rig::RigLidar],
+        &lidarcal_sim::lidar::Body,
+        &Motion,
+    ),
+    truths: Vec<Trajectory>,
+    (folder, prefix, dirs, stamps): (&mut OutputFolder, &str, &[PathBuf], &[String]),
+    clock_start_s: f64,
+) -> Result<(Vec<TruthLidar>, Vec<SimLidar>), PipelineError> {
     let parent = rig[0].robot_from_lidar;
     let mut lidars = Vec::new();
     let mut written = Vec::new();
-    for (l, (truth, lidar)) in truths.into_iter().zip(&rig).enumerate() {
+    for (l, (truth, lidar)) in truths.into_iter().zip(rig).enumerate() {
         let cfg = &config.lidar[l];
         let dir = dirs[l].clone();
         write_new(&dir.join("timestamps.txt"), stamps[l].as_bytes())?;
@@ -226,7 +279,7 @@ pub fn simulate_into(
         // The same truth ten times a scan period, for poses at other instants than the scan
         // starts (an odometry's sweep middles): interpolating the per-scan truth there errs by
         // a fifth of a legged gait's 2 Hz bounce.
-        let dense = dense_truth(&motion, lidar, config.duration_s);
+        let dense = dense_truth(motion, lidar, config.duration_s);
         let dense_path = folder.file(&format!("{prefix}truth_{}_dense.tum", run.lidar.name))?;
         lidarcal_io::write_tum(&dense_path, &dense)?;
         let parent_from_lidar = parent.inverse() * run.lidar.robot_from_lidar;
@@ -234,7 +287,7 @@ pub fn simulate_into(
             CalibrationResult::new(&rig[0].name, &run.lidar.name, &parent_from_lidar, "truth");
         extrinsic.time_offset_s = cfg.clock_offset_s - config.lidar[0].clock_offset_s;
         let blocked_fraction = Mount {
-            body: &body,
+            body: body,
             robot_from_sensor: run.lidar.robot_from_lidar,
         }
         .blocked_fraction(&run.lidar.model);
@@ -258,15 +311,7 @@ pub fn simulate_into(
             blocked_fraction,
         });
     }
-    let truth = Truth {
-        parent_frame: rig[0].name.clone(),
-        lidars,
-        config: config.clone(),
-    };
-    let text = serde_json::to_string_pretty(&truth)
-        .map_err(|e| PipelineError::Input(format!("truth.json: {e}")))?;
-    folder.write(&format!("{prefix}truth.json"), (text + "\n").as_bytes())?;
-    Ok(written)
+    Ok((lidars, written))
 }
 
 /// Write a new file (never over an existing one).

@@ -21,7 +21,7 @@ use crate::recording::StampSource;
 use crate::{Config, Diagnostics};
 use combine::{combine, leave_out_outliers};
 use lidarcal_core::result::{Observability, UnobservableDirection};
-use lidarcal_core::{CalibrationResult, Extrinsic, FramePair, Mat6, Pose, Vec6};
+use lidarcal_core::{CalibrationResult, Extrinsic, FramePair, Mat6, PointCloud, Pose, Vec6};
 use lidarcal_refine::search_snapshot;
 use read::read_scene;
 use std::path::PathBuf;
@@ -116,6 +116,57 @@ pub fn calibrate_snapshots(
     config: &Config,
 ) -> Result<SnapshotCalibration, PipelineError> {
     config.validate()?;
+    check_inputs(names, scenes, guesses)?;
+    let mut diagnostics = Diagnostics::default();
+    // Each lidar's matches in every scene, and why a scene gave none.
+    let mut matches: Vec<Vec<SceneMatch>> = vec![Vec::new(); names.len() - 1];
+    let mut failures: Vec<Vec<String>> = vec![Vec::new(); names.len() - 1];
+    for scene in scenes {
+        let clouds = read_scene(scene, names, config, &mut diagnostics)?;
+        for k in 1..names.len() {
+            let guess = guesses.iter().find(|g| g.0 == names[k]).map(|g| &g.1);
+            match match_in_scene(scene, (&clouds[0], &clouds[k]), guess, (names, k), config) {
+                Ok(m) => matches[k - 1].push(m),
+                Err(why) => failures[k - 1].push(why),
+            }
+        }
+    }
+    let mut lidars = Vec::new();
+    let mut results = Vec::new();
+    for k in 1..names.len() {
+        let scenes_k = std::mem::take(&mut matches[k - 1]);
+        let (lidar, result) = combine_lidar(
+            (names, k),
+            scenes_k,
+            &failures[k - 1],
+            config,
+            &mut diagnostics,
+        )?;
+        lidars.push(lidar);
+        results.push(result);
+    }
+    for r in &mut results {
+        r.warnings = diagnostics
+            .warnings_only()
+            .map(|w| w.message.clone())
+            .collect();
+        r.notices = diagnostics.notices().map(|w| w.message.clone()).collect();
+    }
+    Ok(SnapshotCalibration {
+        names: names.to_vec(),
+        lidars,
+        results,
+        diagnostics,
+    })
+}
+
+/// The names, scenes and guesses are usable: two or more lidars, each its own word, a scene,
+/// and guesses only for lidars other than the reference.
+fn check_inputs(
+    names: &[String],
+    scenes: &[SnapshotScene],
+    guesses: &[(String, Pose)],
+) -> Result<(), PipelineError> {
     if names.len() < 2 {
         return Err(PipelineError::Input(format!(
             "a snapshot calibration needs at least two lidars; got {}",
@@ -142,93 +193,96 @@ pub fn calibrate_snapshots(
             )));
         }
     }
-    let mut diagnostics = Diagnostics::default();
-    let mut matches: Vec<Vec<SceneMatch>> = vec![Vec::new(); names.len() - 1];
-    let mut failures: Vec<Vec<String>> = vec![Vec::new(); names.len() - 1];
-    for scene in scenes {
-        let clouds = read_scene(scene, names, config, &mut diagnostics)?;
-        for k in 1..names.len() {
-            let guess = guesses.iter().find(|g| g.0 == names[k]).map(|g| &g.1);
-            match search_snapshot(
-                &clouds[0],
-                &clouds[k],
-                guess,
-                &config.odometry,
-                &config.refine,
-            ) {
-                Some(s) if s.best.matched_fraction() >= MIN_MATCHED_FRACTION => {
-                    let runner = s.runner_up.as_ref().map(|r| r.matched_fraction());
-                    let best = s.best.matched_fraction();
-                    let left_out = runner.filter(|r| *r >= AMBIGUOUS_SHARE * best).map(|r| {
+    Ok(())
+}
+
+/// Lidar `k`'s match in `scene` against the reference's scan, or why there is none.
+fn match_in_scene(
+    scene: &SnapshotScene,
+    (reference, cloud): (&PointCloud, &PointCloud),
+    guess: Option<&Pose>,
+    (names, k): (&[String], usize),
+    config: &Config,
+) -> Result<SceneMatch, String> {
+    match search_snapshot(reference, cloud, guess, &config.odometry, &config.refine) {
+        Some(s) if s.best.matched_fraction() >= MIN_MATCHED_FRACTION => {
+            let runner = s.runner_up.as_ref().map(|r| r.matched_fraction());
+            let best = s.best.matched_fraction();
+            let left_out = runner.filter(|r| *r >= AMBIGUOUS_SHARE * best).map(|r| {
                         format!(
                             "ambiguous: another pose matches {:.0}% of the points against the best's {:.0}% (a symmetric scene)",
                             100.0 * r,
                             100.0 * best
                         )
                     });
-                    matches[k - 1].push(SceneMatch {
-                        scene: scene.label.clone(),
-                        a_from_b: s.best.a_from_b,
-                        matched_fraction: best,
-                        runner_up_fraction: runner,
-                        left_out,
-                    });
-                }
-                Some(s) => failures[k - 1].push(format!(
-                    "{}: at best {:.1}% of {}'s points lie on {}'s surfaces (need {:.0}%)",
-                    scene.label,
-                    100.0 * s.best.matched_fraction(),
-                    names[k],
-                    names[0],
-                    100.0 * MIN_MATCHED_FRACTION
-                )),
-                None => failures[k - 1].push(format!(
-                    "{}: {}'s scan registered into {}'s from no orientation",
-                    scene.label, names[k], names[0]
-                )),
-            }
+            Ok(SceneMatch {
+                scene: scene.label.clone(),
+                a_from_b: s.best.a_from_b,
+                matched_fraction: best,
+                runner_up_fraction: runner,
+                left_out,
+            })
         }
+        Some(s) => Err(format!(
+            "{}: at best {:.1}% of {}'s points lie on {}'s surfaces (need {:.0}%)",
+            scene.label,
+            100.0 * s.best.matched_fraction(),
+            names[k],
+            names[0],
+            100.0 * MIN_MATCHED_FRACTION
+        )),
+        None => Err(format!(
+            "{}: {}'s scan registered into {}'s from no orientation",
+            scene.label, names[k], names[0]
+        )),
     }
-    let mut lidars = Vec::new();
-    let mut results = Vec::new();
-    for k in 1..names.len() {
-        let mut scenes_k = std::mem::take(&mut matches[k - 1]);
-        for f in &failures[k - 1] {
-            diagnostics.warn(1, format!("{}'s estimate leaves out scene {f}", names[k]));
-        }
-        leave_out_outliers(&mut scenes_k);
-        for s in scenes_k.iter().filter(|s| s.left_out.is_some()) {
-            diagnostics.warn(
-                1,
-                format!(
-                    "scene {} left out of {}'s estimate: {}",
-                    s.scene,
-                    names[k],
-                    s.left_out.as_deref().unwrap_or("")
-                ),
-            );
-        }
-        let kept: Vec<&SceneMatch> = scenes_k.iter().filter(|s| s.left_out.is_none()).collect();
-        if kept.is_empty() {
-            let mut why: Vec<String> = failures[k - 1].clone();
-            why.extend(
-                scenes_k
-                    .iter()
-                    .filter_map(|s| s.left_out.as_ref().map(|w| format!("{}: {w}", s.scene))),
-            );
-            return Err(PipelineError::Input(format!(
+}
+
+/// Lidar `k`'s estimate from its scenes' matches: outlying scenes left out (with warnings),
+/// the rest combined; an error when no scene is left.
+fn combine_lidar(
+    (names, k): (&[String], usize),
+    mut scenes_k: Vec<SceneMatch>,
+    failures: &[String],
+    config: &Config,
+    diagnostics: &mut Diagnostics,
+) -> Result<(SnapshotLidar, CalibrationResult), PipelineError> {
+    for f in failures {
+        diagnostics.warn(1, format!("{}'s estimate leaves out scene {f}", names[k]));
+    }
+    leave_out_outliers(&mut scenes_k);
+    for s in scenes_k.iter().filter(|s| s.left_out.is_some()) {
+        diagnostics.warn(
+            1,
+            format!(
+                "scene {} left out of {}'s estimate: {}",
+                s.scene,
+                names[k],
+                s.left_out.as_deref().unwrap_or("")
+            ),
+        );
+    }
+    let kept: Vec<&SceneMatch> = scenes_k.iter().filter(|s| s.left_out.is_none()).collect();
+    if kept.is_empty() {
+        let mut why: Vec<String> = failures.to_vec();
+        why.extend(
+            scenes_k
+                .iter()
+                .filter_map(|s| s.left_out.as_ref().map(|w| format!("{}: {w}", s.scene))),
+        );
+        return Err(PipelineError::Input(format!(
                 "no scene gives {}'s pose in {}'s frame ({}): the lidars must see common surfaces at the same time; a guess (--guess {}=x,y,z,roll,pitch,yaw) helps when they sit more than half a metre from where the search starts",
                 names[k],
                 names[0],
                 why.join("; "),
                 names[k]
             )));
-        }
-        if let [x, y] = kept.as_slice() {
-            let d = x.a_from_b.inverse() * y.a_from_b;
-            let (t, r) = (d.translation.vector.norm(), d.rotation.angle().to_degrees());
-            if t > SCENE_OUTLIER_M || r > SCENE_OUTLIER_DEG {
-                diagnostics.warn(
+    }
+    if let [x, y] = kept.as_slice() {
+        let d = x.a_from_b.inverse() * y.a_from_b;
+        let (t, r) = (d.translation.vector.norm(), d.rotation.angle().to_degrees());
+        if t > SCENE_OUTLIER_M || r > SCENE_OUTLIER_DEG {
+            diagnostics.warn(
                     2,
                     format!(
                         "{}: the two scenes' estimates are {:.1} cm / {:.2} deg apart (limits {} cm, {} deg): one of them may have matched another pose; a third scene would tell which",
@@ -239,11 +293,11 @@ pub fn calibrate_snapshots(
                         SCENE_OUTLIER_DEG
                     ),
                 );
-            }
         }
-        let (a_from_b, covariance) = combine(&kept, config);
-        if covariance.is_none() {
-            diagnostics.warn(
+    }
+    let (a_from_b, covariance) = combine(&kept, config);
+    if covariance.is_none() {
+        diagnostics.warn(
                 1,
                 format!(
                     "{}: no uncertainty is stated: {} scene{} entered the estimate, and {MIN_SCENES_FOR_COVARIANCE} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one",
@@ -252,34 +306,15 @@ pub fn calibrate_snapshots(
                     if kept.len() == 1 { "" } else { "s" }
                 ),
             );
-        }
-        results.push(result_of(
-            &names[0],
-            &names[k],
-            &a_from_b,
-            covariance.as_ref(),
-            &kept,
-        ));
-        lidars.push(SnapshotLidar {
-            name: names[k].clone(),
-            scenes: scenes_k,
-            a_from_b,
-            covariance,
-        });
     }
-    for r in &mut results {
-        r.warnings = diagnostics
-            .warnings_only()
-            .map(|w| w.message.clone())
-            .collect();
-        r.notices = diagnostics.notices().map(|w| w.message.clone()).collect();
-    }
-    Ok(SnapshotCalibration {
-        names: names.to_vec(),
-        lidars,
-        results,
-        diagnostics,
-    })
+    let result = result_of(&names[0], &names[k], &a_from_b, covariance.as_ref(), &kept);
+    let lidar = SnapshotLidar {
+        name: names[k].clone(),
+        scenes: scenes_k,
+        a_from_b,
+        covariance,
+    };
+    Ok((lidar, result))
 }
 
 /// The pose of x, y, z [m] and roll, pitch, yaw [deg] (R = Rz(yaw) Ry(pitch) Rx(roll), as
