@@ -195,14 +195,14 @@ pub fn simulate_into(
 
 /// The simulated world and the ground the robot moves on.
 enum SimGround {
-    Tunnel(lidarcal_sim::world::TunnelShape),
+    Tunnel(Box<lidarcal_sim::world::TunnelShape>),
     Hall(HallGround),
 }
 
 impl SimGround {
     fn as_dyn(&self) -> &dyn Ground {
         match self {
-            SimGround::Tunnel(t) => t,
+            SimGround::Tunnel(t) => t.as_ref(),
             SimGround::Hall(h) => h,
         }
     }
@@ -230,7 +230,7 @@ fn world_of(config: &SimConfig) -> (World, SimGround) {
         ..defaults
     };
     let (world, shape) = World::tunnel(&params, config.seed);
-    (world, SimGround::Tunnel(shape))
+    (world, SimGround::Tunnel(Box::new(shape)))
 }
 
 /// A scan's stamp on its lidar's clock at simulation time `t` [s]: offset, drift and jump,
@@ -287,7 +287,7 @@ fn write_truths(
             CalibrationResult::new(&rig[0].name, &run.lidar.name, &parent_from_lidar, "truth");
         extrinsic.time_offset_s = cfg.clock_offset_s - config.lidar[0].clock_offset_s;
         let blocked_fraction = Mount {
-            body: body,
+            body,
             robot_from_sensor: run.lidar.robot_from_lidar,
         }
         .blocked_fraction(&run.lidar.model);
