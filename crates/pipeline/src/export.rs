@@ -395,11 +395,11 @@ pub fn write_rig(
         log.push_str(&format!("{seconds:9.3}  {stage}\n"));
     }
     for w in rig.diagnostics.iter() {
-        let level = match w.level {
+        let level = match w.level() {
             crate::diagnostics::Level::Warning => "warning",
             crate::diagnostics::Level::Notice => "notice",
         };
-        log.push_str(&format!("{level}: {}\n", w.message));
+        log.push_str(&format!("{level}: {}\n", w.message()));
     }
     files.push(dir.write("log.txt", log.as_bytes())?);
     Ok(files)

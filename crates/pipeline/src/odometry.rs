@@ -1,7 +1,7 @@
 //! Per-lidar odometry of a scan source: the odometry crate's [`run_sequence`], its frames as a
 //! trajectory with motion covariances, and what it skipped as warnings.
 
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use crate::progress::Progress;
 use crate::source::FolderSource;
@@ -54,19 +54,14 @@ pub fn odometry_of_folder(
     let mut out = odometry_of(&source, &dir.display().to_string(), params, progress)?;
     let unused = source.folder.unused_stamp_lines;
     if unused > 0 {
-        out.diagnostics.warnings.insert(
-            0,
-            crate::Warning {
-                level: crate::diagnostics::Level::Warning,
-                count: unused,
-                message: format!(
-                    "{}: {unused} lines of timestamps.txt name no scan file here (the scans, named by their line index, took {} of its {} lines); check that no scan is missing",
-                    dir.display(),
-                    source.folder.files.len(),
-                    source.folder.files.len() + unused
-                ),
-            },
-        );
+        let mut first = Diagnostics::default();
+        let kind = Kind::UnusedStampLines {
+            folder: dir.display().to_string(),
+            files: source.folder.files.len(),
+        };
+        first.push(unused, kind);
+        first.append(std::mem::take(&mut out.diagnostics));
+        out.diagnostics = first;
     }
     Ok(out)
 }
@@ -262,50 +257,42 @@ fn output(
     let mut diagnostics = Diagnostics::default();
     let kept_out = run.kept_out_of_map();
     if kept_out > 0 {
-        diagnostics.notice(kept_out, format!("{kept_out} scans matched the map ambiguously (rival matches or an unfinished iteration beyond doubtful_match_deg): kept out of the map; their motions carry that uncertainty in the covariance file"));
+        diagnostics.push(kept_out, Kind::AmbiguousMatches);
     }
     let held = run.held_to_prediction();
     if held > 0 {
-        diagnostics.notice(held, format!("{held} scans matched the map weakly along some direction (a corridor along its axis, a floor seen alone): there the motion was held to the constant-velocity prediction, and its covariance says how uncertain that is (odometry.prediction_sigma_m, prediction_sigma_deg)"));
+        diagnostics.push(held, Kind::HeldToPrediction);
     }
     if run.timeless_scans > 0 {
         let n = run.timeless_scans;
-        diagnostics.notice(n, format!("{n} scans carry a per-point time channel that spans no time (every point at one instant): taken as scans without per-point times, not deskewed"));
+        diagnostics.push(n, Kind::TimelessScans);
     }
     if run.unrelated_times > 0 {
         let n = run.unrelated_times;
-        diagnostics.warn(n, format!("{n} scans carry per-point times neither relative to the scan (under {} s) nor within {} s of its stamp: those poses are stamped at the scan's stamp, not at their sweep's middle", lidarcal_odometry::sequence::RELATIVE_TIME_LIMIT_S, lidarcal_odometry::sequence::ABSOLUTE_TIME_AGREEMENT_S));
+        let kind = Kind::UnrelatedPointTimes {
+            relative_limit_s: lidarcal_odometry::sequence::RELATIVE_TIME_LIMIT_S,
+            absolute_s: lidarcal_odometry::sequence::ABSOLUTE_TIME_AGREEMENT_S,
+        };
+        diagnostics.push(n, kind);
     }
     if let Some(first) = &run.first_unreadable {
         let n = run.unreadable.len();
-        diagnostics.warn(
-            n,
-            format!("{n} scans could not be read and were skipped (first: {first})"),
-        );
+        let first = first.to_string();
+        diagnostics.push(n, Kind::UnreadableScans { first });
     }
     if run.non_finite_points > 0 {
         let n = run.non_finite_points;
-        diagnostics.warn(n, format!("{n} NaN/inf points dropped"));
+        diagnostics.push(n, Kind::NonFinitePoints { origin: None });
     }
     if let Some(&first) = run.too_few_points.first() {
         let n = run.too_few_points.len();
-        diagnostics.warn(
-            n,
-            format!(
-                "{n} scans skipped for too few usable points (first: {})",
-                source.name(first)
-            ),
-        );
+        let first = source.name(first);
+        diagnostics.push(n, Kind::TooFewPoints { first });
     }
     if let Some(&first) = run.lost_track.first() {
         let n = run.lost_track.len();
-        diagnostics.warn(
-            n,
-            format!(
-                "{n} scans skipped: no overlap with the map (first: {})",
-                source.name(first)
-            ),
-        );
+        let first = source.name(first);
+        diagnostics.push(n, Kind::LostTrack { first });
     }
     if run.frames.len() < 2 {
         // Why, where it is known: the skipped scans' reasons go with the error, not lost.

@@ -7,7 +7,7 @@
 //! second deskewing pass), so memory holds one message and a small window of messages whose
 //! stamps came out of file order.
 
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use lidarcal_bag::decode::{geometry, livox, pointcloud2, seconds, MsgReader};
 use lidarcal_bag::{normalise_type, Bag, Message, Messages, Topic};
@@ -83,7 +83,7 @@ impl BagScans {
             ))
         })?;
         let mut diagnostics = Diagnostics::default();
-        diagnostics.extend_messages(bag.notes());
+        diagnostics.extend_reports(bag.notes());
         let mut found: Vec<(i64, usize)> = Vec::new();
         let mut bad_header = 0usize;
         let mut first_bad = None;
@@ -97,10 +97,12 @@ impl BagScans {
                     )));
                 }
                 Err(e) => {
-                    diagnostics.warn(
-                        1,
-                        format!("{e}: using the {} messages before it", found.len()),
-                    );
+                    let kind = Kind::DamagedPartWay {
+                        error: e.to_string(),
+                        kept: found.len(),
+                        what: "messages",
+                    };
+                    diagnostics.push(1, kind);
                     break;
                 }
             };
@@ -119,18 +121,28 @@ impl BagScans {
             }
         }
         if let Some(first) = first_bad {
-            diagnostics.warn(bad_header, format!("{}:{topic}: {bad_header} messages without a readable header skipped (first: {first})", path.display()));
+            let kind = Kind::Undecodable {
+                source: format!("{}:{topic}", path.display()),
+                what: "without a readable header",
+                first,
+            };
+            diagnostics.push(bad_header, kind);
         }
         let sorted = found.windows(2).all(|w| w[0].0 <= w[1].0);
         if !sorted {
-            diagnostics.warn(1, format!("{}:{topic}: header stamps are not in file order; scans are taken in stamp order", path.display()));
+            let source = format!("{}:{topic}", path.display());
+            diagnostics.push(1, Kind::StampsOutOfOrder { source });
         }
         found.sort_by_key(|&(s, k)| (s, k));
         let before = found.len();
         found.dedup_by_key(|(s, _)| *s);
         let dups = before - found.len();
         if dups > 0 {
-            diagnostics.warn(dups, format!("{}:{topic}: {dups} messages repeat the stamp of the one before and were skipped", path.display()));
+            let kind = Kind::RepeatedStamps {
+                source: format!("{}:{topic}", path.display()),
+                what: "messages repeat the stamp of the one before and were skipped",
+            };
+            diagnostics.push(dups, kind);
         }
         Ok(Self {
             bag,
@@ -257,7 +269,7 @@ pub fn bag_trajectory(
     }
     let mut poses = Vec::new();
     let (mut bad, mut first_bad) = (0usize, None);
-    diagnostics.extend_messages(bag.notes());
+    diagnostics.extend_reports(bag.notes());
     for (k, m) in bag.messages(Some(&[topic.to_string()]))?.enumerate() {
         let m = match m {
             Ok(m) => m,
@@ -268,7 +280,12 @@ pub fn bag_trajectory(
                 )));
             }
             Err(e) => {
-                diagnostics.warn(1, format!("{e}: using the {} poses before it", poses.len()));
+                let kind = Kind::DamagedPartWay {
+                    error: e.to_string(),
+                    kept: poses.len(),
+                    what: "poses",
+                };
+                diagnostics.push(1, kind);
                 break;
             }
         };
@@ -295,27 +312,28 @@ pub fn bag_trajectory(
         }
     }
     if let Some(first) = first_bad {
-        diagnostics.warn(
-            bad,
-            format!(
-                "{}:{topic}: {bad} messages could not be decoded and were skipped (first: {first})",
-                path.display()
-            ),
-        );
+        let kind = Kind::Undecodable {
+            source: format!("{}:{topic}", path.display()),
+            what: "could not be decoded and were",
+            first,
+        };
+        diagnostics.push(bad, kind);
     }
     let (traj, report) = Trajectory::from_unsorted(poses);
     if let Some(text) = report.out_of_order() {
-        diagnostics.warn(1, format!("{}:{topic}: {text}", path.display()));
+        let kind = Kind::TrajectoryOrder {
+            source: format!("{}:{topic}", path.display()),
+            text,
+        };
+        diagnostics.push(1, kind);
     }
     if report.duplicates_dropped > 0 {
         let n = report.duplicates_dropped;
-        diagnostics.warn(
-            n,
-            format!(
-                "{}:{topic}: {n} poses repeat an earlier stamp and were dropped",
-                path.display()
-            ),
-        );
+        let kind = Kind::RepeatedStamps {
+            source: format!("{}:{topic}", path.display()),
+            what: "poses repeat an earlier stamp and were dropped",
+        };
+        diagnostics.push(n, kind);
     }
     Ok(traj)
 }

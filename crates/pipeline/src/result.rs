@@ -75,11 +75,8 @@ pub fn to_result(
         information_eigenvalues: sol.observability.information_eigenvalues,
     };
     res.pairs = sol.counts;
-    res.warnings = diagnostics
-        .warnings_only()
-        .map(|w| w.message.clone())
-        .collect();
-    res.notices = diagnostics.notices().map(|w| w.message.clone()).collect();
+    res.warnings = diagnostics.warnings_only().map(|w| w.message()).collect();
+    res.notices = diagnostics.notices().map(|w| w.message()).collect();
     res.loop_consistency = LoopConsistency {
         rmse_rot_rad: sol.loop_final.rmse_rot_rad,
         rmse_trans_m: sol.loop_final.rmse_trans_m,

@@ -3,6 +3,7 @@
 //! says why.
 
 use lidarcal_odometry::{ReadScan, ScanReadError, ScanSource};
+use lidarcal_pipeline::diagnostics::Kind;
 use lidarcal_pipeline::odometry::odometry_of;
 use lidarcal_pipeline::simulate::{self, SimConfig};
 use lidarcal_pipeline::source::FolderSource;
@@ -59,7 +60,7 @@ fn a_time_channel_of_zeros_is_no_time_channel() {
         assert!(
             out.diagnostics
                 .iter()
-                .any(|w| w.message.contains("spans no time") && w.count == without.trajectory.len()),
+                .any(|w| w.kind == Kind::TimelessScans && w.count == without.trajectory.len()),
             "{:?}",
             out.diagnostics
         );
@@ -67,5 +68,5 @@ fn a_time_channel_of_zeros_is_no_time_channel() {
     assert!(!without
         .diagnostics
         .iter()
-        .any(|w| w.message.contains("spans no time")));
+        .any(|w| w.kind == Kind::TimelessScans));
 }

@@ -10,7 +10,7 @@ mod rounds;
 
 use crate::clock::{starting_offset, Anchor, ClockModel, Named, TimeStatus};
 use crate::config::Config;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Gap, Kind};
 use crate::error::PipelineError;
 use lidarcal_core::{FramePair, Mat6, MotionPair, Trajectory};
 use lidarcal_handeye::{calibrate, HandEyeSolution, Prior};
@@ -111,7 +111,7 @@ impl TrackFiles {
         }
         let (trajectory, report) =
             read_trajectory(&self.trajectory, self.format, self.times.as_deref())?;
-        diagnostics.extend_messages(report.warnings(&self.trajectory));
+        diagnostics.extend_reports(report.warnings(&self.trajectory));
         let covariances = match &self.covariance {
             None => None,
             Some(path) => Some((path.display().to_string(), read_covariances(path)?)),
@@ -150,7 +150,13 @@ fn steps_of(
         return Err(PipelineError::Input(format!("{origin}: no row matches a pose stamp of {} (rows must carry the stamp of the pose that ends each motion)", track.origin)));
     }
     if missing > 0 {
-        diagnostics.warn(missing, format!("{origin}: {missing} of {} motions have no covariance row; noise levels will be estimated from the residuals instead", traj.len() - 1));
+        diagnostics.push(
+            missing,
+            Kind::MissingCovarianceRows {
+                origin: origin.clone(),
+                motions: traj.len() - 1,
+            },
+        );
     }
     Ok(Some(table))
 }
@@ -179,28 +185,28 @@ pub fn motion_pairs_of(
         source,
     })?;
     if assoc.unmatched > 0 {
-        // A pose or two at the recordings' edges is a matter of course; more is a gap.
-        let level = if 100 * assoc.unmatched <= ta.len() {
-            crate::diagnostics::Diagnostics::notice
-        } else {
-            crate::diagnostics::Diagnostics::warn
+        let gap = match association.matching {
+            lidarcal_sync::Matching::Interpolate => Gap::Interpolate {
+                max_gap_s: association.max_gap_s,
+            },
+            lidarcal_sync::Matching::Nearest => Gap::Nearest {
+                max_dt_s: association.max_dt_s,
+            },
         };
-        level(diagnostics, assoc.unmatched, match association.matching {
-            lidarcal_sync::Matching::Interpolate => format!("{} of {} poses of a fell outside b's span or in a gap of b longer than {} s and were skipped", assoc.unmatched, ta.len(), association.max_gap_s),
-            lidarcal_sync::Matching::Nearest => format!("{} of {} poses of a had no pose of b within {} s and were skipped", assoc.unmatched, ta.len(), association.max_dt_s),
-        });
+        let total = ta.len();
+        // A pose or two at the recordings' edges is a matter of course; more is a gap.
+        let kind = if 100 * assoc.unmatched <= total {
+            Kind::EdgePosesSkipped { total, gap }
+        } else {
+            Kind::PosesUnmatched { total, gap }
+        };
+        diagnostics.push(assoc.unmatched, kind);
     }
     if assoc.reused > 0 {
-        diagnostics.warn(assoc.reused, format!("{} poses of b were matched to more than one pose of a (nearest-stamp matching, b at a lower rate): the motions that share them are not independent; interpolation (the default matching) avoids it", assoc.reused));
+        diagnostics.push(assoc.reused, Kind::PosesReused);
     }
     if assoc.interpolated > 0 {
-        diagnostics.notice(
-            assoc.interpolated,
-            format!(
-                "{} poses of b were interpolated on SE(3) to a's stamps",
-                assoc.interpolated
-            ),
-        );
+        diagnostics.push(assoc.interpolated, Kind::Interpolated);
     }
     Ok(motion_pairs_spanning(
         &assoc,
@@ -301,8 +307,8 @@ pub fn calibrate_pair(
     let increase = time.extrinsic_increase();
     solution.covariance += increase;
     solution.observable_covariance += increase;
-    for w in clock::warnings::clock_warnings(&time) {
-        diagnostics.warn(1, w);
+    for kind in clock::warnings::clock_warnings(&time) {
+        diagnostics.push(1, kind);
     }
     warn_about(&solution, &time, &pairs, a, b, config, &mut diagnostics);
     Ok(PairCalibration {
@@ -432,19 +438,30 @@ fn warn_about(
             lidarcal_handeye::noise::NoiseModel::Isotropic { .. }
         )
     {
-        diagnostics.warn(1, "covariances were given but not for every motion of both sensors (or not positive definite): the noise levels were estimated from the residuals instead");
+        diagnostics.push(1, Kind::CovariancesIncomplete);
     }
     let drift_given = pairs
         .iter()
         .any(|p| p.a_drift_covariance.is_some() || p.b_drift_covariance.is_some());
     if let Some(scale) = implausible_scale(&solution.noise, drift_given) {
-        diagnostics.warn(1, format!("the residuals are {scale:.3}x what the given motion covariances predict (a variance factor outside [{}, {}]): the covariances do not describe these motions; likely causes: the two covariance files swapped, covariances of poses rather than of motions, other units (degrees, millimetres), or the files of different runs", VARIANCE_FACTOR_PLAUSIBLE.0, VARIANCE_FACTOR_PLAUSIBLE.1));
+        let range = VARIANCE_FACTOR_PLAUSIBLE;
+        diagnostics.push(1, Kind::ImplausibleScale { scale, range });
     }
     if let Some(split) = solution.split.as_ref().filter(|s| s.disagree()) {
         let d = &split.difference;
         let rot = d.fixed_rows::<3>(3).norm().to_degrees();
         let trans = d.fixed_rows::<3>(0).norm() * 100.0;
-        diagnostics.warn(1, format!("the model does not fit: the pairs before and after {:.1} s give extrinsics {rot:.2} deg / {trans:.1} cm apart, {:.1} times what their noise allows (Mahalanobis distance squared {:.0}, limit {:.1}); likely causes: a mount that moved during the recording, clocks that drift apart, one sensor's odometry drifting, or a trajectory in other frames than assumed (poses of sensor_from_world instead of world_from_sensor, other units). The stated uncertainty includes the difference", split.split_s, (split.mahalanobis_sq / split.threshold).sqrt(), split.mahalanobis_sq, split.threshold));
+        diagnostics.push(
+            1,
+            Kind::HalvesDisagree {
+                split_s: split.split_s,
+                rot_deg: rot,
+                trans_cm: trans,
+                sigmas: (split.mahalanobis_sq / split.threshold).sqrt(),
+                mahalanobis_sq: split.mahalanobis_sq,
+                threshold: split.threshold,
+            },
+        );
     }
     if matches!(time.status, TimeStatus::Given) {
         warn_if_offset_unmodelled(a, b, config, diagnostics);
@@ -454,10 +471,12 @@ fn warn_about(
         converged: false,
     } = time.status
     {
-        diagnostics.warn(1, format!("the clock offset was still moving after {rounds} rounds (time.max_iterations): {:.4} s is the last value", time.offset_s));
+        let offset_s = time.offset_s;
+        diagnostics.push(1, Kind::OffsetStillMoving { rounds, offset_s });
     }
     if !solution.converged {
-        diagnostics.warn(1, format!("the hand-eye refinement stopped at its iteration limit (handeye.lm.max_iterations = {}) before converging: the estimate is the best found, and its uncertainty may be understated", config.handeye.lm.max_iterations));
+        let max_iterations = config.handeye.lm.max_iterations;
+        diagnostics.push(1, Kind::HandEyeIterationLimit { max_iterations });
     }
 }
 
@@ -474,7 +493,13 @@ fn warn_if_offset_unmodelled(a: &Track, b: &Track, config: &Config, diagnostics:
             && e.correlation >= OFFSET_MIN_CORRELATION
             && e.correlation > e.correlation_at_assumed + OFFSET_MIN_GAIN
         {
-            diagnostics.warn(1, format!("the two trajectories' angular speeds line up best with b's stamps {:.0} ms {} a's (correlation {:.2}, against {:.2} as associated): a clock offset the association does not model, which biases the extrinsic; give it (association.time_offset_s = {:.4}) or let it be estimated (time.estimate = true)", off.abs() * 1e3, if off > 0.0 { "later than" } else { "earlier than" }, e.correlation, e.correlation_at_assumed, e.offset_s));
+            let kind = Kind::OffsetUnmodelled {
+                off_s: off,
+                correlation: e.correlation,
+                at_assumed: e.correlation_at_assumed,
+                best_s: e.offset_s,
+            };
+            diagnostics.push(1, kind);
         }
     }
 }

@@ -12,7 +12,7 @@
 
 use super::rounds::{Rounds, RoundsOutcome};
 use crate::clock::{Anchor, TimeStatus};
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use lidarcal_core::{se3, UNKNOWN_VARIANCE};
 use lidarcal_handeye::residual::{residual, PairData, XData};
@@ -167,7 +167,16 @@ fn warn_if_first_choice_lost(
                 listed.push(f);
             }
         }
-        diagnostics.warn(1, format!("of the competing clock offsets {}, the hand-eye fits {:.4} s best, not the correlation's first choice ({:.4} s)", listed.iter().map(|f| described(f)).collect::<Vec<_>>().join(", "), best_fit.outcome.time.offset_s, coarse.offset_s));
+        let kind = Kind::FirstChoiceLost {
+            listed: listed
+                .iter()
+                .map(|f| described(f))
+                .collect::<Vec<_>>()
+                .join(", "),
+            best_s: best_fit.outcome.time.offset_s,
+            first_s: coarse.offset_s,
+        };
+        diagnostics.push(1, kind);
     }
 }
 

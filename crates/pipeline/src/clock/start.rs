@@ -4,7 +4,7 @@
 
 use super::ClockModel;
 use crate::config::Config;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use lidarcal_core::{Trajectory, UNKNOWN_VARIANCE};
 use lidarcal_sync::{coarse_offset, OffsetError, OffsetEstimate, OffsetSearch};
@@ -37,27 +37,52 @@ pub fn starting_offset(
     match coarse_offset(a.trajectory, b.trajectory, &search) {
         Ok(e) if e.correlation >= t.min_correlation => {
             if e.runner_up_correlation > e.correlation - AMBIGUOUS_MARGIN {
-                diagnostics.warn(1, format!("the angular speeds of {} and {} correlate almost as well ({:.3} against {:.3}) at another peak, more than {} s from the best: the motion repeats itself, and the offset found ({:.3} s) may be off by a period; narrow the search (time.max_offset_s) if you know roughly where it is", a.origin, b.origin, e.runner_up_correlation, e.correlation, lidarcal_sync::offset::SEPARATE_PEAK_S, e.offset_s));
+                let kind = Kind::AmbiguousPeaks {
+                    a: a.origin.into(),
+                    b: b.origin.into(),
+                    best: e.correlation,
+                    runner_up: e.runner_up_correlation,
+                    separate_s: lidarcal_sync::offset::SEPARATE_PEAK_S,
+                    offset_s: e.offset_s,
+                };
+                diagnostics.push(1, kind);
             }
             Ok((e.offset_s, Some(e)))
         }
         Ok(e) => {
-            diagnostics.warn(1, format!("the angular speeds of {} and {} correlate at most {:.2} (below time.min_correlation = {}) at any clock offset: the coarse search does not determine it; starting from {assumed} s (association.time_offset_s)", a.origin, b.origin, e.correlation, t.min_correlation));
+            let kind = Kind::WeakCorrelation {
+                a: a.origin.into(),
+                b: b.origin.into(),
+                correlation: e.correlation,
+                min: t.min_correlation,
+                assumed_s: assumed,
+            };
+            diagnostics.push(1, kind);
             Ok((assumed, Some(e)))
         }
         Err(e @ OffsetError::NoOverlap { .. }) => {
             let overlap = spans_overlap(a, b, assumed);
             if overlap {
-                diagnostics.warn(1, format!("clock offset of {} against {}: {e}; starting from {assumed} s (association.time_offset_s)", b.origin, a.origin));
+                diagnostics.push(1, failed(a, b, &e, assumed));
                 Ok((assumed, None))
             } else {
                 Err(PipelineError::Input(format!("{} and {} have no common time: {e}. Check that they are of the same recording, or give the offset (association.time_offset_s, --time-offset)", a.origin, b.origin)))
             }
         }
         Err(e) => {
-            diagnostics.warn(1, format!("clock offset of {} against {}: {e}; starting from {assumed} s (association.time_offset_s)", b.origin, a.origin));
+            diagnostics.push(1, failed(a, b, &e, assumed));
             Ok((assumed, None))
         }
+    }
+}
+
+/// The coarse search's failure, the rounds starting from `assumed_s`.
+fn failed(a: Named<'_>, b: Named<'_>, e: &OffsetError, assumed_s: f64) -> Kind {
+    Kind::CoarseSearchFailed {
+        a: a.origin.into(),
+        b: b.origin.into(),
+        error: e.to_string(),
+        assumed_s,
     }
 }
 

@@ -7,19 +7,20 @@
 //! it (the pairs' jumps, each turned to that lidar's side, weighted by their variances).
 
 use crate::clock::ClockModel;
+use crate::diagnostics::Kind;
 
 /// One pair's shown jump: `(i, j, size_s, variance_s2, at_s)`, j's clock against i's
 /// (estimated, or measured where only shown).
 type Shown = (usize, usize, f64, f64, f64);
 
-/// A sentence for the rig's warnings when any pair showed a jump: which lidar's clock jumped,
+/// The rig's warning when any pair showed a jump: which lidar's clock jumped,
 /// or that the pairs do not say. `pairs`: each pair's parent and child (indices into `names`)
 /// and its clock model (its jump test, when it ran). `None` when no pair showed one, or with fewer than three
 /// lidars (one pair cannot tell its two clocks apart).
 pub(crate) fn jump_attribution(
     names: &[String],
     pairs: &[(usize, usize, &ClockModel)],
-) -> Option<String> {
+) -> Option<Kind> {
     let shown: Vec<Shown> = pairs
         .iter()
         .filter_map(|&(i, j, model)| {
@@ -40,7 +41,7 @@ pub(crate) fn jump_attribution(
     attribute(names, &tested, &shown)
 }
 
-fn attribute(names: &[String], tested: &[(usize, usize)], shown: &[Shown]) -> Option<String> {
+fn attribute(names: &[String], tested: &[(usize, usize)], shown: &[Shown]) -> Option<Kind> {
     if names.len() < 3 || shown.is_empty() {
         return None;
     }
@@ -61,7 +62,7 @@ fn attribute(names: &[String], tested: &[(usize, usize)], shown: &[Shown]) -> Op
             && tested.iter().filter(|t| holds(t.0, t.1)).count() >= 2
     });
     let Some(x) = culprit else {
-        return Some(format!("the pairs {listed} show a clock jump, but they are not all the pairs of one lidar: which lidar's clock jumped is not told (a jump missed by one pair's test, or two clocks set)"));
+        return Some(Kind::ClockJumpNotAttributed { pairs: listed });
     };
     // Each pair's jump is j's clock against i's: turned to x's side.
     let (mut sum, mut weight, mut at) = (0.0, 0.0, 0.0);
@@ -76,18 +77,14 @@ fn attribute(names: &[String], tested: &[(usize, usize)], shown: &[Shown]) -> Op
         .filter(|t| t.0 != x && t.1 != x)
         .map(|t| pair_name(t.0, t.1))
         .collect();
-    Some(format!(
-        "{}'s clock jumped by {:+.2} ± {:.2} ms at about {:.2} s against the other lidars' clocks: the pairs {listed} show it{}",
-        names[x],
-        sum / weight * 1e3,
-        weight.recip().sqrt() * 1e3,
-        at / weight,
-        if clean.is_empty() {
-            String::new()
-        } else {
-            format!(", and {} does not", clean.join(", "))
-        }
-    ))
+    Some(Kind::ClockJumpOf {
+        lidar: names[x].clone(),
+        size_ms: sum / weight * 1e3,
+        std_ms: weight.recip().sqrt() * 1e3,
+        at_s: at / weight,
+        pairs: listed,
+        clean: clean.join(", "),
+    })
 }
 
 #[cfg(test)]
@@ -104,35 +101,54 @@ mod tests {
     fn the_lidar_in_every_pair_that_shows_a_jump_is_named_with_its_own_sign() {
         // b jumped +20 ms: (a, b) sees b +20, (b, c) sees c -20 against b.
         let shown = [(0, 1, 0.020, 1e-6, 30.0), (1, 2, -0.020, 1e-6, 30.2)];
-        let s = attribute(&names(), &ALL, &shown).unwrap();
-        assert!(
-            s.starts_with("b's clock jumped by +20.00 ± 0.71 ms at about 30.10 s"),
-            "{s}"
-        );
-        assert!(s.ends_with("and (a, c) does not"), "{s}");
+        let Some(Kind::ClockJumpOf {
+            lidar,
+            size_ms,
+            std_ms,
+            at_s,
+            clean,
+            ..
+        }) = attribute(&names(), &ALL, &shown)
+        else {
+            panic!("b is named")
+        };
+        assert_eq!((lidar.as_str(), clean.as_str()), ("b", "(a, c)"));
+        assert!((size_ms - 20.0).abs() < 1e-9, "{size_ms}");
+        assert!((std_ms - 0.5f64.sqrt()).abs() < 1e-9, "{std_ms}");
+        assert!((at_s - 30.1).abs() < 1e-9, "{at_s}");
     }
 
     #[test]
     fn the_reference_can_be_the_one_that_jumped() {
         // a jumped +5 ms: b and c are each seen -5 against a.
         let shown = [(0, 1, -0.005, 1e-6, 10.0), (0, 2, -0.005, 1e-6, 10.0)];
-        let s = attribute(&names(), &ALL, &shown).unwrap();
-        assert!(s.starts_with("a's clock jumped by +5.00"), "{s}");
+        let Some(Kind::ClockJumpOf { lidar, size_ms, .. }) = attribute(&names(), &ALL, &shown)
+        else {
+            panic!("a is named")
+        };
+        assert_eq!(lidar, "a");
+        assert!((size_ms - 5.0).abs() < 1e-9, "{size_ms}");
     }
 
     #[test]
     fn pairs_that_are_not_one_lidars_say_so() {
         // Only (a, b) shows it: a or b; (b, c) missed it.
-        let s = attribute(&names(), &ALL, &[(0, 1, 0.02, 1e-6, 30.0)]).unwrap();
-        assert!(s.contains("which lidar's clock jumped is not told"), "{s}");
+        let one = attribute(&names(), &ALL, &[(0, 1, 0.02, 1e-6, 30.0)]);
+        assert!(
+            matches!(one, Some(Kind::ClockJumpNotAttributed { .. })),
+            "{one:?}"
+        );
         // All three: two clocks were set.
         let all = [
             (0, 1, 0.02, 1e-6, 30.0),
             (0, 2, 0.01, 1e-6, 40.0),
             (1, 2, -0.01, 1e-6, 35.0),
         ];
-        let s = attribute(&names(), &ALL, &all).unwrap();
-        assert!(s.contains("not told"), "{s}");
+        let three = attribute(&names(), &ALL, &all);
+        assert!(
+            matches!(three, Some(Kind::ClockJumpNotAttributed { .. })),
+            "{three:?}"
+        );
     }
 
     #[test]

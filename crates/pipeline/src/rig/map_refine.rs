@@ -11,7 +11,7 @@
 //! result no longer reports them unobservable but says the map determined them. Held
 //! rotations stay where the motion held them.
 
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use lidarcal_core::{se3, Pose, Trajectory, Vec6};
 use lidarcal_odometry::ScanSource;
 use lidarcal_refine::{refine, Clock, Mat7, Refined, Scans, Vec7};
@@ -60,15 +60,30 @@ pub(crate) fn refine_lidar(
     match refined {
         Ok(r) => {
             if let (n, Some(first)) = &r.unreadable {
-                diagnostics.warn(*n, format!("map refinement of {b} against {a}: {n} scans could not be read and their keyframes were skipped (first: {first})"));
+                let kind = Kind::RefineScansUnreadable {
+                    lidar: b.into(),
+                    reference: a.into(),
+                    first: first.clone(),
+                };
+                diagnostics.push(*n, kind);
             }
             if r.no_match > 0 {
-                diagnostics.warn(r.no_match, format!("map refinement of {b} against {a}: {} of {} keyframes did not register to {a}'s map and were left out", r.no_match, r.keyframes));
+                let kind = Kind::KeyframesUnregistered {
+                    lidar: b.into(),
+                    reference: a.into(),
+                    keyframes: r.keyframes,
+                };
+                diagnostics.push(r.no_match, kind);
             }
             Some(r)
         }
         Err(e) => {
-            diagnostics.warn(1, format!("map refinement of {b} against {a} skipped: {e}; the extrinsic is the motion estimate alone"));
+            let kind = Kind::RefineSkipped {
+                lidar: b.into(),
+                reference: a.into(),
+                error: e.to_string(),
+            };
+            diagnostics.push(1, kind);
             None
         }
     }

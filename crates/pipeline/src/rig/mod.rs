@@ -173,8 +173,8 @@ pub fn calibrate_rig_with(
         .iter()
         .map(|p| (p.i, p.j, &p.calibration.time))
         .collect();
-    if let Some(m) = clock::jump_attribution(&names, &models) {
-        diagnostics.warn(1, m);
+    if let Some(kind) = clock::jump_attribution(&names, &models) {
+        diagnostics.push(1, kind);
     }
     let mut joint = match n >= 3 {
         true => Some(timed("joint estimate", progress, &mut timings, || {

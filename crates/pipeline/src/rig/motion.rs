@@ -5,7 +5,7 @@ use super::inputs::Lidar;
 use super::LidarSource;
 use crate::calibrate::Track;
 use crate::config::Config;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use crate::odometry::{odometry_of_folder, odometry_of_recording, OdometryOutput};
 use crate::progress::Progress;
@@ -44,10 +44,11 @@ fn track_of(
             crate::odometry::describe_fit(&odo),
             odo.scene.map(|s| s.is_open()),
         ) {
-            diagnostics.notice(1, format!("lidar '{}': {line}", lidar.name));
+            let scope = format!("lidar '{}'", lidar.name);
+            diagnostics.push_in(scope, 1, Kind::SceneFit { line });
         }
         for w in odo.diagnostics.iter() {
-            diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
+            diagnostics.relay(w, format!("lidar '{}'", lidar.name));
         }
         Track {
             origin,
@@ -84,7 +85,7 @@ fn track_of(
                 let mut here = Diagnostics::default();
                 let trajectory = bag_trajectory(path, topic, *stamps, &mut here).map_err(named)?;
                 for w in here.iter() {
-                    diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
+                    diagnostics.relay(w, format!("lidar '{}'", lidar.name));
                 }
                 Ok(Track {
                     origin: format!("lidar '{}' ({}:{topic})", lidar.name, path.display()),
@@ -99,7 +100,7 @@ fn track_of(
             let mut here = Diagnostics::default();
             let mut track = files.read(&mut here).map_err(named)?;
             for w in here.iter() {
-                diagnostics.relay(w, format!("lidar '{}': {}", lidar.name, w.message));
+                diagnostics.relay(w, format!("lidar '{}'", lidar.name));
             }
             track.origin = format!("lidar '{}' ({})", lidar.name, track.origin);
             Ok(track)

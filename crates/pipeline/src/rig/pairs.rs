@@ -54,10 +54,7 @@ pub(crate) fn calibrate_pairs(
         progress.finish(&stage, seconds);
         timings.push((stage, seconds));
         for w in calibration.diagnostics.iter() {
-            diagnostics.relay(
-                w,
-                format!("{} against {}: {}", names[j], names[i], w.message),
-            );
+            diagnostics.relay(w, format!("{} against {}", names[j], names[i]));
         }
         pairwise.push(PairOutcome { i, j, calibration });
     }

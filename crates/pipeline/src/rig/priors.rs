@@ -3,7 +3,7 @@
 use super::inputs::Lidar;
 use super::pairs::Priors;
 use super::LidarSource;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use crate::recording::{frame_of, static_transforms};
 use lidarcal_handeye::Prior;
@@ -43,7 +43,14 @@ pub(crate) fn tf_priors(
                 .find_map(|(_, t)| t.lookup(fi, fj).map(|p| (t.origin.clone(), p)))
             {
                 if i < j {
-                    diagnostics.warn(1, format!("{} in {}: the static transform {fi} <- {fj} of {origin} holds the directions the motion cannot determine", lidars[j].name, lidars[i].name));
+                    let kind = Kind::StaticTransformPrior {
+                        child: lidars[j].name.clone(),
+                        parent: lidars[i].name.clone(),
+                        from: fi.clone(),
+                        to: fj.clone(),
+                        origin: origin.clone(),
+                    };
+                    diagnostics.push(1, kind);
                 }
                 out[i][j] = Some(Prior {
                     a_from_b: pose,

@@ -9,7 +9,7 @@ use super::{LidarSource, PairOutcome};
 use crate::calibrate::Track;
 use crate::clock::ClockModel;
 use crate::config::Config;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use lidarcal_core::{Mat6, Vec6};
 use lidarcal_refine::{Clock, Refined};
@@ -170,11 +170,23 @@ fn fuse_one(
         .copied()
         .collect();
     let Some(fused) = state.fuse(k, r, &still_held) else {
-        diagnostics.warn(1, format!("map refinement of {name} against {reference}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone"));
+        let kind = Kind::FuseFailed {
+            lidar: name.into(),
+            reference: reference.into(),
+        };
+        diagnostics.push(1, kind);
         return None;
     };
     if fused.motion_scale > 1.0 && fused.disagreement > CHI2_99[fused.dof - 1] {
-        diagnostics.warn(1, format!("map refinement of {name} against {reference}: the motion's estimate and the map's disagree (squared Mahalanobis distance {:.1} over {} directions, beyond the chi-square 99% quantile {:.1}); the motion's covariance was scaled by {:.2} before fusing, so the result leans on the map (a direct measurement; the motion's systematic errors come from the odometries)", fused.disagreement, fused.dof, CHI2_99[fused.dof - 1], fused.motion_scale));
+        let kind = Kind::MapDisagrees {
+            lidar: name.into(),
+            reference: reference.into(),
+            disagreement: fused.disagreement,
+            dof: fused.dof,
+            quantile: CHI2_99[fused.dof - 1],
+            scale: fused.motion_scale,
+        };
+        diagnostics.push(1, kind);
     }
     let recovered = held
         .iter()

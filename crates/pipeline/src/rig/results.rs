@@ -6,6 +6,7 @@ use super::joint::{JointEstimate, Mat7};
 use super::refine::MapRefinement;
 use super::PairOutcome;
 use crate::config::Config;
+use crate::diagnostics::Kind;
 use crate::error::PipelineError;
 use crate::result::to_result;
 use lidarcal_core::{CalibrationResult, Mat6, Vec6};
@@ -88,12 +89,12 @@ fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
         let p = Vec6::from_column_slice(&d.perturbation);
         match m.recovered.iter().find(|(u, _)| p.dot(u).abs() > 0.99) {
             Some((_, std)) => {
-                notes.push(format!(
-                    "{}: the motion could not determine it ({}); the map refinement did, to {:.1} mm (1 sigma)",
-                    d.label,
-                    d.reason,
-                    std * 1e3
-                ));
+                let kind = Kind::MapDetermined {
+                    label: d.label.clone(),
+                    reason: d.reason.clone(),
+                    std_mm: std * 1e3,
+                };
+                notes.push(kind.text(1));
                 false
             }
             None => true,

@@ -16,6 +16,7 @@ mod read;
 pub use combine::student_widening;
 pub use read::{MAX_STAMP_GAP_S, PARKED_DEG, PARKED_M};
 
+use crate::diagnostics::Kind;
 use crate::error::PipelineError;
 use crate::recording::StampSource;
 use crate::{Config, Diagnostics};
@@ -146,11 +147,8 @@ pub fn calibrate_snapshots(
         results.push(result);
     }
     for r in &mut results {
-        r.warnings = diagnostics
-            .warnings_only()
-            .map(|w| w.message.clone())
-            .collect();
-        r.notices = diagnostics.notices().map(|w| w.message.clone()).collect();
+        r.warnings = diagnostics.warnings_only().map(|w| w.message()).collect();
+        r.notices = diagnostics.notices().map(|w| w.message()).collect();
     }
     Ok(SnapshotCalibration {
         names: names.to_vec(),
@@ -248,19 +246,20 @@ fn combine_lidar(
     diagnostics: &mut Diagnostics,
 ) -> Result<(SnapshotLidar, CalibrationResult), PipelineError> {
     for f in failures {
-        diagnostics.warn(1, format!("{}'s estimate leaves out scene {f}", names[k]));
+        let kind = Kind::SceneUnmatched {
+            lidar: names[k].clone(),
+            failure: f.clone(),
+        };
+        diagnostics.push(1, kind);
     }
     leave_out_outliers(&mut scenes_k);
     for s in scenes_k.iter().filter(|s| s.left_out.is_some()) {
-        diagnostics.warn(
-            1,
-            format!(
-                "scene {} left out of {}'s estimate: {}",
-                s.scene,
-                names[k],
-                s.left_out.as_deref().unwrap_or("")
-            ),
-        );
+        let kind = Kind::SceneLeftOut {
+            lidar: names[k].clone(),
+            scene: s.scene.clone(),
+            why: s.left_out.clone().unwrap_or_default(),
+        };
+        diagnostics.push(1, kind);
     }
     let kept: Vec<&SceneMatch> = scenes_k.iter().filter(|s| s.left_out.is_none()).collect();
     if kept.is_empty() {
@@ -282,30 +281,23 @@ fn combine_lidar(
         let d = x.a_from_b.inverse() * y.a_from_b;
         let (t, r) = (d.translation.vector.norm(), d.rotation.angle().to_degrees());
         if t > SCENE_OUTLIER_M || r > SCENE_OUTLIER_DEG {
-            diagnostics.warn(
-                    2,
-                    format!(
-                        "{}: the two scenes' estimates are {:.1} cm / {:.2} deg apart (limits {} cm, {} deg): one of them may have matched another pose; a third scene would tell which",
-                        names[k],
-                        100.0 * t,
-                        r,
-                        100.0 * SCENE_OUTLIER_M,
-                        SCENE_OUTLIER_DEG
-                    ),
-                );
+            let kind = Kind::ScenesApart {
+                lidar: names[k].clone(),
+                cm: 100.0 * t,
+                deg: r,
+                limits: (100.0 * SCENE_OUTLIER_M, SCENE_OUTLIER_DEG),
+            };
+            diagnostics.push(2, kind);
         }
     }
     let (a_from_b, covariance) = combine(&kept, config);
     if covariance.is_none() {
-        diagnostics.warn(
-                1,
-                format!(
-                    "{}: no uncertainty is stated: {} scene{} entered the estimate, and {MIN_SCENES_FOR_COVARIANCE} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one",
-                    names[k],
-                    kept.len(),
-                    if kept.len() == 1 { "" } else { "s" }
-                ),
-            );
+        let kind = Kind::NoUncertaintyStated {
+            lidar: names[k].clone(),
+            scenes: kept.len(),
+            needed: MIN_SCENES_FOR_COVARIANCE,
+        };
+        diagnostics.push(1, kind);
     }
     let result = result_of(&names[0], &names[k], &a_from_b, covariance.as_ref(), &kept);
     let lidar = SnapshotLidar {

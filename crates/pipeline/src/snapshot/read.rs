@@ -2,6 +2,7 @@
 //! the others' nearest), and the check that a recorded rig stood still.
 
 use super::{SnapshotScan, SnapshotScene};
+use crate::diagnostics::Kind;
 use crate::error::PipelineError;
 use crate::recording::{BagScans, StampSource};
 use crate::{Config, Diagnostics};
@@ -41,25 +42,23 @@ pub(super) fn read_scene(
                 }
                 match reference_stamp {
                     None if k == 0 => reference_stamp = Some(stamp),
-                    Some(t) if (stamp - t).abs() > MAX_STAMP_GAP_S => diagnostics.warn(
-                        1,
-                        format!(
-                            "{origin}: {}'s nearest scan is {:.2} s from {}'s: the rig must stand still between them",
-                            names[k],
-                            (stamp - t).abs(),
-                            names[0]
-                        ),
-                    ),
+                    Some(t) if (stamp - t).abs() > MAX_STAMP_GAP_S => {
+                        let kind = Kind::SnapshotStampGap {
+                            origin: origin.clone(),
+                            lidar: names[k].clone(),
+                            reference: names[0].clone(),
+                            gap_s: (stamp - t).abs(),
+                        };
+                        diagnostics.push(1, kind);
+                    }
                     _ => {}
                 }
                 (cloud, dropped, origin)
             }
         };
         if dropped > 0 {
-            diagnostics.warn(
-                dropped,
-                format!("{origin}: {dropped} points with NaN or infinite coordinates dropped"),
-            );
+            let origin = Some(origin.clone());
+            diagnostics.push(dropped, Kind::NonFinitePoints { origin });
         }
         if cloud.points.is_empty() {
             return Err(PipelineError::Input(format!(
@@ -110,16 +109,13 @@ fn check_parked(
         m.a_from_b.rotation.angle().to_degrees(),
     );
     if t > PARKED_M || r > PARKED_DEG {
-        diagnostics.warn(
-            1,
-            format!(
-                "{}:{topic}: the rig moved {:.1} cm / {:.2} deg in {:.3} s between two of its scans: a snapshot needs it parked, and the lidars' scans of other instants are then apart by the motion (calibrate the recording instead: lidarcal calibrate)",
-                path.display(),
-                100.0 * t,
-                r,
-                (source.stamp_s(next) - stamp).abs()
-            ),
-        );
+        let kind = Kind::RigMoved {
+            source: format!("{}:{topic}", path.display()),
+            cm: 100.0 * t,
+            deg: r,
+            seconds: (source.stamp_s(next) - stamp).abs(),
+        };
+        diagnostics.push(1, kind);
     }
 }
 
