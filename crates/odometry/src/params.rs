@@ -94,10 +94,10 @@ pub struct OdometryParams {
     /// range: finer in a narrow drift or a small room, the defaults in open scenes (see
     /// [`crate::scene`]; done by a pipeline that has the scans, not by [`crate::Odometry`]).
     pub fit_to_scene: bool,
-    /// The keys the config file gave (set by its reader, not itself a key): the fit keeps
-    /// them.
+    /// The fitted parameters the config file gave (set by its reader, not itself a key): the
+    /// fit keeps them.
     #[serde(skip)]
-    pub given: Vec<String>,
+    pub given: Vec<crate::scene::Fitted>,
     /// How to run, not what to compute (not in the config file): whether a scan's
     /// correspondences are summed on the rayon pool. Off when lidars run side by side, one
     /// thread each or more per core: the splitting then only adds waits (13% of the wall time

@@ -9,7 +9,7 @@
 //! points, the 1 m voxels hold both walls, and the segment drift was 1.3-2.0% (lidar_a) and
 //! 2.1-22.9% (lidar_b) on seeds 1-2 (`bench/odometry_nees.py --drift 1.2,2.4`).
 //!
-//! So every length that scales with the space ([`FITTED_LENGTHS`]) is multiplied by the scale
+//! So every length that scales with the space ([`Fitted::LENGTHS`]) is multiplied by the scale
 //! `median range / OPEN_SCENE_RANGE_M`, clamped to [`MIN_SCALE`, 1], and the near-range cut
 //! by its square: the cut is there for the robot itself, which does not shrink with the
 //! scene, but at the scale alone it would keep its 80% of the median range and drop half of a
@@ -89,14 +89,71 @@ const CALIBRATED_MAP_VOXEL_M: f64 = 1.0;
 /// 6.75 at 0.5 m).
 const INFLATION_PER_M: f64 = 1.5;
 
-/// The lengths that scale with the space, by their config keys.
-pub const FITTED_LENGTHS: [&str; 5] = [
-    "map_voxel_m",
-    "scan_voxel_m",
-    "coarse_voxel_m",
-    "min_range_m",
-    "initial_threshold_m",
-];
+/// A parameter the scene fit sets, unless the config gives it: the lengths that scale with
+/// the space ([`Fitted::LENGTHS`]), and the rotation floor and inflation that the map voxel
+/// calls for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fitted {
+    /// `map_voxel_m`.
+    MapVoxel,
+    /// `scan_voxel_m`.
+    ScanVoxel,
+    /// `coarse_voxel_m`.
+    CoarseVoxel,
+    /// `min_range_m`.
+    MinRange,
+    /// `initial_threshold_m`.
+    InitialThreshold,
+    /// `covariance_floor_deg`.
+    CovarianceFloor,
+    /// `covariance_inflation`.
+    CovarianceInflation,
+}
+
+impl Fitted {
+    /// Every fitted parameter.
+    pub const ALL: [Fitted; 7] = [
+        Fitted::MapVoxel,
+        Fitted::ScanVoxel,
+        Fitted::CoarseVoxel,
+        Fitted::MinRange,
+        Fitted::InitialThreshold,
+        Fitted::CovarianceFloor,
+        Fitted::CovarianceInflation,
+    ];
+
+    /// The lengths that scale with the space.
+    pub const LENGTHS: [Fitted; 5] = [
+        Fitted::MapVoxel,
+        Fitted::ScanVoxel,
+        Fitted::CoarseVoxel,
+        Fitted::MinRange,
+        Fitted::InitialThreshold,
+    ];
+
+    /// Its key in the config's `[odometry]` section (the one place a name stands for it; a
+    /// test checks each is a field of [`OdometryParams`]).
+    pub fn key(self) -> &'static str {
+        match self {
+            Fitted::MapVoxel => "map_voxel_m",
+            Fitted::ScanVoxel => "scan_voxel_m",
+            Fitted::CoarseVoxel => "coarse_voxel_m",
+            Fitted::MinRange => "min_range_m",
+            Fitted::InitialThreshold => "initial_threshold_m",
+            Fitted::CovarianceFloor => "covariance_floor_deg",
+            Fitted::CovarianceInflation => "covariance_inflation",
+        }
+    }
+
+    /// The fitted parameters among a config section's keys.
+    pub fn among<'a>(keys: impl IntoIterator<Item = &'a String>) -> Vec<Fitted> {
+        let keys: Vec<&String> = keys.into_iter().collect();
+        Fitted::ALL
+            .into_iter()
+            .filter(|f| keys.iter().any(|k| k.as_str() == f.key()))
+            .collect()
+    }
+}
 
 /// What the scans said of the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -256,36 +313,36 @@ impl OdometryParams {
         // seeds 301-320, 0.83 m map voxels: NEES mean 4.16 / 4.17 and 0.62% / 0.69% beyond the
         // 99.9% quantile with those of 1 m, as at 1 m; with those of 0.83 m, 3.73 / 3.72: too
         // wide).
-        let calibrated_voxel = if self.is_given("map_voxel_m") {
+        let calibrated_voxel = if self.is_given(Fitted::MapVoxel) {
             self.map_voxel_m
         } else {
             self.map_voxel_m * s
         };
         for (key, value, factor) in [
-            ("map_voxel_m", &mut p.map_voxel_m, s * scene.map_factor),
-            ("scan_voxel_m", &mut p.scan_voxel_m, s),
-            ("coarse_voxel_m", &mut p.coarse_voxel_m, s),
-            ("min_range_m", &mut p.min_range_m, s * s),
-            ("initial_threshold_m", &mut p.initial_threshold_m, s),
+            (Fitted::MapVoxel, &mut p.map_voxel_m, s * scene.map_factor),
+            (Fitted::ScanVoxel, &mut p.scan_voxel_m, s),
+            (Fitted::CoarseVoxel, &mut p.coarse_voxel_m, s),
+            (Fitted::MinRange, &mut p.min_range_m, s * s),
+            (Fitted::InitialThreshold, &mut p.initial_threshold_m, s),
         ] {
             if !self.is_given(key) {
                 *value *= factor;
             }
         }
         let finer = (CALIBRATED_MAP_VOXEL_M / calibrated_voxel).max(1.0);
-        if !self.is_given("covariance_floor_deg") {
+        if !self.is_given(Fitted::CovarianceFloor) {
             p.covariance_floor_deg = self.covariance_floor_deg * finer;
         }
-        if !self.is_given("covariance_inflation") {
+        if !self.is_given(Fitted::CovarianceInflation) {
             p.covariance_inflation = self.covariance_inflation
                 + INFLATION_PER_M * (CALIBRATED_MAP_VOXEL_M - calibrated_voxel).max(0.0);
         }
         p
     }
 
-    /// Whether the config file gave `key` (see [`OdometryParams::given`]).
-    pub fn is_given(&self, key: &str) -> bool {
-        self.given.iter().any(|k| k == key)
+    /// Whether the config file gave `p` (see [`OdometryParams::given`]).
+    pub fn is_given(&self, p: Fitted) -> bool {
+        self.given.contains(&p)
     }
 }
 
@@ -293,25 +350,27 @@ impl OdometryParams {
 mod tests {
     use super::*;
 
-    /// The keys the fit keeps when a config gives them are named as strings (the config's
-    /// reader records the keys it saw): each must be a key of the odometry's section, so that
-    /// renaming a field cannot silently make the fit overrule a user's value.
+    /// Each fitted parameter's key is a key of the odometry's section, so that renaming a
+    /// field cannot silently make the fit overrule a user's value; and the lengths are fitted.
     #[test]
-    fn every_key_the_fit_reads_is_a_config_key() {
+    fn every_fitted_parameter_is_a_config_key() {
         let table: toml::Table =
             toml::from_str(&toml::to_string(&OdometryParams::default()).unwrap()).unwrap();
-        let source = include_str!("scene.rs");
-        let mut named: Vec<&str> = FITTED_LENGTHS.to_vec();
-        for part in source.split("is_given(\"").skip(1) {
-            named.push(part.split('"').next().unwrap());
-        }
-        assert!(named.len() >= FITTED_LENGTHS.len() + 3, "{named:?}");
-        for key in named {
+        for f in Fitted::ALL {
             assert!(
-                table.contains_key(key),
-                "'{key}' is not a key of [odometry]"
+                table.contains_key(f.key()),
+                "'{}' is not a key of [odometry]",
+                f.key()
             );
         }
+        let keys: Vec<String> = table.keys().cloned().collect();
+        assert_eq!(Fitted::among(&keys), Fitted::ALL.to_vec());
+        let scene = Scene::of(&[ring(1.0, 100)]).unwrap();
+        let mut p = OdometryParams::default();
+        let fitted = p.fitted(&scene);
+        assert!(fitted.map_voxel_m < p.map_voxel_m, "{scene:?}");
+        p.given = vec![Fitted::MapVoxel];
+        assert_eq!(p.fitted(&scene).map_voxel_m, p.map_voxel_m);
     }
 
     fn ring(radius: f64, n: usize) -> PointCloud {
@@ -392,7 +451,7 @@ mod tests {
         let given = OdometryParams {
             map_voxel_m: 0.5,
             covariance_inflation: 7.0,
-            given: vec!["map_voxel_m".into(), "covariance_inflation".into()],
+            given: vec![Fitted::MapVoxel, Fitted::CovarianceInflation],
             ..Default::default()
         };
         let p = given.fitted(&scene);

@@ -23,6 +23,7 @@
 use crate::error::PipelineError;
 use lidarcal_core::params::{Bound, Field};
 use lidarcal_handeye::HandEyeParams;
+use lidarcal_odometry::scene::Fitted;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_refine::RefineParams;
 use lidarcal_sync::{AssociationParams, PairParams, TimeParams};
@@ -163,7 +164,7 @@ impl Config {
         let mut config: Config = toml::from_str(text).map_err(error)?;
         let table: toml::Table = toml::from_str(text).map_err(error)?;
         if let Some(toml::Value::Table(odometry)) = table.get("odometry") {
-            config.odometry.given = odometry.keys().cloned().collect();
+            config.odometry.given = Fitted::among(odometry.keys());
         }
         config.validate()?;
         Ok(config)
@@ -193,7 +194,7 @@ impl Config {
                 what: "odometry config",
                 message: e.to_string(),
             })?;
-        params.given = table.keys().cloned().collect();
+        params.given = Fitted::among(table.keys());
         params.validate()?;
         Ok(params)
     }
@@ -220,7 +221,7 @@ mod tests {
         let text = toml::to_string(&d).unwrap();
         let mut back = Config::parse(Path::new("x.toml"), &text).unwrap();
         // A file that gives every odometry key fixes them all (none is fitted to the scene).
-        assert!(back.odometry.is_given("map_voxel_m") && back.odometry.is_given("fit_to_scene"));
+        assert_eq!(back.odometry.given, Fitted::ALL.to_vec());
         back.odometry.given.clear();
         assert_eq!(back, d);
         let c = Config::parse(
@@ -300,14 +301,10 @@ mod tests {
         std::fs::write(&tree, "[odometry]\nmap_voxel_m = 0.4\n").unwrap();
         let given = Config::read_odometry(&tree).unwrap();
         assert_eq!(given.map_voxel_m, 0.4);
-        assert_eq!(
-            given.given,
-            vec!["map_voxel_m".to_string()],
-            "what the fit keeps"
-        );
+        assert_eq!(given.given, vec![Fitted::MapVoxel], "what the fit keeps");
         assert_eq!(
             Config::read_odometry(&flat).unwrap().given,
-            vec!["map_voxel_m"]
+            vec![Fitted::MapVoxel]
         );
         std::fs::write(&flat, "scan_voxel_m = -1.0\n").unwrap();
         let e = Config::read_odometry(&flat).unwrap_err();
