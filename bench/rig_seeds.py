@@ -5,14 +5,15 @@ truth under the stated covariance (x y z rx ry rz dt), for the joint estimate an
 one against the reference; plus the loop error of the pairwise estimates.
 
   bench/rig_seeds.py [--seeds A-B] [--profile P --duration S] [--world W] [--refine]
-                     [--config-extra TOML] [--keep DIR [--keep-scans]]
+                     [--defaults] [--config-extra TOML] [--keep DIR [--keep-scans]]
   bench/rig_seeds.py --seeds A-B --from DIR
   bench/rig_seeds.py --seeds A-B --profile P --sim-from DIR [--config-extra TOML]
 
 
 Without --profile it runs `lidarcal demo --seed N` (60 s, legged, the demo's rig). With it,
 `lidarcal simulate` then `lidarcal calibrate` on the scan folders with the demo's config
-(underground odometry voxels, 3 s pairs). LIDARCAL_BIN picks the binary (default
+(underground odometry voxels, 3 s pairs), or with `--defaults` every default (the odometry fitted
+to the scene, the pair span chosen from the data). LIDARCAL_BIN picks the binary (default
 target/release/lidarcal; copy it elsewhere if you rebuild meanwhile). --keep DIR keeps each
 seed's output in DIR/seed_N; --from DIR calibrates again from the trajectories and covariance
 files kept there with the config kept there (seconds per seed instead of the odometry's
@@ -134,6 +135,8 @@ def run(seed, args):
             extra = args.config_extra.replace("\\n", "\n")
             odometry_extra = args.odometry_extra.replace("\\n", "\n")
             config = CONFIG.replace("[pairs]", odometry_extra + "\n[pairs]") if odometry_extra else CONFIG
+            if args.defaults:
+                config = (f"[odometry]\n{odometry_extra}\n" if odometry_extra else "")
             open(cfg, "w").write(config + ("[refine]\nenabled = true\n" if args.refine else "") + extra)
             truth = json.load(open(os.path.join(sim, "truth.json")))
             cmd = [BIN, "calibrate", "--config", cfg, "--out", os.path.join(out, "res"), "--quiet"]
@@ -183,6 +186,8 @@ def main():
     ap.add_argument("--keep", help="keep each seed's output in KEEP/seed_N")
     ap.add_argument("--refine", action="store_true",
                     help="with --profile, turn calibrate's map refinement on ([refine] enabled)")
+    ap.add_argument("--defaults", action="store_true",
+                    help="with --profile: calibrate with every default (what a user gets), not the demo's config")
     ap.add_argument("--config-extra", default="",
                     help="TOML appended to the calibrate config (sections after the ones above)")
     ap.add_argument("--odometry-extra", default="",
