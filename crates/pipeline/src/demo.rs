@@ -19,16 +19,6 @@ use lidarcal_sync::{PairParams, StepErrors};
 use std::path::Path;
 use std::time::Instant;
 
-/// Hand-eye pairs of the demo span this long: at 10 Hz a step rotates the legged robot by
-/// under a degree, too little against the odometry's noise; over a few seconds its yaw sway and
-/// roll swing, while the odometry's drift over the pair stays small. With one deskewing pass
-/// the demo measured 2.1, 2.8, 1.6 cm weighted translation error on seeds 1, 3, 6 with 2 s pairs
-/// and 1.4, 1.3, 0.9 cm with 4 s. With two-pass deskewing and
-/// clustered covariances 3 s is better: RMS over seeds 1-10 0.060 deg / 0.91 cm against 0.071 deg /
-/// 1.26 cm at 4 s, and on seeds 11-20, held out when choosing, 0.046 deg / 0.80 cm against
-/// 0.049 deg / 0.95 cm (2 s and 3.5 s: 0.060 / 0.98 and 0.070 / 1.00 on seeds 1-10).
-pub const DEFAULT_PAIR_INTERVAL_S: f64 = 3.0;
-
 /// Segment lengths of the drift measure [m] (KITTI uses 100-800 m; the demo walks 60 m).
 const DRIFT_SEGMENTS_M: [f64; 4] = [5.0, 10.0, 20.0, 40.0];
 /// Segments start every this many poses.
@@ -120,9 +110,8 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Odometry settings for tunnels and rooms: the defaults' voxels (1 m map, 0.6 m scan, 3 m
-/// coarse) suit roads; a 6 m wide tunnel needs finer ones (measured on the demo run: hand-eye
-/// error 4.2 cm with the defaults, 1.6 cm with these). With them the motions' rotations need
+/// Odometry tuned by hand for tunnels and rooms, fixed (not fitted to the scene): what
+/// `bench/rig_seeds.py` compares the fitted defaults with. Finer voxels than the defaults'. With them the motions' rotations need
 /// a larger floor than the defaults' 0.02 deg (`bench/odometry_nees.py` on the simulated
 /// tunnel, seeds 1-8: 1.8-1.9% of the steps beyond the chi-square(6) 99.9% quantile with
 /// 0.02 deg, along roll and pitch; 0.7% with 0.04 deg; on held-out seeds 21-28 2.6-2.8% ->
@@ -142,17 +131,20 @@ pub fn underground_odometry() -> OdometryParams {
     }
 }
 
-/// The demo's config tree: underground odometry, pairs spanning `pair_interval_s` with
-/// map-anchored step errors, every other section at its default.
-pub fn demo_config(pair_interval_s: f64) -> Config {
-    Config {
-        odometry: underground_odometry(),
-        pairs: PairParams {
-            interval_s: lidarcal_sync::PairInterval::Seconds(pair_interval_s),
+/// The demo's config tree: the defaults a user gets (the odometry fitted to the scene, the
+/// pair span chosen from the data), or pairs spanning `pair_interval_s` when given.
+/// (Measured against the tuned underground odometry with 3 s pairs on the same scans, seeds
+/// 1-6: RMS 0.019 deg / 1.3 mm / 0.53 ms against 0.015 deg / 0.7 mm / 0.33 ms, every
+/// extrinsic inside 3 sigma either way; `bench/rig_seeds.py --defaults`, BENCHMARK.md.)
+pub fn demo_config(pair_interval_s: Option<f64>) -> Config {
+    let mut config = Config::default();
+    if let Some(s) = pair_interval_s {
+        config.pairs = PairParams {
+            interval_s: lidarcal_sync::PairInterval::Seconds(s),
             step_errors: StepErrors::MapAnchored,
-        },
-        ..Default::default()
+        };
     }
+    config
 }
 
 /// Drift and median motion uncertainty of one lidar's odometry against its truth.

@@ -4,7 +4,7 @@
 //! each lidar's odometry drift (below 1% per 100 m) and the occluded lidar's motion
 //! covariances larger than its twin's.
 
-use lidarcal_pipeline::demo::{demo_config, run, DEFAULT_PAIR_INTERVAL_S};
+use lidarcal_pipeline::demo::{demo_config, run};
 use lidarcal_pipeline::simulate::SimConfig;
 use lidarcal_pipeline::Silent;
 
@@ -13,7 +13,7 @@ fn demo_calibrates_the_simulated_rig_to_the_truth() {
     let dir = tempfile::tempdir().unwrap();
     let f = run(
         &SimConfig::default(),
-        &demo_config(DEFAULT_PAIR_INTERVAL_S),
+        &demo_config(None),
         dir.path(),
         false,
         &mut Silent,

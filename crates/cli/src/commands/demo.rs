@@ -7,7 +7,7 @@
 use super::progress::Bars;
 use anyhow::Result;
 use clap::Args;
-use lidarcal_pipeline::demo::{demo_config, run as run_demo, DEFAULT_PAIR_INTERVAL_S};
+use lidarcal_pipeline::demo::{demo_config, run as run_demo};
 use lidarcal_pipeline::simulate::SimConfig;
 use lidarcal_pipeline::{Progress, Silent};
 use std::path::PathBuf;
@@ -26,9 +26,10 @@ pub struct DemoArgs {
     /// Random seed of the world and the noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Shortest time a hand-eye motion pair spans [s].
-    #[arg(long, default_value_t = DEFAULT_PAIR_INTERVAL_S)]
-    pub pair_interval: f64,
+    /// Shortest time a hand-eye motion pair spans [s] (default: chosen from the data, as
+    /// `calibrate` does).
+    #[arg(long)]
+    pub pair_interval: Option<f64>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -55,10 +56,9 @@ fn default_folder() -> PathBuf {
 
 /// Run the demo.
 pub fn run(args: &DemoArgs) -> Result<()> {
-    if !(args.pair_interval >= 0.0 && args.pair_interval.is_finite()) {
+    if let Some(s) = args.pair_interval.filter(|s| !(*s >= 0.0 && s.is_finite())) {
         anyhow::bail!(
-            "--pair-interval (pairs.interval_s): must be a non-negative number of seconds, got {}",
-            args.pair_interval
+            "--pair-interval (pairs.interval_s): must be a non-negative number of seconds, got {s}"
         );
     }
     let (out, force) = match &args.out {
@@ -120,10 +120,13 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             l.seconds
         );
     }
+    let pairs = match args.pair_interval {
+        Some(s) => format!("pairs spanning >= {s} s"),
+        None => "pair spans chosen from the data".into(),
+    };
     println!(
-        "\n== every lidar in {} (pairs spanning >= {} s{}) against the truth",
+        "\n== every lidar in {} ({pairs}{}) against the truth",
         f.rig.names[0],
-        args.pair_interval,
         if f.rig.joint.is_some() {
             "; joint estimate over every pair"
         } else {
