@@ -20,7 +20,7 @@ pub mod velocity;
 pub mod vgicp;
 
 pub use odometry::{FrameResult, Odometry, OdometryError, PreparedScan, TimedScan};
-pub use params::{OdometryParams, ParamsError};
+pub use params::{Fitted, OdometryParams, ParamsError};
 pub use scene::Scene;
 pub use sequence::{
     run_sequence, OdometryRun, ReadScan, ScanReadError, ScanSource, SequenceError, SequenceFrame,

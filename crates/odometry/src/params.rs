@@ -97,7 +97,7 @@ pub struct OdometryParams {
     /// The fitted parameters the config file gave (set by its reader, not itself a key): the
     /// fit keeps them.
     #[serde(skip)]
-    pub given: Vec<crate::scene::Fitted>,
+    pub given: Vec<Fitted>,
     /// How to run, not what to compute (not in the config file): whether a scan's
     /// correspondences are summed on the rayon pool. Off when lidars run side by side, one
     /// thread each or more per core: the splitting then only adds waits (13% of the wall time
@@ -305,6 +305,72 @@ impl OdometryParams {
             }
         }
         check_fields(SECTION, BOUNDS, self)
+    }
+}
+
+/// A parameter the scene fit sets, unless the config gives it: the lengths that scale with
+/// the space ([`Fitted::LENGTHS`]), and the rotation floor and inflation that the map voxel
+/// calls for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fitted {
+    /// `map_voxel_m`.
+    MapVoxel,
+    /// `scan_voxel_m`.
+    ScanVoxel,
+    /// `coarse_voxel_m`.
+    CoarseVoxel,
+    /// `min_range_m`.
+    MinRange,
+    /// `initial_threshold_m`.
+    InitialThreshold,
+    /// `covariance_floor_deg`.
+    CovarianceFloor,
+    /// `covariance_inflation`.
+    CovarianceInflation,
+}
+
+impl Fitted {
+    /// Every fitted parameter.
+    pub const ALL: [Fitted; 7] = [
+        Fitted::MapVoxel,
+        Fitted::ScanVoxel,
+        Fitted::CoarseVoxel,
+        Fitted::MinRange,
+        Fitted::InitialThreshold,
+        Fitted::CovarianceFloor,
+        Fitted::CovarianceInflation,
+    ];
+
+    /// The lengths that scale with the space.
+    pub const LENGTHS: [Fitted; 5] = [
+        Fitted::MapVoxel,
+        Fitted::ScanVoxel,
+        Fitted::CoarseVoxel,
+        Fitted::MinRange,
+        Fitted::InitialThreshold,
+    ];
+
+    /// Its key in the config's `[odometry]` section (the one place a name stands for it; a
+    /// test checks each is a field of [`OdometryParams`]).
+    pub fn key(self) -> &'static str {
+        match self {
+            Fitted::MapVoxel => "map_voxel_m",
+            Fitted::ScanVoxel => "scan_voxel_m",
+            Fitted::CoarseVoxel => "coarse_voxel_m",
+            Fitted::MinRange => "min_range_m",
+            Fitted::InitialThreshold => "initial_threshold_m",
+            Fitted::CovarianceFloor => "covariance_floor_deg",
+            Fitted::CovarianceInflation => "covariance_inflation",
+        }
+    }
+
+    /// The fitted parameters among a config section's keys.
+    pub fn among<'a>(keys: impl IntoIterator<Item = &'a String>) -> Vec<Fitted> {
+        let keys: Vec<&String> = keys.into_iter().collect();
+        Fitted::ALL
+            .into_iter()
+            .filter(|f| keys.iter().any(|k| k.as_str() == f.key()))
+            .collect()
     }
 }
 

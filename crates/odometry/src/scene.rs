@@ -9,7 +9,7 @@
 //! points, the 1 m voxels hold both walls, and the segment drift was 1.3-2.0% (lidar_a) and
 //! 2.1-22.9% (lidar_b) on seeds 1-2 (`bench/odometry_nees.py --drift 1.2,2.4`).
 //!
-//! So every length that scales with the space ([`Fitted::LENGTHS`]) is multiplied by the scale
+//! So every length that scales with the space ([`crate::params::Fitted::LENGTHS`]) is multiplied by the scale
 //! `median range / OPEN_SCENE_RANGE_M`, clamped to [`MIN_SCALE`, 1], and the near-range cut
 //! by its square: the cut is there for the robot itself, which does not shrink with the
 //! scene, but at the scale alone it would keep its 80% of the median range and drop half of a
@@ -40,7 +40,7 @@
 //! Whatever the config file gives is kept ([`OdometryParams::given`]), and `fit_to_scene =
 //! false` keeps every default.
 
-use crate::params::OdometryParams;
+use crate::params::{Fitted, OdometryParams};
 use lidarcal_core::{PointCloud, Vec3};
 use rustc_hash::{FxHashMap, FxHashSet};
 
@@ -88,72 +88,6 @@ const CALIBRATED_MAP_VOXEL_M: f64 = 1.0;
 /// The inflation's rise per metre of map voxel below [`CALIBRATED_MAP_VOXEL_M`] (6.0 at 1 m,
 /// 6.75 at 0.5 m).
 const INFLATION_PER_M: f64 = 1.5;
-
-/// A parameter the scene fit sets, unless the config gives it: the lengths that scale with
-/// the space ([`Fitted::LENGTHS`]), and the rotation floor and inflation that the map voxel
-/// calls for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Fitted {
-    /// `map_voxel_m`.
-    MapVoxel,
-    /// `scan_voxel_m`.
-    ScanVoxel,
-    /// `coarse_voxel_m`.
-    CoarseVoxel,
-    /// `min_range_m`.
-    MinRange,
-    /// `initial_threshold_m`.
-    InitialThreshold,
-    /// `covariance_floor_deg`.
-    CovarianceFloor,
-    /// `covariance_inflation`.
-    CovarianceInflation,
-}
-
-impl Fitted {
-    /// Every fitted parameter.
-    pub const ALL: [Fitted; 7] = [
-        Fitted::MapVoxel,
-        Fitted::ScanVoxel,
-        Fitted::CoarseVoxel,
-        Fitted::MinRange,
-        Fitted::InitialThreshold,
-        Fitted::CovarianceFloor,
-        Fitted::CovarianceInflation,
-    ];
-
-    /// The lengths that scale with the space.
-    pub const LENGTHS: [Fitted; 5] = [
-        Fitted::MapVoxel,
-        Fitted::ScanVoxel,
-        Fitted::CoarseVoxel,
-        Fitted::MinRange,
-        Fitted::InitialThreshold,
-    ];
-
-    /// Its key in the config's `[odometry]` section (the one place a name stands for it; a
-    /// test checks each is a field of [`OdometryParams`]).
-    pub fn key(self) -> &'static str {
-        match self {
-            Fitted::MapVoxel => "map_voxel_m",
-            Fitted::ScanVoxel => "scan_voxel_m",
-            Fitted::CoarseVoxel => "coarse_voxel_m",
-            Fitted::MinRange => "min_range_m",
-            Fitted::InitialThreshold => "initial_threshold_m",
-            Fitted::CovarianceFloor => "covariance_floor_deg",
-            Fitted::CovarianceInflation => "covariance_inflation",
-        }
-    }
-
-    /// The fitted parameters among a config section's keys.
-    pub fn among<'a>(keys: impl IntoIterator<Item = &'a String>) -> Vec<Fitted> {
-        let keys: Vec<&String> = keys.into_iter().collect();
-        Fitted::ALL
-            .into_iter()
-            .filter(|f| keys.iter().any(|k| k.as_str() == f.key()))
-            .collect()
-    }
-}
 
 /// What the scans said of the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -23,7 +23,7 @@
 use crate::error::PipelineError;
 use lidarcal_core::params::{Bound, Field};
 use lidarcal_handeye::HandEyeParams;
-use lidarcal_odometry::scene::Fitted;
+use lidarcal_odometry::Fitted;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_refine::RefineParams;
 use lidarcal_sync::{AssociationParams, PairParams, TimeParams};

@@ -445,7 +445,7 @@ mod tests {
         );
         let given = OdometryParams {
             map_voxel_m: 0.5,
-            given: vec![lidarcal_odometry::scene::Fitted::MapVoxel],
+            given: vec![lidarcal_odometry::Fitted::MapVoxel],
             ..d
         };
         let kept = said(8.0, &given);
