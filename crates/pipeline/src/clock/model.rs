@@ -3,7 +3,7 @@
 //! extrinsic, and what each test found.
 //!
 //! A stamp `t` of b was taken, on a's clock, at
-//! `t - d - r (t - d - t_ref) - (s if before the jump)`: `d` the offset (after the jump, at
+//! `t - d - r (t - d - t_ref) + (s if before the jump)`: `d` the offset (after the jump, at
 //! `t_ref`), `r` the rate, `s` the jump's size.
 
 use lidarcal_core::{Mat6, Vec6};
