@@ -116,11 +116,13 @@ fn pose_topics_are_trajectories() {
     );
 }
 
-/// A JSON value without its warnings (they name the sources, folders or bag topics).
+/// A JSON value without its warnings and its inputs on record (they name the sources, folders
+/// or bag topics).
 fn without_warnings(v: &mut serde_json::Value) {
     match v {
         serde_json::Value::Object(m) => {
             m.remove("warnings");
+            m.remove("inputs");
             m.values_mut().for_each(without_warnings);
         }
         serde_json::Value::Array(a) => a.iter_mut().for_each(without_warnings),

@@ -111,6 +111,22 @@ fn three_lidars_write_files_a_robot_loads() {
     let all: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(all["reference"], "mars");
+    // What the run read is on record, the reference first: a later look needs no repeat.
+    let inputs = &all["inputs"];
+    assert_eq!(inputs["lidars"][0]["name"], "mars");
+    assert_eq!(inputs["lidars"][0]["kind"], "trajectory");
+    assert_eq!(inputs["lidars"][0]["path"], s(&m));
+    assert_eq!(inputs["lidars"][1]["name"], "caligula");
+    assert!(inputs["command"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|a| a == "--reference"));
+    let toml = inputs["config_toml"].as_str().unwrap();
+    assert!(
+        toml.contains("[time]") && toml.contains("estimate = true"),
+        "{toml}"
+    );
     let results: Vec<CalibrationResult> = serde_json::from_value(all["results"].clone()).unwrap();
     assert_eq!(results.len(), 2);
     assert_eq!(all["joint"]["covariance"].as_array().unwrap().len(), 14);

@@ -125,6 +125,18 @@ fn a_parked_rig_is_found_without_a_guess_and_three_scenes_state_its_uncertainty(
         "{}",
         text(&o)
     );
+    // What the run read is on record: each scene's scans by lidar, the command, the config.
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(one.join("snapshot.json")).unwrap()).unwrap();
+    let scans = &v["inputs"]["scenes"][0][1];
+    assert_eq!(scans[1]["name"], "lidar_b");
+    assert_eq!(scans[1]["kind"], "file");
+    assert_eq!(scans[1]["path"], s(&scenes[0].join("lidar_b.pcd")));
+    assert_eq!(v["inputs"]["command"][1], "snapshot");
+    assert!(v["inputs"]["config_toml"]
+        .as_str()
+        .unwrap()
+        .contains("[refine]"));
     for r in results(&one) {
         let (dt, dr) = gap(&r.parent_from_child().unwrap(), &truth(&r.child_frame));
         eprintln!(

@@ -220,7 +220,7 @@ pub fn run(
     let start = Instant::now();
     let rig = calibrate_rig(&inputs, None, config, progress)?;
     let calibration_seconds = start.elapsed().as_secs_f64();
-    write_rig(&mut folder, &rig, config)?;
+    write_rig(&mut folder, &rig, config, &[])?;
     folder.finish()?;
     let lidars = lidars_sim
         .iter()

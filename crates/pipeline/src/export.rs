@@ -26,6 +26,82 @@ pub struct RigResults {
     pub joint: Option<JointJson>,
     /// Every pairwise estimate (each lidar against the reference, then every other pair).
     pub pairwise: Vec<CalibrationResult>,
+    /// What the run read, so that its folder can be evaluated later without repeating it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<RunInputs>,
+}
+
+/// A run's inputs on record: each lidar's source, the command line and the effective config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInputs {
+    /// Each lidar's source, the reference first.
+    pub lidars: Vec<InputJson>,
+    /// The command line that ran (empty when a library call made the run).
+    pub command: Vec<String>,
+    /// The effective config tree, as `config.toml` holds it (what `--config` takes back).
+    pub config_toml: String,
+}
+
+/// One lidar's source in `results.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputJson {
+    /// The lidar's name.
+    pub name: String,
+    /// `scans` (a folder), `trajectory` (a file) or `recording` (a topic of a bag or MCAP).
+    pub kind: String,
+    /// The folder, file or recording.
+    pub path: PathBuf,
+    /// The recording's topic.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub topic: Option<String>,
+    /// Which stamps of a recording: `header` or `receive`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamps: Option<String>,
+    /// A trajectory's times file (KITTI).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub times: Option<PathBuf>,
+    /// A trajectory's motion covariance file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<PathBuf>,
+}
+
+impl InputJson {
+    /// The record of `lidar`.
+    pub fn of(lidar: &crate::rig::LidarInput) -> Self {
+        use crate::rig::LidarSource;
+        let mut out = Self {
+            name: lidar.name.clone(),
+            kind: String::new(),
+            path: PathBuf::new(),
+            topic: None,
+            stamps: None,
+            times: None,
+            covariance: None,
+        };
+        match &lidar.source {
+            LidarSource::Scans(dir) => {
+                out.kind = "scans".into();
+                out.path = dir.clone();
+            }
+            LidarSource::Trajectory(t) => {
+                out.kind = "trajectory".into();
+                out.path = t.trajectory.clone();
+                out.times = t.times.clone();
+                out.covariance = t.covariance.clone();
+            }
+            LidarSource::Recording {
+                path,
+                topic,
+                stamps,
+            } => {
+                out.kind = "recording".into();
+                out.path = path.clone();
+                out.topic = Some(topic.clone());
+                out.stamps = Some(stamp_name(*stamps).into());
+            }
+        }
+        out
+    }
 }
 
 /// The joint estimate's covariance in `results.json`.
@@ -136,6 +212,57 @@ pub struct SnapshotJson {
     pub results: Vec<CalibrationResult>,
     /// Every lidar's match in every scene that registered.
     pub scenes: Vec<SceneJson>,
+    /// What the run read: each scene's scans, the command line and the effective config.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<SnapshotInputs>,
+}
+
+/// A snapshot run's inputs on record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SnapshotInputs {
+    /// Each scene: its label and every lidar's scan (`kind` `file` or `recording`).
+    pub scenes: Vec<(String, Vec<InputJson>)>,
+    /// The command line that ran.
+    pub command: Vec<String>,
+    /// The effective config tree, as `config.toml` holds it.
+    pub config_toml: String,
+}
+
+impl InputJson {
+    /// The record of lidar `name`'s scan `scan` of a scene.
+    pub fn of_scan(name: &str, scan: &crate::snapshot::SnapshotScan) -> Self {
+        use crate::snapshot::SnapshotScan;
+        let (kind, path, topic, stamps) = match scan {
+            SnapshotScan::File(p) => ("file", p.clone(), None, None),
+            SnapshotScan::Topic {
+                path,
+                topic,
+                stamps,
+            } => (
+                "recording",
+                path.clone(),
+                Some(topic.clone()),
+                Some(stamp_name(*stamps).to_string()),
+            ),
+        };
+        Self {
+            name: name.to_string(),
+            kind: kind.into(),
+            path,
+            topic,
+            stamps,
+            times: None,
+            covariance: None,
+        }
+    }
+}
+
+/// A stamp convention's name in the records.
+fn stamp_name(s: crate::recording::StampSource) -> &'static str {
+    match s {
+        crate::recording::StampSource::Header => "header",
+        crate::recording::StampSource::Receive => "receive",
+    }
 }
 
 /// One lidar's match in one scene in `snapshot.json`.
@@ -161,10 +288,28 @@ pub struct SceneJson {
 /// [`write_rig`] writes them) and the effective config.
 pub fn write_snapshots(
     dir: &mut OutputFolder,
-    cal: &crate::snapshot::SnapshotCalibration,
+    (cal, scenes_read): (
+        &crate::snapshot::SnapshotCalibration,
+        &[crate::snapshot::SnapshotScene],
+    ),
     config: &Config,
+    command: &[String],
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let mut files = Vec::new();
+    let toml = toml::to_string(config)
+        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
+    let inputs = SnapshotInputs {
+        scenes: scenes_read
+            .iter()
+            .map(|s| {
+                let scans = cal.names.iter().zip(&s.scans);
+                let scans = scans.map(|(n, scan)| InputJson::of_scan(n, scan)).collect();
+                (s.label.clone(), scans)
+            })
+            .collect(),
+        command: command.to_vec(),
+        config_toml: toml.clone(),
+    };
     let scenes = cal
         .lidars
         .iter()
@@ -189,11 +334,10 @@ pub fn write_snapshots(
         lidars: cal.names.clone(),
         results: cal.results.clone(),
         scenes,
+        inputs: Some(inputs),
     };
     files.push(dir.write("snapshot.json", json(&out).as_bytes())?);
     write_robot_files(dir, &cal.names[0], &cal.results, &mut files)?;
-    let toml = toml::to_string(config)
-        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
     files.push(
         dir.write(
             "config.toml",
@@ -360,18 +504,27 @@ pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
         results: rig.results.clone(),
         joint,
         pairwise,
+        inputs: None,
     }
 }
 
-/// Write every output of `calibrate` into the claimed folder `dir`; returns the files
-/// written.
+/// Write every output of `calibrate` into the claimed folder `dir`, `command` (the command
+/// line that ran) on record in `results.json`; returns the files written.
 pub fn write_rig(
     dir: &mut OutputFolder,
     rig: &RigCalibration,
     config: &Config,
+    command: &[String],
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let mut files = Vec::new();
-    let results = rig_results(rig, config);
+    let mut results = rig_results(rig, config);
+    let toml = toml::to_string(config)
+        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
+    results.inputs = Some(RunInputs {
+        lidars: rig.inputs.iter().map(InputJson::of).collect(),
+        command: command.to_vec(),
+        config_toml: toml.clone(),
+    });
     files.push(dir.write("results.json", json(&results).as_bytes())?);
     if rig.results.len() == 1 {
         files.push(dir.write("result.json", json(&rig.results[0]).as_bytes())?);
@@ -386,8 +539,6 @@ pub fn write_rig(
             files.push(cov);
         }
     }
-    let toml = toml::to_string(config)
-        .map_err(|e| PipelineError::Input(format!("cannot write the config: {e}")))?;
     files.push(dir.write("config.toml", format!("# the effective config of this run (lidarcal calibrate --config takes it back)\n{toml}").as_bytes())?);
     write_robot_files(dir, &rig.names[0], &rig.results, &mut files)?;
     let mut log = String::from("# lidarcal calibrate: stage timings [s], warnings and notices\n");

@@ -175,7 +175,8 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
         progress,
     )?;
     super::print_warnings(&rig.diagnostics);
-    let files = write_rig(&mut folder, &rig, &config)?;
+    let command: Vec<String> = std::env::args().collect();
+    let files = write_rig(&mut folder, &rig, &config, &command)?;
     folder.finish()?;
     print_rig(&rig);
     println!("\nwrote {} files to {}", files.len(), out.display());

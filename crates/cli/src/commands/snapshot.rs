@@ -279,7 +279,8 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
     let mut folder = OutputFolder::claim(out, "snapshot", args.force, &read)?;
     let cal = calibrate_snapshots(&names, &scenes, &guesses, &config)?;
     super::print_warnings(&cal.diagnostics);
-    let files = write_snapshots(&mut folder, &cal, &config)?;
+    let command: Vec<String> = std::env::args().collect();
+    let files = write_snapshots(&mut folder, (&cal, &scenes), &config, &command)?;
     folder.finish()?;
     print(&cal);
     println!("\nwrote {} files to {}", files.len(), out.display());

@@ -110,6 +110,8 @@ pub struct PairOutcome {
 pub struct RigCalibration {
     /// Lidar names, the reference first.
     pub names: Vec<String>,
+    /// Each lidar as given (same order).
+    pub inputs: Vec<LidarInput>,
     /// Each lidar's motion (same order).
     pub tracks: Vec<Track>,
     /// Pairwise calibrations: every lidar against the reference, then (three or more lidars)
@@ -197,6 +199,7 @@ pub fn calibrate_rig_with(
     let results = results::results(&lidars, &pairwise, joint.as_ref(), &refinements, config)?;
     Ok(RigCalibration {
         names,
+        inputs: lidars.iter().map(|l| l.input.clone()).collect(),
         tracks,
         pairwise,
         joint,
