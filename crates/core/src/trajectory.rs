@@ -115,6 +115,17 @@ impl Trajectory {
         Some((self.poses.first()?.t_s, self.poses.last()?.t_s))
     }
 
+    /// The median time between consecutive poses [s] (its sample period), `None` with fewer
+    /// than two poses.
+    pub fn median_step_s(&self) -> Option<f64> {
+        let mut d: Vec<f64> = self.poses.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
+        if d.is_empty() {
+            return None;
+        }
+        let mid = d.len() / 2;
+        Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1)
+    }
+
     /// Where `t` falls: `(i, j, s)` with `t` between the stamps of poses `i` and `j = i + 1`
     /// at fraction `s` in [0, 1) (`i == j`, `s = 0` when `t` is a stamp). `None` before the
     /// first stamp or after the last.

@@ -75,26 +75,66 @@ pub fn estimate_given_components(
     if parts.len() < 10 {
         return NoiseModel::given(start.max(1e-12));
     }
-    // Start: the variance factor, and the other parts worth 1% of the residuals each (a
-    // positive start keeps the first Fisher matrix well conditioned). Without drift
-    // covariances that component stays at zero.
+    // The given files' own parts first (the variance factor, and the drift factor when drift
+    // covariances were given); then the isotropic part they do not model, kept only when it
+    // explains the residuals significantly better. Where the given covariances are themselves
+    // isotropic (a fixed noise level per motion, as many odometries write), the isotropic part
+    // has the factor's shape: the likelihood is flat along their trade, and a free fit
+    // wandered along it (seen: a variance factor of 0.003 with 0.1 deg and 5 mm of
+    // "unmodelled" noise in place of a factor of 1, and from there a factor of 0 with 4 deg,
+    // which left no rotation above the noise).
     let mean = |f: &dyn Fn(&Part) -> f64| parts.iter().map(f).sum::<f64>() / parts.len() as f64;
     let residual_scale = mean(&|p| p.0.norm_squared()).max(1e-300);
-    let trace_scale: Vec<f64> = (0..N).map(|k| mean(&|p| p.1[k].trace())).collect();
+    let trace_scale: [f64; N] = std::array::from_fn(|k| mean(&|p| p.1[k].trace()));
     let has_drift = trace_scale[1] > 0.0;
-    let mut theta = [0.0; N];
-    theta[0] = start.max(1e-12);
-    for k in 1..N {
-        theta[k] = 0.01 * residual_scale / trace_scale[k].max(1e-300);
+    let mut own = [0.0; N];
+    own[0] = start.max(1e-12);
+    if has_drift {
+        own[1] = 0.01 * residual_scale / trace_scale[1].max(1e-300);
     }
-    let mut active = [true; N];
-    if !has_drift {
-        (theta[1], active[1]) = (0.0, false);
+    let scales = (trace_scale, residual_scale);
+    let files = fisher_scoring(&parts, own, [true, has_drift, false, false], scales);
+    // The isotropic part starts at 1% of the residuals (a positive start keeps the first
+    // Fisher matrix well conditioned).
+    let mut with_extra = files;
+    for k in 2..N {
+        with_extra[k] = 0.01 * residual_scale / trace_scale[k].max(1e-300);
+    }
+    let extra = fisher_scoring(&parts, with_extra, [true, has_drift, true, true], scales);
+    let gain = log_likelihood(&parts, &extra) - log_likelihood(&parts, &files);
+    let theta = if gain > EXTRA_MIN_GAIN { extra } else { files };
+    NoiseModel::Given {
+        variance_factor: theta[0],
+        drift_factor: theta[1].max(0.0),
+        extra_rot_std_rad: theta[2].max(0.0).sqrt(),
+        extra_trans_std_m: theta[3].max(0.0).sqrt(),
+    }
+}
+
+/// The isotropic part is kept when it raises the log-likelihood by more than this: half the
+/// 99% quantile of chi-square with its two degrees of freedom (a likelihood-ratio test).
+const EXTRA_MIN_GAIN: f64 = 0.5 * 9.21;
+
+/// Fisher scoring of the components from `theta`, those not `allowed` held at zero; the
+/// others kept non-negative (the factor positive) by an active set, each step halved until
+/// the likelihood does not fall. `scales` are the components' mean traces and the residuals'
+/// mean square, for the convergence test.
+fn fisher_scoring(
+    parts: &[Part],
+    mut theta: [f64; N],
+    allowed: [bool; N],
+    (trace_scale, residual_scale): ([f64; N], f64),
+) -> [f64; N] {
+    let mut active = allowed;
+    for k in 0..N {
+        if !allowed[k] {
+            theta[k] = 0.0;
+        }
     }
     for _ in 0..SCORING_ITERATIONS {
         let mut score = nalgebra::SVector::<f64, N>::zeros();
         let mut fisher = nalgebra::SMatrix::<f64, N, N>::zeros();
-        for (r, v) in &parts {
+        for (r, v) in parts {
             let cov: Mat6 = (0..N).map(|k| v[k] * theta[k]).sum();
             let p = information_of(&cov);
             let u = p * r;
@@ -113,7 +153,7 @@ pub fn estimate_given_components(
         // Active set: a component at zero whose score points further down stays there (its
         // row is dropped from the system); one whose score points up rejoins.
         for k in 1..N {
-            if theta[k] == 0.0 && score[k] > 0.0 && (k != 1 || has_drift) {
+            if theta[k] == 0.0 && score[k] > 0.0 && allowed[k] {
                 active[k] = true;
             }
         }
@@ -129,7 +169,7 @@ pub fn estimate_given_components(
         // from the optimum it can overshoot into a region where it never comes back (seen: a
         // variance factor of 0 and 2.8 deg of "unmodelled" noise on residuals of 0.23 deg).
         // Halve it until the likelihood does not fall.
-        let before = log_likelihood(&parts, &old);
+        let before = log_likelihood(parts, &old);
         let mut scale = 1.0;
         for _ in 0..STEP_HALVINGS {
             let mut trial = old;
@@ -144,7 +184,7 @@ pub fn estimate_given_components(
                 }
             }
             trial[0] = trial[0].max(1e-12);
-            if log_likelihood(&parts, &trial) >= before - 1e-9 * before.abs() {
+            if log_likelihood(parts, &trial) >= before - 1e-9 * before.abs() {
                 theta = trial;
                 active = trial_active;
                 break;
@@ -159,10 +199,5 @@ pub fn estimate_given_components(
             break;
         }
     }
-    NoiseModel::Given {
-        variance_factor: theta[0],
-        drift_factor: theta[1].max(0.0),
-        extra_rot_std_rad: theta[2].max(0.0).sqrt(),
-        extra_trans_std_m: theta[3].max(0.0).sqrt(),
-    }
+    theta
 }

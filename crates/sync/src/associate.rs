@@ -1,7 +1,7 @@
 //! Association of two trajectories in time: b's pose at each of a's stamps, interpolated on
 //! SE(3) (the default) or, as an explicit choice, the nearest pose of b.
 
-pub use crate::params::{AssociationParams, Matching};
+pub use crate::params::{AssociationParams, Matching, Tolerances};
 use lidarcal_core::{Pose, Trajectory};
 
 /// One instant seen by both sensors.
@@ -33,6 +33,8 @@ pub struct Association {
     /// Nearest-stamp matching: how many matches reused a pose of b that an earlier pose of a
     /// had already taken (their motions are then not independent).
     pub reused: usize,
+    /// The tolerances used (`auto` resolved for b's sample period).
+    pub tolerances: Tolerances,
 }
 
 /// Why two trajectories cannot be associated.
@@ -83,7 +85,11 @@ pub fn associate(
         });
     }
     let bt: Vec<f64> = b.poses.iter().map(|p| p.t_s - d).collect();
-    let mut out = Association::default();
+    let tol = params.tolerances(b.median_step_s().unwrap_or(0.0));
+    let mut out = Association {
+        tolerances: tol,
+        ..Association::default()
+    };
     let mut last_nearest: Option<usize> = None;
     for (i, pa) in a.poses.iter().enumerate() {
         let t = pa.t_s;
@@ -92,7 +98,7 @@ pub fn associate(
             Matching::Interpolate => {
                 if k < bt.len() && bt[k] == t {
                     Some((b.poses[k].world_from_sensor, false))
-                } else if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= params.max_gap_s {
+                } else if k > 0 && k < bt.len() && bt[k] - bt[k - 1] <= tol.max_gap_s {
                     b.pose_at(t + d).map(|pose| (pose, true))
                 } else {
                     None
@@ -103,7 +109,7 @@ pub fn associate(
                     .into_iter()
                     .flatten()
                     .min_by(|&x, &y| (bt[x] - t).abs().total_cmp(&(bt[y] - t).abs()))
-                    .filter(|&j| (bt[j] - t).abs() <= params.max_dt_s);
+                    .filter(|&j| (bt[j] - t).abs() <= tol.max_dt_s);
                 nearest.map(|j| {
                     if last_nearest == Some(j) {
                         out.reused += 1;
@@ -131,8 +137,8 @@ pub fn associate(
     if out.matched.len() < 2 {
         return Err(SyncError::TooFewMatches {
             matched: out.matched.len(),
-            max_dt_s: params.max_dt_s,
-            max_gap_s: params.max_gap_s,
+            max_dt_s: tol.max_dt_s,
+            max_gap_s: tol.max_gap_s,
         });
     }
     Ok(out)

@@ -80,10 +80,12 @@ impl Matching {
 pub struct AssociationParams {
     /// How b's pose at a's stamp is found; the tolerances never change it.
     pub matching: Matching,
-    /// Nearest-stamp tolerance of [`Matching::Nearest`] [s].
-    pub max_dt_s: f64,
-    /// Largest gap between the two b poses an interpolation may bridge [s].
-    pub max_gap_s: f64,
+    /// Nearest-stamp tolerance of [`Matching::Nearest`] [s]; `auto`: [`AUTO_DT_PERIODS`] of
+    /// b's sample period.
+    pub max_dt_s: AutoSeconds,
+    /// Largest gap between the two b poses an interpolation may bridge [s]; `auto`:
+    /// [`AUTO_GAP_PERIODS`] of b's sample period (one pose missed, not two).
+    pub max_gap_s: AutoSeconds,
     /// Clock offset of b: a stamp t on b's clock is t - d on a's clock [s].
     pub time_offset_s: f64,
 }
@@ -92,28 +94,60 @@ impl Default for AssociationParams {
     fn default() -> Self {
         Self {
             matching: Matching::Interpolate,
-            max_dt_s: 1e-3,
-            max_gap_s: 0.25,
+            max_dt_s: AutoSeconds::Auto,
+            max_gap_s: AutoSeconds::Auto,
             time_offset_s: 0.0,
         }
     }
 }
 
+/// `max_gap_s = "auto"` bridges gaps up to this many of b's sample periods: 0.25 s at 10 Hz,
+/// 1.25 s for keyframes every half second.
+pub const AUTO_GAP_PERIODS: f64 = 2.5;
+/// `max_dt_s = "auto"` takes b's nearest pose within this fraction of its sample period: 1 ms
+/// at 10 Hz.
+pub const AUTO_DT_PERIODS: f64 = 0.01;
+
+/// The association's tolerances in seconds, `auto` resolved for b's sample period.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Tolerances {
+    /// Nearest-stamp tolerance [s].
+    pub max_dt_s: f64,
+    /// Largest gap an interpolation bridges [s].
+    pub max_gap_s: f64,
+}
+
 impl AssociationParams {
+    /// The tolerances for a trajectory of b sampled every `period_s`.
+    pub fn tolerances(&self, period_s: f64) -> Tolerances {
+        let resolve = |v: AutoSeconds, periods: f64| match v {
+            AutoSeconds::Seconds(s) => s,
+            AutoSeconds::Auto => periods * period_s,
+        };
+        Tolerances {
+            max_dt_s: resolve(self.max_dt_s, AUTO_DT_PERIODS),
+            max_gap_s: resolve(self.max_gap_s, AUTO_GAP_PERIODS),
+        }
+    }
+
     /// The section's name in the config tree.
     pub const SECTION: &'static str = "association";
 
     /// Every number's range.
     pub const BOUNDS: &'static [Field<Self>] = &[
-        field("max_dt_s", 1e-9, 1.0, |p| Some(p.max_dt_s)),
-        field("max_gap_s", 1e-6, 60.0, |p| Some(p.max_gap_s)),
+        field("max_dt_s", 1e-9, 1.0, |p| p.max_dt_s.seconds()),
+        field("max_gap_s", 1e-6, 60.0, |p| p.max_gap_s.seconds()),
         field("time_offset_s", -1e6, 1e6, |p| Some(p.time_offset_s)),
     ];
 
     /// Check every value; the error names the parameter.
     pub fn validate(&self) -> Result<(), ParamError> {
-        positive(Self::SECTION, "max_dt_s", self.max_dt_s)?;
-        positive(Self::SECTION, "max_gap_s", self.max_gap_s)?;
+        if let AutoSeconds::Seconds(s) = self.max_dt_s {
+            positive(Self::SECTION, "max_dt_s", s)?;
+        }
+        if let AutoSeconds::Seconds(s) = self.max_gap_s {
+            positive(Self::SECTION, "max_gap_s", s)?;
+        }
         if !self.time_offset_s.is_finite() {
             return Err(ParamError::new(
                 Self::SECTION,
@@ -128,19 +162,25 @@ impl AssociationParams {
     }
 }
 
-/// The shortest time a motion pair spans: chosen from the data, or given.
+/// A time a parameter gives in seconds, or `auto`: chosen from the data (for the association's
+/// tolerances, in sample periods of the trajectories given; for the pair interval, from the
+/// motion, see `lidarcal_pipeline::calibrate`).
 ///
-/// In a config file `interval_s = "auto"` or a number of seconds (`0`: consecutive poses).
+/// In a config file `"auto"` or a number of seconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub enum PairInterval {
-    /// Chosen from the reference's motion (see `lidarcal_pipeline::calibrate`).
+pub enum AutoSeconds {
+    /// Chosen from the data.
     #[default]
     Auto,
     /// This many seconds.
     Seconds(f64),
 }
 
-impl PairInterval {
+/// The shortest time a motion pair spans: chosen from the motion, or given (`0`: consecutive
+/// poses).
+pub type PairInterval = AutoSeconds;
+
+impl AutoSeconds {
     /// The given seconds, or `auto` when chosen from the data.
     pub fn seconds(&self) -> Option<f64> {
         match *self {
@@ -161,7 +201,7 @@ impl PairInterval {
     }
 }
 
-impl std::fmt::Display for PairInterval {
+impl std::fmt::Display for AutoSeconds {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Auto => write!(f, "auto"),
@@ -170,7 +210,7 @@ impl std::fmt::Display for PairInterval {
     }
 }
 
-impl Serialize for PairInterval {
+impl Serialize for AutoSeconds {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         match *self {
             Self::Auto => s.serialize_str("auto"),
@@ -179,7 +219,7 @@ impl Serialize for PairInterval {
     }
 }
 
-impl<'de> Deserialize<'de> for PairInterval {
+impl<'de> Deserialize<'de> for AutoSeconds {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         #[derive(Deserialize)]
         #[serde(untagged)]
@@ -363,7 +403,7 @@ mod tests {
         assert!(e.to_string().starts_with("time.min_overlap_fraction"));
         PairParams::default().validate().unwrap();
         let e = AssociationParams {
-            max_dt_s: 0.0,
+            max_dt_s: AutoSeconds::Seconds(0.0),
             ..Default::default()
         }
         .validate()

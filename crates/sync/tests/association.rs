@@ -3,8 +3,8 @@
 use lidarcal_core::trajectory::StampedPose;
 use lidarcal_core::{se3, Mat6, Trajectory, Vec6};
 use lidarcal_sync::{
-    associate, motion_pairs, thin, AssociationParams, CovarianceTable, Matching, StepErrors,
-    SyncError,
+    associate, motion_pairs, thin, AssociationParams, AutoSeconds, CovarianceTable, Matching,
+    StepErrors, SyncError,
 };
 
 fn traj(times: &[f64]) -> Trajectory {
@@ -33,8 +33,8 @@ fn nearest_stamps_only_when_asked_and_the_tolerance_never_changes_the_method() {
     // is before b's first stamp, 2.0 lies between 1.9995 and 3.0.
     for max_dt_s in [1e-3, 0.02, 1.0] {
         let p = AssociationParams {
-            max_dt_s,
-            max_gap_s: 2.0,
+            max_dt_s: AutoSeconds::Seconds(max_dt_s),
+            max_gap_s: AutoSeconds::Seconds(2.0),
             ..Default::default()
         };
         let r = associate(&a, &b, &p).unwrap();
@@ -52,7 +52,7 @@ fn a_pose_of_b_used_twice_by_nearest_matching_is_counted() {
     let b = traj(&[0.0, 0.2, 0.4]);
     let nearest = AssociationParams {
         matching: Matching::Nearest,
-        max_dt_s: 0.11,
+        max_dt_s: AutoSeconds::Seconds(0.11),
         ..Default::default()
     };
     let r = associate(&a, &b, &nearest).unwrap();
@@ -179,4 +179,29 @@ fn sliding_pairs_start_at_every_pose_and_map_anchored_covariances_do_not_grow_bu
     let single = motion_pairs_spanning(&assoc, (&a, Some(&table)), (&a, None), 0.0);
     assert_eq!(single.len(), 50);
     assert!((single[3].a_covariance.unwrap() - s1).norm() < 1e-12);
+}
+
+/// The default tolerances are in b's sample periods: keyframes every half second, moved off
+/// a's stamps by a clock offset, interpolate across one period (a 10 Hz gap of 0.25 s would
+/// match none), but not across a missing keyframe and a half.
+#[test]
+fn the_default_gap_follows_the_sample_period() {
+    let stamps: Vec<f64> = (0..20).map(|k| 0.5 * k as f64).collect();
+    let a = traj(&stamps);
+    let mut sparse = stamps.clone();
+    sparse.retain(|&t| t != 5.0 && t != 5.5);
+    let b = traj(&sparse);
+    let shifted = AssociationParams {
+        time_offset_s: 0.003,
+        ..Default::default()
+    };
+    let r = associate(&a, &b, &shifted).unwrap();
+    assert_eq!(r.tolerances.max_gap_s, 1.25);
+    // 9.5 falls off b's end; 4.5..6.0 lies in the 1.5 s gap of b.
+    assert_eq!((r.matched.len(), r.unmatched), (16, 4));
+    let ten_hz = AssociationParams {
+        max_gap_s: AutoSeconds::Seconds(0.25),
+        ..shifted
+    };
+    assert!(associate(&a, &b, &ten_hz).is_err());
 }

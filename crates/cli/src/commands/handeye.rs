@@ -14,7 +14,9 @@ use lidarcal_io::TrajectoryFormat;
 use lidarcal_pipeline::calibrate::{calibrate_pair, read_prior, TrackFiles};
 use lidarcal_pipeline::result::to_result;
 use lidarcal_pipeline::{Config, Diagnostics, PipelineError};
-use lidarcal_sync::{AssociationParams, Matching, PairInterval, PairParams, StepErrors};
+use lidarcal_sync::{
+    AssociationParams, AutoSeconds, Matching, PairInterval, PairParams, StepErrors,
+};
 use std::path::PathBuf;
 
 fn handeye_default() -> HandEyeParams {
@@ -72,13 +74,14 @@ pub struct HandeyeArgs {
     /// --max-dt, as it is) (association.matching).
     #[arg(long = "match", default_value_t = association_default().matching.name().to_string(), value_parser = Matching::NAMES)]
     pub matching: String,
-    /// Tolerance of `--match nearest` [s] (association.max_dt_s); the default matching
-    /// interpolates and ignores it.
-    #[arg(long, default_value_t = association_default().max_dt_s)]
-    pub max_dt: f64,
-    /// Largest gap between two poses of b that interpolation may bridge [s] (association.max_gap_s).
-    #[arg(long, default_value_t = association_default().max_gap_s)]
-    pub max_gap: f64,
+    /// Tolerance of `--match nearest` [s], or `auto`: a hundredth of b's sample period (1 ms
+    /// at 10 Hz) (association.max_dt_s); the default matching interpolates and ignores it.
+    #[arg(long, default_value_t = association_default().max_dt_s, value_parser = AutoSeconds::parse)]
+    pub max_dt: AutoSeconds,
+    /// Largest gap between two poses of b that interpolation may bridge [s], or `auto`: 2.5 of
+    /// b's sample periods (0.25 s at 10 Hz, one pose missed) (association.max_gap_s).
+    #[arg(long, default_value_t = association_default().max_gap_s, value_parser = AutoSeconds::parse)]
+    pub max_gap: AutoSeconds,
     /// Fix b's clock offset at this value instead of estimating it [s]: b's stamp t was taken
     /// at t - S on a's clock (association.time_offset_s, with time.estimate = false).
     #[arg(long, allow_hyphen_values = true)]
@@ -198,6 +201,12 @@ fn config_of(args: &HandeyeArgs, matches: &ArgMatches) -> Result<Config> {
             &mut h.max_rotation_std_deg,
             args.max_rotation_std_deg,
         ),
+    ] {
+        if given(id) {
+            *field = value;
+        }
+    }
+    for (id, field, value) in [
         ("max_dt", &mut config.association.max_dt_s, args.max_dt),
         ("max_gap", &mut config.association.max_gap_s, args.max_gap),
     ] {

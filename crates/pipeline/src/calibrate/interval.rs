@@ -32,6 +32,9 @@ pub const MIN_SPANS: f64 = 20.0;
 pub const MIN_GIVEN_SPANS: f64 = 15.0;
 /// The spans tried [s] (0: consecutive poses).
 const CANDIDATES_S: [f64; 12] = [0.0, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0];
+/// A span shorter than this many of the reference's sample periods is consecutive poses (the
+/// grid is in seconds; keyframes every half second make its first steps one period).
+const MIN_PERIODS: f64 = 1.5;
 /// Starting poses sampled per span.
 const SAMPLES: usize = 400;
 
@@ -100,9 +103,7 @@ pub fn candidates(a: &Trajectory, configured: PairInterval) -> Vec<(f64, f64)> {
     }
     let longest = by_rotation(a);
     let mut out = vec![(0.0, median_rotation(a, 0.0).unwrap_or(0.0))];
-    let third = CANDIDATES_S
-        .iter()
-        .copied()
+    let third = grid(a)
         .rev()
         .find(|&t| t > 0.0 && t <= longest.0 / 3.0 + 1e-9);
     for t in third.into_iter().chain([longest.0]) {
@@ -122,6 +123,33 @@ pub fn score(covariance: &lidarcal_core::Mat6) -> f64 {
     t.sqrt() + r.sqrt()
 }
 
+/// A longer span wins over a shorter one only when its score is lower by this many of its
+/// own sampling errors: a span's stated covariance rests on about the recording's length over
+/// twice the span in independent stretches, `K`, and its standard deviations are uncertain by
+/// about `1 / sqrt(2 K)`; the least of a few noisy scores is the most understated one, not
+/// the most certain estimate (measured on 100 random walks of real EuRoC motion at 5 Hz:
+/// 0.5 s won over consecutive poses by 4-11% in half of them, and its estimates were 1.12x
+/// the Cramer-Rao bound in rotation, 1.09x at consecutive poses, with 7-D NEES up to 31).
+pub const SCORE_MARGIN_SIGMAS: f64 = 1.0;
+
+/// The index of the winning span among `tried` (span [s], median turn, score), for a
+/// recording `duration_s` long: the shortest span unless a longer one is more certain by more
+/// than its score's sampling error ([`SCORE_MARGIN_SIGMAS`]); `None` when nothing was tried.
+pub fn best(tried: &[(f64, f64, f64)], duration_s: f64) -> Option<usize> {
+    let mut order: Vec<usize> = (0..tried.len()).collect();
+    order.sort_by(|&i, &j| tried[i].0.total_cmp(&tried[j].0));
+    let mut best = *order.first()?;
+    for &k in &order[1..] {
+        let (span, _, score) = tried[k];
+        let independent = (duration_s / (2.0 * span.max(1e-9))).max(1.0);
+        let margin = SCORE_MARGIN_SIGMAS / (2.0 * independent).sqrt();
+        if score < tried[best].2 * (1.0 - margin).max(0.0) {
+            best = k;
+        }
+    }
+    Some(best)
+}
+
 /// The outcome for the chosen span among `tried` (span, median turn [rad], score).
 pub fn chosen(tried: &[(f64, f64, f64)], best: usize) -> ChosenInterval {
     let (seconds, median, _) = tried[best];
@@ -137,8 +165,16 @@ pub fn chosen(tried: &[(f64, f64, f64)], best: usize) -> ChosenInterval {
         .join(", ");
     ChosenInterval {
         seconds,
-        reason: Some(format!("pairs span at least {seconds} s (median turn {:.1} deg), chosen from the data: of {list}, the span whose estimate is the most certain (score: root of the translation variances in m plus of the rotation variances in rad); --pair-interval S sets it, 0 uses consecutive poses", median.to_degrees())),
+        reason: Some(format!("pairs span at least {seconds} s (median turn {:.1} deg), chosen from the data: of {list}, the span whose estimate is the most certain (score: root of the translation variances in m plus of the rotation variances in rad; a longer span must beat a shorter one by more than its score's sampling error); --pair-interval S sets it, 0 uses consecutive poses", median.to_degrees())),
     }
+}
+
+/// The spans of the grid longer than consecutive poses of `a` (its sample period).
+fn grid(a: &Trajectory) -> impl DoubleEndedIterator<Item = f64> {
+    let period = a.median_step_s().unwrap_or(0.0);
+    CANDIDATES_S
+        .into_iter()
+        .filter(move |&t| t > 0.0 && t >= MIN_PERIODS * period)
 }
 
 /// The span over which the reference turns by the target (see the module), with its median
@@ -151,7 +187,7 @@ fn by_rotation(a: &Trajectory) -> (f64, f64) {
     if chosen.1 >= target {
         return chosen;
     }
-    for &t in CANDIDATES_S.iter().filter(|&&t| t <= cap) {
+    for t in grid(a).filter(|&t| t <= cap) {
         let Some(m) = median_rotation(a, t) else {
             break;
         };

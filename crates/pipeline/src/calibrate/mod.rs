@@ -187,15 +187,16 @@ pub fn motion_pairs_of(
     if assoc.unmatched > 0 {
         let gap = match association.matching {
             lidarcal_sync::Matching::Interpolate => Gap::Interpolate {
-                max_gap_s: association.max_gap_s,
+                max_gap_s: assoc.tolerances.max_gap_s,
             },
             lidarcal_sync::Matching::Nearest => Gap::Nearest {
-                max_dt_s: association.max_dt_s,
+                max_dt_s: assoc.tolerances.max_dt_s,
             },
         };
         let total = ta.len();
-        // A pose or two at the recordings' edges is a matter of course; more is a gap.
-        let kind = if 100 * assoc.unmatched <= total {
+        // A pose or two at the recordings' edges is a matter of course (one of a's falls off
+        // b's end when the clock offset moves b's stamps); more is a gap.
+        let kind = if assoc.unmatched <= 2 || 100 * assoc.unmatched <= total {
             Kind::EdgePosesSkipped { total, gap }
         } else {
             Kind::PosesUnmatched { total, gap }
@@ -277,7 +278,8 @@ pub fn calibrate_pair(
             }
         }
     }
-    let Some(best) = (0..tried.len()).min_by(|&i, &j| tried[i].2.total_cmp(&tried[j].2)) else {
+    let duration_s = a.trajectory.span_s().map_or(0.0, |(t0, t1)| t1 - t0);
+    let Some(best) = interval::best(&tried, duration_s) else {
         return Err(first_error.expect("a span was tried"));
     };
     let pair_interval = if spans.len() == 1 {

@@ -26,8 +26,8 @@ impl Kind {
             Kind::SceneFit { line } => line.clone(),
             Kind::MissingCovarianceRows { origin, motions } => format!("{origin}: {n} of {motions} motions have no covariance row; noise levels will be estimated from the residuals instead"),
             Kind::EdgePosesSkipped { total, gap } | Kind::PosesUnmatched { total, gap } => match gap {
-                Gap::Interpolate { max_gap_s } => format!("{n} of {total} poses of a fell outside b's span or in a gap of b longer than {max_gap_s} s and were skipped"),
-                Gap::Nearest { max_dt_s } => format!("{n} of {total} poses of a had no pose of b within {max_dt_s} s and were skipped"),
+                Gap::Interpolate { max_gap_s } => format!("{n} of {total} poses of a fell outside b's span or in a gap of b longer than {} s and were skipped", short(*max_gap_s)),
+                Gap::Nearest { max_dt_s } => format!("{n} of {total} poses of a had no pose of b within {} s and were skipped", short(*max_dt_s)),
             },
             Kind::PosesReused => format!("{n} poses of b were matched to more than one pose of a (nearest-stamp matching, b at a lower rate): the motions that share them are not independent; interpolation (the default matching) avoids it"),
             Kind::Interpolated => format!("{n} poses of b were interpolated on SE(3) to a's stamps"),
@@ -92,6 +92,21 @@ impl Kind {
             Kind::NoUncertaintyStated { lidar, scenes, needed } => format!("{lidar}: no uncertainty is stated: {scenes} scene{} entered the estimate, and {needed} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one", if *scenes == 1 { "" } else { "s" }),
             _ => return None,
         })
+    }
+}
+
+/// Seconds with four significant digits and no trailing zeros (a tolerance resolved from a
+/// sample period: 1.25 s, not 1.25008225440979 s).
+fn short(seconds: f64) -> String {
+    if seconds == 0.0 || !seconds.is_finite() {
+        return format!("{seconds}");
+    }
+    let decimals = (3 - seconds.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    let text = format!("{seconds:.decimals$}");
+    if text.contains('.') {
+        text.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        text
     }
 }
 
