@@ -110,6 +110,9 @@ pub fn print_summary(
     if let Some(jump) = jump_text(time) {
         println!("  clock jump        {jump}");
     }
+    if let Some(c) = &res.clock_cost {
+        println!("  clock cost        {}", cost_text(c));
+    }
     match sol.noise {
         NoiseModel::Given {
             variance_factor,
@@ -211,6 +214,20 @@ pub fn jump_text(time: &ClockModel) -> Option<String> {
             j.at_s
         )
     })
+}
+
+/// What estimating the clock cost the extrinsic, as the summary states it.
+fn cost_text(c: &lidarcal_core::result::ClockCostJson) -> String {
+    let pct = |r: f64| (r - 1.0).max(0.0) * 100.0;
+    let mut text = format!(
+        "estimating the clock widened the extrinsic's uncertainty by {:.1}% in rotation, {:.1}% in translation (against the clock known)",
+        pct(c.rotation_ratio),
+        pct(c.translation_ratio)
+    );
+    if c.most_widened_ratio > lidarcal_pipeline::result::CLOCK_COST_NOTED {
+        text.push_str(&format!("; most the {} (x{:.2}): motion whose speed changes (turns and drives that start, speed up and stop) separates the clock offset from it", c.most_widened_label, c.most_widened_ratio));
+    }
+    text
 }
 
 /// The clock offset as the summary states it.

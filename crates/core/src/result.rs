@@ -128,6 +128,11 @@ pub struct CalibrationResult {
     /// and estimated (the offset then stated after it) when the data show one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clock_jump: Option<ClockJumpJson>,
+    /// What estimating b's clock cost the extrinsic: its uncertainty with the clock estimated
+    /// (`covariance`) against what it would be with the clock known. Absent when the clock
+    /// was given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_cost: Option<ClockCostJson>,
     /// 6x6 covariance, order x y z rx ry rz, of the right perturbation
     /// `parent_from_child * Exp(xi)`: both blocks in the axes of `covariance_frame`.
     pub covariance: [[f64; 6]; 6],
@@ -194,6 +199,24 @@ pub struct ClockRateJson {
     /// their scatter). The offset's and the rate's variances are raised by it when above 1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub window_scatter: Option<f64>,
+}
+
+/// How much estimating b's clock widened the extrinsic's uncertainty: the marginal covariance
+/// (the clock estimated, as `covariance` states it) against the conditional one (the clock
+/// known).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClockCostJson {
+    /// Root of the rotation variances, marginal over conditional (1: no cost).
+    pub rotation_ratio: f64,
+    /// Root of the translation variances, marginal over conditional.
+    pub translation_ratio: f64,
+    /// The direction of the extrinsic the clock widened the most, in the parent's axes
+    /// (x y z rx ry rz, unit length).
+    pub most_widened_direction: [f64; 6],
+    /// What that direction is, in words.
+    pub most_widened_label: String,
+    /// Its standard deviation, marginal over conditional.
+    pub most_widened_ratio: f64,
 }
 
 /// A jump of b's clock against a's: b's stamps before `at_s` (a's clock) carry the offset
@@ -313,6 +336,7 @@ impl CalibrationResult {
             pair_interval_s: None,
             clock_rate: None,
             clock_jump: None,
+            clock_cost: None,
             warnings: Vec::new(),
             notices: Vec::new(),
             map_refinement: None,

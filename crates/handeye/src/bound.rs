@@ -1,4 +1,6 @@
-//! The Cramer-Rao lower bound of the consecutive-pair model.
+//! The Cramer-Rao lower bound of the consecutive-pair model, with b's clock known and with
+//! its terms (offset, rate) unknowns beside the extrinsic, and how much an estimated clock
+//! widened an estimate's covariance.
 //!
 //! For each pair, with the residual `e_i(X)` of [`crate::residual`] and its Jacobians `J_X`,
 //! `J_a`, `J_b` at the truth, the Fisher information of X is
@@ -7,7 +9,8 @@
 
 use crate::noise::information_of;
 use crate::residual::{noise_jacobians, residual_and_jacobian, PairData, XData};
-use lidarcal_core::{Mat6, Pose};
+pub use crate::time_offset::ClockColumn;
+use lidarcal_core::{Mat6, Pose, Vec6};
 use nalgebra::DMatrix;
 
 /// Fisher information of `a_from_b` for the true motions `pairs`, each motion with the
@@ -38,4 +41,133 @@ pub fn rmse_bounds(information: &Mat6, basis: &DMatrix<f64>) -> Option<(f64, f64
     let rot = (3..6).map(|i| cov[(i, i)]).sum::<f64>().sqrt();
     let trans = (0..3).map(|i| cov[(i, i)]).sum::<f64>().sqrt();
     Some((rot, trans))
+}
+
+/// The Fisher information of `a_from_b` and of b's clock terms `clock` (rows and columns
+/// x y z rx ry rz, then one per term) for the true motions `pairs`: b's motion over a pair is
+/// taken at the shifted times on b's trajectory, so the residual moves with an offset as
+/// `J_b v_i` (`v_i` the pair's offset rate, [`lidarcal_core::MotionPair::b_rate`]) times each
+/// term's lever at the pair's middle (1 for the offset, `t - t_ref` for a rate, see
+/// [`ClockColumn`]). A pair without an offset rate informs only the extrinsic.
+pub fn fisher_information_with_clock(
+    pairs: &[PairData],
+    a_from_b: &Pose,
+    s_a: &Mat6,
+    s_b: &Mat6,
+    clock: &[ClockColumn],
+) -> DMatrix<f64> {
+    let x = XData::new(a_from_b);
+    let n = 6 + clock.len();
+    let mut info = DMatrix::<f64>::zeros(n, n);
+    for p in pairs {
+        let (r, jx) = residual_and_jacobian(p, &x);
+        let (ja, jb) = noise_jacobians(p, &x, &r);
+        let sa = p.cov_a.unwrap_or(*s_a);
+        let sb = p.cov_b.unwrap_or(*s_b);
+        let w = information_of(&(ja * sa * ja.transpose() + jb * sb * jb.transpose()));
+        let jd = p.rate_b.map_or_else(Vec6::zeros, |v| jb * v);
+        let middle = 0.5 * (p.t0_s + p.t1_s);
+        let mut j = DMatrix::<f64>::zeros(6, n);
+        j.view_mut((0, 0), (6, 6)).copy_from(&jx);
+        for (c, column) in clock.iter().enumerate() {
+            j.column_mut(6 + c).copy_from(&(jd * column.lever(middle)));
+        }
+        let wd = DMatrix::from_column_slice(6, 6, w.as_slice());
+        info += j.transpose() * wd * &j;
+    }
+    info
+}
+
+/// The extrinsic's RMSE bounds `(rotation [rad], translation [m])` with b's clock known and
+/// with its terms unknowns, and each clock term's own standard deviation bound.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClockBounds {
+    /// The clock known: the extrinsic's block of the information alone.
+    pub known: (f64, f64),
+    /// The clock's terms estimated too: the extrinsic's block of the inverse of the whole.
+    pub unknown: (f64, f64),
+    /// Each clock term's bound [s, or s per s for a rate].
+    pub clock_std: Vec<f64>,
+}
+
+/// [`ClockBounds`] from an information of [`fisher_information_with_clock`], restricted to the
+/// extrinsic's directions `basis` (6 x k); `None` when singular there.
+pub fn rmse_bounds_with_clock(
+    information: &DMatrix<f64>,
+    basis: &DMatrix<f64>,
+) -> Option<ClockBounds> {
+    let n = information.nrows();
+    let (k, m) = (basis.ncols(), n - 6);
+    let mut full = DMatrix::<f64>::zeros(n, k + m);
+    full.view_mut((0, 0), (6, k)).copy_from(basis);
+    for c in 0..m {
+        full[(6 + c, k + c)] = 1.0;
+    }
+    let known_info = Mat6::from_fn(|r, c| information[(r, c)]);
+    let known = rmse_bounds(&known_info, basis)?;
+    let cov = &full
+        * (full.transpose() * information * &full)
+            .cholesky()?
+            .inverse()
+        * full.transpose();
+    let rot = (3..6).map(|i| cov[(i, i)]).sum::<f64>().sqrt();
+    let trans = (0..3).map(|i| cov[(i, i)]).sum::<f64>().sqrt();
+    Some(ClockBounds {
+        known,
+        unknown: (rot, trans),
+        clock_std: (6..n).map(|i| cov[(i, i)].max(0.0).sqrt()).collect(),
+    })
+}
+
+/// How much estimating the clock widened the extrinsic's uncertainty: the marginal covariance
+/// (clock estimated) against the conditional one (clock known).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Widening {
+    /// Root of the rotation variances, marginal over conditional.
+    pub rotation: f64,
+    /// Root of the translation variances, marginal over conditional.
+    pub translation: f64,
+    /// The direction of the extrinsic (right perturbation, x y z rx ry rz, unit length) whose
+    /// standard deviation the clock widened the most.
+    pub most: Vec6,
+    /// Its standard deviation, marginal over conditional.
+    pub most_ratio: f64,
+}
+
+/// [`Widening`] of `marginal` over `conditional` (both 6x6, on the directions the data
+/// determine; zero elsewhere); `None` when the conditional covariance is zero.
+pub fn widening(conditional: &Mat6, marginal: &Mat6) -> Option<Widening> {
+    let block = |m: &Mat6, from: usize| (from..from + 3).map(|i| m[(i, i)].max(0.0)).sum::<f64>();
+    let ratio = |from: usize| {
+        let c = block(conditional, from);
+        (c > 0.0).then(|| (block(marginal, from) / c).sqrt())
+    };
+    let (rotation, translation) = (ratio(3).unwrap_or(1.0), ratio(0).unwrap_or(1.0));
+    // Whitened by the conditional covariance on its range, the largest eigenvalue of the
+    // marginal one is the most widened direction's variance ratio.
+    let eig = conditional.symmetric_eigen();
+    let top = eig.eigenvalues.max();
+    if !(top > 0.0) {
+        return None;
+    }
+    let keep: Vec<usize> = (0..6)
+        .filter(|&i| eig.eigenvalues[i] > 1e-12 * top)
+        .collect();
+    let w = DMatrix::from_fn(6, keep.len(), |r, c| {
+        eig.eigenvectors[(r, keep[c])] / eig.eigenvalues[keep[c]].sqrt()
+    });
+    let md = DMatrix::from_column_slice(6, 6, marginal.as_slice());
+    let inner = (w.transpose() * md * &w).symmetric_eigen();
+    let best = inner.eigenvalues.imax();
+    let half = DMatrix::from_fn(6, keep.len(), |r, c| {
+        eig.eigenvectors[(r, keep[c])] * eig.eigenvalues[keep[c]].sqrt()
+    });
+    let v = half * inner.eigenvectors.column(best);
+    let most = Vec6::from_column_slice(v.as_slice()).normalize();
+    Some(Widening {
+        rotation,
+        translation,
+        most,
+        most_ratio: inner.eigenvalues[best].max(0.0).sqrt(),
+    })
 }

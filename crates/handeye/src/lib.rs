@@ -16,6 +16,7 @@ pub mod closed_form;
 pub mod components;
 pub mod consensus;
 pub mod error;
+mod held;
 pub mod loop_consistency;
 pub mod mle;
 pub mod noise;

@@ -3,8 +3,9 @@
 
 use crate::closed_form::ClosedForm;
 use crate::error::HandEyeError;
+use crate::held::{decoupled, hold_unobservable, solve_information};
 use crate::loop_consistency::{loop_stats, pair_variances};
-use crate::mle::{mahalanobis_sq, normal_equations, refine};
+use crate::mle::{mahalanobis_sq, normal_equations};
 use crate::noise::{weights, NoiseModel};
 use crate::noise_estimate::{estimate_noise, NoiseEstimate};
 use crate::noise_information::{
@@ -111,11 +112,30 @@ pub fn calibrate(
     let mut passes = 0;
     let (a_from_b, initial, converged, covariance, observable_covariance, inflation, split) = loop {
         let (a_from_b, initial, converged) = match params.method {
-            Method::Mle => hold_unobservable(&used, &estimate, &judged.report, prior, params),
+            Method::Mle => hold_unobservable(
+                &used,
+                &estimate.refined,
+                &estimate.initial,
+                &judged.report,
+                prior.map(|p| &p.a_from_b),
+                params,
+            ),
             Method::ClosedForm(_) => (estimate.refined.a_from_b, estimate.initial, true),
         };
-        let (mut covariance, mut observable_covariance, inflation) =
-            covariance_of(&judged.information, &judged.meat, &judged.report, prior);
+        let held = match params.method {
+            Method::Mle => decoupled(
+                &judged.report,
+                &solve_information(&used, &estimate.refined, estimate.kernel),
+            ),
+            Method::ClosedForm(_) => decoupled(&judged.report, &Mat6::zeros()),
+        };
+        let (mut covariance, mut observable_covariance, inflation) = covariance_of(
+            &judged.information,
+            &judged.meat,
+            &judged.report,
+            &held,
+            prior,
+        );
         let split = match params.method {
             Method::Mle => split_check(
                 &used,
@@ -350,42 +370,6 @@ fn above_noise(used: &[&PairData], x: &XData, model: &NoiseModel) -> Vec<PairDat
         .collect()
 }
 
-/// Hold the unobservable directions at the prior (or, without one, the translation along them
-/// at zero) and re-solve the observable ones; returns the estimate, the start it was held at,
-/// and whether the solve converged.
-fn hold_unobservable(
-    used: &[&PairData],
-    estimate: &Estimate,
-    report: &ObservabilityReport,
-    prior: Option<&Prior>,
-    params: &HandEyeParams,
-) -> (Pose, Pose, bool) {
-    let refined = &estimate.refined;
-    if report.unobservable.is_empty() {
-        return (refined.a_from_b, estimate.initial, refined.converged);
-    }
-    let start = prior.map_or_else(
-        || zero_unobservable_translation(&estimate.initial, report),
-        |p| p.a_from_b,
-    );
-    let w = weights(used, &XData::new(&start), &refined.model);
-    let out = refine(
-        used,
-        &w,
-        &start,
-        &report.observable_basis,
-        params.kernel,
-        &params.lm,
-    );
-    // Refining the rotation turns the held direction a little: without a prior, zero the
-    // held component again, so that it is exactly the stated default.
-    let held = match prior {
-        Some(_) => out.a_from_b,
-        None => zero_unobservable_translation(&out.a_from_b, report),
-    };
-    (held, start, out.converged)
-}
-
 /// A given covariance is used when it is positive definite; otherwise the noise is estimated.
 fn usable_covariance(c: &Option<Mat6>) -> bool {
     c.is_some_and(|m| m.cholesky().is_some())
@@ -422,11 +406,14 @@ fn evaluate_at(data: &[PairData], idx: &[usize], x: &Pose, given: bool) -> Refin
 /// Covariance on the observable subspace: the inverse information of the noise model, raised
 /// to the HAC sandwich wherever the residuals' correlation in time says the error is larger (see
 /// [`crate::serial`]); the prior's covariance (or [`UNOBSERVABLE_VARIANCE`]) on the
-/// unobservable directions. Also returns the largest std ratio of sandwich to model.
+/// unobservable directions, carried along `held`, the decoupled directions a held value moves
+/// the estimate along ([`crate::held`]). Also returns the largest std ratio of sandwich to
+/// model.
 fn covariance_of(
     information: &Mat6,
     meat: &crate::serial::Meat,
     report: &ObservabilityReport,
+    held: &[Vec6],
     prior: Option<&Prior>,
 ) -> (Mat6, Mat6, f64) {
     let p = &report.observable_basis;
@@ -443,56 +430,12 @@ fn covariance_of(
     let sandwich = to_mat6(p * &inv * (p.transpose() * m * p) * &inv * p.transpose());
     let (mut cov, inflation) = crate::serial::at_least(&cov, &sandwich, meat.alike);
     let observable = cov;
-    for d in &report.unobservable {
+    for (d, m) in report.unobservable.iter().zip(held) {
         let u = d.direction;
         let var = prior
             .and_then(|p| p.covariance)
             .map_or(UNOBSERVABLE_VARIANCE, |c| (c * u).dot(&u));
-        cov += u * u.transpose() * var;
+        cov += m * m.transpose() * var;
     }
     (cov, observable, inflation)
-}
-
-/// Without a prior, an unobservable translation is held at zero: the initial guess has its
-/// component along each unobservable translation direction (in frame a) removed, so that the
-/// held value is a stated default rather than noise.
-/// A direction whose rotation part is larger than this (per unit length) is a coupled one.
-const COUPLED_ROTATION: f64 = 0.05;
-
-fn zero_unobservable_translation(initial: &Pose, report: &ObservabilityReport) -> Pose {
-    // The translation directions: moving along one changes the translation along the others
-    // (they need not be orthogonal), so the amounts are solved jointly. A coupled direction
-    // (a rotation with its lever arm) is left where it is: zeroing a translation of metres
-    // along it would turn the extrinsic by radians; so is a translation such a rotation
-    // swings (`follows_rotation`).
-    let dirs: Vec<(Vec6, lidarcal_core::Vec3)> = report
-        .unobservable
-        .iter()
-        .filter(|d| !d.follows_rotation)
-        .map(|d| (d.direction, d.direction.fixed_rows::<3>(0).into_owned()))
-        .filter(|(u, ut)| ut.norm() > 0.5 && u.fixed_rows::<3>(3).norm() < COUPLED_ROTATION)
-        .collect();
-    let mut pose = *initial;
-    if dirs.is_empty() {
-        return pose;
-    }
-    for _ in 0..3 {
-        // Translation along each direction's translation part (in frame a), and how a move
-        // along each direction changes it (right perturbation: t += R u_t s).
-        let r = pose.rotation;
-        let normals: Vec<lidarcal_core::Vec3> =
-            dirs.iter().map(|(_, ut)| (r * ut) / ut.norm()).collect();
-        let b = DMatrix::from_fn(dirs.len(), 1, |k, _| {
-            -normals[k].dot(&pose.translation.vector)
-        });
-        let j = DMatrix::from_fn(dirs.len(), dirs.len(), |k, m| {
-            normals[k].dot(&(r * dirs[m].1))
-        });
-        let Ok(s) = j.svd(true, true).solve(&b, 1e-9) else {
-            break;
-        };
-        let step: Vec6 = dirs.iter().zip(s.iter()).map(|((u, _), s)| u * *s).sum();
-        pose *= lidarcal_core::se3::exp(&step);
-    }
-    pose
 }

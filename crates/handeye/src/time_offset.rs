@@ -166,7 +166,7 @@ pub enum ClockColumn {
 }
 
 impl ClockColumn {
-    fn lever(&self, t: f64) -> f64 {
+    pub(crate) fn lever(&self, t: f64) -> f64 {
         match *self {
             ClockColumn::Offset => 1.0,
             ClockColumn::Rate { t_ref_s } => t - t_ref_s,

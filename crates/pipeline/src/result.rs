@@ -1,13 +1,66 @@
 //! From a hand-eye solution to the `result.json` schema.
 
 use crate::clock::{ClockModel, TimeStatus};
-use lidarcal_core::result::{LoopConsistency, Observability, PoseJson, UnobservableDirection};
-use lidarcal_core::CalibrationResult;
+use lidarcal_core::result::{
+    ClockCostJson, LoopConsistency, Observability, PoseJson, UnobservableDirection,
+};
+use lidarcal_core::{CalibrationResult, Mat6, Vec3, Vec6};
 use lidarcal_handeye::HandEyeSolution;
 
 /// The `observability` label of an undetermined clock offset (its direction vectors are zero:
 /// it is not a direction of the extrinsic).
 pub const TIME_OFFSET_LABEL: &str = "time offset";
+
+/// Above this ratio of standard deviations the summary names the direction the clock widened
+/// the most, and the motion that would separate them.
+pub const CLOCK_COST_NOTED: f64 = 1.25;
+
+/// What estimating the clock cost the extrinsic: `sol`'s covariance (which carries the
+/// clock's share, [`ClockModel::extrinsic_increase`]) against itself without that share;
+/// `None` when the clock was given or added nothing.
+fn clock_cost(sol: &HandEyeSolution, time: &ClockModel) -> Option<ClockCostJson> {
+    let increase = time.extrinsic_increase();
+    if increase == Mat6::zeros() {
+        return None;
+    }
+    let marginal = sol.observable_covariance;
+    let w = lidarcal_handeye::bound::widening(&(marginal - increase), &marginal)?;
+    let (in_parent, label) = named(&w.most, &sol.a_from_b, &sol.frames.parent);
+    Some(ClockCostJson {
+        rotation_ratio: w.rotation,
+        translation_ratio: w.translation,
+        most_widened_direction: in_parent,
+        most_widened_label: label,
+        most_widened_ratio: w.most_ratio,
+    })
+}
+
+/// A perturbation direction of the child (x y z rx ry rz) in the parent's axes, and in words:
+/// a translation when its translation part is the larger (per metre of rotation), else a
+/// rotation, along its axis.
+fn named(v: &Vec6, a_from_b: &lidarcal_core::Pose, parent: &str) -> ([f64; 6], String) {
+    let t = a_from_b.rotation * Vec3::new(v[0], v[1], v[2]);
+    let r = a_from_b.rotation * Vec3::new(v[3], v[4], v[5]);
+    let axis = |u: &Vec3| {
+        let u = u.normalize();
+        let k = u.iamax();
+        if u[k].abs() > 0.9 {
+            format!(
+                "{}{}",
+                if u[k] < 0.0 { "-" } else { "" },
+                ["x", "y", "z"][k]
+            )
+        } else {
+            format!("({:.2}, {:.2}, {:.2})", u.x, u.y, u.z)
+        }
+    };
+    let label = if t.norm() >= r.norm() {
+        format!("translation along {} of {parent}", axis(&t))
+    } else {
+        format!("rotation about {} of {parent}", axis(&r))
+    };
+    ([t.x, t.y, t.z, r.x, r.y, r.z], label)
+}
 
 /// Fill the result schema from a solution (its frames name parent and child) and the run's
 /// warnings.
@@ -47,6 +100,7 @@ pub fn to_result(
             estimated: j.finding.estimated(),
             shown: j.finding.shown(),
         });
+    res.clock_cost = clock_cost(sol, time);
     let array = |v: &lidarcal_core::Vec6| [v[0], v[1], v[2], v[3], v[4], v[5]];
     let mut unobservable: Vec<UnobservableDirection> = sol
         .observability
