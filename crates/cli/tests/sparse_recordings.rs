@@ -153,9 +153,10 @@ fn two_lidars_cut_from_hand_held_scans_at_2_hz_calibrate() {
     }
 }
 
-/// Keyframe trajectories at 2 Hz on one clock (BALM's 177 poses, b's made from them under a
-/// secret extrinsic, both the chains of their noisy motions): `handeye` pairs them at their
-/// own stamps, and the extrinsic is within 4 stated sigma.
+/// Keyframe trajectories at 2 Hz (BALM's 177 poses, b's made from them under a secret
+/// extrinsic, both the chains of their noisy motions), on one clock and with b's 0.2 s late
+/// (between two keyframes): `handeye` pairs them, and the extrinsic and the offset are within 4
+/// stated sigma.
 #[test]
 fn keyframe_trajectories_at_2_hz_are_paired_and_calibrated() {
     let Some(data) = data_dir() else { return };
@@ -173,7 +174,7 @@ fn keyframe_trajectories_at_2_hz_are_paired_and_calibrated() {
         let phi = Vec3::new(draw(r), draw(r), draw(r));
         Pose::from_parts(Translation3::from(rho), so3::exp(&phi))
     };
-    let mut write = |name: &str, of: &dyn Fn(&Pose) -> Pose| {
+    let mut write = |name: &str, of: &dyn Fn(&Pose) -> Pose, late_s: f64| {
         let path = tmp.path().join(name);
         let mut f = std::fs::File::create(&path).unwrap();
         let mut pose = of(&poses[0].1);
@@ -186,23 +187,34 @@ fn keyframe_trajectories_at_2_hz_are_paired_and_calibrated() {
             writeln!(
                 f,
                 "{:.6} {} {} {} {} {} {} {}",
-                poses[k].0, t.x, t.y, t.z, q.x, q.y, q.z, q.w
+                poses[k].0 + late_s,
+                t.x,
+                t.y,
+                t.z,
+                q.x,
+                q.y,
+                q.z,
+                q.w
             )
             .unwrap();
         }
         path
     };
-    let a = write("a.tum", &|p| *p);
-    let b = write("b.tum", &|p| p * truth);
-    let out = tmp.path().join("result.json");
-    let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--out", s(&out)]);
-    let log = text(&o);
-    assert!(o.status.success(), "{log}");
-    let r = read_result(&out);
-    let z = z_scores(&r, &truth);
-    println!("2 Hz keyframes: z {z:?}\n{log}");
-    assert!(
-        z.iter().all(|v| v.is_some_and(|v| v.abs() < 4.0)),
-        "{z:?}\n{log}"
-    );
+    let a = write("a.tum", &|p| *p, 0.0);
+    for late_s in [0.0, 0.2] {
+        let b = write(&format!("b{late_s}.tum"), &|p| p * truth, late_s);
+        let out = tmp.path().join(format!("result{late_s}.json"));
+        let o = lidarcal(&["handeye", "--a", s(&a), "--b", s(&b), "--out", s(&out)]);
+        let log = text(&o);
+        assert!(o.status.success(), "{log}");
+        let r = read_result(&out);
+        let z = z_scores(&r, &truth);
+        let z_offset = (r.time_offset_s - late_s) / r.time_offset_std_s;
+        println!("2 Hz keyframes, b {late_s} s late: z {z:?}, offset z {z_offset:.2}\n{log}");
+        assert!(
+            z.iter().all(|v| v.is_some_and(|v| v.abs() < 4.0)),
+            "{z:?}\n{log}"
+        );
+        assert!(z_offset.abs() < 4.0, "{z_offset}\n{log}");
+    }
 }

@@ -171,3 +171,84 @@ pub fn widening(conditional: &Mat6, marginal: &Mat6) -> Option<Widening> {
         most_ratio: inner.eigenvalues[best].max(0.0).sqrt(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::{se3, MotionPair};
+
+    fn pairs(with_rates: bool) -> (Vec<PairData>, Pose) {
+        let x = se3::exp(&Vec6::new(0.3, -0.2, 0.1, 0.4, -0.3, 1.1));
+        let data = (0..60)
+            .map(|k| {
+                let s = k as f64;
+                let a = se3::exp(&Vec6::new(
+                    0.3 * (0.7 * s).sin(),
+                    0.2 * (1.3 * s).cos(),
+                    0.1,
+                    0.2 * (0.9 * s).sin(),
+                    0.15 * (1.1 * s).cos(),
+                    0.25 * (0.5 * s).sin(),
+                ));
+                let rate = Vec6::new(
+                    0.1 * s.cos(),
+                    0.05,
+                    -0.02 * s.sin(),
+                    0.3 * (2.0 * s).sin(),
+                    0.1,
+                    -0.2 * s.cos(),
+                );
+                PairData::new(&MotionPair {
+                    t0_s: 0.2 * s,
+                    t1_s: 0.2 * s + 0.2,
+                    a_motion: a,
+                    b_motion: x.inverse() * a * x,
+                    a_covariance: None,
+                    b_covariance: None,
+                    a_drift_covariance: None,
+                    b_drift_covariance: None,
+                    b_rate: with_rates.then_some(rate),
+                    b_rate_noise_gain: None,
+                })
+            })
+            .collect();
+        (data, x)
+    }
+
+    fn noise() -> Mat6 {
+        Mat6::from_diagonal(&Vec6::new(2.5e-5, 2.5e-5, 2.5e-5, 3e-6, 3e-6, 3e-6))
+    }
+
+    /// An unknown clock never narrows the extrinsic's bound; with no offset rate anywhere
+    /// (constant velocity) the clock is not determined and there is no bound.
+    #[test]
+    fn an_unknown_clock_widens_the_bound_or_is_not_determined() {
+        let (data, x) = pairs(true);
+        let clock = [ClockColumn::Offset, ClockColumn::Rate { t_ref_s: 6.0 }];
+        let info = fisher_information_with_clock(&data, &x, &noise(), &noise(), &clock);
+        let known = fisher_information(&data, &x, &noise(), &noise());
+        assert!((Mat6::from_fn(|r, c| info[(r, c)]) - known).norm() < 1e-9 * known.norm());
+        let b = rmse_bounds_with_clock(&info, &crate::mle::full_basis()).unwrap();
+        assert!(b.unknown.0 >= b.known.0 * (1.0 - 1e-12));
+        assert!(b.unknown.1 >= b.known.1 * (1.0 - 1e-12));
+        assert!(b.clock_std.iter().all(|s| s.is_finite() && *s > 0.0));
+        let (still, x) = pairs(false);
+        let info = fisher_information_with_clock(&still, &x, &noise(), &noise(), &clock);
+        assert!(rmse_bounds_with_clock(&info, &crate::mle::full_basis()).is_none());
+    }
+
+    /// The most widened direction of a covariance raised along one direction is that
+    /// direction, by the ratio of its standard deviations.
+    #[test]
+    fn the_widening_names_the_direction_the_clock_took() {
+        let conditional = Mat6::from_diagonal(&Vec6::new(4.0, 1.0, 1.0, 0.01, 0.01, 0.01));
+        let c = Vec6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0);
+        let marginal = conditional + c * c.transpose() * 3.0;
+        let w = widening(&conditional, &marginal).unwrap();
+        assert!((w.most.dot(&c).abs() - 1.0).abs() < 1e-9, "{:?}", w.most);
+        assert!((w.most_ratio - 2.0).abs() < 1e-9);
+        assert!((w.translation - (9.0_f64 / 6.0).sqrt()).abs() < 1e-12);
+        assert!((w.rotation - 1.0).abs() < 1e-12);
+        assert!(widening(&Mat6::zeros(), &marginal).is_none());
+    }
+}

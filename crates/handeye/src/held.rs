@@ -6,8 +6,8 @@
 //! estimate along `u` changes the cost's gradient along `B` by `B^T H u`, so holding `u` at a
 //! default and solving `B` again shifts the determined directions by
 //! `(B^T H B)^-1 B^T H u` times the held value's error, an error the covariance of `B` does not
-//! state (seen: a translation 0.36 m off at 5.7 stated sigma, one direction held, on pure
-//! rotation about a point with 3 s pairs).
+//! state (reported on a held-out trap motion, pure rotation about a point with 3 s pairs: a
+//! translation 0.36 m off at 5.7 stated sigma, one direction held).
 //!
 //! Held along `Ũ = U - B (B^T H B)^-1 B^T H U` instead (each held direction with its
 //! regression on the determined ones taken out), the gradient along `B` does not change:
