@@ -290,11 +290,16 @@ pub fn calibrate_pair(
     } else {
         interval::chosen(&tried, best)
     };
+    // One rigid extrinsic must explain the pairs at every span tried, not only at the one
+    // chosen: consecutive pairs hide what long ones show (b's poses in millimetres left
+    // consecutive pairs' translations merely undetermined, and the 3 s pairs' refused).
+    for (_, run) in &runs {
+        misfit::check_explained(&run.pairs, &run.solution.a_from_b)?;
+    }
     let (resolved, run) = runs.swap_remove(best);
     let config = &resolved;
     diagnostics.append(run.diagnostics);
     let (mut solution, time, pairs) = (run.solution, run.time, run.pairs);
-    misfit::check_explained(&pairs, &solution.a_from_b)?;
     // With an estimated clock jump or rate the checks pair b's stamps as the estimate did.
     let b_clock = b_as_paired(b, &time);
     let b_paired = b_clock.as_ref().unwrap_or(b);
