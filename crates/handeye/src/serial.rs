@@ -30,6 +30,29 @@ pub struct Meat {
     pub m: Mat6,
     /// Whether the pairs' errors are alike in every direction (see [`alike`]).
     pub alike: bool,
+    /// About how many independent stretches the recording holds for the sandwich: its length
+    /// over twice the longest pair span (infinite for fewer than two pairs).
+    pub stretches: f64,
+}
+
+impl Meat {
+    /// What the sandwich is scaled by for the few stretches it is estimated from: with `K`
+    /// of them a variance so estimated is about `chi^2_K / K` times the truth, and an error
+    /// over its square root follows Student's t with `K` degrees of freedom, whose variance
+    /// is `K / (K - 2)`; scaled so, the stated covariance is right on average (NEES at its
+    /// dimension) instead of low by that factor. 1 for consecutive pairs over a recording
+    /// (hundreds of stretches), 1.22 for 3 s pairs over 67 s (measured there: a drone's pitch
+    /// 4.1 stated sigma off on one seed of 20), 2 below four stretches.
+    pub fn small_sample_factor(&self) -> f64 {
+        let k = self.stretches;
+        if !k.is_finite() {
+            1.0
+        } else if k > 4.0 {
+            k / (k - 2.0)
+        } else {
+            2.0
+        }
+    }
 }
 
 /// Whether overlapping pairs' errors are correlated alike in every direction: no pair carries
@@ -78,9 +101,15 @@ pub fn hac_meat(pairs: &[&PairData], weights: &[Mat6], x: &Pose, kernel: Kernel)
         let kept = 1.0 - 3.0 * span / length.max(1e-9);
         meat /= kept.max(0.5);
     }
+    let stretches = if scored.len() > 1 {
+        length / (2.0 * span.max(1e-12))
+    } else {
+        f64::INFINITY
+    };
     Meat {
         m: meat,
         alike: alike(pairs),
+        stretches,
     }
 }
 
@@ -180,5 +209,18 @@ mod tests {
         for d in [m - model, m - empirical] {
             assert!(d.symmetric_eigen().eigenvalues.min() > -1e-9);
         }
+    }
+
+    #[test]
+    fn few_stretches_scale_the_sandwich_by_students_variance() {
+        let meat = |stretches| Meat {
+            m: Mat6::identity(),
+            alike: true,
+            stretches,
+        };
+        assert_eq!(meat(f64::INFINITY).small_sample_factor(), 1.0);
+        assert!((meat(12.0).small_sample_factor() - 1.2).abs() < 1e-12);
+        assert!((meat(1000.0).small_sample_factor() - 1.002).abs() < 1e-5);
+        assert_eq!(meat(3.0).small_sample_factor(), 2.0);
     }
 }

@@ -427,7 +427,8 @@ fn covariance_of(
     let to_mat6 = |m: DMatrix<f64>| Mat6::from_fn(|r, c| m[(r, c)]);
     let cov = to_mat6(p * &inv * p.transpose());
     let m = DMatrix::from_column_slice(6, 6, meat.m.as_slice());
-    let sandwich = to_mat6(p * &inv * (p.transpose() * m * p) * &inv * p.transpose());
+    let sandwich = to_mat6(p * &inv * (p.transpose() * m * p) * &inv * p.transpose())
+        * meat.small_sample_factor();
     let (mut cov, inflation) = crate::serial::at_least(&cov, &sandwich, meat.alike);
     let observable = cov;
     for (d, m) in report.unobservable.iter().zip(held) {
