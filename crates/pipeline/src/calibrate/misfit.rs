@@ -88,6 +88,39 @@ pub(crate) fn check_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), Pipe
     Ok(())
 }
 
+/// b moving more than this many times as far as a (or less than its inverse), median over the
+/// pairs that both move, is no rigid mount: a lever arm adds at most its length times the
+/// turn, and a pair moving 0.3 m would need metres of it.
+const MAX_UNITS_RATIO: f64 = 10.0;
+
+/// Refuse when b's pairs move many times as far as a's, whatever the extrinsic: the two
+/// trajectories are in other units (b in millimetres moved 1,000 times as far). Judged
+/// apart from the fit, since a fit that holds b's translation as undetermined explains
+/// nothing about it (b in millimetres left consecutive pairs' translations NOT DETERMINED,
+/// with no word of the cause).
+pub(crate) fn check_units(pairs: &[MotionPair]) -> Result<(), PipelineError> {
+    let ratios: Vec<f64> = pairs
+        .iter()
+        .map(|p| {
+            (
+                p.a_motion.translation.vector.norm(),
+                p.b_motion.translation.vector.norm(),
+            )
+        })
+        .filter(|(a, b)| a.min(*b) >= MOVING_M)
+        .map(|(a, b)| b / a)
+        .collect();
+    if ratios.len() < MIN_TURNING {
+        return Ok(());
+    }
+    let n = ratios.len();
+    let ratio = median(ratios);
+    if !(1.0 / MAX_UNITS_RATIO..=MAX_UNITS_RATIO).contains(&ratio) {
+        return Err(PipelineError::Input(format!("b's motion pairs move {ratio:.3} times as far as a's (median of the {n} pairs that both move by more than {MOVING_M} m): no rigid mount does that; are the two trajectories in different units (millimetres, feet)? Convert one, or check that both files are of the same run")));
+    }
+    Ok(())
+}
+
 /// The rotation half of [`check_explained`].
 fn check_rotation_explained(pairs: &[MotionPair], x: &Pose) -> Result<(), PipelineError> {
     let xd = XData::new(x);

@@ -292,9 +292,15 @@ pub fn calibrate_pair(
     };
     // One rigid extrinsic must explain the pairs at every span tried, not only at the one
     // chosen: consecutive pairs hide what long ones show (b's poses in millimetres left
-    // consecutive pairs' translations merely undetermined, and the 3 s pairs' refused).
-    for (_, run) in &runs {
-        misfit::check_explained(&run.pairs, &run.solution.a_from_b)?;
+    // consecutive pairs' translations merely undetermined, and the 3 s pairs' refused). A
+    // span whose estimate holds a direction is not judged so: the held value is a default,
+    // and the residual it leaves says nothing of the model (a straight drive's 3 s pairs
+    // leave 63% of their translation unexplained with the rotation about the travel held).
+    for (i, (_, run)) in runs.iter().enumerate() {
+        misfit::check_units(&run.pairs)?;
+        if i == best || run.solution.observability.unobservable.is_empty() {
+            misfit::check_explained(&run.pairs, &run.solution.a_from_b)?;
+        }
     }
     let (resolved, run) = runs.swap_remove(best);
     let config = &resolved;
