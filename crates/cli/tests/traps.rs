@@ -820,8 +820,9 @@ fn a_period_off_clock_offset_is_not_stated() {
 /// sigma) but place it anywhere in 387 s, on seed 138 a rate explains it almost as well (4.6
 /// sigma against the jump's 4.7; the rate was estimated, 4.6 sigma from the truth, 0). A -8 ms
 /// jump at 30 s of 100 s with 3 s pairs (`clock-jump-back` seed 147): the jump at 3.5 sigma,
-/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. All are shown,
-/// not estimated: no rate, one constant offset whose std holds the change's spread.
+/// below its test, the line at 4.0, and the rate estimated at -163 ± 41 ppm. None is
+/// estimated: no rate, one constant offset, whose std holds the change's spread where the
+/// change is shown.
 #[test]
 fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
     let dir = tempfile::tempdir().unwrap();
@@ -844,11 +845,19 @@ fn a_jump_the_data_cannot_place_or_tell_from_a_rate_is_not_estimated() {
         let r: CalibrationResult = serde_json::from_slice(&o.stdout).unwrap();
         let stderr = String::from_utf8_lossy(&o.stderr);
         let j = r.clock_jump.as_ref().expect("the jump was tested");
-        assert!(j.shown && !j.estimated, "{name} {seed}: {j:?}\n{stderr}");
+        assert!(!j.estimated, "{name} {seed}: {j:?}\n{stderr}");
         assert!(
             r.clock_rate.as_ref().is_some_and(|c| !c.estimated),
             "{name} {seed}"
         );
+        assert!(matches!(judge(&fam, &r), Verdict::Fine(_)), "{name} {seed}");
+        // Seed 147's jump sits at its test's edge: shown at 3.5 sigma before the sandwich
+        // carried its few stretches' Student variance (3 s pairs over 100 s), 3.3 below the
+        // test since, the offset 3.2 stated sigma off. The 10-minute ones are shown.
+        if !j.shown {
+            assert_eq!(seed, 147, "{name} {seed}: {j:?}\n{stderr}");
+            continue;
+        }
         assert!(
             stderr.contains("neither is estimated"),
             "{name} {seed}: {stderr}"
