@@ -91,6 +91,54 @@ const HELD_SEARCH_STEP_M: f64 = 0.02;
 /// The search scores every this-many-th point of the scan.
 const HELD_SEARCH_POINT_STRIDE: usize = 4;
 
+/// The reference's scans whose points teach the view of it (see [`crate::place::View`]).
+const VIEW_SCANS: usize = 3;
+/// The keyframe's points judged by place, at most (evenly strided).
+const PLACE_POINTS: usize = 400;
+/// Candidate scans judged by place, at most (evenly strided over the span).
+const PLACE_CANDIDATES: usize = 60;
+
+/// The reference's scans outside `window` (already in the map, at `poses`, `seen` a few of
+/// their sensor-frame points) within `params.map_span_s` of `t_a` that see the most of
+/// `points` (b's, placed by `world_from_b`) which the window's scans do not
+/// ([`crate::place::chosen`]), at most `params.map_extra_scans`.
+fn by_place(
+    reference: &Scans,
+    stamps: &[f64],
+    (window, poses, seen): (std::ops::Range<usize>, &[Pose], &[Vec<Vec3>]),
+    points: &[Vec3],
+    world_from_b: &Pose,
+    (t_a, params): (f64, &RefineParams),
+) -> Vec<usize> {
+    if params.map_extra_scans == 0 || params.map_span_s <= params.window_s {
+        return Vec::new();
+    }
+    let Some(view) = crate::place::View::learn(seen.iter().map(|s| s.as_slice())) else {
+        return Vec::new();
+    };
+    let span = in_window(stamps, t_a - params.map_span_s, t_a + params.map_span_s);
+    let outside: Vec<usize> = span.filter(|j| !window.contains(j)).collect();
+    let stride = outside.len().div_ceil(PLACE_CANDIDATES).max(1);
+    let half_period = reference.trajectory.median_step_s().unwrap_or(0.1) / 2.0;
+    let candidates: Vec<(usize, Pose)> = outside
+        .iter()
+        .step_by(stride)
+        .filter_map(|&j| {
+            let pose = reference.trajectory.pose_at(stamps[j] + half_period)?;
+            Some((j, pose))
+        })
+        .collect();
+    let step = points.len().div_ceil(PLACE_POINTS).max(1);
+    let world: Vec<Vec3> = points
+        .iter()
+        .step_by(step)
+        .map(|p| (world_from_b * nalgebra::Point3::from(*p)).coords)
+        .collect();
+    let mut out = crate::place::chosen(&view, poses, &candidates, &world, params.map_extra_scans);
+    out.sort_unstable();
+    out
+}
+
 /// The reference's scans whose stamps fall in `[lo, hi]`.
 fn in_window(stamps: &[f64], lo: f64, hi: f64) -> std::ops::Range<usize> {
     stamps.partition_point(|s| *s < lo)..stamps.partition_point(|s| *s <= hi)
@@ -123,11 +171,39 @@ pub(crate) fn keyframe(
     // A sweep's stamp is its start: a sweep that started up to one period before the window
     // still has points in it.
     let period = 0.2;
-    for j in in_window(
+    let window = in_window(
         reference_stamps,
         t_a - params.window_s - period,
         t_a + params.window_s,
-    ) {
+    );
+    let mut poses = Vec::new();
+    let mut seen: Vec<Vec<Vec3>> = Vec::new();
+    for j in window.clone() {
+        let a = match placed(reference, j, odometry) {
+            Ok(Some(a)) => a,
+            Ok(None) => continue,
+            Err(e) => return Outcome::Unreadable(e),
+        };
+        let Some(pose) = reference.trajectory.pose_at(a.t_s) else {
+            continue;
+        };
+        map.insert(&a.scan, &pose);
+        poses.push(pose);
+        if seen.len() < VIEW_SCANS {
+            seen.push(a.scan.points);
+        }
+        scans += 1;
+    }
+    // Then the scans that saw what b sees, by place (see `crate::place`).
+    let extra = by_place(
+        reference,
+        reference_stamps,
+        (window, &poses, &seen),
+        &b.scan.points,
+        &(world_from_a * a_from_b),
+        (t_a, params),
+    );
+    for j in extra {
         let a = match placed(reference, j, odometry) {
             Ok(Some(a)) => a,
             Ok(None) => continue,

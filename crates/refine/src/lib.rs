@@ -24,6 +24,7 @@
 mod combine;
 mod keyframe;
 pub mod params;
+mod place;
 pub mod snapshot;
 
 pub use combine::{Mat7, Vec7};

@@ -26,6 +26,15 @@ pub struct RefineParams {
     /// (under half the keyframe interval: neighbouring keyframes' maps share few scans, so
     /// their errors are nearly independent, as the covariance assumes).
     pub window_s: f64,
+    /// Beyond those within `window_s`, the reference's scans within this of the keyframe [s]
+    /// whose view holds what the keyframe's lidar sees join its local map (chosen by place,
+    /// see `map_extra_scans`): a lidar looking down at the floor ahead sees ground the
+    /// reference passes a second or two later. Within 3 s at the odometry's poses the drift
+    /// stays at a millimetre or two (the simulated runs' odometry over 3 s: ...).
+    pub map_span_s: f64,
+    /// At most this many such scans (each must add 3% of the keyframe's points to the view;
+    /// 0: the window's scans only).
+    pub map_extra_scans: usize,
     /// Fewest keyframes that must register for a refined estimate.
     pub min_keyframes: usize,
     /// The registration's correspondence distance in its final stage [m] (the first stage
@@ -88,6 +97,8 @@ impl Default for RefineParams {
             keyframe_interval_s: 1.0,
             max_keyframes: 50,
             window_s: 0.5,
+            map_span_s: 3.0,
+            map_extra_scans: 6,
             min_keyframes: 10,
             max_correspondence_m: 0.15,
             scan_voxel_m: 0.1,
@@ -112,6 +123,10 @@ pub const BOUNDS: &[Field<RefineParams>] = &[
         Some(p.max_keyframes as f64)
     }),
     field("window_s", 0.01, 5.0, |p| Some(p.window_s)),
+    field("map_span_s", 0.0, 30.0, |p| Some(p.map_span_s)),
+    field("map_extra_scans", 0.0, 50.0, |p| {
+        Some(p.map_extra_scans as f64)
+    }),
     field("min_keyframes", 8.0, 400.0, |p| {
         Some(p.min_keyframes as f64)
     }),

@@ -24,6 +24,11 @@ pub enum Profile {
     /// Standing still at the start (a parked rig, for `lidarcal snapshot`; no motion for the
     /// hand-eye calibration to use).
     Parked,
+    /// Driving straight along the centreline at a steady speed, as a car leaves its depot:
+    /// level, with gentle steering corrections of a few centimetres (yaw within about half a
+    /// degree), so that the motion determines little of the extrinsic and the lidars' overlap
+    /// has to.
+    Straight,
 }
 
 impl Profile {
@@ -35,6 +40,7 @@ impl Profile {
             "handheld" => Self::Handheld,
             "figure8-ramp" => Self::Figure8Ramp,
             "parked" => Self::Parked,
+            "straight" => Self::Straight,
             _ => return None,
         })
     }
@@ -122,6 +128,12 @@ impl Motion<'_> {
             ),
             Profile::Handheld => (2.0 + v * t, (0.5f64).min(free) * (0.3 * t).sin()),
             Profile::Parked => (2.0, 0.0),
+            // Corrections a driver makes: two slow incommensurate drifts of a few centimetres
+            // (their heading changes stay within about half a degree at 1 m/s).
+            Profile::Straight => (
+                2.0 + v * t,
+                (0.05f64).min(free) * (0.6 * (0.21 * t + 0.4).sin() + 0.4 * (0.47 * t).sin()),
+            ),
             Profile::Figure8Ramp => {
                 // A lemniscate riding on the forward motion; the forward speed stays positive.
                 let w = 0.5;
@@ -163,7 +175,7 @@ impl Motion<'_> {
                 ),
                 sine(0.03, 4.0, 0.0, t),
             ),
-            Profile::Wheeled | Profile::Parked => (Vec3::zeros(), 0.0),
+            Profile::Wheeled | Profile::Parked | Profile::Straight => (Vec3::zeros(), 0.0),
             Profile::Handheld => (
                 Vec3::new(
                     sine(0.35, 0.9, 0.0, t),

@@ -29,7 +29,7 @@ pub struct SimulateArgs {
     /// Simulated time [s] (overrides the config).
     #[arg(long)]
     pub duration: Option<f64>,
-    /// Motion profile: legged, wheeled, handheld, figure8-ramp, parked (overrides the config).
+    /// Motion profile: legged, wheeled, handheld, figure8-ramp, parked, straight (overrides the config).
     #[arg(long)]
     pub profile: Option<String>,
     /// World: tunnel (a mine drift) or hall (a flat-floored hall) (overrides the config).

@@ -96,7 +96,8 @@ pub struct SimConfig {
     pub seed: u64,
     /// Simulated time [s].
     pub duration_s: f64,
-    /// `legged`, `wheeled`, `handheld`, `figure8-ramp` or `parked` (standing still).
+    /// `legged`, `wheeled`, `handheld`, `figure8-ramp`, `parked` (standing still) or
+    /// `straight` (a steady drive along the centreline with gentle steering corrections).
     pub profile: String,
     /// `tunnel` (underground, ramps, cross-cuts, rubble) or `hall` (flat, pillars).
     #[serde(default = "default_world")]
@@ -247,7 +248,7 @@ impl SimConfig {
     pub fn validate(&self) -> Result<(Profile, Vec<RigLidar>, Body), PipelineError> {
         let profile = Profile::from_name(&self.profile).ok_or_else(|| {
             PipelineError::Input(format!(
-                "profile: unknown '{}', expected legged, wheeled, handheld, figure8-ramp or parked",
+                "profile: unknown '{}', expected legged, wheeled, handheld, figure8-ramp, parked or straight",
                 self.profile
             ))
         })?;
