@@ -28,6 +28,9 @@ pub(crate) struct Measured {
     pub(crate) velocity: Vec6,
     /// The instant it was placed at, on the reference's clock [s].
     pub(crate) t_s: f64,
+    /// Its group: keyframes of one group share the reference's scans, and their scores are
+    /// summed before their scatter is taken (a cluster-robust sandwich).
+    pub(crate) group: usize,
 }
 
 /// The combined estimate.
@@ -168,14 +171,16 @@ pub(crate) fn combine(
         centre *= se3::exp(&step.fixed_rows::<6>(0).into_owned());
         offset += step[6];
     }
-    // The sandwich A^-1 M A^-1 at the estimate. The keyframes are taken as independent: their
-    // local maps share few reference scans (see `RefineParams::window_s`), and the dominant
-    // error of each is its own scan's match. (Products of neighbouring keyframes' scores as
-    // well, a HAC estimate, made the covariance so noisy that the NEES of independent keyframes
-    // rose from 6.3 to 11.)
+    // The sandwich A^-1 M A^-1 at the estimate. Keyframes of different groups are taken as
+    // independent: at the default spacing their local maps share few reference scans (see
+    // `RefineParams::window_s`), and the dominant error of each is its own scan's match.
+    // Keyframes of one group (a short recording's, denser than that) share their maps: their
+    // scores are summed first. (Products of neighbouring keyframes' scores as well, a HAC
+    // estimate, made the covariance so noisy that the NEES of independent keyframes rose from
+    // 6.3 to 11.)
     let mut a = prior;
-    let mut m = Mat7::zeros();
-    for (((w, _), h), (r, wt)) in infos
+    let mut scores: Vec<(usize, Vec7)> = Vec::new();
+    for (((w, measured), h), (r, wt)) in infos
         .iter()
         .zip(&designs)
         .zip(residuals.iter().zip(&weights))
@@ -183,8 +188,13 @@ pub(crate) fn combine(
         let hw = h.transpose() * w * *wt;
         a += hw * h;
         let g = hw * r;
-        m += g * g.transpose();
+        match scores.last_mut() {
+            Some((group, sum)) if *group == measured.group => *sum += g,
+            _ => scores.push((measured.group, g)),
+        }
     }
+    let m: Mat7 = scores.iter().map(|(_, g)| g * g.transpose()).sum();
+    let groups = scores.len();
     // Never tighter than the matches' own covariances say (in the whitened coordinates of
     // A, the scatter's ratio to the model raised to at least 1 along every direction): when
     // no keyframe can move the estimate along a direction (a height 25 cm off, beyond the
@@ -192,12 +202,33 @@ pub(crate) fn combine(
     // scatter along it is nil, and only the model says how little they know.
     let chol = a.cholesky()?;
     let l_inv = chol.l().try_inverse()?;
-    let small_sample = k as f64 / (k as f64 - 7.0);
+    // CR1's correction for G groups of k keyframes and 7 unknowns: k / (k - 7) when every
+    // keyframe is its own group.
+    let small_sample = if groups > 1 {
+        groups as f64 / (groups as f64 - 1.0) * (k as f64 - 1.0) / (k as f64 - 7.0)
+    } else {
+        f64::INFINITY
+    };
     let ratio = l_inv * m * l_inv.transpose() * small_sample;
     let eig = ((ratio + ratio.transpose()) * 0.5).symmetric_eigen();
-    let floored = eig.eigenvectors
-        * Mat7::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
-        * eig.eigenvectors.transpose();
+    let floored = if groups < k {
+        // Few groups (a short recording's): the scatter of a dozen scores in seven dimensions
+        // is too noisy to invert (mean NEES 15 of 6 on twelve groups); the matches' shape is
+        // kept and only its scale taken from the scatter, over the directions it has.
+        let top = eig.eigenvalues.max().max(0.0);
+        let live: Vec<f64> = eig
+            .eigenvalues
+            .iter()
+            .copied()
+            .filter(|v| *v > 1e-9 * top)
+            .collect();
+        let scale = live.iter().sum::<f64>() / live.len().max(1) as f64;
+        Mat7::identity() * scale.max(1.0)
+    } else {
+        eig.eigenvectors
+            * Mat7::from_diagonal(&eig.eigenvalues.map(|v| v.max(1.0)))
+            * eig.eigenvectors.transpose()
+    };
     let mut covariance = l_inv.transpose() * floored * l_inv;
     // A rate error `e` of the clock misplaces keyframe k by `e (t_k - t_ref)` in offset: its
     // measurement moves by the offset's column times that, and the estimate by
@@ -260,6 +291,7 @@ mod tests {
                         covariance,
                         velocity: Vec6::zeros(),
                         t_s: 0.0,
+                        group: i,
                     }
                 })
                 .collect();
@@ -284,7 +316,7 @@ mod tests {
         let unit = Normal::new(0.0, 1.0).unwrap();
         let start = se3::exp(&Vec6::new(-0.5, 0.3, 0.0, 0.0, 0.0, 1.57));
         let measured: Vec<Measured> = (0..40)
-            .map(|_| {
+            .map(|i| {
                 let std = Vec6::new(0.002, 0.002, 0.0, 3e-4, 3e-4, 3e-4);
                 let e = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
                 let stated = Vec6::new(4e-6, 4e-6, 1.0, 1e-7, 1e-7, 1e-7);
@@ -293,6 +325,7 @@ mod tests {
                     covariance: Mat6::from_diagonal(&stated),
                     velocity: Vec6::zeros(),
                     t_s: 0.0,
+                    group: i,
                 }
             })
             .collect();
@@ -339,6 +372,7 @@ mod tests {
                         covariance: Mat6::from_diagonal(&std.map(|s| s * s)),
                         velocity,
                         t_s: 0.0,
+                        group: i,
                     }
                 })
                 .collect()
@@ -397,6 +431,7 @@ mod tests {
                         covariance: Mat6::from_diagonal(&std.map(|s| s * s)),
                         velocity,
                         t_s: t,
+                        group: i,
                     }
                 })
                 .collect();
@@ -445,5 +480,50 @@ mod tests {
             without > 2.0 * with,
             "without the jump's variance: {without}"
         );
+    }
+
+    /// Keyframes in groups of five that share their group's error (a short recording's dense
+    /// keyframes on one local map): summed by group, the scatter states what the groups'
+    /// errors do (mean NEES near 6); taken one by one, it would state five times too little.
+    #[test]
+    fn keyframes_sharing_a_map_are_counted_by_group() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let truth = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
+        let std = Vec6::new(0.002, 0.002, 0.002, 2e-4, 2e-4, 2e-4);
+        let trials = 200;
+        let (mut grouped, mut single) = (0.0, 0.0);
+        for _ in 0..trials {
+            let mut shared = Vec6::zeros();
+            let mut measured = Vec::new();
+            for i in 0..60 {
+                if i % 5 == 0 {
+                    shared = Vec6::from_fn(|r, _| std[r] * unit.sample(&mut rng));
+                }
+                let own = Vec6::from_fn(|r, _| 0.2 * std[r] * unit.sample(&mut rng));
+                measured.push(Measured {
+                    a_from_b: truth * se3::exp(&(shared + own)),
+                    covariance: Mat6::from_diagonal(&std.map(|s| 0.04 * s * s)),
+                    velocity: Vec6::zeros(),
+                    t_s: i as f64 * 0.2,
+                    group: i / 5,
+                });
+            }
+            let nees = |measured: &[Measured]| {
+                let c = combine(&truth, measured, &[]).expect("enough keyframes");
+                let e = se3::log(&(truth.inverse() * c.a_from_b));
+                let c6: Mat6 = c.covariance.fixed_view::<6, 6>(0, 0).into_owned();
+                e.dot(&(c6.try_inverse().unwrap() * e))
+            };
+            grouped += nees(&measured);
+            for (i, m) in measured.iter_mut().enumerate() {
+                m.group = i;
+            }
+            single += nees(&measured);
+        }
+        let (grouped, single) = (grouped / trials as f64, single / trials as f64);
+        eprintln!("mean NEES grouped {grouped:.2}, one by one {single:.2} (6 expected)");
+        assert!((4.5..9.0).contains(&grouped), "grouped {grouped}");
+        assert!(single > 15.0, "one by one {single}");
     }
 }

@@ -65,6 +65,9 @@ pub struct Refined {
     pub outliers: usize,
     /// Scans that could not be read, and the first reader's message.
     pub unreadable: (usize, Option<String>),
+    /// How many times the keyframes were placed: more than once where their fit moved the
+    /// clock offset beyond its uncertainty (see [`refine`]).
+    pub clock_rounds: usize,
 }
 
 /// The other lidar's clock against the reference's: its stamp `t` was taken at
@@ -180,6 +183,39 @@ fn keyframes(stamps: &[f64], interval: f64, max: usize) -> Vec<usize> {
     picks
 }
 
+/// Keyframes that fit the recording: one per `params.keyframe_interval_s`, or, where that
+/// gives fewer than [`DENSE_TARGET`] times the minimum (a recording of a few seconds), denser,
+/// down to every scan. Each keyframe's group ([`group_of`]) with it.
+fn fitted_keyframes(stamps: &[f64], params: &RefineParams) -> (Vec<usize>, Vec<usize>) {
+    let mut picks = keyframes(stamps, params.keyframe_interval_s, params.max_keyframes);
+    let target = DENSE_TARGET * params.min_keyframes;
+    if picks.len() < target && stamps.len() > picks.len() {
+        let span = stamps.last().copied().unwrap_or(0.0) - stamps.first().copied().unwrap_or(0.0);
+        let interval = (span / target as f64).min(params.keyframe_interval_s);
+        picks = keyframes(stamps, interval, params.max_keyframes);
+    }
+    let t0 = picks.first().map_or(0.0, |&k| stamps[k]);
+    let groups = picks
+        .iter()
+        .map(|&k| group_of(stamps[k] - t0, params.keyframe_interval_s))
+        .collect();
+    (picks, groups)
+}
+
+/// Fewest independent groups of keyframes (see [`group_of`]) for a refined estimate: their
+/// scatter is the covariance.
+const MIN_GROUPS: usize = 4;
+
+/// A short recording's keyframes are taken at this many times the minimum.
+const DENSE_TARGET: usize = 3;
+
+/// Keyframes closer than the default spacing share the reference's scans (their local maps
+/// overlap) and are not independent: their scores are summed by group (one per
+/// `keyframe_interval_s`) before their scatter is taken (see [`combine`]).
+fn group_of(since_first_s: f64, interval_s: f64) -> usize {
+    (since_first_s / interval_s + 1e-9).floor().max(0.0) as usize
+}
+
 /// `odometry`'s range filter and deskewing, at the refinement's voxels and neighbourhoods.
 pub(crate) fn at_refinement_voxels(
     odometry: &OdometryParams,
@@ -190,6 +226,76 @@ pub(crate) fn at_refinement_voxels(
         map_voxel_m: params.map_voxel_m,
         covariance_cell_m: params.covariance_cell_m,
         ..odometry.clone()
+    }
+}
+
+/// At most this many placements of the keyframes (see [`refine`]).
+const MAX_CLOCK_ROUNDS: usize = 4;
+/// The keyframes are placed again only where their fit moves the offset by more than this
+/// [s] (and more than 3 of its stds).
+const REPLACE_OFFSET_S: f64 = 0.005;
+
+/// The keyframes of one refinement and what they need to be measured.
+struct Keyed<'a> {
+    reference: &'a Scans<'a>,
+    reference_stamps: &'a [f64],
+    other: &'a Scans<'a>,
+    picks: &'a [usize],
+    groups: &'a [usize],
+    odometry: &'a OdometryParams,
+    params: &'a RefineParams,
+    parallel: bool,
+}
+
+impl Keyed<'_> {
+    /// Every keyframe measured from `a_from_b` at `clock`; the counts of those that gave
+    /// nothing into `out` (reset first).
+    fn measure(
+        &self,
+        a_from_b: &Pose,
+        held: &[Vec6],
+        clock: Clock,
+        out: &mut Refined,
+    ) -> Vec<combine::Measured> {
+        let one = |k: &usize| {
+            keyframe(
+                self.reference,
+                self.reference_stamps,
+                self.other,
+                *k,
+                (a_from_b, held),
+                clock,
+                self.odometry,
+                self.params,
+            )
+        };
+        // Keyframes are independent: side by side where the sources read any scan cheaply (a
+        // recording is read as a stream, so in order), collected in order either way.
+        let outcomes: Vec<Outcome> = if self.parallel {
+            self.picks.par_iter().map(one).collect()
+        } else {
+            self.picks.iter().map(one).collect()
+        };
+        (out.uncovered, out.no_match, out.unreadable) = (0, 0, (0, None));
+        let mut measured = Vec::new();
+        for (outcome, &group) in outcomes.into_iter().zip(self.groups) {
+            match outcome {
+                Outcome::Fit(fit) => measured.push(combine::Measured {
+                    a_from_b: fit.0,
+                    covariance: fit.1,
+                    velocity: fit.2,
+                    t_s: fit.3,
+                    group,
+                }),
+                Outcome::Uncovered => out.uncovered += 1,
+                Outcome::NoMatch => out.no_match += 1,
+                Outcome::Unreadable(e) => {
+                    out.unreadable.0 += 1;
+                    out.unreadable.1.get_or_insert(e);
+                }
+            }
+        }
+        measured
     }
 }
 
@@ -213,11 +319,7 @@ pub fn refine(
         .map(|k| other.source.stamp_s(k))
         .collect();
     let odometry = &at_refinement_voxels(odometry, params);
-    let picks = keyframes(
-        &other_stamps,
-        params.keyframe_interval_s,
-        params.max_keyframes,
-    );
+    let (picks, groups) = fitted_keyframes(&other_stamps, params);
     let mut out = Refined {
         a_from_b: *a_from_b,
         covariance: Mat6::zeros(),
@@ -229,56 +331,54 @@ pub fn refine(
         uncovered: 0,
         outliers: 0,
         unreadable: (0, None),
+        clock_rounds: 0,
     };
-    let one = |k: &usize| {
-        keyframe(
-            reference,
-            &reference_stamps,
-            other,
-            *k,
-            (a_from_b, held),
-            clock,
-            odometry,
-            params,
-        )
+    let keyed = Keyed {
+        reference,
+        reference_stamps: &reference_stamps,
+        other,
+        picks: &picks,
+        groups: &groups,
+        odometry,
+        params,
+        parallel,
     };
-    // Keyframes are independent: side by side where the sources read any scan cheaply (a
-    // recording is read as a stream, so in order), collected in order either way.
-    let outcomes: Vec<Outcome> = if parallel {
-        picks.par_iter().map(one).collect()
-    } else {
-        picks.iter().map(one).collect()
-    };
-    let mut measured = Vec::new();
-    for outcome in outcomes {
-        match outcome {
-            Outcome::Fit(fit) => measured.push(combine::Measured {
-                a_from_b: fit.0,
-                covariance: fit.1,
-                velocity: fit.2,
-                t_s: fit.3,
-            }),
-            Outcome::Uncovered => out.uncovered += 1,
-            Outcome::NoMatch => out.no_match += 1,
-            Outcome::Unreadable(e) => {
-                out.unreadable.0 += 1;
-                out.unreadable.1.get_or_insert(e);
-            }
+    // The keyframes are placed with the clock; where their fit moves the offset beyond its
+    // own uncertainty (a motion that could not tell the offset, half a second off on a
+    // straight drive), they are placed again at the moved offset and measured again.
+    let (mut start, mut clock) = (*a_from_b, clock);
+    let (measured, combined) = loop {
+        out.clock_rounds += 1;
+        let measured = keyed.measure(&start, held, clock, &mut out);
+        let too_few = |used: usize| RefineError::TooFewKeyframes {
+            used,
+            tried: out.keyframes,
+            need: params.min_keyframes,
+            no_match: out.no_match,
+            uncovered: out.uncovered,
+            window_s: params.window_s,
+        };
+        let distinct_groups = {
+            let mut g: Vec<usize> = measured.iter().map(|m| m.group).collect();
+            g.dedup();
+            g.len()
+        };
+        if measured.len() < params.min_keyframes || distinct_groups < MIN_GROUPS {
+            return Err(too_few(measured.len()));
         }
-    }
-    let too_few = |used: usize| RefineError::TooFewKeyframes {
-        used,
-        tried: out.keyframes,
-        need: params.min_keyframes,
-        no_match: out.no_match,
-        uncovered: out.uncovered,
-        window_s: params.window_s,
+        let combined = combine::combine(&start, &measured, &clock.nuisances())
+            .ok_or_else(|| too_few(measured.len()))?;
+        let moved = combined.offset_correction_s;
+        let std = combined.covariance[(6, 6)].max(0.0).sqrt();
+        if !params.estimate_offset
+            || out.clock_rounds >= MAX_CLOCK_ROUNDS
+            || moved.abs() <= (3.0 * std).max(REPLACE_OFFSET_S)
+        {
+            break (measured, combined);
+        }
+        start = combined.a_from_b;
+        clock.offset_s += moved;
     };
-    if measured.len() < params.min_keyframes {
-        return Err(too_few(measured.len()));
-    }
-    let combined = combine::combine(a_from_b, &measured, &clock.nuisances())
-        .ok_or_else(|| too_few(measured.len()))?;
     out.used = measured.len();
     out.a_from_b = combined.a_from_b;
     let (t2, r2) = (
