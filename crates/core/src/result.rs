@@ -277,6 +277,24 @@ pub struct MapEstimateJson {
     /// directions` when that exceeds 1 (Birge's ratio), else 1.
     #[serde(default = "one")]
     pub motion_scale: f64,
+    /// Which of the result's parts came from the motion and which from the lidars' overlap
+    /// (the map): for x y z roll pitch yaw (the parent's axes) and the clock offset, the share
+    /// of the fused information the map gave, 0 (the motion's alone) to 1 (the map's alone);
+    /// -1 where neither determined it (see `observability`).
+    #[serde(default)]
+    pub overlap_share: [f64; 7],
+}
+
+/// The words for a part whose information came `share` from the overlap (see
+/// [`MapEstimateJson::overlap_share`]).
+pub fn source_of(share: f64) -> &'static str {
+    if share >= 0.9 {
+        "overlap"
+    } else if share <= 0.1 {
+        "motion"
+    } else {
+        "motion and overlap"
+    }
 }
 
 fn one() -> f64 {

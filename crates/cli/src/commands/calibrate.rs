@@ -221,7 +221,7 @@ fn print_rig(rig: &RigCalibration) {
             .cross(lidarcal_pipeline::clock::Term::Offset);
         time.covariance
             .set_offset(r.time_offset_std_s.powi(2), cross);
-        println!("    clock offset     {}", time_text(&time));
+        println!("    clock offset     {}", offset_text(&time, r));
         if let Some(rate) = rate_text(&time) {
             println!("    clock rate       {rate}");
         }
@@ -249,6 +249,9 @@ fn print_rig(rig: &RigCalibration) {
                 m.used, m.keyframes, m.disagreement, m.directions
             );
         }
+        if let Some(m) = &r.map_refinement {
+            println!("    determined by    {}", sources_text(m, r));
+        }
         for d in &r.observability.unobservable {
             println!("    NOT determined: {}: {}", d.label, d.reason);
         }
@@ -268,3 +271,58 @@ fn print_rig(rig: &RigCalibration) {
         println!("  {seconds:7.2} s  {stage}");
     }
 }
+
+/// The clock offset as the summary states it: the motion's, or, where the motion could not
+/// tell it and the map's keyframes did, theirs.
+fn offset_text(time: &lidarcal_pipeline::clock::ClockModel, r: &lidarcal_core::CalibrationResult) -> String {
+    use lidarcal_pipeline::clock::TimeStatus;
+    let open = r
+        .observability
+        .unobservable
+        .iter()
+        .any(|u| u.label == lidarcal_pipeline::result::TIME_OFFSET_LABEL);
+    match (&time.status, open, &r.map_refinement) {
+        (TimeStatus::Unobservable { .. }, false, Some(_)) => format!(
+            "{:+.3} ms ± {:.3} ms (the motion could not tell it; the map's keyframes determined it)",
+            r.time_offset_s * 1e3,
+            r.time_offset_std_s * 1e3
+        ),
+        (TimeStatus::Unobservable { .. }, true, Some(_)) => format!(
+            "{:+.3} ms: NOT determined (see below)",
+            r.time_offset_s * 1e3
+        ),
+        _ => time_text(time),
+    }
+}
+
+/// Which parts came from the motion, which from the lidars' overlap (the map), and which
+/// from both, in words.
+fn sources_text(m: &lidarcal_core::result::MapEstimateJson, r: &lidarcal_core::CalibrationResult) -> String {
+    const PARTS: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "clock offset"];
+    let mut by: Vec<(&str, Vec<&str>)> = Vec::new();
+    let offset_open = r
+        .observability
+        .unobservable
+        .iter()
+        .any(|u| u.label == lidarcal_pipeline::result::TIME_OFFSET_LABEL);
+    for (i, (part, share)) in PARTS.iter().zip(m.overlap_share).enumerate() {
+        if share < 0.0 || (i == 6 && offset_open) {
+            continue;
+        }
+        let source = lidarcal_core::result::source_of(share);
+        match by.iter_mut().find(|(s, _)| *s == source) {
+            Some((_, parts)) => parts.push(part),
+            None => by.push((source, vec![part])),
+        }
+    }
+    let held = r.observability.unobservable.len();
+    let mut text: Vec<String> = by
+        .iter()
+        .map(|(source, parts)| format!("{source}: {}", parts.join(" ")))
+        .collect();
+    if held > 0 {
+        text.push(format!("{held} part(s) NOT determined (below)"));
+    }
+    text.join("; ")
+}
+

@@ -235,7 +235,7 @@ pub enum Kind {
     MapDetermined {
         label: String,
         reason: String,
-        std_mm: f64,
+        std: String,
     },
 
     // --- Snapshot.

@@ -83,7 +83,7 @@ impl Kind {
             Kind::RefineSkipped { lidar, reference, error } => format!("map refinement of {lidar} against {reference} skipped: {error}; the extrinsic is the motion estimate alone"),
             Kind::FuseFailed { lidar, reference } => format!("map refinement of {lidar} against {reference}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone"),
             Kind::MapDisagrees { lidar, reference, disagreement, dof, quantile, scale } => format!("map refinement of {lidar} against {reference}: the motion's estimate and the map's disagree (squared Mahalanobis distance {disagreement:.1} over {dof} directions, beyond the chi-square 99% quantile {quantile:.1}); the motion's covariance was scaled by {scale:.2} before fusing, so the result leans on the map (a direct measurement; the motion's systematic errors come from the odometries)"),
-            Kind::MapDetermined { label, reason, std_mm } => format!("{label}: the motion could not determine it ({reason}); the map refinement did, to {std_mm:.1} mm (1 sigma)"),
+            Kind::MapDetermined { label, reason, std } => format!("{label}: the motion could not determine it ({reason}); the map refinement did, to {std} (1 sigma)"),
             Kind::SnapshotStampGap { origin, lidar, reference, gap_s } => format!("{origin}: {lidar}'s nearest scan is {gap_s:.2} s from {reference}'s: the rig must stand still between them"),
             Kind::RigMoved { source, cm, deg, seconds } => format!("{source}: the rig moved {cm:.1} cm / {deg:.2} deg in {seconds:.3} s between two of its scans: a snapshot needs it parked, and the lidars' scans of other instants are then apart by the motion (calibrate the recording instead: lidarcal calibrate)"),
             Kind::SceneLeftOut { lidar, scene, why } => format!("scene {scene} left out of {lidar}'s estimate: {why}"),
@@ -459,7 +459,7 @@ mod tests {
                 Kind::MapDetermined {
                     label: s("z"),
                     reason: s("planar motion"),
-                    std_mm: 2.1,
+                    std: s("2.1 mm"),
                 },
                 "2.1 mm",
             ),

@@ -279,6 +279,7 @@ mod tests {
             uncovered: 0,
             outliers: 0,
             unreadable: (0, None),
+            clock_rounds: 1,
         };
         let fused = state
             .fuse(1, &refined, &[Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0)])
@@ -315,6 +316,7 @@ mod tests {
             uncovered: 0,
             outliers: 0,
             unreadable: (0, None),
+            clock_rounds: 1,
         };
         let fused = state.fuse(1, &refined, &[]).expect("well-posed");
         assert_eq!(fused.dof, 7);
@@ -378,6 +380,7 @@ mod tests {
             uncovered: 0,
             outliers: 0,
             unreadable: (0, None),
+            clock_rounds: 1,
         };
         state.fuse(1, &refined, &[]).expect("well-posed");
         let expected = 0.037 + 0.0015 * 1e-6 / (1e-6 + 1e-8);

@@ -29,6 +29,14 @@ pub struct MapRefinement {
     pub map_std: Vec6,
     /// The map estimate itself (`ref_from_k`), its clock offset and that offset's std [s].
     pub map_estimate: (lidarcal_core::Pose, f64, f64),
+    /// The fused clock offset's std [s].
+    pub offset_std_s: f64,
+    /// See [`lidarcal_core::result::MapEstimateJson::overlap_share`].
+    pub overlap_share: [f64; 7],
+    /// How the map's estimate of the translation moves with its offset (the regression of
+    /// one on the other in its covariance), in the parent's axes [m/s]: at constant velocity,
+    /// the travel (an offset error and a shift along the travel are one direction).
+    pub offset_lever_m_per_s: lidarcal_core::Vec3,
     /// Directions the motion could not determine that the map did (translations: a planar
     /// rig's height), right perturbation, with the fused standard deviation along each.
     pub recovered: Vec<(Vec6, f64)>,
@@ -162,13 +170,16 @@ fn fuse_one(
     (name, reference): (&str, &str),
     diagnostics: &mut Diagnostics,
 ) -> Option<MapRefinement> {
-    // The keyframes searched the held translations (a planar rig's height): the map speaks
-    // for them. Held rotations stay held.
+    // The map speaks for every held direction it determines (a planar rig's height, which
+    // the keyframes searched; a rotation a straight drive leaves open, from keyframes that
+    // registered from the global search or agreed on the motion's value); the rest stay held.
     let still_held: Vec<Vec6> = held
         .iter()
-        .filter(|u| u.fixed_rows::<3>(3).norm() > 1e-6 * u.fixed_rows::<3>(0).norm())
+        .filter(|u| !map_determines(&r.covariance, u))
         .copied()
         .collect();
+    let o = 7 * (k - 1);
+    let motion = Mat7::from_fn(|i, j| state.covariance[(o + i, o + j)]);
     let Some(fused) = state.fuse(k, r, &still_held) else {
         let kind = Kind::FuseFailed {
             lidar: name.into(),
@@ -193,12 +204,71 @@ fn fuse_one(
         .filter(|u| !still_held.contains(u))
         .map(|u| {
             let u = u.normalize();
-            let o = 7 * (k - 1);
             let block = Mat6::from_fn(|r, c| state.covariance[(o + r, o + c)]);
             (u, (u.transpose() * block * u)[(0, 0)].max(0.0).sqrt())
         })
         .collect();
-    Some(refinement(r, &fused, recovered))
+    let mut out = refinement(r, &fused, recovered);
+    out.offset_std_s = state.covariance[(o + 6, o + 6)].max(0.0).sqrt();
+    out.overlap_share = overlap_share(
+        &motion,
+        &r.covariance_with_time,
+        &r.a_from_b.rotation,
+        &still_held,
+    );
+    Some(out)
+}
+
+/// For each of x y z roll pitch yaw (the parent's axes: `parent_from_child` turns the right
+/// perturbation's) and the offset, the share of the information the map gives beside the
+/// motion's (both covariances before the fusion); -1 along the directions still held.
+fn overlap_share(
+    motion: &Mat7,
+    map: &Mat7,
+    parent_from_child: &nalgebra::UnitQuaternion<f64>,
+    still_held: &[Vec6],
+) -> [f64; 7] {
+    let r = parent_from_child.to_rotation_matrix().into_inner();
+    let mut turn = Mat7::identity();
+    turn.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    turn.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
+    let var = |c: &Mat7, i: usize| (turn * c * turn.transpose())[(i, i)];
+    std::array::from_fn(|i| {
+        let along_held = i < 6
+            && still_held.iter().any(|u| {
+                let u = turn.fixed_view::<6, 6>(0, 0) * u.normalize();
+                u[i].abs() > 0.5
+            });
+        // Information along the axis: 0 where a variance is infinite, infinite where it is 0
+        // (a given offset: the motion's alone).
+        let (m, o) = (1.0 / var(motion, i).max(0.0), 1.0 / var(map, i).max(0.0));
+        if along_held {
+            -1.0
+        } else if m.is_infinite() || !(m + o > 0.0) {
+            0.0
+        } else if o.is_infinite() {
+            1.0
+        } else {
+            o / (m + o)
+        }
+    })
+}
+
+/// The map's std along a held direction below which the map determines it, a tenth of the
+/// limits the motion is judged by (`handeye.observability`: 0.25 m, 5 deg): a translation's
+/// [m] ...
+const MAP_DETERMINES_M: f64 = 0.025;
+/// ... and a rotation's [rad] (0.5 deg).
+const MAP_DETERMINES_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+
+/// Whether the map's estimate (covariance `map`, right perturbation) determines the direction
+/// `u`: its std along it under [`MAP_DETERMINES_M`] or [`MAP_DETERMINES_RAD`], whichever part
+/// of `u` is the larger.
+fn map_determines(map: &Mat6, u: &Vec6) -> bool {
+    let u = u.normalize();
+    let std = (u.transpose() * map * u)[(0, 0)].max(0.0).sqrt();
+    let rotation = u.fixed_rows::<3>(3).norm() > u.fixed_rows::<3>(0).norm();
+    std.is_finite() && std < if rotation { MAP_DETERMINES_RAD } else { MAP_DETERMINES_M }
 }
 
 /// What the refinement `r` and its fusion did.
@@ -215,6 +285,13 @@ fn refinement(r: &Refined, fused: &Fused, recovered: Vec<(Vec6, f64)>) -> MapRef
             r.covariance_with_time[(6, 6)].max(0.0).sqrt(),
         ),
         recovered,
+        offset_std_s: f64::INFINITY,
+        overlap_share: [0.0; 7],
+        offset_lever_m_per_s: {
+            let c = &r.covariance_with_time;
+            let w = lidarcal_core::Vec3::new(c[(0, 6)], c[(1, 6)], c[(2, 6)]) / c[(6, 6)].max(1e-300);
+            r.a_from_b.rotation * w
+        },
         disagreement: fused.disagreement,
         directions: fused.dof,
         motion_scale: fused.motion_scale,

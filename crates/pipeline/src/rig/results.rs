@@ -57,6 +57,7 @@ fn with_map(res: &mut CalibrationResult, m: &MapRefinement) {
         disagreement: m.disagreement,
         directions: m.directions,
         motion_scale: m.motion_scale,
+        overlap_share: m.overlap_share,
     });
 }
 
@@ -85,14 +86,34 @@ fn check_finite(r: &CalibrationResult, lidars: &[Lidar<'_>]) -> Result<(), Pipel
 /// no longer reported unobservable, and a warning says so, with the map's uncertainty.
 fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
     let mut notes = Vec::new();
-    res.observability.unobservable.retain(|d| {
+    let parent = res.parent_frame.clone();
+    res.observability.unobservable.retain_mut(|d| {
+        if d.label == crate::result::TIME_OFFSET_LABEL {
+            if m.offset_std_s > MAP_OFFSET_DETERMINED_S {
+                d.reason = offset_left_open(&d.reason, m, &parent);
+                return true;
+            }
+            let kind = Kind::MapDetermined {
+                label: d.label.clone(),
+                reason: d.reason.clone(),
+                std: format!("{:.2} ms", m.offset_std_s * 1e3),
+            };
+            notes.push(kind.text(1));
+            return false;
+        }
         let p = Vec6::from_column_slice(&d.perturbation);
         match m.recovered.iter().find(|(u, _)| p.dot(u).abs() > 0.99) {
-            Some((_, std)) => {
+            Some((u, std)) => {
+                let rotation = u.fixed_rows::<3>(3).norm() > u.fixed_rows::<3>(0).norm();
+                let std = if rotation {
+                    format!("{:.3} deg", std.to_degrees())
+                } else {
+                    format!("{:.1} mm", std * 1e3)
+                };
                 let kind = Kind::MapDetermined {
                     label: d.label.clone(),
                     reason: d.reason.clone(),
-                    std_mm: std * 1e3,
+                    std,
                 };
                 notes.push(kind.text(1));
                 false
@@ -103,6 +124,33 @@ fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
     res.observability.degenerate = !res.observability.unobservable.is_empty();
     res.warnings.extend(notes);
 }
+
+/// Why a clock offset neither the motion nor the map determines stays open: the motion's
+/// `reason`, and what the keyframes saw of it, with the translation it is tied to.
+fn offset_left_open(reason: &str, m: &MapRefinement, parent: &str) -> String {
+    let lever = m.offset_lever_m_per_s;
+    let axis = lever.iamax();
+    let per_10ms = lever.norm() * 0.01 * 1e3;
+    let map = format!(
+        "the map's keyframes put it at {:+.1} ms, to {:.1} ms (1 sigma), beyond the {:.0} ms that would determine it",
+        m.map_estimate.1 * 1e3,
+        m.offset_std_s * 1e3,
+        MAP_OFFSET_DETERMINED_S * 1e3
+    );
+    let tie = if per_10ms >= 1.0 {
+        format!(
+            "; at nearly constant velocity the offset and the translation along {} of {parent} are one direction (10 ms of offset is {per_10ms:.1} mm along it), so that translation is as uncertain: a change of speed or of turn rate separates them",
+            ["x", "y", "z"][axis]
+        )
+    } else {
+        String::new()
+    };
+    format!("{reason}; {map}{tie}")
+}
+
+/// A clock offset the motion could not determine is the map's when its fused std is below
+/// this [s] (at a walking or driving speed of 1-2 m/s, a centimetre or two along the travel).
+const MAP_OFFSET_DETERMINED_S: f64 = 0.01;
 
 /// Lidar `k`'s result: the pairwise one against the reference, with the joint estimate's
 /// pose, offset and covariance when there is one.
@@ -176,6 +224,9 @@ mod tests {
             map_std: Vec6::zeros(),
             map_estimate: (lidarcal_core::Pose::identity(), 0.0, 1.0),
             recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
+            offset_std_s: f64::INFINITY,
+            overlap_share: [0.0; 7],
+            offset_lever_m_per_s: lidarcal_core::Vec3::new(1.0, 0.0, 0.0),
             disagreement: 3.0,
             directions: 6,
             motion_scale: 1.0,
@@ -194,5 +245,25 @@ mod tests {
             "{}",
             res.warnings[0]
         );
+        // A clock offset the motion could not tell: the map's when it pins it to 10 ms.
+        let offset = UnobservableDirection {
+            direction: [0.0; 6],
+            frame: "lidar_b".into(),
+            perturbation: [0.0; 6],
+            label: crate::result::TIME_OFFSET_LABEL.into(),
+            reason: "the motion repeats itself".into(),
+        };
+        for (std_s, kept) in [(0.02, 2), (0.0004, 1)] {
+            let mut res = res.clone();
+            res.observability.unobservable.push(offset.clone());
+            recovered_by_map(
+                &mut res,
+                &MapRefinement {
+                    offset_std_s: std_s,
+                    ..m.clone()
+                },
+            );
+            assert_eq!(res.observability.unobservable.len(), kept, "{std_s}");
+        }
     }
 }
