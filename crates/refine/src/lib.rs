@@ -25,11 +25,13 @@ mod combine;
 mod keyframe;
 pub mod params;
 mod place;
+mod search;
 pub mod snapshot;
 
 pub use combine::{Mat7, Vec7};
 pub use keyframe::Scans;
 pub use params::RefineParams;
+pub use search::Basin;
 pub use snapshot::{register_snapshot, search_snapshot, Searched, Snapshot};
 
 use keyframe::{keyframe, Outcome};
@@ -68,6 +70,34 @@ pub struct Refined {
     /// How many times the keyframes were placed: more than once where their fit moved the
     /// clock offset beyond its uncertainty (see [`refine`]).
     pub clock_rounds: usize,
+    /// The global search, where it ran (see [`wants_search`]).
+    pub search: Option<GlobalSearch>,
+}
+
+/// What the global search found, and whether the keyframes started from it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GlobalSearch {
+    /// The basin the searched keyframes agreed on most.
+    pub basin: search::Basin,
+    /// Whether the keyframes started from it (at least two searched keyframes agreed on it,
+    /// and at least as many keyframes registered from it as from the motion's answer).
+    pub adopted: bool,
+    /// How far it lies from the motion's answer [deg] ...
+    pub moved_deg: f64,
+    /// ... [m].
+    pub moved_m: f64,
+    /// Keyframes registered from the motion's answer, and from the basin.
+    pub registered: (usize, usize),
+}
+
+/// Whether the keyframes' start must come from a global search rather than the motion's
+/// answer: the motion held a rotation (the answer about it is the noise's), or fewer than half
+/// the keyframes registered from it.
+pub fn wants_search(held: &[Vec6], registered: usize, tried: usize) -> bool {
+    let holds_rotation = held
+        .iter()
+        .any(|u| u.fixed_rows::<3>(3).norm() > u.fixed_rows::<3>(0).norm());
+    holds_rotation || 2 * registered < tried
 }
 
 /// The other lidar's clock against the reference's: its stamp `t` was taken at
@@ -332,6 +362,7 @@ pub fn refine(
         outliers: 0,
         unreadable: (0, None),
         clock_rounds: 0,
+        search: None,
     };
     let keyed = Keyed {
         reference,
@@ -349,7 +380,35 @@ pub fn refine(
     let (mut start, mut clock) = (*a_from_b, clock);
     let (measured, combined) = loop {
         out.clock_rounds += 1;
-        let measured = keyed.measure(&start, held, clock, &mut out);
+        let mut measured = keyed.measure(&start, held, clock, &mut out);
+        if out.clock_rounds == 1 && wants_search(held, measured.len(), picks.len()) {
+            let found = search::search_start(
+                (reference, &reference_stamps),
+                other,
+                &picks,
+                (&start, clock),
+                (odometry, params),
+            );
+            if let Some(basin) = found {
+                let mut trial = out.clone();
+                let from_basin = keyed.measure(&basin.a_from_b, held, clock, &mut trial);
+                let adopted = basin.agree >= 2 && from_basin.len() >= measured.len();
+                let moved = start.inverse() * basin.a_from_b;
+                out.search = Some(GlobalSearch {
+                    adopted,
+                    moved_deg: moved.rotation.angle().to_degrees(),
+                    moved_m: moved.translation.vector.norm(),
+                    basin,
+                    registered: (measured.len(), from_basin.len()),
+                });
+                if adopted {
+                    start = out.search.as_ref().map_or(start, |s| s.basin.a_from_b);
+                    measured = from_basin;
+                    (out.uncovered, out.no_match, out.unreadable) =
+                        (trial.uncovered, trial.no_match, trial.unreadable);
+                }
+            }
+        }
         let too_few = |used: usize| RefineError::TooFewKeyframes {
             used,
             tried: out.keyframes,

@@ -231,6 +231,26 @@ pub enum Kind {
         quantile: f64,
         scale: f64,
     },
+    /// The keyframes started from a search over every orientation, not the motion's answer.
+    MapSearched {
+        lidar: String,
+        reference: String,
+        agree: usize,
+        searched: usize,
+        moved_deg: f64,
+        moved_m: f64,
+        registered: (usize, usize),
+    },
+    /// The search found two basins nearly as good.
+    MapAmbiguous {
+        lidar: String,
+        reference: String,
+        agree: usize,
+        rival: usize,
+        searched: usize,
+        apart_deg: f64,
+        apart_m: f64,
+    },
     /// A direction the motion could not determine that the map did.
     MapDetermined {
         label: String,
@@ -302,6 +322,14 @@ impl Kind {
             | Kind::SceneFit { .. }
             | Kind::EdgePosesSkipped { .. }
             | Kind::Interpolated => super::Level::Notice,
+            // The search confirmed the motion's basin.
+            Kind::MapSearched {
+                moved_deg, moved_m, ..
+            } if *moved_deg <= lidarcal_refine::snapshot::DISTINCT_DEG
+                && *moved_m <= lidarcal_refine::snapshot::DISTINCT_M =>
+            {
+                super::Level::Notice
+            }
             _ => super::Level::Warning,
         }
     }

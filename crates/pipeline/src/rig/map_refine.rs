@@ -67,6 +67,9 @@ pub(crate) fn refine_lidar(
                 };
                 diagnostics.push(*n, kind);
             }
+            if let Some(search) = r.search.as_ref().filter(|s| s.adopted) {
+                searched(search, (a, b), diagnostics);
+            }
             if r.no_match > 0 {
                 let kind = Kind::KeyframesUnregistered {
                     lidar: b.into(),
@@ -86,6 +89,40 @@ pub(crate) fn refine_lidar(
             diagnostics.push(1, kind);
             None
         }
+    }
+}
+
+/// What the global search of `b`'s keyframes against `a`'s map did, in words: where it moved
+/// the start (a notice when it stayed in the motion's basin, see [`Kind::level`]), and a
+/// rival basin.
+fn searched(
+    search: &lidarcal_refine::GlobalSearch,
+    (a, b): (&str, &str),
+    diagnostics: &mut Diagnostics,
+) {
+    let basin = &search.basin;
+    let kind = Kind::MapSearched {
+        lidar: b.into(),
+        reference: a.into(),
+        agree: basin.agree,
+        searched: basin.searched,
+        moved_deg: search.moved_deg,
+        moved_m: search.moved_m,
+        registered: search.registered,
+    };
+    diagnostics.push(1, kind);
+    if let Some((rival, count)) = &basin.rival {
+        let apart = basin.a_from_b.inverse() * rival;
+        let kind = Kind::MapAmbiguous {
+            lidar: b.into(),
+            reference: a.into(),
+            agree: basin.agree,
+            rival: *count,
+            searched: basin.searched,
+            apart_deg: apart.rotation.angle().to_degrees(),
+            apart_m: apart.translation.vector.norm(),
+        };
+        diagnostics.push(1, kind);
     }
 }
 
@@ -280,6 +317,7 @@ mod tests {
             outliers: 0,
             unreadable: (0, None),
             clock_rounds: 1,
+            search: None,
         };
         let fused = state
             .fuse(1, &refined, &[Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0)])
@@ -317,6 +355,7 @@ mod tests {
             outliers: 0,
             unreadable: (0, None),
             clock_rounds: 1,
+            search: None,
         };
         let fused = state.fuse(1, &refined, &[]).expect("well-posed");
         assert_eq!(fused.dof, 7);
@@ -381,6 +420,7 @@ mod tests {
             outliers: 0,
             unreadable: (0, None),
             clock_rounds: 1,
+            search: None,
         };
         state.fuse(1, &refined, &[]).expect("well-posed");
         let expected = 0.037 + 0.0015 * 1e-6 / (1e-6 + 1e-8);
