@@ -29,8 +29,10 @@ pub struct RefineParams {
     /// Beyond those within `window_s`, the reference's scans within this of the keyframe [s]
     /// whose view holds what the keyframe's lidar sees join its local map (chosen by place,
     /// see `map_extra_scans`): a lidar looking down at the floor ahead sees ground the
-    /// reference passes a second or two later. Within 3 s at the odometry's poses the drift
-    /// stays at a millimetre or two (the simulated runs' odometry over 3 s: ...).
+    /// reference passes a second or two later. 3 s: in the simulated hall (wheeled, 120 s,
+    /// seed 4401, never tuned on) the downward lidar's keyframes registered 48 of 50 (10 with
+    /// the window alone) and its height came within 0.2 mm; the span is kept short because the
+    /// scans are placed at the odometry's poses, whose drift grows with it.
     pub map_span_s: f64,
     /// At most this many such scans (each must add 3% of the keyframe's points to the view;
     /// 0: the window's scans only).

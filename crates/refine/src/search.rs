@@ -76,7 +76,9 @@ pub(crate) fn search_start(
     (odometry, params): (&OdometryParams, &RefineParams),
 ) -> Option<Basin> {
     let n = picks.len().min(SEARCHED_KEYFRAMES);
-    let chosen: Vec<usize> = (0..n).map(|i| picks[(2 * i + 1) * picks.len() / (2 * n)]).collect();
+    let chosen: Vec<usize> = (0..n)
+        .map(|i| picks[(2 * i + 1) * picks.len() / (2 * n)])
+        .collect();
     let mut found: Vec<Pose> = Vec::new();
     for k in chosen {
         let Ok(Some(b)) = placed(other, k, odometry) else {
@@ -110,7 +112,15 @@ fn basin(found: &[Pose], searched: usize) -> Option<Basin> {
     let rival = found
         .iter()
         .filter(|c| !near(&best, c))
-        .map(|c| (*c, found.iter().filter(|f| !near(&best, f) && near(c, f)).count()))
+        .map(|c| {
+            (
+                *c,
+                found
+                    .iter()
+                    .filter(|f| !near(&best, f) && near(c, f))
+                    .count(),
+            )
+        })
         .max_by_key(|(_, n)| *n)
         .filter(|(_, n)| *n as f64 >= RIVAL_SHARE * agree as f64);
     Some(Basin {
@@ -132,7 +142,9 @@ mod tests {
     fn the_basin_most_keyframes_agree_on_is_kept() {
         let truth = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
         let off = truth * se3::exp(&Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 3.0));
-        let jitter = |i: usize| truth * se3::exp(&(Vec6::new(1.0, -1.0, 0.5, 0.0, 0.0, 0.1) * (0.002 * i as f64)));
+        let jitter = |i: usize| {
+            truth * se3::exp(&(Vec6::new(1.0, -1.0, 0.5, 0.0, 0.0, 0.1) * (0.002 * i as f64)))
+        };
         let mut found: Vec<Pose> = (0..5).map(jitter).collect();
         found.push(off);
         let b = basin(&found, 6).expect("a basin");

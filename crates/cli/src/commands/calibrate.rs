@@ -274,7 +274,10 @@ fn print_rig(rig: &RigCalibration) {
 
 /// The clock offset as the summary states it: the motion's, or, where the motion could not
 /// tell it and the map's keyframes did, theirs.
-fn offset_text(time: &lidarcal_pipeline::clock::ClockModel, r: &lidarcal_core::CalibrationResult) -> String {
+fn offset_text(
+    time: &lidarcal_pipeline::clock::ClockModel,
+    r: &lidarcal_core::CalibrationResult,
+) -> String {
     use lidarcal_pipeline::clock::TimeStatus;
     let open = r
         .observability
@@ -297,7 +300,10 @@ fn offset_text(time: &lidarcal_pipeline::clock::ClockModel, r: &lidarcal_core::C
 
 /// Which parts came from the motion, which from the lidars' overlap (the map), and which
 /// from both, in words.
-fn sources_text(m: &lidarcal_core::result::MapEstimateJson, r: &lidarcal_core::CalibrationResult) -> String {
+fn sources_text(
+    m: &lidarcal_core::result::MapEstimateJson,
+    r: &lidarcal_core::CalibrationResult,
+) -> String {
     const PARTS: [&str; 7] = ["x", "y", "z", "roll", "pitch", "yaw", "clock offset"];
     let mut by: Vec<(&str, Vec<&str>)> = Vec::new();
     let offset_open = r
@@ -325,4 +331,3 @@ fn sources_text(m: &lidarcal_core::result::MapEstimateJson, r: &lidarcal_core::C
     }
     text.join("; ")
 }
-

@@ -268,7 +268,13 @@ fn map_determines(map: &Mat6, u: &Vec6) -> bool {
     let u = u.normalize();
     let std = (u.transpose() * map * u)[(0, 0)].max(0.0).sqrt();
     let rotation = u.fixed_rows::<3>(3).norm() > u.fixed_rows::<3>(0).norm();
-    std.is_finite() && std < if rotation { MAP_DETERMINES_RAD } else { MAP_DETERMINES_M }
+    std.is_finite()
+        && std
+            < if rotation {
+                MAP_DETERMINES_RAD
+            } else {
+                MAP_DETERMINES_M
+            }
 }
 
 /// What the refinement `r` and its fusion did.
@@ -289,7 +295,8 @@ fn refinement(r: &Refined, fused: &Fused, recovered: Vec<(Vec6, f64)>) -> MapRef
         overlap_share: [0.0; 7],
         offset_lever_m_per_s: {
             let c = &r.covariance_with_time;
-            let w = lidarcal_core::Vec3::new(c[(0, 6)], c[(1, 6)], c[(2, 6)]) / c[(6, 6)].max(1e-300);
+            let w =
+                lidarcal_core::Vec3::new(c[(0, 6)], c[(1, 6)], c[(2, 6)]) / c[(6, 6)].max(1e-300);
             r.a_from_b.rotation * w
         },
         disagreement: fused.disagreement,
