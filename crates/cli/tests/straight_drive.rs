@@ -130,3 +130,102 @@ fn a_short_straight_drive_is_calibrated_from_the_overlap_or_says_what_it_cannot(
         );
     }
 }
+
+/// Straight along the flat hall for 6 s: not a pair of poses turns by 0.1 deg, so the motion
+/// determines nothing. `calibrate` leaves the extrinsic to the overlap instead of refusing:
+/// lidar_b (which overlaps the reference) is found by the search over every orientation, 90 deg
+/// from the start, and every part not reported NOT determined holds the truth within 3.5 of its
+/// stated sigma (the translation along the travel is tied to the clock offset, which such a
+/// drive cannot tell: both are named NOT determined). The downward lidar, whose own odometry
+/// fails on the featureless floor, is NOT determined in every part, never a confident number.
+#[test]
+fn a_drive_without_rotation_is_left_to_the_overlap() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&sim),
+        "--profile",
+        "straight",
+        "--world",
+        "hall",
+        "--duration",
+        "6",
+        "--seed",
+        "7",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.path().join("out");
+    let lidar = |n: &str| format!("{n}={}", s(&sim.join(n)));
+    let (a, b, c) = (lidar("lidar_a"), lidar("lidar_b"), lidar("lidar_c"));
+    let o = lidarcal(&[
+        "calibrate",
+        "--lidar",
+        &a,
+        "--lidar",
+        &b,
+        "--lidar",
+        &c,
+        "--out",
+        s(&out),
+    ]);
+    let printed = text(&o);
+    assert!(o.status.success(), "{printed}");
+    assert!(
+        printed.contains("the motion determines nothing"),
+        "{printed}"
+    );
+    assert!(
+        printed.contains("search over every orientation"),
+        "{printed}"
+    );
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let truth = truth_of(&sim);
+    for r in results["results"].as_array().unwrap() {
+        let r: CalibrationResult = serde_json::from_value(r.clone()).unwrap();
+        let (_, t, _) = truth.iter().find(|(n, _, _)| *n == r.child_frame).unwrap();
+        let est = r.parent_from_child().unwrap();
+        let rot = (t.rotation.inverse() * est.rotation).angle().to_degrees();
+        let dt = est.translation.vector - t.translation.vector;
+        let open = |i: usize| {
+            r.observability
+                .unobservable
+                .iter()
+                .any(|u| u.direction[i].abs() > 0.7)
+        };
+        eprintln!(
+            "{}: rotation {rot:.3} deg, translation {:.1} {:.1} {:.1} mm, not determined {:?}",
+            r.child_frame,
+            dt.x * 1e3,
+            dt.y * 1e3,
+            dt.z * 1e3,
+            r.observability
+                .unobservable
+                .iter()
+                .map(|u| &u.label)
+                .collect::<Vec<_>>()
+        );
+        if r.child_frame == "lidar_c" {
+            assert!((0..6).all(open), "lidar_c: every part NOT determined");
+            continue;
+        }
+        assert!(r.map_refinement.is_some(), "{}", r.child_frame);
+        assert!(rot < 0.1, "{}: {rot} deg", r.child_frame);
+        for i in 0..3 {
+            let sd = r.covariance_ros[i][i].sqrt();
+            assert!(
+                open(i) || dt[i].abs() < 3.5 * sd,
+                "{} axis {i}: {} m at a stated {sd} m",
+                r.child_frame,
+                dt[i]
+            );
+        }
+        assert!(
+            open(0),
+            "{}: the travel is tied to the offset",
+            r.child_frame
+        );
+    }
+}

@@ -312,7 +312,12 @@ fn sources_text(
         .iter()
         .any(|u| u.label == lidarcal_pipeline::result::TIME_OFFSET_LABEL);
     for (i, (part, share)) in PARTS.iter().zip(m.overlap_share).enumerate() {
-        if share < 0.0 || (i == 6 && offset_open) {
+        let not_determined = i < 6
+            && r.observability
+                .unobservable
+                .iter()
+                .any(|u| u.direction[i].abs() > 0.7);
+        if share < 0.0 || not_determined || (i == 6 && offset_open) {
             continue;
         }
         let source = lidarcal_core::result::source_of(share);

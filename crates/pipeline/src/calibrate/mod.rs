@@ -4,7 +4,9 @@
 mod clock;
 pub use clock::JUMP_Z;
 pub mod interval;
+pub use overlap_only::overlap_only;
 mod misfit;
+mod overlap_only;
 mod rivals;
 mod rounds;
 

@@ -231,6 +231,12 @@ pub enum Kind {
         quantile: f64,
         scale: f64,
     },
+    /// A pair's motion does not rotate: the extrinsic is left to the overlap.
+    MotionLeavesAllToOverlap {
+        lidar: String,
+        reference: String,
+        why: String,
+    },
     /// The keyframes started from a search over every orientation, not the motion's answer.
     MapSearched {
         lidar: String,

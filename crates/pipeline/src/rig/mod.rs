@@ -164,8 +164,16 @@ pub fn calibrate_rig_with(
     } else {
         vec![vec![None; n]; n]
     };
+    let scanned: Vec<bool> = lidars
+        .iter()
+        .map(|l| match l.source {
+            LidarSource::Scans(_) => true,
+            LidarSource::Recording { .. } => l.scans,
+            _ => false,
+        })
+        .collect();
     let mut pairwise = pairs::calibrate_pairs(
-        (&names, &tracks, &priors),
+        (&names, &tracks, &priors, &scanned),
         config,
         progress,
         &mut diagnostics,

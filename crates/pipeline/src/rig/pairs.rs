@@ -3,13 +3,13 @@
 
 use super::joint::{joint_estimate, JointEstimate, Mat7, Measurement};
 use super::PairOutcome;
-use crate::calibrate::{calibrate_pair, PairCalibration, Track};
+use crate::calibrate::{calibrate_pair, overlap_only, PairCalibration, Track};
 use crate::config::Config;
-use crate::diagnostics::Diagnostics;
+use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
 use crate::progress::Progress;
 use lidarcal_core::FramePair;
-use lidarcal_handeye::Prior;
+use lidarcal_handeye::{HandEyeError, Prior};
 use std::time::Instant;
 
 /// Every pair's prior (`[i][j]`: j in i), when one is known.
@@ -26,8 +26,11 @@ fn order(n: usize) -> Vec<(usize, usize)> {
 }
 
 /// Calibrate every pair of [`order`]; each pair's warnings are relayed with the pair's names.
+/// A pair whose motion does not rotate, of two lidars with scans (`scanned`) while the map
+/// refinement is on, is left to the overlap ([`crate::calibrate::overlap_only`]) with a
+/// warning, instead of refused.
 pub(crate) fn calibrate_pairs(
-    (names, tracks, priors): (&[String], &[Track], &Priors),
+    (names, tracks, priors, scanned): (&[String], &[Track], &Priors, &[bool]),
     config: &Config,
     progress: &mut dyn Progress,
     diagnostics: &mut Diagnostics,
@@ -42,14 +45,29 @@ pub(crate) fn calibrate_pairs(
         progress.start(&stage, 0);
         let start = Instant::now();
         let frames = FramePair::new(&names[i], &names[j]);
-        let calibration = calibrate_pair(
+        let calibration = match calibrate_pair(
             &tracks[i],
             &tracks[j],
             &frames,
             priors[i][j].as_ref(),
             config,
-        )
-        .map_err(|e| pair_error(e, &tracks[i], &tracks[j], diagnostics))?;
+        ) {
+            Ok(c) => c,
+            Err(PipelineError::HandEye(e @ HandEyeError::TooFewInformativePairs { .. }))
+                if config.refine.enabled && scanned[i] && scanned[j] =>
+            {
+                diagnostics.push(
+                    1,
+                    Kind::MotionLeavesAllToOverlap {
+                        lidar: names[j].clone(),
+                        reference: names[i].clone(),
+                        why: e.to_string(),
+                    },
+                );
+                overlap_only(&frames, priors[i][j].as_ref(), config, &e.to_string())
+            }
+            Err(e) => return Err(pair_error(e, &tracks[i], &tracks[j], diagnostics)),
+        };
         let seconds = start.elapsed().as_secs_f64();
         progress.finish(&stage, seconds);
         timings.push((stage, seconds));

@@ -9,6 +9,7 @@ use crate::config::Config;
 use crate::diagnostics::Kind;
 use crate::error::PipelineError;
 use crate::result::to_result;
+use lidarcal_core::result::UnobservableDirection;
 use lidarcal_core::{CalibrationResult, Mat6, Vec6};
 
 /// Every lidar's result but the reference's; an estimate that is not finite is an error.
@@ -121,9 +122,44 @@ fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
             None => true,
         }
     });
+    if let Some(tied) = tied_to_offset(res, m) {
+        res.observability.unobservable.push(tied);
+    }
     res.observability.degenerate = !res.observability.unobservable.is_empty();
     res.warnings.extend(notes);
 }
+
+/// Where the clock offset stays NOT determined and its std moves the translation along the
+/// travel by more than [`TIED_TRANSLATION_M`], that translation as NOT determined too: at
+/// nearly constant velocity the two are one direction, and the translation's ± is only as good
+/// as the offset's.
+fn tied_to_offset(res: &CalibrationResult, m: &MapRefinement) -> Option<UnobservableDirection> {
+    let open = res
+        .observability
+        .unobservable
+        .iter()
+        .any(|d| d.label == crate::result::TIME_OFFSET_LABEL);
+    let lever = m.offset_lever_m_per_s;
+    if !open || !(lever.norm() * m.offset_std_s > TIED_TRANSLATION_M) {
+        return None;
+    }
+    let along = lever.normalize();
+    let axis = ["x", "y", "z"][along.iamax()];
+    let child = m.map_estimate.0.rotation.inverse() * along;
+    Some(UnobservableDirection {
+        direction: [along.x, along.y, along.z, 0.0, 0.0, 0.0],
+        frame: res.parent_frame.clone(),
+        perturbation: [child.x, child.y, child.z, 0.0, 0.0, 0.0],
+        label: format!("translation along {axis} of {}", res.parent_frame),
+        reason: format!(
+            "tied to the clock offset, which is NOT determined: at nearly constant velocity an offset error and a shift along the travel are one direction, so this translation is known only as well as the offset ({:.1} mm of it per 10 ms; the value shown is at the offset shown); give --time-offset S if you know it, or record a change of speed",
+            lever.norm() * 10.0
+        ),
+    })
+}
+
+/// See [`tied_to_offset`] [m].
+const TIED_TRANSLATION_M: f64 = 0.005;
 
 /// Why a clock offset neither the motion nor the map determines stays open: the motion's
 /// `reason`, and what the keyframes saw of it, with the translation it is tied to.
@@ -186,7 +222,6 @@ fn result_of(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use lidarcal_core::result::UnobservableDirection;
 
     /// A height the map determined leaves the unobservable list, with a warning that says so;
     /// a direction it did not stays.
