@@ -260,9 +260,10 @@ pub(crate) fn at_refinement_voxels(
 }
 
 /// At most this many placements of the keyframes (see [`refine`]).
-const MAX_CLOCK_ROUNDS: usize = 4;
+const MAX_CLOCK_ROUNDS: usize = 8;
 /// The keyframes are placed again only where their fit moves the offset by more than this
-/// [s] (and more than 3 of its stds).
+/// [s] and more than 3 of its stds (half a std: more rounds, no better on a straight drive,
+/// and three times the time).
 const REPLACE_OFFSET_S: f64 = 0.005;
 
 /// The keyframes of one refinement and what they need to be measured.

@@ -7,7 +7,7 @@ use super::map_refine::{refine_lidar, Fused, LidarScans, RigState, CHI2_99};
 use super::pairs::offset_joint;
 use super::{LidarSource, PairOutcome};
 use crate::calibrate::Track;
-use crate::clock::ClockModel;
+use crate::clock::{ClockModel, TimeStatus};
 use crate::config::Config;
 use crate::diagnostics::{Diagnostics, Kind};
 use crate::error::PipelineError;
@@ -73,7 +73,14 @@ pub(crate) fn refine_rig(
             continue;
         };
         let held = held_of(pair);
-        let clock = refine_clock(&pair.calibration.time, state.offsets_s[k - 1]);
+        // An offset the motion could not tell (a straight drive's correlation of noise, seconds
+        // off) is no start for the keyframes: they start where the stamps say the clocks
+        // agree (`association.time_offset_s`), and their clock rounds move it.
+        let start_s = match pair.calibration.time.status {
+            TimeStatus::Unobservable { .. } => config.association.time_offset_s,
+            _ => state.offsets_s[k - 1],
+        };
+        let clock = refine_clock(&pair.calibration.time, start_s);
         let odometry = refine_odometry(&tracks[0], &tracks[k], config);
         let Some(r) = refine_lidar(
             &reference,

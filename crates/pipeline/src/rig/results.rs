@@ -185,8 +185,10 @@ fn offset_left_open(reason: &str, m: &MapRefinement, parent: &str) -> String {
 }
 
 /// A clock offset the motion could not determine is the map's when its fused std is below
-/// this [s] (at a walking or driving speed of 1-2 m/s, a centimetre or two along the travel).
-const MAP_OFFSET_DETERMINED_S: f64 = 0.01;
+/// this [s] (at a walking or driving speed of 1-2 m/s, 5-10 mm along the travel). On 10 s
+/// straight drives (simulated tunnel, seeds never tuned on) the map stated 7-10 ms where it
+/// erred by up to 60 ms: beyond 5 ms it is left NOT determined, with the translation tied to it.
+const MAP_OFFSET_DETERMINED_S: f64 = 0.005;
 
 /// Lidar `k`'s result: the pairwise one against the reference, with the joint estimate's
 /// pose, offset and covariance when there is one.
@@ -280,7 +282,7 @@ mod tests {
             "{}",
             res.warnings[0]
         );
-        // A clock offset the motion could not tell: the map's when it pins it to 10 ms.
+        // A clock offset the motion could not tell: the map's when it pins it to 5 ms.
         let offset = UnobservableDirection {
             direction: [0.0; 6],
             frame: "lidar_b".into(),
