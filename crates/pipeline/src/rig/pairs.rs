@@ -27,7 +27,7 @@ fn order(n: usize) -> Vec<(usize, usize)> {
 
 /// Calibrate every pair of [`order`]; each pair's warnings are relayed with the pair's names.
 /// A pair whose motion does not rotate, of two lidars with scans (`scanned`) while the map
-/// refinement is on, is left to the overlap ([`crate::calibrate::overlap_only`]) with a
+/// refinement is on and the reference travelled [`MIN_TRAVEL_M`], is left to the overlap ([`crate::calibrate::overlap_only`]) with a
 /// warning, instead of refused.
 pub(crate) fn calibrate_pairs(
     (names, tracks, priors, scanned): (&[String], &[Track], &Priors, &[bool]),
@@ -54,7 +54,10 @@ pub(crate) fn calibrate_pairs(
         ) {
             Ok(c) => c,
             Err(PipelineError::HandEye(e @ HandEyeError::TooFewInformativePairs { .. }))
-                if config.refine.enabled && scanned[i] && scanned[j] =>
+                if config.refine.enabled
+                    && scanned[i]
+                    && scanned[j]
+                    && travelled_m(&tracks[i]) >= MIN_TRAVEL_M =>
             {
                 diagnostics.push(
                     1,
@@ -77,6 +80,24 @@ pub(crate) fn calibrate_pairs(
         pairwise.push(PairOutcome { i, j, calibration });
     }
     Ok(pairwise)
+}
+
+/// A pair whose motion does not rotate is left to the overlap only where the reference
+/// travelled this far [m]: a drive. A rig that stood still is a snapshot's case (its
+/// uncertainty comes from the spread of several scenes, which one place cannot give).
+const MIN_TRAVEL_M: f64 = 1.0;
+
+/// The length of the path `track` travelled [m].
+fn travelled_m(track: &Track) -> f64 {
+    track
+        .trajectory
+        .poses
+        .windows(2)
+        .map(|w| {
+            (w[1].world_from_sensor.translation.vector - w[0].world_from_sensor.translation.vector)
+                .norm()
+        })
+        .sum()
 }
 
 /// A pair's error with both tracks named and what reading them found; a rig that stood still
