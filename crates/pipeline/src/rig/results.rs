@@ -282,7 +282,8 @@ mod tests {
             "{}",
             res.warnings[0]
         );
-        // A clock offset the motion could not tell: the map's when it pins it to 5 ms.
+        // A clock offset the motion could not tell: the map's when it pins it to 5 ms; left
+        // open (20 ms at 1 m/s along x), with the translation along the travel tied to it.
         let offset = UnobservableDirection {
             direction: [0.0; 6],
             frame: "lidar_b".into(),
@@ -290,7 +291,7 @@ mod tests {
             label: crate::result::TIME_OFFSET_LABEL.into(),
             reason: "the motion repeats itself".into(),
         };
-        for (std_s, kept) in [(0.02, 2), (0.0004, 1)] {
+        for (std_s, kept) in [(0.02, 3), (0.0004, 1)] {
             let mut res = res.clone();
             res.observability.unobservable.push(offset.clone());
             recovered_by_map(
@@ -301,6 +302,13 @@ mod tests {
                 },
             );
             assert_eq!(res.observability.unobservable.len(), kept, "{std_s}");
+            if kept == 3 {
+                let tied = &res.observability.unobservable[2];
+                assert!(
+                    tied.label == "translation along x of lidar_a" && tied.reason.contains("tied"),
+                    "{tied:?}"
+                );
+            }
         }
     }
 }
