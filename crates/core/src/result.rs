@@ -274,7 +274,9 @@ pub struct MapEstimateJson {
     #[serde(default)]
     pub directions: usize,
     /// The factor the motion's covariance was scaled by before the fusion: `disagreement /
-    /// directions` when that exceeds 1 (Birge's ratio), else 1.
+    /// directions` when that exceeds 1 (Birge's ratio), else 1; 0 (with `directions` 0) when
+    /// the motion's answer was set aside: the map's search found the extrinsic in another
+    /// basin, and the result is the map's alone.
     #[serde(default = "one")]
     pub motion_scale: f64,
     /// Which of the result's parts came from the motion and which from the lidars' overlap

@@ -16,6 +16,9 @@ use lidarcal_odometry::OdometryParams;
 
 /// Keyframes searched, at most (evenly spread over the picks).
 pub(crate) const SEARCHED_KEYFRAMES: usize = 6;
+/// A guess's translation farther than this from the reference's origin [m] is searched from
+/// the origin as well.
+const SECOND_START_M: f64 = 0.5;
 /// A rival basin that this share of the searched keyframes or more agree on, beside the
 /// best's, makes the result ambiguous.
 const RIVAL_SHARE: f64 = 0.75;
@@ -90,7 +93,18 @@ pub(crate) fn search_start(
         };
         let map = local_cloud(reference, stamps, t_a, &world_from_a, (odometry, params));
         let scan = PointCloud::from_points(b.scan.points);
-        if let Some(s) = search_snapshot(&map, &scan, Some(guess), odometry, params) {
+        // From the guess's translation, and, where that is far from the reference's origin (a
+        // motion that could not tell the translation puts it anywhere), from the origin too:
+        // the better match of the two.
+        let mut starts = vec![*guess];
+        if guess.translation.vector.norm() > SECOND_START_M {
+            starts.push(Pose::from_parts(Default::default(), guess.rotation));
+        }
+        let best = starts
+            .iter()
+            .filter_map(|g| search_snapshot(&map, &scan, Some(g), odometry, params))
+            .max_by_key(|s| s.best.matched);
+        if let Some(s) = best {
             found.push(s.best.a_from_b);
         }
     }

@@ -236,7 +236,9 @@ fn print_rig(rig: &RigCalibration) {
             ),
         }
         if let Some(m) = &r.map_refinement {
-            let verdict = if m.motion_scale > 1.0 {
+            let verdict = if m.directions == 0 && m.motion_scale == 0.0 {
+                "the motion's answer set aside (the search found the extrinsic in another basin): the result is the map's alone".to_string()
+            } else if m.motion_scale > 1.0 {
                 format!(
                     "the motion's covariance x {:.2} before the fusion",
                     m.motion_scale

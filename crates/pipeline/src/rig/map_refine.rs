@@ -224,6 +224,39 @@ impl RigState {
     }
 }
 
+impl RigState {
+    /// Lidar `k`'s state replaced by the map's measurement `refined` (its pose, offset and 7x7
+    /// covariance; its cross-covariances with the other lidars dropped): for a motion whose
+    /// answer lies in another basin than the one the map's search found, which no
+    /// linearisation about it can fuse.
+    pub(crate) fn replace(&mut self, k: usize, refined: &Refined) -> Fused {
+        let o = 7 * (k - 1);
+        let before = se3::log(&(self.ref_from[k - 1].inverse() * refined.a_from_b));
+        self.ref_from[k - 1] = refined.a_from_b;
+        self.offsets_s[k - 1] = refined.offset_s;
+        let dim = self.covariance.nrows();
+        for r in 0..dim {
+            for c in 0..7 {
+                self.covariance[(r, o + c)] = 0.0;
+                self.covariance[(o + c, r)] = 0.0;
+            }
+        }
+        let m = (refined.covariance_with_time + refined.covariance_with_time.transpose()) * 0.5;
+        for r in 0..7 {
+            for c in 0..7 {
+                self.covariance[(o + r, o + c)] = m[(r, c)];
+            }
+        }
+        // No directions compared, the motion's covariance not used: 0 for both says so.
+        Fused {
+            correction: before,
+            disagreement: 0.0,
+            dof: 0,
+            motion_scale: 0.0,
+        }
+    }
+}
+
 /// What [`RigState::fuse`] did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Fused {
@@ -329,6 +362,49 @@ mod tests {
         assert!((state.offsets_s[0] - 0.037 - 0.0005).abs() < 1e-6);
         assert!((state.covariance[(2, 2)] - 1e2).abs() < 1e-6);
         assert!((state.covariance[(0, 0)] - 0.5e-6).abs() < 1e-9);
+    }
+
+    /// A map found in another basin replaces lidar 2's state (pose, offset, covariance) and
+    /// drops its correlations with lidar 1, whose state stays.
+    #[test]
+    fn a_map_from_another_basin_replaces_the_motion() {
+        let one = se3::exp(&Vec6::new(-0.5, 0.32, 0.0, 0.0, 0.0, 1.0));
+        let two = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
+        let mut p = DMatrix::<f64>::from_element(14, 14, 1e-7);
+        for r in 0..14 {
+            p[(r, r)] = 1.0;
+        }
+        let mut state = RigState {
+            ref_from: vec![one, two],
+            offsets_s: vec![0.0, 2.2],
+            covariance: p,
+        };
+        let found = two * se3::exp(&Vec6::new(0.0, 0.0, 0.0, 3.0, 0.0, 0.0));
+        let refined = Refined {
+            a_from_b: found,
+            covariance: Mat6::identity() * 4e-6,
+            offset_s: 0.02,
+            covariance_with_time: Mat7::identity() * 4e-6,
+            keyframes: 30,
+            used: 20,
+            no_match: 10,
+            uncovered: 0,
+            outliers: 0,
+            unreadable: (0, None),
+            clock_rounds: 1,
+            search: None,
+        };
+        let fused = state.replace(2, &refined);
+        assert_eq!((fused.dof, fused.motion_scale), (0, 0.0));
+        assert_eq!(state.ref_from, vec![one, found]);
+        assert_eq!(state.offsets_s, vec![0.0, 0.02]);
+        for r in 0..14 {
+            for c in 7..14 {
+                let want = if r >= 7 && r == c { 4e-6 } else { 0.0 };
+                assert_eq!(state.covariance[(r, c)], want, "{r} {c}");
+            }
+        }
+        assert_eq!(state.covariance[(0, 0)], 1.0);
     }
 
     /// A map 10 mm from the motion in x, both stating 1 mm: the disagreement (50 over 7

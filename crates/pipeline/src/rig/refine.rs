@@ -187,7 +187,19 @@ fn fuse_one(
         .collect();
     let o = 7 * (k - 1);
     let motion = Mat7::from_fn(|i, j| state.covariance[(o + i, o + j)]);
-    let Some(fused) = state.fuse(k, r, &still_held) else {
+    // The search left the motion's basin: the motion's answer is of another extrinsic, and
+    // the map's stands alone; what it does not determine stays NOT determined.
+    let elsewhere = r.search.as_ref().is_some_and(|s| {
+        s.adopted
+            && (s.moved_deg > lidarcal_refine::snapshot::DISTINCT_DEG
+                || s.moved_m > lidarcal_refine::snapshot::DISTINCT_M)
+    });
+    let fused = if elsewhere {
+        Some(state.replace(k, r))
+    } else {
+        state.fuse(k, r, &still_held)
+    };
+    let Some(fused) = fused else {
         let kind = Kind::FuseFailed {
             lidar: name.into(),
             reference: reference.into(),
@@ -195,7 +207,7 @@ fn fuse_one(
         diagnostics.push(1, kind);
         return None;
     };
-    if fused.motion_scale > 1.0 && fused.disagreement > CHI2_99[fused.dof - 1] {
+    if fused.dof > 0 && fused.motion_scale > 1.0 && fused.disagreement > CHI2_99[fused.dof - 1] {
         let kind = Kind::MapDisagrees {
             lidar: name.into(),
             reference: reference.into(),
@@ -264,9 +276,9 @@ fn overlap_share(
 /// The map's std along a held direction below which the map determines it, a tenth of the
 /// limits the motion is judged by (`handeye.observability`: 0.25 m, 5 deg): a translation's
 /// [m] ...
-const MAP_DETERMINES_M: f64 = 0.025;
+pub(crate) const MAP_DETERMINES_M: f64 = 0.025;
 /// ... and a rotation's [rad] (0.5 deg).
-const MAP_DETERMINES_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+pub(crate) const MAP_DETERMINES_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
 
 /// Whether the map's estimate (covariance `map`, right perturbation) determines the direction
 /// `u`: its std along it under [`MAP_DETERMINES_M`] or [`MAP_DETERMINES_RAD`], whichever part

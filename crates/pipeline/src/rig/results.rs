@@ -42,6 +42,9 @@ fn with_map(res: &mut CalibrationResult, m: &MapRefinement) {
         "{} + map ({} of {} keyframes)",
         res.method, m.used, m.keyframes
     );
+    if m.directions == 0 && m.motion_scale == 0.0 {
+        undetermined_by_map(res);
+    }
     recovered_by_map(res, m);
     let (pose, offset_s, offset_std_s) = m.map_estimate;
     let q = pose.rotation;
@@ -129,6 +132,59 @@ fn recovered_by_map(res: &mut CalibrationResult, m: &MapRefinement) {
     res.warnings.extend(notes);
 }
 
+/// A result that is the map's alone (the motion's answer set aside, see
+/// `RigState::replace`): the motion's undetermined directions were of another basin, so they
+/// give way to the parent's axes along which the map's own std exceeds the limits the map is
+/// judged by ([`super::refine::map_determines`]'s), each named NOT determined with that std.
+fn undetermined_by_map(res: &mut CalibrationResult) {
+    res.observability
+        .unobservable
+        .retain(|d| d.label == crate::result::TIME_OFFSET_LABEL);
+    let c = res.covariance_ros;
+    let parent = res.parent_frame.clone();
+    let child_from_parent = res.parent_from_child().map(|p| p.rotation.inverse());
+    for i in 0..6 {
+        let std = c[i][i].max(0.0).sqrt();
+        let rotation = i >= 3;
+        let (limit, text) = if rotation {
+            (
+                super::refine::MAP_DETERMINES_RAD,
+                format!("{:.2} deg", std.to_degrees()),
+            )
+        } else {
+            (
+                super::refine::MAP_DETERMINES_M,
+                format!("{:.1} mm", std * 1e3),
+            )
+        };
+        if std <= limit {
+            continue;
+        }
+        let axis = ["x", "y", "z"][i % 3];
+        let mut direction = [0.0; 6];
+        direction[i] = 1.0;
+        let unit = lidarcal_core::Vec3::from_fn(|r, _| if r == i % 3 { 1.0 } else { 0.0 });
+        let child = child_from_parent.map_or(unit, |q| q * unit);
+        let mut perturbation = [0.0; 6];
+        for r in 0..3 {
+            perturbation[r + if rotation { 3 } else { 0 }] = child[r];
+        }
+        res.observability.unobservable.push(UnobservableDirection {
+            direction,
+            frame: parent.clone(),
+            perturbation,
+            label: if rotation {
+                format!("rotation about {axis} of {parent}")
+            } else {
+                format!("translation along {axis} of {parent}")
+            },
+            reason: format!(
+                "the motion does not determine it, and the lidars' overlap gives it a std of {text} (more than a tenth of the motion's limits): a longer recording, or one where the lidars see more in common, would"
+            ),
+        });
+    }
+}
+
 /// Where the clock offset stays NOT determined and its std moves the translation along the
 /// travel by more than [`TIED_TRANSLATION_M`], that translation as NOT determined too: at
 /// nearly constant velocity the two are one direction, and the translation's ± is only as good
@@ -145,12 +201,21 @@ fn tied_to_offset(res: &CalibrationResult, m: &MapRefinement) -> Option<Unobserv
     }
     let along = lever.normalize();
     let axis = ["x", "y", "z"][along.iamax()];
+    let label = format!("translation along {axis} of {}", res.parent_frame);
+    if res
+        .observability
+        .unobservable
+        .iter()
+        .any(|d| d.label == label)
+    {
+        return None;
+    }
     let child = m.map_estimate.0.rotation.inverse() * along;
     Some(UnobservableDirection {
         direction: [along.x, along.y, along.z, 0.0, 0.0, 0.0],
         frame: res.parent_frame.clone(),
         perturbation: [child.x, child.y, child.z, 0.0, 0.0, 0.0],
-        label: format!("translation along {axis} of {}", res.parent_frame),
+        label,
         reason: format!(
             "tied to the clock offset, which is NOT determined: at nearly constant velocity an offset error and a shift along the travel are one direction, so this translation is known only as well as the offset ({:.1} mm of it per 10 ms; the value shown is at the offset shown); give --time-offset S if you know it, or record a change of speed",
             lever.norm() * 10.0
