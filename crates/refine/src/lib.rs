@@ -7,7 +7,7 @@
 //! std of 2 mm); and planar motion cannot determine the height at all. Here the extrinsic is
 //! measured directly instead: at keyframes along the recording the other lidar's scan, deskewed
 //! with its trajectory, is registered (VGICP) into the reference lidar's local map, built from
-//! the reference's scans within a window of that instant at the reference's odometry poses; each
+//! the reference's scans within a window of that instant and those chosen by place (`place`) at the reference's odometry poses; each
 //! keyframe gives `a_from_b = world_from_a(t - d)^-1 world_from_b` with the match's covariance,
 //! and the keyframes are combined ([`combine`]) into one estimate whose covariance comes from
 //! their scatter. The keyframes are placed with the hand-eye's clock offset `d`, and measure it
@@ -335,6 +335,10 @@ impl Keyed<'_> {
 /// keyframes run on the rayon pool when `parallel` (the result is the same). `held`: the
 /// directions of `a_from_b` (right perturbation) the motion could not determine; each keyframe
 /// searches the translations among them before registering (see `keyframe::search_held`).
+/// Where the motion held a rotation or fewer than half the keyframes register from `a_from_b`,
+/// the start comes from a search over every orientation instead ([`wants_search`],
+/// [`Refined::search`]); where the keyframes' fit moves the clock offset beyond its
+/// uncertainty, they are placed again at the moved offset ([`Refined::clock_rounds`]).
 pub fn refine(
     reference: &Scans,
     other: &Scans,
