@@ -8,8 +8,9 @@
 //! measured directly instead: at keyframes along the recording the other lidar's scan, deskewed
 //! with its trajectory, is registered (VGICP) into the reference lidar's local map, built from
 //! the reference's scans within a window of that instant and those chosen by place (`place`),
-//! at the reference's odometry poses; each keyframe gives `a_from_b = world_from_a(t - d)^-1 world_from_b` with the match's covariance,
-//! and the keyframes are combined ([`combine`]) into one estimate whose covariance comes from
+//! at the reference's odometry poses; each keyframe gives
+//! `a_from_b = world_from_a(t - d)^-1 world_from_b` with the match's covariance, and the
+//! keyframes are combined ([`combine`]) into one estimate whose covariance comes from
 //! their scatter. The keyframes are placed with the hand-eye's clock offset `d`, and measure it
 //! as well: an error of `d` moves each keyframe along the reference's velocity there (0.3 ms:
 //! 0.3 mm at 1 m/s, and 0.003 deg at 10 deg/s), so where the motion turns one way and then the
