@@ -231,6 +231,15 @@ pub enum Kind {
         quantile: f64,
         scale: f64,
     },
+    /// The motion's and the map's estimates contradict each other: neither is trusted.
+    MapContradicts {
+        lidar: String,
+        reference: String,
+        disagreement: f64,
+        dof: usize,
+        used: usize,
+        keyframes: usize,
+    },
     /// A pair's motion does not rotate: the extrinsic is left to the overlap.
     MotionLeavesAllToOverlap {
         lidar: String,

@@ -83,6 +83,7 @@ impl Kind {
             Kind::RefineSkipped { lidar, reference, error } => format!("map refinement of {lidar} against {reference} skipped: {error}; the extrinsic is the motion estimate alone"),
             Kind::FuseFailed { lidar, reference } => format!("map refinement of {lidar} against {reference}: its covariance could not be fused (not positive definite); the extrinsic is the motion estimate alone"),
             Kind::MapDisagrees { lidar, reference, disagreement, dof, quantile, scale } => format!("map refinement of {lidar} against {reference}: the motion's estimate and the map's disagree (squared Mahalanobis distance {disagreement:.1} over {dof} directions, beyond the chi-square 99% quantile {quantile:.1}); the motion's covariance was scaled by {scale:.2} before fusing, so the result leans on the map (a direct measurement; the motion's systematic errors come from the odometries)"),
+            Kind::MapContradicts { lidar, reference, disagreement, dof, used, keyframes } => format!("map refinement of {lidar} against {reference}: the motion's estimate and the map's contradict each other (squared Mahalanobis distance {disagreement:.0} over {dof} directions) and only {used} of {keyframes} keyframes registered: one of them is of another basin (a repeated motion, whose clock offset may be a repeat away, in a repeated scene); neither is trusted, and every part of {lidar} is reported NOT determined: give --max-offset S or the offset if you know it, or record a motion that does not repeat"),
             Kind::MotionLeavesAllToOverlap { lidar, reference, why } => format!("{lidar} against {reference}: the motion determines nothing ({why}); the extrinsic and the clock offset are left to the lidars' overlap (the map refinement), and what it cannot determine is reported NOT determined"),
             Kind::MapSearched { lidar, reference, agree, searched, moved_deg, moved_m, registered } => format!("map refinement of {lidar} against {reference}: the keyframes started from a search over every orientation ({agree} of {searched} searched keyframes agree on it), {moved_deg:.1} deg / {:.1} cm from the motion's answer, from which {} keyframes registered ({} from the search's)", moved_m * 100.0, registered.0, registered.1),
             Kind::MapAmbiguous { lidar, reference, agree, rival, searched, apart_deg, apart_m } => format!("map refinement of {lidar} against {reference}: AMBIGUOUS: of {searched} keyframes searched over every orientation, {agree} agree on the basin kept and {rival} on another {apart_deg:.1} deg / {:.1} cm from it: the overlap cannot tell the two apart (a corridor seen end-on, a symmetric scene); a recording where the lidars see a distinctive place would", apart_m * 100.0),
@@ -459,6 +460,17 @@ mod tests {
                 "3.41",
             ),
             (
+                Kind::MapContradicts {
+                    lidar: s("b"),
+                    reference: s("a"),
+                    disagreement: 441.6,
+                    dof: 7,
+                    used: 21,
+                    keyframes: 50,
+                },
+                "21 of 50",
+            ),
+            (
                 Kind::MotionLeavesAllToOverlap {
                     lidar: s("b"),
                     reference: s("a"),
@@ -601,16 +613,17 @@ mod tests {
             Kind::RefineSkipped { .. } => 44,
             Kind::FuseFailed { .. } => 45,
             Kind::MapDisagrees { .. } => 46,
-            Kind::MotionLeavesAllToOverlap { .. } => 47,
-            Kind::MapSearched { .. } => 48,
-            Kind::MapAmbiguous { .. } => 49,
-            Kind::MapDetermined { .. } => 50,
-            Kind::SnapshotStampGap { .. } => 51,
-            Kind::RigMoved { .. } => 52,
-            Kind::SceneLeftOut { .. } => 53,
-            Kind::SceneUnmatched { .. } => 54,
-            Kind::ScenesApart { .. } => 55,
-            Kind::NoUncertaintyStated { .. } => 56,
+            Kind::MapContradicts { .. } => 47,
+            Kind::MotionLeavesAllToOverlap { .. } => 48,
+            Kind::MapSearched { .. } => 49,
+            Kind::MapAmbiguous { .. } => 50,
+            Kind::MapDetermined { .. } => 51,
+            Kind::SnapshotStampGap { .. } => 52,
+            Kind::RigMoved { .. } => 53,
+            Kind::SceneLeftOut { .. } => 54,
+            Kind::SceneUnmatched { .. } => 55,
+            Kind::ScenesApart { .. } => 56,
+            Kind::NoUncertaintyStated { .. } => 57,
         }
     }
 
@@ -619,7 +632,7 @@ mod tests {
         let kinds = every_kind();
         let covered: std::collections::BTreeSet<usize> =
             kinds.iter().map(|k| variant(&k.0)).collect();
-        assert_eq!(covered.len(), 57, "a kind without a sample: {covered:?}");
+        assert_eq!(covered.len(), 58, "a kind without a sample: {covered:?}");
         for (kind, subject) in &kinds {
             let text = kind.text(7);
             assert!(

@@ -128,6 +128,7 @@ fn searched(
 
 /// The rig's state for the fusion: each non-reference lidar's `ref_from_k` and offset, and the
 /// joint covariance of their 7-blocks (right perturbation, then the offset).
+#[derive(Clone)]
 pub(crate) struct RigState {
     /// `ref_from_k`, k = 1..n.
     pub(crate) ref_from: Vec<Pose>,

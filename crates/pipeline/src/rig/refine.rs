@@ -33,6 +33,10 @@ pub struct MapRefinement {
     pub offset_std_s: f64,
     /// See [`lidarcal_core::result::MapEstimateJson::overlap_share`].
     pub overlap_share: [f64; 7],
+    /// The motion's and the map's estimates contradict each other (beyond the 99% quantile,
+    /// fewer than half the keyframes registered): not fused, and the result names every part
+    /// NOT determined.
+    pub contradicted: bool,
     /// How the map's estimate of the translation moves with its offset (the regression of
     /// one on the other in its covariance), in the parent's axes [m/s]: at constant velocity,
     /// the travel (an offset error and a shift along the travel are one direction).
@@ -194,6 +198,7 @@ fn fuse_one(
             && (s.moved_deg > lidarcal_refine::snapshot::DISTINCT_DEG
                 || s.moved_m > lidarcal_refine::snapshot::DISTINCT_M)
     });
+    let before = state.clone();
     let fused = if elsewhere {
         Some(state.replace(k, r))
     } else {
@@ -207,6 +212,25 @@ fn fuse_one(
         diagnostics.push(1, kind);
         return None;
     };
+    // Beyond the 99% quantile with fewer than half the keyframes registered, one of the two is
+    // of another basin (a repeated motion in a repeated scene: the motion's clock a period
+    // off, the keyframes placed there matching the scene's repeat): neither is trusted.
+    let beyond = fused.dof > 0 && fused.disagreement > CHI2_99[fused.dof - 1];
+    if beyond && 2 * r.used < r.keyframes {
+        *state = before;
+        let kind = Kind::MapContradicts {
+            lidar: name.into(),
+            reference: reference.into(),
+            disagreement: fused.disagreement,
+            dof: fused.dof,
+            used: r.used,
+            keyframes: r.keyframes,
+        };
+        diagnostics.push(1, kind);
+        let mut out = refinement(r, &fused, Vec::new());
+        out.contradicted = true;
+        return Some(out);
+    }
     if fused.dof > 0 && fused.motion_scale > 1.0 && fused.disagreement > CHI2_99[fused.dof - 1] {
         let kind = Kind::MapDisagrees {
             lidar: name.into(),
@@ -312,6 +336,7 @@ fn refinement(r: &Refined, fused: &Fused, recovered: Vec<(Vec6, f64)>) -> MapRef
         recovered,
         offset_std_s: f64::INFINITY,
         overlap_share: [0.0; 7],
+        contradicted: false,
         offset_lever_m_per_s: {
             let c = &r.covariance_with_time;
             let w =

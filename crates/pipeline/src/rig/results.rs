@@ -45,7 +45,13 @@ fn with_map(res: &mut CalibrationResult, m: &MapRefinement) {
     if m.directions == 0 && m.motion_scale == 0.0 {
         undetermined_by_map(res);
     }
-    recovered_by_map(res, m);
+    if m.contradicted {
+        contradicted(res, m);
+    }
+    if !m.contradicted {
+        recovered_by_map(res, m);
+    }
+    res.observability.degenerate = !res.observability.unobservable.is_empty();
     let (pose, offset_s, offset_std_s) = m.map_estimate;
     let q = pose.rotation;
     let t = pose.translation.vector;
@@ -183,6 +189,48 @@ fn undetermined_by_map(res: &mut CalibrationResult) {
             ),
         });
     }
+}
+
+/// A result whose motion and map contradict each other (see `MapRefinement::contradicted`):
+/// every part of it NOT determined, the clock offset too.
+fn contradicted(res: &mut CalibrationResult, m: &MapRefinement) {
+    let reason = format!(
+        "the motion's estimate and the map's contradict each other (squared Mahalanobis distance {:.0} over {} directions) and only {} of {} keyframes registered: one of them is of another basin (a repeated motion, whose clock offset may be a repeat away, in a repeated scene); neither is trusted",
+        m.disagreement, m.directions, m.used, m.keyframes
+    );
+    let parent = res.parent_frame.clone();
+    let child_from_parent = res.parent_from_child().map(|p| p.rotation.inverse());
+    res.observability.unobservable.clear();
+    for i in 0..6 {
+        let rotation = i >= 3;
+        let axis = ["x", "y", "z"][i % 3];
+        let mut direction = [0.0; 6];
+        direction[i] = 1.0;
+        let unit = lidarcal_core::Vec3::from_fn(|r, _| if r == i % 3 { 1.0 } else { 0.0 });
+        let child = child_from_parent.map_or(unit, |q| q * unit);
+        let mut perturbation = [0.0; 6];
+        for r in 0..3 {
+            perturbation[r + if rotation { 3 } else { 0 }] = child[r];
+        }
+        res.observability.unobservable.push(UnobservableDirection {
+            direction,
+            frame: parent.clone(),
+            perturbation,
+            label: if rotation {
+                format!("rotation about {axis} of {parent}")
+            } else {
+                format!("translation along {axis} of {parent}")
+            },
+            reason: reason.clone(),
+        });
+    }
+    res.observability.unobservable.push(UnobservableDirection {
+        direction: [0.0; 6],
+        frame: res.child_frame.clone(),
+        perturbation: [0.0; 6],
+        label: crate::result::TIME_OFFSET_LABEL.into(),
+        reason,
+    });
 }
 
 /// Where the clock offset stays NOT determined and its std moves the translation along the
@@ -328,6 +376,7 @@ mod tests {
             recovered: vec![(Vec6::new(0.0, 0.0, -1.0, 0.0, 0.0, 0.0), 0.0021)],
             offset_std_s: f64::INFINITY,
             overlap_share: [0.0; 7],
+            contradicted: false,
             offset_lever_m_per_s: lidarcal_core::Vec3::new(1.0, 0.0, 0.0),
             disagreement: 3.0,
             directions: 6,
