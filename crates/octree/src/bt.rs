@@ -7,7 +7,8 @@
 //! `writeBinary` prunes them.
 
 use crate::key::{Key, DEPTH};
-use crate::tree::Octree;
+use crate::tree::Part;
+use crate::Octree;
 use std::io::{BufRead, Write};
 
 /// The first line OctoMap's readers check.
@@ -35,88 +36,34 @@ pub enum BtError {
 impl Octree {
     /// Write the tree as OctoMap's `.bt`.
     pub fn write_bt(&self, out: &mut impl Write) -> std::io::Result<()> {
-        let labels = self.labels();
-        let size = if self.is_empty() {
-            0
-        } else {
-            self.written_nodes(0, &labels)
-        };
+        let labels: Vec<Vec<Label>> = self.parts().iter().map(Part::labels).collect();
+        let mut size = 0;
+        let mut root_bits = 0u16;
+        for (part, labels) in self.parts().iter().zip(&labels) {
+            if !part.is_empty() {
+                // Each part's root is the tree's root, holding that part's child alone.
+                size += part.written_nodes(0, labels) - 1;
+                root_bits |= part.child_bits(0, labels);
+            }
+        }
+        if !self.is_empty() {
+            size += 1;
+        }
         write!(
             out,
             "{HEADER}\n# (feel free to add / change comments, but leave the first line as it is!)\n#\nid OcTree\nsize {size}\nres {}\ndata\n",
             self.resolution()
         )?;
         if !self.is_empty() {
-            let mut bytes = Vec::new();
-            self.write_node(0, &labels, &mut bytes);
+            let mut bytes = vec![(root_bits & 0xFF) as u8, (root_bits >> 8) as u8];
+            for (part, labels) in self.parts().iter().zip(&labels) {
+                if !part.is_empty() {
+                    part.write_children(0, labels, &mut bytes);
+                }
+            }
             out.write_all(&bytes)?;
         }
         Ok(())
-    }
-
-    /// Every node's written state, children first (the root always inner).
-    fn labels(&self) -> Vec<Label> {
-        let mut labels = vec![Label::Free; self.arena_len()];
-        if !self.is_empty() {
-            self.label_node(0, 0, &mut labels);
-        }
-        labels
-    }
-
-    fn label_node(&self, i: u32, level: u8, labels: &mut [Label]) -> Label {
-        let n = *self.node(i);
-        let label = if n.mask == 0 {
-            if self.classify(n.value) == crate::Occupancy::Occupied {
-                Label::Occupied
-            } else {
-                Label::Free
-            }
-        } else {
-            let mut same: Option<Label> = None;
-            let mut collapsible = n.mask == 0xFF && level > 0;
-            for c in 0..8 {
-                if n.mask & (1 << c) != 0 {
-                    let l = self.label_node(n.children + c, level + 1, labels);
-                    collapsible &= l != Label::Inner && same.is_none_or(|s| s == l);
-                    same = Some(l);
-                }
-            }
-            match (collapsible, same) {
-                (true, Some(l)) => l,
-                _ => Label::Inner,
-            }
-        };
-        labels[i as usize] = label;
-        label
-    }
-
-    fn written_nodes(&self, i: u32, labels: &[Label]) -> u64 {
-        let n = *self.node(i);
-        let mut count = 1;
-        if labels[i as usize] == Label::Inner {
-            for c in 0..8 {
-                if n.mask & (1 << c) != 0 {
-                    count += self.written_nodes(n.children + c, labels);
-                }
-            }
-        }
-        count
-    }
-
-    fn write_node(&self, i: u32, labels: &[Label], out: &mut Vec<u8>) {
-        let n = *self.node(i);
-        let mut bits = 0u16;
-        for c in 0..8u32 {
-            if n.mask & (1 << c) != 0 {
-                bits |= (labels[(n.children + c) as usize] as u16) << (2 * c);
-            }
-        }
-        out.extend_from_slice(&[(bits & 0xFF) as u8, (bits >> 8) as u8]);
-        for c in 0..8 {
-            if n.mask & (1 << c) != 0 && labels[(n.children + c) as usize] == Label::Inner {
-                self.write_node(n.children + c, labels, out);
-            }
-        }
     }
 
     /// Read OctoMap's `.bt`: leaves take the clamping values of `params`' model (the file
@@ -208,6 +155,82 @@ impl Octree {
             }
         }
         Ok(())
+    }
+}
+
+impl Part {
+    /// Every node's written state, children first (the root always inner).
+    fn labels(&self) -> Vec<Label> {
+        let mut labels = vec![Label::Free; self.arena_size()];
+        if !self.is_empty() {
+            self.label_node(0, 0, &mut labels);
+        }
+        labels
+    }
+
+    fn label_node(&self, i: u32, level: u8, labels: &mut [Label]) -> Label {
+        let n = *self.node(i);
+        let label = if n.mask == 0 {
+            if self.classify(n.value) == crate::Occupancy::Occupied {
+                Label::Occupied
+            } else {
+                Label::Free
+            }
+        } else {
+            let mut same: Option<Label> = None;
+            let mut collapsible = n.mask == 0xFF && level > 0;
+            for c in 0..8 {
+                if n.mask & (1 << c) != 0 {
+                    let l = self.label_node(n.children + c, level + 1, labels);
+                    collapsible &= l != Label::Inner && same.is_none_or(|s| s == l);
+                    same = Some(l);
+                }
+            }
+            match (collapsible, same) {
+                (true, Some(l)) => l,
+                _ => Label::Inner,
+            }
+        };
+        labels[i as usize] = label;
+        label
+    }
+
+    fn written_nodes(&self, i: u32, labels: &[Label]) -> u64 {
+        let n = *self.node(i);
+        let mut count = 1;
+        if labels[i as usize] == Label::Inner {
+            for c in 0..8 {
+                if n.mask & (1 << c) != 0 {
+                    count += self.written_nodes(n.children + c, labels);
+                }
+            }
+        }
+        count
+    }
+
+    /// A node's two bytes: each child's label in two bits, child 0 lowest.
+    fn child_bits(&self, i: u32, labels: &[Label]) -> u16 {
+        let n = *self.node(i);
+        let mut bits = 0u16;
+        for c in 0..8u32 {
+            if n.mask & (1 << c) != 0 {
+                bits |= (labels[(n.children + c) as usize] as u16) << (2 * c);
+            }
+        }
+        bits
+    }
+
+    /// Each child with children of node `i`, depth first.
+    fn write_children(&self, i: u32, labels: &[Label], out: &mut Vec<u8>) {
+        let n = *self.node(i);
+        for c in 0..8 {
+            let child = n.children + c;
+            if n.mask & (1 << c) != 0 && labels[child as usize] == Label::Inner {
+                let bits = self.child_bits(child, labels);
+                out.extend_from_slice(&[(bits & 0xFF) as u8, (bits >> 8) as u8]);
+                self.write_children(child, labels, out);
+            }
+        }
     }
 }
 

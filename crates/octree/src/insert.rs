@@ -11,7 +11,8 @@
 
 use crate::key::{key_of, Key};
 use crate::ray::{for_each_ray_key, walk_ray, RayVisitor};
-use crate::tree::{Cursor, Octree};
+use crate::tree::Cursor;
+use crate::Octree;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -96,9 +97,10 @@ impl Octree {
             hi.map(|k| k.saturating_add(1)),
         );
         let model = self.model();
-        let mut cursor = Cursor::new();
         if grid.cells() <= DENSE_LIMIT_BITS {
             let (free, occupied) = self.cast_dense(origin, &ends, &grid);
+            // Each brick to the part holding it, in the box's order; the parts side by side.
+            let mut bricks: Vec<Vec<(Key, u64, u64)>> = vec![Vec::new(); 8];
             for (w, (f, o)) in free.iter().zip(&occupied).enumerate() {
                 let missed = f & !o;
                 if missed | o == 0 {
@@ -106,21 +108,33 @@ impl Octree {
                 }
                 stats.missed_cells += missed.count_ones() as usize;
                 stats.hit_cells += o.count_ones() as usize;
-                self.update_brick(grid.key(w as u64, 0), missed, *o, &mut cursor);
+                let lo = grid.key(w as u64, 0);
+                bricks[Octree::part_of(lo)].push((lo, missed, *o));
             }
+            self.parts_mut()
+                .par_iter_mut()
+                .zip(bricks)
+                .for_each(|(part, bricks)| {
+                    let mut cursor = Cursor::new();
+                    for (lo, missed, hit) in bricks {
+                        part.update_brick(lo, missed, hit, &mut cursor);
+                    }
+                    part.finish();
+                });
         } else {
             let (missed, hit) = self.gather_sparse(origin, &ends);
             stats.missed_cells = missed.len();
             stats.hit_cells = hit.len();
+            let mut cursors = vec![Cursor::new(); 8];
             for k in missed {
-                self.update_key(k, model.miss, &mut cursor);
+                self.update_key(k, model.miss, &mut cursors);
             }
-            let mut cursor = Cursor::new();
+            let mut cursors = vec![Cursor::new(); 8];
             for k in hit {
-                self.update_key(k, model.hit, &mut cursor);
+                self.update_key(k, model.hit, &mut cursors);
             }
+            self.finish();
         }
-        self.finish();
         stats
     }
 
@@ -449,12 +463,12 @@ mod tests {
                 .collect();
             let (missed, hit) = by_cell.gather_sparse(origin, &ends);
             let m = by_cell.model();
-            let mut cursor = Cursor::new();
+            let mut cursors = vec![Cursor::new(); 8];
             for k in missed {
-                by_cell.update_key(k, m.miss, &mut cursor);
+                by_cell.update_key(k, m.miss, &mut cursors);
             }
             for k in hit {
-                by_cell.update_key(k, m.hit, &mut cursor);
+                by_cell.update_key(k, m.hit, &mut cursors);
             }
             by_cell.finish();
         }

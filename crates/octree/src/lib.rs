@@ -15,18 +15,13 @@
 mod bt;
 mod insert;
 pub mod key;
+mod octree;
 mod params;
 pub mod ray;
 mod tree;
 
 pub use bt::BtError;
 pub use insert::InsertStats;
+pub use octree::Octree;
 pub use params::{logit, LogOddsModel, OccupancyParams};
-pub use tree::{LeafCounts, Occupancy, Octree};
-
-impl Octree {
-    /// Slots in the arena (for per-node tables).
-    pub(crate) fn arena_len(&self) -> usize {
-        self.arena_size()
-    }
-}
+pub use tree::{LeafCounts, Occupancy};

@@ -97,49 +97,39 @@ impl Cursor {
     }
 }
 
-/// An occupancy octree on OctoMap's model.
+/// One of the eight parts of an [`crate::Octree`]: a whole 16-level tree of its own arena
+/// whose keys all lie under one of the root's children, so that the parts are updated side
+/// by side. Its root is never pruned or expanded.
 #[derive(Clone, Debug)]
-pub struct Octree {
-    resolution: f64,
+pub(crate) struct Part {
     model: LogOddsModel,
     nodes: Vec<Node>,
     free_blocks: Vec<u32>,
 }
 
-impl Octree {
-    /// An empty tree of finest cells `resolution` metres wide (validated by
-    /// [`crate::OccupancyParams::validate`]).
-    pub fn new(params: &crate::OccupancyParams) -> Self {
+impl Part {
+    /// An empty part with the model of `params`.
+    pub(crate) fn new(params: &crate::OccupancyParams) -> Self {
         Self {
-            resolution: params.resolution_m,
             model: params.log_odds(),
             nodes: Vec::new(),
             free_blocks: Vec::new(),
         }
     }
 
-    /// The finest cell's edge [m].
-    pub fn resolution(&self) -> f64 {
-        self.resolution
-    }
-
     /// The model in log-odds.
-    pub fn model(&self) -> LogOddsModel {
+    #[cfg(test)]
+    pub(crate) fn model(&self) -> LogOddsModel {
         self.model
     }
 
     /// No cell observed.
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }
 
     pub(crate) fn arena_size(&self) -> usize {
         self.nodes.len()
-    }
-
-    /// Bring inner values up to date after [`Self::set_leaf`] calls.
-    pub(crate) fn finish_read(&mut self) {
-        self.finish();
     }
 
     pub(crate) fn node(&self, i: u32) -> &Node {
@@ -325,7 +315,7 @@ impl Octree {
 
     /// The log-odds of the node at `depth` (16: a finest cell) holding `key`, or of the
     /// coarser leaf covering it; `None` where nothing was observed.
-    pub fn search(&self, key: Key, depth: u8) -> Option<f32> {
+    pub(crate) fn search(&self, key: Key, depth: u8) -> Option<f32> {
         if self.nodes.is_empty() {
             return None;
         }
@@ -344,16 +334,8 @@ impl Octree {
         Some(self.nodes[node as usize].value)
     }
 
-    /// The state of the finest cell holding `p`.
-    pub fn occupancy_at(&self, p: [f64; 3]) -> Occupancy {
-        match crate::key::key_of(p, 1.0 / self.resolution).and_then(|k| self.search(k, DEPTH)) {
-            None => Occupancy::Unknown,
-            Some(v) => self.classify(v),
-        }
-    }
-
     /// A log-odds value's state.
-    pub fn classify(&self, log_odds: f32) -> Occupancy {
+    pub(crate) fn classify(&self, log_odds: f32) -> Occupancy {
         if log_odds > self.model.occupied {
             Occupancy::Occupied
         } else {
@@ -363,7 +345,7 @@ impl Octree {
 
     /// Visit every leaf: the lower corner key of the cube it covers, its depth (16: a finest
     /// cell) and its log-odds.
-    pub fn for_each_leaf(&self, mut visit: impl FnMut(Key, u8, f32)) {
+    pub(crate) fn for_each_leaf(&self, mut visit: impl FnMut(Key, u8, f32)) {
         if !self.nodes.is_empty() {
             self.leaves_below(0, 0, [0; 3], &mut visit);
         }
@@ -392,7 +374,7 @@ impl Octree {
     }
 
     /// How many leaves of each kind.
-    pub fn leaf_counts(&self) -> LeafCounts {
+    pub(crate) fn leaf_counts(&self) -> LeafCounts {
         let mut out = LeafCounts::default();
         let occupied = self.model.occupied;
         self.for_each_leaf(|_, depth, v| {
@@ -408,12 +390,12 @@ impl Octree {
     }
 
     /// Nodes in the tree, the root and every inner node and leaf.
-    pub fn node_count(&self) -> u64 {
-        fn below(t: &Octree, node: u32) -> u64 {
+    pub(crate) fn node_count(&self) -> u64 {
+        fn below(t: &Part, node: u32) -> u64 {
             let n = t.nodes[node as usize];
             1 + (0..8)
                 .filter(|c| n.mask & (1 << c) != 0)
-                .map(|c| below(t, Octree::slot(n.children, c)))
+                .map(|c| below(t, Part::slot(n.children, c)))
                 .sum::<u64>()
         }
         if self.nodes.is_empty() {
@@ -456,8 +438,8 @@ mod tests {
     use super::*;
     use crate::OccupancyParams;
 
-    fn tree() -> Octree {
-        Octree::new(&OccupancyParams::default())
+    fn tree() -> Part {
+        Part::new(&OccupancyParams::default())
     }
 
     #[test]
