@@ -1,0 +1,83 @@
+//! One lidar judged over every window: the others' surfaces built once per window where the
+//! run places them, then any placement of this lidar scored against them.
+
+use crate::metrics::{lidar_metrics, query_indices, Surfaces, Values};
+use crate::params::EvaluateParams;
+use crate::window::{Placement, Window};
+use lidarcal_core::{Trajectory, Vec3};
+use rayon::prelude::*;
+
+/// One lidar of the rig against the others, over every window.
+pub struct Case<'a> {
+    reference: &'a Trajectory,
+    windows: &'a [Window],
+    lidar: usize,
+    surfaces: Vec<Option<Surfaces>>,
+    params: &'a EvaluateParams,
+}
+
+impl<'a> Case<'a> {
+    /// Lidar `lidar` against the others where `run` places every lidar (the others stay
+    /// there whatever placement of this lidar is scored, so that a difference is this
+    /// lidar's alone).
+    pub fn new(
+        reference: &'a Trajectory,
+        windows: &'a [Window],
+        lidar: usize,
+        run: &[Placement],
+        params: &'a EvaluateParams,
+    ) -> Self {
+        let surfaces = windows
+            .par_iter()
+            .map(|w| {
+                let others: Vec<(Vec3, Vec<Vec3>)> = (0..w.scans.len())
+                    .filter(|&j| j != lidar)
+                    .flat_map(|j| w.placed(reference, j, &run[j]))
+                    .collect();
+                let mine: Vec<Vec3> = w
+                    .placed(reference, lidar, &run[lidar])
+                    .into_iter()
+                    .flat_map(|(_, p)| p)
+                    .collect();
+                Surfaces::new(&others, &mine, params)
+            })
+            .collect();
+        Self {
+            reference,
+            windows,
+            lidar,
+            surfaces,
+            params,
+        }
+    }
+
+    /// Windows with the others' surfaces and this lidar's points in them.
+    pub fn usable_windows(&self) -> usize {
+        self.surfaces.iter().flatten().count()
+    }
+
+    /// Each window's values with this lidar placed by `placement`.
+    pub fn values(&self, placement: &Placement) -> Vec<Values> {
+        self.windows
+            .par_iter()
+            .zip(&self.surfaces)
+            .map(|(w, s)| {
+                let Some(s) = s else {
+                    return Values::default();
+                };
+                let mine: Vec<Vec3> = w
+                    .placed(self.reference, self.lidar, placement)
+                    .into_iter()
+                    .flat_map(|(_, p)| p)
+                    .collect();
+                let step = mine.len().div_ceil(self.params.max_points).max(1);
+                let mine: Vec<Vec3> = mine.into_iter().step_by(step).collect();
+                if mine.is_empty() {
+                    return Values::default();
+                }
+                let q = query_indices(mine.len(), self.params);
+                lidar_metrics(&mine, &q, s, self.params)
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,98 @@
+//! Parameters of the evaluation.
+
+use lidarcal_core::params::{check_fields, field, Field, ParamError};
+use lidarcal_octree::OccupancyParams;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of `lidarcal evaluate` (the `[evaluate]` section of the config tree).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvaluateParams {
+    /// At most this many local windows, spread evenly over the recording (each a sample
+    /// of the bootstrap: more windows, a surer comparison).
+    pub windows: usize,
+    /// Each window holds every lidar's scans within this span about its centre [s],
+    /// placed by the reference's odometry (short: its drift must not blur the window).
+    pub window_s: f64,
+    /// The evaluated lidar's points are thinned to one per voxel of this size [m].
+    pub voxel_m: f64,
+    /// The other lidars' surfaces: their points thinned to one per voxel of this size [m]
+    /// (finer than `voxel_m`: a plane fitted to them is the metric's yardstick).
+    pub surface_voxel_m: f64,
+    /// At most this many of the evaluated lidar's points per window (every n-th beyond).
+    pub max_points: usize,
+    /// A point counts towards the point-to-plane distance when the others' nearest point
+    /// is within this [m] (farther: a part of the scene they did not see).
+    pub max_neighbour_m: f64,
+    /// The point-to-plane distance's robust RMS truncates each distance at this [m], so
+    /// that a few points on an edge or on something moving do not decide it.
+    pub truncation_m: f64,
+    /// Neighbourhood radius of CorAl, the map entropy and the plane variance [m].
+    pub radius_m: f64,
+    /// At most this many query points of CorAl, the entropy and the plane variance per
+    /// window, from each side of the overlap.
+    pub max_queries: usize,
+    /// The free-space test's octree: the others' rays in each window (to their points
+    /// thinned at `ray_voxel_m`) at this resolution, out to `max_range_m`. 0.1 m: at 5 cm
+    /// a wall's cells are too sparsely hit for its surface to stay closed, and the rays that
+    /// graze it carve it free.
+    pub free_space: OccupancyParams,
+    /// The others' points are thinned to one per voxel of this size before their rays are
+    /// cast [m] (fine enough that every surface cell holds an end).
+    pub ray_voxel_m: f64,
+    /// Rays longer than this are cut there (OctoMap's maximum range) [m].
+    pub max_range_m: f64,
+    /// Resamples of the windows in the bootstrap.
+    pub bootstrap: usize,
+}
+
+impl Default for EvaluateParams {
+    fn default() -> Self {
+        Self {
+            windows: 20,
+            window_s: 1.0,
+            voxel_m: 0.1,
+            surface_voxel_m: 0.05,
+            max_points: 6000,
+            max_neighbour_m: 0.3,
+            truncation_m: 0.1,
+            radius_m: 0.3,
+            max_queries: 1000,
+            free_space: OccupancyParams {
+                resolution_m: 0.1,
+                ..OccupancyParams::default()
+            },
+            ray_voxel_m: 0.02,
+            max_range_m: 40.0,
+            bootstrap: 400,
+        }
+    }
+}
+
+/// Every bounded number: windows from 4 (a bootstrap needs a few) to 500; the rest within
+/// what a lidar's scene makes sense of.
+const FIELDS: &[Field<EvaluateParams>] = &[
+    field("windows", 4.0, 500.0, |p| Some(p.windows as f64)),
+    field("window_s", 0.05, 30.0, |p| Some(p.window_s)),
+    field("voxel_m", 0.01, 2.0, |p| Some(p.voxel_m)),
+    field("surface_voxel_m", 0.01, 1.0, |p| Some(p.surface_voxel_m)),
+    field("max_points", 100.0, 1e6, |p| Some(p.max_points as f64)),
+    field("max_neighbour_m", 0.01, 5.0, |p| Some(p.max_neighbour_m)),
+    field("truncation_m", 0.005, 5.0, |p| Some(p.truncation_m)),
+    field("radius_m", 0.05, 5.0, |p| Some(p.radius_m)),
+    field("max_queries", 50.0, 1e5, |p| Some(p.max_queries as f64)),
+    field("max_range_m", 1.0, 1000.0, |p| Some(p.max_range_m)),
+    field("ray_voxel_m", 0.001, 1.0, |p| Some(p.ray_voxel_m)),
+    field("bootstrap", 50.0, 1e5, |p| Some(p.bootstrap as f64)),
+];
+
+impl EvaluateParams {
+    /// Check every field against its bound, naming it by `evaluate.field`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_fields(SECTION, FIELDS, self)?;
+        self.free_space.validate(&format!("{SECTION}.free_space"))
+    }
+}
+
+/// The section's name in the config tree.
+const SECTION: &str = "evaluate";
