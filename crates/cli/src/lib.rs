@@ -33,6 +33,10 @@ pub enum Command {
     /// Extrinsics of a parked rig from one scan per lidar taken at the same time (lidars that
     /// see common surfaces), in one or more scenes; no guess needed.
     Snapshot(Box<commands::snapshot::SnapshotArgs>),
+    /// Is a calibration right? A run's lidars judged against each other in local windows,
+    /// for its result and any other calibration, each difference with a confidence; how
+    /// sharply the data pin each component; the merged map (OctoMap .bt, PLY).
+    Evaluate(Box<commands::evaluate::EvaluateArgs>),
     /// Simulate a robot with several lidars in a procedural tunnel, with exact truth.
     Simulate(Box<commands::simulate::SimulateArgs>),
     /// What a recording (ROS1 bag, MCAP, ROS2 db3 or bag folder) holds, and which topics
@@ -74,6 +78,7 @@ pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Odometry(args) => commands::odometry::run(&args),
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Snapshot(args) => commands::snapshot::run(&args),
+        Command::Evaluate(args) => commands::evaluate::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Info(args) => commands::info::run(&args),
     }

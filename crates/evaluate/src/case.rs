@@ -3,7 +3,7 @@
 
 use crate::metrics::{lidar_metrics, query_indices, Surfaces, Values};
 use crate::params::EvaluateParams;
-use crate::window::{Placement, Window};
+use crate::window::{LidarScan, Placement, Window};
 use lidarcal_core::{Trajectory, Vec3};
 use rayon::prelude::*;
 
@@ -11,7 +11,9 @@ use rayon::prelude::*;
 pub struct Case<'a> {
     reference: &'a Trajectory,
     windows: &'a [Window],
-    lidar: usize,
+    /// This lidar's scans in each window, thinned at `params.voxel_m` in its own frame (so
+    /// that every placement moves the same points).
+    mine: Vec<Vec<LidarScan>>,
     surfaces: Vec<Option<Surfaces>>,
     params: &'a EvaluateParams,
 }
@@ -27,6 +29,21 @@ impl<'a> Case<'a> {
         run: &[Placement],
         params: &'a EvaluateParams,
     ) -> Self {
+        let mine: Vec<Vec<LidarScan>> = windows
+            .iter()
+            .map(|w| {
+                w.scans[lidar]
+                    .iter()
+                    .map(|s| LidarScan {
+                        reference_time_s: s.reference_time_s,
+                        points: lidarcal_registration::voxel::voxel_downsample(
+                            &s.points,
+                            params.voxel_m,
+                        ),
+                    })
+                    .collect()
+            })
+            .collect();
         let surfaces = windows
             .par_iter()
             .map(|w| {
@@ -45,7 +62,7 @@ impl<'a> Case<'a> {
         Self {
             reference,
             windows,
-            lidar,
+            mine,
             surfaces,
             params,
         }
@@ -61,12 +78,13 @@ impl<'a> Case<'a> {
         self.windows
             .par_iter()
             .zip(&self.surfaces)
-            .map(|(w, s)| {
+            .zip(&self.mine)
+            .map(|((w, s), scans)| {
                 let Some(s) = s else {
                     return Values::default();
                 };
                 let mine: Vec<Vec3> = w
-                    .placed(self.reference, self.lidar, placement)
+                    .place(self.reference, scans, placement)
                     .into_iter()
                     .flat_map(|(_, p)| p)
                     .collect();

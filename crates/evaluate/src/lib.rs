@@ -9,7 +9,7 @@
 
 mod case;
 pub mod metrics;
-mod params;
+pub mod params;
 pub mod sensitivity;
 pub mod stats;
 mod window;

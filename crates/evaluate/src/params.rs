@@ -44,6 +44,12 @@ pub struct EvaluateParams {
     pub max_range_m: f64,
     /// Resamples of the windows in the bootstrap.
     pub bootstrap: usize,
+    /// The merged map of the whole run (`map.bt`, `map.ply`): its octree's resolution [m].
+    pub map_resolution_m: f64,
+    /// One scan of each lidar per this much of the recording goes into the merged map [s].
+    pub map_interval_s: f64,
+    /// At most this many scans of each lidar in the merged map (spread over the run).
+    pub map_max_scans: usize,
 }
 
 impl Default for EvaluateParams {
@@ -65,13 +71,16 @@ impl Default for EvaluateParams {
             ray_voxel_m: 0.02,
             max_range_m: 40.0,
             bootstrap: 400,
+            map_resolution_m: 0.1,
+            map_interval_s: 1.0,
+            map_max_scans: 300,
         }
     }
 }
 
 /// Every bounded number: windows from 4 (a bootstrap needs a few) to 500; the rest within
 /// what a lidar's scene makes sense of.
-const FIELDS: &[Field<EvaluateParams>] = &[
+pub const FIELDS: &[Field<EvaluateParams>] = &[
     field("windows", 4.0, 500.0, |p| Some(p.windows as f64)),
     field("window_s", 0.05, 30.0, |p| Some(p.window_s)),
     field("voxel_m", 0.01, 2.0, |p| Some(p.voxel_m)),
@@ -84,6 +93,9 @@ const FIELDS: &[Field<EvaluateParams>] = &[
     field("max_range_m", 1.0, 1000.0, |p| Some(p.max_range_m)),
     field("ray_voxel_m", 0.001, 1.0, |p| Some(p.ray_voxel_m)),
     field("bootstrap", 50.0, 1e5, |p| Some(p.bootstrap as f64)),
+    field("map_resolution_m", 0.01, 5.0, |p| Some(p.map_resolution_m)),
+    field("map_interval_s", 0.01, 3600.0, |p| Some(p.map_interval_s)),
+    field("map_max_scans", 1.0, 1e5, |p| Some(p.map_max_scans as f64)),
 ];
 
 impl EvaluateParams {

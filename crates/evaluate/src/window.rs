@@ -69,7 +69,17 @@ impl Window {
         k: usize,
         placement: &Placement,
     ) -> Vec<(Vec3, Vec<Vec3>)> {
-        self.scans[k]
+        self.place(reference, &self.scans[k], placement)
+    }
+
+    /// `scans` (a lidar's, thinned, say) placed as [`Self::placed`] places them.
+    pub fn place(
+        &self,
+        reference: &Trajectory,
+        scans: &[LidarScan],
+        placement: &Placement,
+    ) -> Vec<(Vec3, Vec<Vec3>)> {
+        scans
             .iter()
             .filter_map(|s| {
                 let c = self.center_from_reference(

@@ -46,16 +46,19 @@ pub struct Config {
     pub handeye: HandEyeParams,
     /// Map-based refinement of the extrinsics (`calibrate`, scans of both lidars).
     pub refine: RefineParams,
+    /// The consistency check of `evaluate`.
+    pub evaluate: lidarcal_evaluate::EvaluateParams,
 }
 
 /// The section names of [`Config`].
-pub const SECTIONS: [&str; 6] = [
+pub const SECTIONS: [&str; 7] = [
     "odometry",
     "association",
     "time",
     "pairs",
     "handeye",
     "refine",
+    "evaluate",
 ];
 
 impl Config {
@@ -67,6 +70,7 @@ impl Config {
         self.pairs.validate()?;
         self.handeye.validate()?;
         self.refine.validate()?;
+        self.evaluate.validate()?;
         Ok(())
     }
 
@@ -98,6 +102,7 @@ impl Config {
             of(PairParams::SECTION, PairParams::BOUNDS),
             of(HandEyeParams::SECTION, HandEyeParams::BOUNDS),
             of("refine", lidarcal_refine::params::BOUNDS),
+            of("evaluate", lidarcal_evaluate::params::FIELDS),
         ]
         .concat()
     }

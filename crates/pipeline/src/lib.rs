@@ -19,6 +19,7 @@ pub mod config;
 pub mod demo;
 pub mod diagnostics;
 pub mod error;
+pub mod evaluate;
 pub mod export;
 pub mod odometry;
 pub mod output;

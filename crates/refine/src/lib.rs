@@ -260,6 +260,18 @@ pub(crate) fn at_refinement_voxels(
     }
 }
 
+/// Scan `k` of `scans` read and deskewed with its trajectory's velocity, as a keyframe is,
+/// its points thinned at `odometry.scan_voxel_m` (sensor frame, at the instant returned, on
+/// the scan's own clock): what `evaluate` places in its windows. `Ok(None)` where the
+/// trajectory does not cover the scan; `Err` with the reader's message.
+pub fn deskewed_scan(
+    scans: &Scans,
+    k: usize,
+    odometry: &OdometryParams,
+) -> Result<Option<(Vec<lidarcal_core::Vec3>, f64)>, String> {
+    Ok(keyframe::placed(scans, k, odometry)?.map(|p| (p.scan.points, p.t_s)))
+}
+
 /// At most this many placements of the keyframes (see [`refine`]).
 const MAX_CLOCK_ROUNDS: usize = 8;
 /// The keyframes are placed again only where their fit moves the offset by more than this

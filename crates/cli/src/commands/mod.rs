@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod demo;
+pub mod evaluate;
 pub mod handeye;
 pub mod info;
 pub mod odometry;

@@ -309,6 +309,22 @@ pub enum Kind {
         scenes: usize,
         needed: usize,
     },
+
+    // --- Evaluate.
+    /// A sensitivity curve's minimum lies beyond the result's stated 3 sigma on its axis.
+    CurveMinimumAway {
+        lidar: String,
+        axis: String,
+        metric: String,
+        minimum: String,
+        three_sigma: String,
+    },
+    /// A lidar with too few windows where it and the others overlap to be judged.
+    TooFewWindows {
+        lidar: String,
+        usable: usize,
+        windows: usize,
+    },
 }
 
 /// How the association looked for b's pose at a's stamp.

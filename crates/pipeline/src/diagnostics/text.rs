@@ -93,6 +93,8 @@ impl Kind {
             Kind::SceneLeftOut { lidar, scene, why } => format!("scene {scene} left out of {lidar}'s estimate: {why}"),
             Kind::SceneUnmatched { lidar, failure } => format!("{lidar}'s estimate leaves out scene {failure}"),
             Kind::ScenesApart { lidar, cm, deg, limits } => format!("{lidar}: the two scenes' estimates are {cm:.1} cm / {deg:.2} deg apart (limits {} cm, {} deg): one of them may have matched another pose; a third scene would tell which", limits.0, limits.1),
+            Kind::CurveMinimumAway { lidar, axis, metric, minimum, three_sigma } => format!("{lidar}: the {metric} curve along {axis} is lowest {minimum} from the result, beyond its stated 3 sigma ({three_sigma}): the map and the result disagree on {axis}; compare the candidates, or record more motion about that axis"),
+            Kind::TooFewWindows { lidar, usable, windows } => format!("{lidar}: only {usable} of {windows} windows hold its points beside the others' (its view and theirs hardly overlap there): too few to judge it; its metrics are left out"),
             Kind::NoUncertaintyStated { lidar, scenes, needed } => format!("{lidar}: no uncertainty is stated: {scenes} scene{} entered the estimate, and {needed} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one", if *scenes == 1 { "" } else { "s" }),
             _ => return None,
         })
@@ -560,6 +562,24 @@ mod tests {
                 },
                 "1 scene entered",
             ),
+            (
+                Kind::CurveMinimumAway {
+                    lidar: s("lidar_b"),
+                    axis: s("z"),
+                    metric: s("point-to-plane"),
+                    minimum: s("+1.8 cm"),
+                    three_sigma: s("0.3 cm"),
+                },
+                "+1.8 cm",
+            ),
+            (
+                Kind::TooFewWindows {
+                    lidar: s("lidar_c"),
+                    usable: 2,
+                    windows: 20,
+                },
+                "2 of 20",
+            ),
         ]
     }
 
@@ -624,6 +644,8 @@ mod tests {
             Kind::SceneUnmatched { .. } => 55,
             Kind::ScenesApart { .. } => 56,
             Kind::NoUncertaintyStated { .. } => 57,
+            Kind::CurveMinimumAway { .. } => 58,
+            Kind::TooFewWindows { .. } => 59,
         }
     }
 
@@ -632,7 +654,7 @@ mod tests {
         let kinds = every_kind();
         let covered: std::collections::BTreeSet<usize> =
             kinds.iter().map(|k| variant(&k.0)).collect();
-        assert_eq!(covered.len(), 58, "a kind without a sample: {covered:?}");
+        assert_eq!(covered.len(), 60, "a kind without a sample: {covered:?}");
         for (kind, subject) in &kinds {
             let text = kind.text(7);
             assert!(

@@ -24,7 +24,7 @@ use combine::{combine, leave_out_outliers};
 use lidarcal_core::result::{Observability, UnobservableDirection};
 use lidarcal_core::{CalibrationResult, Extrinsic, FramePair, Mat6, PointCloud, Pose, Vec6};
 use lidarcal_refine::search_snapshot;
-use read::read_scene;
+pub(crate) use read::read_scene;
 use std::path::PathBuf;
 
 /// One scene: a scan of every lidar, in the order of the names.

@@ -16,7 +16,7 @@ pub const MAX_STAMP_GAP_S: f64 = 0.5;
 /// Every lidar's scan of `scene`, its fixes counted in `diagnostics`; an empty scan is an
 /// error. A recorded reference gives its middle message; another recorded lidar the message
 /// nearest to the reference's stamp.
-pub(super) fn read_scene(
+pub(crate) fn read_scene(
     scene: &SnapshotScene,
     names: &[String],
     config: &Config,

@@ -1,0 +1,398 @@
+//! `lidarcal evaluate`: is a calibration right? An external check whose assumptions differ
+//! from the optimiser's (see `lidarcal-evaluate`): a run folder's lidars judged in local
+//! windows against each other for every candidate calibration (the run's own, its motion's
+//! estimate, its map's, and any the user gives), each difference with a confidence; each
+//! metric's curve along each axis; the merged map as OctoMap's `.bt` and a PLY.
+
+mod candidates;
+mod json;
+mod map;
+mod run;
+mod scans;
+
+pub use candidates::{Candidate, CandidateSpec, BUILT_IN};
+pub use json::{EvaluationJson, LidarJson};
+pub use lidarcal_evaluate::Metric;
+pub use run::RunKind;
+
+use crate::diagnostics::{Diagnostics, Kind};
+use crate::error::PipelineError;
+use crate::output::OutputFolder;
+use crate::progress::Progress;
+use json::{axis_json, CandidateEvalJson, CandidateJson, LoopJson, MapJson, MetricJson};
+use lidarcal_core::{Pose, Trajectory};
+use lidarcal_evaluate::{
+    compare, curves, summarize, Axis, Case, EvaluateParams, Placement, Values, Window,
+};
+use run::RunRecord;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// What to evaluate.
+#[derive(Clone, Debug)]
+pub struct EvaluateRequest {
+    /// The run folder (`calibrate`'s or `snapshot`'s).
+    pub run: PathBuf,
+    /// The user's candidates.
+    pub candidates: Vec<CandidateSpec>,
+    /// Lidars whose input has moved: `(name, new path)`.
+    pub moved: Vec<(String, PathBuf)>,
+    /// The candidate the sensitivity curves are taken about (`final` when `None`).
+    pub sensitivity_about: Option<String>,
+    /// The parameters (`None`: the run's config's `[evaluate]`).
+    pub params: Option<EvaluateParams>,
+}
+
+/// What `evaluate` found.
+pub struct Evaluation {
+    /// Everything `evaluation.json` holds.
+    pub json: EvaluationJson,
+    /// The warnings.
+    pub diagnostics: Diagnostics,
+    map: map::MergedMap,
+}
+
+/// The run's inputs, for the output folder's check that it is none of them.
+pub fn run_inputs(run: &std::path::Path) -> Vec<PathBuf> {
+    vec![run.to_path_buf()]
+}
+
+/// Evaluate the run of `request`: every candidate read and checked first, then the windows,
+/// the metrics, the curves and the merged map.
+pub fn evaluate(
+    request: &EvaluateRequest,
+    progress: &mut dyn Progress,
+) -> Result<Evaluation, PipelineError> {
+    let run = RunRecord::read(&request.run, &request.moved)?;
+    let params = request
+        .params
+        .clone()
+        .unwrap_or_else(|| run.config.evaluate.clone());
+    params.validate()?;
+    let mut candidates = candidates::built_in(&run);
+    if candidates.first().is_none_or(|c| c.name != "final") {
+        return Err(PipelineError::Input(format!(
+            "{}: the run has no result for every lidar; nothing to evaluate",
+            request.run.display()
+        )));
+    }
+    for spec in &request.candidates {
+        if candidates.iter().any(|c| c.name == spec.name) {
+            return Err(PipelineError::Input(format!(
+                "--candidate {}: given twice",
+                spec.name
+            )));
+        }
+        candidates.push(candidates::load(spec, &run)?);
+    }
+    let about_name = request.sensitivity_about.as_deref().unwrap_or("final");
+    let about = candidates
+        .iter()
+        .position(|c| c.name == about_name)
+        .ok_or_else(|| {
+            PipelineError::Input(format!(
+                "--sensitivity-about {about_name}: no such candidate (there are {})",
+                candidates
+                    .iter()
+                    .map(|c| c.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ))
+        })?;
+    let mut diagnostics = Diagnostics::default();
+    let (reference, windows) = scans::windows(&run, &params, &mut diagnostics, progress)?;
+    let finals = placements(&candidates[0], &run);
+    let mut lidars = BTreeMap::new();
+    for k in 1..run.lidars.len() {
+        let setting = Setting {
+            run: &run,
+            reference: &reference,
+            windows: &windows,
+            candidates: &candidates,
+            about,
+            params: &params,
+        };
+        progress.start(&format!("evaluating {}", run.lidars[k].name), 1);
+        if let Some(l) = evaluate_lidar(&setting, k, &finals, &mut diagnostics) {
+            lidars.insert(run.lidars[k].name.clone(), l);
+        }
+        progress.advance(1, 1);
+    }
+    let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
+    let map = map::merged_map(&run, (&reference, &windows), &poses, &params, progress)?;
+    let json = assemble(
+        &run,
+        &candidates,
+        lidars,
+        &map,
+        &params,
+        windows.len(),
+        &diagnostics,
+    );
+    Ok(Evaluation {
+        json,
+        diagnostics,
+        map,
+    })
+}
+
+/// What every lidar's evaluation shares.
+struct Setting<'a> {
+    run: &'a RunRecord,
+    reference: &'a Trajectory,
+    windows: &'a [Window],
+    candidates: &'a [Candidate],
+    about: usize,
+    params: &'a EvaluateParams,
+}
+
+/// Every lidar's placement by candidate `c` (the run's clock offset where `c` gives none).
+fn placements(c: &Candidate, run: &RunRecord) -> Vec<Placement> {
+    c.lidars
+        .iter()
+        .zip(&run.lidars)
+        .map(|(x, l)| match x {
+            None => Placement::at(Pose::identity()),
+            Some((pose, offset)) => Placement {
+                reference_from_lidar: *pose,
+                offset_shift_s: match (offset, l.result.as_ref()) {
+                    (Some(d), Some(r)) => d - r.time_offset_s,
+                    _ => 0.0,
+                },
+            },
+        })
+        .collect()
+}
+
+/// The result's stated standard deviation along `axis` (the parent's axes; deg, m, s).
+fn stated_std(r: &lidarcal_core::CalibrationResult, axis: Axis) -> f64 {
+    match axis {
+        Axis::Offset => r.time_offset_std_s,
+        _ => {
+            let i = axis.index();
+            let v = r.covariance_ros[i][i].max(0.0).sqrt();
+            if i >= 3 {
+                v.to_degrees()
+            } else {
+                v
+            }
+        }
+    }
+}
+
+fn evaluate_lidar(
+    s: &Setting,
+    k: usize,
+    finals: &[Placement],
+    diagnostics: &mut Diagnostics,
+) -> Option<LidarJson> {
+    let name = &s.run.lidars[k].name;
+    let case = Case::new(s.reference, s.windows, k, finals, s.params);
+    if case.usable_windows() < 3 {
+        let kind = Kind::TooFewWindows {
+            lidar: name.clone(),
+            usable: case.usable_windows(),
+            windows: s.windows.len(),
+        };
+        diagnostics.push(1, kind);
+        return None;
+    }
+    let values: Vec<Vec<Values>> = s
+        .candidates
+        .iter()
+        .map(|c| case.values(&placements(c, s.run)[k]))
+        .collect();
+    let series =
+        |c: usize, m: Metric| -> Vec<Option<f64>> { values[c].iter().map(|v| v.get(m)).collect() };
+    let mut cands = BTreeMap::new();
+    let mut verdicts = Vec::new();
+    for (c, cand) in s.candidates.iter().enumerate() {
+        let mut e = CandidateEvalJson {
+            metrics: BTreeMap::new(),
+            against_final: BTreeMap::new(),
+        };
+        for m in Metric::ALL {
+            if let Some(sum) = summarize(&series(c, m), s.params.bootstrap) {
+                e.metrics.insert(m.name().into(), MetricJson::of(&sum, m));
+            }
+            if c > 0 {
+                if let Some(cmp) = compare(&series(c, m), &series(0, m), s.params.bootstrap) {
+                    e.against_final.insert(m.name().into(), cmp);
+                }
+            }
+        }
+        if c > 0 {
+            verdicts.push(verdict(&cand.name, name, &e, &cands["final"]));
+        }
+        cands.insert(cand.name.clone(), e);
+    }
+    let axes: Vec<Axis> = match s.run.kind {
+        RunKind::Calibrate => Axis::POSE.iter().copied().chain([Axis::Offset]).collect(),
+        RunKind::Snapshot => Axis::POSE.to_vec(),
+    };
+    let about = placements(&s.candidates[s.about], s.run)[k];
+    let result = s.run.lidars[k].result.as_ref();
+    let mut sensitivity = BTreeMap::new();
+    let mut flat = Vec::new();
+    for curve in curves(&case, &about, &axes, s.params.bootstrap) {
+        let stated = (s.about == 0)
+            .then(|| result.map(|r| stated_std(r, curve.axis)))
+            .flatten();
+        let p2p = &curve.metrics[Metric::PointToPlane as usize];
+        let unit = curve.axis.unit();
+        let show = |v: f64| match curve.axis {
+            Axis::X | Axis::Y | Axis::Z => format!("{:+.1} cm", v * 100.0),
+            Axis::Offset => format!("{:+.1} ms", v * 1000.0),
+            _ => format!("{v:+.2} deg"),
+        };
+        if p2p.flat {
+            let reach = curve.offsets.last().copied().unwrap_or(0.0);
+            flat.push(format!(
+                "the map does not pin {} of {name}: point-to-plane is flat within ±{} {unit}",
+                curve.axis.name(),
+                reach
+            ));
+        } else if let (Some(min), Some(sd)) = (p2p.minimum, stated) {
+            if min.abs() > 3.0 * sd {
+                let kind = Kind::CurveMinimumAway {
+                    lidar: name.clone(),
+                    axis: curve.axis.name().into(),
+                    metric: Metric::PointToPlane.label().into(),
+                    minimum: show(min),
+                    three_sigma: show(3.0 * sd).trim_start_matches('+').to_string(),
+                };
+                diagnostics.push(1, kind);
+            }
+        }
+        sensitivity.insert(curve.axis.name().to_string(), axis_json(&curve, stated));
+    }
+    Some(LidarJson {
+        windows_used: case.usable_windows(),
+        candidates: cands,
+        verdicts,
+        sensitivity_about: s.candidates[s.about].name.clone(),
+        sensitivity,
+        flat,
+    })
+}
+
+/// The confidence from which a difference is stated as one.
+const SURE: f64 = 0.95;
+
+/// A candidate against `final` in words, by the point-to-plane distance, with the other
+/// metrics that agree.
+fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJson) -> String {
+    let m = Metric::PointToPlane;
+    let (Some(c), Some(a), Some(f)) = (
+        e.against_final.get(m.name()),
+        e.metrics.get(m.name()),
+        fin.metrics.get(m.name()),
+    ) else {
+        return format!("{cand} and final cannot be compared for {lidar}: too few windows where both have a point-to-plane distance");
+    };
+    let how = if c.confidence < SURE {
+        "as consistent as"
+    } else if c.difference > 0.0 {
+        "less consistent than"
+    } else {
+        "more consistent than"
+    };
+    let others: Vec<&str> = Metric::ALL[1..]
+        .iter()
+        .filter(|o| {
+            e.against_final.get(o.name()).is_some_and(|x| {
+                x.confidence >= SURE && (x.difference > 0.0) == (c.difference > 0.0)
+            })
+        })
+        .map(|o| o.label())
+        .collect();
+    format!(
+        "{cand} is {how} final for {lidar}: {} {} against {}, {} of {} windows agree (confidence {:.0}%){}",
+        m.label(),
+        m.show(a.value),
+        m.show(f.value),
+        c.windows_agree,
+        c.windows,
+        100.0 * c.confidence,
+        if others.is_empty() || c.confidence < SURE {
+            String::new()
+        } else {
+            format!("; so do {}", others.join(", "))
+        }
+    )
+}
+
+fn assemble(
+    run: &RunRecord,
+    candidates: &[Candidate],
+    lidars: BTreeMap<String, LidarJson>,
+    map: &map::MergedMap,
+    params: &EvaluateParams,
+    windows: usize,
+    diagnostics: &Diagnostics,
+) -> EvaluationJson {
+    let counts = map.octree.leaf_counts();
+    EvaluationJson {
+        run: run.dir.clone(),
+        made_by: match run.kind {
+            RunKind::Calibrate => "calibrate",
+            RunKind::Snapshot => "snapshot",
+        }
+        .into(),
+        reference: run.lidars[0].name.clone(),
+        windows,
+        window_s: params.window_s,
+        candidates: candidates
+            .iter()
+            .map(|c| CandidateJson {
+                name: c.name.clone(),
+                origin: c.origin.clone(),
+            })
+            .collect(),
+        lidars,
+        loop_consistency: run
+            .lidars
+            .iter()
+            .filter_map(|l| {
+                let r = l.result.as_ref()?;
+                Some((
+                    l.name.clone(),
+                    LoopJson {
+                        rmse_rot_deg: r.loop_consistency.rmse_rot_rad.to_degrees(),
+                        rmse_trans_m: r.loop_consistency.rmse_trans_m,
+                    },
+                ))
+            })
+            .collect(),
+        map: MapJson {
+            bt: "map.bt".into(),
+            ply: "map.ply".into(),
+            resolution_m: params.map_resolution_m,
+            scans: run
+                .lidars
+                .iter()
+                .map(|l| l.name.clone())
+                .zip(map.scans.iter().copied())
+                .collect(),
+            leaves: counts.leaves,
+            occupied_leaves: counts.occupied,
+        },
+        warnings: diagnostics.warnings_only().map(|w| w.message()).collect(),
+    }
+}
+
+/// Write `evaluation.json`, `sensitivity.csv`, `map.bt` and `map.ply` into `dir`.
+pub fn write_evaluation(
+    dir: &mut OutputFolder,
+    e: &Evaluation,
+) -> Result<Vec<PathBuf>, PipelineError> {
+    let json = serde_json::to_string_pretty(&e.json).expect("plain data serialises") + "\n";
+    let mut bt = Vec::new();
+    e.map.octree.write_bt(&mut bt).expect("writing to memory");
+    Ok(vec![
+        dir.write("evaluation.json", json.as_bytes())?,
+        dir.write("sensitivity.csv", json::sensitivity_csv(&e.json).as_bytes())?,
+        dir.write("map.bt", &bt)?,
+        dir.write("map.ply", &map::ply(&e.map))?,
+    ])
+}
