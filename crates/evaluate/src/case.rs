@@ -1,7 +1,7 @@
 //! One lidar judged over every window: the others' surfaces built once per window where the
 //! run places them, then any placement of this lidar scored against them.
 
-use crate::metrics::{lidar_metrics, query_indices, Surfaces, Values};
+use crate::metrics::{lidar_metrics, Surfaces, Values};
 use crate::params::EvaluateParams;
 use crate::window::{LidarScan, Placement, Window};
 use lidarcal_core::{Trajectory, Vec3};
@@ -31,32 +31,23 @@ impl<'a> Case<'a> {
     ) -> Self {
         let mine: Vec<Vec<LidarScan>> = windows
             .iter()
-            .map(|w| {
-                w.scans[lidar]
-                    .iter()
-                    .map(|s| LidarScan {
-                        reference_time_s: s.reference_time_s,
-                        points: lidarcal_registration::voxel::voxel_downsample(
-                            &s.points,
-                            params.voxel_m,
-                        ),
-                    })
-                    .collect()
-            })
+            .map(|w| thinned(&w.scans[lidar], params))
             .collect();
         let surfaces = windows
             .par_iter()
             .map(|w| {
-                let others: Vec<(Vec3, Vec<Vec3>)> = (0..w.scans.len())
+                let others: Vec<(Vec3, Vec<Vec3>, bool)> = (0..w.scans.len())
                     .filter(|&j| j != lidar)
-                    .flat_map(|j| w.placed(reference, j, &run[j]))
+                    .flat_map(|j| {
+                        let placed = w.placed(reference, j, &run[j]);
+                        let step = placed.len().div_ceil(params.ray_scans).max(1);
+                        placed
+                            .into_iter()
+                            .enumerate()
+                            .map(move |(i, (o, p))| (o, p, i % step == step / 2))
+                    })
                     .collect();
-                let mine: Vec<Vec3> = w
-                    .placed(reference, lidar, &run[lidar])
-                    .into_iter()
-                    .flat_map(|(_, p)| p)
-                    .collect();
-                Surfaces::new(&others, &mine, params)
+                Surfaces::new(&others, params)
             })
             .collect();
         Self {
@@ -88,14 +79,31 @@ impl<'a> Case<'a> {
                     .into_iter()
                     .flat_map(|(_, p)| p)
                     .collect();
-                let step = mine.len().div_ceil(self.params.max_points).max(1);
-                let mine: Vec<Vec3> = mine.into_iter().step_by(step).collect();
                 if mine.is_empty() {
                     return Values::default();
                 }
-                let q = query_indices(mine.len(), self.params);
-                lidar_metrics(&mine, &q, s, self.params)
+                lidar_metrics(&mine, s, self.params)
             })
             .collect()
     }
+}
+
+/// A lidar's scans in a window thinned at `params.voxel_m` in its own frame, every n-th
+/// point kept so that at most `params.max_points` remain in all.
+fn thinned(scans: &[LidarScan], params: &EvaluateParams) -> Vec<LidarScan> {
+    let thin: Vec<LidarScan> = scans
+        .iter()
+        .map(|s| LidarScan {
+            reference_time_s: s.reference_time_s,
+            points: lidarcal_registration::voxel::voxel_downsample(&s.points, params.voxel_m),
+        })
+        .collect();
+    let total: usize = thin.iter().map(|s| s.points.len()).sum();
+    let step = total.div_ceil(params.max_points).max(1);
+    thin.into_iter()
+        .map(|s| LidarScan {
+            reference_time_s: s.reference_time_s,
+            points: s.points.into_iter().step_by(step).collect(),
+        })
+        .collect()
 }

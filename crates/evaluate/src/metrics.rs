@@ -8,8 +8,7 @@
 use crate::params::EvaluateParams;
 use lidarcal_core::{Mat3, Vec3};
 use lidarcal_octree::{Occupancy, Octree};
-use lidarcal_registration::index::KdIndex;
-use std::sync::OnceLock;
+use rustc_hash::FxHashMap;
 
 /// The metrics, each lower for a more consistent calibration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -89,111 +88,161 @@ impl Values {
 
 /// Fewest points a window's metric rests on.
 const MIN_POINTS: usize = 30;
-/// Fewest neighbours a covariance is formed from.
-const MIN_NEIGHBOURS: usize = 5;
-/// Neighbours asked of each cloud's kd-tree before the radius is applied.
-const NEIGHBOURS: usize = 20;
-/// Neighbours of a surface point its plane is fitted to.
-const PLANE_NEIGHBOURS: usize = 12;
-/// A neighbourhood is a plane when its smallest eigenvalue is under this share of the
+/// Fewest points a cell's covariance is formed from.
+const MIN_CELL_POINTS: f64 = 5.0;
+/// A cell's points form a plane when its smallest eigenvalue is under this share of the
 /// middle one (a crease or a corner gives no normal to measure a distance along).
 const PLANARITY: f64 = 0.1;
 /// Added to every covariance before its entropy is taken [m^2]: a plane's covariance is
 /// nearly singular, and its entropy would follow the rounding of its smallest eigenvalue.
 const ENTROPY_FLOOR_M2: f64 = 1e-5;
 
-/// The other lidars in one window: their thinned points with a kd-tree and each point's
-/// plane (fitted when first needed), the octree of their rays, and the points of theirs near
-/// the evaluated lidar that CorAl and the entropy query.
+/// Points' zeroth, first and second moments.
+#[derive(Clone, Copy, Debug)]
+struct Moments {
+    n: f64,
+    sum: Vec3,
+    outer: Mat3,
+}
+
+impl Default for Moments {
+    fn default() -> Self {
+        Self {
+            n: 0.0,
+            sum: Vec3::zeros(),
+            outer: Mat3::zeros(),
+        }
+    }
+}
+
+impl Moments {
+    fn add(&mut self, p: &Vec3) {
+        self.n += 1.0;
+        self.sum += p;
+        self.outer += p * p.transpose();
+    }
+
+    fn plus(&self, o: &Moments) -> Moments {
+        Moments {
+            n: self.n + o.n,
+            sum: self.sum + o.sum,
+            outer: self.outer + o.outer,
+        }
+    }
+
+    /// Mean and covariance, `None` under [`MIN_CELL_POINTS`].
+    fn mean_cov(&self) -> Option<(Vec3, Mat3)> {
+        if self.n < MIN_CELL_POINTS {
+            return None;
+        }
+        let mean = self.sum / self.n;
+        Some((mean, self.outer / self.n - mean * mean.transpose()))
+    }
+}
+
+/// A grid cell's key.
+type Cell = [i32; 3];
+
+fn cell_of(p: &Vec3, inv: f64) -> Cell {
+    [
+        (p.x * inv).floor() as i32,
+        (p.y * inv).floor() as i32,
+        (p.z * inv).floor() as i32,
+    ]
+}
+
+/// A cell's plane: a point on it and its normal.
+#[derive(Clone, Copy, Debug)]
+struct Plane {
+    mean: Vec3,
+    normal: Vec3,
+}
+
+/// The other lidars in one window, as the metrics query them: their points' moments in the
+/// cells of two grids (planes at the point-to-plane cell, neighbourhoods at `radius_m`), and
+/// the octree of their rays.
+///
+/// The neighbourhoods are the cells of a grid rather than each point's radius, as CorAl and
+/// the map entropy define them: a kd-tree's neighbours cost microseconds a point, and the
+/// sensitivity curves score every window some sixty times; a cell's moments are summed once
+/// for the others and once per placement for the evaluated lidar, and each cell weighs as
+/// many points as it holds, as the per-point means do.
 pub struct Surfaces {
-    points: Vec<Vec3>,
-    index: KdIndex,
-    normals: Vec<OnceLock<Option<Vec3>>>,
+    planes: FxHashMap<Cell, Plane>,
+    plane_inv: f64,
+    cells: FxHashMap<Cell, Moments>,
+    cell_inv: f64,
     octree: Octree,
-    queries: Vec<usize>,
 }
 
 impl Surfaces {
-    /// From the others' scans (each its sensor's origin and its points, the window's frame)
-    /// and the evaluated lidar's points where the run places it (choosing the overlap's
-    /// queries once, so that every placement is judged at the same points).
-    pub fn new(
-        others: &[(Vec3, Vec<Vec3>)],
-        near: &[Vec3],
-        params: &EvaluateParams,
-    ) -> Option<Self> {
+    /// From the others' scans (each its sensor's origin and its points, the window's frame,
+    /// and whether its rays are cast); `None` without enough of them.
+    pub fn new(others: &[(Vec3, Vec<Vec3>, bool)], params: &EvaluateParams) -> Option<Self> {
         let mut octree = Octree::new(&params.free_space);
         let mut points = Vec::new();
-        for (origin, pts) in others {
-            let thin = lidarcal_registration::voxel::voxel_downsample(pts, params.surface_voxel_m);
-            let rays: Vec<[f64; 3]> = thin.iter().map(|p| [p.x, p.y, p.z]).collect();
+        for (origin, pts, cast) in others {
+            points.extend(lidarcal_registration::voxel::voxel_downsample(
+                pts,
+                params.surface_voxel_m,
+            ));
+            if !cast {
+                continue;
+            }
+            let rays: Vec<[f64; 3]> =
+                lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m)
+                    .iter()
+                    .map(|p| [p.x, p.y, p.z])
+                    .collect();
             octree.insert_scan(
                 [origin.x, origin.y, origin.z],
                 &rays,
                 Some(params.max_range_m),
             );
-            points.extend(thin);
         }
         let points =
             lidarcal_registration::voxel::voxel_downsample(&points, params.surface_voxel_m);
-        if points.len() < MIN_POINTS || near.is_empty() {
+        if points.len() < MIN_POINTS {
             return None;
         }
-        let index = KdIndex::new(&points);
-        let near_index = KdIndex::new(near);
-        let r2 = params.radius_m * params.radius_m;
-        let close: Vec<usize> = (0..points.len())
-            .filter(|&i| {
-                near_index
-                    .nearest(&points[i])
-                    .is_some_and(|(_, d2)| d2 <= r2)
+        let plane_inv = 1.0 / params.plane_cell_m;
+        let mut by_plane_cell: FxHashMap<Cell, Moments> = FxHashMap::default();
+        let cell_inv = 1.0 / params.radius_m;
+        let mut cells: FxHashMap<Cell, Moments> = FxHashMap::default();
+        for p in &points {
+            by_plane_cell
+                .entry(cell_of(p, plane_inv))
+                .or_default()
+                .add(p);
+            cells.entry(cell_of(p, cell_inv)).or_default().add(p);
+        }
+        let planes = by_plane_cell
+            .into_iter()
+            .filter_map(|(c, m)| {
+                let (mean, cov) = m.mean_cov()?;
+                let eig = cov.symmetric_eigen();
+                let mut order = [0, 1, 2];
+                order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+                let (l0, l1) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
+                (l1 > 0.0 && l0 < PLANARITY * l1).then(|| {
+                    (
+                        c,
+                        Plane {
+                            mean,
+                            normal: eig.eigenvectors.column(order[0]).into_owned(),
+                        },
+                    )
+                })
             })
             .collect();
-        let queries = every_nth(&close, params.max_queries);
         Some(Self {
-            normals: (0..points.len()).map(|_| OnceLock::new()).collect(),
-            points,
-            index,
+            planes,
+            plane_inv,
+            cells,
+            cell_inv,
             octree,
-            queries,
         })
     }
-
-    /// Point `i`'s plane normal, or `None` where its neighbourhood is not a plane.
-    fn normal(&self, i: usize) -> Option<Vec3> {
-        *self.normals[i].get_or_init(|| {
-            let nb = self.index.knn(&self.points[i], PLANE_NEIGHBOURS);
-            let pts: Vec<Vec3> = nb.iter().map(|&j| self.points[j]).collect();
-            let (_, cov) = moments(&pts)?;
-            let eig = cov.symmetric_eigen();
-            let mut order = [0, 1, 2];
-            order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-            let (l0, l1) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
-            (l1 > 0.0 && l0 < PLANARITY * l1)
-                .then(|| eig.eigenvectors.column(order[0]).into_owned())
-        })
-    }
-}
-
-/// Every `n`-th of `v` so that at most `max` remain.
-fn every_nth<T: Copy>(v: &[T], max: usize) -> Vec<T> {
-    let step = v.len().div_ceil(max.max(1)).max(1);
-    v.iter().step_by(step).copied().collect()
-}
-
-/// Mean and covariance of a few points (`None` under [`MIN_NEIGHBOURS`]).
-fn moments(pts: &[Vec3]) -> Option<(Vec3, Mat3)> {
-    if pts.len() < MIN_NEIGHBOURS {
-        return None;
-    }
-    let n = pts.len() as f64;
-    let mean = pts.iter().sum::<Vec3>() / n;
-    let mut cov = Mat3::zeros();
-    for p in pts {
-        let d = p - mean;
-        cov += d * d.transpose();
-    }
-    Some((mean, cov / n))
 }
 
 /// Differential entropy of a Gaussian with covariance `cov` (floored) [nats].
@@ -203,44 +252,19 @@ fn entropy(cov: &Mat3) -> f64 {
     0.5 * (two_pi_e.powi(3) * c.determinant().max(f64::MIN_POSITIVE)).ln()
 }
 
-/// Smallest eigenvalue of a symmetric 3x3.
-fn smallest_eigenvalue(cov: &Mat3) -> f64 {
-    cov.symmetric_eigen().eigenvalues.min()
-}
-
-/// The neighbours of `q` within `r2` (squared) in `cloud`.
-fn within(q: &Vec3, points: &[Vec3], index: &KdIndex, r2: f64, out: &mut Vec<Vec3>) {
-    for j in index.knn(q, NEIGHBOURS) {
-        if (points[j] - q).norm_squared() <= r2 {
-            out.push(points[j]);
-        }
-    }
-}
-
 /// The metrics of the evaluated lidar's points `mine` (the window's frame, placed as the
-/// evaluation asks) against `surfaces`; `my_queries` are the indices of `mine` that CorAl
-/// and the entropy query (the same for every placement).
-pub fn lidar_metrics(
-    mine: &[Vec3],
-    my_queries: &[usize],
-    surfaces: &Surfaces,
-    params: &EvaluateParams,
-) -> Values {
+/// evaluation asks) against `surfaces`.
+pub fn lidar_metrics(mine: &[Vec3], surfaces: &Surfaces, params: &EvaluateParams) -> Values {
     let mut out = Values::default();
-    // Point to plane, and free space.
     let (mut sum, mut n) = (0.0, 0usize);
     let (mut free, mut observed) = (0usize, 0usize);
     let c2 = params.truncation_m * params.truncation_m;
-    let near2 = params.max_neighbour_m * params.max_neighbour_m;
+    let mut my_cells: FxHashMap<Cell, Moments> = FxHashMap::default();
     for p in mine {
-        if let Some((j, d2)) = surfaces.index.nearest(p) {
-            if d2 <= near2 {
-                if let Some(normal) = surfaces.normal(j) {
-                    let d = normal.dot(&(p - surfaces.points[j]));
-                    sum += (d * d).min(c2);
-                    n += 1;
-                }
-            }
+        if let Some(plane) = surfaces.planes.get(&cell_of(p, surfaces.plane_inv)) {
+            let d = plane.normal.dot(&(p - plane.mean));
+            sum += (d * d).min(c2);
+            n += 1;
         }
         match surfaces.octree.occupancy_at([p.x, p.y, p.z]) {
             Occupancy::Free => {
@@ -250,6 +274,10 @@ pub fn lidar_metrics(
             Occupancy::Occupied => observed += 1,
             Occupancy::Unknown => {}
         }
+        my_cells
+            .entry(cell_of(p, surfaces.cell_inv))
+            .or_default()
+            .add(p);
     }
     if n >= MIN_POINTS {
         out.0[Metric::PointToPlane as usize] = Some((sum / n as f64).sqrt());
@@ -257,50 +285,32 @@ pub fn lidar_metrics(
     if observed >= MIN_POINTS {
         out.0[Metric::FreeSpace as usize] = Some(free as f64 / observed as f64);
     }
-    // CorAl, the entropy and the plane variance at the overlap's queries.
-    let mine_index = KdIndex::new(mine);
-    let r2 = params.radius_m * params.radius_m;
-    let (mut coral, mut ent, mut var, mut m) = (0.0, 0.0, 0.0, 0usize);
-    let mut joint = Vec::new();
-    let mut alone = Vec::new();
-    let queries = my_queries.iter().map(|&i| (mine[i], true)).chain(
-        surfaces
-            .queries
-            .iter()
-            .map(|&i| (surfaces.points[i], false)),
-    );
-    for (q, is_mine) in queries {
-        joint.clear();
-        alone.clear();
-        within(&q, mine, &mine_index, r2, &mut joint);
-        let from_mine = joint.len();
-        within(&q, &surfaces.points, &surfaces.index, r2, &mut joint);
-        if is_mine {
-            alone.extend_from_slice(&joint[..from_mine]);
-        } else {
-            alone.extend_from_slice(&joint[from_mine..]);
-        }
-        let (Some((_, cj)), Some((_, cs))) = (moments(&joint), moments(&alone)) else {
+    // CorAl, the entropy and the plane variance over the cells both lidars' points share,
+    // each cell weighing its points.
+    let (mut coral, mut ent, mut var, mut weight, mut shared) = (0.0, 0.0, 0.0, 0.0, 0usize);
+    for (c, mine) in &my_cells {
+        let Some(theirs) = surfaces.cells.get(c) else {
             continue;
         };
-        let h = entropy(&cj);
-        coral += h - entropy(&cs);
-        ent += h;
-        var += smallest_eigenvalue(&cj);
-        m += 1;
+        let joint = mine.plus(theirs);
+        let (Some((_, cj)), Some((_, cm)), Some((_, ct))) =
+            (joint.mean_cov(), mine.mean_cov(), theirs.mean_cov())
+        else {
+            continue;
+        };
+        let hj = entropy(&cj);
+        coral += joint.n * hj - mine.n * entropy(&cm) - theirs.n * entropy(&ct);
+        ent += joint.n * hj;
+        var += joint.n * cj.symmetric_eigen().eigenvalues.min();
+        weight += joint.n;
+        shared += 1;
     }
-    if m >= MIN_POINTS {
-        let m = m as f64;
-        out.0[Metric::Coral as usize] = Some(coral / m);
-        out.0[Metric::Entropy as usize] = Some(ent / m);
-        out.0[Metric::PlaneVariance as usize] = Some(var / m);
+    if shared >= MIN_POINTS {
+        out.0[Metric::Coral as usize] = Some(coral / weight);
+        out.0[Metric::Entropy as usize] = Some(ent / weight);
+        out.0[Metric::PlaneVariance as usize] = Some(var / weight);
     }
     out
-}
-
-/// The indices of `mine` CorAl and the entropy query: every n-th, at most `max_queries`.
-pub fn query_indices(count: usize, params: &EvaluateParams) -> Vec<usize> {
-    every_nth(&(0..count).collect::<Vec<_>>(), params.max_queries)
 }
 
 #[cfg(test)]
@@ -335,6 +345,7 @@ mod tests {
         let others = vec![(
             Vec3::new(0.5, 0.0, 0.5),
             room(100_000, &mut rng, Vec3::zeros()),
+            true,
         )];
         let good = lidarcal_registration::voxel::voxel_downsample(
             &room(30_000, &mut rng, Vec3::zeros()),
@@ -344,11 +355,10 @@ mod tests {
             .iter()
             .map(|p| p + Vec3::new(0.03, -0.03, 0.0))
             .collect();
-        let s = Surfaces::new(&others, &good, &params).expect("overlap");
-        let q = query_indices(good.len(), &params);
+        let s = Surfaces::new(&others, &params).expect("overlap");
         let (a, b) = (
-            lidar_metrics(&good, &q, &s, &params),
-            lidar_metrics(&bad, &q, &s, &params),
+            lidar_metrics(&good, &s, &params),
+            lidar_metrics(&bad, &s, &params),
         );
         for m in Metric::ALL {
             let (va, vb) = (a.get(m).unwrap(), b.get(m).unwrap());

@@ -21,25 +21,27 @@ pub struct EvaluateParams {
     pub surface_voxel_m: f64,
     /// At most this many of the evaluated lidar's points per window (every n-th beyond).
     pub max_points: usize,
-    /// A point counts towards the point-to-plane distance when the others' nearest point
-    /// is within this [m] (farther: a part of the scene they did not see).
-    pub max_neighbour_m: f64,
+    /// The others' planes: their points' moments in cells of this size [m]; a point counts
+    /// towards the point-to-plane distance when its cell holds such a plane (elsewhere: a
+    /// part of the scene they did not see, or no plane).
+    pub plane_cell_m: f64,
     /// The point-to-plane distance's robust RMS truncates each distance at this [m], so
     /// that a few points on an edge or on something moving do not decide it.
     pub truncation_m: f64,
-    /// Neighbourhood radius of CorAl, the map entropy and the plane variance [m].
+    /// The neighbourhoods of CorAl, the map entropy and the plane variance: cells of this
+    /// size [m].
     pub radius_m: f64,
-    /// At most this many query points of CorAl, the entropy and the plane variance per
-    /// window, from each side of the overlap.
-    pub max_queries: usize,
     /// The free-space test's octree: the others' rays in each window (to their points
     /// thinned at `ray_voxel_m`) at this resolution, out to `max_range_m`. 0.1 m: at 5 cm
     /// a wall's cells are too sparsely hit for its surface to stay closed, and the rays that
     /// graze it carve it free.
     pub free_space: OccupancyParams,
     /// The others' points are thinned to one per voxel of this size before their rays are
-    /// cast [m] (fine enough that every surface cell holds an end).
+    /// cast [m] (half the octree's cell: every surface cell still holds an end).
     pub ray_voxel_m: f64,
+    /// Of each other lidar's scans in a window, at most this many cast their rays (spread
+    /// over the window; each scan's rays cost as much as the rest of its metrics together).
+    pub ray_scans: usize,
     /// Rays longer than this are cut there (OctoMap's maximum range) [m].
     pub max_range_m: f64,
     /// Resamples of the windows in the bootstrap.
@@ -59,16 +61,16 @@ impl Default for EvaluateParams {
             window_s: 1.0,
             voxel_m: 0.1,
             surface_voxel_m: 0.05,
-            max_points: 6000,
-            max_neighbour_m: 0.3,
+            max_points: 3000,
+            plane_cell_m: 0.2,
             truncation_m: 0.1,
             radius_m: 0.3,
-            max_queries: 1000,
             free_space: OccupancyParams {
                 resolution_m: 0.1,
                 ..OccupancyParams::default()
             },
-            ray_voxel_m: 0.02,
+            ray_voxel_m: 0.05,
+            ray_scans: 4,
             max_range_m: 40.0,
             bootstrap: 400,
             map_resolution_m: 0.1,
@@ -86,12 +88,12 @@ pub const FIELDS: &[Field<EvaluateParams>] = &[
     field("voxel_m", 0.01, 2.0, |p| Some(p.voxel_m)),
     field("surface_voxel_m", 0.01, 1.0, |p| Some(p.surface_voxel_m)),
     field("max_points", 100.0, 1e6, |p| Some(p.max_points as f64)),
-    field("max_neighbour_m", 0.01, 5.0, |p| Some(p.max_neighbour_m)),
+    field("plane_cell_m", 0.02, 5.0, |p| Some(p.plane_cell_m)),
     field("truncation_m", 0.005, 5.0, |p| Some(p.truncation_m)),
     field("radius_m", 0.05, 5.0, |p| Some(p.radius_m)),
-    field("max_queries", 50.0, 1e5, |p| Some(p.max_queries as f64)),
     field("max_range_m", 1.0, 1000.0, |p| Some(p.max_range_m)),
     field("ray_voxel_m", 0.001, 1.0, |p| Some(p.ray_voxel_m)),
+    field("ray_scans", 1.0, 1000.0, |p| Some(p.ray_scans as f64)),
     field("bootstrap", 50.0, 1e5, |p| Some(p.bootstrap as f64)),
     field("map_resolution_m", 0.01, 5.0, |p| Some(p.map_resolution_m)),
     field("map_interval_s", 0.01, 3600.0, |p| Some(p.map_interval_s)),

@@ -106,6 +106,9 @@ pub struct MetricCurve {
     /// Where the curve is lowest (the axis's unit, from the estimate; a parabola through the
     /// lowest move and its neighbours), `None` for a flat curve.
     pub minimum: Option<f64>,
+    /// The minimum's bootstrap standard deviation (the windows resampled, the curve's
+    /// minimum found again each time), the axis's unit.
+    pub minimum_std: Option<f64>,
     /// The curve rises at neither end with 95% confidence: the data do not pin this axis.
     pub flat: bool,
 }
@@ -180,12 +183,47 @@ fn metric_curve(
     } else {
         lowest(offsets, &summaries)
     };
+    let minimum_std = minimum.and_then(|_| minimum_spread(offsets, &series, resamples));
     MetricCurve {
         values: summaries,
         against_estimate: against,
         minimum,
+        minimum_std,
         flat,
     }
+}
+
+/// The bootstrap standard deviation of a curve's minimum: the windows resampled (the same
+/// windows for every move), the minimum of the resampled means each time.
+fn minimum_spread(x: &[f64], series: &[Vec<Option<f64>>], resamples: usize) -> Option<f64> {
+    use rand::{Rng, SeedableRng};
+    let windows = series.first()?.len();
+    if windows < 3 {
+        return None;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5e115);
+    let mut minima = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        let pick: Vec<usize> = (0..windows).map(|_| rng.gen_range(0..windows)).collect();
+        let means: Vec<Option<Summary>> = series
+            .iter()
+            .map(|s| {
+                let v: Vec<f64> = pick.iter().filter_map(|&w| s[w]).collect();
+                (!v.is_empty()).then(|| Summary {
+                    value: v.iter().sum::<f64>() / v.len() as f64,
+                    std: 0.0,
+                    windows: v.len(),
+                })
+            })
+            .collect();
+        minima.extend(lowest(x, &means));
+    }
+    if minima.len() < 3 {
+        return None;
+    }
+    let n = minima.len() as f64;
+    let m = minima.iter().sum::<f64>() / n;
+    Some((minima.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / (n - 1.0)).sqrt())
 }
 
 /// The curve's minimum: a parabola's vertex through the lowest value and its neighbours

@@ -25,20 +25,27 @@ pub(crate) struct Placed {
     pub(crate) t_s: f64,
 }
 
-/// Read scan `k` and deskew it with its trajectory's velocity at its sweep's middle (as the
-/// odometry's second pass does); `Ok(None)` when the trajectory does not cover it.
-pub(crate) fn placed(
+/// A scan as read, with what deskewing it needs.
+pub(crate) enum Sweep {
+    /// Without per-point times (or with deskewing off): its cloud, at its stamp.
+    Untimed(lidarcal_core::PointCloud, f64),
+    /// With them: the sweep, its middle's stamp, and its motion over the sweep (right
+    /// perturbation) from its trajectory's velocity there.
+    Timed(lidarcal_odometry::TimedScan, f64, Vec6),
+}
+
+/// Read scan `k` and find the motion that deskews it from its trajectory's velocity at its
+/// sweep's middle (as the odometry's second pass does); `Ok(None)` when the trajectory does
+/// not cover it.
+pub(crate) fn sweep(
     scans: &Scans,
     k: usize,
     odometry: &OdometryParams,
-) -> Result<Option<Placed>, String> {
+) -> Result<Option<Sweep>, String> {
     let read = scans.source.read(k).map_err(|e| e.to_string())?;
     let stamp = scans.source.stamp_s(k);
-    let Some(mut timed) = Odometry::timed(odometry, &read.cloud) else {
-        return Ok(Some(Placed {
-            scan: Odometry::prepare(odometry, &read.cloud),
-            t_s: stamp,
-        }));
+    let Some(timed) = Odometry::timed(odometry, &read.cloud) else {
+        return Ok(Some(Sweep::Untimed(read.cloud, stamp)));
     };
     let t_s = timed
         .sweep_middle_s()
@@ -48,9 +55,24 @@ pub(crate) fn placed(
         return Ok(None);
     };
     let motion = velocity * timed.sweep_span_s().unwrap_or(0.0);
-    Ok(Some(Placed {
-        scan: Odometry::deskew_timed(odometry, &mut timed, &motion, false),
-        t_s,
+    Ok(Some(Sweep::Timed(timed, t_s, motion)))
+}
+
+/// Read scan `k` and deskew it (see [`sweep`]), with its point covariances.
+pub(crate) fn placed(
+    scans: &Scans,
+    k: usize,
+    odometry: &OdometryParams,
+) -> Result<Option<Placed>, String> {
+    Ok(sweep(scans, k, odometry)?.map(|s| match s {
+        Sweep::Untimed(cloud, t_s) => Placed {
+            scan: Odometry::prepare(odometry, &cloud),
+            t_s,
+        },
+        Sweep::Timed(mut timed, t_s, motion) => Placed {
+            scan: Odometry::deskew_timed(odometry, &mut timed, &motion, false),
+            t_s,
+        },
     }))
 }
 

@@ -37,7 +37,7 @@ pub use snapshot::{register_snapshot, search_snapshot, Searched, Snapshot};
 
 use keyframe::{keyframe, Outcome};
 use lidarcal_core::{Mat6, Pose, Vec6};
-use lidarcal_odometry::OdometryParams;
+use lidarcal_odometry::{Odometry, OdometryParams};
 use rayon::prelude::*;
 
 /// What the refinement gave.
@@ -269,7 +269,12 @@ pub fn deskewed_scan(
     k: usize,
     odometry: &OdometryParams,
 ) -> Result<Option<(Vec<lidarcal_core::Vec3>, f64)>, String> {
-    Ok(keyframe::placed(scans, k, odometry)?.map(|p| (p.scan.points, p.t_s)))
+    Ok(keyframe::sweep(scans, k, odometry)?.map(|s| match s {
+        keyframe::Sweep::Untimed(cloud, t_s) => (Odometry::thinned(odometry, &cloud.points), t_s),
+        keyframe::Sweep::Timed(timed, t_s, motion) => {
+            (Odometry::deskewed_points(&timed, &motion), t_s)
+        }
+    }))
 }
 
 /// At most this many placements of the keyframes (see [`refine`]).

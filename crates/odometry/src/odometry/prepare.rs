@@ -15,11 +15,27 @@ impl Odometry {
         Self::prepare_points(params, &cloud.points)
     }
 
+    /// A scan's points range-filtered and thinned as [`Self::prepare`] does, without the
+    /// covariances (a scan only placed, not registered).
+    pub fn thinned(params: &OdometryParams, raw: &[Vec3]) -> Vec<Vec3> {
+        voxel_downsample_centroid_filtered(raw, params.scan_voxel_m, in_range(params))
+    }
+
+    /// A timed sweep's points deskewed to its middle with the sweep's motion `xi`, as
+    /// [`Self::deskew_timed`] does, without the covariances.
+    pub fn deskewed_points(scan: &TimedScan, xi: &Vec6) -> Vec<Vec3> {
+        let c = &scan.centroids;
+        deskew_over(
+            &c.points,
+            &c.times_s,
+            scan.sweep.unwrap_or((0.0, 0.0)),
+            xi,
+            0.5,
+        )
+    }
+
     pub(super) fn prepare_points(params: &OdometryParams, raw: &[Vec3]) -> PreparedScan {
-        let (lo, hi) = (params.min_range_m.powi(2), params.max_range_m.powi(2));
-        let points = voxel_downsample_centroid_filtered(raw, params.scan_voxel_m, |p| {
-            (lo..=hi).contains(&p.norm_squared())
-        });
+        let points = Self::thinned(params, raw);
         let covs = Self::point_covariances(params, &points);
         PreparedScan {
             points,

@@ -37,6 +37,12 @@ pub struct CandidateSpec {
     pub spec: String,
 }
 
+/// A transform a file gives: `(parent, child, parent_from_child, clock offset)`.
+type PoseEdge = (String, String, Pose, Option<f64>);
+
+/// Clock offsets a file gives: `(parent, child, offset)`.
+type Offsets = Vec<(String, String, f64)>;
+
 fn refuse(msg: String) -> PipelineError {
     PipelineError::Input(msg)
 }
@@ -72,7 +78,7 @@ fn object_pose(
 }
 
 /// Every pose object in `v`, depth first in the file's order.
-fn walk(v: &serde_json::Value, out: &mut Vec<(String, String, Pose, Option<f64>)>) {
+fn walk(v: &serde_json::Value, out: &mut Vec<PoseEdge>) {
     match v {
         serde_json::Value::Object(o) => {
             if let Some(p) = object_pose(o) {
@@ -88,10 +94,7 @@ fn walk(v: &serde_json::Value, out: &mut Vec<(String, String, Pose, Option<f64>)
 }
 
 /// The fixed joints of a URDF (a `<robot>`, or joints alone as lidarcal writes them).
-fn urdf_edges(
-    path: &Path,
-    text: &str,
-) -> Result<Vec<(String, String, Pose, Option<f64>)>, PipelineError> {
+fn urdf_edges(path: &Path, text: &str) -> Result<Vec<PoseEdge>, PipelineError> {
     let doc = roxmltree::Document::parse(text)
         .map_err(|e| refuse(format!("{}: not a URDF (XML: {e})", path.display())))?;
     let mut out = Vec::new();
@@ -135,7 +138,7 @@ fn urdf_edges(
 
 /// Read a candidate's transforms: `(tree, offsets by child frame where the parent is given
 /// directly)`.
-fn transforms(spec: &str) -> Result<(StaticTransforms, Vec<(String, String, f64)>), PipelineError> {
+fn transforms(spec: &str) -> Result<(StaticTransforms, Offsets), PipelineError> {
     let (path, topic) = match spec.rsplit_once(':') {
         Some((p, t)) if t.trim_start_matches('/') == "tf_static" => (PathBuf::from(p), Some(t)),
         _ => (PathBuf::from(spec), None),

@@ -115,6 +115,8 @@ pub struct CurveJson {
     pub worse_than_estimate: Vec<Option<f64>>,
     /// Where the curve is lowest (null for a flat curve).
     pub minimum: Option<f64>,
+    /// Its bootstrap standard deviation (the windows resampled).
+    pub minimum_std: Option<f64>,
     /// Rises at neither end with 95% confidence.
     pub flat: bool,
 }
@@ -170,6 +172,7 @@ pub fn axis_json(c: &Curve, stated_std: Option<f64>) -> AxisJson {
                         })
                         .collect(),
                     minimum: mc.minimum,
+                    minimum_std: mc.minimum_std,
                     flat: mc.flat,
                 },
             )

@@ -45,7 +45,7 @@ pub(crate) fn merged_map(
         points: vec![Vec::new(); run.lidars.len()],
         scans: vec![0; run.lidars.len()],
     };
-    let thin = 0.5 * params.map_resolution_m;
+    let thin = params.map_resolution_m;
     let insert = |map: &mut MergedMap, j: usize, world_from_sensor: Pose, points: &[Vec3]| {
         let world: Vec<Vec3> = points
             .iter()

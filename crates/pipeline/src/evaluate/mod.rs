@@ -39,7 +39,7 @@ pub struct EvaluateRequest {
     pub moved: Vec<(String, PathBuf)>,
     /// The candidate the sensitivity curves are taken about (`final` when `None`).
     pub sensitivity_about: Option<String>,
-    /// The parameters (`None`: the run's config's `[evaluate]`).
+    /// The parameters (`None`: the defaults).
     pub params: Option<EvaluateParams>,
 }
 
@@ -100,7 +100,9 @@ pub fn evaluate(
             ))
         })?;
     let mut diagnostics = Diagnostics::default();
+    let start = std::time::Instant::now();
     let (reference, windows) = scans::windows(&run, &params, &mut diagnostics, progress)?;
+    progress.finish("reading the windows' scans", start.elapsed().as_secs_f64());
     let finals = placements(&candidates[0], &run);
     let mut lidars = BTreeMap::new();
     for k in 1..run.lidars.len() {
@@ -112,14 +114,19 @@ pub fn evaluate(
             about,
             params: &params,
         };
-        progress.start(&format!("evaluating {}", run.lidars[k].name), 1);
+        let stage = format!("evaluating {}", run.lidars[k].name);
+        let start = std::time::Instant::now();
+        progress.start(&stage, 1);
         if let Some(l) = evaluate_lidar(&setting, k, &finals, &mut diagnostics) {
             lidars.insert(run.lidars[k].name.clone(), l);
         }
         progress.advance(1, 1);
+        progress.finish(&stage, start.elapsed().as_secs_f64());
     }
     let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
+    let start = std::time::Instant::now();
     let map = map::merged_map(&run, (&reference, &windows), &poses, &params, progress)?;
+    progress.finish("the merged map", start.elapsed().as_secs_f64());
     let json = assemble(
         &run,
         &candidates,
@@ -253,6 +260,9 @@ fn evaluate_lidar(
                 reach
             ));
         } else if let (Some(min), Some(sd)) = (p2p.minimum, stated) {
+            // Beyond 3 sigma of the two together: the result's stated std and the minimum's
+            // own (a curve over a few windows is noisy).
+            let sd = sd.hypot(p2p.minimum_std.unwrap_or(0.0));
             if min.abs() > 3.0 * sd {
                 let kind = Kind::CurveMinimumAway {
                     lidar: name.clone(),

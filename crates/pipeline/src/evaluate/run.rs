@@ -130,11 +130,20 @@ impl RunRecord {
         self.lidars.iter().map(|l| l.name.clone()).collect()
     }
 
-    fn config_of(toml: Option<&str>, dir: &Path) -> Result<Config, PipelineError> {
-        match toml {
-            Some(t) => Config::parse(&dir.join("results.json"), t),
-            None => Ok(Config::default()),
-        }
+    /// The run's config as `evaluate` uses it (its odometry's range filter and deskewing):
+    /// its own `[evaluate]` section left out, since the evaluation's parameters are this
+    /// command's, not the run's.
+    fn config_of(toml: Option<&str>, file: &Path) -> Result<Config, PipelineError> {
+        let Some(t) = toml else {
+            return Ok(Config::default());
+        };
+        let mut table: toml::Table = toml::from_str(t).map_err(|e| PipelineError::Config {
+            path: file.to_path_buf(),
+            what: "config",
+            message: e.to_string(),
+        })?;
+        table.remove("evaluate");
+        Config::parse(file, &toml::to_string(&table).unwrap_or_default())
     }
 
     fn calibrate(
@@ -191,7 +200,7 @@ impl RunRecord {
             dir: dir.to_path_buf(),
             kind: RunKind::Calibrate,
             lidars,
-            config: Self::config_of(Some(&inputs.config_toml), dir)?,
+            config: Self::config_of(Some(&inputs.config_toml), &dir.join("results.json"))?,
             scenes: Vec::new(),
         })
     }
@@ -253,7 +262,7 @@ impl RunRecord {
             dir: dir.to_path_buf(),
             kind: RunKind::Snapshot,
             lidars,
-            config: Self::config_of(Some(&inputs.config_toml), dir)?,
+            config: Self::config_of(Some(&inputs.config_toml), &dir.join("snapshot.json"))?,
             scenes,
         })
     }
