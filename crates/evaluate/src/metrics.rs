@@ -67,7 +67,7 @@ impl Metric {
     /// A value in words with its unit.
     pub fn show(self, v: f64) -> String {
         match self {
-            Metric::PointToPlane => format!("{:.2} cm", v * 100.0),
+            Metric::PointToPlane => format!("{:.2} mm", v * 1000.0),
             Metric::FreeSpace => format!("{:.2}%", v * 100.0),
             Metric::Coral | Metric::Entropy => format!("{v:.3} nats"),
             Metric::PlaneVariance => format!("{:.2} cm^2", v * 1e4),

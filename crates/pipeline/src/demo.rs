@@ -99,6 +99,10 @@ pub struct DemoFigures {
     pub simulation_seconds: f64,
     /// Calibration wall time (odometry and every later stage) [s].
     pub calibration_seconds: f64,
+    /// `evaluate` on the run, the truth as a candidate (files in `evaluation/`).
+    pub evaluation: crate::evaluate::EvaluationJson,
+    /// Its wall time [s].
+    pub evaluation_seconds: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -221,6 +225,20 @@ pub fn run(
     let rig = calibrate_rig(&inputs, None, config, progress)?;
     let calibration_seconds = start.elapsed().as_secs_f64();
     write_rig(&mut folder, &rig, config, &[])?;
+    let start = Instant::now();
+    let request = crate::evaluate::EvaluateRequest {
+        run: out.to_path_buf(),
+        candidates: vec![crate::evaluate::CandidateSpec {
+            name: "truth".into(),
+            spec: out.join("sim").join("truth.json").display().to_string(),
+        }],
+        moved: Vec::new(),
+        sensitivity_about: None,
+        params: None,
+    };
+    let evaluation = crate::evaluate::evaluate(crate::evaluate::check(&request)?, progress)?;
+    crate::evaluate::write_evaluation(&mut folder, &evaluation, "evaluation/")?;
+    let evaluation_seconds = start.elapsed().as_secs_f64();
     folder.finish()?;
     let lidars = lidars_sim
         .iter()
@@ -239,6 +257,8 @@ pub fn run(
         pairwise_loop,
         simulation_seconds,
         calibration_seconds,
+        evaluation: evaluation.json,
+        evaluation_seconds,
     })
 }
 

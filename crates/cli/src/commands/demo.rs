@@ -185,6 +185,15 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             100.0 * trans
         );
     }
-    println!("\n  written: results.json, extrinsics.yaml, *.urdf.xml, static_transforms.sh, trajectories and covariances in {}", out.display());
+    println!(
+        "\n== evaluate: every lidar against the others in {} windows, the truth among the candidates ({:.1} s)",
+        f.evaluation.windows, f.evaluation_seconds
+    );
+    for l in f.evaluation.lidars.values() {
+        for v in &l.verdicts {
+            println!("  {v}");
+        }
+    }
+    println!("\n  written: results.json, extrinsics.yaml, *.urdf.xml, static_transforms.sh, trajectories and covariances in {}; evaluation/ (evaluation.json, sensitivity.csv, map.bt, map.ply)", out.display());
     Ok(())
 }

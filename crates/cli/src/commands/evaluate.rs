@@ -10,7 +10,7 @@ use super::progress::Bars;
 use anyhow::{anyhow, Result};
 use clap::Args;
 use lidarcal_pipeline::evaluate::{
-    evaluate, write_evaluation, CandidateSpec, EvaluateRequest, EvaluationJson,
+    check, evaluate, write_evaluation, CandidateSpec, EvaluateRequest, EvaluationJson,
 };
 use lidarcal_pipeline::output::OutputFolder;
 use lidarcal_pipeline::{Progress, Silent};
@@ -87,15 +87,17 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
         sensitivity_about: Some(args.sensitivity_about.clone()),
         params: None,
     };
-    // The folder is claimed before any work: a path that cannot be written fails first.
+    // The run and every candidate are checked, then the folder claimed, before any work: a
+    // bad candidate or a path that cannot be written fails first, and writes nothing.
+    let checked = check(&request)?;
     let mut read = vec![args.run.clone()];
     read.extend(request.moved.iter().map(|(_, p)| p.clone()));
     let mut folder = OutputFolder::claim(&out, "evaluate", args.force, &read)?;
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
-    let e = evaluate(&request, progress)?;
+    let e = evaluate(checked, progress)?;
     super::print_warnings(&e.diagnostics);
-    let files = write_evaluation(&mut folder, &e)?;
+    let files = write_evaluation(&mut folder, &e, "")?;
     folder.finish()?;
     print(&e.json);
     println!("\nwrote {} files to {}", files.len(), out.display());

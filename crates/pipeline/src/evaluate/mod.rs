@@ -57,17 +57,20 @@ pub fn run_inputs(run: &std::path::Path) -> Vec<PathBuf> {
     vec![run.to_path_buf()]
 }
 
-/// Evaluate the run of `request`: every candidate read and checked first, then the windows,
-/// the metrics, the curves and the merged map.
-pub fn evaluate(
-    request: &EvaluateRequest,
-    progress: &mut dyn Progress,
-) -> Result<Evaluation, PipelineError> {
+/// A request checked: the run read (every input where its record or `--lidar` says), every
+/// candidate read and found for every lidar, the parameters in bounds. Nothing is written
+/// before this succeeds.
+pub struct Checked {
+    run: RunRecord,
+    candidates: Vec<Candidate>,
+    about: usize,
+    params: EvaluateParams,
+}
+
+/// Check `request` (see [`Checked`]).
+pub fn check(request: &EvaluateRequest) -> Result<Checked, PipelineError> {
     let run = RunRecord::read(&request.run, &request.moved)?;
-    let params = request
-        .params
-        .clone()
-        .unwrap_or_else(|| run.config.evaluate.clone());
+    let params = request.params.clone().unwrap_or_default();
     params.validate()?;
     let mut candidates = candidates::built_in(&run);
     if candidates.first().is_none_or(|c| c.name != "final") {
@@ -99,6 +102,25 @@ pub fn evaluate(
                     .join(", ")
             ))
         })?;
+    Ok(Checked {
+        run,
+        candidates,
+        about,
+        params,
+    })
+}
+
+/// Evaluate a checked request: the windows, the metrics, the curves and the merged map.
+pub fn evaluate(
+    checked: Checked,
+    progress: &mut dyn Progress,
+) -> Result<Evaluation, PipelineError> {
+    let Checked {
+        run,
+        candidates,
+        about,
+        params,
+    } = checked;
     let mut diagnostics = Diagnostics::default();
     let start = std::time::Instant::now();
     let (reference, windows) = scans::windows(&run, &params, &mut diagnostics, progress)?;
@@ -288,6 +310,9 @@ fn evaluate_lidar(
 
 /// The confidence from which a difference is stated as one.
 const SURE: f64 = 0.95;
+/// A difference under this share of `final`'s value is stated as none, however sure: a
+/// tenth of a millimetre on a centimetre is no difference a user acts on.
+const ALIKE: f64 = 0.01;
 
 /// A candidate against `final` in words, by the point-to-plane distance, with the other
 /// metrics that agree.
@@ -300,7 +325,8 @@ fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJs
     ) else {
         return format!("{cand} and final cannot be compared for {lidar}: too few windows where both have a point-to-plane distance");
     };
-    let how = if c.confidence < SURE {
+    let alike = c.confidence < SURE || c.difference.abs() < ALIKE * f.value.abs();
+    let how = if alike {
         "as consistent as"
     } else if c.difference > 0.0 {
         "less consistent than"
@@ -324,7 +350,7 @@ fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJs
         c.windows_agree,
         c.windows,
         100.0 * c.confidence,
-        if others.is_empty() || c.confidence < SURE {
+        if others.is_empty() || alike {
             String::new()
         } else {
             format!("; so do {}", others.join(", "))
@@ -391,18 +417,23 @@ fn assemble(
     }
 }
 
-/// Write `evaluation.json`, `sensitivity.csv`, `map.bt` and `map.ply` into `dir`.
+/// Write `evaluation.json`, `sensitivity.csv`, `map.bt` and `map.ply` into `dir`, each name
+/// after `prefix` (`""`, or a subfolder's `"evaluation/"`).
 pub fn write_evaluation(
     dir: &mut OutputFolder,
     e: &Evaluation,
+    prefix: &str,
 ) -> Result<Vec<PathBuf>, PipelineError> {
     let json = serde_json::to_string_pretty(&e.json).expect("plain data serialises") + "\n";
     let mut bt = Vec::new();
     e.map.octree.write_bt(&mut bt).expect("writing to memory");
     Ok(vec![
-        dir.write("evaluation.json", json.as_bytes())?,
-        dir.write("sensitivity.csv", json::sensitivity_csv(&e.json).as_bytes())?,
-        dir.write("map.bt", &bt)?,
-        dir.write("map.ply", &map::ply(&e.map))?,
+        dir.write(&format!("{prefix}evaluation.json"), json.as_bytes())?,
+        dir.write(
+            &format!("{prefix}sensitivity.csv"),
+            json::sensitivity_csv(&e.json).as_bytes(),
+        )?,
+        dir.write(&format!("{prefix}map.bt"), &bt)?,
+        dir.write(&format!("{prefix}map.ply"), &map::ply(&e.map))?,
     ])
 }
