@@ -88,8 +88,11 @@ impl Values {
 
 /// Fewest points a window's metric rests on.
 const MIN_POINTS: usize = 30;
-/// Fewest points a cell's covariance is formed from.
+/// Fewest points a cell's covariance is formed from (the others' planes, the merged cell).
 const MIN_CELL_POINTS: f64 = 5.0;
+/// Fewest points of each side of a shared cell: a sparse lidar's thinned points put three or
+/// four in a cell of a wall (their covariance floored by [`ENTROPY_FLOOR_M2`]).
+const MIN_SIDE_POINTS: f64 = 3.0;
 /// A cell's points form a plane when its smallest eigenvalue is under this share of the
 /// middle one (a crease or a corner gives no normal to measure a distance along).
 const PLANARITY: f64 = 0.1;
@@ -130,9 +133,9 @@ impl Moments {
         }
     }
 
-    /// Mean and covariance, `None` under [`MIN_CELL_POINTS`].
-    fn mean_cov(&self) -> Option<(Vec3, Mat3)> {
-        if self.n < MIN_CELL_POINTS {
+    /// Mean and covariance, `None` under `min` points.
+    fn mean_cov(&self, min: f64) -> Option<(Vec3, Mat3)> {
+        if self.n < min {
             return None;
         }
         let mean = self.sum / self.n;
@@ -219,7 +222,7 @@ impl Surfaces {
         let planes = by_plane_cell
             .into_iter()
             .filter_map(|(c, m)| {
-                let (mean, cov) = m.mean_cov()?;
+                let (mean, cov) = m.mean_cov(MIN_CELL_POINTS)?;
                 let eig = cov.symmetric_eigen();
                 let mut order = [0, 1, 2];
                 order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
@@ -293,9 +296,11 @@ pub fn lidar_metrics(mine: &[Vec3], surfaces: &Surfaces, params: &EvaluateParams
             continue;
         };
         let joint = mine.plus(theirs);
-        let (Some((_, cj)), Some((_, cm)), Some((_, ct))) =
-            (joint.mean_cov(), mine.mean_cov(), theirs.mean_cov())
-        else {
+        let (Some((_, cj)), Some((_, cm)), Some((_, ct))) = (
+            joint.mean_cov(MIN_CELL_POINTS),
+            mine.mean_cov(MIN_SIDE_POINTS),
+            theirs.mean_cov(MIN_SIDE_POINTS),
+        ) else {
             continue;
         };
         let hj = entropy(&cj);

@@ -64,7 +64,7 @@ impl Default for EvaluateParams {
             max_points: 3000,
             plane_cell_m: 0.2,
             truncation_m: 0.1,
-            radius_m: 0.3,
+            radius_m: 0.5,
             free_space: OccupancyParams {
                 resolution_m: 0.1,
                 ..OccupancyParams::default()

@@ -10,11 +10,11 @@
 //! problem, outside a refinement's basin), so the registrations start from PJLab's result
 //! moved by a few degrees and centimetres.
 
-use lidarcal_core::{se3, Mat3, PointCloud, Pose, Vec3, Vec6};
+use lidarcal_core::{se3, PointCloud, Pose, Vec3, Vec6};
 use lidarcal_io::pointcloud::read_scan;
 use lidarcal_odometry::OdometryParams;
 use lidarcal_refine::{register_snapshot, search_snapshot, RefineParams};
-use nalgebra::{Rotation3, Translation3, UnitQuaternion};
+use nalgebra::{Translation3, UnitQuaternion};
 use std::path::Path;
 
 /// The scenes: the folder of the three scans, and the name of PJLab's merge.
@@ -40,22 +40,7 @@ fn scan(dir: &Path, prefix: &str) -> PointCloud {
 
 /// The rigid `q = T p` fitting corresponding points (Kabsch), and its largest residual [m].
 fn rigid_fit(p: &[Vec3], q: &[Vec3]) -> (Pose, f64) {
-    let n = p.len() as f64;
-    let (mp, mq) = (p.iter().sum::<Vec3>() / n, q.iter().sum::<Vec3>() / n);
-    let h: Mat3 = p
-        .iter()
-        .zip(q)
-        .map(|(a, b)| (a - mp) * (b - mq).transpose())
-        .sum();
-    let svd = h.svd(true, true);
-    let (u, v) = (svd.u.unwrap(), svd.v_t.unwrap().transpose());
-    let d = (v * u.transpose()).determinant().signum();
-    let r = v * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * u.transpose();
-    let t = mq - r * mp;
-    let pose = Pose::from_parts(
-        Translation3::from(t),
-        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
-    );
+    let pose = lidarcal_core::se3::align(p, q).expect("enough points");
     let worst = p
         .iter()
         .zip(q)

@@ -34,6 +34,10 @@ pub struct EvaluateArgs {
     /// The candidate the sensitivity curves are taken about.
     #[arg(long, value_name = "NAME", default_value = "final")]
     pub sensitivity_about: String,
+    /// Config tree (TOML): its `[evaluate]` section (windows, voxels, the octree's model; the
+    /// other sections are the run's own).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Output folder (default: the run folder's name with `-evaluation`): new, empty, or an
     /// earlier evaluation's (refused unless --force).
     #[arg(long)]
@@ -85,13 +89,17 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
         candidates,
         moved,
         sensitivity_about: Some(args.sensitivity_about.clone()),
-        params: None,
+        params: match &args.config {
+            Some(path) => Some(lidarcal_pipeline::Config::read(path)?.evaluate),
+            None => None,
+        },
     };
     // The run and every candidate are checked, then the folder claimed, before any work: a
     // bad candidate or a path that cannot be written fails first, and writes nothing.
     let checked = check(&request)?;
     let mut read = vec![args.run.clone()];
     read.extend(request.moved.iter().map(|(_, p)| p.clone()));
+    read.extend(args.config.iter().cloned());
     let mut folder = OutputFolder::claim(&out, "evaluate", args.force, &read)?;
     let mut bars = Bars::new();
     let progress: &mut dyn Progress = if args.quiet { &mut Silent } else { &mut bars };
@@ -106,10 +114,17 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
 
 /// The tables and the verdicts.
 pub fn print(e: &EvaluationJson) {
-    println!(
-        "{} windows of {} s along the run, each lidar against the others where the run places them:",
-        e.windows, e.window_s
-    );
+    if e.made_by == "snapshot" {
+        println!(
+            "{} windows (each scene's sectors about the reference), each lidar against the others where the run places them:",
+            e.windows
+        );
+    } else {
+        println!(
+            "{} windows of {} s along the run, each lidar against the others where the run places them:",
+            e.windows, e.window_s
+        );
+    }
     for (lidar, l) in &e.lidars {
         println!(
             "\n  {lidar} ({} windows hold its points beside the others'):",

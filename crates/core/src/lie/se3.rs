@@ -5,7 +5,7 @@
 //! for the formulas (his `Q` matrix, eq. 7.86, gives the coupling block of the Jacobian).
 
 use super::{so3, Mat3, Mat6, Pose, Vec3, Vec6};
-use nalgebra::{Matrix4, Translation3};
+use nalgebra::{Matrix4, Translation3, UnitQuaternion};
 
 fn split(xi: &Vec6) -> (Vec3, Vec3) {
     (xi.fixed_rows::<3>(0).into(), xi.fixed_rows::<3>(3).into())
@@ -120,6 +120,25 @@ pub fn right_jacobian_inverse(xi: &Vec6) -> Mat6 {
 /// Geodesic interpolation `a Exp(s Log(a^-1 b))`, `s` in `[0, 1]`.
 pub fn interpolate(a: &Pose, b: &Pose, s: f64) -> Pose {
     a * exp(&(log(&(a.inverse() * b)) * s))
+}
+
+/// The rigid `T` minimising `sum_i |q_i - T p_i|^2` over corresponding points (Kabsch, by
+/// [`super::so3::procrustes`]); `None` for fewer than three points or a failed SVD.
+pub fn align(p: &[Vec3], q: &[Vec3]) -> Option<Pose> {
+    if p.len() < 3 || p.len() != q.len() {
+        return None;
+    }
+    let n = p.len() as f64;
+    let (mp, mq) = (p.iter().sum::<Vec3>() / n, q.iter().sum::<Vec3>() / n);
+    let h: Mat3 = q
+        .iter()
+        .zip(p)
+        .map(|(b, a)| (b - mq) * (a - mp).transpose())
+        .sum();
+    let r = super::so3::procrustes(&h)?;
+    let rotation =
+        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
+    Some(Pose::from_parts(Translation3::from(mq - r * mp), rotation))
 }
 
 /// Iterative (Karcher) mean on SE(3) with right perturbations; `None` for an empty set.

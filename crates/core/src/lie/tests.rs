@@ -247,3 +247,18 @@ fn procrustes_recovers_a_rotation_from_rotated_vectors() {
     let h: Mat3 = betas.iter().map(|b| (r * b) * b.transpose()).sum();
     assert!((so3::procrustes(&h).unwrap() - r).norm() < 1e-12);
 }
+
+#[test]
+fn align_recovers_a_rigid_motion_from_corresponding_points() {
+    let t = se3::exp(&Vec6::new(0.3, -1.2, 0.5, 0.4, -0.2, 1.9));
+    let p: Vec<Vec3> = (0..20)
+        .map(|i| Vec3::new((i as f64).sin(), (0.7 * i as f64).cos(), 0.1 * i as f64))
+        .collect();
+    let q: Vec<Vec3> = p
+        .iter()
+        .map(|a| (t * nalgebra::Point3::from(*a)).coords)
+        .collect();
+    let fit = se3::align(&p, &q).unwrap();
+    assert!(se3::log(&(t.inverse() * fit)).norm() < 1e-10);
+    assert!(se3::align(&p[..2], &q[..2]).is_none());
+}

@@ -122,10 +122,11 @@ pub fn evaluate(
         params,
     } = checked;
     let mut diagnostics = Diagnostics::default();
-    let start = std::time::Instant::now();
-    let (reference, windows) = scans::windows(&run, &params, &mut diagnostics, progress)?;
-    progress.finish("reading the windows' scans", start.elapsed().as_secs_f64());
     let finals = placements(&candidates[0], &run);
+    let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
+    let start = std::time::Instant::now();
+    let (reference, windows) = scans::windows(&run, (&params, &poses), &mut diagnostics, progress)?;
+    progress.finish("reading the windows' scans", start.elapsed().as_secs_f64());
     let mut lidars = BTreeMap::new();
     for k in 1..run.lidars.len() {
         let setting = Setting {
@@ -145,7 +146,6 @@ pub fn evaluate(
         progress.advance(1, 1);
         progress.finish(&stage, start.elapsed().as_secs_f64());
     }
-    let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
     let start = std::time::Instant::now();
     let map = map::merged_map(&run, (&reference, &windows), &poses, &params, progress)?;
     progress.finish("the merged map", start.elapsed().as_secs_f64());
@@ -314,17 +314,26 @@ const SURE: f64 = 0.95;
 /// tenth of a millimetre on a centimetre is no difference a user acts on.
 const ALIKE: f64 = 0.01;
 
-/// A candidate against `final` in words, by the point-to-plane distance, with the other
-/// metrics that agree.
+/// A candidate against `final` in words, by the first metric both have (the point-to-plane
+/// distance, unless the candidate puts the lidar on none of the others' surfaces), with the
+/// other metrics that agree.
 fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJson) -> String {
-    let m = Metric::PointToPlane;
-    let (Some(c), Some(a), Some(f)) = (
-        e.against_final.get(m.name()),
-        e.metrics.get(m.name()),
-        fin.metrics.get(m.name()),
-    ) else {
-        return format!("{cand} and final cannot be compared for {lidar}: too few windows where both have a point-to-plane distance");
+    let found = Metric::ALL.iter().find_map(|m| {
+        Some((
+            *m,
+            e.against_final.get(m.name())?,
+            e.metrics.get(m.name())?,
+            fin.metrics.get(m.name())?,
+        ))
+    });
+    let Some((m, c, a, f)) = found else {
+        return format!("{cand} and final cannot be compared for {lidar}: too few windows where both have a value of any metric");
     };
+    let missing: Vec<&str> = Metric::ALL
+        .iter()
+        .filter(|o| fin.metrics.contains_key(o.name()) && !e.metrics.contains_key(o.name()))
+        .map(|o| o.label())
+        .collect();
     let alike = c.confidence < SURE || c.difference.abs() < ALIKE * f.value.abs();
     let how = if alike {
         "as consistent as"
@@ -333,8 +342,9 @@ fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJs
     } else {
         "more consistent than"
     };
-    let others: Vec<&str> = Metric::ALL[1..]
+    let others: Vec<&str> = Metric::ALL
         .iter()
+        .filter(|o| **o != m)
         .filter(|o| {
             e.against_final.get(o.name()).is_some_and(|x| {
                 x.confidence >= SURE && (x.difference > 0.0) == (c.difference > 0.0)
@@ -342,20 +352,25 @@ fn verdict(cand: &str, lidar: &str, e: &CandidateEvalJson, fin: &CandidateEvalJs
         })
         .map(|o| o.label())
         .collect();
-    format!(
-        "{cand} is {how} final for {lidar}: {} {} against {}, {} of {} windows agree (confidence {:.0}%){}",
+    let mut out = format!(
+        "{cand} is {how} final for {lidar}: {} {} against {}, {} of {} windows agree (confidence {:.0}%)",
         m.label(),
         m.show(a.value),
         m.show(f.value),
         c.windows_agree,
         c.windows,
         100.0 * c.confidence,
-        if others.is_empty() || alike {
-            String::new()
-        } else {
-            format!("; so do {}", others.join(", "))
-        }
-    )
+    );
+    if !others.is_empty() && !alike {
+        out.push_str(&format!("; so do {}", others.join(", ")));
+    }
+    if !missing.is_empty() {
+        out.push_str(&format!(
+            "; it leaves too few of {lidar}'s points beside the others' for {} (final does not)",
+            missing.join(", ")
+        ));
+    }
+    out
 }
 
 fn assemble(

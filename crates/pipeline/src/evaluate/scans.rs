@@ -83,18 +83,50 @@ fn centres(reference: &Trajectory, params: &EvaluateParams) -> Vec<f64> {
 /// The run's windows and the reference's trajectory that places them.
 pub(crate) fn windows(
     run: &RunRecord,
-    params: &EvaluateParams,
+    (params, finals): (&EvaluateParams, &[Pose]),
     diagnostics: &mut Diagnostics,
     progress: &mut dyn Progress,
 ) -> Result<(Trajectory, Vec<Window>), PipelineError> {
     match run.kind {
-        RunKind::Snapshot => snapshot_windows(run, diagnostics),
+        RunKind::Snapshot => snapshot_windows(run, finals, diagnostics),
         RunKind::Calibrate => recording_windows(run, params, progress),
     }
 }
 
+/// A parked scene is cut into this many sectors about the reference (by each point's bearing
+/// where the run's result places it), each a window: a snapshot of one or three scenes has
+/// too few windows for a bootstrap otherwise, and a scene's sectors see different surfaces.
+/// The sectors hold equal shares of the other lidars' points, so that a narrow lidar (a
+/// Livox's 38 degrees) is cut as finely as a spinning one.
+const SECTORS: usize = 8;
+
+/// The bearings [rad] about the reference parting a scene's sectors: the quantiles of the
+/// non-reference lidars' points' bearings.
+fn sector_bounds(clouds: &[lidarcal_core::PointCloud], finals: &[Pose]) -> Vec<f64> {
+    let mut bearings: Vec<f64> = clouds
+        .iter()
+        .zip(finals)
+        .skip(1)
+        .flat_map(|(c, x)| {
+            let step = (c.points.len() / 20_000).max(1);
+            c.points.iter().step_by(step).map(move |p| {
+                let q = x * nalgebra::Point3::from(*p);
+                q.y.atan2(q.x)
+            })
+        })
+        .collect();
+    bearings.sort_by(f64::total_cmp);
+    if bearings.is_empty() {
+        return Vec::new();
+    }
+    (1..SECTORS)
+        .map(|k| bearings[k * bearings.len() / SECTORS])
+        .collect()
+}
+
 fn snapshot_windows(
     run: &RunRecord,
+    finals: &[Pose],
     diagnostics: &mut Diagnostics,
 ) -> Result<(Trajectory, Vec<Window>), PipelineError> {
     let reference = parked();
@@ -106,16 +138,27 @@ fn snapshot_windows(
             scans: scans.clone(),
         };
         let clouds = crate::snapshot::read_scene(&scene, &names, &run.config, diagnostics)?;
-        let scans = clouds
-            .into_iter()
-            .map(|c| {
-                vec![LidarScan {
+        let bounds = sector_bounds(&clouds, finals);
+        let mut sectors: Vec<Vec<Vec<LidarScan>>> = vec![Vec::new(); SECTORS];
+        for (j, c) in clouds.into_iter().enumerate() {
+            let mut parts: Vec<Vec<lidarcal_core::Vec3>> = vec![Vec::new(); SECTORS];
+            for p in c.points {
+                let q = finals[j] * nalgebra::Point3::from(p);
+                let bearing = q.y.atan2(q.x);
+                parts[bounds.partition_point(|b| *b < bearing)].push(p);
+            }
+            for (k, points) in parts.into_iter().enumerate() {
+                sectors[k].push(vec![LidarScan {
                     reference_time_s: 0.0,
-                    points: c.points,
-                }]
-            })
-            .collect();
-        out.extend(Window::new(&reference, 0.0, scans));
+                    points,
+                }]);
+            }
+        }
+        out.extend(
+            sectors
+                .into_iter()
+                .filter_map(|scans| Window::new(&reference, 0.0, scans)),
+        );
     }
     Ok((reference, out))
 }
