@@ -74,10 +74,10 @@ impl<'a> Case<'a> {
                 let Some(s) = s else {
                     return Values::default();
                 };
-                let mine: Vec<Vec3> = w
+                let mine: Vec<(Vec3, Vec3)> = w
                     .place(self.reference, scans, placement)
                     .into_iter()
-                    .flat_map(|(_, p)| p)
+                    .flat_map(|(o, p)| p.into_iter().map(move |p| (o, p)))
                     .collect();
                 if mine.is_empty() {
                     return Values::default();

@@ -88,6 +88,9 @@ impl Values {
 
 /// Fewest points a window's metric rests on.
 const MIN_POINTS: usize = 30;
+/// How far before a point, along its own ray, the free-space test looks for the others'
+/// surface it would lie behind [cells]: past the point's own cell, not past a wall's.
+const OCCLUSION_CELLS: f64 = 1.5;
 /// Fewest points a cell's covariance is formed from (the others' planes, the merged cell).
 const MIN_CELL_POINTS: f64 = 5.0;
 /// Fewest points of each side of a shared cell: a sparse lidar's thinned points put three or
@@ -256,26 +259,37 @@ fn entropy(cov: &Mat3) -> f64 {
 }
 
 /// The metrics of the evaluated lidar's points `mine` (the window's frame, placed as the
-/// evaluation asks) against `surfaces`.
-pub fn lidar_metrics(mine: &[Vec3], surfaces: &Surfaces, params: &EvaluateParams) -> Values {
+/// evaluation asks), each with its sensor's origin there, against `surfaces`.
+pub fn lidar_metrics(
+    mine: &[(Vec3, Vec3)],
+    surfaces: &Surfaces,
+    params: &EvaluateParams,
+) -> Values {
     let mut out = Values::default();
     let (mut sum, mut n) = (0.0, 0usize);
     let (mut free, mut observed) = (0usize, 0usize);
     let c2 = params.truncation_m * params.truncation_m;
     let mut my_cells: FxHashMap<Cell, Moments> = FxHashMap::default();
-    for p in mine {
+    let back = OCCLUSION_CELLS * surfaces.octree.resolution();
+    for (origin, p) in mine {
         if let Some(plane) = surfaces.planes.get(&cell_of(p, surfaces.plane_inv)) {
             let d = plane.normal.dot(&(p - plane.mean));
             sum += (d * d).min(c2);
             n += 1;
         }
-        match surfaces.octree.occupancy_at([p.x, p.y, p.z]) {
-            Occupancy::Free => {
+        // Free space both ways: the point in a cell the others' rays passed through, or the
+        // point's own ray passing, just before it, through a cell the others saw occupied (it
+        // lies behind their surface). The first alone rewards a lidar pushed into a wall.
+        let before = p + (origin - p).normalize() * back;
+        let at = surfaces.octree.occupancy_at([p.x, p.y, p.z]);
+        let ahead = surfaces.octree.occupancy_at([before.x, before.y, before.z]);
+        match (at, ahead) {
+            (Occupancy::Free, _) | (Occupancy::Unknown, Occupancy::Occupied) => {
                 free += 1;
                 observed += 1;
             }
-            Occupancy::Occupied => observed += 1,
-            Occupancy::Unknown => {}
+            (Occupancy::Occupied, _) | (Occupancy::Unknown, Occupancy::Free) => observed += 1,
+            (Occupancy::Unknown, Occupancy::Unknown) => {}
         }
         my_cells
             .entry(cell_of(p, surfaces.cell_inv))
@@ -361,9 +375,11 @@ mod tests {
             .map(|p| p + Vec3::new(0.03, -0.03, 0.0))
             .collect();
         let s = Surfaces::new(&others, &params).expect("overlap");
+        let origin = Vec3::new(0.3, 0.2, 0.5);
+        let with = |v: &[Vec3]| v.iter().map(|p| (origin, *p)).collect::<Vec<_>>();
         let (a, b) = (
-            lidar_metrics(&good, &s, &params),
-            lidar_metrics(&bad, &s, &params),
+            lidar_metrics(&with(&good), &s, &params),
+            lidar_metrics(&with(&bad), &s, &params),
         );
         for m in Metric::ALL {
             let (va, vb) = (a.get(m).unwrap(), b.get(m).unwrap());
