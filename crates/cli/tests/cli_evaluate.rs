@@ -273,6 +273,43 @@ fn evaluate_tells_a_perturbed_calibration_from_the_truth_and_refuses_bad_input()
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", text(&o));
+    // A recording's /tf_static as a candidate (the simulator writes the truth there).
+    let bag = dir.path().join("rig.bag");
+    let o = lidarcal(&[
+        "simulate",
+        "--out",
+        s(&dir.path().join("sim_bag")),
+        "--duration",
+        "1",
+        "--seed",
+        "311",
+        "--bag",
+        s(&bag),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let tf = format!("factory={}:/tf_static", s(&bag));
+    let out5 = dir.path().join("e5");
+    let o = lidarcal(&[
+        "evaluate",
+        "--run",
+        s(&run),
+        "--lidar",
+        &arg,
+        "--candidate",
+        &tf,
+        "--out",
+        s(&out5),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out5.join("evaluation.json")).unwrap())
+            .unwrap();
+    for lidar in ["lidar_b", "lidar_c"] {
+        let t = &e["lidars"][lidar]["candidates"]["factory"]["metrics"]["point_to_plane_rms_m"]
+            ["value"];
+        assert!(t.is_number(), "{lidar}: {e}");
+    }
     // The same folder again: refused without --force.
     refused(
         &[
