@@ -133,7 +133,7 @@ pub fn print(e: &EvaluationJson) {
         let names: Vec<&String> = l.candidates.keys().collect();
         print!("    {:<26}", "metric");
         for n in &names {
-            print!("{:>22}", n);
+            print!("{:>24}", n);
         }
         println!();
         for m in lidarcal_pipeline::evaluate::Metric::ALL {
@@ -142,18 +142,23 @@ pub fn print(e: &EvaluationJson) {
                 let c = &l.candidates[*n];
                 let cell = match (c.metrics.get(m.name()), c.against_final.get(m.name())) {
                     (Some(v), Some(d)) => format!(
-                        "{} ({:+.0}%)",
+                        "{} {} {:.0}%",
                         m.show(v.value),
-                        100.0 * d.confidence * d.difference.signum()
+                        if d.difference > 0.0 {
+                            "worse"
+                        } else {
+                            "better"
+                        },
+                        100.0 * d.confidence
                     ),
                     (Some(v), None) => m.show(v.value),
                     _ => "-".into(),
                 };
-                print!("{cell:>22}");
+                print!("{cell:>24}");
             }
             println!();
         }
-        println!("    (in brackets: the confidence that the candidate scores higher (+) or lower (-) than final)");
+        println!("    (worse or better than final, and the confidence that it is; lower is better for every metric)");
         for v in &l.verdicts {
             println!("    {v}");
         }
