@@ -9,7 +9,7 @@
 use super::run::RunRecord;
 use crate::error::PipelineError;
 use crate::recording::StaticTransforms;
-use lidarcal_core::{Pose, Vec3};
+use lidarcal_core::{se3, Pose, Vec3};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use std::path::{Path, PathBuf};
 
@@ -273,8 +273,9 @@ pub(crate) fn pose_of(t: &[f64; 3], q: &[f64; 4]) -> Pose {
     )
 }
 
-/// The run's own candidates: `final` (its result), `motion` (the motion's estimate, where it
-/// had one that differs from the final one) and `map` (the map refinement's own estimate).
+/// The run's own candidates: `final` (its result), `motion` (the motion's estimate before the
+/// map refinement, where the run keeps one apart from the final one: the joint estimate of
+/// three or more lidars) and `map` (the map refinement's own estimate).
 pub(crate) fn built_in(run: &RunRecord) -> Vec<Candidate> {
     let rest = &run.lidars[1..];
     let mut out = Vec::new();
@@ -307,7 +308,18 @@ pub(crate) fn built_in(run: &RunRecord) -> Vec<Candidate> {
             })
         })
         .collect();
-    if let Some(m) = motion {
+    // A pair's pairwise entry is its final result (the map refinement fused into it): the
+    // motion's own estimate is then not on record, and the same numbers twice are no
+    // candidate.
+    let same = |a: &[Option<(Pose, Option<f64>)>]| {
+        out.first().is_some_and(|f: &Candidate| {
+            f.lidars[1..].iter().zip(a).all(|(x, y)| match (x, y) {
+                (Some((p, _)), Some((q, _))) => se3::log(&(p.inverse() * q)).norm() < 1e-12,
+                _ => false,
+            })
+        })
+    };
+    if let Some(m) = motion.filter(|m| !same(m)) {
         out.push(Candidate {
             name: "motion".into(),
             origin: "the motion's estimate before the map refinement".into(),
