@@ -20,7 +20,7 @@ pub mod trajectory;
 pub use extrinsic::{Extrinsic, FramePair};
 pub use information::{covariance_from_information, UNKNOWN_VARIANCE};
 pub use kernel::Kernel;
-pub use lie::{se3, so3, Mat3, Mat6, Pose, Vec3, Vec6};
+pub use lie::{se3, so3, Mat3, Mat6, Mat7, Pose, Vec3, Vec6, Vec7};
 pub use motion::{MotionPair, MotionPairs};
 pub use name::{check_name, NameError};
 pub use params::ParamError;

@@ -175,6 +175,62 @@ pub struct CalibrationResult {
     /// one of them is biased.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_refinement: Option<MapEstimateJson>,
+    /// The mount changed during the recording (`calibrate`'s windows): when, and the mounts
+    /// before and after. The result above is the mount after it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mount_change: Option<MountChangeJson>,
+}
+
+/// An estimate over a span of the recording (a window, or the part before or after a change
+/// of the mount).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SpanEstimateJson {
+    /// The span [s, the reference's clock].
+    pub start_s: f64,
+    /// Its end [s].
+    pub end_s: f64,
+    /// Child origin in the parent frame [m].
+    pub translation_m: [f64; 3],
+    /// Child orientation in the parent frame, quaternion x y z w.
+    pub rotation_xyzw: [f64; 4],
+    /// The same as roll, pitch, yaw [deg].
+    pub rotation_rpy_deg: [f64; 3],
+    /// The clock offset [s].
+    pub time_offset_s: f64,
+    /// Standard deviations of x y z [m] and of the rotation about the parent's x y z [deg],
+    /// and of the offset [s].
+    pub std: [f64; 7],
+    /// Covariance of x y z rx ry rz (right perturbation, the child's frame) and the offset.
+    pub covariance_with_time: [[f64; 7]; 7],
+    /// Motion pairs and keyframes it rests on.
+    pub pairs: usize,
+    /// Keyframes.
+    pub keyframes: usize,
+}
+
+/// A change of the mount during the recording.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MountChangeJson {
+    /// When [s, the reference's clock] ...
+    pub at_s: f64,
+    /// ... and the range of times the data allow.
+    pub at_range_s: [f64; 2],
+    /// The mount before (from the recording's start to the range's start) ...
+    pub before: SpanEstimateJson,
+    /// ... and after (from the range's end): the result.
+    pub after: SpanEstimateJson,
+    /// How far the child's origin moved, in the parent's axes [m].
+    pub translation_change_m: [f64; 3],
+    /// How it turned: the rotation vector of `R_after R_before^T`, the parent's axes [deg].
+    pub rotation_change_deg: [f64; 3],
+    /// The axes that moved beyond 3 sigma of the difference ("rotation about x of lidar_a").
+    pub moved: Vec<String>,
+    /// The test's statistic, its threshold and the chance of so large a one under one mount.
+    pub statistic: f64,
+    /// Threshold.
+    pub threshold: f64,
+    /// p-value.
+    pub p_value: f64,
 }
 
 /// b's clock rate against a's: b's stamp `t` was taken at `t - offset - rate (t - offset -
@@ -360,6 +416,7 @@ impl CalibrationResult {
             warnings: Vec::new(),
             notices: Vec::new(),
             map_refinement: None,
+            mount_change: None,
         }
     }
 
@@ -411,6 +468,36 @@ impl CalibrationResult {
                 self.covariance_with_time[r][c] = cov[(r, c)];
             }
         }
+    }
+
+    /// Set the pose and, from `covariance` (x y z rx ry rz dt, right perturbation), the
+    /// covariances (the parent's axes' `covariance_ros` with them) and the clock offset.
+    pub fn set_estimate(
+        &mut self,
+        parent_from_child: &Pose,
+        offset_s: f64,
+        covariance: &crate::Mat7,
+    ) {
+        let fresh = Self::new(&self.parent_frame, &self.child_frame, parent_from_child, "");
+        self.translation_m = fresh.translation_m;
+        self.rotation_xyzw = fresh.rotation_xyzw;
+        self.rotation_rpy_deg = fresh.rotation_rpy_deg;
+        let cov = Mat6::from_fn(|r, c| covariance[(r, c)]);
+        self.set_covariance(&cov);
+        let e = crate::Extrinsic {
+            frames: crate::FramePair::new(&self.parent_frame, &self.child_frame),
+            parent_from_child: *parent_from_child,
+            covariance: cov,
+            time_offset_s: offset_s,
+        };
+        let ros = e.covariance_in_parent();
+        for r in 0..6 {
+            for c in 0..6 {
+                self.covariance_ros[r][c] = ros[(r, c)];
+            }
+        }
+        let cross = crate::Vec6::from_fn(|r, _| covariance[(r, 6)]);
+        self.set_time_offset(offset_s, covariance[(6, 6)], &cross);
     }
 
     /// Set the clock offset, its variance and its covariance with the extrinsic.

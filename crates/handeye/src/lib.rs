@@ -7,6 +7,7 @@
 //! * [`observability`]: which directions the motion determines, and why not.
 //! * [`serial`]: the estimate's covariance with pairs correlated in time (HAC sandwich).
 //! * [`bound`]: the Cramer-Rao lower bound of the consecutive-pair model.
+//! * [`shares`]: each pair's share of the normal equations, for estimates over parts of a recording.
 //! * [`calibrate`]: all of it in order, returning a [`HandEyeSolution`].
 //!
 //! No I/O, no printing: degenerate input comes back as a value or a [`HandEyeError`].
@@ -28,6 +29,7 @@ pub mod residual;
 mod robust;
 pub mod select;
 pub mod serial;
+pub mod shares;
 pub mod solve;
 pub mod split;
 pub mod time_offset;

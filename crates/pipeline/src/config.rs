@@ -48,10 +48,12 @@ pub struct Config {
     pub refine: RefineParams,
     /// The consistency check of `evaluate`.
     pub evaluate: lidarcal_evaluate::EvaluateParams,
+    /// The extrinsic over sliding windows, and the test for a change of the mount.
+    pub window: crate::rig::WindowParams,
 }
 
 /// The section names of [`Config`].
-pub const SECTIONS: [&str; 7] = [
+pub const SECTIONS: [&str; 8] = [
     "odometry",
     "association",
     "time",
@@ -59,6 +61,7 @@ pub const SECTIONS: [&str; 7] = [
     "handeye",
     "refine",
     "evaluate",
+    "window",
 ];
 
 impl Config {
@@ -71,6 +74,7 @@ impl Config {
         self.handeye.validate()?;
         self.refine.validate()?;
         self.evaluate.validate()?;
+        self.window.validate()?;
         Ok(())
     }
 
@@ -103,6 +107,10 @@ impl Config {
             of(HandEyeParams::SECTION, HandEyeParams::BOUNDS),
             of("refine", lidarcal_refine::params::BOUNDS),
             of("evaluate", lidarcal_evaluate::params::FIELDS),
+            of(
+                crate::rig::WindowParams::SECTION,
+                crate::rig::WindowParams::BOUNDS,
+            ),
         ]
         .concat()
     }

@@ -29,6 +29,9 @@ pub struct RigResults {
     /// What the run read, so that its folder can be evaluated later without repeating it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inputs: Option<RunInputs>,
+    /// Each lidar's extrinsic over sliding windows and the test of a change of its mount.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub windows: Option<crate::rig::window::json::WindowsJson>,
 }
 
 /// A run's inputs on record: each lidar's source, the command line and the effective config.
@@ -505,6 +508,10 @@ pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
         joint,
         pairwise,
         inputs: None,
+        windows: rig
+            .windows
+            .as_ref()
+            .map(crate::rig::window::json::WindowsJson::of),
     }
 }
 
@@ -526,6 +533,10 @@ pub fn write_rig(
         config_toml: toml.clone(),
     });
     files.push(dir.write("results.json", json(&results).as_bytes())?);
+    if let Some(w) = &results.windows {
+        let csv = crate::rig::window::json::windows_csv(w);
+        files.push(dir.write("windows.csv", csv.as_bytes())?);
+    }
     if rig.results.len() == 1 {
         files.push(dir.write("result.json", json(&rig.results[0]).as_bytes())?);
     }

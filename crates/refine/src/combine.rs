@@ -12,12 +12,9 @@
 //! the fit leaves it where it was (a weak prior), with its variance to say so.
 
 use lidarcal_core::{se3, Mat6, Pose, Vec6};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SMatrix;
 
-/// 7x7 (x y z rx ry rz dt).
-pub type Mat7 = SMatrix<f64, 7, 7>;
-/// 7-vector (x y z rx ry rz dt).
-pub type Vec7 = SVector<f64, 7>;
+pub use lidarcal_core::{Mat7, Vec7};
 
 /// One keyframe's measurement (the extrinsic, its covariance, right perturbation), and the
 /// reference's body velocity where it was placed.
@@ -54,10 +51,16 @@ const HUBER_CHI2: f64 = 12.59;
 /// keyframes cannot move along the offset stays solvable and keeps it where it was).
 const OFFSET_PRIOR_INFORMATION: f64 = 0.01;
 
+/// How a measurement about `centre` moves per second of offset, the reference's body
+/// velocity there `velocity`.
+pub(crate) fn offset_column(centre: &Pose, velocity: &Vec6) -> Vec6 {
+    -(se3::adjoint(&centre.inverse()) * velocity)
+}
+
 /// `[I | J]`: how keyframe `m`'s measurement about `centre` moves with the extrinsic's right
 /// perturbation and the offset.
 fn design(centre: &Pose, m: &Measured) -> SMatrix<f64, 6, 7> {
-    let j = -(se3::adjoint(&centre.inverse()) * m.velocity);
+    let j = offset_column(centre, &m.velocity);
     let mut h = SMatrix::<f64, 6, 7>::zeros();
     h.fixed_view_mut::<6, 6>(0, 0).copy_from(&Mat6::identity());
     h.fixed_view_mut::<6, 1>(0, 6).copy_from(&j);

@@ -73,6 +73,35 @@ pub struct Refined {
     pub clock_rounds: usize,
     /// The global search, where it ran (see [`wants_search`]).
     pub search: Option<GlobalSearch>,
+    /// What each keyframe in the estimate measured, in time order: for estimates over parts
+    /// of the recording (the mount over time).
+    pub measurements: Vec<KeyframeMeasurement>,
+}
+
+/// One keyframe's measurement of the extrinsic.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KeyframeMeasurement {
+    /// When, on the reference's clock [s].
+    pub t_s: f64,
+    /// The extrinsic it measured.
+    pub a_from_b: Pose,
+    /// Its match's covariance (x y z rx ry rz, right perturbation).
+    pub covariance: Mat6,
+    /// The reference's body velocity there (x y z rx ry rz, per second).
+    pub velocity: Vec6,
+    /// The clock offset it was placed with [s]: placed at `offset_s + e` instead, it would
+    /// have measured `a_from_b Exp(e j)`, `j` its [`KeyframeMeasurement::offset_column`].
+    pub offset_s: f64,
+    /// Its group: keyframes of one group share the reference's scans.
+    pub group: usize,
+}
+
+impl KeyframeMeasurement {
+    /// How the measurement moves (right perturbation) per second of offset error, about the
+    /// extrinsic `centre`: `-Ad(centre^-1) v` (see [`combine`]).
+    pub fn offset_column(&self, centre: &Pose) -> Vec6 {
+        combine::offset_column(centre, &self.velocity)
+    }
 }
 
 /// What the global search found, and whether the keyframes started from it.
@@ -386,6 +415,7 @@ pub fn refine(
         unreadable: (0, None),
         clock_rounds: 0,
         search: None,
+        measurements: Vec::new(),
     };
     let keyed = Keyed {
         reference,
@@ -494,6 +524,17 @@ pub fn refine(
     out.covariance_with_time = covariance;
     out.offset_s = clock.offset_s + combined.offset_correction_s;
     out.outliers = combined.outliers;
+    out.measurements = measured
+        .iter()
+        .map(|m| KeyframeMeasurement {
+            t_s: m.t_s,
+            a_from_b: m.a_from_b,
+            covariance: m.covariance,
+            velocity: m.velocity,
+            offset_s: clock.offset_s,
+            group: m.group,
+        })
+        .collect();
     Ok(out)
 }
 

@@ -51,10 +51,61 @@ impl Profile {
 pub struct RigLidar {
     /// Frame name.
     pub name: String,
-    /// `robot_from_lidar`.
+    /// `robot_from_lidar` at the start of the run.
     pub robot_from_lidar: Pose,
+    /// How the mount moves during the run (see [`RigLidar::robot_from_lidar_at`]).
+    pub mount: MountMotion,
     /// Model.
     pub model: LidarModel,
+}
+
+/// How a lidar's mount moves during a run: a step (a bracket knocked in a doorway, a lidar
+/// re-seated) and a slow turn (a mount that creeps as it warms). None by default.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MountMotion {
+    /// The step, at this time of the run [s], with its translation and rotation.
+    pub shift: Option<MountShift>,
+    /// The slow turn's rate [rad/s] (from the start of the run) ...
+    pub creep_rad_per_s: f64,
+    /// ... about this unit axis of the lidar's own frame.
+    pub creep_axis: Vec3,
+}
+
+/// A step of the mount at `at_s`: the lidar moves by `translation_m` (in the robot's frame)
+/// and turns in place by `rotation` (about its own axes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MountShift {
+    /// When [s of the run].
+    pub at_s: f64,
+    /// Where the lidar moves, in the robot's frame [m].
+    pub translation_m: Vec3,
+    /// How it turns about its own axes: the rotation `lidar_before_from_lidar_after`.
+    pub rotation: UnitQuaternion<f64>,
+}
+
+impl MountMotion {
+    /// Whether the mount moves at all.
+    pub fn moves(&self) -> bool {
+        self.shift.is_some() || self.creep_rad_per_s != 0.0
+    }
+}
+
+impl RigLidar {
+    /// `robot_from_lidar` at time `t` of the run: the start's, turned by the creep so far
+    /// (about the lidar's own axis) and, from the step's time on, moved and turned by it.
+    pub fn robot_from_lidar_at(&self, t: f64) -> Pose {
+        let m = &self.mount;
+        let mut translation = self.robot_from_lidar.translation.vector;
+        let mut rotation = self.robot_from_lidar.rotation;
+        if let Some(s) = m.shift.filter(|s| t >= s.at_s) {
+            translation += s.translation_m;
+            rotation *= s.rotation;
+        }
+        if m.creep_rad_per_s != 0.0 {
+            rotation *= UnitQuaternion::from_scaled_axis(m.creep_axis * (m.creep_rad_per_s * t));
+        }
+        Pose::from_parts(Translation3::from(translation), rotation)
+    }
 }
 
 /// The ground a robot follows: a floor centreline with a horizontal frame at every arc length.
@@ -262,7 +313,7 @@ pub fn simulate_each<E>(
     for (l, lidar) in rig.iter().enumerate() {
         let period = 1.0 / lidar.model.rate_hz;
         let n = (duration_s / period).floor() as usize;
-        let at = |t: f64| motion.pose(t) * lidar.robot_from_lidar;
+        let at = |t: f64| motion.pose(t) * lidar.robot_from_lidar_at(t);
         for start in (0..n).step_by(BATCH) {
             let batch: Vec<(f64, PointCloud)> = (start..(start + BATCH).min(n))
                 .into_par_iter()
@@ -277,7 +328,7 @@ pub fn simulate_each<E>(
                             at,
                             Some(Mount {
                                 body,
-                                robot_from_sensor: lidar.robot_from_lidar,
+                                robot_from_sensor: lidar.robot_from_lidar_at(t0),
                             }),
                             seed ^ ((l as u64) << 32) ^ k as u64,
                         ),
@@ -294,7 +345,7 @@ pub fn simulate_each<E>(
                     let t = k as f64 * period;
                     StampedPose {
                         t_s: t,
-                        world_from_sensor: motion.pose(t) * lidar.robot_from_lidar,
+                        world_from_sensor: motion.pose(t) * lidar.robot_from_lidar_at(t),
                     }
                 })
                 .collect(),

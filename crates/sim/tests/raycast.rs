@@ -156,11 +156,13 @@ fn a_rig_in_the_tunnel_sees_walls_and_keeps_its_extrinsic() {
     let a = RigLidar {
         name: "lidar_a".into(),
         robot_from_lidar: se3::exp(&Vec6::new(0.1, 0.0, 0.4, 0.0, 0.0, 0.0)),
+        mount: Default::default(),
         model: LidarModel::vlp16(),
     };
     let b = RigLidar {
         name: "lidar_b".into(),
         robot_from_lidar: se3::exp(&Vec6::new(-0.3, 0.25, 0.2, 0.35, 0.1, 1.6)),
+        mount: Default::default(),
         model: LidarModel::vlp16(),
     };
     let runs = simulate(

@@ -29,6 +29,10 @@ pub type Vec6 = nalgebra::Vector6<f64>;
 pub type Mat3 = nalgebra::Matrix3<f64>;
 /// 6x6 matrix of f64.
 pub type Mat6 = nalgebra::Matrix6<f64>;
+/// 7-vector of f64: an SE(3) tangent and a clock offset, `[rho; phi; dt]`.
+pub type Vec7 = nalgebra::SVector<f64, 7>;
+/// 7x7 matrix of f64 (covariance of an extrinsic and a clock offset).
+pub type Mat7 = nalgebra::SMatrix<f64, 7, 7>;
 /// A rigid transform `a_from_b`.
 pub type Pose = nalgebra::Isometry3<f64>;
 

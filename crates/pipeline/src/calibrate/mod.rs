@@ -229,6 +229,9 @@ pub struct PairCalibration {
     pub time: ClockModel,
     /// Motion pairs built (in the last round).
     pub pairs: usize,
+    /// Those pairs, at the offset found (b's stamps as the clock model paired them): for
+    /// estimates over parts of the recording.
+    pub motion_pairs: Vec<MotionPair>,
     /// The span of the pairs, and how it was chosen.
     pub pair_interval: interval::ChosenInterval,
     /// What was skipped or fixed on the way.
@@ -330,6 +333,7 @@ pub fn calibrate_pair(
         solution,
         time,
         pairs: pairs.len(),
+        motion_pairs: pairs,
         pair_interval,
         diagnostics,
     })

@@ -93,6 +93,7 @@ pub fn overlap_only(
         solution,
         time,
         pairs: 0,
+        motion_pairs: Vec::new(),
         pair_interval: ChosenInterval {
             seconds: 0.0,
             reason: Some("no motion pairs rotate: the extrinsic is left to the overlap".into()),

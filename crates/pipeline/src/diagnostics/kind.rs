@@ -325,6 +325,32 @@ pub enum Kind {
         usable: usize,
         windows: usize,
     },
+
+    // --- The mount over time.
+    /// A lidar's mount changed during the recording: the result is the mount after it.
+    MountChanged {
+        lidar: String,
+        reference: String,
+        at_s: f64,
+        range_s: (f64, f64),
+        /// What moved, in words ("turned 0.98 deg (roll +0.60, ...) and moved 0.4 mm").
+        moved: String,
+        sigmas: f64,
+    },
+    /// A lidar's clock offset changed during the recording beyond the clock model.
+    OffsetChanged {
+        lidar: String,
+        reference: String,
+        at_s: f64,
+        size_ms: f64,
+        sigmas: f64,
+    },
+    /// The recording is too short for the windows to determine what the whole does.
+    WindowsTooShort {
+        lidar: String,
+        needed_s: f64,
+        recording_s: f64,
+    },
 }
 
 /// How the association looked for b's pose at a's stamp.
@@ -352,6 +378,7 @@ impl Kind {
             | Kind::TimelessScans
             | Kind::SceneFit { .. }
             | Kind::EdgePosesSkipped { .. }
+            | Kind::WindowsTooShort { .. }
             | Kind::Interpolated => super::Level::Notice,
             // The search confirmed the motion's basin.
             Kind::MapSearched {

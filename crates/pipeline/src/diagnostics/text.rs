@@ -95,6 +95,9 @@ impl Kind {
             Kind::ScenesApart { lidar, cm, deg, limits } => format!("{lidar}: the two scenes' estimates are {cm:.1} cm / {deg:.2} deg apart (limits {} cm, {} deg): one of them may have matched another pose; a third scene would tell which", limits.0, limits.1),
             Kind::CurveMinimumAway { lidar, axis, metric, minimum, three_sigma } => format!("{lidar}: the {metric} curve along {axis} is lowest {minimum} from the result, beyond 3 sigma ({three_sigma}, the result's stated std and the minimum's own together): the map and the result disagree on {axis}; compare the candidates, or record more motion about that axis"),
             Kind::TooFewWindows { lidar, usable, windows } => format!("{lidar}: only {usable} of {windows} windows hold its points beside the others' (its view and theirs hardly overlap there): too few to judge it; its metrics are left out"),
+            Kind::MountChanged { lidar, reference, at_s, range_s, moved, sigmas } => format!("{lidar} against {reference}: the mount changed at {at_s:.1} s (between {:.1} and {:.1} s): it {moved}, {sigmas:.1} times what the test of one mount allows; the result is the mount after the change (windows.csv and results.json's mount_change hold the one before); check the bracket, and calibrate again from a recording after it", range_s.0, range_s.1),
+            Kind::OffsetChanged { lidar, reference, at_s, size_ms, sigmas } => format!("{lidar} against {reference}: the clock offset changed by {size_ms:+.2} ms at {at_s:.1} s beyond the clock model ({sigmas:.1} times what the test allows): a clock set while recording that the clock's jump test did not place; the result's offset is the whole recording's"),
+            Kind::WindowsTooShort { lidar, needed_s, recording_s } => format!("{lidar}: the mount over time was not estimated: windows of {needed_s:.0} s are needed to determine what the whole recording does, and the recording spans {recording_s:.0} s (at least two windows are needed); a longer recording, or window.length_s, sets it"),
             Kind::NoUncertaintyStated { lidar, scenes, needed } => format!("{lidar}: no uncertainty is stated: {scenes} scene{} entered the estimate, and {needed} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one", if *scenes == 1 { "" } else { "s" }),
             _ => return None,
         })
@@ -580,6 +583,35 @@ mod tests {
                 },
                 "2 of 20",
             ),
+            (
+                Kind::MountChanged {
+                    lidar: s("lidar_c"),
+                    reference: s("lidar_a"),
+                    at_s: 55.2,
+                    range_s: (54.0, 56.5),
+                    moved: s("turned 0.98 deg"),
+                    sigmas: 12.0,
+                },
+                "changed at 55.2 s",
+            ),
+            (
+                Kind::OffsetChanged {
+                    lidar: s("lidar_b"),
+                    reference: s("lidar_a"),
+                    at_s: 40.0,
+                    size_ms: 5.0,
+                    sigmas: 3.0,
+                },
+                "+5.00 ms",
+            ),
+            (
+                Kind::WindowsTooShort {
+                    lidar: s("lidar_b"),
+                    needed_s: 30.0,
+                    recording_s: 40.0,
+                },
+                "windows of 30 s",
+            ),
         ]
     }
 
@@ -646,6 +678,9 @@ mod tests {
             Kind::NoUncertaintyStated { .. } => 57,
             Kind::CurveMinimumAway { .. } => 58,
             Kind::TooFewWindows { .. } => 59,
+            Kind::MountChanged { .. } => 60,
+            Kind::OffsetChanged { .. } => 61,
+            Kind::WindowsTooShort { .. } => 62,
         }
     }
 
@@ -654,7 +689,7 @@ mod tests {
         let kinds = every_kind();
         let covered: std::collections::BTreeSet<usize> =
             kinds.iter().map(|k| variant(&k.0)).collect();
-        assert_eq!(covered.len(), 60, "a kind without a sample: {covered:?}");
+        assert_eq!(covered.len(), 63, "a kind without a sample: {covered:?}");
         for (kind, subject) in &kinds {
             let text = kind.text(7);
             assert!(

@@ -27,11 +27,11 @@ use lidarcal_core::solver::{
     solve, Damping, LinearSolve, NormalEquations, Problem, SolverParams, Termination,
 };
 use lidarcal_core::{se3, Pose, Vec6};
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, SVector};
 
 /// A 7x7 matrix (extrinsic x y z rx ry rz, then the clock offset).
-pub type Mat7 = SMatrix<f64, 7, 7>;
-type Vec7 = SVector<f64, 7>;
+pub use lidarcal_core::Mat7;
+use lidarcal_core::Vec7;
 
 /// One pairwise estimate between sensors `i` and `j` (indices into the rig, 0 the reference).
 #[derive(Clone, Debug, PartialEq)]

@@ -352,6 +352,7 @@ mod tests {
             unreadable: (0, None),
             clock_rounds: 1,
             search: None,
+            measurements: Vec::new(),
         };
         let fused = state
             .fuse(1, &refined, &[Vec6::new(0.0, 0.0, 1.0, 0.0, 0.0, 0.0)])
@@ -394,6 +395,7 @@ mod tests {
             unreadable: (0, None),
             clock_rounds: 1,
             search: None,
+            measurements: Vec::new(),
         };
         let fused = state.replace(2, &refined);
         assert_eq!((fused.dof, fused.motion_scale), (0, 0.0));
@@ -433,6 +435,7 @@ mod tests {
             unreadable: (0, None),
             clock_rounds: 1,
             search: None,
+            measurements: Vec::new(),
         };
         let fused = state.fuse(1, &refined, &[]).expect("well-posed");
         assert_eq!(fused.dof, 7);
@@ -498,6 +501,7 @@ mod tests {
             unreadable: (0, None),
             clock_rounds: 1,
             search: None,
+            measurements: Vec::new(),
         };
         state.fuse(1, &refined, &[]).expect("well-posed");
         let expected = 0.037 + 0.0015 * 1e-6 / (1e-6 + 1e-8);

@@ -20,6 +20,7 @@ mod pairs;
 mod priors;
 mod refine;
 mod results;
+pub mod window;
 
 use crate::calibrate::{PairCalibration, Track, TrackFiles};
 use crate::config::Config;
@@ -32,6 +33,7 @@ use lidarcal_core::CalibrationResult;
 pub use refine::MapRefinement;
 use std::path::PathBuf;
 use std::time::Instant;
+pub use window::{WindowParams, Windows};
 
 /// Where a lidar's motion comes from.
 #[derive(Clone, Debug)]
@@ -124,6 +126,9 @@ pub struct RigCalibration {
     pub results: Vec<CalibrationResult>,
     /// Each lidar's map refinement (`None` for the reference, and where it did not run).
     pub refinements: Vec<Option<MapRefinement>>,
+    /// Each lidar's mount over time (`None` where `window.enabled` is off or nothing could
+    /// be fitted).
+    pub windows: Option<Windows>,
     /// Wall time of each stage [s].
     pub timings: Vec<(String, f64)>,
     /// What was skipped or fixed, over all stages.
@@ -204,7 +209,17 @@ pub fn calibrate_rig_with(
         })?,
         false => vec![None; n],
     };
-    let results = results::results(&lidars, &pairwise, joint.as_ref(), &refinements, config)?;
+    let mut results = results::results(&lidars, &pairwise, joint.as_ref(), &refinements, config)?;
+    let windows = timed("windows", progress, &mut timings, || {
+        Ok(window::mount_over_time(
+            &names,
+            &pairwise,
+            &refinements,
+            &mut results,
+            config,
+            &mut diagnostics,
+        ))
+    })?;
     Ok(RigCalibration {
         names,
         inputs: lidars.iter().map(|l| l.input.clone()).collect(),
@@ -213,6 +228,7 @@ pub fn calibrate_rig_with(
         joint,
         results,
         refinements,
+        windows,
         timings,
         diagnostics,
     })

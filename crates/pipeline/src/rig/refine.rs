@@ -50,6 +50,8 @@ pub struct MapRefinement {
     pub directions: usize,
     /// See [`lidarcal_core::result::MapEstimateJson::motion_scale`].
     pub motion_scale: f64,
+    /// What each keyframe in the map's estimate measured (for the mount over time).
+    pub measurements: Vec<lidarcal_refine::KeyframeMeasurement>,
 }
 
 /// Refine every lidar with scans against the reference's, fuse each into the rig's state, and
@@ -334,6 +336,7 @@ fn refinement(r: &Refined, fused: &Fused, recovered: Vec<(Vec6, f64)>) -> MapRef
             r.covariance_with_time[(6, 6)].max(0.0).sqrt(),
         ),
         recovered,
+        measurements: r.measurements.clone(),
         offset_std_s: f64::INFINITY,
         overlap_share: [0.0; 7],
         contradicted: false,

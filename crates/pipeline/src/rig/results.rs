@@ -381,6 +381,7 @@ mod tests {
             disagreement: 3.0,
             directions: 6,
             motion_scale: 1.0,
+            measurements: Vec::new(),
         };
         recovered_by_map(&mut res, &m);
         assert_eq!(res.observability.unobservable.len(), 1);

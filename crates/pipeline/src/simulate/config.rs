@@ -4,7 +4,7 @@
 use crate::error::PipelineError;
 use lidarcal_core::{Pose, Vec3};
 use lidarcal_sim::lidar::{Body, LidarModel};
-use lidarcal_sim::rig::{Profile, RigLidar};
+use lidarcal_sim::rig::{MountMotion, MountShift, Profile, RigLidar};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_1_SQRT_2;
@@ -55,6 +55,27 @@ pub struct LidarConfig {
     /// When the clock jumps, in seconds of the run (with `clock_jump_ms`).
     #[serde(default)]
     pub clock_jump_at_s: f64,
+    /// The mount steps at this time of the run [s] (a bracket knocked, a lidar re-seated),
+    /// by `mount_shift_translation_m` and `mount_shift_rpy_deg`; none when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mount_shift_at_s: Option<f64>,
+    /// Where the lidar moves at the step, in the robot's frame [m].
+    #[serde(default)]
+    pub mount_shift_translation_m: [f64; 3],
+    /// How it turns at the step about its own axes, roll pitch yaw [deg].
+    #[serde(default)]
+    pub mount_shift_rpy_deg: [f64; 3],
+    /// The mount turns slowly from the start of the run at this rate [deg/min] (a mount that
+    /// creeps as it warms) ...
+    #[serde(default)]
+    pub mount_creep_deg_per_min: f64,
+    /// ... about this axis of the lidar's own frame (normalised).
+    #[serde(default = "default_creep_axis")]
+    pub mount_creep_axis: [f64; 3],
+}
+
+fn default_creep_axis() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
 }
 
 fn default_true() -> bool {
@@ -146,6 +167,11 @@ impl Default for SimConfig {
             clock_rate_ppm: 0.0,
             clock_jump_ms: 0.0,
             clock_jump_at_s: 0.0,
+            mount_shift_at_s: None,
+            mount_shift_translation_m: [0.0; 3],
+            mount_shift_rpy_deg: [0.0; 3],
+            mount_creep_deg_per_min: 0.0,
+            mount_creep_axis: default_creep_axis(),
             motion_distortion: true,
         };
         Self {
@@ -423,6 +449,7 @@ impl SimConfig {
                 l.translation_m
             )));
         }
+        let mount = self.mount_of(&at, l)?;
         model.rate_hz = l.rate_hz;
         model.range_noise_m = l.range_noise_m;
         model.dropout = l.dropout;
@@ -433,7 +460,78 @@ impl SimConfig {
         Ok(RigLidar {
             name: l.name.clone(),
             robot_from_lidar: Pose::from_parts(Translation3::new(tx, ty, tz), q),
+            mount,
             model,
         })
     }
+
+    /// Lidar `l`'s mount motion, its fields in their ranges (`at` names the lidar).
+    fn mount_of(&self, at: &str, l: &LidarConfig) -> Result<MountMotion, PipelineError> {
+        let bad =
+            |field: &str, what: String| Err(PipelineError::Input(format!("{at}.{field}: {what}")));
+        let t = l.mount_shift_translation_m;
+        if t.iter().any(|v| !(v.abs() <= MAX_MOUNT_SHIFT_M)) {
+            return bad(
+                "mount_shift_translation_m",
+                format!("{t:?} is out of range (each axis within {MAX_MOUNT_SHIFT_M} m)"),
+            );
+        }
+        let r = l.mount_shift_rpy_deg;
+        if r.iter().any(|v| !(v.abs() <= MAX_MOUNT_TURN_DEG)) {
+            return bad(
+                "mount_shift_rpy_deg",
+                format!("{r:?} is out of range (each angle within {MAX_MOUNT_TURN_DEG} deg)"),
+            );
+        }
+        let shift = match l.mount_shift_at_s {
+            None if t != [0.0; 3] || r != [0.0; 3] => {
+                return bad(
+                    "mount_shift_at_s",
+                    "missing: mount_shift_translation_m or mount_shift_rpy_deg need the time of the step".into(),
+                )
+            }
+            None => None,
+            Some(at_s) if !(at_s >= 0.0 && at_s <= self.duration_s) => {
+                return bad(
+                    "mount_shift_at_s",
+                    format!("{at_s} is outside the run (0 to duration_s = {} s)", self.duration_s),
+                )
+            }
+            Some(at_s) => Some(MountShift {
+                at_s,
+                translation_m: Vec3::from(t),
+                rotation: UnitQuaternion::from_euler_angles(
+                    r[0].to_radians(),
+                    r[1].to_radians(),
+                    r[2].to_radians(),
+                ),
+            }),
+        };
+        let c = l.mount_creep_deg_per_min;
+        if !(c.abs() <= MAX_MOUNT_CREEP_DEG_PER_MIN) {
+            return bad(
+                "mount_creep_deg_per_min",
+                format!("{c} is out of range (within {MAX_MOUNT_CREEP_DEG_PER_MIN} deg/min)"),
+            );
+        }
+        let axis = Vec3::from(l.mount_creep_axis);
+        if !(axis.norm() > 1e-6 && axis.norm().is_finite()) {
+            return bad(
+                "mount_creep_axis",
+                format!("{:?} is not a direction", l.mount_creep_axis),
+            );
+        }
+        Ok(MountMotion {
+            shift,
+            creep_rad_per_s: c.to_radians() / 60.0,
+            creep_axis: axis.normalize(),
+        })
+    }
 }
+
+/// A mount's step moves it at most this far per axis [m] ...
+const MAX_MOUNT_SHIFT_M: f64 = 1.0;
+/// ... and turns it at most this much per angle [deg].
+const MAX_MOUNT_TURN_DEG: f64 = 45.0;
+/// A mount creeps at most this fast [deg/min].
+const MAX_MOUNT_CREEP_DEG_PER_MIN: f64 = 10.0;

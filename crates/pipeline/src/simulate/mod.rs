@@ -301,6 +301,7 @@ fn write_truths(
             trajectory: traj,
             scans: run.lidar.name.clone(),
             extrinsic,
+            mount: truth::truth_mount(&rig[0], lidar, config.duration_s),
         });
         written.push(SimLidar {
             name: run.lidar.name.clone(),
@@ -436,7 +437,7 @@ fn dense_truth(
                 let t = k as f64 * dt;
                 lidarcal_core::StampedPose {
                     t_s: t,
-                    world_from_sensor: motion.pose(t) * lidar.robot_from_lidar,
+                    world_from_sensor: motion.pose(t) * lidar.robot_from_lidar_at(t),
                 }
             })
             .collect(),

@@ -2,7 +2,9 @@
 //! first lidar) and every clock offset, with the config that made it.
 
 use super::config::SimConfig;
-use lidarcal_core::CalibrationResult;
+use lidarcal_core::result::PoseJson;
+use lidarcal_core::{CalibrationResult, Pose};
+use lidarcal_sim::rig::RigLidar;
 use serde::Serialize;
 
 #[derive(Serialize)]
@@ -19,7 +21,80 @@ pub(crate) struct TruthLidar {
     pub(crate) blocked_fraction: f64,
     pub(crate) trajectory: String,
     pub(crate) scans: String,
+    /// The extrinsic at the start of the run.
     pub(crate) extrinsic: CalibrationResult,
+    /// Where the mount (this lidar's or the first's) moves during the run: the extrinsic at
+    /// any time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) mount: Option<TruthMount>,
+}
+
+/// A mount that moves: the extrinsic against the first lidar over the run.
+#[derive(Serialize)]
+pub(crate) struct TruthMount {
+    /// This lidar's step [s of the run], if it has one ...
+    pub(crate) shift_at_s: Option<f64>,
+    /// ... the extrinsic just before it and from it on (with the creep at that time).
+    pub(crate) before_shift: Option<PoseJson>,
+    pub(crate) after_shift: Option<PoseJson>,
+    /// This lidar's creep [deg/min] about its own axis.
+    pub(crate) creep_deg_per_min: f64,
+    pub(crate) creep_axis: [f64; 3],
+    /// The extrinsic at the end of the run (the mount a calibration should end with).
+    pub(crate) at_end: PoseJson,
+    /// The extrinsic every [`MOUNT_SAMPLE_S`] of the run, from 0.
+    pub(crate) over_time: Vec<TimedPose>,
+}
+
+/// truth.json samples a moving mount this often [s].
+pub(crate) const MOUNT_SAMPLE_S: f64 = 1.0;
+
+/// An extrinsic at a time of the run.
+#[derive(Serialize)]
+pub(crate) struct TimedPose {
+    pub(crate) t_s: f64,
+    #[serde(flatten)]
+    pub(crate) pose: PoseJson,
+}
+
+/// `pose` in the result schema.
+pub(crate) fn pose_json(pose: &Pose) -> PoseJson {
+    let q = pose.rotation;
+    PoseJson {
+        translation_m: pose.translation.vector.into(),
+        rotation_xyzw: [q.i, q.j, q.k, q.w],
+    }
+}
+
+/// Lidar `lidar`'s mount against `parent` over a run of `duration_s`, when either moves.
+pub(crate) fn truth_mount(
+    parent: &RigLidar,
+    lidar: &RigLidar,
+    duration_s: f64,
+) -> Option<TruthMount> {
+    if !parent.mount.moves() && !lidar.mount.moves() {
+        return None;
+    }
+    let at = |t: f64| parent.robot_from_lidar_at(t).inverse() * lidar.robot_from_lidar_at(t);
+    let n = (duration_s / MOUNT_SAMPLE_S).floor() as usize;
+    let shift_at_s = lidar.mount.shift.map(|s| s.at_s);
+    Some(TruthMount {
+        shift_at_s,
+        before_shift: shift_at_s.map(|t| pose_json(&at((t - 1e-9).max(0.0)))),
+        after_shift: shift_at_s.map(|t| pose_json(&at(t))),
+        creep_deg_per_min: lidar.mount.creep_rad_per_s.to_degrees() * 60.0,
+        creep_axis: lidar.mount.creep_axis.into(),
+        at_end: pose_json(&at(duration_s)),
+        over_time: (0..=n)
+            .map(|k| {
+                let t_s = k as f64 * MOUNT_SAMPLE_S;
+                TimedPose {
+                    t_s,
+                    pose: pose_json(&at(t_s)),
+                }
+            })
+            .collect(),
+    })
 }
 
 #[derive(Serialize)]

@@ -1,0 +1,439 @@
+//! The test of one mount against a change of it at an unknown time.
+//!
+//! The recording is tiled in blocks, each block's evidence linearised at the whole's estimate
+//! (its normal equations `H_i`, `b_i`). A split before block `j` gives two estimates, `H_<^-1
+//! b_<` and `H_>^-1 b_>` (each side with the whole's prior), whose difference on the
+//! directions the whole determines is tested against the sum of their covariances: `W_j`, a
+//! chi-square of `k` degrees of freedom at one split. The test takes the largest over every
+//! split that leaves each side long enough, so its null distribution is that of a maximum of
+//! correlated chi-squares (the look-elsewhere effect): it is drawn here, for these blocks'
+//! information, by simulating `b_i ~ N(0, H_i)` many times, which is exact for the linear
+//! model at any spacing of the splits. The clock offset is tested alike on its own (one
+//! degree of freedom), apart from the clock model's jump test, which ran before on the motion
+//! pairs alone.
+//!
+//! The stated covariances may be too small (keyframes' matches, odometry): the statistic is
+//! divided by a scale taken from the data, the median of successive non-overlapping windows'
+//! differences against their stated covariance (a step changes one difference, so the median
+//! does not see it), never below 1.
+
+use lidarcal_core::{Mat7, Vec7};
+use lidarcal_handeye::shares::Normal;
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+
+/// Draws of the null distribution ...
+const DRAWS: usize = 4000;
+/// ... from this seed (the test is deterministic).
+const SEED: u64 = 0x006d_6f75_6e74;
+/// The change time's range: the splits whose statistic lies within this of the largest
+/// (the profile likelihood's chi-square(1) 99% quantile).
+const RANGE_CHI2: f64 = 6.63;
+
+/// Medians of chi-square with 1..=7 degrees of freedom.
+const CHI2_MEDIAN: [f64; 7] = [0.455, 1.386, 2.366, 3.357, 4.351, 5.348, 6.346];
+
+/// What the test found.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct ChangeTest {
+    /// The largest statistic of the extrinsic over the splits (scaled) ...
+    pub(crate) statistic: f64,
+    /// ... what it is compared with (the null's quantile at `1 - false_alarm`) ...
+    pub(crate) threshold: f64,
+    /// ... the chance of so large a one under one mount ...
+    pub(crate) p_value: f64,
+    /// ... where it is [s] and the range of times it allows.
+    pub(crate) at_s: f64,
+    pub(crate) range_s: (f64, f64),
+    /// The same for the clock offset (`None` where the whole recording held it).
+    pub(crate) offset: Option<OffsetTest>,
+    /// The smallest step of each axis (x y z [m], rx ry rz [rad], right perturbation) the test
+    /// finds at any split time within `detectable_within_s` (infinite: an axis the whole
+    /// recording held).
+    pub(crate) detectable: [f64; 6],
+    /// The middle half of the recording (or every split tested, where none lies in it).
+    pub(crate) detectable_within_s: (f64, f64),
+    /// The splits tested lie in this span [s].
+    pub(crate) tested_s: (f64, f64),
+    /// The scale the stated covariances were raised by.
+    pub(crate) scale2: f64,
+}
+
+impl ChangeTest {
+    /// Whether the extrinsic changed.
+    pub(crate) fn changed(&self) -> bool {
+        self.statistic > self.threshold
+    }
+}
+
+/// The clock offset's test.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct OffsetTest {
+    pub(crate) statistic: f64,
+    pub(crate) threshold: f64,
+    pub(crate) p_value: f64,
+    pub(crate) at_s: f64,
+    /// The smallest step of the offset the test finds [s].
+    pub(crate) detectable_s: f64,
+}
+
+/// The blocks: `edges` (one more than `normals`) and each block's normal equations at the
+/// whole's estimate.
+pub(crate) struct Blocks {
+    pub(crate) edges: Vec<f64>,
+    pub(crate) normals: Vec<Normal>,
+}
+
+/// One split's precomputed matrices.
+struct Split {
+    j: usize,
+    before: Mat7,
+    after: Mat7,
+    /// The test's matrix on the extrinsic `P (P' S P)^-1 P'` (7x7, zero in the offset's row).
+    test: Mat7,
+    /// The offset's summed variance.
+    offset_variance: f64,
+}
+
+/// Test the blocks, each side of a split at least `min_side_s` long, with the whole's
+/// `prior` on each side; `basis` spans the determined directions (6 x k), `offset` whether
+/// the offset is determined. `None`: no split leaves both sides long enough.
+pub(crate) fn change_test(
+    blocks: &Blocks,
+    prior: &Mat7,
+    (basis, offset): (&DMatrix<f64>, bool),
+    min_side_s: f64,
+    (scale2, false_alarm): (f64, f64),
+) -> Option<ChangeTest> {
+    let n = blocks.normals.len();
+    let k = basis.ncols();
+    if n < 2 || k == 0 {
+        return None;
+    }
+    let (t0, t1) = (blocks.edges[0], blocks.edges[n]);
+    let mut cum_h = vec![Mat7::zeros()];
+    for b in &blocks.normals {
+        let last = *cum_h.last().expect("starts with zero");
+        cum_h.push(last + b.h);
+    }
+    let total = cum_h[n];
+    let p7 = {
+        let mut p = DMatrix::zeros(7, k);
+        p.view_mut((0, 0), (6, k)).copy_from(basis);
+        p
+    };
+    let splits: Vec<Split> = (1..n)
+        .filter(|&j| blocks.edges[j] - t0 >= min_side_s && t1 - blocks.edges[j] >= min_side_s)
+        .filter_map(|j| {
+            let before = (cum_h[j] + prior).try_inverse()?;
+            let after = (total - cum_h[j] + prior).try_inverse()?;
+            let s = before + after;
+            let sd = DMatrix::from_column_slice(7, 7, s.as_slice());
+            let reduced = (p7.transpose() * &sd * &p7).try_inverse()?;
+            let test = &p7 * reduced * p7.transpose();
+            Some(Split {
+                j,
+                before,
+                after,
+                test: Mat7::from_column_slice(test.as_slice()),
+                offset_variance: s[(6, 6)],
+            })
+        })
+        .collect();
+    if splits.is_empty() {
+        return None;
+    }
+    let observed: Vec<(f64, f64)> = {
+        let b: Vec<Vec7> = blocks.normals.iter().map(|n| n.b).collect();
+        statistics(&splits, &b)
+    };
+    // The null: each block's score drawn with its information as covariance.
+    let roots: Vec<Mat7> = blocks.normals.iter().map(|n| root(&n.h)).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(SEED);
+    let mut maxima: Vec<(f64, f64)> = Vec::with_capacity(DRAWS);
+    let mut b = vec![Vec7::zeros(); n];
+    for _ in 0..DRAWS {
+        for (bi, r) in b.iter_mut().zip(&roots) {
+            let z = Vec7::from_fn(|_, _| gaussian(&mut rng));
+            *bi = r * z;
+        }
+        let s = statistics(&splits, &b);
+        maxima.push(
+            s.iter()
+                .fold((0.0, 0.0), |(a, c), &(x, d)| (a.max(x), c.max(d))),
+        );
+    }
+    let quantile = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let i = (((1.0 - false_alarm) * v.len() as f64).ceil() as usize).min(v.len()) - 1;
+        v[i]
+    };
+    let p_of = |v: &[f64], x: f64| {
+        (1 + v.iter().filter(|&&m| m >= x).count()) as f64 / (v.len() + 1) as f64
+    };
+    let null_x: Vec<f64> = maxima.iter().map(|m| m.0).collect();
+    let null_d: Vec<f64> = maxima.iter().map(|m| m.1).collect();
+    let threshold = quantile(null_x.clone());
+    let scaled: Vec<(f64, f64)> = observed
+        .iter()
+        .map(|&(x, d)| (x / scale2, d / scale2))
+        .collect();
+    let (best, statistic) =
+        scaled
+            .iter()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |acc, (i, s)| {
+                if s.0 > acc.1 {
+                    (i, s.0)
+                } else {
+                    acc
+                }
+            });
+    let in_range: Vec<usize> = (0..splits.len())
+        .filter(|&i| scaled[i].0 >= statistic - RANGE_CHI2)
+        .collect();
+    let edge = |i: usize| blocks.edges[splits[i].j];
+    let lo = in_range
+        .first()
+        .map_or(edge(best), |&i| blocks.edges[splits[i].j - 1]);
+    let hi = in_range
+        .last()
+        .map_or(edge(best), |&i| blocks.edges[(splits[i].j + 1).min(n)]);
+    // The smallest step stated for a change in the middle half: near the ends one side is
+    // short, and a step there must be larger to be found.
+    let central = (t0 + 0.25 * (t1 - t0), t1 - 0.25 * (t1 - t0));
+    let middle: Vec<&Split> = splits
+        .iter()
+        .filter(|s| (central.0..=central.1).contains(&blocks.edges[s.j]))
+        .collect();
+    let (considered, detectable_within_s) = if middle.is_empty() {
+        (
+            splits.iter().collect::<Vec<_>>(),
+            (edge(0), edge(splits.len() - 1)),
+        )
+    } else {
+        (middle, central)
+    };
+    let detectable = detectable_steps(&considered, threshold * scale2, basis);
+    let offset = offset.then(|| {
+        let threshold = quantile(null_d.clone());
+        let (best_d, stat_d) =
+            scaled
+                .iter()
+                .enumerate()
+                .fold((0, f64::NEG_INFINITY), |acc, (i, s)| {
+                    if s.1 > acc.1 {
+                        (i, s.1)
+                    } else {
+                        acc
+                    }
+                });
+        let weakest = considered
+            .iter()
+            .map(|s| s.offset_variance)
+            .fold(0.0, f64::max);
+        OffsetTest {
+            statistic: stat_d,
+            threshold,
+            p_value: p_of(&null_d, stat_d),
+            at_s: edge(best_d),
+            detectable_s: (threshold * scale2 * weakest).sqrt(),
+        }
+    });
+    Some(ChangeTest {
+        statistic,
+        threshold,
+        p_value: p_of(&null_x, statistic),
+        at_s: edge(best),
+        range_s: (lo, hi),
+        offset,
+        detectable,
+        detectable_within_s,
+        tested_s: (edge(0), edge(splits.len() - 1)),
+        scale2,
+    })
+}
+
+/// Each split's statistics (extrinsic, offset) for the blocks' scores `b`.
+fn statistics(splits: &[Split], b: &[Vec7]) -> Vec<(f64, f64)> {
+    let mut cum = vec![Vec7::zeros()];
+    for bi in b {
+        let last = *cum.last().expect("starts with zero");
+        cum.push(last + bi);
+    }
+    let total = cum[b.len()];
+    splits
+        .iter()
+        .map(|s| {
+            let diff = s.before * cum[s.j] - s.after * (total - cum[s.j]);
+            let wx = diff.dot(&(s.test * diff));
+            let wd = diff[6] * diff[6] / s.offset_variance;
+            (wx, wd)
+        })
+        .collect()
+}
+
+/// The smallest step along each axis that reaches `threshold` at every split tested: at the
+/// split where the test sees the axis least.
+fn detectable_steps(splits: &[&Split], threshold: f64, basis: &DMatrix<f64>) -> [f64; 6] {
+    let mut out = [f64::INFINITY; 6];
+    for (axis, o) in out.iter_mut().enumerate() {
+        // An axis the whole recording held (mostly outside the determined span) is not tested.
+        let inside: f64 = basis.row(axis).norm_squared();
+        if inside < 0.5 {
+            continue;
+        }
+        let least = splits
+            .iter()
+            .map(|s| s.test[(axis, axis)])
+            .fold(f64::INFINITY, f64::min);
+        if least > 0.0 {
+            *o = (threshold / least).sqrt();
+        }
+    }
+    out
+}
+
+/// A square root of an information matrix (its eigenvalues clamped at zero).
+fn root(h: &Mat7) -> Mat7 {
+    let eig = ((h + h.transpose()) * 0.5).symmetric_eigen();
+    eig.eigenvectors * Mat7::from_diagonal(&eig.eigenvalues.map(|v| v.max(0.0).sqrt()))
+}
+
+/// A standard normal draw (Box-Muller).
+fn gaussian(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The scale of the stated covariances the data show: successive estimates' differences
+/// (`(estimate, covariance)` of non-overlapping windows, 7-D) against their summed
+/// covariance on the determined directions, the median over the chi-square's median; never
+/// below 1. `None` with fewer than two windows.
+pub(crate) fn scale_of(
+    windows: &[(Vec7, Mat7)],
+    basis: &DMatrix<f64>,
+    offset: bool,
+) -> Option<f64> {
+    let k = basis.ncols() + usize::from(offset);
+    if windows.len() < 2 || k == 0 {
+        return None;
+    }
+    let mut p = DMatrix::zeros(7, k);
+    p.view_mut((0, 0), (6, basis.ncols())).copy_from(basis);
+    if offset {
+        p[(6, k - 1)] = 1.0;
+    }
+    let mut ratios: Vec<f64> = windows
+        .windows(2)
+        .filter_map(|w| {
+            let d = DMatrix::from_column_slice(7, 1, (w[1].0 - w[0].0).as_slice());
+            let s = DMatrix::from_column_slice(7, 7, (w[0].1 + w[1].1).as_slice());
+            let pd = p.transpose() * d;
+            let inv = (p.transpose() * s * &p).try_inverse()?;
+            Some((pd.transpose() * inv * pd)[(0, 0)])
+        })
+        .collect();
+    if ratios.is_empty() {
+        return None;
+    }
+    ratios.sort_by(f64::total_cmp);
+    // With few differences one of them may hold the change: the median of four or more, the
+    // smaller of fewer.
+    let typical = if ratios.len() >= 4 {
+        ratios[ratios.len() / 2]
+    } else {
+        ratios[0]
+    };
+    Some((typical / CHI2_MEDIAN[k - 1]).max(1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Blocks of one-dimensional-per-axis evidence, information `info` each, scores `b`.
+    fn blocks(scores: &[Vec7], info: f64) -> Blocks {
+        Blocks {
+            edges: (0..=scores.len()).map(|i| i as f64).collect(),
+            normals: scores
+                .iter()
+                .map(|b| Normal {
+                    h: Mat7::identity() * info,
+                    b: *b,
+                    count: 1,
+                })
+                .collect(),
+        }
+    }
+
+    fn full_basis() -> DMatrix<f64> {
+        DMatrix::identity(6, 6)
+    }
+
+    /// A step of 8 sigma of one block's information on one axis after block 30 of 60 is found
+    /// there; without it nothing is, and the threshold exceeds one split's chi-square(6)
+    /// quantile (the look-elsewhere effect).
+    #[test]
+    fn a_step_is_found_where_it_is_and_none_without() {
+        let info = 1.0;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise: Vec<Vec7> = (0..60)
+            .map(|_| Vec7::from_fn(|_, _| gaussian(&mut rng)))
+            .collect();
+        let prior = Mat7::identity() * 1e-9;
+        let quiet = blocks(&noise, info);
+        let t = change_test(&quiet, &prior, (&full_basis(), true), 5.0, (1.0, 1e-3)).unwrap();
+        assert!(!t.changed(), "{t:?}");
+        assert!(t.threshold > 22.46, "{}", t.threshold);
+        // A step of the mean: each block after 30 measures the axis 1.5 higher (b = H x).
+        let stepped: Vec<Vec7> = noise
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let mut b = *b;
+                if i >= 30 {
+                    b[3] += 1.5 * info;
+                }
+                b
+            })
+            .collect();
+        let t = change_test(
+            &blocks(&stepped, info),
+            &prior,
+            (&full_basis(), true),
+            5.0,
+            (1.0, 1e-3),
+        )
+        .unwrap();
+        assert!(t.changed(), "{t:?}");
+        assert!((t.at_s - 30.0).abs() <= 3.0, "{t:?}");
+        assert!(t.range_s.0 <= 30.0 && t.range_s.1 >= 30.0, "{t:?}");
+        // The step (1.5) is beyond what the test states it finds.
+        assert!(t.detectable[3] < 1.5, "{:?}", t.detectable);
+        let o = t.offset.as_ref().unwrap();
+        assert!(o.statistic < o.threshold, "{o:?}");
+    }
+
+    /// The scale ignores one large difference among many and is never below 1.
+    #[test]
+    fn the_scale_is_robust_to_one_step() {
+        let basis = full_basis();
+        let mut windows: Vec<(Vec7, Mat7)> = (0..8)
+            .map(|i| {
+                (
+                    Vec7::from_element(if i % 2 == 0 { 0.0 } else { 2.0 }),
+                    Mat7::identity(),
+                )
+            })
+            .collect();
+        let s = scale_of(&windows, &basis, true).unwrap();
+        // Differences of 2 on 7 axes, variance 2: 14 each, over the median 6.35.
+        assert!((s - 14.0 / 6.346).abs() < 1e-9, "{s}");
+        windows[7].0 += Vec7::from_element(100.0);
+        assert!((scale_of(&windows, &basis, true).unwrap() - s).abs() < 1e-9);
+        let calm: Vec<(Vec7, Mat7)> = (0..8).map(|_| (Vec7::zeros(), Mat7::identity())).collect();
+        assert_eq!(scale_of(&calm, &basis, true), Some(1.0));
+    }
+}
