@@ -10,6 +10,7 @@ reported on a lidar that did not move, and whether a clock jump was reported. Wi
 
   bench/mount_shift_seeds.py [--seeds A-B] [--rotation-deg D | --translation-m M]
                              [--profile P] [--world W] [--duration S] [--jump-ms MS]
+                             [--keep DIR]
 
 LIDARCAL_BIN picks the binary (default target/release/lidarcal; copy it elsewhere if you rebuild
 meanwhile).
@@ -98,7 +99,9 @@ def errors(r, t):
 
 
 def one(seed, args):
-    with tempfile.TemporaryDirectory() as work:
+    with tempfile.TemporaryDirectory() as scratch:
+        work = os.path.join(args.keep, f"seed_{seed}") if args.keep else scratch
+        os.makedirs(work, exist_ok=True)
         path, at, moved = sim_config(seed, args, work)
         sim = os.path.join(work, "sim")
         subprocess.run([BIN, "simulate", "--config", path, "--out", sim], check=True,
@@ -134,6 +137,7 @@ def one(seed, args):
             if test:
                 out.setdefault("detectable", {})[name] = (test["detectable_rotation_deg"],
                                                           test["detectable_translation_m"])
+                out.setdefault("ratio", {})[name] = round(test["statistic"] / test["threshold"], 3)
             if name == moved and (args.rotation_deg or args.translation_m):
                 m = tl["mount"]
                 before_t = dict(m["before_shift"], time_offset_s=tl["extrinsic"]["time_offset_s"])
@@ -163,6 +167,7 @@ def main():
     p.add_argument("--profile", default="legged")
     p.add_argument("--world", default="tunnel")
     p.add_argument("--duration", type=float, default=120.0)
+    p.add_argument("--keep", help="keep each seed's simulation and results in KEEP/seed_N")
     args = p.parse_args()
     a, b = (int(v) for v in args.seeds.split("-"))
     rows = []

@@ -19,6 +19,23 @@ use lidarcal_sync::{PairParams, StepErrors};
 use std::path::Path;
 use std::time::Instant;
 
+/// `demo --shift` knocks lidar_c's mount by this much [deg] ...
+pub const KNOCK_DEG: f64 = 1.0;
+/// ... about this axis of its own frame (normalised).
+const KNOCK_AXIS: [f64; 3] = [0.6, -0.5, 0.62];
+
+/// `config` with lidar_c's mount knocked by [`KNOCK_DEG`] halfway through the run.
+pub fn knock(config: &mut SimConfig) {
+    let axis = lidarcal_core::Vec3::from(KNOCK_AXIS).normalize();
+    let q = nalgebra::UnitQuaternion::from_scaled_axis(axis * KNOCK_DEG.to_radians());
+    let (r, p, y) = q.euler_angles();
+    let at = 0.5 * config.duration_s;
+    if let Some(l) = config.lidar.iter_mut().find(|l| l.name == "lidar_c") {
+        l.mount_shift_at_s = Some(at);
+        l.mount_shift_rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    }
+}
+
 /// Segment lengths of the drift measure [m] (KITTI uses 100-800 m; the demo walks 60 m).
 const DRIFT_SEGMENTS_M: [f64; 4] = [5.0, 10.0, 20.0, 40.0];
 /// Segments start every this many poses.

@@ -45,6 +45,14 @@ pub struct CalibrateArgs {
     /// (time.max_offset_s); default: every offset at which the recordings overlap.
     #[arg(long)]
     pub max_offset: Option<f64>,
+    /// Estimate every extrinsic and clock offset on sliding windows of S seconds and test
+    /// whether a mount changed (window.length_s): `auto` (the default) picks the shortest
+    /// window whose motion and keyframes determine what the whole recording does; `off` skips it.
+    #[arg(long, value_name = "S")]
+    pub window: Option<String>,
+    /// Windows start S seconds apart (window.step_s; default a quarter of the window).
+    #[arg(long, value_name = "S")]
+    pub step: Option<String>,
     /// Output folder: new, empty, or an earlier run's (refused unless --force).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -154,6 +162,19 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     if let Some(m) = args.max_offset {
         config.time.max_offset_s = Some(m);
     }
+    if let Some(w) = &args.window {
+        if w.trim() == "off" {
+            config.window.enabled = false;
+        } else {
+            config.window.enabled = true;
+            config.window.length_s = lidarcal_sync::AutoSeconds::parse(w)
+                .map_err(|e| anyhow!("--window (window.length_s): {e}, or `off`"))?;
+        }
+    }
+    if let Some(s) = &args.step {
+        config.window.step_s = lidarcal_sync::AutoSeconds::parse(s)
+            .map_err(|e| anyhow!("--step (window.step_s): {e}"))?;
+    }
     config.validate()?;
     let inputs = inputs(args)?;
     for l in &inputs {
@@ -254,6 +275,9 @@ fn print_rig(rig: &RigCalibration) {
         if let Some(m) = &r.map_refinement {
             println!("    determined by    {}", sources_text(m, r));
         }
+        if let Some(text) = mount_text(rig, r) {
+            println!("    mount            {text}");
+        }
         for d in &r.observability.unobservable {
             println!("    NOT determined: {}: {}", d.label, d.reason);
         }
@@ -272,6 +296,57 @@ fn print_rig(rig: &RigCalibration) {
     for (stage, seconds) in &rig.timings {
         println!("  {seconds:7.2} s  {stage}");
     }
+}
+
+/// The mount over time in words: the change found, or how small a change would have been.
+pub(crate) fn mount_text(
+    rig: &RigCalibration,
+    r: &lidarcal_core::CalibrationResult,
+) -> Option<String> {
+    let w = rig.windows.as_ref()?;
+    let h = w.lidars.iter().find(|h| h.lidar == r.child_frame)?;
+    if let Some(c) = &r.mount_change {
+        let [x, y, z] = c.rotation_change_deg;
+        let [tx, ty, tz] = c.translation_change_m;
+        let b = &c.before;
+        return Some(format!(
+            "CHANGED at {:.1} s ({:.1}-{:.1} s): turned {:.2} deg (about x {x:+.2}, y {y:+.2}, z {z:+.2}) and moved {:.1} mm (x {:+.1}, y {:+.1}, z {:+.1}); the result above is the mount after it; before it: translation {:.4} {:.4} {:.4} m, rpy {:.3} {:.3} {:.3} deg",
+            c.at_s,
+            c.at_range_s[0],
+            c.at_range_s[1],
+            (x * x + y * y + z * z).sqrt(),
+            1e3 * (tx * tx + ty * ty + tz * tz).sqrt(),
+            1e3 * tx,
+            1e3 * ty,
+            1e3 * tz,
+            b.translation_m[0],
+            b.translation_m[1],
+            b.translation_m[2],
+            b.rotation_rpy_deg[0],
+            b.rotation_rpy_deg[1],
+            b.rotation_rpy_deg[2],
+        ));
+    }
+    let t = h.test.as_ref()?;
+    let axes = ["x", "y", "z"];
+    let list = |v: &[f64], scale: f64, unit: &str, digits: usize| -> String {
+        v.iter()
+            .zip(axes)
+            .filter(|(d, _)| d.is_finite())
+            .map(|(d, a)| format!("{a} {:.*}{unit}", digits, d * scale))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let rot: Vec<f64> = t.detectable[3..].iter().map(|v| v.to_degrees()).collect();
+    Some(format!(
+        "stable over {} windows of {:.1} s: a step of {} deg or {} mm would have been found (for a change between {:.0} and {:.0} s; about the parent's axes)",
+        h.windows.len(),
+        w.length_s,
+        list(&rot, 1.0, "", 2),
+        list(&t.detectable[..3], 1e3, "", 1),
+        t.detectable_within_s.0,
+        t.detectable_within_s.1
+    ))
 }
 
 /// The clock offset as the summary states it: the motion's, or, where the motion could not

@@ -30,6 +30,10 @@ pub struct DemoArgs {
     /// `calibrate` does).
     #[arg(long)]
     pub pair_interval: Option<f64>,
+    /// Knock lidar_c's mount by 1 degree halfway through the walk: the calibration finds the
+    /// change, when and how far, and its result is the mount after it.
+    #[arg(long)]
+    pub shift: bool,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -65,10 +69,18 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         Some(out) => (out.clone(), args.force),
         None => (default_folder(), true),
     };
-    let config = SimConfig {
+    let mut config = SimConfig {
         seed: args.seed,
         ..Default::default()
     };
+    if args.shift {
+        lidarcal_pipeline::demo::knock(&mut config);
+        println!(
+            "lidarcal demo --shift: lidar_c's mount is knocked by {:.1} deg at {:.0} s",
+            lidarcal_pipeline::demo::KNOCK_DEG,
+            0.5 * config.duration_s
+        );
+    }
     let models: Vec<String> = config
         .lidar
         .iter()
@@ -174,6 +186,9 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             1e3 * c.true_offset_s,
             c.nees
         );
+        if let Some(text) = super::calibrate::mount_text(&f.rig, r) {
+            println!("           mount {text}");
+        }
     }
     if let Some((rot, trans)) = f.pairwise_loop {
         println!(

@@ -29,7 +29,8 @@ pub struct SimLidar {
     pub scans: PathBuf,
     /// Its true trajectory (`world_from_lidar` at each scan start, on the first lidar's clock).
     pub truth: Trajectory,
-    /// `first_lidar_from_lidar`.
+    /// `first_lidar_from_lidar` at the end of the run (a mount that moved: the one a
+    /// calibration should end with).
     pub parent_from_lidar: Pose,
     /// Its clock runs this far ahead of the first lidar's [s].
     pub clock_offset_s: f64,
@@ -303,11 +304,13 @@ fn write_truths(
             extrinsic,
             mount: truth::truth_mount(&rig[0], lidar, config.duration_s),
         });
+        let end = config.duration_s;
         written.push(SimLidar {
             name: run.lidar.name.clone(),
             scans: dir,
             truth: run.truth,
-            parent_from_lidar,
+            parent_from_lidar: rig[0].robot_from_lidar_at(end).inverse()
+                * run.lidar.robot_from_lidar_at(end),
             clock_offset_s: cfg.clock_offset_s + clock_start_s,
             blocked_fraction,
         });

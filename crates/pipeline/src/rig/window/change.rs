@@ -12,10 +12,11 @@
 //! degree of freedom), apart from the clock model's jump test, which ran before on the motion
 //! pairs alone.
 //!
-//! The stated covariances may be too small (keyframes' matches, odometry): the statistic is
-//! divided by a scale taken from the data, the median of successive non-overlapping windows'
-//! differences against their stated covariance (a step changes one difference, so the median
-//! does not see it), never below 1.
+//! The stated covariances may be too small (keyframes' matches, odometry's slowly varying
+//! errors, which a long window averages less than its information says): each determined
+//! direction's variance is raised by a factor taken from the data, successive non-overlapping
+//! windows' differences along it against their stated variance, the largest left out (a step
+//! changes one difference), never below 1.
 
 use lidarcal_core::{Mat7, Vec7};
 use lidarcal_handeye::shares::Normal;
@@ -26,12 +27,14 @@ use rand::{Rng, SeedableRng};
 const DRAWS: usize = 4000;
 /// ... from this seed (the test is deterministic).
 const SEED: u64 = 0x006d_6f75_6e74;
+/// The threshold is the null's quantile times this: the stated covariances are Gaussian,
+/// real errors have heavier tails and stretches where they are larger (a run's last seconds,
+/// a stretch of weak odometry). Measured on rigid simulated runs (legged, 60 s, two VLP-16s):
+/// a largest statistic 1.05 times the quantile at a false alarm of 1e-3.
+const THRESHOLD_MARGIN: f64 = 1.5;
 /// The change time's range: the splits whose statistic lies within this of the largest
 /// (the profile likelihood's chi-square(1) 99% quantile).
 const RANGE_CHI2: f64 = 6.63;
-
-/// Medians of chi-square with 1..=7 degrees of freedom.
-const CHI2_MEDIAN: [f64; 7] = [0.455, 1.386, 2.366, 3.357, 4.351, 5.348, 6.346];
 
 /// What the test found.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,7 +58,7 @@ pub(crate) struct ChangeTest {
     pub(crate) detectable_within_s: (f64, f64),
     /// The splits tested lie in this span [s].
     pub(crate) tested_s: (f64, f64),
-    /// The scale the stated covariances were raised by.
+    /// The largest factor a direction's stated variance was raised by.
     pub(crate) scale2: f64,
 }
 
@@ -89,10 +92,13 @@ struct Split {
     j: usize,
     before: Mat7,
     after: Mat7,
-    /// The test's matrix on the extrinsic `P (P' S P)^-1 P'` (7x7, zero in the offset's row).
+    /// The test's matrix on the extrinsic `P (P' S P)^-1 P'` (7x7, zero in the offset's row),
+    /// `S` the two sides' summed covariance as stated (for the null) ...
     test: Mat7,
-    /// The offset's summed variance.
-    offset_variance: f64,
+    /// ... and as raised by the data's scale (for the data).
+    scaled: Mat7,
+    /// The offset's summed variance, stated and raised.
+    offset_variance: (f64, f64),
 }
 
 /// Test the blocks, each side of a split at least `min_side_s` long, with the whole's
@@ -103,7 +109,7 @@ pub(crate) fn change_test(
     prior: &Mat7,
     (basis, offset): (&DMatrix<f64>, bool),
     min_side_s: f64,
-    (scale2, false_alarm): (f64, f64),
+    (scale, false_alarm): (&Mat7, f64),
 ) -> Option<ChangeTest> {
     let n = blocks.normals.len();
     let k = basis.ncols();
@@ -128,15 +134,21 @@ pub(crate) fn change_test(
             let before = (cum_h[j] + prior).try_inverse()?;
             let after = (total - cum_h[j] + prior).try_inverse()?;
             let s = before + after;
-            let sd = DMatrix::from_column_slice(7, 7, s.as_slice());
-            let reduced = (p7.transpose() * &sd * &p7).try_inverse()?;
-            let test = &p7 * reduced * p7.transpose();
+            let raised = scale * s * scale.transpose();
+            let test_of = |s: &Mat7| -> Option<Mat7> {
+                let sd = DMatrix::from_column_slice(7, 7, s.as_slice());
+                let reduced = (p7.transpose() * &sd * &p7).try_inverse()?;
+                Some(Mat7::from_column_slice(
+                    (&p7 * reduced * p7.transpose()).as_slice(),
+                ))
+            };
             Some(Split {
                 j,
                 before,
                 after,
-                test: Mat7::from_column_slice(test.as_slice()),
-                offset_variance: s[(6, 6)],
+                test: test_of(&s)?,
+                scaled: test_of(&raised)?,
+                offset_variance: (s[(6, 6)], raised[(6, 6)]),
             })
         })
         .collect();
@@ -145,7 +157,7 @@ pub(crate) fn change_test(
     }
     let observed: Vec<(f64, f64)> = {
         let b: Vec<Vec7> = blocks.normals.iter().map(|n| n.b).collect();
-        statistics(&splits, &b)
+        statistics(&splits, &b, true)
     };
     // The null: each block's score drawn with its information as covariance.
     let roots: Vec<Mat7> = blocks.normals.iter().map(|n| root(&n.h)).collect();
@@ -157,7 +169,7 @@ pub(crate) fn change_test(
             let z = Vec7::from_fn(|_, _| gaussian(&mut rng));
             *bi = r * z;
         }
-        let s = statistics(&splits, &b);
+        let s = statistics(&splits, &b, false);
         maxima.push(
             s.iter()
                 .fold((0.0, 0.0), |(a, c), &(x, d)| (a.max(x), c.max(d))),
@@ -173,11 +185,8 @@ pub(crate) fn change_test(
     };
     let null_x: Vec<f64> = maxima.iter().map(|m| m.0).collect();
     let null_d: Vec<f64> = maxima.iter().map(|m| m.1).collect();
-    let threshold = quantile(null_x.clone());
-    let scaled: Vec<(f64, f64)> = observed
-        .iter()
-        .map(|&(x, d)| (x / scale2, d / scale2))
-        .collect();
+    let threshold = quantile(null_x.clone()) * THRESHOLD_MARGIN;
+    let scaled = observed;
     let (best, statistic) =
         scaled
             .iter()
@@ -214,9 +223,9 @@ pub(crate) fn change_test(
     } else {
         (middle, central)
     };
-    let detectable = detectable_steps(&considered, threshold * scale2, basis);
+    let detectable = detectable_steps(&considered, threshold, basis);
     let offset = offset.then(|| {
-        let threshold = quantile(null_d.clone());
+        let threshold = quantile(null_d.clone()) * THRESHOLD_MARGIN;
         let (best_d, stat_d) =
             scaled
                 .iter()
@@ -230,14 +239,14 @@ pub(crate) fn change_test(
                 });
         let weakest = considered
             .iter()
-            .map(|s| s.offset_variance)
+            .map(|s| s.offset_variance.1)
             .fold(0.0, f64::max);
         OffsetTest {
             statistic: stat_d,
             threshold,
             p_value: p_of(&null_d, stat_d),
             at_s: edge(best_d),
-            detectable_s: (threshold * scale2 * weakest).sqrt(),
+            detectable_s: (threshold * weakest).sqrt(),
         }
     });
     Some(ChangeTest {
@@ -250,12 +259,13 @@ pub(crate) fn change_test(
         detectable,
         detectable_within_s,
         tested_s: (edge(0), edge(splits.len() - 1)),
-        scale2,
+        scale2: (0..7).map(|i| scale[(i, i)].powi(2)).fold(1.0, f64::max),
     })
 }
 
-/// Each split's statistics (extrinsic, offset) for the blocks' scores `b`.
-fn statistics(splits: &[Split], b: &[Vec7]) -> Vec<(f64, f64)> {
+/// Each split's statistics (extrinsic, offset) for the blocks' scores `b`, with the
+/// covariances as raised by the data's scale (`raised`) or as stated.
+fn statistics(splits: &[Split], b: &[Vec7], raised: bool) -> Vec<(f64, f64)> {
     let mut cum = vec![Vec7::zeros()];
     for bi in b {
         let last = *cum.last().expect("starts with zero");
@@ -266,8 +276,13 @@ fn statistics(splits: &[Split], b: &[Vec7]) -> Vec<(f64, f64)> {
         .iter()
         .map(|s| {
             let diff = s.before * cum[s.j] - s.after * (total - cum[s.j]);
-            let wx = diff.dot(&(s.test * diff));
-            let wd = diff[6] * diff[6] / s.offset_variance;
+            let (test, offset) = if raised {
+                (&s.scaled, s.offset_variance.1)
+            } else {
+                (&s.test, s.offset_variance.0)
+            };
+            let wx = diff.dot(&(test * diff));
+            let wd = diff[6] * diff[6] / offset;
             (wx, wd)
         })
         .collect()
@@ -285,7 +300,7 @@ fn detectable_steps(splits: &[&Split], threshold: f64, basis: &DMatrix<f64>) -> 
         }
         let least = splits
             .iter()
-            .map(|s| s.test[(axis, axis)])
+            .map(|s| s.scaled[(axis, axis)])
             .fold(f64::INFINITY, f64::min);
         if least > 0.0 {
             *o = (threshold / least).sqrt();
@@ -307,46 +322,62 @@ fn gaussian(rng: &mut impl Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
-/// The scale of the stated covariances the data show: successive estimates' differences
-/// (`(estimate, covariance)` of non-overlapping windows, 7-D) against their summed
-/// covariance on the determined directions, the median over the chi-square's median; never
-/// below 1. `None` with fewer than two windows.
-pub(crate) fn scale_of(
-    windows: &[(Vec7, Mat7)],
-    basis: &DMatrix<f64>,
-    offset: bool,
-) -> Option<f64> {
+/// How much the stated covariances understate the data, per determined direction: the
+/// transform `T` of the standard deviations (covariance `T C T'`) from successive estimates'
+/// differences (`(estimate, covariance)` of non-overlapping windows, 7-D). Along each
+/// direction the differences' squares over their stated variance, the two largest left out
+/// (a step of the mount moves one difference, or two where it falls inside a window: the
+/// window between is a blend), averaged and set against what that average is for
+/// chi-square(1) draws; never below 1. The identity with fewer than four windows.
+pub(crate) fn scale_of(windows: &[(Vec7, Mat7)], basis: &DMatrix<f64>, offset: bool) -> Mat7 {
     let k = basis.ncols() + usize::from(offset);
-    if windows.len() < 2 || k == 0 {
-        return None;
+    if windows.len() < 4 || k == 0 {
+        return Mat7::identity();
     }
     let mut p = DMatrix::zeros(7, k);
     p.view_mut((0, 0), (6, basis.ncols())).copy_from(basis);
     if offset {
         p[(6, k - 1)] = 1.0;
     }
-    let mut ratios: Vec<f64> = windows
-        .windows(2)
-        .filter_map(|w| {
-            let d = DMatrix::from_column_slice(7, 1, (w[1].0 - w[0].0).as_slice());
-            let s = DMatrix::from_column_slice(7, 7, (w[0].1 + w[1].1).as_slice());
-            let pd = p.transpose() * d;
-            let inv = (p.transpose() * s * &p).try_inverse()?;
-            Some((pd.transpose() * inv * pd)[(0, 0)])
-        })
-        .collect();
-    if ratios.is_empty() {
-        return None;
+    let mut t = Mat7::identity();
+    for i in 0..k {
+        let u = Vec7::from_fn(|r, _| p[(r, i)]);
+        let mut ratios: Vec<f64> = windows
+            .windows(2)
+            .map(|w| {
+                let d = u.dot(&(w[1].0 - w[0].0));
+                let v = u.dot(&((w[0].1 + w[1].1) * u));
+                d * d / v
+            })
+            .filter(|r| r.is_finite())
+            .collect();
+        if ratios.len() < 3 {
+            continue;
+        }
+        ratios.sort_by(f64::total_cmp);
+        let kept = &ratios[..ratios.len() - LEFT_OUT];
+        let mean = kept.iter().sum::<f64>() / kept.len() as f64;
+        let factor = (mean / trimmed_chi2_mean(ratios.len())).max(1.0);
+        t += u * u.transpose() * (factor.sqrt() - 1.0);
     }
-    ratios.sort_by(f64::total_cmp);
-    // With few differences one of them may hold the change: the median of four or more, the
-    // smaller of fewer.
-    let typical = if ratios.len() >= 4 {
-        ratios[ratios.len() / 2]
-    } else {
-        ratios[0]
-    };
-    Some((typical / CHI2_MEDIAN[k - 1]).max(1.0))
+    t
+}
+
+/// The scale leaves out this many of the largest differences.
+const LEFT_OUT: usize = 2;
+
+/// The mean of the `n - LEFT_OUT` smallest of `n` chi-square(1) draws, in expectation (drawn
+/// once, deterministically).
+fn trimmed_chi2_mean(n: usize) -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(SEED ^ n as u64);
+    let rounds = 2000;
+    let mut sum = 0.0;
+    for _ in 0..rounds {
+        let mut v: Vec<f64> = (0..n).map(|_| gaussian(&mut rng).powi(2)).collect();
+        v.sort_by(f64::total_cmp);
+        sum += v[..n - LEFT_OUT].iter().sum::<f64>() / (n - LEFT_OUT) as f64;
+    }
+    sum / rounds as f64
 }
 
 #[cfg(test)]
@@ -372,7 +403,7 @@ mod tests {
         DMatrix::identity(6, 6)
     }
 
-    /// A step of 8 sigma of one block's information on one axis after block 30 of 60 is found
+    /// A step of 2.5 (one block's std is 1) on one axis after block 30 of 60 is found
     /// there; without it nothing is, and the threshold exceeds one split's chi-square(6)
     /// quantile (the look-elsewhere effect).
     #[test]
@@ -384,17 +415,18 @@ mod tests {
             .collect();
         let prior = Mat7::identity() * 1e-9;
         let quiet = blocks(&noise, info);
-        let t = change_test(&quiet, &prior, (&full_basis(), true), 5.0, (1.0, 1e-3)).unwrap();
+        let one = Mat7::identity();
+        let t = change_test(&quiet, &prior, (&full_basis(), true), 5.0, (&one, 1e-3)).unwrap();
         assert!(!t.changed(), "{t:?}");
         assert!(t.threshold > 22.46, "{}", t.threshold);
-        // A step of the mean: each block after 30 measures the axis 1.5 higher (b = H x).
+        // A step of the mean: each block after 30 measures the axis 2.5 higher (b = H x).
         let stepped: Vec<Vec7> = noise
             .iter()
             .enumerate()
             .map(|(i, b)| {
                 let mut b = *b;
                 if i >= 30 {
-                    b[3] += 1.5 * info;
+                    b[3] += 2.5 * info;
                 }
                 b
             })
@@ -404,36 +436,46 @@ mod tests {
             &prior,
             (&full_basis(), true),
             5.0,
-            (1.0, 1e-3),
+            (&one, 1e-3),
         )
         .unwrap();
         assert!(t.changed(), "{t:?}");
         assert!((t.at_s - 30.0).abs() <= 3.0, "{t:?}");
         assert!(t.range_s.0 <= 30.0 && t.range_s.1 >= 30.0, "{t:?}");
-        // The step (1.5) is beyond what the test states it finds.
-        assert!(t.detectable[3] < 1.5, "{:?}", t.detectable);
+        // What the test states it finds in the middle half: the threshold's square root times
+        // the difference's std at the worst split there (15 against 45 blocks: 0.30), about
+        // 1.6 before the margin's sqrt(1.5): the step of 2.5 lies beyond it.
+        assert!((1.6..2.4).contains(&t.detectable[3]), "{:?}", t.detectable);
         let o = t.offset.as_ref().unwrap();
         assert!(o.statistic < o.threshold, "{o:?}");
     }
 
-    /// The scale ignores one large difference among many and is never below 1.
+    /// The scale ignores one large difference among many, is never below 1, and raises only
+    /// the direction whose differences exceed their stated variance.
     #[test]
-    fn the_scale_is_robust_to_one_step() {
+    fn the_scale_is_robust_to_one_step_and_kept_to_its_direction() {
         let basis = full_basis();
-        let mut windows: Vec<(Vec7, Mat7)> = (0..8)
-            .map(|i| {
-                (
-                    Vec7::from_element(if i % 2 == 0 { 0.0 } else { 2.0 }),
-                    Mat7::identity(),
-                )
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        // Axis 0 scatters 3x its stated std, the others as stated.
+        let mut windows: Vec<(Vec7, Mat7)> = (0..40)
+            .map(|_| {
+                let mut v = Vec7::from_fn(|_, _| gaussian(&mut rng) * 0.5f64.sqrt());
+                v[0] *= 3.0;
+                (v, Mat7::identity() * 0.5)
             })
             .collect();
-        let s = scale_of(&windows, &basis, true).unwrap();
-        // Differences of 2 on 7 axes, variance 2: 14 each, over the median 6.35.
-        assert!((s - 14.0 / 6.346).abs() < 1e-9, "{s}");
-        windows[7].0 += Vec7::from_element(100.0);
-        assert!((scale_of(&windows, &basis, true).unwrap() - s).abs() < 1e-9);
+        let t = scale_of(&windows, &basis, true);
+        assert!((t[(0, 0)] - 3.0).abs() < 0.8, "{t}");
+        for i in 1..7 {
+            assert!(t[(i, i)] < 1.4, "{t}");
+        }
+        // A step along axis 1 (every window from the 20th on) changes little.
+        for w in &mut windows[20..] {
+            w.0[1] += 100.0;
+        }
+        let stepped = scale_of(&windows, &basis, true);
+        assert!(stepped[(1, 1)] < 1.6, "{stepped}");
         let calm: Vec<(Vec7, Mat7)> = (0..8).map(|_| (Vec7::zeros(), Mat7::identity())).collect();
-        assert_eq!(scale_of(&calm, &basis, true), Some(1.0));
+        assert_eq!(scale_of(&calm, &basis, true), Mat7::identity());
     }
 }

@@ -42,6 +42,10 @@ const MIN_BLOCK_S: f64 = 1.0;
 const SCALE_TILES: usize = 8;
 /// ... each at least this long [s].
 const MIN_SCALE_TILE_S: f64 = 5.0;
+/// How a result's reason begins for a translation held because the offset was.
+const TIED_TO_OFFSET: &str = "tied to the clock offset";
+/// A side's offset counts as determined below this std [s] (as the map's offset does).
+const SIDE_OFFSET_DETERMINED_S: f64 = 0.005;
 /// A difference of the mounts beyond this many of its standard deviations names the axis.
 const MOVED_SIGMAS: f64 = 3.0;
 
@@ -75,6 +79,9 @@ pub struct MountChange {
     pub before: SpanEstimate,
     /// After: the result.
     pub after: SpanEstimate,
+    /// The whole recording could not tell the offset (the change spoilt it) but each side
+    /// did: the result's offset and the translation tied to it are determined after all.
+    pub offset_released: bool,
 }
 
 /// The test's outcome for one lidar.
@@ -157,14 +164,14 @@ pub(crate) fn mount_over_time(
     if evidence.is_empty() {
         return None;
     }
-    let scales: Vec<f64> = evidence.iter().map(|(_, u)| scale_for(u)).collect();
+    let scales: Vec<Mat7> = evidence.iter().map(|(_, u)| scale_for(u)).collect();
     let (length_s, auto) = match params.length_s {
         AutoSeconds::Seconds(s) => (s, false),
         AutoSeconds::Auto => {
             let needed = evidence
                 .iter()
                 .zip(&scales)
-                .map(|((_, u), s)| auto_length(u, *s))
+                .map(|((_, u), s)| auto_length(u, s))
                 .fold(0.0, f64::max);
             (needed, true)
         }
@@ -189,7 +196,7 @@ pub(crate) fn mount_over_time(
             diagnostics.push(1, kind);
             continue;
         }
-        let history = history_of(name, units, (t0, t1), (length_s, step_s, *scale2), config);
+        let history = history_of(name, units, (t0, t1), (length_s, step_s, scale2), config);
         if let Some(change) = &history.change {
             let res = &mut results[*k - 1];
             let kind = changed(name, &names[0], change, history.test.as_ref(), res);
@@ -267,31 +274,37 @@ fn units_of(
     }
     let shares = PairShares::new(&pair.motion_pairs, &pair.solution, &config.handeye);
     let x0 = res.parent_from_child()?;
-    let held: Vec<Vec6> = res
-        .observability
-        .unobservable
-        .iter()
-        .filter(|u| u.label != TIME_OFFSET_LABEL)
-        .map(|u| Vec6::from_row_slice(&u.perturbation))
-        .filter(|v| v.norm() > 0.0)
-        .collect();
-    let offset_held = matches!(pair.time.status, TimeStatus::Given)
+    let directions = |keep: &dyn Fn(&lidarcal_core::result::UnobservableDirection) -> bool| {
+        res.observability
+            .unobservable
+            .iter()
+            .filter(|u| u.label != TIME_OFFSET_LABEL && keep(u))
+            .map(|u| Vec6::from_row_slice(&u.perturbation))
+            .filter(|v| v.norm() > 0.0)
+            .collect::<Vec<Vec6>>()
+    };
+    let held = directions(&|_| true);
+    let tied = directions(&|u| u.reason.starts_with(TIED_TO_OFFSET));
+    let given = matches!(pair.time.status, TimeStatus::Given);
+    let offset_held = given
         || res
             .observability
             .unobservable
             .iter()
             .any(|u| u.label == TIME_OFFSET_LABEL);
-    Some(Units::new(
+    let mut units = Units::new(
         (shares, pair.time.offset_s),
         keyframes,
         (x0, res.time_offset_s),
-        (held, offset_held),
-    ))
+        (held, offset_held, tied),
+    );
+    units.offset_released = !given;
+    Some(units)
 }
 
 /// The shortest window of [`AUTO_LENGTHS_S`] whose every window (a quarter apart) determines
 /// each direction the whole does; infinite when none up to half the recording does.
-fn auto_length(units: &Units, scale2: f64) -> f64 {
+fn auto_length(units: &Units, scale: &Mat7) -> f64 {
     let Some((t0, t1)) = units.extent() else {
         return f64::INFINITY;
     };
@@ -300,7 +313,7 @@ fn auto_length(units: &Units, scale2: f64) -> f64 {
     let at = (&units.x0, units.d0);
     let std_along = |span: (f64, f64)| -> Option<Vec<f64>> {
         let (n, _) = units.normal(span, Counted::Inside, at, None);
-        let c = (n.h + prior).try_inverse()? * scale2;
+        let c = scale * (n.h + prior).try_inverse()? * scale.transpose();
         Some(
             basis
                 .column_iter()
@@ -354,7 +367,7 @@ fn history_of(
     name: &str,
     units: &Units,
     (t0, t1): (f64, f64),
-    (length_s, step_s, scale2): (f64, f64, f64),
+    (length_s, step_s, scale): (f64, f64, &Mat7),
     config: &Config,
 ) -> MountHistory {
     let (basis, offset) = units.determined();
@@ -365,7 +378,7 @@ fn history_of(
         end_s: span.1.min(t1),
         a_from_b: f.a_from_b,
         offset_s: f.offset_s,
-        covariance: f.covariance * scale2 + floors,
+        covariance: scale * f.covariance * scale.transpose() + floors,
         pairs: f.pairs,
         keyframes: f.keyframes,
     };
@@ -382,17 +395,27 @@ fn history_of(
         &units.prior(),
         (&basis, offset),
         length_s,
-        (scale2, config.window.false_alarm),
+        (scale, config.window.false_alarm),
     );
     let change = test.as_ref().filter(|t| t.changed()).and_then(|t| {
         let (lo, hi) = t.range_s;
-        let before = units.fit((t0, lo))?;
-        let after = units.fit((hi, end))?;
+        // A change is why a whole recording may not tell the offset: each side may.
+        let free = units.released().and_then(|u| {
+            let sides = (u.fit((t0, lo))?, u.fit((hi, end))?);
+            let determined = |f: &Fit| f.covariance[(6, 6)].sqrt() < SIDE_OFFSET_DETERMINED_S;
+            (determined(&sides.0) && determined(&sides.1)).then_some(sides)
+        });
+        let released = free.is_some();
+        let (before, after) = match free {
+            Some(sides) => sides,
+            None => (units.fit((t0, lo))?, units.fit((hi, end))?),
+        };
         Some(MountChange {
             at_s: t.at_s,
             range_s: t.range_s,
             before: estimate((t0, lo), before),
             after: estimate((hi, end), after),
+            offset_released: released,
         })
     });
     MountHistory {
@@ -407,9 +430,9 @@ fn history_of(
 /// windows of the recording (at least [`MIN_SCALE_TILE_S`] each), long enough that errors
 /// correlated over seconds (the odometry's, the map's) show in their scatter as they do in a
 /// split's two sides.
-fn scale_for(units: &Units) -> f64 {
+fn scale_for(units: &Units) -> Mat7 {
     let Some((t0, t1)) = units.extent() else {
-        return 1.0;
+        return Mat7::identity();
     };
     let (basis, offset) = units.determined();
     let tile = ((t1 - t0) / SCALE_TILES as f64).max(MIN_SCALE_TILE_S);
@@ -417,7 +440,7 @@ fn scale_for(units: &Units) -> f64 {
         .filter_map(|s| units.fit((s, s + tile)))
         .map(|f| (state_of(units, &f), f.covariance))
         .collect();
-    scale_of(&tiles, &basis, offset).unwrap_or(1.0)
+    scale_of(&tiles, &basis, offset)
 }
 
 /// A fit's state as a 7-vector about the whole's estimate.
@@ -510,6 +533,12 @@ fn changed(
 ) -> Kind {
     let (b, a) = (&change.before, &change.after);
     res.set_estimate(&a.a_from_b, a.offset_s, &a.covariance);
+    if change.offset_released {
+        res.observability
+            .unobservable
+            .retain(|u| u.label != TIME_OFFSET_LABEL && !u.reason.starts_with(TIED_TO_OFFSET));
+        res.observability.degenerate = !res.observability.unobservable.is_empty();
+    }
     let dt = a.a_from_b.translation.vector - b.a_from_b.translation.vector;
     let dr = (a.a_from_b.rotation * b.a_from_b.rotation.inverse()).scaled_axis();
     // The difference's covariance in the parent's axes.

@@ -38,6 +38,7 @@ pub(crate) enum Counted {
 }
 
 /// One lidar's evidence.
+#[derive(Clone)]
 pub(crate) struct Units {
     pairs: PairShares,
     spans: Vec<(f64, f64)>,
@@ -47,6 +48,10 @@ pub(crate) struct Units {
     /// Directions held (unit, right perturbation), and whether the offset is.
     held: Vec<Vec6>,
     offset_held: bool,
+    /// Those of `held` held only because the offset was (translations along the travel).
+    tied: Vec<Vec6>,
+    /// Whether the offset was held for want of information (not given by the user).
+    pub(crate) offset_released: bool,
     /// The whole recording's estimate.
     pub(crate) x0: Pose,
     pub(crate) d0: f64,
@@ -71,7 +76,7 @@ impl Units {
         (pairs, pair_offset_s): (PairShares, f64),
         keyframes: &[KeyframeMeasurement],
         (x0, d0): (Pose, f64),
-        (held, offset_held): (Vec<Vec6>, bool),
+        (held, offset_held, tied): (Vec<Vec6>, bool, Vec<Vec6>),
     ) -> Self {
         let spans = pairs.spans();
         let scale = keyframe_scale(keyframes);
@@ -91,6 +96,8 @@ impl Units {
             keyframes,
             held,
             offset_held,
+            tied,
+            offset_released: true,
             x0,
             d0,
         }
@@ -107,6 +114,20 @@ impl Units {
             None => Some((t, t)),
             Some((lo, hi)) => Some((f64::min(lo, t), f64::max(hi, t))),
         })
+    }
+
+    /// The same evidence with the offset free, and the translations held only because it was
+    /// (`None` where the offset was not held for that reason): where the whole recording could
+    /// not tell the offset because its mount changed, each side of the change may.
+    pub(crate) fn released(&self) -> Option<Units> {
+        if !self.offset_held || !self.offset_released {
+            return None;
+        }
+        let mut out = self.clone();
+        out.offset_held = false;
+        out.held
+            .retain(|u| !self.tied.iter().any(|t| (t - u).norm() < 1e-12));
+        Some(out)
     }
 
     /// The motion pairs' median span [s] (0 without pairs).
