@@ -49,7 +49,7 @@ pub struct Config {
     /// The consistency check of `evaluate`.
     pub evaluate: lidarcal_evaluate::EvaluateParams,
     /// The extrinsic over sliding windows, and the test for a change of the mount.
-    pub window: crate::rig::WindowParams,
+    pub window: crate::window_params::WindowParams,
 }
 
 /// The section names of [`Config`].
@@ -108,8 +108,8 @@ impl Config {
             of("refine", lidarcal_refine::params::BOUNDS),
             of("evaluate", lidarcal_evaluate::params::FIELDS),
             of(
-                crate::rig::WindowParams::SECTION,
-                crate::rig::WindowParams::BOUNDS,
+                crate::window_params::WindowParams::SECTION,
+                crate::window_params::WindowParams::BOUNDS,
             ),
         ]
         .concat()

@@ -30,6 +30,7 @@ pub mod rig;
 pub mod simulate;
 pub mod snapshot;
 pub mod source;
+pub mod window_params;
 
 pub use config::Config;
 pub use diagnostics::{Diagnostics, Warning};

@@ -112,96 +112,43 @@ pub(crate) fn change_test(
     (scale, false_alarm): (&Mat7, f64),
 ) -> Option<ChangeTest> {
     let n = blocks.normals.len();
-    let k = basis.ncols();
-    if n < 2 || k == 0 {
+    if n < 2 || basis.ncols() == 0 {
         return None;
     }
     let (t0, t1) = (blocks.edges[0], blocks.edges[n]);
-    let mut cum_h = vec![Mat7::zeros()];
-    for b in &blocks.normals {
-        let last = *cum_h.last().expect("starts with zero");
-        cum_h.push(last + b.h);
-    }
-    let total = cum_h[n];
-    let p7 = {
-        let mut p = DMatrix::zeros(7, k);
-        p.view_mut((0, 0), (6, k)).copy_from(basis);
-        p
-    };
-    let splits: Vec<Split> = (1..n)
-        .filter(|&j| blocks.edges[j] - t0 >= min_side_s && t1 - blocks.edges[j] >= min_side_s)
-        .filter_map(|j| {
-            let before = (cum_h[j] + prior).try_inverse()?;
-            let after = (total - cum_h[j] + prior).try_inverse()?;
-            let s = before + after;
-            let raised = scale * s * scale.transpose();
-            let test_of = |s: &Mat7| -> Option<Mat7> {
-                let sd = DMatrix::from_column_slice(7, 7, s.as_slice());
-                let reduced = (p7.transpose() * &sd * &p7).try_inverse()?;
-                Some(Mat7::from_column_slice(
-                    (&p7 * reduced * p7.transpose()).as_slice(),
-                ))
-            };
-            Some(Split {
-                j,
-                before,
-                after,
-                test: test_of(&s)?,
-                scaled: test_of(&raised)?,
-                offset_variance: (s[(6, 6)], raised[(6, 6)]),
-            })
-        })
-        .collect();
+    let splits = splits_of(blocks, prior, basis, min_side_s, scale);
     if splits.is_empty() {
         return None;
     }
-    let observed: Vec<(f64, f64)> = {
+    let scaled: Vec<(f64, f64)> = {
         let b: Vec<Vec7> = blocks.normals.iter().map(|n| n.b).collect();
         statistics(&splits, &b, true)
     };
-    // The null: each block's score drawn with its information as covariance.
-    let roots: Vec<Mat7> = blocks.normals.iter().map(|n| root(&n.h)).collect();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(SEED);
-    let mut maxima: Vec<(f64, f64)> = Vec::with_capacity(DRAWS);
-    let mut b = vec![Vec7::zeros(); n];
-    for _ in 0..DRAWS {
-        for (bi, r) in b.iter_mut().zip(&roots) {
-            let z = Vec7::from_fn(|_, _| gaussian(&mut rng));
-            *bi = r * z;
-        }
-        let s = statistics(&splits, &b, false);
-        maxima.push(
-            s.iter()
-                .fold((0.0, 0.0), |(a, c), &(x, d)| (a.max(x), c.max(d))),
-        );
-    }
+    let (null_x, null_d) = null_maxima(blocks, &splits);
     let quantile = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         let i = (((1.0 - false_alarm) * v.len() as f64).ceil() as usize).min(v.len()) - 1;
-        v[i]
+        v[i] * THRESHOLD_MARGIN
     };
     let p_of = |v: &[f64], x: f64| {
         (1 + v.iter().filter(|&&m| m >= x).count()) as f64 / (v.len() + 1) as f64
     };
-    let null_x: Vec<f64> = maxima.iter().map(|m| m.0).collect();
-    let null_d: Vec<f64> = maxima.iter().map(|m| m.1).collect();
-    let threshold = quantile(null_x.clone()) * THRESHOLD_MARGIN;
-    let scaled = observed;
-    let (best, statistic) =
+    let largest = |pick: fn(&(f64, f64)) -> f64| {
         scaled
             .iter()
+            .map(pick)
             .enumerate()
-            .fold((0, f64::NEG_INFINITY), |acc, (i, s)| {
-                if s.0 > acc.1 {
-                    (i, s.0)
-                } else {
-                    acc
-                }
-            });
+            .fold(
+                (0, f64::NEG_INFINITY),
+                |acc, (i, v)| if v > acc.1 { (i, v) } else { acc },
+            )
+    };
+    let threshold = quantile(null_x.clone());
+    let (best, statistic) = largest(|s| s.0);
+    let edge = |i: usize| blocks.edges[splits[i].j];
     let in_range: Vec<usize> = (0..splits.len())
         .filter(|&i| scaled[i].0 >= statistic - RANGE_CHI2)
         .collect();
-    let edge = |i: usize| blocks.edges[splits[i].j];
     let lo = in_range
         .first()
         .map_or(edge(best), |&i| blocks.edges[splits[i].j - 1]);
@@ -216,27 +163,13 @@ pub(crate) fn change_test(
         .filter(|s| (central.0..=central.1).contains(&blocks.edges[s.j]))
         .collect();
     let (considered, detectable_within_s) = if middle.is_empty() {
-        (
-            splits.iter().collect::<Vec<_>>(),
-            (edge(0), edge(splits.len() - 1)),
-        )
+        (splits.iter().collect(), (edge(0), edge(splits.len() - 1)))
     } else {
         (middle, central)
     };
-    let detectable = detectable_steps(&considered, threshold, basis);
     let offset = offset.then(|| {
-        let threshold = quantile(null_d.clone()) * THRESHOLD_MARGIN;
-        let (best_d, stat_d) =
-            scaled
-                .iter()
-                .enumerate()
-                .fold((0, f64::NEG_INFINITY), |acc, (i, s)| {
-                    if s.1 > acc.1 {
-                        (i, s.1)
-                    } else {
-                        acc
-                    }
-                });
+        let threshold = quantile(null_d.clone());
+        let (best_d, stat_d) = largest(|s| s.1);
         let weakest = considered
             .iter()
             .map(|s| s.offset_variance.1)
@@ -256,11 +189,76 @@ pub(crate) fn change_test(
         at_s: edge(best),
         range_s: (lo, hi),
         offset,
-        detectable,
+        detectable: detectable_steps(&considered, threshold, basis),
         detectable_within_s,
         tested_s: (edge(0), edge(splits.len() - 1)),
         scale2: (0..7).map(|i| scale[(i, i)].powi(2)).fold(1.0, f64::max),
     })
+}
+
+/// Every split that leaves each side `min_side_s` long, its matrices precomputed.
+fn splits_of(
+    blocks: &Blocks,
+    prior: &Mat7,
+    basis: &DMatrix<f64>,
+    min_side_s: f64,
+    scale: &Mat7,
+) -> Vec<Split> {
+    let n = blocks.normals.len();
+    let (t0, t1) = (blocks.edges[0], blocks.edges[n]);
+    let mut cum_h = vec![Mat7::zeros()];
+    for b in &blocks.normals {
+        let last = *cum_h.last().expect("starts with zero");
+        cum_h.push(last + b.h);
+    }
+    let total = cum_h[n];
+    let k = basis.ncols();
+    let mut p7 = DMatrix::zeros(7, k);
+    p7.view_mut((0, 0), (6, k)).copy_from(basis);
+    let test_of = |s: &Mat7| -> Option<Mat7> {
+        let sd = DMatrix::from_column_slice(7, 7, s.as_slice());
+        let reduced = (p7.transpose() * &sd * &p7).try_inverse()?;
+        Some(Mat7::from_column_slice(
+            (&p7 * reduced * p7.transpose()).as_slice(),
+        ))
+    };
+    (1..n)
+        .filter(|&j| blocks.edges[j] - t0 >= min_side_s && t1 - blocks.edges[j] >= min_side_s)
+        .filter_map(|j| {
+            let before = (cum_h[j] + prior).try_inverse()?;
+            let after = (total - cum_h[j] + prior).try_inverse()?;
+            let s = before + after;
+            let raised = scale * s * scale.transpose();
+            Some(Split {
+                j,
+                before,
+                after,
+                test: test_of(&s)?,
+                scaled: test_of(&raised)?,
+                offset_variance: (s[(6, 6)], raised[(6, 6)]),
+            })
+        })
+        .collect()
+}
+
+/// The null distribution of the largest statistics (extrinsic, offset) over `splits`: each
+/// block's score drawn with its information as covariance, [`DRAWS`] times.
+fn null_maxima(blocks: &Blocks, splits: &[Split]) -> (Vec<f64>, Vec<f64>) {
+    let roots: Vec<Mat7> = blocks.normals.iter().map(|n| root(&n.h)).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(SEED);
+    let mut b = vec![Vec7::zeros(); roots.len()];
+    let (mut null_x, mut null_d) = (Vec::with_capacity(DRAWS), Vec::with_capacity(DRAWS));
+    for _ in 0..DRAWS {
+        for (bi, r) in b.iter_mut().zip(&roots) {
+            *bi = r * Vec7::from_fn(|_, _| gaussian(&mut rng));
+        }
+        let (x, d) = statistics(splits, &b, false)
+            .iter()
+            .fold((0.0f64, 0.0f64), |(a, c), &(x, d)| (a.max(x), c.max(d)));
+        null_x.push(x);
+        null_d.push(d);
+    }
+    (null_x, null_d)
 }
 
 /// Each split's statistics (extrinsic, offset) for the blocks' scores `b`, with the

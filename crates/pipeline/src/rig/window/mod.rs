@@ -15,10 +15,9 @@
 
 mod change;
 pub mod json;
-mod params;
 mod units;
 
-pub use params::WindowParams;
+pub use crate::window_params::WindowParams;
 
 use crate::calibrate::PairCalibration;
 use crate::clock::TimeStatus;
