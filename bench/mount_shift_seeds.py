@@ -6,11 +6,13 @@ a direction drawn per seed; `lidarcal calibrate` runs on the scan folders with n
 it prints whether the change was found, its time's error, the mounts before and after against
 their truth (degrees, millimetres, and the 6-D NEES under the stated covariance), any change
 reported on a lidar that did not move, and whether a clock jump was reported. With neither size
-(or --jump-ms) it counts false changes instead.
+(or --jump-ms) it counts false changes instead. With --twice-from FILE (a run of this script
+without a knock, on the same seeds) the knock is twice the smallest step that run stated it would
+find, along the axis drawn (--twice-kind rotation or translation): the stated figure's honesty.
 
   bench/mount_shift_seeds.py [--seeds A-B] [--rotation-deg D | --translation-m M]
                              [--profile P] [--world W] [--duration S] [--jump-ms MS]
-                             [--keep DIR]
+                             [--keep DIR] [--twice-from FILE --twice-kind rotation|translation]
 
 LIDARCAL_BIN picks the binary (default target/release/lidarcal; copy it elsewhere if you rebuild
 meanwhile).
@@ -52,6 +54,27 @@ def unit(rng):
             return [c / n for c in v]
 
 
+def quat_rotate_inverse(q, v):
+    """R(q)^T v for a quaternion x y z w."""
+    x, y, z, w = q
+    return rotate((-x, -y, -z, w), v)
+
+
+def rotate(q, v):
+    x, y, z, w = q
+    vx, vy, vz = v
+    # v + 2 w (q x v) + 2 q x (q x v)
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    ccx, ccy, ccz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    return [vx + 2 * (w * cx + ccx), vy + 2 * (w * cy + ccy), vz + 2 * (w * cz + ccz)]
+
+
+def stated(detectable, u):
+    """The smallest step along the unit direction u that per-axis figures d state."""
+    seen = sum((c / d) ** 2 for c, d in zip(u, detectable) if d)
+    return 1.0 / math.sqrt(seen) if seen > 0 else None
+
+
 def sim_config(seed, args, work):
     """The default config with the seed's knock (or clock jump) written into it."""
     text = subprocess.run([BIN, "simulate", "--print-config"], check=True, capture_output=True,
@@ -61,7 +84,28 @@ def sim_config(seed, args, work):
     moved = "lidar_b" if seed % 2 == 0 else "lidar_c"
     head, tail = text.split(f'name = "{moved}"', 1)
     knock = {}
-    if args.rotation_deg:
+    if args.twice_from:
+        # Twice what the run without a knock stated, along an axis of the parent (lidar_a,
+        # level at the robot's origin's orientation: the robot's axes).
+        rows = [json.loads(l) for l in open(args.twice_from) if l.startswith("{")]
+        row = next(r for r in rows if r["seed"] == seed)
+        rot, trans = row["detectable"][moved]
+        u = unit(rng)
+        if args.twice_kind == "rotation":
+            size = 2.0 * stated(rot, u)
+            q = [float(v) for v in tail.split("rotation_xyzw = [", 1)[1].split("]", 1)[0].split(",")]
+            axis = quat_rotate_inverse(q, u)
+            knock["rpy"] = rpy_of_axis_angle(axis, math.radians(size))
+            tail = tail.replace("mount_shift_rpy_deg = [0.0, 0.0, 0.0]",
+                                f"mount_shift_at_s = {at}\nmount_shift_rpy_deg = {knock['rpy']}", 1)
+        else:
+            size = 2.0 * stated(trans, u)
+            knock["t"] = [size * c for c in u]
+            tail = tail.replace("mount_shift_translation_m = [0.0, 0.0, 0.0]",
+                                f"mount_shift_at_s = {at}\nmount_shift_translation_m = {knock['t']}", 1)
+        print(f"  seed {seed}: {moved} knocked by {size:.4f} ({args.twice_kind}) along {u} at {at} s",
+              flush=True)
+    elif args.rotation_deg:
         knock["rpy"] = rpy_of_axis_angle(unit(rng), math.radians(args.rotation_deg))
         tail = tail.replace("mount_shift_rpy_deg = [0.0, 0.0, 0.0]",
                             f"mount_shift_at_s = {at}\nmount_shift_rpy_deg = {knock['rpy']}", 1)
@@ -138,7 +182,7 @@ def one(seed, args):
                 out.setdefault("detectable", {})[name] = (test["detectable_rotation_deg"],
                                                           test["detectable_translation_m"])
                 out.setdefault("ratio", {})[name] = round(test["statistic"] / test["threshold"], 3)
-            if name == moved and (args.rotation_deg or args.translation_m):
+            if name == moved and (args.rotation_deg or args.translation_m or args.twice_from):
                 m = tl["mount"]
                 before_t = dict(m["before_shift"], time_offset_s=tl["extrinsic"]["time_offset_s"])
                 after_t = dict(m["after_shift"], time_offset_s=tl["extrinsic"]["time_offset_s"])
@@ -168,6 +212,8 @@ def main():
     p.add_argument("--world", default="tunnel")
     p.add_argument("--duration", type=float, default=120.0)
     p.add_argument("--keep", help="keep each seed's simulation and results in KEEP/seed_N")
+    p.add_argument("--twice-from", help="a run of this script without a knock on the same seeds")
+    p.add_argument("--twice-kind", default="rotation", choices=["rotation", "translation"])
     args = p.parse_args()
     a, b = (int(v) for v in args.seeds.split("-"))
     rows = []
@@ -177,7 +223,7 @@ def main():
             continue
         rows.append(o)
         print(json.dumps(o), flush=True)
-    shifted = args.rotation_deg or args.translation_m
+    shifted = args.rotation_deg or args.translation_m or args.twice_from
     n = len(rows)
     if shifted:
         found = [r for r in rows if r.get("found")]

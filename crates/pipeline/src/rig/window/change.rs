@@ -3,7 +3,10 @@
 //! The recording is tiled in blocks, each block's evidence linearised at the whole's estimate
 //! (its normal equations `H_i`, `b_i`). A split before block `j` gives two estimates, `H_<^-1
 //! b_<` and `H_>^-1 b_>` (each side with the whole's prior), whose difference on the
-//! directions the whole determines is tested against the sum of their covariances: `W_j`, a
+//! directions the whole determines is tested against the sum of their covariances. The
+//! extrinsic's is taken at the whole's clock offset (the offset is common to both mounts, and
+//! the whole pins it far better than a side: freed on each side, it would blur the
+//! translation along the travel, which it mixes with at a steady speed): `W_j`, a
 //! chi-square of `k` degrees of freedom at one split. The test takes the largest over every
 //! split that leaves each side long enough, so its null distribution is that of a maximum of
 //! correlated chi-squares (the look-elsewhere effect): it is drawn here, for these blocks'
@@ -90,8 +93,12 @@ pub(crate) struct Blocks {
 /// One split's precomputed matrices.
 struct Split {
     j: usize,
+    /// The sides' covariances, the offset free ...
     before: Mat7,
     after: Mat7,
+    /// ... and at the whole's offset (the extrinsic's, zero in the offset's row).
+    before_x: Mat7,
+    after_x: Mat7,
     /// The test's matrix on the extrinsic `P (P' S P)^-1 P'` (7x7, zero in the offset's row),
     /// `S` the two sides' summed covariance as stated (for the null) ...
     test: Mat7,
@@ -225,20 +232,35 @@ fn splits_of(
     (1..n)
         .filter(|&j| blocks.edges[j] - t0 >= min_side_s && t1 - blocks.edges[j] >= min_side_s)
         .filter_map(|j| {
-            let before = (cum_h[j] + prior).try_inverse()?;
-            let after = (total - cum_h[j] + prior).try_inverse()?;
+            let (hb, ha) = (cum_h[j] + prior, total - cum_h[j] + prior);
+            let before = hb.try_inverse()?;
+            let after = ha.try_inverse()?;
             let s = before + after;
             let raised = scale * s * scale.transpose();
+            let (before_x, after_x) = (at_offset(&hb)?, at_offset(&ha)?);
+            let sx = before_x + after_x;
+            let raised_x = scale * sx * scale.transpose();
             Some(Split {
                 j,
                 before,
                 after,
-                test: test_of(&s)?,
-                scaled: test_of(&raised)?,
+                before_x,
+                after_x,
+                test: test_of(&sx)?,
+                scaled: test_of(&raised_x)?,
                 offset_variance: (s[(6, 6)], raised[(6, 6)]),
             })
         })
         .collect()
+}
+
+/// The covariance of the extrinsic at the whole's offset from the information `h` (7x7, the
+/// offset's row and column zero).
+fn at_offset(h: &Mat7) -> Option<Mat7> {
+    let inv = h.fixed_view::<6, 6>(0, 0).into_owned().try_inverse()?;
+    let mut out = Mat7::zeros();
+    out.fixed_view_mut::<6, 6>(0, 0).copy_from(&inv);
+    Some(out)
 }
 
 /// The null distribution of the largest statistics (extrinsic, offset) over `splits`: each
@@ -274,12 +296,13 @@ fn statistics(splits: &[Split], b: &[Vec7], raised: bool) -> Vec<(f64, f64)> {
         .iter()
         .map(|s| {
             let diff = s.before * cum[s.j] - s.after * (total - cum[s.j]);
+            let diff_x = s.before_x * cum[s.j] - s.after_x * (total - cum[s.j]);
             let (test, offset) = if raised {
                 (&s.scaled, s.offset_variance.1)
             } else {
                 (&s.test, s.offset_variance.0)
             };
-            let wx = diff.dot(&(test * diff));
+            let wx = diff_x.dot(&(test * diff_x));
             let wd = diff[6] * diff[6] / offset;
             (wx, wd)
         })
