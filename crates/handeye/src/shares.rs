@@ -102,6 +102,17 @@ impl PairShares {
         }
     }
 
+    /// No pairs (evidence from elsewhere only).
+    pub fn none() -> Self {
+        Self {
+            data: Vec::new(),
+            weights: Vec::new(),
+            rate_noise: Vec::new(),
+            kernel: Kernel::None,
+            inflation2: 1.0,
+        }
+    }
+
     /// How many pairs.
     pub fn len(&self) -> usize {
         self.data.len()

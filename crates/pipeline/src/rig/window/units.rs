@@ -325,3 +325,78 @@ fn keyframe_system(m: &KeyframeMeasurement, w: &Mat6, (x, d): (&Pose, f64)) -> (
     let dw = design.transpose() * w;
     (dw * design, dw * r, r.dot(&(w * r)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// Keyframes a second apart for 60 s, the mount `before` until 30 s and `after` from it,
+    /// each measured with noise `noise` times its stated std (1 mm, 0.01 deg).
+    fn keyframes(before: &Pose, after: &Pose, noise: f64) -> Vec<KeyframeMeasurement> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (st, sr) = (1e-3, 0.01f64.to_radians());
+        let n = Normal::new(0.0, 1.0).unwrap();
+        (0..60)
+            .map(|i| {
+                let t_s = i as f64 + 0.5;
+                let truth = if t_s < 30.0 { before } else { after };
+                let e =
+                    Vec6::from_fn(|r, _| n.sample(&mut rng) * noise * if r < 3 { st } else { sr });
+                KeyframeMeasurement {
+                    t_s,
+                    a_from_b: truth * se3::exp(&e),
+                    covariance: Mat6::from_diagonal(
+                        &Vec6::new(st, st, st, sr, sr, sr).map(|v| v * v),
+                    ),
+                    velocity: Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.1),
+                    offset_s: 0.0,
+                    group: i,
+                }
+            })
+            .collect()
+    }
+
+    fn units(kf: &[KeyframeMeasurement], x0: Pose) -> Units {
+        Units::new(
+            (PairShares::none(), 0.0),
+            kf,
+            (x0, 0.0),
+            (Vec::new(), true, Vec::new()),
+        )
+    }
+
+    /// Each side of a knock is fitted to its own mount, within its stated covariance.
+    #[test]
+    fn each_side_of_a_knock_finds_its_own_mount() {
+        let before = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
+        let after = before * se3::exp(&Vec6::new(0.002, -0.001, 0.0, 0.01, -0.008, 0.009));
+        let kf = keyframes(&before, &after, 1.0);
+        let u = units(
+            &kf,
+            before * se3::exp(&Vec6::new(0.001, 0.0, 0.0, 0.005, -0.004, 0.004)),
+        );
+        for (span, truth) in [((0.0, 30.0), before), ((30.0, 60.0), after)] {
+            let f = u.fit(span).expect("determined");
+            assert_eq!(f.keyframes, 30);
+            let e = se3::log(&(truth.inverse() * f.a_from_b));
+            let c = f.covariance.fixed_view::<6, 6>(0, 0).into_owned();
+            let nees = e.dot(&(c.try_inverse().unwrap() * e));
+            assert!(nees < 22.5, "{span:?}: NEES {nees}, error {e:?}");
+            // The offset was held: it stays where it was.
+            assert!(f.offset_s.abs() < 1e-9);
+        }
+    }
+
+    /// The keyframes' scale is what their neighbours' differences show, not their stated
+    /// covariance; a knock between two of them does not move it.
+    #[test]
+    fn the_keyframes_scale_is_their_scatter_and_ignores_a_knock() {
+        let before = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
+        let after = before * se3::exp(&Vec6::new(0.01, 0.0, 0.0, 0.0, 0.0, 0.02));
+        assert!((keyframe_scale(&keyframes(&before, &before, 1.0)) - 1.0).abs() < 0.4);
+        let raised = keyframe_scale(&keyframes(&before, &after, 3.0));
+        assert!((raised - 9.0).abs() < 3.5, "{raised}");
+    }
+}
