@@ -362,6 +362,11 @@ fn offset_text(
         .iter()
         .any(|u| u.label == lidarcal_pipeline::result::TIME_OFFSET_LABEL);
     match (&time.status, open, &r.map_refinement) {
+        (TimeStatus::Unobservable { .. }, false, _) if r.mount_change.is_some() => format!(
+            "{:+.3} ms ± {:.3} ms (the whole recording could not tell it, its mount having changed; each side of the change did)",
+            r.time_offset_s * 1e3,
+            r.time_offset_std_s * 1e3
+        ),
         (TimeStatus::Unobservable { .. }, false, Some(_)) => format!(
             "{:+.3} ms ± {:.3} ms (the motion could not tell it; the map's keyframes determined it)",
             r.time_offset_s * 1e3,

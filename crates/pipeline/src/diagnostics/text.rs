@@ -716,7 +716,7 @@ mod tests {
             .map(|k| k.0)
             .filter(|k| k.level() == Level::Notice)
             .collect();
-        assert_eq!(notices.len(), 6, "{notices:?}");
+        assert_eq!(notices.len(), 7, "{notices:?}");
         assert!(notices.iter().all(|k| matches!(
             k,
             Kind::AmbiguousMatches
@@ -725,6 +725,7 @@ mod tests {
                 | Kind::SceneFit { .. }
                 | Kind::EdgePosesSkipped { .. }
                 | Kind::Interpolated
+                | Kind::WindowsTooShort { .. }
         )));
         // A pose or two of a at the edges is a notice; a gap is a warning.
         let gap = Gap::Interpolate { max_gap_s: 0.25 };
