@@ -103,3 +103,73 @@ pub(crate) struct Truth {
     pub(crate) lidars: Vec<TruthLidar>,
     pub(crate) config: SimConfig,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lidarcal_core::Vec3;
+    use lidarcal_sim::lidar::LidarModel;
+    use lidarcal_sim::rig::{MountMotion, MountShift};
+    use nalgebra::UnitQuaternion;
+
+    fn lidar(name: &str, mount: MountMotion) -> RigLidar {
+        RigLidar {
+            name: name.into(),
+            robot_from_lidar: lidarcal_core::se3::exp(&lidarcal_core::Vec6::new(
+                0.3, 0.0, 0.5, 0.0, 0.1, 0.0,
+            )),
+            mount,
+            model: LidarModel::vlp16(),
+        }
+    }
+
+    fn angle_deg(a: &PoseJson, b: &PoseJson) -> f64 {
+        let q = |p: &PoseJson| {
+            let [x, y, z, w] = p.rotation_xyzw;
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+        };
+        q(a).angle_to(&q(b)).to_degrees()
+    }
+
+    /// A step of 1 deg at 20 s and a creep of 0.5 deg/min: the extrinsic before and after the
+    /// step, at the end and every second, as the mount moved.
+    #[test]
+    fn a_moving_mount_is_in_the_truth_at_every_time() {
+        let parent = lidar("a", MountMotion::default());
+        let moving = lidar(
+            "b",
+            MountMotion {
+                shift: Some(MountShift {
+                    at_s: 20.0,
+                    translation_m: Vec3::new(0.01, 0.0, 0.0),
+                    rotation: UnitQuaternion::from_scaled_axis(Vec3::z() * 1f64.to_radians()),
+                }),
+                creep_rad_per_s: 0.5f64.to_radians() / 60.0,
+                creep_axis: Vec3::x(),
+            },
+        );
+        assert!(truth_mount(&parent, &parent, 60.0).is_none());
+        let m = truth_mount(&parent, &moving, 60.0).unwrap();
+        let (before, after) = (m.before_shift.unwrap(), m.after_shift.unwrap());
+        // The step's turn with the creep's 20 s of 0.5 deg/min about another axis.
+        let step = angle_deg(&before, &after);
+        assert!((step - 1.0).abs() < 0.01, "{step}");
+        // 1 cm in the robot's frame, seen in the parent's (pitched 0.1 rad).
+        let moved: f64 = (0..3)
+            .map(|i| (after.translation_m[i] - before.translation_m[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!((moved - 0.01).abs() < 1e-9, "{moved}");
+        assert_eq!(m.over_time.len(), 61);
+        let start = &m.over_time[0].pose;
+        assert!(angle_deg(start, &parent_pose()).abs() < 1e-9);
+        // From the start to the end: the step and a minute of creep.
+        let total = angle_deg(start, &m.at_end);
+        assert!(total > 1.0 && total < 1.6, "{total}");
+        assert!((m.creep_deg_per_min - 0.5).abs() < 1e-12);
+    }
+
+    fn parent_pose() -> PoseJson {
+        pose_json(&Pose::identity())
+    }
+}
