@@ -41,6 +41,10 @@ const MIN_BLOCK_S: f64 = 1.0;
 const SCALE_TILES: usize = 8;
 /// ... each at least this long [s].
 const MIN_SCALE_TILE_S: f64 = 5.0;
+/// Each side of a split tested holds at least a window and this share of the recording: a
+/// short side rests on a recording's last (or first) seconds alone, where the odometry and the
+/// keyframes err most (a wheeled run in the hall, seed 7501: a false change 15 s from the end).
+const MIN_SIDE_SHARE: f64 = 0.2;
 /// How a result's reason begins for a translation held because the offset was.
 const TIED_TO_OFFSET: &str = "tied to the clock offset";
 /// A side's offset counts as determined below this std [s] (as the map's offset does).
@@ -393,7 +397,7 @@ fn history_of(
         &blocks,
         &units.prior(),
         (&basis, offset),
-        length_s,
+        length_s.max(MIN_SIDE_SHARE * (t1 - t0)),
         (scale, config.window.false_alarm),
     );
     let change = test.as_ref().filter(|t| t.changed()).and_then(|t| {
