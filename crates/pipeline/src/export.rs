@@ -32,6 +32,12 @@ pub struct RigResults {
     /// Each lidar's extrinsic over sliding windows and the test of a change of its mount.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub windows: Option<crate::rig::window::json::WindowsJson>,
+    /// What to look at: each lidar's clock correlation curve and motion pairs' residuals.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub evidence: Vec<crate::evidence::EvidenceJson>,
+    /// The run's warnings (the terminal's), each a sentence saying what to do.
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 /// A run's inputs on record: each lidar's source, the command line and the effective config.
@@ -512,6 +518,12 @@ pub fn rig_results(rig: &RigCalibration, config: &Config) -> RigResults {
             .windows
             .as_ref()
             .map(crate::rig::window::json::WindowsJson::of),
+        evidence: crate::evidence::evidence(rig, config),
+        warnings: rig
+            .diagnostics
+            .warnings_only()
+            .map(|w| w.message())
+            .collect(),
     }
 }
 

@@ -20,6 +20,7 @@ pub mod demo;
 pub mod diagnostics;
 pub mod error;
 pub mod evaluate;
+pub mod evidence;
 pub mod export;
 pub mod odometry;
 pub mod output;

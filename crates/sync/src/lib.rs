@@ -16,7 +16,10 @@ pub mod xcorr;
 
 pub use associate::{associate, thin, Association, SyncError};
 pub use covariance::{motion_pairs, motion_pairs_spanning, CovarianceTable, StepErrors};
-pub use offset::{angular_speed_offset, coarse_offset, OffsetError, OffsetEstimate, OffsetSearch};
+pub use offset::{
+    angular_speed_offset, coarse_offset, correlation_curve, OffsetError, OffsetEstimate,
+    OffsetSearch,
+};
 pub use params::{
     AssociationParams, AutoSeconds, Matching, PairInterval, PairParams, TimeParams, Tolerances,
 };

@@ -210,12 +210,24 @@ fn rival_lags(scores: &[LagScore], best: &LagScore, separate: i64) -> Vec<(i64, 
     kept
 }
 
-/// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
-pub fn coarse_offset(
-    a: &Trajectory,
-    b: &Trajectory,
-    search: &OffsetSearch,
-) -> Result<OffsetEstimate, OffsetError> {
+/// Every lag's correlation within `search`, and how a lag maps to an offset.
+struct Scored {
+    scores: Vec<LagScore>,
+    /// b's grid start minus a's [s].
+    origin_s: f64,
+    step_s: f64,
+    /// The lag of the assumed offset.
+    assumed_lag: i64,
+    min_overlap: usize,
+}
+
+impl Scored {
+    fn offset_of(&self, lag: f64) -> f64 {
+        self.origin_s + lag * self.step_s
+    }
+}
+
+fn scored(a: &Trajectory, b: &Trajectory, search: &OffsetSearch) -> Result<Scored, OffsetError> {
     let (wa, wb) = (angular_speed(a), angular_speed(b));
     for (which, w) in [('a', &wa), ('b', &wb)] {
         if w.len() < MIN_SAMPLES {
@@ -239,7 +251,8 @@ pub fn coarse_offset(
         window,
         sb,
     );
-    let offset_of = |lag: f64| gb.t0_s - ga.t0_s + lag * step;
+    let origin_s = gb.t0_s - ga.t0_s;
+    let offset_of = |lag: f64| origin_s + lag * step;
     let shorter = ga.present().min(gb.present());
     let min_overlap =
         MIN_SAMPLES.max((search.min_overlap_fraction * shorter as f64).ceil() as usize);
@@ -252,6 +265,42 @@ pub fn coarse_offset(
         .into_iter()
         .filter(in_range)
         .collect();
+    Ok(Scored {
+        scores,
+        origin_s,
+        step_s: step,
+        assumed_lag: -(shift as i64),
+        min_overlap,
+    })
+}
+
+/// The angular speeds' correlation at every lag within `search` that overlaps enough:
+/// `(offset [s], correlation)` in the order of the offset (the curve the coarse offset is the
+/// peak of, for a person to look at).
+pub fn correlation_curve(
+    a: &Trajectory,
+    b: &Trajectory,
+    search: &OffsetSearch,
+) -> Result<Vec<(f64, f64)>, OffsetError> {
+    let s = scored(a, b, search)?;
+    let mut curve: Vec<(f64, f64)> = s
+        .scores
+        .iter()
+        .map(|l| (s.offset_of(l.lag as f64), l.correlation))
+        .collect();
+    curve.sort_by(|x, y| x.0.total_cmp(&y.0));
+    Ok(curve)
+}
+
+/// The clock offset that best lines up the angular speeds of `a` and `b` within `search`.
+pub fn coarse_offset(
+    a: &Trajectory,
+    b: &Trajectory,
+    search: &OffsetSearch,
+) -> Result<OffsetEstimate, OffsetError> {
+    let scored = scored(a, b, search)?;
+    let (scores, step, min_overlap) = (&scored.scores, scored.step_s, scored.min_overlap);
+    let offset_of = |lag: f64| scored.offset_of(lag);
     let Some(&best) = scores
         .iter()
         .max_by(|x, y| x.correlation.total_cmp(&y.correlation))
@@ -289,7 +338,7 @@ pub fn coarse_offset(
     }
     let at_assumed = scores
         .iter()
-        .find(|s| s.lag == -(shift as i64))
+        .find(|s| s.lag == scored.assumed_lag)
         .map(|s| s.correlation);
     Ok(OffsetEstimate {
         offset_s: offset_of(best.lag as f64 + frac),
