@@ -44,6 +44,9 @@ pub enum Command {
     Info(commands::info::InfoArgs),
     /// Run the whole calibration on a built-in simulated rig and compare with the truth.
     Demo(commands::demo::DemoArgs),
+    /// The report of a run folder (calibrate, snapshot, evaluate, demo): one self-contained
+    /// page, report.html, written into it.
+    Report(commands::report::ReportArgs),
 }
 
 /// An error and its causes on one line, each cause shown once (a cause whose text the
@@ -80,6 +83,7 @@ pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<()> {
         Command::Snapshot(args) => commands::snapshot::run(&args),
         Command::Evaluate(args) => commands::evaluate::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
+        Command::Report(args) => commands::report::run(&args),
         Command::Info(args) => commands::info::run(&args),
     }
 }

@@ -16,7 +16,7 @@ use lidarcal_core::drift::{drift, Drift};
 use lidarcal_core::{se3, Pose};
 use lidarcal_odometry::OdometryParams;
 use lidarcal_sync::{PairParams, StepErrors};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// `demo --shift` knocks lidar_c's mount by this much [deg] ...
@@ -120,6 +120,10 @@ pub struct DemoFigures {
     pub evaluation: crate::evaluate::EvaluationJson,
     /// Its wall time [s].
     pub evaluation_seconds: f64,
+    /// The report (`report.html` in the demo's folder).
+    pub report: PathBuf,
+    /// Its wall time [s].
+    pub report_seconds: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -256,6 +260,9 @@ pub fn run(
     let evaluation = crate::evaluate::evaluate(crate::evaluate::check(&request)?, progress)?;
     crate::evaluate::write_evaluation(&mut folder, &evaluation, "evaluation/")?;
     let evaluation_seconds = start.elapsed().as_secs_f64();
+    let start = Instant::now();
+    let report = crate::report::write_run_report(&mut folder)?;
+    let report_seconds = start.elapsed().as_secs_f64();
     folder.finish()?;
     let lidars = lidars_sim
         .iter()
@@ -276,6 +283,8 @@ pub fn run(
         calibration_seconds,
         evaluation: evaluation.json,
         evaluation_seconds,
+        report,
+        report_seconds,
     })
 }
 

@@ -26,6 +26,7 @@ pub mod odometry;
 pub mod output;
 pub mod progress;
 pub mod recording;
+pub mod report;
 pub mod result;
 pub mod rig;
 pub mod simulate;

@@ -325,6 +325,48 @@ impl OutputFolder {
     }
 }
 
+/// Write `bytes` as the top-level file `name` of a finished output folder `dir` (a later
+/// addition to it, such as `lidarcal report DIR`'s page): the folder must be lidarcal's (its
+/// manifest read), and an existing `name` is replaced only when the manifest lists it; the
+/// new file is written beside and renamed over, and listed.
+pub fn replace_listed(dir: &Path, name: &str, bytes: &[u8]) -> Result<PathBuf, PipelineError> {
+    let rel = inside(name)?;
+    if rel.components().count() != 1 {
+        return Err(refuse(format!("{name}: a report is a top-level file")));
+    }
+    let manifest_path = dir.join(MANIFEST);
+    if manifest_path.symlink_metadata().is_err() {
+        return Err(refuse(format!(
+            "{}: has no {MANIFEST}, so it is no output folder of lidarcal's; lidarcal writes only into its own",
+            dir.display()
+        )));
+    }
+    let mut manifest = read_manifest(&manifest_path)?;
+    let path = dir.join(&rel);
+    let listed = manifest
+        .entries
+        .iter()
+        .any(|e| e.path == name && e.kind == EntryKind::File);
+    if path.symlink_metadata().is_ok() && !listed {
+        return Err(refuse(format!(
+            "{}: exists and is not lidarcal's (its manifest does not list it); lidarcal does not replace it",
+            path.display()
+        )));
+    }
+    let tmp = dir.join(format!(".{name}.partial"));
+    std::fs::write(&tmp, bytes).map_err(|e| write_error(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| write_error(&path, e))?;
+    if !listed {
+        manifest.entries.push(Entry {
+            path: name.into(),
+            kind: EntryKind::File,
+        });
+        let text = serde_json::to_string_pretty(&manifest).expect("plain data serialises");
+        std::fs::write(&manifest_path, text + "\n").map_err(|e| write_error(&manifest_path, e))?;
+    }
+    Ok(path)
+}
+
 fn read_manifest(path: &Path) -> Result<Manifest, PipelineError> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         refuse(format!(

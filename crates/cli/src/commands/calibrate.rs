@@ -198,9 +198,17 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     super::print_warnings(&rig.diagnostics);
     let command: Vec<String> = std::env::args().collect();
     let files = write_rig(&mut folder, &rig, &config, &command)?;
+    let report = super::report::write_for(&mut folder);
     folder.finish()?;
     print_rig(&rig);
-    println!("\nwrote {} files to {}", files.len(), out.display());
+    println!(
+        "\nwrote {} files to {}",
+        files.len() + usize::from(report.is_some()),
+        out.display()
+    );
+    if let Some(r) = report {
+        println!("report: {}", r.display());
+    }
     Ok(())
 }
 

@@ -209,6 +209,11 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             println!("  {v}");
         }
     }
-    println!("\n  written: results.json, extrinsics.yaml, *.urdf.xml, static_transforms.sh, trajectories and covariances in {}; evaluation/ (evaluation.json, sensitivity.csv, map.bt, map.ply)", out.display());
+    println!("\n  written: results.json, extrinsics.yaml, *.urdf.xml, static_transforms.sh, trajectories and covariances in {}; evaluation/ (evaluation.json, sensitivity.csv, map.bt, map.ply, pictures)", out.display());
+    println!(
+        "\n== the report ({:.1} s): open it in a browser\n  {}",
+        f.report_seconds,
+        f.report.display()
+    );
     Ok(())
 }

@@ -106,9 +106,17 @@ pub fn run(args: &EvaluateArgs) -> Result<()> {
     let e = evaluate(checked, progress)?;
     super::print_warnings(&e.diagnostics);
     let files = write_evaluation(&mut folder, &e, "")?;
+    let report = super::report::write_for(&mut folder);
     folder.finish()?;
     print(&e.json);
-    println!("\nwrote {} files to {}", files.len(), out.display());
+    println!(
+        "\nwrote {} files to {}",
+        files.len() + usize::from(report.is_some()),
+        out.display()
+    );
+    if let Some(r) = report {
+        println!("report: {}", r.display());
+    }
     Ok(())
 }
 

@@ -7,6 +7,7 @@ pub mod handeye;
 pub mod info;
 pub mod odometry;
 pub mod progress;
+pub mod report;
 pub mod simulate;
 pub mod snapshot;
 

@@ -281,9 +281,17 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
     super::print_warnings(&cal.diagnostics);
     let command: Vec<String> = std::env::args().collect();
     let files = write_snapshots(&mut folder, (&cal, &scenes), &config, &command)?;
+    let report = super::report::write_for(&mut folder);
     folder.finish()?;
     print(&cal);
-    println!("\nwrote {} files to {}", files.len(), out.display());
+    println!(
+        "\nwrote {} files to {}",
+        files.len() + usize::from(report.is_some()),
+        out.display()
+    );
+    if let Some(r) = report {
+        println!("report: {}", r.display());
+    }
     Ok(())
 }
 

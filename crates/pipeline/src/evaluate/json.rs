@@ -28,6 +28,9 @@ pub struct EvaluationJson {
     pub map: MapJson,
     /// Every warning, in words.
     pub warnings: Vec<String>,
+    /// The pictures of the merged map (PNG files beside this one), for the report.
+    #[serde(default)]
+    pub pictures: Vec<super::PictureJson>,
 }
 
 /// A candidate's name and origin.

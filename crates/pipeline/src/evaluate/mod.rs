@@ -7,12 +7,14 @@
 mod candidates;
 mod json;
 mod map;
+mod pictures;
 mod run;
 mod scans;
 
 pub use candidates::{Candidate, CandidateSpec, BUILT_IN};
 pub use json::{EvaluationJson, LidarJson};
 pub use lidarcal_evaluate::Metric;
+pub use pictures::PictureJson;
 pub use run::RunKind;
 
 use crate::diagnostics::{Diagnostics, Kind};
@@ -50,6 +52,7 @@ pub struct Evaluation {
     /// The warnings.
     pub diagnostics: Diagnostics,
     map: map::MergedMap,
+    pictures: Vec<pictures::Picture>,
 }
 
 /// The run's inputs, for the output folder's check that it is none of them.
@@ -149,7 +152,17 @@ pub fn evaluate(
     let start = std::time::Instant::now();
     let map = map::merged_map(&run, (&reference, &windows), &poses, &params, progress)?;
     progress.finish("the merged map", start.elapsed().as_secs_f64());
-    let json = assemble(
+    let start = std::time::Instant::now();
+    let names: Vec<String> = run.lidars.iter().map(|l| l.name.clone()).collect();
+    let mut pictures = pictures::whole_map(&map, &names);
+    let placed: Vec<(String, Vec<Placement>)> = candidates
+        .iter()
+        .take(MAX_CLOSE_UPS)
+        .map(|c| (c.name.clone(), placements(c, &run)))
+        .collect();
+    pictures.extend(pictures::close_ups(&reference, &windows, &names, &placed));
+    progress.finish("the pictures", start.elapsed().as_secs_f64());
+    let mut json = assemble(
         &run,
         &candidates,
         lidars,
@@ -158,12 +171,17 @@ pub fn evaluate(
         windows.len(),
         &diagnostics,
     );
+    json.pictures = pictures.iter().map(|p| p.json.clone()).collect();
     Ok(Evaluation {
         json,
         diagnostics,
         map,
+        pictures,
     })
 }
+
+/// Close-ups are drawn for at most this many candidates (`final` first, in the given order).
+const MAX_CLOSE_UPS: usize = 8;
 
 /// What every lidar's evaluation shares.
 struct Setting<'a> {
@@ -429,10 +447,11 @@ fn assemble(
             occupied_leaves: counts.occupied,
         },
         warnings: diagnostics.warnings_only().map(|w| w.message()).collect(),
+        pictures: Vec::new(),
     }
 }
 
-/// Write `evaluation.json`, `sensitivity.csv`, `map.bt` and `map.ply` into `dir`, each name
+/// Write `evaluation.json`, `sensitivity.csv`, `map.bt`, `map.ply` and the pictures into `dir`, each name
 /// after `prefix` (`""`, or a subfolder's `"evaluation/"`).
 pub fn write_evaluation(
     dir: &mut OutputFolder,
@@ -442,7 +461,7 @@ pub fn write_evaluation(
     let json = serde_json::to_string_pretty(&e.json).expect("plain data serialises") + "\n";
     let mut bt = Vec::new();
     e.map.octree.write_bt(&mut bt).expect("writing to memory");
-    Ok(vec![
+    Ok([
         dir.write(&format!("{prefix}evaluation.json"), json.as_bytes())?,
         dir.write(
             &format!("{prefix}sensitivity.csv"),
@@ -450,5 +469,13 @@ pub fn write_evaluation(
         )?,
         dir.write(&format!("{prefix}map.bt"), &bt)?,
         dir.write(&format!("{prefix}map.ply"), &map::ply(&e.map))?,
-    ])
+    ]
+    .into_iter()
+    .chain(
+        e.pictures
+            .iter()
+            .map(|p| dir.write(&format!("{prefix}{}", p.json.file), &p.png))
+            .collect::<Result<Vec<_>, _>>()?,
+    )
+    .collect())
 }
