@@ -4,6 +4,9 @@
 //! each lidar's odometry drift (below 1% per 100 m) and the occluded lidar's motion
 //! covariances larger than its twin's.
 
+#[path = "common/browser.rs"]
+mod browser;
+
 use lidarcal_pipeline::demo::{demo_config, run};
 use lidarcal_pipeline::simulate::SimConfig;
 use lidarcal_pipeline::Silent;
@@ -70,4 +73,47 @@ fn demo_calibrates_the_simulated_rig_to_the_truth() {
     ] {
         assert!(dir.path().join(file).is_file(), "{file}");
     }
+    the_report_reads_in_a_browser(&f.report);
+}
+
+/// The demo's report: every section, its words for the legged rig (every component well
+/// determined), its size, and the page in a real browser (no console message, no request).
+fn the_report_reads_in_a_browser(report: &std::path::Path) {
+    let html = std::fs::read_to_string(report).unwrap();
+    assert!(html.len() < 10_000_000, "{} bytes", html.len());
+    assert!(html.contains("Every component is well determined."));
+    assert_eq!(
+        html.matches("well determined (std").count(),
+        14,
+        "7 components of 2 lidars"
+    );
+    for picture in [
+        "map_top",
+        "map_side",
+        "close_top final",
+        "close_top truth",
+        "close_side motion",
+    ] {
+        assert!(
+            html.contains(&format!("alt=\"{picture}\"")),
+            "the picture {picture}"
+        );
+    }
+    let screenshot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("demo-report.png");
+    browser::check_in_browser(
+        report,
+        &[
+            "answer",
+            "map",
+            "evaluate",
+            "over-time",
+            "clock",
+            "residuals",
+            "loop",
+            "help",
+            "warnings",
+            "inputs",
+        ],
+        &screenshot,
+    );
 }

@@ -22,7 +22,7 @@ th { background: #f2f2f2; }
 td.l, th.l { text-align: left; }
 .good { color: #1a7f37; } .weak { color: #9a6700; } .bad { color: #cf222e; font-weight: 600; }
 .grid { display: flex; flex-wrap: wrap; gap: 10px; }
-.grid > figure { margin: 0; }
+.grid > figure { margin: 0; max-width: 580px; }
 figure { margin: 8px 0; }
 figcaption { font-size: 0.85em; color: #444; max-width: 760px; }
 img.map { border: 1px solid #ccc; max-width: 100%; height: auto; }
@@ -120,19 +120,29 @@ impl Page {
 }
 
 /// A table: `head` cells and rows of cells, each cell's HTML given; the first column left
-/// aligned.
+/// aligned, the rest right (numbers).
 pub fn table(head: &[String], rows: &[Vec<String>]) -> String {
+    table_aligned(head, rows, &[0])
+}
+
+/// [`table`] with the columns `left` left aligned (words).
+pub fn table_aligned(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
+    let class = |i: usize| {
+        if left.contains(&i) {
+            " class=\"l\""
+        } else {
+            ""
+        }
+    };
     let mut out = String::from("<table>\n<tr>");
     for (i, h) in head.iter().enumerate() {
-        let class = if i == 0 { " class=\"l\"" } else { "" };
-        out.push_str(&format!("<th{class}>{h}</th>"));
+        out.push_str(&format!("<th{}>{h}</th>", class(i)));
     }
     out.push_str("</tr>\n");
     for r in rows {
         out.push_str("<tr>");
         for (i, c) in r.iter().enumerate() {
-            let class = if i == 0 { " class=\"l\"" } else { "" };
-            out.push_str(&format!("<td{class}>{c}</td>"));
+            out.push_str(&format!("<td{}>{c}</td>", class(i)));
         }
         out.push_str("</tr>\n");
     }

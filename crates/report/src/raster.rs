@@ -130,17 +130,21 @@ pub fn render(layers: &[Layer], frame: &Frame) -> Result<Picture, ReportError> {
         if total == 0 {
             continue;
         }
+        // Each source present counts alike, however many points it has there: a dense
+        // lidar does not hide a sparse one, and a pixel both share is their blend.
         let mut mix = [0.0f64; 3];
+        let present = cs.iter().filter(|c| **c > 0).count() as f64;
         for (c, l) in cs.iter().zip(layers) {
-            for k in 0..3 {
-                mix[k] += *c as f64 * l.colour[k] as f64;
+            if *c > 0 {
+                for k in 0..3 {
+                    mix[k] += l.colour[k] as f64 / present;
+                }
             }
         }
         // From a light tint at one point to the full colour at `full`.
         let a = 0.35 + 0.65 * ((total as f64).ln_1p() / full.ln_1p()).min(1.0);
         for k in 0..3 {
-            let c = mix[k] / total as f64;
-            rgb[i * 3 + k] = (255.0 * (1.0 - a) + c * a).round() as u8;
+            rgb[i * 3 + k] = (255.0 * (1.0 - a) + mix[k] * a).round() as u8;
         }
     }
     // The scale bar: black, 4 px high, 10 px from the lower-left corner.

@@ -16,7 +16,7 @@ const MAP_WIDTH_PX: u32 = 1100;
 /// Width of a close-up [px].
 const CLOSE_WIDTH_PX: u32 = 760;
 /// A close-up's slice is this thick [m]: a wall is a line in it.
-const SLICE_M: f64 = 0.4;
+const SLICE_M: f64 = 1.0;
 /// A close-up spans at most this far from its centre [m] (across, then along).
 const CLOSE_HALF_M: f64 = 7.0;
 /// Cells of this size [m] decide where two lidars' points meet.
@@ -137,14 +137,15 @@ fn cell(p: &Vec3) -> Cell {
     )
 }
 
-/// The window where the most cells hold points of two lidars or more, and those cells'
-/// centre (in the window's frame).
+/// Where the close-up looks: the window where the most cells hold points of two lidars or
+/// more; the height where most of those cells are (the top view's slice), and the middle of
+/// the shared cells at that height (in the window's frame).
 fn most_overlap(
     reference: &Trajectory,
     windows: &[Window],
     finals: &[Placement],
 ) -> Option<(usize, Vec3)> {
-    let mut best: Option<(usize, usize, Vec3)> = None;
+    let mut best: Option<(usize, Vec<Cell>)> = None;
     for (w, window) in windows.iter().enumerate() {
         let mut owners: FxHashMap<Cell, u32> = FxHashMap::default();
         for (j, placement) in finals.iter().enumerate() {
@@ -159,16 +160,29 @@ fn most_overlap(
             .filter(|(_, m)| m.count_ones() >= 2)
             .map(|(c, _)| *c)
             .collect();
-        if shared.len() > best.as_ref().map_or(0, |b| b.1) {
-            let n = shared.len() as f64;
-            let centre = shared.iter().fold(Vec3::zeros(), |a, c| {
-                a + Vec3::new(c.0 as f64 + 0.5, c.1 as f64 + 0.5, c.2 as f64 + 0.5)
-                    * (OVERLAP_CELL_M / n)
-            });
-            best = Some((w, shared.len(), centre));
+        if shared.len() > best.as_ref().map_or(0, |b| b.1.len()) {
+            best = Some((w, shared));
         }
     }
-    best.map(|(w, _, c)| (w, c))
+    let (w, shared) = best?;
+    // The height (in slices) holding the most shared cells.
+    let per_slice = (SLICE_M / OVERLAP_CELL_M).round().max(1.0) as i64;
+    let mut heights: FxHashMap<i64, usize> = FxHashMap::default();
+    for c in &shared {
+        *heights.entry(c.2.div_euclid(per_slice)).or_default() += 1;
+    }
+    let (&level, _) = heights.iter().max_by_key(|(l, n)| (**n, -**l))?;
+    let at: Vec<&Cell> = shared
+        .iter()
+        .filter(|c| c.2.div_euclid(per_slice) == level)
+        .collect();
+    let median = |f: &dyn Fn(&Cell) -> i64| {
+        let mut v: Vec<i64> = at.iter().map(|c| f(c)).collect();
+        v.sort_unstable();
+        (v[v.len() / 2] as f64 + 0.5) * OVERLAP_CELL_M
+    };
+    let z = (level as f64 + 0.5) * per_slice as f64 * OVERLAP_CELL_M;
+    Some((w, Vec3::new(median(&|c| c.0), median(&|c| c.1), z)))
 }
 
 /// Close-ups of the window where the lidars overlap most, once for each candidate.

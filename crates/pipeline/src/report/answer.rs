@@ -4,7 +4,7 @@
 use super::verdict::{help, limit, verdicts, Grade, Verdict, COMPONENTS};
 use super::ReportSources;
 use lidarcal_core::CalibrationResult;
-use lidarcal_report::html::{escape, table, Page};
+use lidarcal_report::html::{escape, table, table_aligned, Page};
 use lidarcal_report::plot::{svg, Mark, Plot, Series};
 use lidarcal_report::ReportError;
 
@@ -142,7 +142,7 @@ pub(super) fn answer(page: &mut Page, s: &ReportSources) {
                 ]
             })
             .collect();
-        body.push_str(&table(
+        body.push_str(&table_aligned(
             &[
                 "component".into(),
                 "value".into(),
@@ -150,6 +150,7 @@ pub(super) fn answer(page: &mut Page, s: &ReportSources) {
                 "verdict".into(),
             ],
             &rows,
+            &[0, 3],
         ));
         let mut clock = Vec::new();
         if let Some(rate) = &r.clock_rate {
