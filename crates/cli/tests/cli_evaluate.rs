@@ -193,6 +193,46 @@ fn evaluate_tells_a_perturbed_calibration_from_the_truth_and_refuses_bad_input()
         }
     }
 
+    // The report: the evaluate table with every candidate, the close-ups of each.
+    let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(printed.contains("report: "), "{printed}");
+    for c in ["final", "motion", "truth", "off"] {
+        assert!(
+            report.contains(&format!("alt=\"close_top {c}\"")),
+            "the close-up placed by {c}"
+        );
+    }
+    assert!(report.contains("off is less consistent than final for lidar_b"));
+    assert!(!report.contains("src=\"http"), "nothing is fetched");
+    // `lidarcal report` writes a run folder's page again (its own, replaced), and refuses a
+    // folder without results or one that is not lidarcal's.
+    let first = std::fs::read_to_string(run.join("report.html")).unwrap();
+    assert!(
+        first.contains("No pictures of the merged map yet"),
+        "calibrate's report"
+    );
+    let o = lidarcal(&["report", s(&run)]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        std::fs::read_to_string(run.join("report.html")).unwrap(),
+        first
+    );
+    let o = lidarcal(&["report", s(&sim)]);
+    assert!(
+        !o.status.success() && text(&o).contains("holds no results.json"),
+        "{}",
+        text(&o)
+    );
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    std::fs::copy(run.join("results.json"), empty.join("results.json")).unwrap();
+    let o = lidarcal(&["report", s(&empty)]);
+    assert!(
+        !o.status.success() && text(&o).contains("no output folder of lidarcal's"),
+        "{}",
+        text(&o)
+    );
+
     // Bad input, each refused before any work with the file and the frame named.
     let refused = |args: &[&str], words: &[&str]| {
         let o = lidarcal(args);
