@@ -136,8 +136,8 @@ pub fn render(layers: &[Layer], frame: &Frame) -> Result<Picture, ReportError> {
         let present = cs.iter().filter(|c| **c > 0).count() as f64;
         for (c, l) in cs.iter().zip(layers) {
             if *c > 0 {
-                for k in 0..3 {
-                    mix[k] += l.colour[k] as f64 / present;
+                for (m, v) in mix.iter_mut().zip(l.colour) {
+                    *m += v as f64 / present;
                 }
             }
         }

@@ -327,10 +327,10 @@ pub fn coarse_offset(
         _ => 0.0,
     };
     let (runner_up, runner_up_lag) =
-        runner_up(&scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
+        runner_up(scores, best.lag, (SEPARATE_PEAK_S / step).ceil() as i64);
     let mut rivals = [(f64::NAN, f64::NAN); MAX_RIVALS];
     for (slot, (lag, c)) in rivals.iter_mut().zip(rival_lags(
-        &scores,
+        scores,
         &best,
         (SEPARATE_PEAK_S / step).ceil() as i64,
     )) {

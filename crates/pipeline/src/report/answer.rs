@@ -303,9 +303,9 @@ pub(super) fn what_would_help(page: &mut Page, s: &ReportSources) -> Result<(), 
                 "std / limit",
                 (560, 260),
             );
-            for c in 0..7 {
+            for (c, name) in COMPONENTS.iter().enumerate() {
                 p.series.push(Series {
-                    name: COMPONENTS[c].into(),
+                    name: (*name).into(),
                     points: l
                         .windows
                         .iter()

@@ -265,7 +265,7 @@ fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
             (None, None) => body.push_str("<p>Too little evidence for the change test.</p>"),
         }
         body.push_str("<div class=\"grid\">");
-        for c in 0..7 {
+        for (c, name) in COMPONENTS.iter().enumerate() {
             let value = |x: &lidarcal_core::result::SpanEstimateJson| match c {
                 0..=2 => 1e3 * x.translation_m[c],
                 3..=5 => x.rotation_rpy_deg[c - 3],
@@ -281,9 +281,9 @@ fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
                 _ => "ms",
             };
             let mut p = Plot::new(
-                &format!("{}: {}", l.lidar, COMPONENTS[c]),
+                &format!("{}: {name}", l.lidar),
                 "window centre [s]",
-                &format!("{} [{unit}]", COMPONENTS[c]),
+                &format!("{name} [{unit}]"),
                 (370, 220),
             );
             let mid = |x: &lidarcal_core::result::SpanEstimateJson| 0.5 * (x.start_s + x.end_s);

@@ -27,6 +27,9 @@ use std::path::{Path, PathBuf};
 /// The report's file name.
 pub const REPORT: &str = "report.html";
 
+/// An evaluation and its pictures (each with its PNG's bytes).
+pub type EvaluationWithPictures = (EvaluationJson, Vec<(PictureJson, Vec<u8>)>);
+
 /// What the report is made from.
 #[derive(Clone, Debug)]
 pub struct ReportSources {
@@ -39,7 +42,7 @@ pub struct ReportSources {
     /// A snapshot's results.
     pub snapshot: Option<SnapshotJson>,
     /// An evaluation, with its pictures (file entry and PNG bytes).
-    pub evaluation: Option<(EvaluationJson, Vec<(PictureJson, Vec<u8>)>)>,
+    pub evaluation: Option<EvaluationWithPictures>,
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, PipelineError> {
@@ -55,9 +58,7 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, PipelineE
 
 /// An evaluation's JSON and its pictures from `dir` (a picture whose file is missing is left
 /// out).
-fn read_evaluation(
-    dir: &Path,
-) -> Result<(EvaluationJson, Vec<(PictureJson, Vec<u8>)>), PipelineError> {
+fn read_evaluation(dir: &Path) -> Result<EvaluationWithPictures, PipelineError> {
     let e: EvaluationJson = read_json(&dir.join("evaluation.json"))?;
     let pictures = e
         .pictures
