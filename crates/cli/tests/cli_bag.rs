@@ -317,8 +317,15 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
         "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.75\nstep_errors = \"map\"\n[refine]\nenabled = false\n",
     )
     .unwrap();
+    let with_map = dir.path().join("map.toml");
+    std::fs::write(
+        &with_map,
+        "[odometry]\nmap_voxel_m = 0.5\nscan_voxel_m = 0.3\ncoarse_voxel_m = 2.0\n[pairs]\ninterval_s = 0.75\nstep_errors = \"map\"\n",
+    )
+    .unwrap();
     let z_of = |tag: &str, extra: &[&str]| -> Vec<f64> {
         let out = dir.path().join(tag);
+        let cfg = if tag == "map" { &with_map } else { &cfg };
         let mut args = vec!["calibrate".to_string()];
         for n in ["lidar_a", "lidar_b", "lidar_c"] {
             args.push("--lidar".into());
@@ -330,6 +337,21 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
         let o = lidarcal(&args);
         let t = text(&o);
         assert!(o.status.success(), "{tag}: {t}");
+        // The report names the height in words, for both lidars.
+        let report = std::fs::read_to_string(out.join("report.html")).unwrap();
+        let words = match tag {
+            "plain" => "not determined by the motion: held at the initial guess",
+            "tf" => "not determined by the motion: held at the /tf_static value",
+            _ => "not determined by the motion, recovered from the map",
+        };
+        assert_eq!(
+            report.matches(words).count(),
+            2,
+            "{tag}: the report says '{words}' for lidar_b's and lidar_c's z"
+        );
+        if tag == "map" {
+            return Vec::new();
+        }
         assert!(t.contains("NOT determined"), "{tag}: {t}");
         let r: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap())
@@ -347,6 +369,7 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
         held.iter().all(|z| z.abs() < 0.02),
         "held at zero jointly too: {held:?}"
     );
+    z_of("map", &[]);
     let tf = z_of("tf", &["--tf-static"]);
     assert!(
         (tf[0] - 0.0).abs() < 0.005 && (tf[1] + 0.45).abs() < 0.005,

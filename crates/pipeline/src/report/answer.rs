@@ -130,10 +130,15 @@ pub(super) fn answer(page: &mut Page, s: &ReportSources) {
         let rows: Vec<Vec<String>> = verdicts
             .iter()
             .map(|v| {
+                let held = v.grade == Grade::Held;
                 vec![
                     COMPONENTS[v.component].to_string(),
-                    value(v.component),
-                    sigma(v),
+                    if held {
+                        format!("{} (held)", value(v.component))
+                    } else {
+                        value(v.component)
+                    },
+                    if held { "-".into() } else { sigma(v) },
                     format!(
                         "<span class=\"{}\">{}</span>",
                         class(v.grade),
@@ -294,7 +299,12 @@ pub(super) fn what_would_help(page: &mut Page, s: &ReportSources) -> Result<(), 
         ));
     }
     // The information over the recording: each window's std over the limit.
-    if let Some(w) = s.rig.as_ref().and_then(|r| r.windows.as_ref()) {
+    if let Some(w) = s
+        .rig
+        .as_ref()
+        .and_then(|r| r.windows.as_ref())
+        .filter(|w| w.length_s.is_finite() && !w.lidars.is_empty())
+    {
         body.push_str(&format!("<h3>The information over the recording</h3><p>Each {:.1} s window alone: its std of each component over the limit (under 1: that stretch of the recording alone determines it). Where a line rises, the motion there said little about that component.</p><div class=\"grid\">", w.length_s));
         for l in &w.lidars {
             let mut p = Plot::new(

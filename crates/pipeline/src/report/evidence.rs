@@ -218,9 +218,13 @@ fn evaluate_table(page: &mut Page, s: &ReportSources) -> Result<(), ReportError>
 
 fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
     let mut body = String::new();
-    let windows = s.rig.as_ref().and_then(|r| r.windows.as_ref());
+    let windows = s
+        .rig
+        .as_ref()
+        .and_then(|r| r.windows.as_ref())
+        .filter(|w| w.length_s.is_finite() && !w.lidars.is_empty());
     let Some(w) = windows else {
-        body.push_str("<p>No windows: the extrinsic over time is estimated by <code>calibrate</code> on a recording (not for a snapshot, nor with <code>--window off</code>).</p>");
+        body.push_str("<p>No windows: the extrinsic over time is estimated by <code>calibrate</code> on a recording long enough for windows that each determine what the whole run does (not for a snapshot, nor with <code>--window off</code>; the warnings say why where it was tried).</p>");
         page.section("over-time", "The extrinsic over time", body);
         return Ok(());
     };

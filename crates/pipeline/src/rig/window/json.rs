@@ -8,8 +8,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WindowsJson {
     /// Each window's length [s] ...
+    #[serde(deserialize_with = "nan_if_null")]
     pub length_s: f64,
     /// ... how far apart they start [s] ...
+    #[serde(deserialize_with = "nan_if_null")]
     pub step_s: f64,
     /// ... and whether the length was chosen from the data (`window.length_s = "auto"`).
     pub auto: bool,
@@ -142,4 +144,10 @@ pub fn windows_csv(w: &WindowsJson) -> String {
         }
     }
     out
+}
+
+/// A number written as `null` (JSON's only way to write NaN: no window length could be chosen)
+/// read back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
 }
