@@ -111,6 +111,27 @@ fn a_knocked_mount_is_found_and_the_result_is_the_mount_after_it() {
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(res.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["windows"]["lidars"][0]["changed"], true);
+    // The report says when and by how much in words, and marks the change in the plots of
+    // the extrinsic over time (one a component, with the mounts before and after).
+    let report = std::fs::read_to_string(res.join("report.html")).unwrap();
+    let words = format!("The mount changed at {:.1} s", c.at_s);
+    assert!(report.contains(&words), "{words}");
+    assert!(
+        report.contains(&format!("({turned:.3} deg in all)")),
+        "how far, in words"
+    );
+    let over_time = &report[report.find("<section id=\"over-time\">").unwrap()..];
+    let over_time = &over_time[..over_time.find("</section>").unwrap()];
+    assert_eq!(
+        over_time.matches("<svg").count(),
+        7,
+        "x y z roll pitch yaw offset"
+    );
+    assert_eq!(
+        over_time.matches(">\nchange\n</text>").count(),
+        7,
+        "the change marked in each plot"
+    );
 }
 
 #[test]
@@ -127,6 +148,9 @@ fn a_mount_that_stays_put_is_stable_with_the_smallest_change_it_would_have_found
         serde_json::from_str(&std::fs::read_to_string(res.join("results.json")).unwrap()).unwrap();
     let test = &results["windows"]["lidars"][0]["test"];
     assert!(test["statistic"].as_f64().unwrap() < test["threshold"].as_f64().unwrap());
+    let report = std::fs::read_to_string(res.join("report.html")).unwrap();
+    assert!(report.contains("The mount stayed put over"));
+    assert!(!report.contains(">\nchange\n</text>"));
     // A knock of 1 degree would have been found about every axis.
     for i in 0..3 {
         let d = test["detectable_rotation_deg"][i].as_f64().unwrap();

@@ -26,13 +26,15 @@ pub enum ReportError {
 }
 
 /// The colours of the lidars (the reference first), distinct on white, as `map.ply` has them.
-pub const COLOURS: [[u8; 3]; 6] = [
+pub const COLOURS: [[u8; 3]; 8] = [
     [31, 119, 180],
     [255, 127, 14],
     [44, 160, 44],
     [214, 39, 40],
     [148, 103, 189],
     [23, 190, 207],
+    [140, 86, 75],
+    [227, 119, 194],
 ];
 
 /// Colour `i` of [`COLOURS`] (cycled).

@@ -18,16 +18,6 @@ pub(crate) struct MergedMap {
     pub(crate) scans: Vec<usize>,
 }
 
-/// Colours of the lidars in `map.ply` (the reference first), distinct on white and black.
-const COLOURS: [[u8; 3]; 6] = [
-    [31, 119, 180],
-    [255, 127, 14],
-    [44, 160, 44],
-    [214, 39, 40],
-    [148, 103, 189],
-    [23, 190, 207],
-];
-
 /// The map of `run` with every lidar at `placements` (`reference_from_lidar`).
 pub(crate) fn merged_map(
     run: &RunRecord,
@@ -136,7 +126,8 @@ pub(crate) fn ply(map: &MergedMap) -> Vec<u8> {
     )
     .into_bytes();
     for (j, pts) in map.points.iter().enumerate() {
-        let c = COLOURS[j % COLOURS.len()];
+        // The report's colours, so that the PLY and the pictures agree.
+        let c = lidarcal_report::colour(j);
         for p in pts {
             for v in [p.x, p.y, p.z] {
                 out.extend_from_slice(&(v as f32).to_le_bytes());

@@ -487,7 +487,7 @@ fn loop_table(page: &mut Page, s: &ReportSources) {
                 "rotation, final [deg]".into(),
                 "translation, initial [mm]".into(),
                 "translation, final [mm]".into(),
-                "rotation, weighted".into(),
+                "rotation, weighted [deg]".into(),
                 "translation, weighted [mm]".into(),
                 "pairs".into(),
             ],
