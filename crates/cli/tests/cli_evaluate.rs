@@ -198,8 +198,9 @@ fn evaluate_tells_a_perturbed_calibration_from_the_truth_and_refuses_bad_input()
     assert!(printed.contains("report: "), "{printed}");
     for c in ["final", "motion", "truth", "off"] {
         assert!(
-            report.contains(&format!("alt=\"close_top {c}\"")),
-            "the close-up placed by {c}"
+            report.contains(&format!("alt=\"close_top {c}\""))
+                && report.contains(&format!("alt=\"close_zoom {c}\"")),
+            "the close-ups placed by {c}"
         );
     }
     assert!(report.contains("off is less consistent than final for lidar_b"));

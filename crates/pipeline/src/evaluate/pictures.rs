@@ -19,6 +19,8 @@ const CLOSE_WIDTH_PX: u32 = 760;
 const SLICE_M: f64 = 1.0;
 /// A close-up spans at most this far from its centre [m] (across, then along).
 const CLOSE_HALF_M: f64 = 7.0;
+/// The zoomed close-up spans this far from its centre [m].
+const ZOOM_HALF_M: f64 = 2.5;
 /// Cells of this size [m] decide where two lidars' points meet.
 const OVERLAP_CELL_M: f64 = 0.25;
 
@@ -34,7 +36,7 @@ pub(crate) struct Picture {
 pub struct PictureJson {
     /// Its file, beside `evaluation.json`.
     pub file: String,
-    /// `map_top`, `map_side`, `close_top` or `close_side`.
+    /// `map_top`, `map_side`, `close_top`, `close_zoom` or `close_side`.
     pub view: String,
     /// The candidate that placed the lidars.
     pub candidate: String,
@@ -212,6 +214,12 @@ pub(crate) fn close_ups(
         width_px: CLOSE_WIDTH_PX,
         max_side_px: CLOSE_WIDTH_PX,
     };
+    let zoom_frame = Frame {
+        min: [centre.x - ZOOM_HALF_M, centre.y - ZOOM_HALF_M * 0.66],
+        max: [centre.x + ZOOM_HALF_M, centre.y + ZOOM_HALF_M * 0.66],
+        width_px: CLOSE_WIDTH_PX,
+        max_side_px: CLOSE_WIDTH_PX,
+    };
     debug_assert_eq!(finals_name, "final");
     for (name, placements) in candidates {
         let placed: Vec<Vec<Vec3>> = (0..names.len())
@@ -251,6 +259,12 @@ pub(crate) fn close_ups(
             &top_frame,
             (format!("close_top_{safe}.png"), "close_top", name),
             format!("Where the lidars overlap most (the window at {when}), placed by {name}: a {:.0} cm horizontal slice seen from above, in the reference's frame at that instant. A wall is one line where the lidars agree, two where they do not.", 100.0 * SLICE_M),
+        ));
+        out.extend(picture(
+            &top,
+            &zoom_frame,
+            (format!("close_zoom_{safe}.png"), "close_zoom", name),
+            format!("Closer still, placed by {name}: the middle {:.0} m of the slice above, where a lidar turned by half a degree draws a wall a few metres away twice, centimetres apart.", 2.0 * ZOOM_HALF_M),
         ));
         out.extend(picture(
             &side,

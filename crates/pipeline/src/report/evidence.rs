@@ -75,7 +75,7 @@ fn map_pictures(page: &mut Page, s: &ReportSources) {
             body.push_str(&figure(&img(png, &p.view), &p.caption));
         }
     }
-    for view in ["close_top", "close_side"] {
+    for view in ["close_top", "close_zoom", "close_side"] {
         body.push_str("<div class=\"grid\">");
         for (p, png) in pictures.iter().filter(|(p, _)| p.view == view) {
             body.push_str(&format!(
