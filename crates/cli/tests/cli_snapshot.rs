@@ -160,6 +160,20 @@ fn a_parked_rig_is_found_without_a_guess_and_three_scenes_state_its_uncertainty(
             .iter()
             .any(|u| u.label == "time offset"));
     }
+    // The report says so in words, and claims nothing well determined.
+    let report = std::fs::read_to_string(one.join("report.html")).unwrap();
+    assert_eq!(
+        report.matches("no uncertainty stated").count(),
+        12,
+        "6 components of 2 lidars"
+    );
+    assert_eq!(
+        report
+            .matches("not measured: the data say nothing of the clocks")
+            .count(),
+        2
+    );
+    assert!(!report.contains("well determined (std"));
     // Three scenes: a stated covariance, honest about the truth.
     let three = dir.path().join("three");
     let mut args = vec!["snapshot".to_string()];
@@ -205,6 +219,11 @@ fn a_parked_rig_is_found_without_a_guess_and_three_scenes_state_its_uncertainty(
             r.child_frame
         );
     }
+    let report = std::fs::read_to_string(three.join("report.html")).unwrap();
+    assert!(!report.contains("no uncertainty stated"));
+    assert!(
+        report.contains("<section id=\"answer\">") && report.contains("A snapshot has no clock")
+    );
     for f in [
         "extrinsics.yaml",
         "lidar_b.urdf.xml",

@@ -103,7 +103,7 @@ pub(super) fn lead(s: &ReportSources) -> String {
 fn class(g: Grade) -> &'static str {
     match g {
         Grade::Well | Grade::Given => "good",
-        Grade::Weak | Grade::FromMap => "weak",
+        Grade::Weak | Grade::FromMap | Grade::Unstated => "weak",
         Grade::Held => "bad",
     }
 }
@@ -131,6 +131,7 @@ pub(super) fn answer(page: &mut Page, s: &ReportSources) {
             .iter()
             .map(|v| {
                 let held = v.grade == Grade::Held;
+                let unstated = v.grade == Grade::Unstated;
                 vec![
                     COMPONENTS[v.component].to_string(),
                     if held {
@@ -138,7 +139,11 @@ pub(super) fn answer(page: &mut Page, s: &ReportSources) {
                     } else {
                         value(v.component)
                     },
-                    if held { "-".into() } else { sigma(v) },
+                    if held || unstated {
+                        "-".into()
+                    } else {
+                        sigma(v)
+                    },
                     format!(
                         "<span class=\"{}\">{}</span>",
                         class(v.grade),
@@ -234,12 +239,12 @@ pub(super) fn what_would_help(page: &mut Page, s: &ReportSources) -> Result<(), 
     for (r, vs) in &all {
         let mut row = vec![escape(&r.child_frame)];
         for v in vs {
-            let fill = if v.grade == Grade::Held {
-                0.0
-            } else {
-                (1.0 / v.ratio.max(1e-9)).min(1.0)
+            let fill = match v.grade {
+                Grade::Held | Grade::Unstated => 0.0,
+                Grade::Given => 1.0,
+                _ => (1.0 / v.ratio.max(1e-9)).min(1.0),
             };
-            let cls = if v.grade == Grade::Held {
+            let cls = if matches!(v.grade, Grade::Held | Grade::Unstated) {
                 "meter none"
             } else if fill < 1.0 {
                 "meter low"
@@ -261,7 +266,7 @@ pub(super) fn what_would_help(page: &mut Page, s: &ReportSources) -> Result<(), 
     let weakest = all
         .iter()
         .flat_map(|(r, vs)| vs.iter().map(move |v| (r, v)))
-        .filter(|(_, v)| v.grade != Grade::Given)
+        .filter(|(_, v)| v.grade != Grade::Given && v.grade != Grade::Unstated)
         .max_by(|a, b| {
             let key = |v: &Verdict| {
                 if v.grade == Grade::Held {

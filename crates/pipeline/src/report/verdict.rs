@@ -15,6 +15,9 @@ pub const ROTATION_LIMIT_DEG: f64 = 0.1;
 /// An offset std at or under this is well determined [s].
 pub const OFFSET_LIMIT_S: f64 = 0.001;
 
+/// An offset std this large [s] is the marker of an offset nothing measured (a snapshot's).
+const UNKNOWN_OFFSET_STD_S: f64 = 1.0;
+
 /// How well one component is known.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Grade {
@@ -26,8 +29,10 @@ pub enum Grade {
     FromMap,
     /// Not determined: held.
     Held,
-    /// Given, not estimated (the clock offset with `time.estimate = false`).
+    /// Given, not estimated (the clock offset with `time.estimate = false`, or a snapshot's).
     Given,
+    /// Estimated, but with no uncertainty stated (a snapshot of fewer than three scenes).
+    Unstated,
 }
 
 /// One component's verdict.
@@ -128,6 +133,11 @@ pub fn verdicts(
             let ratio = std / limit(c);
             let (grade, words) = if c == 6 && r.time_offset_std_s == 0.0 {
                 (Grade::Given, "given, not estimated".to_string())
+            } else if c == 6 && r.time_offset_std_s >= UNKNOWN_OFFSET_STD_S {
+                (
+                    Grade::Unstated,
+                    "not measured: the data say nothing of the clocks (one scan per lidar, or no common motion)".to_string(),
+                )
             } else if let Some(reason) = holds(r, c) {
                 let at = if tf_static {
                     "held at the /tf_static value"
@@ -137,6 +147,11 @@ pub fn verdicts(
                 (
                     Grade::Held,
                     format!("not determined by the motion: {at} ({reason}); {}", help(c)),
+                )
+            } else if c < 6 && r.covariance_ros[c][c] >= 0.5 * lidarcal_core::UNKNOWN_VARIANCE {
+                (
+                    Grade::Unstated,
+                    "no uncertainty stated: the data give none (a snapshot needs three scenes or more for one)".to_string(),
                 )
             } else if motion.and_then(|m| holds(m, c)).is_some() {
                 (
@@ -237,6 +252,20 @@ mod tests {
         let v = verdicts(&result(), Some(&motion), false);
         assert_eq!(v[2].grade, Grade::FromMap);
         assert!(v[2].words.contains("recovered from the map"));
+    }
+
+    #[test]
+    fn an_unknown_variance_is_no_stated_uncertainty_not_a_weak_one() {
+        let mut r = result();
+        for i in 0..6 {
+            r.covariance_ros[i][i] = lidarcal_core::UNKNOWN_VARIANCE;
+        }
+        r.time_offset_std_s = 0.0;
+        let v = verdicts(&r, None, false);
+        assert!(v[..6].iter().all(|v| v.grade == Grade::Unstated), "{v:?}");
+        assert_eq!(v[6].grade, Grade::Given);
+        r.time_offset_std_s = 10.0;
+        assert_eq!(verdicts(&r, None, false)[6].grade, Grade::Unstated);
     }
 
     #[test]
