@@ -147,73 +147,80 @@ fn evaluate_table(page: &mut Page, s: &ReportSources) -> Result<(), ReportError>
         ));
         body.push_str(&format!("<p>Sensitivity: the point-to-plane distance as {} is moved along each axis of the reference (about {}), ± its bootstrap std; the grey lines are the result's stated ±1 sigma. A sharp valley at 0 pins the axis; a flat curve does not.</p><div class=\"grid\">", escape(lidar), escape(&l.sensitivity_about)));
         for axis in ["x", "y", "z", "roll", "pitch", "yaw", "offset"] {
-            let Some(a) = l.sensitivity.get(axis) else {
-                continue;
-            };
-            let Some(c) = a.metrics.get(Metric::PointToPlane.name()) else {
-                continue;
-            };
-            let scale = |v: f64| match a.unit.as_str() {
-                "m" => 100.0 * v,
-                "s" => 1e3 * v,
-                _ => v,
-            };
-            let unit = match a.unit.as_str() {
-                "m" => "cm",
-                "s" => "ms",
-                u => u,
-            };
-            let mut p = Plot::new(
-                &format!("{lidar}: {axis}"),
-                &format!("move [{unit}]"),
-                "point-to-plane [mm]",
-                (300, 210),
-            );
-            let pts: Vec<(f64, f64)> = a
-                .offsets
-                .iter()
-                .zip(&c.values)
-                .map(|(o, v)| (scale(*o), v.map_or(f64::NAN, |v| 1e3 * v)))
-                .collect();
-            let band = a
-                .offsets
-                .iter()
-                .zip(c.values.iter().zip(&c.std))
-                .filter_map(|(o, (v, sd))| {
-                    let (v, sd) = ((*v)?, (*sd)?);
-                    Some((scale(*o), 1e3 * (v - sd), 1e3 * (v + sd)))
-                })
-                .collect();
-            p.series.push(Series {
-                points: pts,
-                band,
-                colour: BLUE,
-                ..Default::default()
-            });
-            if let Some(sd) = a.stated_std {
-                for sign in [-1.0, 1.0] {
-                    p.marks.push(Mark {
-                        at: sign * scale(sd),
-                        vertical: true,
-                        label: String::new(),
-                        colour: GREY,
-                    });
-                }
+            if let Some(p) = sensitivity_plot(lidar, l, axis) {
+                body.push_str(&format!("<figure>{}</figure>", svg(&p)?));
             }
-            if let Some(m) = c.minimum {
-                p.marks.push(Mark {
-                    at: scale(m),
-                    vertical: true,
-                    label: String::new(),
-                    colour: RED,
-                });
-            }
-            body.push_str(&format!("<figure>{}</figure>", svg(&p)?));
         }
         body.push_str("</div>");
     }
     page.section("evaluate", "Is it consistent? (evaluate)", body);
     Ok(())
+}
+
+/// The point-to-plane curve of `lidar` along `axis` (absent where evaluate has none).
+fn sensitivity_plot(lidar: &str, l: &crate::evaluate::LidarJson, axis: &str) -> Option<Plot> {
+    let Some(a) = l.sensitivity.get(axis) else {
+        return None;
+    };
+    let Some(c) = a.metrics.get(Metric::PointToPlane.name()) else {
+        return None;
+    };
+    let scale = |v: f64| match a.unit.as_str() {
+        "m" => 100.0 * v,
+        "s" => 1e3 * v,
+        _ => v,
+    };
+    let unit = match a.unit.as_str() {
+        "m" => "cm",
+        "s" => "ms",
+        u => u,
+    };
+    let mut p = Plot::new(
+        &format!("{lidar}: {axis}"),
+        &format!("move [{unit}]"),
+        "point-to-plane [mm]",
+        (300, 210),
+    );
+    let pts: Vec<(f64, f64)> = a
+        .offsets
+        .iter()
+        .zip(&c.values)
+        .map(|(o, v)| (scale(*o), v.map_or(f64::NAN, |v| 1e3 * v)))
+        .collect();
+    let band = a
+        .offsets
+        .iter()
+        .zip(c.values.iter().zip(&c.std))
+        .filter_map(|(o, (v, sd))| {
+            let (v, sd) = ((*v)?, (*sd)?);
+            Some((scale(*o), 1e3 * (v - sd), 1e3 * (v + sd)))
+        })
+        .collect();
+    p.series.push(Series {
+        points: pts,
+        band,
+        colour: BLUE,
+        ..Default::default()
+    });
+    if let Some(sd) = a.stated_std {
+        for sign in [-1.0, 1.0] {
+            p.marks.push(Mark {
+                at: sign * scale(sd),
+                vertical: true,
+                label: String::new(),
+                colour: GREY,
+            });
+        }
+    }
+    if let Some(m) = c.minimum {
+        p.marks.push(Mark {
+            at: scale(m),
+            vertical: true,
+            label: String::new(),
+            colour: RED,
+        });
+    }
+    Some(p)
 }
 
 fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
@@ -234,40 +241,7 @@ fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
         let r = results.iter().find(|r| r.child_frame == l.lidar);
         let change = r.and_then(|r| r.mount_change.as_ref());
         body.push_str(&format!("<h3>{}</h3>", escape(&l.lidar)));
-        match (change, &l.test) {
-            (Some(c), _) => body.push_str(&format!(
-                "<p class=\"bad\">The mount changed at {:.1} s ({:.1}-{:.1} s): {}.</p>",
-                c.at_s,
-                c.at_range_s[0],
-                c.at_range_s[1],
-                escape(&change_words(c))
-            )),
-            (None, Some(t)) => {
-                let tr: Vec<String> = t
-                    .detectable_translation_m
-                    .iter()
-                    .zip(["x", "y", "z"])
-                    .map(|(v, a)| v.map_or(format!("{a} -"), |v| format!("{a} {:.1} mm", 1e3 * v)))
-                    .collect();
-                let rot: Vec<String> = t
-                    .detectable_rotation_deg
-                    .iter()
-                    .zip(["x", "y", "z"])
-                    .map(|(v, a)| v.map_or(format!("{a} -"), |v| format!("{a} {v:.2} deg")))
-                    .collect();
-                body.push_str(&format!(
-                    "<p class=\"good\">The mount stayed put over {} windows (test {:.1} against a threshold of {:.1}). A step of {} or {} would have been found for a change between {:.0} and {:.0} s (the parent's axes).</p>",
-                    l.windows.len(),
-                    t.statistic,
-                    t.threshold,
-                    rot.join(", "),
-                    tr.join(", "),
-                    t.detectable_within_s[0],
-                    t.detectable_within_s[1]
-                ));
-            }
-            (None, None) => body.push_str("<p>Too little evidence for the change test.</p>"),
-        }
+        body.push_str(&mount_words(l, change));
         body.push_str("<div class=\"grid\">");
         for (c, name) in COMPONENTS.iter().enumerate() {
             let value = |x: &lidarcal_core::result::SpanEstimateJson| match c {
@@ -335,6 +309,47 @@ fn over_time(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
     }
     page.section("over-time", "The extrinsic over time", body);
     Ok(())
+}
+
+/// Whether the mount of `l` changed, or the smallest step it would have found, in words.
+fn mount_words(
+    l: &crate::rig::window::json::LidarWindowsJson,
+    change: Option<&lidarcal_core::result::MountChangeJson>,
+) -> String {
+    match (change, &l.test) {
+        (Some(c), _) => format!(
+            "<p class=\"bad\">The mount changed at {:.1} s ({:.1}-{:.1} s): {}.</p>",
+            c.at_s,
+            c.at_range_s[0],
+            c.at_range_s[1],
+            escape(&change_words(c))
+        ),
+        (None, Some(t)) => {
+            let tr: Vec<String> = t
+                .detectable_translation_m
+                .iter()
+                .zip(["x", "y", "z"])
+                .map(|(v, a)| v.map_or(format!("{a} -"), |v| format!("{a} {:.1} mm", 1e3 * v)))
+                .collect();
+            let rot: Vec<String> = t
+                .detectable_rotation_deg
+                .iter()
+                .zip(["x", "y", "z"])
+                .map(|(v, a)| v.map_or(format!("{a} -"), |v| format!("{a} {v:.2} deg")))
+                .collect();
+            format!(
+                "<p class=\"good\">The mount stayed put over {} windows (test {:.1} against a threshold of {:.1}). A step of {} or {} would have been found for a change between {:.0} and {:.0} s (the parent's axes).</p>",
+                l.windows.len(),
+                t.statistic,
+                t.threshold,
+                rot.join(", "),
+                tr.join(", "),
+                t.detectable_within_s[0],
+                t.detectable_within_s[1]
+            )
+        }
+        (None, None) => "<p>Too little evidence for the change test.</p>".into(),
+    }
 }
 
 fn clock(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
