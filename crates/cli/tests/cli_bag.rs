@@ -135,8 +135,13 @@ fn same_files(a: &Path, b: &Path) {
     for e in std::fs::read_dir(a).unwrap() {
         let p = e.unwrap().path();
         let name = p.file_name().unwrap().to_str().unwrap().to_string();
-        if name == "log.txt" {
-            continue; // stage times and warnings
+        if name == "log.txt" || name == "report.html" {
+            continue; // stage times and warnings; the page names the inputs, which differ
+        }
+        if p.is_dir() {
+            // The merged map's pictures: the same scans, placed alike.
+            same_files(&p, &b.join(&name));
+            continue;
         }
         let x = std::fs::read(&p).unwrap();
         let y = std::fs::read(b.join(&name)).unwrap_or_default();
@@ -162,7 +167,7 @@ fn same_files(a: &Path, b: &Path) {
         }
         n += 1;
     }
-    assert!(n >= 10, "{n} files compared");
+    assert!(n >= 10 || a.ends_with("pictures"), "{n} files compared");
 }
 
 /// `simulate --bag --mcap`, then `calibrate` from the folders, the bag and the MCAP: every

@@ -209,9 +209,10 @@ fn evaluate_tells_a_perturbed_calibration_from_the_truth_and_refuses_bad_input()
     // folder without results or one that is not lidarcal's.
     let first = std::fs::read_to_string(run.join("report.html")).unwrap();
     assert!(
-        first.contains("No pictures of the merged map yet"),
-        "calibrate's report"
+        first.contains("alt=\"close_top final\"") && first.contains("alt=\"map_top\""),
+        "calibrate's report draws its own pictures"
     );
+    assert!(run.join("pictures").join("pictures.json").is_file());
     let o = lidarcal(&["report", s(&run)]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(

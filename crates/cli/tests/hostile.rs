@@ -494,7 +494,11 @@ fn absurd_values_are_skipped_with_a_count_or_refused() {
             .all(|l| !l.to_lowercase().contains("nan") && !l.contains("± 0.0000 0.0000 0.0000")),
         "{t}"
     );
-    let results = std::fs::read_to_string(out.join("results.json")).unwrap();
+    // No number is NaN (written as null); the warnings' words may name NaN.
+    let mut results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    results.as_object_mut().unwrap().remove("warnings");
+    let results = results.to_string();
     assert!(
         !results.contains("null") && !results.contains("NaN"),
         "{results}"
@@ -692,6 +696,63 @@ fn nanosecond_stamps_in_a_seconds_file_are_not_a_trajectory() {
     let o = calibrate(&a, &a, &tmp.path().join("o"), &[]);
     assert!(
         !o.status.success() && text(&o).contains("no usable poses"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// A run folder damaged after the run: `lidarcal report` names the file and what to do, and
+/// leaves the page it cannot rewrite as it was; a page of trajectories alone (no scans) still
+/// holds every section.
+#[test]
+fn a_damaged_run_folder_is_named_by_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let [a, b, ..] = pair(dir.path());
+    let out = dir.path().join("out");
+    let o = calibrate(&a, &b, &out, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    for id in [
+        "answer",
+        "map",
+        "evaluate",
+        "over-time",
+        "clock",
+        "residuals",
+        "loop",
+        "help",
+        "warnings",
+        "inputs",
+    ] {
+        assert!(page.contains(&format!("<section id=\"{id}\">")), "{id}");
+    }
+    assert!(
+        page.contains("No pictures of the merged map"),
+        "trajectories have no scans to draw"
+    );
+    let results = out.join("results.json");
+    let full = std::fs::read(&results).unwrap();
+    for cut in [0, 1, full.len() / 3, full.len() - 2] {
+        std::fs::write(&results, &full[..cut]).unwrap();
+        let o = lidarcal(&["report", s(&out)]);
+        let t = text(&o);
+        assert!(!o.status.success(), "cut at {cut}: {t}");
+        assert!(
+            t.contains("results.json") && t.contains("not a file lidarcal wrote"),
+            "cut at {cut}: {t}"
+        );
+        assert!(!t.contains("panicked"), "{t}");
+        assert_eq!(
+            std::fs::read_to_string(out.join("report.html")).unwrap(),
+            page
+        );
+    }
+    std::fs::write(&results, &full).unwrap();
+    let o = lidarcal(&["report", s(&out)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = lidarcal(&["report", s(&dir.path().join("nowhere"))]);
+    assert!(
+        !o.status.success() && text(&o).contains("holds no results.json"),
         "{}",
         text(&o)
     );

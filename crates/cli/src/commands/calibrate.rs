@@ -198,6 +198,9 @@ pub fn run(args: &CalibrateArgs) -> Result<()> {
     super::print_warnings(&rig.diagnostics);
     let command: Vec<String> = std::env::args().collect();
     let files = write_rig(&mut folder, &rig, &config, &command)?;
+    // Every lidar's motion came from its scans (an odometry ran), so there are scans to draw.
+    let from_scans = rig.tracks.iter().all(|t| t.odometry.is_some());
+    super::report::pictures_for(&mut folder, from_scans, progress);
     let report = super::report::write_for(&mut folder);
     folder.finish()?;
     print_rig(&rig);

@@ -281,6 +281,7 @@ pub fn run(args: &SnapshotArgs) -> Result<()> {
     super::print_warnings(&cal.diagnostics);
     let command: Vec<String> = std::env::args().collect();
     let files = write_snapshots(&mut folder, (&cal, &scenes), &config, &command)?;
+    super::report::pictures_for(&mut folder, true, &mut lidarcal_pipeline::Silent);
     let report = super::report::write_for(&mut folder);
     folder.finish()?;
     print(&cal);

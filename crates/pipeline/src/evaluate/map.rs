@@ -18,12 +18,13 @@ pub(crate) struct MergedMap {
     pub(crate) scans: Vec<usize>,
 }
 
-/// The map of `run` with every lidar at `placements` (`reference_from_lidar`).
+/// The map of `run` with every lidar at `placements` (`reference_from_lidar`); with `rays`
+/// false, its points only (the octree left empty: pictures need no rays).
 pub(crate) fn merged_map(
     run: &RunRecord,
     (reference, windows): (&Trajectory, &[Window]),
     placements: &[Pose],
-    params: &EvaluateParams,
+    (params, rays): (&EvaluateParams, bool),
     progress: &mut dyn Progress,
 ) -> Result<MergedMap, PipelineError> {
     let occupancy = OccupancyParams {
@@ -36,6 +37,8 @@ pub(crate) fn merged_map(
         scans: vec![0; run.lidars.len()],
     };
     let thin = params.map_resolution_m;
+    // Without rays (pictures only) the points alone are gathered: the octree stays empty.
+    let trace = rays;
     let insert = |map: &mut MergedMap, j: usize, world_from_sensor: Pose, points: &[Vec3]| {
         let world: Vec<Vec3> = points
             .iter()
@@ -45,9 +48,11 @@ pub(crate) fn merged_map(
             .iter()
             .map(|p| [p.x, p.y, p.z])
             .collect();
-        let o = world_from_sensor.translation.vector;
-        map.octree
-            .insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
+        if trace {
+            let o = world_from_sensor.translation.vector;
+            map.octree
+                .insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
+        }
         map.points[j].extend(lidarcal_registration::voxel::voxel_downsample(
             &world,
             params.map_resolution_m,

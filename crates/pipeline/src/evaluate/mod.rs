@@ -150,7 +150,13 @@ pub fn evaluate(
         progress.finish(&stage, start.elapsed().as_secs_f64());
     }
     let start = std::time::Instant::now();
-    let map = map::merged_map(&run, (&reference, &windows), &poses, &params, progress)?;
+    let map = map::merged_map(
+        &run,
+        (&reference, &windows),
+        &poses,
+        (&params, true),
+        progress,
+    )?;
     progress.finish("the merged map", start.elapsed().as_secs_f64());
     let start = std::time::Instant::now();
     let names: Vec<String> = run.lidars.iter().map(|l| l.name.clone()).collect();
@@ -179,6 +185,63 @@ pub fn evaluate(
         pictures,
     })
 }
+
+/// The merged map's pictures of a run folder on its own (`calibrate`'s and `snapshot`'s
+/// report, before any `evaluate`): its built-in candidates (`final`, and `motion` and `map`
+/// where the run kept them apart: before and after the map refinement), its windows' scans
+/// and its map's points, no metric.
+pub fn draw_pictures(
+    run_dir: &std::path::Path,
+    progress: &mut dyn Progress,
+) -> Result<Pictures, PipelineError> {
+    let run = RunRecord::read(run_dir, &[])?;
+    let params = run.config.evaluate.clone();
+    let candidates = candidates::built_in(&run);
+    let Some(finals) = candidates.first().map(|c| placements(c, &run)) else {
+        return Ok(Pictures(Vec::new()));
+    };
+    let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
+    let mut diagnostics = Diagnostics::default();
+    let start = std::time::Instant::now();
+    let (reference, windows) = scans::windows(&run, (&params, &poses), &mut diagnostics, progress)?;
+    let map = map::merged_map(
+        &run,
+        (&reference, &windows),
+        &poses,
+        (&params, false),
+        progress,
+    )?;
+    let names: Vec<String> = run.lidars.iter().map(|l| l.name.clone()).collect();
+    let mut out = pictures::whole_map(&map, &names);
+    let placed: Vec<(String, Vec<Placement>)> = candidates
+        .iter()
+        .map(|c| (c.name.clone(), placements(c, &run)))
+        .collect();
+    out.extend(pictures::close_ups(&reference, &windows, &names, &placed));
+    progress.finish("the pictures", start.elapsed().as_secs_f64());
+    Ok(Pictures(out))
+}
+
+/// A run folder's pictures (see [`draw_pictures`]).
+pub struct Pictures(Vec<pictures::Picture>);
+
+impl Pictures {
+    /// Write them into `dir` as `pictures/NAME.png` with their list, `pictures/pictures.json`
+    /// (what the report reads).
+    pub fn write(&self, dir: &mut OutputFolder) -> Result<Vec<PathBuf>, PipelineError> {
+        let mut files = Vec::new();
+        for p in &self.0 {
+            files.push(dir.write(&format!("{PICTURES}/{}", p.json.file), &p.png)?);
+        }
+        let list: Vec<&PictureJson> = self.0.iter().map(|p| &p.json).collect();
+        let text = serde_json::to_string_pretty(&list).expect("plain data serialises") + "\n";
+        files.push(dir.write(&format!("{PICTURES}/pictures.json"), text.as_bytes())?);
+        Ok(files)
+    }
+}
+
+/// The folder of a run's own pictures.
+pub const PICTURES: &str = "pictures";
 
 /// Close-ups are drawn for at most this many candidates (`final` first, in the given order).
 const MAX_CLOSE_UPS: usize = 8;
@@ -402,7 +465,7 @@ fn assemble(
 ) -> EvaluationJson {
     let counts = map.octree.leaf_counts();
     EvaluationJson {
-        run: run.dir.clone(),
+        run: crate::output::resolved(&run.dir),
         made_by: match run.kind {
             RunKind::Calibrate => "calibrate",
             RunKind::Snapshot => "snapshot",

@@ -35,14 +35,18 @@ fn figure(img: &str, caption: &str) -> String {
 
 fn map_pictures(page: &mut Page, s: &ReportSources) {
     let mut body = String::new();
-    let Some((_, pictures)) = &s.evaluation else {
+    let pictures = match &s.evaluation {
+        Some((_, p)) => p,
+        None => &s.pictures,
+    };
+    if pictures.is_empty() {
         body.push_str(&format!(
-            "<p>No pictures of the merged map yet: <code>lidarcal evaluate --run {}</code> draws them (and scores the calibration against any other), and <code>lidarcal report</code> on its folder shows them here.</p>",
+            "<p>No pictures of the merged map: the run's scans could not be read again (a run from trajectories alone has none; the warnings say why otherwise). <code>lidarcal evaluate --run {}</code> draws them where the scans are (and scores the calibration against any other), and <code>lidarcal report</code> on its folder shows them here.</p>",
             escape(&s.run.display().to_string())
         ));
         page.section("map", "The merged map", body);
         return;
-    };
+    }
     let (names, _) = results(s);
     body.push_str("<p>Every lidar's points in its colour: ");
     body.push_str(

@@ -43,6 +43,8 @@ pub struct ReportSources {
     pub snapshot: Option<SnapshotJson>,
     /// An evaluation, with its pictures (file entry and PNG bytes).
     pub evaluation: Option<EvaluationWithPictures>,
+    /// The run's own pictures, where no evaluation drew them (`pictures/`).
+    pub pictures: Vec<(PictureJson, Vec<u8>)>,
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, PipelineError> {
@@ -68,6 +70,21 @@ fn read_evaluation(dir: &Path) -> Result<EvaluationWithPictures, PipelineError> 
     Ok((e, pictures))
 }
 
+/// The run folder an evaluation names: as written (an absolute path, or relative to where
+/// `evaluate` ran), else relative to the evaluation's folder or the folder beside it.
+fn run_folder(named: &Path, evaluation: &Path) -> PathBuf {
+    let holds = |d: &Path| d.join("results.json").is_file() || d.join("snapshot.json").is_file();
+    [
+        Some(named.to_path_buf()),
+        Some(evaluation.join(named)),
+        evaluation.parent().map(|p| p.join(named)),
+    ]
+    .into_iter()
+    .flatten()
+    .find(|d| holds(d))
+    .unwrap_or_else(|| named.to_path_buf())
+}
+
 impl ReportSources {
     /// The sources a folder holds: a calibrate or snapshot folder (with its `evaluation/`
     /// where the demo or a user put one there), or an evaluate folder (whose run folder is read
@@ -81,7 +98,7 @@ impl ReportSources {
             .unwrap_or_default();
         let (evaluation, run) = if dir.join("evaluation.json").is_file() {
             let e = read_evaluation(dir)?;
-            let run = e.0.run.clone();
+            let run = run_folder(&e.0.run, dir);
             (Some(e), run)
         } else if dir.join("evaluation").join("evaluation.json").is_file() {
             (
@@ -101,6 +118,23 @@ impl ReportSources {
             .is_file()
             .then(|| read_json::<SnapshotJson>(&run.join("snapshot.json")))
             .transpose()?;
+        let own = dir.join(crate::evaluate::PICTURES);
+        let pictures = match std::fs::read_to_string(own.join("pictures.json")) {
+            Ok(text) if evaluation.is_none() => serde_json::from_str::<Vec<PictureJson>>(&text)
+                .map_err(|e| {
+                    PipelineError::Input(format!(
+                        "{}: not a list lidarcal wrote ({e})",
+                        own.join("pictures.json").display()
+                    ))
+                })?
+                .into_iter()
+                .filter_map(|p| {
+                    let png = std::fs::read(own.join(&p.file)).ok()?;
+                    Some((p, png))
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
         if rig.is_none() && snapshot.is_none() {
             return Err(PipelineError::Input(format!(
                 "{}: holds no results.json, snapshot.json or evaluation.json; give the output folder of lidarcal calibrate, snapshot or evaluate",
@@ -113,6 +147,7 @@ impl ReportSources {
             rig,
             snapshot,
             evaluation,
+            pictures,
         })
     }
 }
