@@ -163,12 +163,8 @@ fn evaluate_table(page: &mut Page, s: &ReportSources) -> Result<(), ReportError>
 
 /// The point-to-plane curve of `lidar` along `axis` (absent where evaluate has none).
 fn sensitivity_plot(lidar: &str, l: &crate::evaluate::LidarJson, axis: &str) -> Option<Plot> {
-    let Some(a) = l.sensitivity.get(axis) else {
-        return None;
-    };
-    let Some(c) = a.metrics.get(Metric::PointToPlane.name()) else {
-        return None;
-    };
+    let a = l.sensitivity.get(axis)?;
+    let c = a.metrics.get(Metric::PointToPlane.name())?;
     let scale = |v: f64| match a.unit.as_str() {
         "m" => 100.0 * v,
         "s" => 1e3 * v,
