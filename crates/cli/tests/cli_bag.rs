@@ -336,7 +336,7 @@ fn tf_static_holds_what_planar_motion_cannot_show() {
             args.push("--lidar".into());
             args.push(format!("{n}={}:/{n}/points", s(&bag)));
         }
-        args.extend(["--config", s(&cfg), "--out", s(&out), "--quiet"].map(String::from));
+        args.extend(["--config", s(cfg), "--out", s(&out), "--quiet"].map(String::from));
         args.extend(extra.iter().map(|e| e.to_string()));
         let args: Vec<&str> = args.iter().map(|a| a.as_str()).collect();
         let o = lidarcal(&args);
