@@ -132,6 +132,16 @@ fn a_knocked_mount_is_found_and_the_result_is_the_mount_after_it() {
         7,
         "the change marked in each plot"
     );
+    // `evaluate` judges the part after the change, where the result holds, and says so.
+    let ev = dir.path().join("ev");
+    let o = lidarcal(&["evaluate", "--run", s(&res), "--out", s(&ev), "--quiet"]);
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    let words = format!(
+        "lidar_b's mount changed at {:.1} s: the windows and the merged map are taken from {:.1} s on",
+        c.at_s, c.at_range_s[1]
+    );
+    assert!(t.contains(&words), "{t}");
 }
 
 #[test]

@@ -351,6 +351,13 @@ pub enum Kind {
         needed_s: f64,
         recording_s: f64,
     },
+    /// A lidar's mount changed during the run: `evaluate` judged the part after the change
+    /// alone (the result is the mount after it).
+    EvaluatedAfterChange {
+        lidar: String,
+        at_s: f64,
+        from_s: f64,
+    },
 }
 
 /// How the association looked for b's pose at a's stamp.

@@ -97,6 +97,7 @@ impl Kind {
             Kind::TooFewWindows { lidar, usable, windows } => format!("{lidar}: only {usable} of {windows} windows hold its points beside the others' (its view and theirs hardly overlap there): too few to judge it; its metrics are left out"),
             Kind::MountChanged { lidar, reference, at_s, range_s, moved, sigmas } => format!("{lidar} against {reference}: the mount changed at {at_s:.1} s (between {:.1} and {:.1} s): it {moved}, {sigmas:.1} times what the test of one mount allows; the result is the mount after the change (windows.csv and results.json's mount_change hold the one before); check the bracket, and calibrate again from a recording after it", range_s.0, range_s.1),
             Kind::OffsetChanged { lidar, reference, at_s, size_ms, sigmas } => format!("{lidar} against {reference}: the clock offset changed by {size_ms:+.2} ms at {at_s:.1} s beyond the clock model ({sigmas:.1} times what the test allows): a clock set while recording that the clock's jump test did not place; the result's offset is the whole recording's"),
+            Kind::EvaluatedAfterChange { lidar, at_s, from_s } => format!("{lidar}'s mount changed at {at_s:.1} s: the windows and the merged map are taken from {from_s:.1} s on, where the result (the mount after the change) holds; the recording before it is not judged"),
             Kind::WindowsTooShort { lidar, needed_s, recording_s } => format!("{lidar}: the mount over time was not estimated: windows of {needed_s:.0} s are needed to determine what the whole recording does, and the recording spans {recording_s:.0} s (at least two windows are needed); a longer recording, or window.length_s, sets it"),
             Kind::NoUncertaintyStated { lidar, scenes, needed } => format!("{lidar}: no uncertainty is stated: {scenes} scene{} entered the estimate, and {needed} or more measure it by their spread (the match's own covariance is about ten times too small), and with one scene a match in a wrong basin cannot be told from the right one", if *scenes == 1 { "" } else { "s" }),
             _ => return None,
@@ -612,6 +613,14 @@ mod tests {
                 },
                 "windows of 30 s",
             ),
+            (
+                Kind::EvaluatedAfterChange {
+                    lidar: s("lidar_c"),
+                    at_s: 29.5,
+                    from_s: 31.0,
+                },
+                "from 31.0 s on",
+            ),
         ]
     }
 
@@ -681,6 +690,7 @@ mod tests {
             Kind::MountChanged { .. } => 60,
             Kind::OffsetChanged { .. } => 61,
             Kind::WindowsTooShort { .. } => 62,
+            Kind::EvaluatedAfterChange { .. } => 63,
         }
     }
 
@@ -689,7 +699,7 @@ mod tests {
         let kinds = every_kind();
         let covered: std::collections::BTreeSet<usize> =
             kinds.iter().map(|k| variant(&k.0)).collect();
-        assert_eq!(covered.len(), 63, "a kind without a sample: {covered:?}");
+        assert_eq!(covered.len(), 64, "a kind without a sample: {covered:?}");
         for (kind, subject) in &kinds {
             let text = kind.text(7);
             assert!(

@@ -74,6 +74,7 @@ pub(crate) fn merged_map(
         scan_voxel_m: thin,
         ..run.config.odometry.clone()
     };
+    let settled = run.settled_from().map(|s| s.2);
     progress.start("the merged map", run.lidars.len());
     for (j, lidar) in run.lidars.iter().enumerate() {
         let source = open(
@@ -95,6 +96,9 @@ pub(crate) fn merged_map(
             let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry)
                 .map_err(|e| PipelineError::Input(format!("lidar '{}': {e}", lidar.name)))?;
             let Some((points, t_s)) = got else { continue };
+            if settled.is_some_and(|from| clock.reference_time(t_s) < from) {
+                continue; // before a mount's change: the result does not hold there
+            }
             let Some(world_from_reference) = reference.pose_at(clock.reference_time(t_s)) else {
                 continue;
             };

@@ -125,6 +125,16 @@ pub fn evaluate(
         params,
     } = checked;
     let mut diagnostics = Diagnostics::default();
+    if let Some((lidar, at_s, from_s)) = run.settled_from() {
+        diagnostics.push(
+            1,
+            Kind::EvaluatedAfterChange {
+                lidar,
+                at_s,
+                from_s,
+            },
+        );
+    }
     let finals = placements(&candidates[0], &run);
     let poses: Vec<Pose> = finals.iter().map(|p| p.reference_from_lidar).collect();
     let start = std::time::Instant::now();

@@ -101,6 +101,19 @@ fn check_present(name: &str, path: &Path, run: &Path) -> Result<(), PipelineErro
 impl RunRecord {
     /// Read the run in `dir`, the inputs of the lidars named in `moved` taken from their new
     /// paths. Every input is checked to be where the record says before any work.
+    /// Where the run's result holds for every lidar, on the reference's clock: after the
+    /// latest mount change's range (`None`: no mount changed), with the lidar and its change
+    /// time.
+    pub(crate) fn settled_from(&self) -> Option<(String, f64, f64)> {
+        self.lidars
+            .iter()
+            .filter_map(|l| {
+                let c = l.result.as_ref()?.mount_change.as_ref()?;
+                Some((l.name.clone(), c.at_s, c.at_range_s[1]))
+            })
+            .max_by(|a, b| a.2.total_cmp(&b.2))
+    }
+
     pub(crate) fn read(dir: &Path, moved: &[(String, PathBuf)]) -> Result<Self, PipelineError> {
         let results = dir.join("results.json");
         let snapshot = dir.join("snapshot.json");

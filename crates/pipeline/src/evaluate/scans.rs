@@ -65,10 +65,11 @@ fn parked() -> Trajectory {
 
 /// The windows' instants: at most `params.windows`, evenly over the reference's span (each
 /// whole window inside it).
-fn centres(reference: &Trajectory, params: &EvaluateParams) -> Vec<f64> {
+fn centres(reference: &Trajectory, params: &EvaluateParams, from_s: Option<f64>) -> Vec<f64> {
     let Some((t0, t1)) = reference.span_s() else {
         return Vec::new();
     };
+    let t0 = from_s.map_or(t0, |f| t0.max(f));
     let half = 0.5 * params.window_s;
     let (lo, hi) = (t0 + half, t1 - half);
     if hi < lo {
@@ -169,7 +170,7 @@ fn recording_windows(
     progress: &mut dyn Progress,
 ) -> Result<(Trajectory, Vec<Window>), PipelineError> {
     let reference = run.lidars[0].trajectory.clone().unwrap_or_default();
-    let centres = centres(&reference, params);
+    let centres = centres(&reference, params, run.settled_from().map(|s| s.2));
     if centres.len() < 3 {
         return Err(PipelineError::Input(format!(
             "{}: the reference's trajectory spans too little of the recording for three windows of {} s",
