@@ -1,7 +1,7 @@
 //! The report's words: the answer with its verdicts, what would help, the warnings, the
 //! inputs.
 
-use super::verdict::{help, limit, verdicts, Grade, Verdict, COMPONENTS};
+use super::verdict::{limit, verdicts, Grade, Verdict, COMPONENTS};
 use super::ReportSources;
 use lidarcal_core::CalibrationResult;
 use lidarcal_report::html::{escape, table, table_aligned, Page};
@@ -52,7 +52,7 @@ pub(super) fn all_verdicts(s: &ReportSources) -> Vec<(CalibrationResult, Vec<Ver
         .1
         .into_iter()
         .map(|r| {
-            let v = verdicts(&r, motion_of(s, &r), tf);
+            let v = verdicts(&r, motion_of(s, &r), (tf, s.snapshot.is_some()));
             (r, v)
         })
         .collect()
@@ -233,6 +233,11 @@ pub(super) fn change_words(c: &lidarcal_core::result::MountChangeJson) -> String
 
 /// The excitation meter and the motion that would raise the weakest component.
 pub(super) fn what_would_help(page: &mut Page, s: &ReportSources) -> Result<(), ReportError> {
+    let help = if s.snapshot.is_some() {
+        super::verdict::snapshot_help
+    } else {
+        super::verdict::help
+    };
     let all = all_verdicts(s);
     let mut body = String::from("<p>How much of what is needed each component has: the meter is the limit of a well-determined component (1 cm, 0.1 deg, 1 ms) over its std, full at 1 and beyond.</p>");
     let mut rows = Vec::new();

@@ -85,6 +85,15 @@ fn holds(r: &CalibrationResult, c: usize) -> Option<&str> {
     })
 }
 
+/// What would determine component `c` of a parked rig's snapshot better, in words: it does
+/// not move, so more scenes, not more turns.
+pub fn snapshot_help(c: usize) -> String {
+    if c == 6 {
+        return "a snapshot cannot measure the clocks: calibrate from a recording in motion".into();
+    }
+    "add scenes (the rig parked in other places, its lidars seeing common surfaces in other directions): the stated uncertainty is the scenes' spread".into()
+}
+
 /// The turn that determines component `c` better, in words.
 pub fn help(c: usize) -> String {
     let axes = ["x", "y", "z"];
@@ -121,12 +130,14 @@ fn show(c: usize, v: f64) -> String {
 
 /// The verdict of every component of `r`, `motion` the motion's own estimate of the same
 /// lidar (where the run had one), `tf_static` whether held directions were held at the
-/// recording's `/tf_static`.
+/// recording's `/tf_static`, `snapshot` whether it is a parked rig's (whose help is more
+/// scenes, not more turns).
 pub fn verdicts(
     r: &CalibrationResult,
     motion: Option<&CalibrationResult>,
-    tf_static: bool,
+    (tf_static, snapshot): (bool, bool),
 ) -> Vec<Verdict> {
+    let help = if snapshot { snapshot_help } else { help };
     (0..7)
         .map(|c| {
             let std = std_of(r, c);
@@ -220,7 +231,7 @@ mod tests {
 
     #[test]
     fn small_stds_are_well_determined() {
-        let v = verdicts(&result(), None, false);
+        let v = verdicts(&result(), None, (false, false));
         assert!(v.iter().all(|v| v.grade == Grade::Well), "{v:?}");
     }
 
@@ -228,7 +239,7 @@ mod tests {
     fn a_held_height_is_named_not_determined_by_the_motion() {
         let mut r = result();
         r.observability.unobservable.push(held_z());
-        let v = verdicts(&r, None, false);
+        let v = verdicts(&r, None, (false, false));
         assert_eq!(v[2].grade, Grade::Held);
         assert!(
             v[2].words.contains("not determined by the motion"),
@@ -241,7 +252,7 @@ mod tests {
             v[2].words
         );
         assert_eq!(v[1].grade, Grade::Well);
-        let v = verdicts(&r, None, true);
+        let v = verdicts(&r, None, (true, false));
         assert!(v[2].words.contains("/tf_static"));
     }
 
@@ -249,7 +260,7 @@ mod tests {
     fn a_height_the_map_recovered_says_so() {
         let mut motion = result();
         motion.observability.unobservable.push(held_z());
-        let v = verdicts(&result(), Some(&motion), false);
+        let v = verdicts(&result(), Some(&motion), (false, false));
         assert_eq!(v[2].grade, Grade::FromMap);
         assert!(v[2].words.contains("recovered from the map"));
     }
@@ -261,18 +272,18 @@ mod tests {
             r.covariance_ros[i][i] = lidarcal_core::UNKNOWN_VARIANCE;
         }
         r.time_offset_std_s = 0.0;
-        let v = verdicts(&r, None, false);
+        let v = verdicts(&r, None, (false, false));
         assert!(v[..6].iter().all(|v| v.grade == Grade::Unstated), "{v:?}");
         assert_eq!(v[6].grade, Grade::Given);
         r.time_offset_std_s = 10.0;
-        assert_eq!(verdicts(&r, None, false)[6].grade, Grade::Unstated);
+        assert_eq!(verdicts(&r, None, (false, false))[6].grade, Grade::Unstated);
     }
 
     #[test]
     fn a_large_std_is_weak_with_the_turn_that_helps() {
         let mut r = result();
         r.covariance_ros[5][5] = (0.3f64.to_radians()).powi(2);
-        let v = verdicts(&r, None, false);
+        let v = verdicts(&r, None, (false, false));
         assert_eq!(v[5].grade, Grade::Weak);
         assert!(
             v[5].words.contains("turn more about x and y"),
