@@ -79,10 +79,10 @@ pub(super) fn lead(s: &ReportSources) -> String {
         .filter(|v| v.grade != Grade::Well && v.grade != Grade::Given)
         .count();
     format!(
-        "{} of {} lidars against {} ({}), from {}. {} {}",
+        "{} lidar(s) against {} ({} in all; {}), from {}. {} {}",
         results.len(),
-        names.len(),
         escape(names.first().map_or("?", |n| n.as_str())),
+        names.len(),
         what,
         escape(&s.run.display().to_string()),
         if weak == 0 {
