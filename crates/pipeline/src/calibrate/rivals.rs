@@ -5,10 +5,11 @@
 //! periodic test pattern or a motion of commensurate frequencies correlates as well one period
 //! off, where the motion pairs are misassociated. Each candidate (every rival peak and the
 //! configured offset) is refined by the rounds of the joint estimate and scored by its final
-//! residuals over every pair, rotation and translation both (a motion whose rotation repeats need not repeat
-//! its translation). When two candidates fit alike, the data cannot tell them apart: if they
-//! give the same extrinsic, the extrinsic is reported and the offset is not determined; if they
-//! do not, the run refuses and says what to give.
+//! residuals over every pair but the worst tenth, rotation and translation both (a motion
+//! whose rotation repeats need not repeat its translation). When two candidates fit alike,
+//! the data cannot tell them apart: if they give the same extrinsic, the extrinsic is
+//! reported and the offset is not determined; if they do not, the run refuses and says what
+//! to give.
 
 use super::rounds::{Rounds, RoundsOutcome};
 use crate::clock::{Anchor, TimeStatus};
@@ -39,20 +40,41 @@ struct Fit {
     trans: f64,
 }
 
-/// Root-mean-square rotation [rad] and translation [m] residuals of every pair at the
-/// candidate's estimate, the rejected ones included: at a misassociating offset the robust
-/// solve may reject the pairs that move and fit the still ones, which any extrinsic fits.
+/// Root-mean-square rotation [rad] and translation [m] residuals of the pairs at the
+/// candidate's estimate, the rejected ones included (at a misassociating offset the robust
+/// solve may reject the pairs that move and fit the still ones, which any extrinsic fits),
+/// each without its largest [`TRIMMED`] share: a lidar whose odometry loses the map for a
+/// stretch gives pairs tens of centimetres off at any offset, and squared they would decide
+/// by which of them a candidate's overlap happens to hold (a wheeled run in the hall: an
+/// offset a slalom's repeat 59 s off, holding half the pairs, won on its RMS by 1%, while the
+/// right one's median pair fitted 1.5 times better).
 fn rms_of_all(outcome: &RoundsOutcome) -> (f64, f64) {
     let x = XData::new(&outcome.solution.a_from_b);
-    let n = outcome.pairs.len().max(1) as f64;
-    let (r2, t2) = outcome.pairs.iter().fold((0.0, 0.0), |(r2, t2), p| {
-        let r = residual(&PairData::new(p), &x);
-        (
-            r2 + r.fixed_rows::<3>(3).norm_squared(),
-            t2 + r.fixed_rows::<3>(0).norm_squared(),
-        )
-    });
-    ((r2 / n).sqrt(), (t2 / n).sqrt())
+    let (mut rot, mut trans): (Vec<f64>, Vec<f64>) = outcome
+        .pairs
+        .iter()
+        .map(|p| {
+            let r = residual(&PairData::new(p), &x);
+            (
+                r.fixed_rows::<3>(3).norm_squared(),
+                r.fixed_rows::<3>(0).norm_squared(),
+            )
+        })
+        .unzip();
+    (trimmed_rms(&mut rot), trimmed_rms(&mut trans))
+}
+
+/// The share of the largest squared residuals [`rms_of_all`] leaves out.
+const TRIMMED: f64 = 0.1;
+
+/// The root mean of `squares` without their largest [`TRIMMED`] share (0 when empty).
+fn trimmed_rms(squares: &mut [f64]) -> f64 {
+    if squares.is_empty() {
+        return 0.0;
+    }
+    squares.sort_by(f64::total_cmp);
+    let kept = ((1.0 - TRIMMED) * squares.len() as f64).ceil().max(1.0) as usize;
+    (squares[..kept].iter().sum::<f64>() / kept as f64).sqrt()
 }
 
 /// The offsets to start from: the correlation's best peak, each rival peak and the
@@ -270,4 +292,20 @@ pub(crate) fn choose_among_peaks(
         reason: format!("the motion repeats itself: the clock offsets {offsets} (offset, rotation and translation residual) fit the motion pairs alike, and give the same extrinsic: the data do not tell which is b's offset; held at {d:.4} s, the best fit; give --time-offset S if you know it"),
     };
     Ok(chosen.outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The worst tenth is left out: one pair a metre off among nine at a millimetre does not
+    /// decide the score, and nine of ten at a metre still do.
+    #[test]
+    fn the_trimmed_rms_leaves_out_the_worst_tenth() {
+        let mut one_off: Vec<f64> = [1e-3; 9].iter().chain(&[1.0]).map(|v| v * v).collect();
+        assert!((trimmed_rms(&mut one_off) - 1e-3).abs() < 1e-12);
+        let mut most_off: Vec<f64> = [1.0; 9].iter().chain(&[1e-3]).map(|v| v * v).collect();
+        assert!(trimmed_rms(&mut most_off) > 0.9);
+        assert_eq!(trimmed_rms(&mut []), 0.0);
+    }
 }
