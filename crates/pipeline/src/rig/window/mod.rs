@@ -404,14 +404,14 @@ fn history_of(
         let (lo, hi) = t.range_s;
         // A change is why a whole recording may not tell the offset: each side may.
         let free = units.released().and_then(|u| {
-            let sides = (u.fit((t0, lo))?, u.fit((hi, end))?);
+            let sides = u.fit_sides((t0, lo), (hi, end))?;
             let determined = |f: &Fit| f.covariance[(6, 6)].sqrt() < SIDE_OFFSET_DETERMINED_S;
             (determined(&sides.0) && determined(&sides.1)).then_some(sides)
         });
         let released = free.is_some();
         let (before, after) = match free {
             Some(sides) => sides,
-            None => (units.fit((t0, lo))?, units.fit((hi, end))?),
+            None => units.fit_sides((t0, lo), (hi, end))?,
         };
         Some(MountChange {
             at_s: t.at_s,

@@ -255,20 +255,11 @@ impl Units {
     /// The estimate of the span `[lo, hi)` from the pieces wholly inside it, from the whole's;
     /// `None` when its system is singular.
     pub(crate) fn fit(&self, span: (f64, f64)) -> Option<Fit> {
-        let prior = self.prior();
         let (mut x, mut d) = (self.x0, self.d0);
         let mut weights: Option<Vec<f64>> = None;
         let mut last = None;
         for step in 0..MAX_STEPS {
-            let (mut n, keyframes) =
-                self.normal(span, Counted::Inside, (&x, d), weights.as_deref());
-            // The prior about the whole's estimate, at the current state.
-            let e = se3::log(&(x.inverse() * self.x0));
-            let mut r = Vec7::zeros();
-            r.fixed_rows_mut::<6>(0).copy_from(&e);
-            r[6] = self.d0 - d;
-            n.h += prior;
-            n.b += prior * r;
+            let (n, keyframes) = self.side_system(span, (&x, d), weights.as_deref());
             let chol = n.h.cholesky()?;
             let delta = chol.solve(&n.b);
             x *= se3::exp(&delta.fixed_rows::<6>(0).into_owned());
@@ -287,6 +278,83 @@ impl Units {
             pairs,
             keyframes,
         })
+    }
+
+    /// The mounts of the spans `before` and `after` (a change between them), each from the
+    /// pieces wholly inside it, with one clock offset for both: a knock moves the mount, not
+    /// the clock, and an offset freed on each side would blur the translation along the
+    /// travel, which it mixes with at a steady speed. `None` when the system is singular.
+    pub(crate) fn fit_sides(&self, before: (f64, f64), after: (f64, f64)) -> Option<(Fit, Fit)> {
+        type Mat13 = nalgebra::SMatrix<f64, 13, 13>;
+        type Vec13 = nalgebra::SVector<f64, 13>;
+        let spans = [before, after];
+        let (mut xs, mut d) = ([self.x0, self.x0], self.d0);
+        let mut weights: [Option<Vec<f64>>; 2] = [None, None];
+        let mut last = None;
+        for step in 0..MAX_STEPS {
+            // State (x_before, x_after, d): each side's 7x7 system placed on its mount's rows
+            // and the shared offset's.
+            let (mut h, mut b) = (Mat13::zeros(), Vec13::zeros());
+            let mut counts = [(0, 0); 2];
+            for side in 0..2 {
+                let (n, keyframes) =
+                    self.side_system(spans[side], (&xs[side], d), weights[side].as_deref());
+                counts[side] = (n.count, keyframes);
+                let rows: Vec<usize> = (0..6).map(|i| 6 * side + i).chain([12]).collect();
+                for (i, &ri) in rows.iter().enumerate() {
+                    b[ri] += n.b[i];
+                    for (j, &rj) in rows.iter().enumerate() {
+                        h[(ri, rj)] += n.h[(i, j)];
+                    }
+                }
+            }
+            let chol = h.cholesky()?;
+            let delta = chol.solve(&b);
+            for (side, x) in xs.iter_mut().enumerate() {
+                *x *= se3::exp(&delta.fixed_rows::<6>(6 * side).into_owned());
+            }
+            d += delta[12];
+            last = Some((chol.inverse(), counts));
+            if step >= 1 && delta.norm() < STEP_TOLERANCE {
+                break;
+            }
+            for side in 0..2 {
+                weights[side] = Some(self.keyframe_weights(spans[side], (&xs[side], d)));
+            }
+        }
+        let (covariance, counts) = last?;
+        let covariance = (covariance + covariance.transpose()) * 0.5;
+        let side = |k: usize| {
+            let rows: Vec<usize> = (0..6).map(|i| 6 * k + i).chain([12]).collect();
+            Fit {
+                a_from_b: xs[k],
+                offset_s: d,
+                covariance: Mat7::from_fn(|i, j| covariance[(rows[i], rows[j])]),
+                pairs: counts[k].0,
+                keyframes: counts[k].1,
+            }
+        };
+        Some((side(0), side(1)))
+    }
+
+    /// The normal equations of the pieces wholly inside `span` at `(x, d)` (keyframes weighted
+    /// by `weights`), with the prior about the whole's estimate; and how many keyframes.
+    fn side_system(
+        &self,
+        span: (f64, f64),
+        (x, d): (&Pose, f64),
+        weights: Option<&[f64]>,
+    ) -> (Normal, usize) {
+        let (mut n, keyframes) = self.normal(span, Counted::Inside, (x, d), weights);
+        // The prior about the whole's estimate, at the current state.
+        let e = se3::log(&(x.inverse() * self.x0));
+        let mut r = Vec7::zeros();
+        r.fixed_rows_mut::<6>(0).copy_from(&e);
+        r[6] = self.d0 - d;
+        let prior = self.prior();
+        n.h += prior;
+        n.b += prior * r;
+        (n, keyframes)
     }
 }
 
@@ -386,6 +454,51 @@ mod tests {
             assert!(nees < 22.5, "{span:?}: NEES {nees}, error {e:?}");
             // The offset was held: it stays where it was.
             assert!(f.offset_s.abs() < 1e-9);
+        }
+    }
+
+    /// One offset for both sides of a knock: pooled, it is pinned better than either side
+    /// pins its own, and so is the translation along the travel it mixes with; each side
+    /// stays within its stated covariance.
+    #[test]
+    fn both_sides_share_one_offset() {
+        let before = se3::exp(&Vec6::new(0.3, 0.0, -0.45, 0.0, 0.15, 0.0));
+        let after = before * se3::exp(&Vec6::new(0.002, -0.001, 0.0, 0.01, -0.008, 0.009));
+        // The speed along x varies by a tenth, so that each side holds a little of the
+        // offset (with a steady speed it and x are one direction).
+        let kf: Vec<KeyframeMeasurement> = keyframes(&before, &after, 1.0)
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut m)| {
+                m.velocity[0] = if i % 2 == 0 { 0.9 } else { 1.1 };
+                m
+            })
+            .collect();
+        let u = Units::new(
+            (PairShares::none(), 0.0),
+            &kf,
+            (before, 0.0),
+            (Vec::new(), false, Vec::new()),
+        );
+        let spans = [(0.0, 30.0), (30.0, 60.0)];
+        let (joint_before, joint_after) = u.fit_sides(spans[0], spans[1]).expect("determined");
+        assert_eq!(joint_before.offset_s, joint_after.offset_s);
+        for ((span, truth), joint) in spans
+            .into_iter()
+            .zip([before, after])
+            .zip([joint_before, joint_after])
+        {
+            let alone = u.fit(span).expect("determined");
+            let (sd, sd_alone) = (
+                joint.covariance[(6, 6)].sqrt(),
+                alone.covariance[(6, 6)].sqrt(),
+            );
+            assert!(sd < sd_alone / 1.3, "{span:?}: offset std {sd} against {sd_alone}");
+            assert!(joint.covariance[(0, 0)] < alone.covariance[(0, 0)], "{span:?}");
+            let e = se3::log(&(truth.inverse() * joint.a_from_b));
+            let c = joint.covariance.fixed_view::<6, 6>(0, 0).into_owned();
+            let nees = e.dot(&(c.try_inverse().unwrap() * e));
+            assert!(nees < 22.5, "{span:?}: NEES {nees}, error {e:?}");
         }
     }
 
