@@ -493,8 +493,14 @@ mod tests {
                 joint.covariance[(6, 6)].sqrt(),
                 alone.covariance[(6, 6)].sqrt(),
             );
-            assert!(sd < sd_alone / 1.3, "{span:?}: offset std {sd} against {sd_alone}");
-            assert!(joint.covariance[(0, 0)] < alone.covariance[(0, 0)], "{span:?}");
+            assert!(
+                sd < sd_alone / 1.3,
+                "{span:?}: offset std {sd} against {sd_alone}"
+            );
+            assert!(
+                joint.covariance[(0, 0)] < alone.covariance[(0, 0)],
+                "{span:?}"
+            );
             let e = se3::log(&(truth.inverse() * joint.a_from_b));
             let c = joint.covariance.fixed_view::<6, 6>(0, 0).into_owned();
             let nees = e.dot(&(c.try_inverse().unwrap() * e));
