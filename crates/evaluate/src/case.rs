@@ -35,7 +35,8 @@ impl<'a> Case<'a> {
             .collect();
         let surfaces = windows
             .par_iter()
-            .map(|w| {
+            .enumerate()
+            .map(|(index, w)| {
                 let others: Vec<(Vec3, Vec<Vec3>, bool)> = (0..w.scans.len())
                     .filter(|&j| j != lidar)
                     .flat_map(|j| {
@@ -47,7 +48,7 @@ impl<'a> Case<'a> {
                             .map(move |(i, (o, p))| (o, p, i % step == step / 2))
                     })
                     .collect();
-                Surfaces::new(&others, params)
+                Surfaces::new(&others, params, index * params.free_space_phases)
             })
             .collect();
         Self {

@@ -89,8 +89,13 @@ impl Values {
 /// Fewest points a window's metric rests on.
 const MIN_POINTS: usize = 30;
 /// How far before a point, along its own ray, the free-space test looks for the others'
-/// surface it would lie behind [cells]: past the point's own cell, not past a wall's.
-const OCCLUSION_CELLS: f64 = 1.5;
+/// surface it would lie behind [cells]: one cell, so that a point pushed behind their surface
+/// counts as soon as it leaves the surface's cells, as one pushed in front of it does (it
+/// enters a cell their rays passed through). With 1.5 cells a point up to half a cell behind
+/// went uncounted, and the share favoured every lidar pushed a few millimetres away from the
+/// others' sensors (legged tunnel runs: the truth beaten by a 1 cm push along x with a
+/// confidence of 97%).
+const OCCLUSION_CELLS: f64 = 1.0;
 /// Fewest points a cell's covariance is formed from (the others' planes, the merged cell).
 const MIN_CELL_POINTS: f64 = 5.0;
 /// Fewest points of each side of a shared cell: a sparse lidar's thinned points put three or
@@ -178,14 +183,39 @@ pub struct Surfaces {
     plane_inv: f64,
     cells: FxHashMap<Cell, Moments>,
     cell_inv: f64,
-    octree: Octree,
+    /// The others' rays, each octree's grid shifted by its offset (added to every point
+    /// before it is inserted or queried).
+    octrees: Vec<(Vec3, Octree)>,
+}
+
+/// The grid shift of phase `i` [cells]: the additive recurrence of the plastic number
+/// (Roberts' R3 sequence), whose first few points spread over the cube more evenly than
+/// independent draws; the same for every run, so that a comparison is repeatable.
+fn phase(i: usize) -> Vec3 {
+    const G: f64 = 1.220_744_084_605_759_5;
+    let alpha = Vec3::new(1.0 / G, 1.0 / (G * G), 1.0 / (G * G * G));
+    (Vec3::repeat(0.5) + alpha * i as f64).map(|v| v.fract())
 }
 
 impl Surfaces {
     /// From the others' scans (each its sensor's origin and its points, the window's frame,
     /// and whether its rays are cast); `None` without enough of them.
-    pub fn new(others: &[(Vec3, Vec<Vec3>, bool)], params: &EvaluateParams) -> Option<Self> {
-        let mut octree = Octree::new(&params.free_space);
+    /// The octrees' grids are shifted by the phases from `first_phase` on (a window's index
+    /// times `params.free_space_phases`: each window samples phases of its own).
+    pub fn new(
+        others: &[(Vec3, Vec<Vec3>, bool)],
+        params: &EvaluateParams,
+        first_phase: usize,
+    ) -> Option<Self> {
+        let resolution = params.free_space.resolution_m;
+        let mut octrees: Vec<(Vec3, Octree)> = (0..params.free_space_phases.max(1))
+            .map(|i| {
+                (
+                    phase(first_phase + i) * resolution,
+                    Octree::new(&params.free_space),
+                )
+            })
+            .collect();
         let mut points = Vec::new();
         for (origin, pts, cast) in others {
             points.extend(lidarcal_registration::voxel::voxel_downsample(
@@ -195,16 +225,16 @@ impl Surfaces {
             if !cast {
                 continue;
             }
-            let rays: Vec<[f64; 3]> =
-                lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m)
+            let ends = lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m);
+            for (shift, octree) in &mut octrees {
+                let rays: Vec<[f64; 3]> = ends
                     .iter()
+                    .map(|p| p + *shift)
                     .map(|p| [p.x, p.y, p.z])
                     .collect();
-            octree.insert_scan(
-                [origin.x, origin.y, origin.z],
-                &rays,
-                Some(params.max_range_m),
-            );
+                let o = origin + *shift;
+                octree.insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
+            }
         }
         let points =
             lidarcal_registration::voxel::voxel_downsample(&points, params.surface_voxel_m);
@@ -246,7 +276,7 @@ impl Surfaces {
             plane_inv,
             cells,
             cell_inv,
-            octree,
+            octrees,
         })
     }
 }
@@ -267,10 +297,11 @@ pub fn lidar_metrics(
 ) -> Values {
     let mut out = Values::default();
     let (mut sum, mut n) = (0.0, 0usize);
-    let (mut free, mut observed) = (0usize, 0usize);
+    let (mut free, mut observed) = (0.0, 0.0);
     let c2 = params.truncation_m * params.truncation_m;
     let mut my_cells: FxHashMap<Cell, Moments> = FxHashMap::default();
-    let back = OCCLUSION_CELLS * surfaces.octree.resolution();
+    let back = OCCLUSION_CELLS * surfaces.octrees[0].1.resolution();
+    let share = 1.0 / surfaces.octrees.len() as f64;
     for (origin, p) in mine {
         if let Some(plane) = surfaces.planes.get(&cell_of(p, surfaces.plane_inv)) {
             let d = plane.normal.dot(&(p - plane.mean));
@@ -281,15 +312,20 @@ pub fn lidar_metrics(
         // point's own ray passing, just before it, through a cell the others saw occupied (it
         // lies behind their surface). The first alone rewards a lidar pushed into a wall.
         let before = p + (origin - p).normalize() * back;
-        let at = surfaces.octree.occupancy_at([p.x, p.y, p.z]);
-        let ahead = surfaces.octree.occupancy_at([before.x, before.y, before.z]);
-        match (at, ahead) {
-            (Occupancy::Free, _) | (Occupancy::Unknown, Occupancy::Occupied) => {
-                free += 1;
-                observed += 1;
+        for (shift, octree) in &surfaces.octrees {
+            let (p, before) = (p + shift, before + shift);
+            let at = octree.occupancy_at([p.x, p.y, p.z]);
+            let ahead = octree.occupancy_at([before.x, before.y, before.z]);
+            match (at, ahead) {
+                (Occupancy::Free, _) | (Occupancy::Unknown, Occupancy::Occupied) => {
+                    free += share;
+                    observed += share;
+                }
+                (Occupancy::Occupied, _) | (Occupancy::Unknown, Occupancy::Free) => {
+                    observed += share
+                }
+                (Occupancy::Unknown, Occupancy::Unknown) => {}
             }
-            (Occupancy::Occupied, _) | (Occupancy::Unknown, Occupancy::Free) => observed += 1,
-            (Occupancy::Unknown, Occupancy::Unknown) => {}
         }
         my_cells
             .entry(cell_of(p, surfaces.cell_inv))
@@ -299,8 +335,8 @@ pub fn lidar_metrics(
     if n >= MIN_POINTS {
         out.0[Metric::PointToPlane as usize] = Some((sum / n as f64).sqrt());
     }
-    if observed >= MIN_POINTS {
-        out.0[Metric::FreeSpace as usize] = Some(free as f64 / observed as f64);
+    if observed >= MIN_POINTS as f64 {
+        out.0[Metric::FreeSpace as usize] = Some(free / observed);
     }
     // CorAl, the entropy and the plane variance over the cells both lidars' points share,
     // each cell weighing its points.
@@ -374,7 +410,7 @@ mod tests {
             .iter()
             .map(|p| p + Vec3::new(0.03, -0.03, 0.0))
             .collect();
-        let s = Surfaces::new(&others, &params).expect("overlap");
+        let s = Surfaces::new(&others, &params, 0).expect("overlap");
         let origin = Vec3::new(0.3, 0.2, 0.5);
         let with = |v: &[Vec3]| v.iter().map(|p| (origin, *p)).collect::<Vec<_>>();
         let (a, b) = (
@@ -387,5 +423,47 @@ mod tests {
         }
         assert!(a.get(Metric::PointToPlane).unwrap() < 0.01);
         assert!(a.get(Metric::FreeSpace).unwrap() < 0.05, "{a:?}");
+    }
+
+    /// A lidar pushed 4 cm behind the others' walls conflicts about as much as one pushed
+    /// 4 cm in front of them (averaged over grid shifts): the share has no side it favours.
+    #[test]
+    fn pushed_behind_a_wall_counts_as_pushed_in_front_of_it() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let params = EvaluateParams {
+            free_space_phases: 8,
+            ..EvaluateParams::default()
+        };
+        let origin = Vec3::new(0.3, 0.2, 0.5);
+        let others = vec![(origin, room(100_000, &mut rng, Vec3::zeros()), true)];
+        let good = lidarcal_registration::voxel::voxel_downsample(
+            &room(30_000, &mut rng, Vec3::zeros()),
+            params.voxel_m,
+        );
+        // Along each wall's normal, away from the room's middle (behind) or towards it.
+        let pushed = |by: f64| -> Vec<(Vec3, Vec3)> {
+            good.iter()
+                .map(|p| {
+                    let mut q = *p;
+                    if p.x.abs() > 3.5 {
+                        q.x += by * p.x.signum();
+                    } else {
+                        q.y += by * p.y.signum();
+                    }
+                    (origin, q)
+                })
+                .collect()
+        };
+        let s = Surfaces::new(&others, &params, 0).expect("overlap");
+        let share = |by: f64| {
+            lidar_metrics(&pushed(by), &s, &params)
+                .get(Metric::FreeSpace)
+                .unwrap()
+        };
+        let (aligned, behind, in_front) = (share(0.0), share(0.04), share(-0.04));
+        assert!(behind > aligned + 0.1, "{aligned} {behind} {in_front}");
+        assert!(in_front > aligned + 0.1, "{aligned} {behind} {in_front}");
+        let ratio = behind / in_front;
+        assert!((0.6..1.6).contains(&ratio), "{aligned} {behind} {in_front}");
     }
 }

@@ -39,6 +39,13 @@ pub struct EvaluateParams {
     /// The others' points are thinned to one per voxel of this size before their rays are
     /// cast [m] (half the octree's cell: every surface cell still holds an end).
     pub ray_voxel_m: f64,
+    /// The free-space test's octrees per window: each window's grid is shifted by its own
+    /// fraction of a cell (a surface's place within its cell decides whether a move of a
+    /// fraction of a cell crosses into free space: mid-cell never, on a face at once; over
+    /// windows of different shifts the share slopes where one grid's would step), and with
+    /// more than one the shares of that many shifts are averaged (each costs the rays again;
+    /// 4 did no better than 1 on simulated tunnels, at twice the time).
+    pub free_space_phases: usize,
     /// Of each other lidar's scans in a window, at most this many cast their rays (spread
     /// over the window; each scan's rays cost as much as the rest of its metrics together).
     pub ray_scans: usize,
@@ -70,6 +77,7 @@ impl Default for EvaluateParams {
                 ..OccupancyParams::default()
             },
             ray_voxel_m: 0.05,
+            free_space_phases: 1,
             ray_scans: 4,
             max_range_m: 40.0,
             bootstrap: 400,
@@ -93,6 +101,9 @@ pub const FIELDS: &[Field<EvaluateParams>] = &[
     field("radius_m", 0.05, 5.0, |p| Some(p.radius_m)),
     field("max_range_m", 1.0, 1000.0, |p| Some(p.max_range_m)),
     field("ray_voxel_m", 0.001, 1.0, |p| Some(p.ray_voxel_m)),
+    field("free_space_phases", 1.0, 16.0, |p| {
+        Some(p.free_space_phases as f64)
+    }),
     field("ray_scans", 1.0, 1000.0, |p| Some(p.ray_scans as f64)),
     field("bootstrap", 50.0, 1e5, |p| Some(p.bootstrap as f64)),
     field("map_resolution_m", 0.01, 5.0, |p| Some(p.map_resolution_m)),
