@@ -8,7 +8,7 @@
 use crate::params::EvaluateParams;
 use lidarcal_core::{Mat3, Vec3};
 use lidarcal_octree::{Occupancy, Octree};
-use rustc_hash::FxHashMap;
+use rustc_hash::{FxHashMap, FxHashSet};
 
 /// The metrics, each lower for a more consistent calibration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -185,7 +185,33 @@ pub struct Surfaces {
     cell_inv: f64,
     /// The others' rays, each octree's grid shifted by its offset (added to every point
     /// before it is inserted or queried).
-    octrees: Vec<(Vec3, Octree)>,
+    octrees: Vec<Rays>,
+}
+
+/// The others' rays on one grid, and the cells their points hold.
+///
+/// A cell that holds any of the others' points in the window is their surface, whatever the
+/// rays of their other scans say: OctoMap's insertion keeps a cell hit by one scan from being
+/// freed by that scan's rays, but the next scan's rays, grazing the floor or a wall on their
+/// way farther, free it, and a lidar's points on that surface would conflict where they lie,
+/// less so when pushed behind it (the hall's floor: the truth beaten by a 1 cm push down with
+/// a confidence of 98%).
+struct Rays {
+    shift: Vec3,
+    octree: Octree,
+    held: FxHashSet<Cell>,
+}
+
+impl Rays {
+    /// The state of the cell holding `p` (the window's frame, unshifted).
+    fn state(&self, p: &Vec3) -> Occupancy {
+        let q = p + self.shift;
+        let inv = 1.0 / self.octree.resolution();
+        if self.held.contains(&cell_of(&q, inv)) {
+            return Occupancy::Occupied;
+        }
+        self.octree.occupancy_at([q.x, q.y, q.z])
+    }
 }
 
 /// The grid shift of phase `i` [cells]: the additive recurrence of the plastic number
@@ -208,12 +234,11 @@ impl Surfaces {
         first_phase: usize,
     ) -> Option<Self> {
         let resolution = params.free_space.resolution_m;
-        let mut octrees: Vec<(Vec3, Octree)> = (0..params.free_space_phases.max(1))
-            .map(|i| {
-                (
-                    phase(first_phase + i) * resolution,
-                    Octree::new(&params.free_space),
-                )
+        let mut octrees: Vec<Rays> = (0..params.free_space_phases.max(1))
+            .map(|i| Rays {
+                shift: phase(first_phase + i) * resolution,
+                octree: Octree::new(&params.free_space),
+                held: FxHashSet::default(),
             })
             .collect();
         let mut points = Vec::new();
@@ -226,18 +251,26 @@ impl Surfaces {
                 continue;
             }
             let ends = lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m);
-            for (shift, octree) in &mut octrees {
+            for r in &mut octrees {
                 let rays: Vec<[f64; 3]> = ends
                     .iter()
-                    .map(|p| p + *shift)
+                    .map(|p| p + r.shift)
                     .map(|p| [p.x, p.y, p.z])
                     .collect();
-                let o = origin + *shift;
-                octree.insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
+                let o = origin + r.shift;
+                r.octree
+                    .insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
             }
         }
         let points =
             lidarcal_registration::voxel::voxel_downsample(&points, params.surface_voxel_m);
+        for r in &mut octrees {
+            let inv = 1.0 / resolution;
+            r.held = points
+                .iter()
+                .map(|p| cell_of(&(p + r.shift), inv))
+                .collect();
+        }
         if points.len() < MIN_POINTS {
             return None;
         }
@@ -300,7 +333,7 @@ pub fn lidar_metrics(
     let (mut free, mut observed) = (0.0, 0.0);
     let c2 = params.truncation_m * params.truncation_m;
     let mut my_cells: FxHashMap<Cell, Moments> = FxHashMap::default();
-    let back = OCCLUSION_CELLS * surfaces.octrees[0].1.resolution();
+    let back = OCCLUSION_CELLS * surfaces.octrees[0].octree.resolution();
     let share = 1.0 / surfaces.octrees.len() as f64;
     for (origin, p) in mine {
         if let Some(plane) = surfaces.planes.get(&cell_of(p, surfaces.plane_inv)) {
@@ -312,11 +345,8 @@ pub fn lidar_metrics(
         // point's own ray passing, just before it, through a cell the others saw occupied (it
         // lies behind their surface). The first alone rewards a lidar pushed into a wall.
         let before = p + (origin - p).normalize() * back;
-        for (shift, octree) in &surfaces.octrees {
-            let (p, before) = (p + shift, before + shift);
-            let at = octree.occupancy_at([p.x, p.y, p.z]);
-            let ahead = octree.occupancy_at([before.x, before.y, before.z]);
-            match (at, ahead) {
+        for rays in &surfaces.octrees {
+            match (rays.state(p), rays.state(&before)) {
                 (Occupancy::Free, _) | (Occupancy::Unknown, Occupancy::Occupied) => {
                     free += share;
                     observed += share;
