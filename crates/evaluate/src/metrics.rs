@@ -496,4 +496,41 @@ mod tests {
         let ratio = behind / in_front;
         assert!((0.6..1.6).contains(&ratio), "{aligned} {behind} {in_front}");
     }
+
+    /// Four of the others' scans of a floor from afar, each seeing the next metre of it: the
+    /// rays of each, grazing the floor on their way, pass through the cells the nearer scans'
+    /// points hold (three misses against one hit: free in OctoMap's model). A lidar whose
+    /// points lie on that floor does not conflict there.
+    #[test]
+    fn grazing_rays_do_not_free_the_others_surface() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let params = EvaluateParams::default();
+        let floor = |x: (f64, f64), n: usize, rng: &mut rand_chacha::ChaCha8Rng| -> Vec<Vec3> {
+            (0..n)
+                .map(|_| {
+                    let (px, py) = (rng.gen_range(x.0..x.1), rng.gen_range(-1.0..1.0));
+                    Vec3::new(px, py, 0.013 + rng.gen_range(-0.005..0.005))
+                })
+                .collect()
+        };
+        let origin = Vec3::new(-20.0, 0.0, 0.3);
+        let others: Vec<(Vec3, Vec<Vec3>, bool)> = (0..4)
+            .map(|k| {
+                (
+                    origin,
+                    floor((k as f64, k as f64 + 1.0), 4000, &mut rng),
+                    true,
+                )
+            })
+            .collect();
+        let s = Surfaces::new(&others, &params, 0).expect("overlap");
+        let mine: Vec<(Vec3, Vec3)> = floor((0.0, 3.0), 3000, &mut rng)
+            .into_iter()
+            .map(|p| (origin, p))
+            .collect();
+        let share = lidar_metrics(&mine, &s, &params)
+            .get(Metric::FreeSpace)
+            .unwrap();
+        assert!(share < 0.05, "{share}");
+    }
 }
