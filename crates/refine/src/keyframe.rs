@@ -42,6 +42,17 @@ pub(crate) fn sweep(
     k: usize,
     odometry: &OdometryParams,
 ) -> Result<Option<Sweep>, String> {
+    sweep_moving(scans, k, odometry, |t_s| scans.trajectory.velocity_at(t_s))
+}
+
+/// Read scan `k` and find the motion that deskews it from `velocity` (the sensor's body
+/// velocity at an instant on its clock, right perturbation per second) at its sweep's middle.
+fn sweep_moving(
+    scans: &Scans,
+    k: usize,
+    odometry: &OdometryParams,
+    velocity: impl Fn(f64) -> Option<Vec6>,
+) -> Result<Option<Sweep>, String> {
     let read = scans.source.read(k).map_err(|e| e.to_string())?;
     let stamp = scans.source.stamp_s(k);
     let Some(timed) = Odometry::timed(odometry, &read.cloud) else {
@@ -51,7 +62,7 @@ pub(crate) fn sweep(
         .sweep_middle_s()
         .and_then(|m| sweep_stamp(stamp, m))
         .unwrap_or(stamp);
-    let Some(velocity) = scans.trajectory.velocity_at(t_s) else {
+    let Some(velocity) = velocity(t_s) else {
         return Ok(None);
     };
     let motion = velocity * timed.sweep_span_s().unwrap_or(0.0);
@@ -64,7 +75,42 @@ pub(crate) fn placed(
     k: usize,
     odometry: &OdometryParams,
 ) -> Result<Option<Placed>, String> {
-    Ok(sweep(scans, k, odometry)?.map(|s| match s {
+    Ok(sweep(scans, k, odometry)?.map(|s| prepared(s, odometry)))
+}
+
+/// Read the other lidar's scan `k` and deskew it with the reference's motion at its instant,
+/// carried into its frame by `a_from_b` (`Ad(b_from_a)` of the reference's body velocity):
+/// the keyframe then rests on the reference's trajectory alone, which places the map too, and
+/// not on the other lidar's own odometry, whose velocity is wrong wherever that lidar loses
+/// its own map (a view mostly blocked), an error that lasts as long as the stretch does. Its
+/// own trajectory's velocity where the reference's does not cover the instant.
+fn placed_by_reference(
+    (reference, other): (&Scans, &Scans),
+    k: usize,
+    (a_from_b, clock): (&Pose, Clock),
+    odometry: &OdometryParams,
+) -> Result<Option<Placed>, String> {
+    let velocity = |t_s: f64| {
+        velocity_by_reference(reference.trajectory, (a_from_b, clock), t_s)
+            .or_else(|| other.trajectory.velocity_at(t_s))
+    };
+    Ok(sweep_moving(other, k, odometry, velocity)?.map(|s| prepared(s, odometry)))
+}
+
+/// The other lidar's body velocity at `t_s` (its clock) as the reference's trajectory has it
+/// through `a_from_b`: `world_from_b = world_from_a a_from_b` moves by `Exp(Ad(b_from_a) v_a)`.
+fn velocity_by_reference(
+    reference: &Trajectory,
+    (a_from_b, clock): (&Pose, Clock),
+    t_s: f64,
+) -> Option<Vec6> {
+    let v_a = reference.velocity_at(clock.reference_time(t_s))?;
+    Some(se3::adjoint(&a_from_b.inverse()) * v_a)
+}
+
+/// A sweep deskewed (where it is timed) and prepared to register.
+fn prepared(s: Sweep, odometry: &OdometryParams) -> Placed {
+    match s {
         Sweep::Untimed(cloud, t_s) => Placed {
             scan: Odometry::prepare(odometry, &cloud),
             t_s,
@@ -73,7 +119,7 @@ pub(crate) fn placed(
             scan: Odometry::deskew_timed(odometry, &mut timed, &motion, false),
             t_s,
         },
-    }))
+    }
 }
 
 /// What one keyframe gave.
@@ -178,7 +224,7 @@ pub(crate) fn keyframe(
     odometry: &OdometryParams,
     params: &RefineParams,
 ) -> Outcome {
-    let b = match placed(other, k, odometry) {
+    let b = match placed_by_reference((reference, other), k, (a_from_b, clock), odometry) {
         Ok(Some(b)) => b,
         Ok(None) => return Outcome::Uncovered,
         Err(e) => return Outcome::Unreadable(e),
@@ -484,5 +530,41 @@ mod tests {
             let same = search_held(&map, &scan, &Pose::identity(), &Pose::identity(), held);
             assert_eq!(same, Pose::identity());
         }
+    }
+
+    /// The reference turns and climbs; the other lidar, 0.6 m out on a lever and turned, is
+    /// deskewed with the reference's motion carried through the extrinsic: its body velocity
+    /// is what the rigid rig's own poses say, on its own clock (12 ms behind).
+    #[test]
+    fn the_reference_motion_is_carried_to_the_other_lidar() {
+        let motion = Vec6::new(1.0, 0.1, 0.2, 0.05, -0.1, 0.8);
+        let world_from_a = |t: f64| se3::exp(&(motion * t));
+        let reference = Trajectory {
+            poses: (0..=100)
+                .map(|i| {
+                    let t_s = 0.01 * i as f64;
+                    lidarcal_core::StampedPose {
+                        t_s,
+                        world_from_sensor: world_from_a(t_s),
+                    }
+                })
+                .collect(),
+        };
+        let a_from_b = se3::exp(&Vec6::new(0.6, -0.2, 0.3, 0.4, 0.2, -1.1));
+        let clock = Clock::constant(0.012);
+        let t_b = 0.5;
+        let t_a = clock.reference_time(t_b);
+        let h = 1e-5;
+        let expected = se3::log(
+            &((world_from_a(t_a) * a_from_b).inverse() * world_from_a(t_a + h) * a_from_b),
+        ) / h;
+        let found = velocity_by_reference(&reference, (&a_from_b, clock), t_b).expect("covered");
+        assert!(
+            (found - expected).norm() < 1e-4,
+            "{found} against {expected}"
+        );
+        // The reference's own velocity is not it (the lever and the turn matter).
+        assert!((motion - expected).norm() > 0.3);
+        assert!(velocity_by_reference(&reference, (&a_from_b, clock), 5.0).is_none());
     }
 }
