@@ -90,11 +90,28 @@ fn placed_by_reference(
     (a_from_b, clock): (&Pose, Clock),
     odometry: &OdometryParams,
 ) -> Result<Option<Placed>, String> {
+    Ok(sweep_by_reference(
+        (reference.trajectory, other),
+        k,
+        (a_from_b, clock),
+        odometry,
+    )?
+    .map(|s| prepared(s, odometry)))
+}
+
+/// [`sweep`] with the reference's motion carried through `a_from_b` (see
+/// [`placed_by_reference`]).
+pub(crate) fn sweep_by_reference(
+    (reference, other): (&Trajectory, &Scans),
+    k: usize,
+    (a_from_b, clock): (&Pose, Clock),
+    odometry: &OdometryParams,
+) -> Result<Option<Sweep>, String> {
     let velocity = |t_s: f64| {
-        velocity_by_reference(reference.trajectory, (a_from_b, clock), t_s)
+        velocity_by_reference(reference, (a_from_b, clock), t_s)
             .or_else(|| other.trajectory.velocity_at(t_s))
     };
-    Ok(sweep_moving(other, k, odometry, velocity)?.map(|s| prepared(s, odometry)))
+    sweep_moving(other, k, odometry, velocity)
 }
 
 /// The other lidar's body velocity at `t_s` (its clock) as the reference's trajectory has it

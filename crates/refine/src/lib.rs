@@ -36,7 +36,7 @@ pub use search::Basin;
 pub use snapshot::{register_snapshot, search_snapshot, Searched, Snapshot};
 
 use keyframe::{keyframe, Outcome};
-use lidarcal_core::{Mat6, Pose, Vec6};
+use lidarcal_core::{Mat6, Pose, Trajectory, Vec6};
 use lidarcal_odometry::{Odometry, OdometryParams};
 use rayon::prelude::*;
 
@@ -289,16 +289,26 @@ pub(crate) fn at_refinement_voxels(
     }
 }
 
-/// Scan `k` of `scans` read and deskewed with its trajectory's velocity, as a keyframe is,
-/// its points thinned at `odometry.scan_voxel_m` (sensor frame, at the instant returned, on
-/// the scan's own clock): what `evaluate` places in its windows. `Ok(None)` where the
-/// trajectory does not cover the scan; `Err` with the reader's message.
+/// Scan `k` of `scans` read and deskewed, its points thinned at `odometry.scan_voxel_m`
+/// (sensor frame, at the instant returned, on the scan's own clock): what `evaluate` places
+/// in its windows. With `by_reference` (the reference's trajectory, `reference_from_lidar` and
+/// the clock) the motion is the reference's carried through the extrinsic, as a keyframe's
+/// is, so that the scan rests on the trajectory that places it; without, its own
+/// trajectory's. `Ok(None)` where the trajectory does not cover the scan; `Err` with the
+/// reader's message.
 pub fn deskewed_scan(
     scans: &Scans,
     k: usize,
     odometry: &OdometryParams,
+    by_reference: Option<(&Trajectory, &Pose, Clock)>,
 ) -> Result<Option<(Vec<lidarcal_core::Vec3>, f64)>, String> {
-    Ok(keyframe::sweep(scans, k, odometry)?.map(|s| match s {
+    let sweep = match by_reference {
+        Some((reference, a_from_b, clock)) => {
+            keyframe::sweep_by_reference((reference, scans), k, (a_from_b, clock), odometry)?
+        }
+        None => keyframe::sweep(scans, k, odometry)?,
+    };
+    Ok(sweep.map(|s| match s {
         keyframe::Sweep::Untimed(cloud, t_s) => (Odometry::thinned(odometry, &cloud.points), t_s),
         keyframe::Sweep::Timed(timed, t_s, motion) => {
             (Odometry::deskewed_points(&timed, &motion), t_s)

@@ -211,8 +211,14 @@ fn recording_windows(
             source: source.as_ref(),
             trajectory,
         };
+        // Every lidar but the reference deskewed with the reference's motion through the
+        // run's extrinsic, the trajectory that places it (each candidate alike).
+        let placed_by = (j > 0)
+            .then(|| lidar.result.as_ref().and_then(|r| r.parent_from_child()))
+            .flatten();
+        let by_reference = placed_by.as_ref().map(|x| (&reference, x, clock));
         let read = |&(k, w): &(usize, usize)| -> Result<Option<(usize, LidarScan)>, PipelineError> {
-            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry)
+            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry, by_reference)
                 .map_err(|e| PipelineError::Input(format!("lidar '{}': {e}", lidar.name)))?;
             Ok(got.map(|(points, t_s)| {
                 (
