@@ -303,6 +303,7 @@ pub(crate) fn keyframe(
     if scans < MIN_MAP_SCANS {
         return Outcome::Uncovered;
     }
+    let deskewed_through = a_from_b;
     let a_from_b = &search_held(&map.fine, &b.scan.points, &world_from_a, a_from_b, held);
     let Some(Registered {
         world_from_b,
@@ -317,6 +318,29 @@ pub(crate) fn keyframe(
     )
     else {
         return Outcome::NoMatch;
+    };
+    // The scan was deskewed through the extrinsic it started from; where the match moved far
+    // from it (a held height searched, a rotation the motion could not tell), the deskewing's
+    // lever and axes were wrong by as much: deskewed through the match's, matched again.
+    let matched = world_from_a.inverse() * world_from_b;
+    let (world_from_b, covariance) = if moved_far(deskewed_through, &matched) {
+        let again = match placed_by_reference((reference, other), k, (&matched, clock), odometry) {
+            Ok(Some(b)) => b,
+            Ok(None) => return Outcome::Uncovered,
+            Err(e) => return Outcome::Unreadable(e),
+        };
+        match register_into(
+            &map,
+            &again.scan,
+            &world_from_b,
+            params,
+            MIN_MATCHED_FRACTION,
+        ) {
+            Some(r) => (r.world_from_b, r.covariance),
+            None => return Outcome::NoMatch,
+        }
+    } else {
+        (world_from_b, covariance)
     };
     let velocity = if params.estimate_offset {
         reference
@@ -362,6 +386,20 @@ impl LocalMap {
         self.coarse
             .insert(&scan.points, &scan.covs, world_from_sensor);
     }
+}
+
+/// A keyframe is deskewed again through its match's extrinsic when the match moved this far
+/// from the one it was deskewed through [m] ...
+const REDESKEW_M: f64 = 0.01;
+/// ... or turned this far [deg] (below both, at 1 rad/s, the error left at a 0.1 s sweep's
+/// ends is under 0.5 mm and 0.03 deg).
+const REDESKEW_DEG: f64 = 0.5;
+
+/// Whether `matched` is far enough from `deskewed_through` to deskew again (see
+/// [`REDESKEW_M`]).
+fn moved_far(deskewed_through: &Pose, matched: &Pose) -> bool {
+    let d = deskewed_through.inverse() * matched;
+    d.translation.vector.norm() > REDESKEW_M || d.rotation.angle().to_degrees() > REDESKEW_DEG
 }
 
 /// What [`register_into`] found.
