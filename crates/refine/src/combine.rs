@@ -28,6 +28,9 @@ pub(crate) struct Measured {
     /// Its group: keyframes of one group share the reference's scans, and their scores are
     /// summed before their scatter is taken (a cluster-robust sandwich).
     pub(crate) group: usize,
+    /// The instants of the reference's scans its local map was made of (the reference's
+    /// clock) [s].
+    pub(crate) map_times_s: Vec<f64>,
 }
 
 /// The combined estimate.
@@ -295,6 +298,7 @@ mod tests {
                         velocity: Vec6::zeros(),
                         t_s: 0.0,
                         group: i,
+                        map_times_s: Vec::new(),
                     }
                 })
                 .collect();
@@ -329,6 +333,7 @@ mod tests {
                     velocity: Vec6::zeros(),
                     t_s: 0.0,
                     group: i,
+                    map_times_s: Vec::new(),
                 }
             })
             .collect();
@@ -376,6 +381,7 @@ mod tests {
                         velocity,
                         t_s: 0.0,
                         group: i,
+                        map_times_s: Vec::new(),
                     }
                 })
                 .collect()
@@ -435,6 +441,7 @@ mod tests {
                         velocity,
                         t_s: t,
                         group: i,
+                        map_times_s: Vec::new(),
                     }
                 })
                 .collect();
@@ -510,6 +517,7 @@ mod tests {
                     velocity: Vec6::zeros(),
                     t_s: i as f64 * 0.2,
                     group: i / 5,
+                    map_times_s: Vec::new(),
                 });
             }
             let nees = |measured: &[Measured]| {
