@@ -137,7 +137,8 @@ fn a_short_straight_drive_is_calibrated_from_the_overlap_or_says_what_it_cannot(
 /// from the start, and every part not reported NOT determined holds the truth within 3.5 of its
 /// stated sigma (the translation along the travel is tied to the clock offset, which such a
 /// drive cannot tell: both are named NOT determined). The downward lidar, whose own odometry
-/// fails on the featureless floor, is NOT determined in every part, never a confident number.
+/// fails on the featureless floor, is found by the overlap alike: its keyframes are deskewed
+/// with the reference's motion, not with its own odometry's.
 #[test]
 fn a_drive_without_rotation_is_left_to_the_overlap() {
     let dir = tempfile::tempdir().unwrap();
@@ -207,10 +208,6 @@ fn a_drive_without_rotation_is_left_to_the_overlap() {
                 .map(|u| &u.label)
                 .collect::<Vec<_>>()
         );
-        if r.child_frame == "lidar_c" {
-            assert!((0..6).all(open), "lidar_c: every part NOT determined");
-            continue;
-        }
         assert!(r.map_refinement.is_some(), "{}", r.child_frame);
         assert!(rot < 0.1, "{}: {rot} deg", r.child_frame);
         for i in 0..3 {
