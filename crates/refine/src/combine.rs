@@ -28,9 +28,6 @@ pub(crate) struct Measured {
     /// Its group: keyframes of one group share the reference's scans, and their scores are
     /// summed before their scatter is taken (a cluster-robust sandwich).
     pub(crate) group: usize,
-    /// The instants of the reference's scans its local map was made of (the reference's
-    /// clock) [s].
-    pub(crate) map_times_s: Vec<f64>,
 }
 
 /// The combined estimate.
@@ -298,7 +295,6 @@ mod tests {
                         velocity: Vec6::zeros(),
                         t_s: 0.0,
                         group: i,
-                        map_times_s: Vec::new(),
                     }
                 })
                 .collect();
@@ -333,7 +329,6 @@ mod tests {
                     velocity: Vec6::zeros(),
                     t_s: 0.0,
                     group: i,
-                    map_times_s: Vec::new(),
                 }
             })
             .collect();
@@ -381,7 +376,6 @@ mod tests {
                         velocity,
                         t_s: 0.0,
                         group: i,
-                        map_times_s: Vec::new(),
                     }
                 })
                 .collect()
@@ -441,7 +435,6 @@ mod tests {
                         velocity,
                         t_s: t,
                         group: i,
-                        map_times_s: Vec::new(),
                     }
                 })
                 .collect();
@@ -517,7 +510,6 @@ mod tests {
                     velocity: Vec6::zeros(),
                     t_s: i as f64 * 0.2,
                     group: i / 5,
-                    map_times_s: Vec::new(),
                 });
             }
             let nees = |measured: &[Measured]| {

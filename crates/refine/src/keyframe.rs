@@ -143,10 +143,9 @@ fn prepared(s: Sweep, odometry: &OdometryParams) -> Placed {
 #[derive(Clone, Debug)]
 pub(crate) enum Outcome {
     /// `a_from_b` measured, with its covariance (right perturbation), and the reference's
-    /// body velocity at the instant it was placed at (see [`crate::combine::Measured`]), that
-    /// instant on the reference's clock [s], and the instants of the reference's scans its map
-    /// was made of.
-    Fit(Box<(Pose, Mat6, Vec6, f64, Vec<f64>)>),
+    /// body velocity at the instant it was placed at (see [`crate::combine::Measured`]), and
+    /// that instant on the reference's clock [s].
+    Fit(Box<(Pose, Mat6, Vec6, f64)>),
     /// The trajectories do not cover the instant.
     Uncovered,
     /// The scan did not register to the map (too little overlap, no convergence).
@@ -263,7 +262,6 @@ pub(crate) fn keyframe(
         t_a + params.window_s,
     );
     let mut poses = Vec::new();
-    let mut map_times = Vec::new();
     let mut seen: Vec<Vec<Vec3>> = Vec::new();
     for j in window.clone() {
         let a = match placed(reference, j, odometry) {
@@ -275,7 +273,6 @@ pub(crate) fn keyframe(
             continue;
         };
         map.insert(&a.scan, &pose);
-        map_times.push(a.t_s);
         poses.push(pose);
         if seen.len() < VIEW_SCANS {
             seen.push(a.scan.points);
@@ -301,7 +298,6 @@ pub(crate) fn keyframe(
             continue;
         };
         map.insert(&a.scan, &pose);
-        map_times.push(a.t_s);
         scans += 1;
     }
     if scans < MIN_MAP_SCANS {
@@ -359,7 +355,6 @@ pub(crate) fn keyframe(
         covariance,
         velocity,
         t_a,
-        map_times,
     )))
 }
 

@@ -94,10 +94,6 @@ pub struct KeyframeMeasurement {
     pub offset_s: f64,
     /// Its group: keyframes of one group share the reference's scans.
     pub group: usize,
-    /// The instants of the reference's scans its local map was made of (the reference's
-    /// clock) [s]: the map is placed by the reference's odometry, whose drift between `t_s`
-    /// and these moves it (see the mount over time's use of it).
-    pub map_times_s: Vec<f64>,
 }
 
 impl KeyframeMeasurement {
@@ -378,7 +374,6 @@ impl Keyed<'_> {
                     velocity: fit.2,
                     t_s: fit.3,
                     group,
-                    map_times_s: fit.4,
                 }),
                 Outcome::Uncovered => out.uncovered += 1,
                 Outcome::NoMatch => out.no_match += 1,
@@ -548,7 +543,6 @@ pub fn refine(
             velocity: m.velocity,
             offset_s: clock.offset_s,
             group: m.group,
-            map_times_s: m.map_times_s.clone(),
         })
         .collect();
     Ok(out)

@@ -212,7 +212,7 @@ pub fn calibrate_rig_with(
     let mut results = results::results(&lidars, &pairwise, joint.as_ref(), &refinements, config)?;
     let windows = timed("windows", progress, &mut timings, || {
         Ok(window::mount_over_time(
-            (&names, &tracks[0]),
+            &names,
             &pairwise,
             &refinements,
             &mut results,

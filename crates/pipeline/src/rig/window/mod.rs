@@ -14,7 +14,6 @@
 //!    after (the current mount), with a warning that says what moved, when and by how much.
 
 mod change;
-mod drift;
 pub mod json;
 mod units;
 
@@ -144,7 +143,7 @@ pub struct Windows {
 /// The mount over time of every lidar against the reference (`names[0]`): the windows and the
 /// change test; where a change is found, the lidar's result becomes the mount after it.
 pub(crate) fn mount_over_time(
-    (names, reference): (&[String], &crate::calibrate::Track),
+    names: &[String],
     pairwise: &[super::PairOutcome],
     refinements: &[Option<super::MapRefinement>],
     results: &mut [CalibrationResult],
@@ -155,13 +154,6 @@ pub(crate) fn mount_over_time(
     if !params.enabled {
         return None;
     }
-    let drift = reference
-        .covariances
-        .as_ref()
-        .map(|(_, steps)| drift::ReferenceDrift {
-            trajectory: &reference.trajectory,
-            steps,
-        });
     let evidence: Vec<(usize, Units)> = (1..names.len())
         .filter_map(|k| {
             let pair = pairwise.iter().find(|p| p.i == 0 && p.j == k)?;
@@ -169,13 +161,7 @@ pub(crate) fn mount_over_time(
                 .as_ref()
                 .filter(|m| !m.contradicted)
                 .map_or(&[][..], |m| &m.measurements[..]);
-            units_of(
-                &pair.calibration,
-                (keyframes, drift),
-                &results[k - 1],
-                config,
-            )
-            .map(|u| (k, u))
+            units_of(&pair.calibration, keyframes, &results[k - 1], config).map(|u| (k, u))
         })
         .collect();
     if evidence.is_empty() {
@@ -282,27 +268,13 @@ fn offset_changed(
 /// about the result; `None` where there is none.
 fn units_of(
     pair: &PairCalibration,
-    (keyframes, drift): (
-        &[lidarcal_refine::KeyframeMeasurement],
-        Option<drift::ReferenceDrift>,
-    ),
+    keyframes: &[lidarcal_refine::KeyframeMeasurement],
     res: &CalibrationResult,
     config: &Config,
 ) -> Option<Units> {
     if pair.motion_pairs.is_empty() && keyframes.is_empty() {
         return None;
     }
-    // Each keyframe's covariance with what the reference's drift under its map adds.
-    let keyframes: Vec<_> = keyframes
-        .iter()
-        .map(|m| {
-            let mut m = m.clone();
-            if let Some(d) = drift {
-                m.covariance += d.of_keyframe(m.t_s, &m.map_times_s, &m.a_from_b);
-            }
-            m
-        })
-        .collect();
     let shares = PairShares::new(&pair.motion_pairs, &pair.solution, &config.handeye);
     let x0 = res.parent_from_child()?;
     let directions = |keep: &dyn Fn(&lidarcal_core::result::UnobservableDirection) -> bool| {
@@ -325,7 +297,7 @@ fn units_of(
             .any(|u| u.label == TIME_OFFSET_LABEL);
     let mut units = Units::new(
         (shares, pair.time.offset_s),
-        &keyframes,
+        keyframes,
         (x0, res.time_offset_s),
         (held, offset_held, tied),
     );

@@ -421,7 +421,6 @@ mod tests {
                     velocity: Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.1),
                     offset_s: 0.0,
                     group: i,
-                    map_times_s: Vec::new(),
                 }
             })
             .collect()
