@@ -7,7 +7,7 @@
 
 use crate::params::EvaluateParams;
 use lidarcal_core::{Mat3, Vec3};
-use lidarcal_octree::{Occupancy, Octree, RayEnd};
+use lidarcal_octree::{Occupancy, Octree};
 use rustc_hash::{FxHashMap, FxHashSet};
 
 /// The metrics, each lower for a more consistent calibration.
@@ -104,13 +104,6 @@ const MIN_SIDE_POINTS: f64 = 3.0;
 /// A cell's points form a plane when its smallest eigenvalue is under this share of the
 /// middle one (a crease or a corner gives no normal to measure a distance along).
 const PLANARITY: f64 = 0.1;
-/// Points spread over a surface, not along a line, when the middle of their spreads
-/// (variances) is at least this share of the largest (a tenth in standard deviation).
-const LINEARITY: f64 = 0.01;
-/// A point's own ray meets the others' surface at a grazing angle under this sine (6 deg):
-/// looking back one cell off the surface would take it this many cells back along the ray or
-/// more, past what it saw, so the point's own cell alone says where it lies.
-const GRAZING_SIN: f64 = 0.1;
 /// Added to every covariance before its entropy is taken [m^2]: a plane's covariance is
 /// nearly singular, and its entropy would follow the rounding of its smallest eigenvalue.
 const ENTROPY_FLOOR_M2: f64 = 1e-5;
@@ -190,8 +183,6 @@ pub struct Surfaces {
     plane_inv: f64,
     cells: FxHashMap<Cell, Moments>,
     cell_inv: f64,
-    /// The others' surface normals in the cells of `cells` (`normals_of`).
-    normals: FxHashMap<Cell, Vec3>,
     /// The others' rays, each octree's grid shifted by its offset (added to every point
     /// before it is inserted or queried).
     octrees: Vec<Rays>,
@@ -250,16 +241,36 @@ impl Surfaces {
                 held: FxHashSet::default(),
             })
             .collect();
-        let thinned: Vec<Vec<Vec3>> = others
-            .iter()
-            .map(|(_, pts, _)| {
-                lidarcal_registration::voxel::voxel_downsample(pts, params.surface_voxel_m)
-            })
-            .collect();
-        let points = lidarcal_registration::voxel::voxel_downsample(
-            &thinned.concat(),
-            params.surface_voxel_m,
-        );
+        let mut points = Vec::new();
+        for (origin, pts, cast) in others {
+            points.extend(lidarcal_registration::voxel::voxel_downsample(
+                pts,
+                params.surface_voxel_m,
+            ));
+            if !cast {
+                continue;
+            }
+            let ends = lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m);
+            for r in &mut octrees {
+                let rays: Vec<[f64; 3]> = ends
+                    .iter()
+                    .map(|p| p + r.shift)
+                    .map(|p| [p.x, p.y, p.z])
+                    .collect();
+                let o = origin + r.shift;
+                r.octree
+                    .insert_scan([o.x, o.y, o.z], &rays, Some(params.max_range_m));
+            }
+        }
+        let points =
+            lidarcal_registration::voxel::voxel_downsample(&points, params.surface_voxel_m);
+        for r in &mut octrees {
+            let inv = 1.0 / resolution;
+            r.held = points
+                .iter()
+                .map(|p| cell_of(&(p + r.shift), inv))
+                .collect();
+        }
         if points.len() < MIN_POINTS {
             return None;
         }
@@ -274,135 +285,33 @@ impl Surfaces {
                 .add(p);
             cells.entry(cell_of(p, cell_inv)).or_default().add(p);
         }
-        let normals = normals_of(&cells);
-        for (origin, pts, cast) in others {
-            if !cast {
-                continue;
-            }
-            let ends = lidarcal_registration::voxel::voxel_downsample(pts, params.ray_voxel_m);
-            let carved: Vec<(Vec3, bool)> = ends
-                .iter()
-                .map(|p| {
-                    let n = normals.get(&cell_of(p, cell_inv));
-                    carve_end(origin, p, n, resolution, params.max_range_m)
-                })
-                .collect();
-            for r in &mut octrees {
-                let rays: Vec<RayEnd> = carved
-                    .iter()
-                    .map(|(e, hit)| {
-                        let q = e + r.shift;
-                        RayEnd {
-                            end: [q.x, q.y, q.z],
-                            hit: *hit,
-                        }
-                    })
-                    .collect();
-                let o = origin + r.shift;
-                r.octree.insert_rays([o.x, o.y, o.z], &rays);
-            }
-        }
-        for r in &mut octrees {
-            let inv = 1.0 / resolution;
-            r.held = points
-                .iter()
-                .map(|p| cell_of(&(p + r.shift), inv))
-                .collect();
-        }
         let planes = by_plane_cell
             .into_iter()
-            .filter_map(|(c, m)| Some((c, plane_of(&m)?)))
+            .filter_map(|(c, m)| {
+                let (mean, cov) = m.mean_cov(MIN_CELL_POINTS)?;
+                let eig = cov.symmetric_eigen();
+                let mut order = [0, 1, 2];
+                order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+                let (l0, l1) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
+                (l1 > 0.0 && l0 < PLANARITY * l1).then(|| {
+                    (
+                        c,
+                        Plane {
+                            mean,
+                            normal: eig.eigenvectors.column(order[0]).into_owned(),
+                        },
+                    )
+                })
+            })
             .collect();
         Some(Self {
             planes,
             plane_inv,
             cells,
             cell_inv,
-            normals,
             octrees,
         })
     }
-}
-
-/// The plane of a cell's points: their mean and the normal, where they lie on one (at least
-/// `MIN_CELL_POINTS`, the least spread under `PLANARITY` times the middle one).
-fn plane_of(m: &Moments) -> Option<Plane> {
-    let (mean, cov) = m.mean_cov(MIN_CELL_POINTS)?;
-    let eig = cov.symmetric_eigen();
-    let mut order = [0, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (l0, l1) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
-    (l1 > 0.0 && l0 < PLANARITY * l1).then(|| Plane {
-        mean,
-        normal: eig.eigenvectors.column(order[0]).into_owned(),
-    })
-}
-
-/// Each cell's surface normal for the rays that end in it: its own points' plane, or where
-/// they do not lie on one (a single ring of a distant scan is a line), the plane of the 27
-/// cells about it.
-fn normals_of(cells: &FxHashMap<Cell, Moments>) -> FxHashMap<Cell, Vec3> {
-    cells
-        .iter()
-        .filter_map(|(c, m)| {
-            if let Some(n) = surface_normal(m) {
-                return Some((*c, n));
-            }
-            let mut about = Moments::default();
-            for d in 0..27 {
-                let n = [c[0] + d % 3 - 1, c[1] + (d / 3) % 3 - 1, c[2] + d / 9 - 1];
-                if let Some(m) = cells.get(&n) {
-                    about = about.plus(m);
-                }
-            }
-            Some((*c, surface_normal(&about)?))
-        })
-        .collect()
-}
-
-/// The normal of points that spread over a surface: on a plane (`plane_of`), and not along
-/// a line (a ring's arc with its range noise passes `plane_of` with the normal along the
-/// arc's radius).
-fn surface_normal(m: &Moments) -> Option<Vec3> {
-    let (_, cov) = m.mean_cov(MIN_CELL_POINTS)?;
-    let mut l = cov.symmetric_eigen().eigenvalues;
-    l.as_mut_slice().sort_by(f64::total_cmp);
-    (l[1] > LINEARITY * l[2]).then_some(())?;
-    Some(plane_of(m)?.normal)
-}
-
-/// Where a ray from `origin` to the point `end` stops freeing cells, and whether its end is
-/// hit.
-///
-/// OctoMap frees every cell a ray passes before the cell of its end. A ray that meets its
-/// surface at a grazing angle runs within a cell of that surface for a long way before its
-/// end (the floor seen from a few metres up: the last metre of a ray to 10 m), and frees the
-/// cells the surface lies in between the scan's sparse rings, where another lidar that sees
-/// that surface closely has its points: they would count as in free space where they lie, and
-/// less so pushed behind the surface. So the ray stops freeing where it comes within a cell of
-/// its surface (`normal`, where the others' points there lie on a plane): `cell / sin(angle)`
-/// before its end, less the cell OctoMap already leaves, and then hits nothing (the end's cell
-/// is held as the others' surface anyway). A ray at right angles to its surface is OctoMap's.
-fn carve_end(
-    origin: &Vec3,
-    end: &Vec3,
-    normal: Option<&Vec3>,
-    cell: f64,
-    max_range: f64,
-) -> (Vec3, bool) {
-    let d = end - origin;
-    let r = d.norm();
-    if !(r > 0.0) {
-        return (*end, true);
-    }
-    let u = d / r;
-    let sin = normal.map_or(1.0, |n| n.dot(&u).abs());
-    let cut = if sin > 0.0 { cell / sin - cell } else { r };
-    if cut <= 0.0 && r <= max_range {
-        return (*end, true);
-    }
-    let reach = (r - cut.max(0.0)).min(max_range).max(0.0);
-    (origin + u * reach, false)
 }
 
 /// Differential entropy of a Gaussian with covariance `cov` (floored) [nats].
@@ -435,18 +344,9 @@ pub fn lidar_metrics(
         // Free space both ways: the point in a cell the others' rays passed through, or the
         // point's own ray passing, just before it, through a cell the others saw occupied (it
         // lies behind their surface). The first alone rewards a lidar pushed into a wall.
-        // "Just before" is one cell off the others' surface where it has a normal: a ray
-        // grazing the floor runs through the floor's own cells for several cells back, and a
-        // point lying on the floor would count as behind it.
-        let toward = (origin - p).normalize();
-        let sin = surfaces
-            .normals
-            .get(&cell_of(p, surfaces.cell_inv))
-            .map_or(1.0, |n| n.dot(&toward).abs());
-        let before = (sin >= GRAZING_SIN).then(|| p + toward * (back / sin));
+        let before = p + (origin - p).normalize() * back;
         for rays in &surfaces.octrees {
-            let behind = before.map_or(Occupancy::Unknown, |b| rays.state(&b));
-            match (rays.state(p), behind) {
+            match (rays.state(p), rays.state(&before)) {
                 (Occupancy::Free, _) | (Occupancy::Unknown, Occupancy::Occupied) => {
                     free += share;
                     observed += share;
@@ -632,61 +532,5 @@ mod tests {
             .get(Metric::FreeSpace)
             .unwrap();
         assert!(share < 0.05, "{share}");
-    }
-
-    /// The hall's floor: the others see it from a metre up in sparse rings 4-9 m away (a
-    /// moving robot's four scans, each ring a line across), the evaluated lidar close and
-    /// densely. The others' rays run within a cell of the floor for the last metre or more of
-    /// each ring, and freed the floor's cells between the rings, where the evaluated lidar's
-    /// points lie: the truth conflicted more than the lidar pushed 1 cm down, through the
-    /// floor.
-    #[test]
-    fn grazing_rays_stop_short_of_the_floor_they_meet() {
-        let params = EvaluateParams::default();
-        let noise = rand_distr::Normal::new(0.0, 0.004).unwrap();
-        let origin = Vec3::new(0.0, 0.0, 1.0);
-        // The floor low in its cells of the grid (a push down leaves them through the look
-        // back) and high in them (a push up leaves them).
-        for height in [0.013, 0.035] {
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-            let others: Vec<(Vec3, Vec<Vec3>, bool)> = (0..4)
-                .map(|k| {
-                    let pts = [4.0, 5.1, 6.4, 8.0]
-                        .iter()
-                        .flat_map(|r| (0..200).map(move |i| (*r, i)))
-                        .map(|(r, i)| {
-                            let y = -1.0 + 2.0 * i as f64 / 200.0;
-                            Vec3::new(r + 0.25 * k as f64, y, height + rng.sample(noise))
-                        })
-                        .collect();
-                    (origin, pts, true)
-                })
-                .collect();
-            let s = Surfaces::new(&others, &params, 0).expect("overlap");
-            let mine_origin = Vec3::new(6.0, 0.0, 0.5);
-            let floor: Vec<Vec3> = (0..6000)
-                .map(|_| {
-                    let (x, y) = (rng.gen_range(4.0..8.5), rng.gen_range(-0.9..0.9));
-                    Vec3::new(x, y, height + rng.sample(noise))
-                })
-                .collect();
-            let share = |dz: f64| {
-                let mine: Vec<(Vec3, Vec3)> = floor
-                    .iter()
-                    .map(|p| (mine_origin + Vec3::z() * dz, p + Vec3::z() * dz))
-                    .collect();
-                lidar_metrics(&mine, &s, &params)
-                    .get(Metric::FreeSpace)
-                    .unwrap()
-            };
-            let (truth, down, up) = (share(0.0), share(-0.01), share(0.01));
-            assert!(truth < 0.05, "{height}: {truth}");
-            // Neither push scores better (a few points' noise crosses a cell's face).
-            assert!(
-                truth < down.min(up) + 0.005,
-                "{height}: {down} {truth} {up}"
-            );
-            assert!(truth < down.max(up), "{height}: {down} {truth} {up}");
-        }
     }
 }

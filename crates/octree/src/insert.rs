@@ -36,14 +36,11 @@ pub struct InsertStats {
     pub hit_cells: usize,
 }
 
-/// One ray's end: where it stops and whether its cell is hit (a ray cut short, at the
-/// maximum range or by its caller, frees the cells before its end and hits none).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RayEnd {
-    /// Where the ray stops, in the tree's frame.
-    pub end: [f64; 3],
-    /// Whether the end's cell is hit.
-    pub hit: bool,
+/// One ray's end: where it stops and whether its cell is hit.
+#[derive(Clone, Copy)]
+struct RayEnd {
+    end: [f64; 3],
+    hit: bool,
 }
 
 impl Octree {
@@ -55,50 +52,32 @@ impl Octree {
         points: &[[f64; 3]],
         max_range_m: Option<f64>,
     ) -> InsertStats {
-        let mut skipped = 0;
-        let rays: Vec<RayEnd> = points
-            .iter()
-            .filter_map(|p| {
-                let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
-                let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                if !r.is_finite() {
-                    skipped += 1;
-                    return None;
-                }
-                Some(match max_range_m {
-                    Some(m) if r > m => RayEnd {
-                        end: [
-                            origin[0] + d[0] / r * m,
-                            origin[1] + d[1] / r * m,
-                            origin[2] + d[2] / r * m,
-                        ],
-                        hit: false,
-                    },
-                    _ => RayEnd { end: *p, hit: true },
-                })
-            })
-            .collect();
-        let mut stats = self.insert_rays(origin, &rays);
-        stats.skipped += skipped;
-        stats
-    }
-
-    /// Insert one scan's rays as given, each from `origin` to its end: the cells before the
-    /// end missed, the end's cell hit where the ray says so.
-    pub fn insert_rays(&mut self, origin: [f64; 3], rays: &[RayEnd]) -> InsertStats {
         let inv = 1.0 / self.resolution();
         let mut stats = InsertStats::default();
         let Some(origin_key) = key_of(origin, inv) else {
-            stats.skipped = rays.len();
+            stats.skipped = points.len();
             return stats;
         };
-        let mut ends = Vec::with_capacity(rays.len());
+        let mut ends = Vec::with_capacity(points.len());
         let (mut lo, mut hi) = (origin_key, origin_key);
-        for e in rays {
-            if !e.end.iter().all(|c| c.is_finite()) {
+        for p in points {
+            let d = [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]];
+            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if !r.is_finite() {
                 stats.skipped += 1;
                 continue;
             }
+            let e = match max_range_m {
+                Some(m) if r > m => RayEnd {
+                    end: [
+                        origin[0] + d[0] / r * m,
+                        origin[1] + d[1] / r * m,
+                        origin[2] + d[2] / r * m,
+                    ],
+                    hit: false,
+                },
+                _ => RayEnd { end: *p, hit: true },
+            };
             let Some(k) = key_of(e.end, inv) else {
                 stats.skipped += 1;
                 continue;
@@ -107,7 +86,7 @@ impl Octree {
                 lo[i] = lo[i].min(k[i]);
                 hi[i] = hi[i].max(k[i]);
             }
-            ends.push(*e);
+            ends.push(e);
         }
         stats.rays = ends.len();
         if ends.is_empty() {

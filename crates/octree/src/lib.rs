@@ -21,7 +21,7 @@ pub mod ray;
 mod tree;
 
 pub use bt::BtError;
-pub use insert::{InsertStats, RayEnd};
+pub use insert::InsertStats;
 pub use octree::Octree;
 pub use params::{logit, LogOddsModel, OccupancyParams};
 pub use tree::{LeafCounts, Occupancy};
