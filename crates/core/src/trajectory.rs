@@ -189,6 +189,24 @@ impl Trajectory {
         Some((se3::log(&(p0.inverse() * p1)) / (t1 - t0), t1 - t0))
     }
 
+    /// Body velocity at `t` (as [`Trajectory::velocity_at`]) by the difference of the poses
+    /// `half_span_s` either side (cut to the trajectory's span): an odometry's error from
+    /// one pose to the next, which the difference of neighbours turns into a velocity error
+    /// ten times its size at 10 Hz, is averaged over the span. `None` outside the trajectory.
+    pub fn velocity_over(&self, t: f64, half_span_s: f64) -> Option<Vec6> {
+        let n = self.poses.len();
+        if n < 2 || self.bracket(t).is_none() {
+            return None;
+        }
+        let (first, last) = (self.poses[0].t_s, self.poses[n - 1].t_s);
+        let (t0, t1) = ((t - half_span_s).max(first), (t + half_span_s).min(last));
+        if !(t1 > t0) {
+            return None;
+        }
+        let (p0, p1) = (self.pose_at(t0)?, self.pose_at(t1)?);
+        Some(se3::log(&(p0.inverse() * p1)) / (t1 - t0))
+    }
+
     /// [`Trajectory::pose_at`], held at the first or last pose outside the span.
     ///
     /// # Panics
@@ -258,6 +276,32 @@ mod tests {
             );
         }
         assert!(tr.velocity_at(3.5).is_none());
+    }
+
+    /// A steady motion with its poses knocked up and down by 5-10 mm (an odometry's error
+    /// from one pose to the next): the neighbours' difference makes a vertical velocity of
+    /// 75 mm/s of it, the difference over a second a fifth of that.
+    #[test]
+    fn a_velocity_over_a_span_averages_the_poses_errors() {
+        let poses = (0..=40)
+            .map(|i| {
+                let t = 0.1 * i as f64;
+                let knock = if i % 3 == 0 { 0.01 } else { -0.005 };
+                StampedPose {
+                    t_s: t,
+                    world_from_sensor: se3::exp(&Vec6::new(t, 0.0, knock, 0.0, 0.0, 0.0)),
+                }
+            })
+            .collect();
+        let tr = Trajectory { poses };
+        let near = tr.velocity_at(2.0).unwrap();
+        let over = tr.velocity_over(2.0, 0.5).unwrap();
+        assert!(near[2].abs() > 0.07, "{near}");
+        assert!(over[2].abs() < 0.016, "{over}");
+        assert!((over[0] - 1.0).abs() < 1e-9, "{over}");
+        // Cut to the span at its ends, refused outside it.
+        assert!((tr.velocity_over(0.0, 0.5).unwrap()[0] - 1.0).abs() < 1e-9);
+        assert!(tr.velocity_over(4.5, 0.5).is_none());
     }
 
     #[test]

@@ -14,6 +14,14 @@ pub struct EvaluateParams {
     /// Each window holds every lidar's scans within this span about its centre [s],
     /// placed by the reference's odometry (short: its drift must not blur the window).
     pub window_s: f64,
+    /// The motion that deskews each scan is the trajectory's over this span about the
+    /// scan [s], 0 for its neighbouring poses. An odometry errs from one pose to the next
+    /// (in the simulated hall by about 10 mm at 10 Hz), and the velocity from neighbours
+    /// bends each scan by about that much over its sweep: the others' surfaces blur and the
+    /// downward lidar's point-to-plane minimum was 7.3 mm along the travel off the truth
+    /// (0.7 mm over 0.5 s, 1.0 mm placed by the true trajectory). Longer spans smooth real
+    /// changes of the motion too.
+    pub deskew_span_s: f64,
     /// The evaluated lidar's points are thinned to one per voxel of this size [m].
     pub voxel_m: f64,
     /// The other lidars' surfaces: their points thinned to one per voxel of this size [m]
@@ -66,6 +74,7 @@ impl Default for EvaluateParams {
         Self {
             windows: 20,
             window_s: 1.0,
+            deskew_span_s: 0.5,
             voxel_m: 0.1,
             surface_voxel_m: 0.05,
             max_points: 3000,
@@ -93,6 +102,7 @@ impl Default for EvaluateParams {
 pub const FIELDS: &[Field<EvaluateParams>] = &[
     field("windows", 4.0, 500.0, |p| Some(p.windows as f64)),
     field("window_s", 0.05, 30.0, |p| Some(p.window_s)),
+    field("deskew_span_s", 0.0, 5.0, |p| Some(p.deskew_span_s)),
     field("voxel_m", 0.01, 2.0, |p| Some(p.voxel_m)),
     field("surface_voxel_m", 0.01, 1.0, |p| Some(p.surface_voxel_m)),
     field("max_points", 100.0, 1e6, |p| Some(p.max_points as f64)),

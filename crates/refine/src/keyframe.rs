@@ -41,8 +41,29 @@ pub(crate) fn sweep(
     scans: &Scans,
     k: usize,
     odometry: &OdometryParams,
+    span: VelocitySpan,
 ) -> Result<Option<Sweep>, String> {
-    sweep_moving(scans, k, odometry, |t_s| scans.trajectory.velocity_at(t_s))
+    sweep_moving(scans, k, odometry, |t_s| {
+        span.velocity(scans.trajectory, t_s)
+    })
+}
+
+/// Which poses of a trajectory give the velocity that deskews a scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum VelocitySpan {
+    /// The neighbouring poses (the odometry's own deskewing).
+    Neighbours,
+    /// The poses this far either side [s] (see [`Trajectory::velocity_over`]).
+    HalfSpan(f64),
+}
+
+impl VelocitySpan {
+    fn velocity(self, trajectory: &Trajectory, t_s: f64) -> Option<Vec6> {
+        match self {
+            Self::Neighbours => trajectory.velocity_at(t_s),
+            Self::HalfSpan(h) => trajectory.velocity_over(t_s, h),
+        }
+    }
 }
 
 /// Read scan `k` and find the motion that deskews it from `velocity` (the sensor's body
@@ -75,7 +96,7 @@ pub(crate) fn placed(
     k: usize,
     odometry: &OdometryParams,
 ) -> Result<Option<Placed>, String> {
-    Ok(sweep(scans, k, odometry)?.map(|s| prepared(s, odometry)))
+    Ok(sweep(scans, k, odometry, VelocitySpan::Neighbours)?.map(|s| prepared(s, odometry)))
 }
 
 /// Read the other lidar's scan `k` and deskew it with the reference's motion at its instant,
@@ -95,6 +116,7 @@ fn placed_by_reference(
         k,
         (a_from_b, clock),
         odometry,
+        VelocitySpan::Neighbours,
     )?
     .map(|s| prepared(s, odometry)))
 }
@@ -106,10 +128,11 @@ pub(crate) fn sweep_by_reference(
     k: usize,
     (a_from_b, clock): (&Pose, Clock),
     odometry: &OdometryParams,
+    span: VelocitySpan,
 ) -> Result<Option<Sweep>, String> {
     let velocity = |t_s: f64| {
-        velocity_by_reference(reference, (a_from_b, clock), t_s)
-            .or_else(|| other.trajectory.velocity_at(t_s))
+        velocity_by_reference(reference, (a_from_b, clock), t_s, span)
+            .or_else(|| span.velocity(other.trajectory, t_s))
     };
     sweep_moving(other, k, odometry, velocity)
 }
@@ -120,8 +143,9 @@ fn velocity_by_reference(
     reference: &Trajectory,
     (a_from_b, clock): (&Pose, Clock),
     t_s: f64,
+    span: VelocitySpan,
 ) -> Option<Vec6> {
-    let v_a = reference.velocity_at(clock.reference_time(t_s))?;
+    let v_a = span.velocity(reference, clock.reference_time(t_s))?;
     Some(se3::adjoint(&a_from_b.inverse()) * v_a)
 }
 
@@ -613,13 +637,25 @@ mod tests {
         let expected = se3::log(
             &((world_from_a(t_a) * a_from_b).inverse() * world_from_a(t_a + h) * a_from_b),
         ) / h;
-        let found = velocity_by_reference(&reference, (&a_from_b, clock), t_b).expect("covered");
+        let found = velocity_by_reference(
+            &reference,
+            (&a_from_b, clock),
+            t_b,
+            VelocitySpan::Neighbours,
+        )
+        .expect("covered");
         assert!(
             (found - expected).norm() < 1e-4,
             "{found} against {expected}"
         );
         // The reference's own velocity is not it (the lever and the turn matter).
         assert!((motion - expected).norm() > 0.3);
-        assert!(velocity_by_reference(&reference, (&a_from_b, clock), 5.0).is_none());
+        assert!(velocity_by_reference(
+            &reference,
+            (&a_from_b, clock),
+            5.0,
+            VelocitySpan::Neighbours
+        )
+        .is_none());
     }
 }

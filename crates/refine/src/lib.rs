@@ -30,7 +30,7 @@ mod search;
 pub mod snapshot;
 
 pub use combine::{Mat7, Vec7};
-pub use keyframe::Scans;
+pub use keyframe::{Scans, VelocitySpan};
 pub use params::RefineParams;
 pub use search::Basin;
 pub use snapshot::{register_snapshot, search_snapshot, Searched, Snapshot};
@@ -294,19 +294,20 @@ pub(crate) fn at_refinement_voxels(
 /// in its windows. With `by_reference` (the reference's trajectory, `reference_from_lidar` and
 /// the clock) the motion is the reference's carried through the extrinsic, as a keyframe's
 /// is, so that the scan rests on the trajectory that places it; without, its own
-/// trajectory's. `Ok(None)` where the trajectory does not cover the scan; `Err` with the
-/// reader's message.
+/// trajectory's; `span` picks the poses that give that motion's velocity. `Ok(None)` where
+/// the trajectory does not cover the scan; `Err` with the reader's message.
 pub fn deskewed_scan(
     scans: &Scans,
     k: usize,
     odometry: &OdometryParams,
     by_reference: Option<(&Trajectory, &Pose, Clock)>,
+    span: VelocitySpan,
 ) -> Result<Option<(Vec<lidarcal_core::Vec3>, f64)>, String> {
     let sweep = match by_reference {
         Some((reference, a_from_b, clock)) => {
-            keyframe::sweep_by_reference((reference, scans), k, (a_from_b, clock), odometry)?
+            keyframe::sweep_by_reference((reference, scans), k, (a_from_b, clock), odometry, span)?
         }
-        None => keyframe::sweep(scans, k, odometry)?,
+        None => keyframe::sweep(scans, k, odometry, span)?,
     };
     Ok(sweep.map(|s| match s {
         keyframe::Sweep::Untimed(cloud, t_s) => (Odometry::thinned(odometry, &cloud.points), t_s),

@@ -93,8 +93,9 @@ pub(crate) fn merged_map(
             trajectory,
         };
         let by_reference = (j > 0).then(|| (reference, &placements[j], clock));
+        let span = super::scans::deskew_span(params);
         for k in picks(source.as_ref(), params) {
-            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry, by_reference)
+            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry, by_reference, span)
                 .map_err(|e| PipelineError::Input(format!("lidar '{}': {e}", lidar.name)))?;
             let Some((points, t_s)) = got else { continue };
             if settled.is_some_and(|from| clock.reference_time(t_s) < from) {

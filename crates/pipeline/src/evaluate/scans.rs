@@ -53,6 +53,15 @@ pub(crate) fn open(source: &LidarSource) -> Result<Box<dyn ScanSource>, Pipeline
 }
 
 /// A trajectory that stays at the origin (a parked rig's reference).
+/// The poses that give the velocity deskewing a scan (`evaluate.deskew_span_s`).
+pub(crate) fn deskew_span(params: &EvaluateParams) -> lidarcal_refine::VelocitySpan {
+    if params.deskew_span_s > 0.0 {
+        lidarcal_refine::VelocitySpan::HalfSpan(0.5 * params.deskew_span_s)
+    } else {
+        lidarcal_refine::VelocitySpan::Neighbours
+    }
+}
+
 fn parked() -> Trajectory {
     let p = |t_s| StampedPose {
         t_s,
@@ -217,8 +226,9 @@ fn recording_windows(
             .then(|| lidar.result.as_ref().and_then(|r| r.parent_from_child()))
             .flatten();
         let by_reference = placed_by.as_ref().map(|x| (&reference, x, clock));
+        let span = deskew_span(params);
         let read = |&(k, w): &(usize, usize)| -> Result<Option<(usize, LidarScan)>, PipelineError> {
-            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry, by_reference)
+            let got = lidarcal_refine::deskewed_scan(&scans, k, &odometry, by_reference, span)
                 .map_err(|e| PipelineError::Input(format!("lidar '{}': {e}", lidar.name)))?;
             Ok(got.map(|(points, t_s)| {
                 (
