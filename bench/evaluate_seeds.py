@@ -37,6 +37,7 @@ def main():
     ap.add_argument('--seeds', required=True)
     ap.add_argument('--duration', default='60')
     ap.add_argument('--keep', action='store_true', help='keep the simulated scans')
+    ap.add_argument('--misses', type=int, default=40, help='list at most this many misses a profile')
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     step = {'x': 0.01, 'y': 0.01, 'z': 0.01, 'roll': 0.5, 'pitch': 0.5, 'yaw': 0.5}
@@ -73,7 +74,7 @@ def main():
             t = json.load(open(base + '/times.json'))
             key = f'{profile}:{world}'
             s = total.setdefault(key, {'cmp': 0, 'sure': 0, 'min': 0, 'min_ok': 0, 'flat': 0, 'axes': 0,
-                                       'eval_s': [], 'misses': []})
+                                       'eval_s': [], 'misses': [], 'by_metric': {}})
             s['eval_s'].append(t['evaluate'])
             for lidar, l in e['lidars'].items():
                 for axis, st in step.items():
@@ -89,8 +90,11 @@ def main():
                             i = min(range(len(ax['offsets'])), key=lambda k: abs(ax['offsets'][k] - sign * st))
                             w = c['worse_than_estimate'][i]
                             s['cmp'] += 1
+                            tally = s['by_metric'].setdefault(metric, [0, 0])
+                            tally[1] += 1
                             if w is not None and w >= 0.95:
                                 s['sure'] += 1
+                                tally[0] += 1
                             else:
                                 s['misses'].append(f'{seed} {lidar} {axis} {metric[:12]} {sign:+d}: {w}')
                     c = ax['metrics']['point_to_plane_rms_m']
@@ -106,9 +110,11 @@ def main():
         print(f'\n{key}: {len(ev)} runs, evaluate median {ev[len(ev)//2]:.1f} s')
         print(f'  truth better than 0.5 deg / 1 cm with >= 95%: {s["sure"]} of {s["cmp"]} comparisons '
               f'({100.0 * s["sure"] / max(1, s["cmp"]):.1f}%) on axes not flat')
+        for metric, (sure, cmp) in sorted(s['by_metric'].items()):
+            print(f'    {metric}: {sure} of {cmp} ({100.0 * sure / max(1, cmp):.1f}%)')
         print(f'  point-to-plane flat on {s["flat"]} of {s["axes"]} axes')
         print(f'  point-to-plane minimum within 0.1 deg / 5 mm of the truth: {s["min_ok"]} of {s["min"]}')
-        for m in s['misses'][:40]:
+        for m in s['misses'][:a.misses]:
             print('   miss:', m)
 
 if __name__ == '__main__':
