@@ -153,6 +153,8 @@ def one(seed, args):
         truth = json.load(open(os.path.join(sim, "truth.json")))
         names = [l["name"] for l in truth["lidars"]]
         cmd = [BIN, "calibrate", "--out", os.path.join(work, "res"), "--quiet"]
+        if args.calibrate_config:
+            cmd += ["--config", args.calibrate_config]
         for n in names:
             cmd += ["--lidar", f"{n}={os.path.join(sim, n)}"]
         done = subprocess.run(cmd, capture_output=True, text=True)
@@ -212,6 +214,7 @@ def main():
     p.add_argument("--world", default="tunnel")
     p.add_argument("--duration", type=float, default=120.0)
     p.add_argument("--keep", help="keep each seed's simulation and results in KEEP/seed_N")
+    p.add_argument("--calibrate-config", help="a config file for calibrate (its [refine], [window], ... sections)")
     p.add_argument("--twice-from", help="a run of this script without a knock on the same seeds")
     p.add_argument("--twice-kind", default="rotation", choices=["rotation", "translation"])
     args = p.parse_args()

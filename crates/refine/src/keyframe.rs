@@ -95,8 +95,20 @@ pub(crate) fn placed(
     scans: &Scans,
     k: usize,
     odometry: &OdometryParams,
+    span: VelocitySpan,
 ) -> Result<Option<Placed>, String> {
-    Ok(sweep(scans, k, odometry, VelocitySpan::Neighbours)?.map(|s| prepared(s, odometry)))
+    Ok(sweep(scans, k, odometry, span)?.map(|s| prepared(s, odometry)))
+}
+
+impl VelocitySpan {
+    /// The span `span_s` [s] names: its neighbouring poses for 0.
+    pub fn of(span_s: f64) -> Self {
+        if span_s > 0.0 {
+            Self::HalfSpan(0.5 * span_s)
+        } else {
+            Self::Neighbours
+        }
+    }
 }
 
 /// Read the other lidar's scan `k` and deskew it with the reference's motion at its instant,
@@ -110,13 +122,14 @@ fn placed_by_reference(
     k: usize,
     (a_from_b, clock): (&Pose, Clock),
     odometry: &OdometryParams,
+    span: VelocitySpan,
 ) -> Result<Option<Placed>, String> {
     Ok(sweep_by_reference(
         (reference.trajectory, other),
         k,
         (a_from_b, clock),
         odometry,
-        VelocitySpan::Neighbours,
+        span,
     )?
     .map(|s| prepared(s, odometry)))
 }
@@ -265,7 +278,8 @@ pub(crate) fn keyframe(
     odometry: &OdometryParams,
     params: &RefineParams,
 ) -> Outcome {
-    let b = match placed_by_reference((reference, other), k, (a_from_b, clock), odometry) {
+    let span = VelocitySpan::of(params.deskew_span_s);
+    let b = match placed_by_reference((reference, other), k, (a_from_b, clock), odometry, span) {
         Ok(Some(b)) => b,
         Ok(None) => return Outcome::Uncovered,
         Err(e) => return Outcome::Unreadable(e),
@@ -288,7 +302,7 @@ pub(crate) fn keyframe(
     let mut poses = Vec::new();
     let mut seen: Vec<Vec<Vec3>> = Vec::new();
     for j in window.clone() {
-        let a = match placed(reference, j, odometry) {
+        let a = match placed(reference, j, odometry, span) {
             Ok(Some(a)) => a,
             Ok(None) => continue,
             Err(e) => return Outcome::Unreadable(e),
@@ -313,7 +327,7 @@ pub(crate) fn keyframe(
         (t_a, params),
     );
     for j in extra {
-        let a = match placed(reference, j, odometry) {
+        let a = match placed(reference, j, odometry, span) {
             Ok(Some(a)) => a,
             Ok(None) => continue,
             Err(e) => return Outcome::Unreadable(e),
@@ -348,11 +362,12 @@ pub(crate) fn keyframe(
     // lever and axes were wrong by as much: deskewed through the match's, matched again.
     let matched = world_from_a.inverse() * world_from_b;
     let (world_from_b, covariance) = if moved_far(deskewed_through, &matched) {
-        let again = match placed_by_reference((reference, other), k, (&matched, clock), odometry) {
-            Ok(Some(b)) => b,
-            Ok(None) => return Outcome::Uncovered,
-            Err(e) => return Outcome::Unreadable(e),
-        };
+        let again =
+            match placed_by_reference((reference, other), k, (&matched, clock), odometry, span) {
+                Ok(Some(b)) => b,
+                Ok(None) => return Outcome::Uncovered,
+                Err(e) => return Outcome::Unreadable(e),
+            };
         match register_into(
             &map,
             &again.scan,

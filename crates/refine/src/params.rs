@@ -14,6 +14,12 @@ pub struct RefineParams {
     /// hall it determines the height planar motion cannot, and rotations 0.10-0.15 deg off
     /// (the motion alone) come to 0.02-0.05 deg. See the systematic floors below.
     pub enabled: bool,
+    /// The motion that deskews a keyframe's scans is the reference's trajectory's over this
+    /// span about the scan [s]; 0 (the default) for its neighbouring poses, as the odometry's
+    /// second pass has it. Opt-in: `evaluate` deskews over 0.5 s, since an odometry's error
+    /// from one pose to the next bends each scan through a velocity from neighbours (see
+    /// BENCHMARK.md, "Each scan deskewed with the motion over half a second").
+    pub deskew_span_s: f64,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
     /// At most this many keyframes (spread evenly over the recording). 50: on the 10-minute
@@ -96,6 +102,7 @@ impl Default for RefineParams {
     fn default() -> Self {
         Self {
             enabled: true,
+            deskew_span_s: 0.0,
             keyframe_interval_s: 1.0,
             max_keyframes: 50,
             window_s: 0.5,
@@ -125,6 +132,7 @@ pub const BOUNDS: &[Field<RefineParams>] = &[
         Some(p.max_keyframes as f64)
     }),
     field("window_s", 0.01, 5.0, |p| Some(p.window_s)),
+    field("deskew_span_s", 0.0, 5.0, |p| Some(p.deskew_span_s)),
     field("map_span_s", 0.0, 30.0, |p| Some(p.map_span_s)),
     field("map_extra_scans", 0.0, 50.0, |p| {
         Some(p.map_extra_scans as f64)

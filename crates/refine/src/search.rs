@@ -7,7 +7,7 @@
 //! 5.6 s: the motion's answer 160 deg off about it); from there no keyframe registers. The
 //! search needs only that the lidars see common surfaces.
 
-use crate::keyframe::{placed, Scans};
+use crate::keyframe::{placed, Scans, VelocitySpan};
 use crate::params::RefineParams;
 use crate::snapshot::{search_snapshot, DISTINCT_DEG, DISTINCT_M};
 use crate::Clock;
@@ -51,7 +51,7 @@ fn local_cloud(
     let a_from_world = world_from_a.inverse();
     let mut points = Vec::new();
     for j in lo..hi {
-        let Ok(Some(a)) = placed(reference, j, odometry) else {
+        let Ok(Some(a)) = placed(reference, j, odometry, VelocitySpan::Neighbours) else {
             continue;
         };
         let Some(pose) = reference.trajectory.pose_at(a.t_s) else {
@@ -84,7 +84,7 @@ pub(crate) fn search_start(
         .collect();
     let mut found: Vec<Pose> = Vec::new();
     for k in chosen {
-        let Ok(Some(b)) = placed(other, k, odometry) else {
+        let Ok(Some(b)) = placed(other, k, odometry, VelocitySpan::Neighbours) else {
             continue;
         };
         let t_a = clock.reference_time(b.t_s);

@@ -55,11 +55,7 @@ pub(crate) fn open(source: &LidarSource) -> Result<Box<dyn ScanSource>, Pipeline
 /// A trajectory that stays at the origin (a parked rig's reference).
 /// The poses that give the velocity deskewing a scan (`evaluate.deskew_span_s`).
 pub(crate) fn deskew_span(params: &EvaluateParams) -> lidarcal_refine::VelocitySpan {
-    if params.deskew_span_s > 0.0 {
-        lidarcal_refine::VelocitySpan::HalfSpan(0.5 * params.deskew_span_s)
-    } else {
-        lidarcal_refine::VelocitySpan::Neighbours
-    }
+    lidarcal_refine::VelocitySpan::of(params.deskew_span_s)
 }
 
 fn parked() -> Trajectory {
