@@ -16,9 +16,11 @@ pub struct RefineParams {
     pub enabled: bool,
     /// The motion that deskews a keyframe's scans is the reference's trajectory's over this
     /// span about the scan [s]; 0 (the default) for its neighbouring poses, as the odometry's
-    /// second pass has it. Opt-in: `evaluate` deskews over 0.5 s, since an odometry's error
-    /// from one pose to the next bends each scan through a velocity from neighbours (see
-    /// BENCHMARK.md, "Each scan deskewed with the motion over half a second").
+    /// second pass has it. `evaluate` deskews over 0.5 s, since an odometry's error from one
+    /// pose to the next bends each scan through a velocity from neighbours; here 0.5 s made
+    /// the simulated hall's two false mount changes stronger (1.62 -> 1.99, 1.24 -> 1.32 times
+    /// the threshold), so it is opt-in (BENCHMARK.md, "Each scan deskewed with the motion over
+    /// half a second").
     pub deskew_span_s: f64,
     /// One keyframe of the other lidar per this much of the recording [s].
     pub keyframe_interval_s: f64,
